@@ -1,0 +1,30 @@
+// Small float3/float4/int3 operators used by the kernels. Each operator does
+// exactly one IEEE operation per component, in the order written, so that the
+// NumPy reference (particles/backends/reference.py) can repeat the arithmetic
+// bit for bit (the module is compiled with --fmad=false).
+#ifndef VECTOR_MATH_CUH
+#define VECTOR_MATH_CUH
+
+#define VM_INLINE __device__ __forceinline__
+
+VM_INLINE float3 make_float3(float s) { return make_float3(s, s, s); }
+VM_INLINE float3 make_float3(float4 a) { return make_float3(a.x, a.y, a.z); }
+VM_INLINE float4 make_float4(float3 a, float w) { return make_float4(a.x, a.y, a.z, w); }
+
+VM_INLINE float3 operator+(float3 a, float3 b) { return make_float3(a.x + b.x, a.y + b.y, a.z + b.z); }
+VM_INLINE float3 operator-(float3 a, float3 b) { return make_float3(a.x - b.x, a.y - b.y, a.z - b.z); }
+VM_INLINE float3 operator*(float3 a, float s) { return make_float3(a.x * s, a.y * s, a.z * s); }
+VM_INLINE float3 operator*(float s, float3 a) { return make_float3(s * a.x, s * a.y, s * a.z); }
+VM_INLINE float3 operator*(float3 a, float3 b) { return make_float3(a.x * b.x, a.y * b.y, a.z * b.z); }
+// Division per component (not a multiply by the reciprocal), as the sample's helper does.
+VM_INLINE float3 operator/(float3 a, float s) { return make_float3(a.x / s, a.y / s, a.z / s); }
+
+VM_INLINE void operator+=(float3 &a, float3 b) { a = a + b; }
+VM_INLINE void operator*=(float3 &a, float s) { a = a * s; }
+
+VM_INLINE int3 operator+(int3 a, int3 b) { return make_int3(a.x + b.x, a.y + b.y, a.z + b.z); }
+
+VM_INLINE float dot(float3 a, float3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+VM_INLINE float length(float3 v) { return sqrtf(dot(v, v)); }
+
+#endif  // VECTOR_MATH_CUH

@@ -1,0 +1,38 @@
+"""Backends: the same step functions on the GPU (cuda) and on the CPU (numpy).
+
+``make_backend("auto")`` takes "cuda" where cupy imports and a device answers,
+otherwise "numpy"; cupy is imported only when the cuda backend is asked for.
+"""
+from __future__ import annotations
+
+BACKENDS = ("auto", "cuda", "numpy")
+
+
+def cuda_status() -> tuple[bool, str]:
+    """(usable, reason): whether the cuda backend can run here, and why not."""
+    try:
+        from . import cuda
+    except ImportError as exc:
+        return False, str(exc)
+    return cuda.gpu_available()
+
+
+def make_backend(name: str = "auto"):
+    """Return (backend, note): note says which backend was taken and why."""
+    if not isinstance(name, str):
+        raise TypeError(f"backend must be a string, one of {BACKENDS}; got {type(name).__name__}")
+    if name not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}; got {name!r}")
+    if name in ("auto", "cuda"):
+        usable, reason = cuda_status()
+        if usable:
+            from .cuda import CudaBackend
+            backend = CudaBackend()
+            return backend, f"backend: {backend.describe()}"
+        if name == "cuda":
+            raise RuntimeError(f"backend 'cuda' is not usable here: {reason}")
+        note = f"backend: numpy (CPU reference; cuda not usable: {reason})"
+    else:
+        note = "backend: numpy (CPU reference)"
+    from .reference import ReferenceBackend
+    return ReferenceBackend(), note

@@ -1,0 +1,234 @@
+"""The CUDA backend: the kernels of kernels/ loaded with cupy.RawModule.
+
+This module is the only one that imports cupy. It mirrors the sample's
+particleSystem_cuda.cu: ``set_parameters`` (cudaMemcpyToSymbol through
+``RawModule.get_global``), ``integrate_system``, ``calc_hash``,
+``sort_particles``, ``reorder_data_and_find_cell_start`` and ``collide``, each
+a kernel launch on the current stream that neither allocates nor waits.
+"""
+from __future__ import annotations
+
+import ctypes
+import re
+from pathlib import Path
+
+import numpy as np
+
+try:
+    import cupy as cp
+except ImportError as exc:  # pragma: no cover - exercised on machines without cupy
+    raise ImportError("the cuda backend needs cupy: pip install 'particles[cuda12]' "
+                      "or 'particles[cuda13]'") from exc
+
+from ..params import SimParams
+
+
+def _kernel_dir() -> Path:
+    """kernels/ of a source checkout, else the copy installed as particles/_kernels."""
+    checkout = Path(__file__).resolve().parents[2] / "kernels"
+    return checkout if checkout.is_dir() else Path(__file__).resolve().parents[1] / "_kernels"
+
+
+KERNEL_DIR = _kernel_dir()
+MAIN_SOURCE = "particleSystem_cuda.cu"
+
+# launch shapes of the sample
+HASH_BLOCK = 256
+REORDER_BLOCK = 256
+INTEGRATE_BLOCK = 256
+COLLIDE_BLOCK = 64
+# must match radixsort.cuh
+RADIX_THREADS = 256
+RADIX_TILE = 256 * 16
+RADIX_MAX_DIGIT_BITS = 8
+
+# --fmad=false: one rounding per operation, so the NumPy reference repeats the
+# kernels' arithmetic to the bit.
+BASE_OPTIONS = ("--std=c++17", "--fmad=false")
+
+_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*$', re.MULTILINE)
+_modules: dict[tuple, "cp.RawModule"] = {}
+
+
+def kernel_source(name: str = MAIN_SOURCE, kernel_dir: Path = KERNEL_DIR) -> str:
+    """The translation unit with its local includes expanded in place.
+
+    RawModule's cache key is the source text, so expanding the headers here
+    means an edited header is recompiled rather than served stale.
+    """
+    seen: set[str] = set()
+
+    def expand(fname: str) -> str:
+        if fname in seen:  # headers are include-guarded; once is enough
+            return ""
+        seen.add(fname)
+        text = (kernel_dir / fname).read_text()
+        return _INCLUDE.sub(lambda m: expand(m.group(1)), text)
+
+    return expand(name)
+
+
+def load_module(defines: dict[str, object] | None = None) -> "cp.RawModule":
+    """One compiled module per option set, cached for the process (and on disk by cupy)."""
+    options = BASE_OPTIONS + tuple(f"-D{k}={v}" for k, v in sorted((defines or {}).items()))
+    key = (cp.cuda.Device().id, options)
+    module = _modules.get(key)
+    if module is None:
+        module = cp.RawModule(code=kernel_source(), options=options, name_expressions=None)
+        module.compile()
+        _modules[key] = module
+    return module
+
+
+def gpu_available() -> tuple[bool, str]:
+    """(usable, why not / which device)."""
+    try:
+        count = cp.cuda.runtime.getDeviceCount()
+    except Exception as exc:  # no driver, no device
+        return False, f"no CUDA device ({exc.__class__.__name__}: {exc})"
+    if count < 1:
+        return False, "no CUDA device"
+    return True, device_name()
+
+
+def device_name() -> str:
+    props = cp.cuda.runtime.getDeviceProperties(cp.cuda.Device().id)
+    name = props["name"]
+    return name.decode() if isinstance(name, bytes) else str(name)
+
+
+def _blocks(n: int, block: int) -> tuple[int, int]:
+    threads = min(block, n)
+    return (n + threads - 1) // threads, threads
+
+
+def digit_plan(key_bits: int) -> list[tuple[int, int]]:
+    """(shift, digit bits) of each pass: as few passes as 8-bit digits allow, evenly split."""
+    key_bits = max(1, int(key_bits))
+    passes = -(-key_bits // RADIX_MAX_DIGIT_BITS)
+    width = -(-key_bits // passes)
+    return [(p * width, min(width, key_bits - p * width)) for p in range(passes)]
+
+
+class RadixSorter:
+    """Stable LSD radix sort of (uint32 key, uint32 value) pairs over ``key_bits`` bits.
+
+    Scratch (the second key/value buffers and the digit counts) is allocated
+    once here, so ``sort`` allocates nothing and can be captured in a graph.
+    """
+
+    def __init__(self, backend: "CudaBackend", capacity: int, key_bits: int):
+        self.backend = backend
+        self.capacity = int(capacity)
+        self.key_bits = int(key_bits)
+        self.plan = digit_plan(key_bits)
+        max_tiles = max(1, -(-self.capacity // RADIX_TILE))
+        max_digits = 1 << max(bits for _, bits in self.plan)
+        self.alt_keys = cp.empty(self.capacity, dtype=cp.uint32)
+        self.alt_values = cp.empty(self.capacity, dtype=cp.uint32)
+        self.counts = cp.empty(max_digits * max_tiles, dtype=cp.uint32)
+        self.digit_totals = cp.empty(max_digits, dtype=cp.uint32)
+
+    def sort(self, keys, values, n: int):
+        """Sorts keys[:n] with values[:n]; returns the (keys, values) arrays holding the result."""
+        if n > self.capacity:
+            raise ValueError(f"sort of {n} keys exceeds the sorter's capacity {self.capacity}")
+        if n <= 1:
+            return keys, values
+        m = self.backend.module
+        hist, scan, scatter = (m.get_function("radixSortHistogramD"), m.get_function("radixSortScanD"),
+                               m.get_function("radixSortScatterD"))
+        tiles = -(-n // RADIX_TILE)
+        src = (keys, values)
+        dst = (self.alt_keys, self.alt_values)
+        for shift, bits in self.plan:
+            digits = 1 << bits
+            hist((tiles,), (RADIX_THREADS,), (self.counts, src[0], np.uint32(n), np.uint32(shift),
+                                              np.uint32(digits)))
+            scan((digits,), (RADIX_THREADS,), (self.counts, self.digit_totals, np.uint32(tiles)))
+            scatter((tiles,), (RADIX_THREADS,), (dst[0], dst[1], src[0], src[1], np.uint32(n),
+                                                 self.counts, self.digit_totals, np.uint32(shift),
+                                                 np.uint32(digits)))
+            src, dst = dst, src
+        return src
+
+
+class CudaBackend:
+    """Step functions on device arrays (cupy), launched on the current stream."""
+
+    name = "cuda"
+    xp = cp
+
+    def __init__(self, defines: dict[str, object] | None = None):
+        self.module = load_module(defines)
+        self._params = SimParams()
+        self._params_symbol = self.module.get_global("cudaParams")
+        self._f = {name: self.module.get_function(name) for name in (
+            "integrateD", "calcHashD", "reorderDataAndFindCellStartD", "collideD")}
+        self.sorter: RadixSorter | None = None
+
+    # -- memory ---------------------------------------------------------------
+    def empty(self, shape, dtype):
+        return cp.empty(shape, dtype=dtype)
+
+    def to_host(self, array) -> np.ndarray:
+        return cp.asnumpy(array)
+
+    def copy_from_host(self, dst, src: np.ndarray, start: int = 0) -> None:
+        dst[start:start + len(src)].set(np.ascontiguousarray(src))
+
+    def synchronize(self) -> None:
+        cp.cuda.get_current_stream().synchronize()
+
+    def describe(self) -> str:
+        return f"cuda ({device_name()})"
+
+    def prepare_sort(self, capacity: int, key_bits: int) -> None:
+        self.sorter = RadixSorter(self, capacity, key_bits)
+
+    # -- the sample's C wrappers ---------------------------------------------
+    def set_parameters(self, params: SimParams) -> None:
+        """cudaMemcpyToSymbol(cudaParams, ...), asynchronous on the current stream."""
+        # keep our own copy alive until the copy has been issued from it
+        self._params = params.copy()
+        self._params_symbol.copy_from_host_async(ctypes.addressof(self._params),
+                                                 ctypes.sizeof(SimParams),
+                                                 cp.cuda.get_current_stream())
+
+    def integrate_system(self, pos, vel, delta_time: float, num_particles: int) -> None:
+        blocks, threads = _blocks(num_particles, INTEGRATE_BLOCK)
+        self._f["integrateD"]((blocks,), (threads,), (pos, vel, np.float32(delta_time),
+                                                      np.uint32(num_particles)))
+
+    def calc_hash(self, grid_particle_hash, grid_particle_index, pos, num_particles: int) -> None:
+        blocks, threads = _blocks(num_particles, HASH_BLOCK)
+        self._f["calcHashD"]((blocks,), (threads,), (grid_particle_hash, grid_particle_index, pos,
+                                                     np.uint32(num_particles)))
+
+    def sort_particles(self, grid_particle_hash, grid_particle_index, num_particles: int):
+        return self.sorter.sort(grid_particle_hash, grid_particle_index, num_particles)
+
+    def reorder_data_and_find_cell_start(self, cell_start, cell_end, sorted_pos, sorted_vel,
+                                         grid_particle_hash, grid_particle_index, old_pos,
+                                         old_vel, num_particles: int, num_cells: int) -> None:
+        cell_start[:num_cells].fill(0xFFFFFFFF)  # a memset kernel, as the sample's cudaMemset
+        blocks, threads = _blocks(num_particles, REORDER_BLOCK)
+        self._f["reorderDataAndFindCellStartD"](
+            (blocks,), (threads,),
+            (cell_start, cell_end, sorted_pos, sorted_vel, grid_particle_hash,
+             grid_particle_index, old_pos, old_vel, np.uint32(num_particles)),
+            shared_mem=(threads + 1) * 4)
+
+    def collide(self, new_vel, sorted_pos, sorted_vel, grid_particle_index, cell_start, cell_end,
+                num_particles: int, num_cells: int) -> None:
+        blocks, threads = _blocks(num_particles, COLLIDE_BLOCK)
+        self._f["collideD"]((blocks,), (threads,), (new_vel, sorted_pos, sorted_vel,
+                                                    grid_particle_index, cell_start, cell_end,
+                                                    np.uint32(num_particles)))
+
+    # -- probes ---------------------------------------------------------------
+    def simparams_layout(self) -> list[int]:
+        out = cp.full(64, 0xFFFFFFFF, dtype=cp.uint32)
+        self.module.get_function("reportSimParamsLayoutD")((1,), (1,), (out,))
+        n_fields = len(SimParams._fields_)
+        return [int(v) for v in cp.asnumpy(out[:1 + n_fields])]
