@@ -33,11 +33,13 @@ def _seed_state(seed: int) -> list[int]:
     seed &= _MASK
     if seed == 0:
         seed = 1
+    word = seed - (1 << 32) if seed >= 1 << 31 else seed  # glibc keeps it in an int32_t
     r = [0] * 344
     r[0] = seed
-    word = seed
     for i in range(1, _DEGREE):
-        hi, lo = divmod(word, 127773)  # Schrage's method, as glibc writes it
+        # Schrage's method as glibc writes it, with C's division toward zero
+        hi = abs(word) // 127773 * (1 if word >= 0 else -1)
+        lo = word - hi * 127773
         word = 16807 * lo - 2836 * hi
         if word < 0:
             word += 2147483647

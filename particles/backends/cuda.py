@@ -9,8 +9,6 @@ a kernel launch on the current stream that neither allocates nor waits.
 from __future__ import annotations
 
 import ctypes
-import re
-from pathlib import Path
 
 import numpy as np
 
@@ -21,16 +19,7 @@ except ImportError as exc:  # pragma: no cover - exercised on machines without c
                       "or 'particles[cuda13]'") from exc
 
 from ..params import SimParams
-
-
-def _kernel_dir() -> Path:
-    """kernels/ of a source checkout, else the copy installed as particles/_kernels."""
-    checkout = Path(__file__).resolve().parents[2] / "kernels"
-    return checkout if checkout.is_dir() else Path(__file__).resolve().parents[1] / "_kernels"
-
-
-KERNEL_DIR = _kernel_dir()
-MAIN_SOURCE = "particleSystem_cuda.cu"
+from .cuda_source import BASE_OPTIONS, kernel_source
 
 # launch shapes of the sample
 HASH_BLOCK = 256
@@ -42,30 +31,8 @@ RADIX_THREADS = 256
 RADIX_TILE = 256 * 16
 RADIX_MAX_DIGIT_BITS = 8
 
-# --fmad=false: one rounding per operation, so the NumPy reference repeats the
-# kernels' arithmetic to the bit.
-BASE_OPTIONS = ("--std=c++17", "--fmad=false")
 
-_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*$', re.MULTILINE)
 _modules: dict[tuple, "cp.RawModule"] = {}
-
-
-def kernel_source(name: str = MAIN_SOURCE, kernel_dir: Path = KERNEL_DIR) -> str:
-    """The translation unit with its local includes expanded in place.
-
-    RawModule's cache key is the source text, so expanding the headers here
-    means an edited header is recompiled rather than served stale.
-    """
-    seen: set[str] = set()
-
-    def expand(fname: str) -> str:
-        if fname in seen:  # headers are include-guarded; once is enough
-            return ""
-        seen.add(fname)
-        text = (kernel_dir / fname).read_text()
-        return _INCLUDE.sub(lambda m: expand(m.group(1)), text)
-
-    return expand(name)
 
 
 def load_module(defines: dict[str, object] | None = None) -> "cp.RawModule":

@@ -1,0 +1,35 @@
+"""The particles command: the sample's benchmark line and clean refusals."""
+import re
+import subprocess
+import sys
+
+from particles.cli import main
+
+BENCH = re.compile(r"^particles, Throughput = \d+\.\d{4} KParticles/s, Time = \d+\.\d{5} s, "
+                   r"Size = (\d+) particles, NumDevsUsed = 1, Workgroup = 0$", re.MULTILINE)
+
+
+def test_bench_prints_the_sample_line(capsys):
+    assert main(["bench", "-n", "2048", "-i", "3", "--backend", "numpy"]) == 0
+    out = capsys.readouterr().out
+    m = BENCH.search(out)
+    assert m and m.group(1) == "2048", out
+
+
+def test_bench_with_another_grid_and_radius(capsys):
+    assert main(["bench", "-n", "4096", "--grid", "128", "--radius", str(1 / 128), "-i", "2",
+                 "--backend", "numpy"]) == 0
+    assert BENCH.search(capsys.readouterr().out)
+
+
+def test_bad_arguments_are_one_line_and_status_2():
+    result = subprocess.run([sys.executable, "-m", "particles", "bench", "-n", "0", "--backend",
+                             "numpy"], capture_output=True, text=True)
+    assert result.returncode == 2
+    assert result.stderr.strip().count("\n") == 0 and "num_particles" in result.stderr
+
+
+def test_run_default_scene(capsys):
+    assert main(["run", "default", "--steps", "4", "--backend", "numpy"]) == 0
+    out = capsys.readouterr().out
+    assert "step      4" in out and "largest number of particles in one cell" in out
