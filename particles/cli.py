@@ -38,7 +38,8 @@ def time_updates(system: ParticleSystem, iterations: int, dt: float = SAMPLE_TIM
 
 
 def cmd_bench(args) -> int:
-    system = ParticleSystem(args.n, args.grid, backend=args.backend, particle_radius=args.radius)
+    system = ParticleSystem(args.n, args.grid, backend=args.backend, particle_radius=args.radius,
+                            cuda_graph=args.graph)
     print(system.backend_note, file=sys.stderr)
     system.reset("grid")
     print(f"Run {system.num_particles} particles simulation for {args.i} iterations...\n")
@@ -81,6 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="particle radius (1/64); the cell size stays one diameter")
     bench.add_argument("-i", type=int, default=300, help="timed iterations (300)")
     bench.add_argument("--backend", choices=BACKENDS, default="auto")
+    bench.add_argument("--graph", action="store_true",
+                       help="replay each step as a captured CUDA graph (GPU only)")
     bench.set_defaults(func=cmd_bench)
 
     run = sub.add_parser("run", help="run a scene and print its progress")

@@ -110,10 +110,12 @@ class ParticleSystem:
     grid_size : int or three ints, powers of two (the sample's 64)
     backend : "auto" (cuda where a GPU is usable, else numpy), "cuda" or "numpy"
     particle_radius : the sample's 1/64; the cell size stays one diameter
+    cuda_graph : on the GPU, replay each step as one captured CUDA graph
+        (fewer launches from Python); ignored by the numpy backend
     """
 
     def __init__(self, num_particles: int = 16384, grid_size=64, backend: str = "auto",
-                 particle_radius: float = 1.0 / 64.0):
+                 particle_radius: float = 1.0 / 64.0, cuda_graph: bool = False):
         n = _require_int("num_particles", num_particles, 1, MAX_PARTICLES)
         sides = check_grid_size(grid_size)
         radius = _require_float("particle_radius", particle_radius, 0.0, 1.0, low_open=True)
@@ -138,6 +140,10 @@ class ParticleSystem:
         if hasattr(b, "prepare_sort"):
             b.prepare_sort(n, self._key_bits)
         self._params_dirty = True
+        self._graph = None
+        if cuda_graph and b.name == "cuda":
+            from .backends.cuda import StepGraph
+            self._graph = StepGraph()
 
     # -- description -----------------------------------------------------------
     @property
@@ -182,11 +188,19 @@ class ParticleSystem:
         allocated and nothing waits for the device.
         """
         dt = _require_float("delta_time", delta_time, 0.0)
-        b, n = self._backend, self._num_particles
         if self._params_dirty:
-            b.set_parameters(self.params)
+            self._backend.set_parameters(self.params)
             self._params_dirty = False
         sub_dt = dt / self._iterations
+        if self._graph is None:
+            self._step(sub_dt)
+        else:
+            key = (sub_dt, self._iterations, self._pos.data.ptr)
+            self._graph.run(key, lambda: self._step(sub_dt))
+
+    def _step(self, sub_dt: float) -> None:
+        """The sample's kernel sequence, ``iterations`` times."""
+        b, n = self._backend, self._num_particles
         for _ in range(self._iterations):
             b.integrate_system(self._pos, self._vel, sub_dt, n)
             b.calc_hash(self._hash, self._index, self._pos, n)

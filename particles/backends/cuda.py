@@ -120,6 +120,34 @@ class RadixSorter:
         return src
 
 
+class StepGraph:
+    """A step captured once as a CUDA graph and replayed while its key stays the same.
+
+    The key holds what the captured launches bake in (the time step, the
+    number of sub-steps, the position buffer's address). On a new key the
+    step runs once uncaptured (so every kernel is compiled and loaded), then
+    is captured for the calls that follow.
+    """
+
+    def __init__(self):
+        self.stream = cp.cuda.Stream()  # blocking: ordered with the legacy default stream
+        self.key = None
+        self.graph = None
+
+    def run(self, key, record) -> None:
+        if key == self.key:
+            self.graph.launch(self.stream)
+            return
+        record()
+        with self.stream:
+            self.stream.begin_capture()
+            try:
+                record()
+            finally:
+                graph = self.stream.end_capture()
+        self.graph, self.key = graph, key
+
+
 class CudaBackend:
     """Step functions on device arrays (cupy), launched on the current stream."""
 
