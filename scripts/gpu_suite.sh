@@ -12,8 +12,8 @@ python3 -m pytest -m gpu -q -rs tests ${PYTEST_ARGS:-} 2>&1 | tee "$OUT/gpu_suit
 suite=${PIPESTATUS[0]}
 
 : > "$OUT/bench.log"
-for cfg in "-n 16384 --grid 64" "-n 262144 --grid 64" "-n 2097152 --grid 128 --radius 0.0078125"; do
-    python3 -m particles bench $cfg -i 300 --backend cuda 2>&1 | grep -v '^$' | tee -a "$OUT/bench.log"
+for cfg in "-n 16384 --grid 64" "-n 16384 --grid 64 --graph" "-n 262144 --grid 64" "-n 262144 --grid 64 --graph" "-n 2097152 --grid 128 --radius 0.0078125" "-n 2097152 --grid 128 --radius 0.0078125 --graph"; do
+    python3 -m particles bench $cfg -i 300 --backend cuda 2>&1 | grep -v "^$" | sed "s/^/[$cfg] /" | tee -a "$OUT/bench.log"
 done
 echo "== summary"
 tail -n 1 "$OUT/gpu_suite.log"
