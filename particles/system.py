@@ -244,17 +244,21 @@ class ParticleSystem:
         """The backend's own (N, 4) position array (device memory on the GPU)."""
         return self._pos
 
-    def bind_position_buffer(self, buffer) -> None:
+    def bind_position_buffer(self, buffer, copy: bool = True) -> None:
         """Use ``buffer`` (same backend, (N, 4) float32) as the position array from now on.
 
-        The current positions are copied into it. Drawing code uses this to
-        step in place in an OpenGL buffer mapped into CUDA.
+        The current positions are copied into it, unless ``copy`` is False:
+        then ``buffer`` is taken as it is (the same storage seen at a new
+        address, e.g. an OpenGL buffer mapped again, already holds them).
+        Drawing code uses this to step in place in an OpenGL buffer mapped
+        into CUDA.
         """
         if tuple(buffer.shape) != (self._num_particles, 4) or buffer.dtype != np.float32:
             raise ValueError(f"position buffer must be float32 of shape ({self._num_particles}, 4),"
                              f" got {buffer.dtype} {tuple(buffer.shape)}")
         if buffer is not self._pos:
-            buffer[...] = self._pos
+            if copy:
+                buffer[...] = self._pos
             self._pos = buffer
 
     # -- initial states ------------------------------------------------------------

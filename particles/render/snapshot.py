@@ -1,0 +1,88 @@
+"""One frame of a scene, drawn off screen and written as PNG (``particles snapshot``).
+
+The frame is the desktop program's first view: camera at (0, 0, -3), no
+rotation, the scene's collider, after ``steps`` updates of the scene's time
+step. On the cuda backend the steps run inside the OpenGL buffer (interop)
+when the off-screen context is on the NVIDIA GPU, as in the program.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .context import OffscreenContext
+
+
+@dataclass
+class SnapshotInfo:
+    """What drew the picture: for logs and tests."""
+    gl: str           # platform, renderer and version
+    backend: str      # backend note of the ParticleSystem
+    positions: str    # "interop" or "copy"
+    steps: int
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """'WxH' -> (W, H), e.g. '640x480'."""
+    if not isinstance(text, str):
+        raise TypeError(f"size must be a string 'WxH', got {type(text).__name__} {text!r}")
+    parts = text.lower().split("x")
+    if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+        raise ValueError(f"size must be 'WxH' with two positive integers, e.g. 640x480; got {text!r}")
+    return int(parts[0]), int(parts[1])
+
+
+def take_snapshot(scene, steps: int = 0, size: tuple[int, int] = (640, 480),
+                  mode: str = "spheres", look: str = "sample", backend: str = "auto",
+                  platform: str | None = None, interop: str = "auto"
+                  ) -> tuple[np.ndarray, SnapshotInfo]:
+    """Run ``steps`` updates of ``scene`` and draw it: ((H, W, 3) uint8 image, info)."""
+    from .interop import check_interop
+    from .looks import check_mode, get_look
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+        raise ValueError(f"steps must be an integer >= 0, got {steps!r}")
+    check_mode(mode)
+    get_look(look)
+    check_interop(interop)
+    width, height = size
+    with OffscreenContext(width, height, platform) as context:
+        system = scene.create_system(backend)
+        # the renderer imports OpenGL.GL, so only now that the platform is chosen
+        from .camera import Camera
+        from .interop import PositionLink
+        from .renderer import SceneRenderer
+        renderer = SceneRenderer(system.num_particles, system.get_particle_radius(), look)
+        renderer.set_window_size(width, height)
+        link = PositionLink(system, renderer.particles, interop)
+        try:
+            with link.simulation():
+                for _ in range(int(steps)):
+                    system.update(scene.timestep)
+            camera = Camera()
+            renderer.draw(camera.modelview(), Camera.projection(width, height),
+                          system.get_collider_pos(), system.get_collider_radius(), mode)
+            image = context.read_pixels()
+            info = SnapshotInfo(context.describe(), system.backend_note, link.mode, int(steps))
+        finally:
+            link.close()
+            renderer.delete()
+    return image, info
+
+
+def save_png(image: np.ndarray, path) -> Path:
+    """Write an (H, W, 3) uint8 image as PNG with Pillow; creates the folder if needed."""
+    from PIL import Image
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise ValueError(f"output file must end in .png, got {str(path)!r}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(image, "RGB").save(path)
+    return path
+
+
+def load_png(path) -> np.ndarray:
+    from PIL import Image
+    with Image.open(path) as im:
+        return np.asarray(im.convert("RGB"))
