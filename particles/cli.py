@@ -1,4 +1,4 @@
-"""The ``particles`` command: ``bench`` (the sample's benchmark mode) and ``run``."""
+"""The ``particles`` command: ``bench`` (the sample's benchmark mode), ``run``, ``gui``, ``snapshot``."""
 from __future__ import annotations
 
 import argparse
@@ -70,6 +70,62 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_gui(args) -> int:
+    # imported here: only these commands need glfw, PyOpenGL and Pillow
+    from .app import run_gui
+    from .render.snapshot import parse_size
+    from .sample_scene import get_scene
+    scene = get_scene(args.scene)
+    return run_gui(scene, backend=args.backend, size=parse_size(args.size), look=args.look,
+                   interop=args.interop, mode=args.mode, report_file=args.report_file,
+                   max_frames=args.max_frames, max_fps=args.max_fps)
+
+
+def cmd_snapshot(args) -> int:
+    from .render.snapshot import parse_size, save_png, take_snapshot
+    from .sample_scene import get_scene
+    scene = get_scene(args.scene)
+    if not args.out.lower().endswith(".png"):
+        raise ValueError(f"--out must name a .png file, got {args.out!r}")
+    image, info = take_snapshot(scene, steps=args.steps, size=parse_size(args.size),
+                                mode=args.mode, look=args.look, backend=args.backend,
+                                platform=args.gl, interop=args.interop)
+    path = save_png(image, args.out)
+    print(f"{path}: {image.shape[1]}x{image.shape[0]}, scene {scene.name!r}, {info.steps} steps, "
+          f"{args.mode}, look {args.look}; {info.backend}; positions by {info.positions}; "
+          f"{info.gl}")
+    return 0
+
+
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _add_view_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scene", nargs="?", default="default",
+                        help="scene name (for now: default, the sample's 16384-particle block)")
+    parser.add_argument("--size", default="640x480", help="image or window size WxH (640x480)")
+    parser.add_argument("--mode", choices=("spheres", "points"), default="spheres",
+                        help="particle display mode (spheres)")
+    parser.add_argument("--look", choices=("sample", "thesis"), default="sample",
+                        help="sample: grey background, colour ramp; thesis: cream, blue (sample)")
+    parser.add_argument("--backend", choices=BACKENDS, default="auto")
+    parser.add_argument("--interop", choices=("auto", "on", "off"), default="auto",
+                        help="share the position buffer between CUDA and OpenGL: auto = when "
+                             "the backend is cuda and OpenGL runs on the NVIDIA GPU; "
+                             "off = copy through the host (auto)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="particles", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -88,6 +144,27 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--steps", type=int, default=200)
     run.add_argument("--backend", choices=BACKENDS, default="auto")
     run.set_defaults(func=cmd_run)
+
+    gui = sub.add_parser("gui", help="the sample's desktop program (a glfw window)")
+    _add_view_options(gui)
+    gui.add_argument("--report-file", metavar="PATH",
+                     help="write the program's state as JSON every frame (for tests; reads "
+                          "the positions back each frame)")
+    gui.add_argument("--max-frames", type=_positive_int, metavar="N",
+                     help="quit with status 0 after N frames")
+    gui.add_argument("--max-fps", type=float, default=0.0, metavar="F",
+                     help="at most F frames per second (0: as fast as possible, the sample's way)")
+    gui.set_defaults(func=cmd_gui)
+
+    snap = sub.add_parser("snapshot", help="draw a scene off screen into a PNG file")
+    _add_view_options(snap)
+    snap.add_argument("--out", required=True, metavar="FILE.png", help="PNG file to write")
+    snap.add_argument("--steps", type=_non_negative_int, default=0,
+                      help="updates before drawing (0)")
+    snap.add_argument("--gl", choices=("auto", "osmesa", "egl"), default=None,
+                      help="off-screen OpenGL: auto = EGL on an NVIDIA GPU, else OSMesa "
+                           "(default: $PARTICLES_GL or auto)")
+    snap.set_defaults(func=cmd_snapshot)
     return parser
 
 

@@ -130,72 +130,37 @@ class OffscreenContext:
             raise RuntimeError("OSMesaMakeCurrent failed")
 
     def _create_egl(self) -> None:
-        from OpenGL import EGL
-        display = self._egl_device_display() or EGL.eglGetDisplay(EGL.EGL_DEFAULT_DISPLAY)
-        major, minor = EGL.EGLint(), EGL.EGLint()
-        if not display or not EGL.eglInitialize(display, ctypes.pointer(major), ctypes.pointer(minor)):
+        # Raw ctypes on libEGL: PyOpenGL's EGL extension wrappers query the default
+        # display first, which fails on a machine without a window system.
+        egl = _Egl()
+        display = egl.device_display() or egl.lib.eglGetDisplay(None)
+        major, minor = ctypes.c_int(), ctypes.c_int()
+        if not display or not egl.lib.eglInitialize(display, ctypes.byref(major),
+                                                    ctypes.byref(minor)):
             raise RuntimeError("EGL could not open a display (no EGL device; is the GPU's EGL "
                                "driver installed? PARTICLES_GL=osmesa draws in software)")
-        self._egl_display = display
-        if not EGL.eglBindAPI(EGL.EGL_OPENGL_API):
+        self._egl, self._egl_display = egl, display
+        if not egl.lib.eglBindAPI(_Egl.OPENGL_API):
             raise RuntimeError("this EGL cannot create desktop OpenGL contexts")
-        config_attribs = (EGL.EGLint * 13)(
-            EGL.EGL_RED_SIZE, 8, EGL.EGL_GREEN_SIZE, 8, EGL.EGL_BLUE_SIZE, 8,
-            EGL.EGL_DEPTH_SIZE, 24, EGL.EGL_RENDERABLE_TYPE, EGL.EGL_OPENGL_BIT,
-            EGL.EGL_SURFACE_TYPE, EGL.EGL_PBUFFER_BIT, EGL.EGL_NONE)
-        config = EGL.EGLConfig()
-        count = EGL.EGLint()
-        if not EGL.eglChooseConfig(display, config_attribs, ctypes.pointer(config), 1,
-                                   ctypes.pointer(count)) or count.value < 1:
+        config_attribs = _Egl.attribs(
+            _Egl.RED_SIZE, 8, _Egl.GREEN_SIZE, 8, _Egl.BLUE_SIZE, 8, _Egl.DEPTH_SIZE, 24,
+            _Egl.RENDERABLE_TYPE, _Egl.OPENGL_BIT, _Egl.SURFACE_TYPE, _Egl.PBUFFER_BIT)
+        config, count = ctypes.c_void_p(), ctypes.c_int()
+        if not egl.lib.eglChooseConfig(display, config_attribs, ctypes.byref(config), 1,
+                                       ctypes.byref(count)) or count.value < 1:
             raise RuntimeError("EGL has no RGB8 + depth24 pbuffer config for desktop OpenGL")
-        context_attribs = (EGL.EGLint * 7)(
-            EGL.EGL_CONTEXT_MAJOR_VERSION, 3, EGL.EGL_CONTEXT_MINOR_VERSION, 3,
-            EGL.EGL_CONTEXT_OPENGL_PROFILE_MASK, EGL.EGL_CONTEXT_OPENGL_COMPATIBILITY_PROFILE_BIT,
-            EGL.EGL_NONE)
-        self._egl_context = EGL.eglCreateContext(display, config, EGL.EGL_NO_CONTEXT,
-                                                 context_attribs)
+        context_attribs = _Egl.attribs(
+            _Egl.CONTEXT_MAJOR_VERSION, 3, _Egl.CONTEXT_MINOR_VERSION, 3,
+            _Egl.CONTEXT_OPENGL_PROFILE_MASK, _Egl.CONTEXT_OPENGL_COMPATIBILITY_PROFILE_BIT)
+        self._egl_context = egl.lib.eglCreateContext(display, config, None, context_attribs)
         if not self._egl_context:
             raise RuntimeError("EGL could not create an OpenGL 3.3 compatibility context")
         # a 1x1 pbuffer only to make the context current; drawing goes to our FBO
-        surface_attribs = (EGL.EGLint * 5)(EGL.EGL_WIDTH, 1, EGL.EGL_HEIGHT, 1, EGL.EGL_NONE)
-        self._egl_surface = EGL.eglCreatePbufferSurface(display, config, surface_attribs)
-        if not self._egl_surface or not EGL.eglMakeCurrent(display, self._egl_surface,
-                                                           self._egl_surface, self._egl_context):
+        surface_attribs = _Egl.attribs(_Egl.WIDTH, 1, _Egl.HEIGHT, 1)
+        self._egl_surface = egl.lib.eglCreatePbufferSurface(display, config, surface_attribs)
+        if not self._egl_surface or not egl.lib.eglMakeCurrent(
+                display, self._egl_surface, self._egl_surface, self._egl_context):
             raise RuntimeError("EGL could not make the off-screen context current")
-
-    @staticmethod
-    def _egl_device_display():
-        """A display on an EGL device, preferring the GPU that CUDA calls device 0."""
-        from OpenGL import EGL
-        try:
-            from OpenGL.raw.EGL.EXT.device_base import (eglQueryDeviceAttribEXT,
-                                                        eglQueryDevicesEXT,
-                                                        eglQueryDeviceStringEXT)
-            from OpenGL.raw.EGL.EXT.platform_base import eglGetPlatformDisplayEXT
-            from OpenGL.raw.EGL.EXT.platform_device import EGL_PLATFORM_DEVICE_EXT
-            from OpenGL.raw.EGL.NV.device_cuda import EGL_CUDA_DEVICE_NV
-            devices = (EGL.EGLDeviceEXT * 16)()
-            count = EGL.EGLint()
-            if not eglQueryDevicesEXT(16, devices, ctypes.pointer(count)):
-                return None
-        except Exception:  # no device enumeration in this EGL: fall back to the default display
-            return None
-
-        def rank(device) -> int:
-            extensions = eglQueryDeviceStringEXT(device, EGL.EGL_EXTENSIONS) or b""
-            if b"EGL_NV_device_cuda" not in extensions:
-                return 2  # Mesa's software device and others: last choice
-            ordinal = (EGL.EGLAttrib * 1)()
-            if eglQueryDeviceAttribEXT(device, EGL_CUDA_DEVICE_NV, ordinal) and ordinal[0] == 0:
-                return 0
-            return 1
-
-        ordered = sorted(devices[:count.value], key=rank)
-        for device in ordered:
-            display = eglGetPlatformDisplayEXT(EGL_PLATFORM_DEVICE_EXT, device, None)
-            if display:
-                return display
-        return None
 
     # -- framebuffer -------------------------------------------------------------
     def _create_framebuffer(self) -> None:
@@ -243,18 +208,97 @@ class OffscreenContext:
             from OpenGL import osmesa
             osmesa.OSMesaDestroyContext(self._osmesa_context)
         else:
-            from OpenGL import EGL
-            EGL.eglMakeCurrent(self._egl_display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE,
-                               EGL.EGL_NO_CONTEXT)
-            EGL.eglDestroySurface(self._egl_display, self._egl_surface)
-            EGL.eglDestroyContext(self._egl_display, self._egl_context)
-            EGL.eglTerminate(self._egl_display)
+            lib = self._egl.lib
+            lib.eglMakeCurrent(self._egl_display, None, None, None)
+            lib.eglDestroySurface(self._egl_display, self._egl_surface)
+            lib.eglDestroyContext(self._egl_display, self._egl_context)
+            lib.eglTerminate(self._egl_display)
 
     def __enter__(self) -> "OffscreenContext":
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class _Egl:
+    """The few EGL 1.5 calls an off-screen context needs, through ctypes."""
+    # enums of egl.h / eglext.h
+    NONE = 0x3038
+    EXTENSIONS = 0x3055
+    RED_SIZE, GREEN_SIZE, BLUE_SIZE, DEPTH_SIZE = 0x3024, 0x3023, 0x3022, 0x3025
+    SURFACE_TYPE, PBUFFER_BIT = 0x3033, 0x0001
+    RENDERABLE_TYPE, OPENGL_BIT = 0x3040, 0x0008
+    OPENGL_API = 0x30A2
+    WIDTH, HEIGHT = 0x3057, 0x3056
+    CONTEXT_MAJOR_VERSION, CONTEXT_MINOR_VERSION = 0x3098, 0x30FB
+    CONTEXT_OPENGL_PROFILE_MASK, CONTEXT_OPENGL_COMPATIBILITY_PROFILE_BIT = 0x30FD, 0x0002
+    PLATFORM_DEVICE_EXT = 0x313F
+    CUDA_DEVICE_NV = 0x323A
+
+    def __init__(self):
+        try:
+            lib = ctypes.CDLL("libEGL.so.1")
+        except OSError as exc:
+            raise RuntimeError(f"EGL is not installed (libEGL.so.1: {exc}); apt-get install "
+                               f"libegl1, or draw with PARTICLES_GL=osmesa") from None
+        vp, i32 = ctypes.c_void_p, ctypes.c_int
+        for name, restype, argtypes in (
+                ("eglGetProcAddress", vp, [ctypes.c_char_p]),
+                ("eglGetDisplay", vp, [vp]),
+                ("eglInitialize", ctypes.c_uint, [vp, ctypes.POINTER(i32), ctypes.POINTER(i32)]),
+                ("eglBindAPI", ctypes.c_uint, [ctypes.c_uint]),
+                ("eglChooseConfig", ctypes.c_uint, [vp, ctypes.POINTER(i32), ctypes.POINTER(vp),
+                                                    i32, ctypes.POINTER(i32)]),
+                ("eglCreateContext", vp, [vp, vp, vp, ctypes.POINTER(i32)]),
+                ("eglCreatePbufferSurface", vp, [vp, vp, ctypes.POINTER(i32)]),
+                ("eglMakeCurrent", ctypes.c_uint, [vp, vp, vp, vp]),
+                ("eglDestroySurface", ctypes.c_uint, [vp, vp]),
+                ("eglDestroyContext", ctypes.c_uint, [vp, vp]),
+                ("eglTerminate", ctypes.c_uint, [vp])):
+            function = getattr(lib, name)
+            function.restype, function.argtypes = restype, argtypes
+        self.lib = lib
+
+    @classmethod
+    def attribs(cls, *pairs: int):
+        return (ctypes.c_int * (len(pairs) + 1))(*pairs, cls.NONE)
+
+    def _extension(self, name: str, restype, *argtypes):
+        address = self.lib.eglGetProcAddress(name.encode())
+        return ctypes.CFUNCTYPE(restype, *argtypes)(address) if address else None
+
+    def device_display(self):
+        """A display on an EGL device, preferring the GPU that CUDA calls device 0."""
+        vp = ctypes.c_void_p
+        query_devices = self._extension("eglQueryDevicesEXT", ctypes.c_uint, ctypes.c_int,
+                                        ctypes.POINTER(vp), ctypes.POINTER(ctypes.c_int))
+        query_string = self._extension("eglQueryDeviceStringEXT", ctypes.c_char_p, vp,
+                                       ctypes.c_int)
+        query_attrib = self._extension("eglQueryDeviceAttribEXT", ctypes.c_uint, vp,
+                                       ctypes.c_int, ctypes.POINTER(ctypes.c_ssize_t))
+        platform_display = self._extension("eglGetPlatformDisplayEXT", vp, ctypes.c_uint, vp,
+                                           ctypes.POINTER(ctypes.c_int))
+        if not (query_devices and query_string and platform_display):
+            return None
+        devices, count = (vp * 16)(), ctypes.c_int()
+        if not query_devices(16, devices, ctypes.byref(count)):
+            return None
+
+        def rank(device) -> int:
+            if b"EGL_NV_device_cuda" not in (query_string(device, self.EXTENSIONS) or b""):
+                return 2  # Mesa's software device and others: last choice
+            ordinal = ctypes.c_ssize_t(-1)
+            if query_attrib and query_attrib(device, self.CUDA_DEVICE_NV, ctypes.byref(ordinal)) \
+                    and ordinal.value == 0:
+                return 0
+            return 1
+
+        for device in sorted(devices[:count.value], key=rank):
+            display = platform_display(self.PLATFORM_DEVICE_EXT, device, None)
+            if display:
+                return display
+        return None
 
 
 class WindowContext:

@@ -1,0 +1,294 @@
+"""The slider panel (the sample's ParamListGL, key h) and the menu panel (right button).
+
+The panels are small models (which slider is selected, what a click hits)
+drawn into RGBA images with Pillow and shown as textured quads in window
+pixels. As in the sample, the sliders are drawn with an inverting blend so
+they read on any background; the menu panel is an opaque box, because glfw
+has no pop-up menu to stand in for GLUT's.
+"""
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass, field
+
+import numpy as np
+
+FONT_SIZE = 13
+SLIDER_ORIGIN = (10, 10)        # top-left corner of the panel, window pixels
+SLIDER_ROW_HEIGHT = 30
+SLIDER_BAR_WIDTH = 200
+SLIDER_BAR_HEIGHT = 8
+SLIDER_BAR_OFFSET = 16          # from the top of a row to the top of its bar
+MENU_ROW_HEIGHT = 18
+MENU_PADDING = 6
+
+# The sample's right-button menu: (entry, key that it sends).
+MENU_ENTRIES = (
+    ("Reset block [1]", "1"),
+    ("Reset random [2]", "2"),
+    ("Add sphere [3]", "3"),
+    ("View mode [v]", "v"),
+    ("Move cursor mode [m]", "m"),
+    ("Toggle point rendering [p]", "p"),
+    ("Toggle animation [ ]", " "),
+    ("Step animation [ret]", "\r"),
+    ("Toggle sliders [h]", "h"),
+    ("Quit (esc)", "\x1b"),
+)
+
+
+@dataclass
+class Slider:
+    """The sample's Param<T>: a named value in [minimum, maximum] moved by ``step``."""
+    name: str
+    value: float
+    minimum: float
+    maximum: float
+    step: float
+    integer: bool = False
+    default: float = field(init=False)
+
+    def __post_init__(self):
+        self.value = self._clamp(self.value)
+        self.default = self.value
+
+    def _clamp(self, value: float) -> float:
+        value = min(max(value, self.minimum), self.maximum)
+        return float(int(round(value))) if self.integer else float(value)
+
+    def set(self, value: float) -> None:
+        self.value = self._clamp(value)
+
+    def increment(self) -> None:
+        self.set(self.value + self.step)
+
+    def decrement(self) -> None:
+        self.set(self.value - self.step)
+
+    @property
+    def fraction(self) -> float:
+        span = self.maximum - self.minimum
+        return (self.value - self.minimum) / span if span > 0 else 0.0
+
+    def set_fraction(self, fraction: float) -> None:
+        self.set(self.minimum + min(max(fraction, 0.0), 1.0) * (self.maximum - self.minimum))
+
+    def text(self) -> str:
+        return f"{self.name}: {int(self.value)}" if self.integer else \
+            f"{self.name}: {self.value:.4f}"
+
+
+class SliderPanel:
+    """The list of sliders: arrow keys select (up/down) and change (left/right) them."""
+
+    def __init__(self, sliders: list[Slider]):
+        self.sliders = list(sliders)
+        self.selected = 0
+        self.dragging: int | None = None
+        self.version = 0  # bumped on every change, so the image is redrawn only then
+
+    def __getitem__(self, name: str) -> Slider:
+        for slider in self.sliders:
+            if slider.name == name:
+                return slider
+        raise KeyError(name)
+
+    def set_value(self, name: str, value: float) -> None:
+        self[name].set(value)
+        self.version += 1
+
+    def special(self, key: str) -> None:
+        """'up', 'down', 'left', 'right', 'home' (back to the start value), 'end' (maximum)."""
+        current = self.sliders[self.selected]
+        if key == "down":
+            self.selected = (self.selected + 1) % len(self.sliders)
+        elif key == "up":
+            self.selected = (self.selected - 1) % len(self.sliders)
+        elif key == "right":
+            current.increment()
+        elif key == "left":
+            current.decrement()
+        elif key == "home":
+            current.set(current.default)
+        elif key == "end":
+            current.set(current.maximum)
+        self.version += 1
+
+    def _bar_at(self, x: float, y: float) -> int | None:
+        x0, y0 = SLIDER_ORIGIN
+        row = int((y - y0) // SLIDER_ROW_HEIGHT)
+        if 0 <= row < len(self.sliders) and x0 <= x <= x0 + SLIDER_BAR_WIDTH:
+            return row
+        return None
+
+    def press(self, x: float, y: float) -> bool:
+        """A left press: selects and sets the slider under it; True if one was hit."""
+        row = self._bar_at(x, y)
+        if row is None:
+            return False
+        self.selected = self.dragging = row
+        self.drag(x)
+        return True
+
+    def drag(self, x: float) -> bool:
+        if self.dragging is None:
+            return False
+        self.sliders[self.dragging].set_fraction((x - SLIDER_ORIGIN[0]) / SLIDER_BAR_WIDTH)
+        self.version += 1
+        return True
+
+    def release(self) -> None:
+        self.dragging = None
+
+    def size(self) -> tuple[int, int]:
+        return SLIDER_BAR_WIDTH + 140, SLIDER_ROW_HEIGHT * len(self.sliders)
+
+    def image(self) -> np.ndarray:
+        """RGBA uint8: text and bars opaque, everything else transparent."""
+        from PIL import Image, ImageDraw
+        width, height = self.size()
+        image = Image.new("RGBA", (width, height), (0, 0, 0, 0))
+        draw = ImageDraw.Draw(image)
+        font = _font()
+        for row, slider in enumerate(self.sliders):
+            top = row * SLIDER_ROW_HEIGHT
+            color = (255, 255, 0, 255) if row == self.selected else (255, 255, 255, 255)
+            draw.text((0, top), slider.text(), fill=color, font=font)
+            bar_top = top + SLIDER_BAR_OFFSET
+            draw.rectangle((0, bar_top, SLIDER_BAR_WIDTH - 1, bar_top + SLIDER_BAR_HEIGHT),
+                           outline=color)
+            filled = int(round(slider.fraction * (SLIDER_BAR_WIDTH - 1)))
+            if filled > 0:
+                draw.rectangle((0, bar_top, filled, bar_top + SLIDER_BAR_HEIGHT), fill=color)
+        return np.asarray(image)
+
+
+class MenuPanel:
+    """The right-button menu as a panel: shown at the click, an entry clicked sends its key."""
+
+    def __init__(self):
+        self.visible = False
+        self.origin = (0, 0)
+        self.version = 0
+
+    def toggle(self, x: float, y: float) -> None:
+        self.visible = not self.visible
+        self.origin = (int(x), int(y))
+        self.version += 1
+
+    def hide(self) -> None:
+        if self.visible:
+            self.visible = False
+            self.version += 1
+
+    def size(self) -> tuple[int, int]:
+        return 230, MENU_PADDING * 2 + MENU_ROW_HEIGHT * len(MENU_ENTRIES)
+
+    def place(self, window_width: int, window_height: int) -> tuple[int, int]:
+        """Top-left corner: at the click, moved in so the whole panel is on screen."""
+        width, height = self.size()
+        x = min(self.origin[0], max(0, window_width - width))
+        y = min(self.origin[1], max(0, window_height - height))
+        return x, y
+
+    def entry_at(self, x: float, y: float, window_width: int, window_height: int) -> str | None:
+        """The key of the entry under (x, y), or None."""
+        left, top = self.place(window_width, window_height)
+        width, _ = self.size()
+        row = int((y - top - MENU_PADDING) // MENU_ROW_HEIGHT)
+        if left <= x < left + width and 0 <= row < len(MENU_ENTRIES) and y >= top + MENU_PADDING:
+            return MENU_ENTRIES[row][1]
+        return None
+
+    def image(self) -> np.ndarray:
+        from PIL import Image, ImageDraw
+        width, height = self.size()
+        image = Image.new("RGBA", (width, height), (30, 30, 40, 255))
+        draw = ImageDraw.Draw(image)
+        draw.rectangle((0, 0, width - 1, height - 1), outline=(200, 200, 200, 255))
+        font = _font()
+        for row, (entry, _key) in enumerate(MENU_ENTRIES):
+            draw.text((MENU_PADDING + 4, MENU_PADDING + row * MENU_ROW_HEIGHT + 1), entry,
+                      fill=(255, 255, 255, 255), font=font)
+        return np.asarray(image)
+
+
+_FONT = None
+
+
+def _font():
+    global _FONT
+    if _FONT is None:
+        from PIL import ImageFont
+        try:
+            _FONT = ImageFont.load_default(size=FONT_SIZE)
+        except TypeError:  # Pillow < 10.1: the fixed bitmap font
+            _FONT = ImageFont.load_default()
+    return _FONT
+
+
+class OverlayRenderer:
+    """Draws RGBA images at window-pixel positions; caches one texture per panel."""
+
+    def __init__(self):
+        from OpenGL import GL
+
+        from .shaders import OVERLAY_FRAGMENT, OVERLAY_VERTEX, compile_program
+        self._gl = GL
+        self._program = compile_program(OVERLAY_VERTEX, OVERLAY_FRAGMENT, "overlay")
+        self._vao = GL.glGenVertexArrays(1)
+        self._vbo = GL.glGenBuffers(1)
+        GL.glBindVertexArray(self._vao)
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self._vbo)
+        GL.glBufferData(GL.GL_ARRAY_BUFFER, 4 * 4 * 4, None, GL.GL_DYNAMIC_DRAW)
+        GL.glEnableVertexAttribArray(0)
+        GL.glVertexAttribPointer(0, 2, GL.GL_FLOAT, GL.GL_FALSE, 16, ctypes.c_void_p(0))
+        GL.glEnableVertexAttribArray(1)
+        GL.glVertexAttribPointer(1, 2, GL.GL_FLOAT, GL.GL_FALSE, 16, ctypes.c_void_p(8))
+        GL.glBindVertexArray(0)
+        self._textures: dict[str, tuple] = {}  # name -> (texture, version, width, height)
+
+    def _texture(self, name: str, version, make_image) -> tuple[int, int, int]:
+        GL = self._gl
+        texture, cached_version, width, height = self._textures.get(name, (None, None, 0, 0))
+        if texture is None:
+            texture = GL.glGenTextures(1)
+        if cached_version != version:
+            image = np.ascontiguousarray(make_image())
+            height, width = image.shape[:2]
+            GL.glBindTexture(GL.GL_TEXTURE_2D, texture)
+            GL.glPixelStorei(GL.GL_UNPACK_ALIGNMENT, 1)
+            GL.glTexImage2D(GL.GL_TEXTURE_2D, 0, GL.GL_RGBA8, width, height, 0, GL.GL_RGBA,
+                            GL.GL_UNSIGNED_BYTE, image)
+            for parameter in (GL.GL_TEXTURE_MIN_FILTER, GL.GL_TEXTURE_MAG_FILTER):
+                GL.glTexParameteri(GL.GL_TEXTURE_2D, parameter, GL.GL_NEAREST)
+            GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
+            self._textures[name] = (texture, version, width, height)
+        return texture, width, height
+
+    def draw(self, name: str, version, make_image, x: int, y: int, viewport: tuple[int, int],
+             invert: bool = False) -> None:
+        """Draw the image ``make_image()`` (rebuilt when ``version`` changes) at (x, y)."""
+        GL = self._gl
+        texture, width, height = self._texture(name, version, make_image)
+        quad = np.array([(x, y, 0, 0), (x + width, y, 1, 0),
+                         (x, y + height, 0, 1), (x + width, y + height, 1, 1)], dtype=np.float32)
+        GL.glDisable(GL.GL_DEPTH_TEST)
+        if invert:  # the sample's glBlendFunc(GL_ONE_MINUS_DST_COLOR, GL_ZERO)
+            GL.glEnable(GL.GL_BLEND)
+            GL.glBlendFunc(GL.GL_ONE_MINUS_DST_COLOR, GL.GL_ZERO)
+        GL.glUseProgram(self._program)
+        GL.glUniform2f(GL.glGetUniformLocation(self._program, "viewport"), *viewport)
+        GL.glUniform1i(GL.glGetUniformLocation(self._program, "panel"), 0)
+        GL.glActiveTexture(GL.GL_TEXTURE0)
+        GL.glBindTexture(GL.GL_TEXTURE_2D, texture)
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self._vbo)
+        GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, quad.nbytes, quad)
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
+        GL.glBindVertexArray(self._vao)
+        GL.glDrawArrays(GL.GL_TRIANGLE_STRIP, 0, 4)
+        GL.glBindVertexArray(0)
+        GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
+        GL.glUseProgram(0)
+        GL.glDisable(GL.GL_BLEND)
+        GL.glEnable(GL.GL_DEPTH_TEST)
