@@ -70,12 +70,22 @@ def cmd_run(args) -> int:
     return 0
 
 
+def _view_scene(args):
+    """The named scene, with the sample's -n and -grid overrides."""
+    import dataclasses
+
+    from .sample_scene import get_scene
+    scene = get_scene(args.scene)
+    changes = {key: value for key, value in (("num_particles", args.n), ("grid_size", args.grid))
+               if value is not None}
+    return dataclasses.replace(scene, **changes) if changes else scene
+
+
 def cmd_gui(args) -> int:
     # imported here: only these commands need glfw, PyOpenGL and Pillow
     from .app import run_gui
     from .render.snapshot import parse_size
-    from .sample_scene import get_scene
-    scene = get_scene(args.scene)
+    scene = _view_scene(args)
     return run_gui(scene, backend=args.backend, size=parse_size(args.size), look=args.look,
                    interop=args.interop, mode=args.mode, report_file=args.report_file,
                    max_frames=args.max_frames, max_fps=args.max_fps)
@@ -83,8 +93,7 @@ def cmd_gui(args) -> int:
 
 def cmd_snapshot(args) -> int:
     from .render.snapshot import parse_size, save_png, take_snapshot
-    from .sample_scene import get_scene
-    scene = get_scene(args.scene)
+    scene = _view_scene(args)
     if not args.out.lower().endswith(".png"):
         raise ValueError(f"--out must name a .png file, got {args.out!r}")
     image, info = take_snapshot(scene, steps=args.steps, size=parse_size(args.size),
@@ -114,6 +123,10 @@ def _positive_int(text: str) -> int:
 def _add_view_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", nargs="?", default="default",
                         help="scene name (for now: default, the sample's 16384-particle block)")
+    parser.add_argument("-n", type=_positive_int, metavar="N",
+                        help="number of particles instead of the scene's (the sample's -n)")
+    parser.add_argument("--grid", type=_positive_int, metavar="G",
+                        help="grid side instead of the scene's, a power of two (the sample's -grid)")
     parser.add_argument("--size", default="640x480", help="image or window size WxH (640x480)")
     parser.add_argument("--mode", choices=("spheres", "points"), default="spheres",
                         help="particle display mode (spheres)")
@@ -126,8 +139,15 @@ def _add_view_options(parser: argparse.ArgumentParser) -> None:
                              "off = copy through the host (auto)")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line on stderr (and exit status 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="particles", description=__doc__)
+    parser = _Parser(prog="particles", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
     bench = sub.add_parser("bench", help="time update() as the sample's -benchmark mode")
