@@ -1,0 +1,191 @@
+"""The desktop program in a real window: Xvfb, real key and button events from xdotool.
+
+Each test starts ``particles gui`` (1000 particles, NumPy backend) on a
+private Xvfb display and checks what it shows: the screen read from Xvfb's
+frame buffer file, and the state the program writes with --report-file.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("glfw")
+pytest.importorskip("OpenGL")
+
+from xvfb import Xvfb, tools_missing  # noqa: E402
+
+if tools_missing():
+    pytest.skip(f"needs {' and '.join(tools_missing())} (apt-get install xvfb xdotool)",
+                allow_module_level=True)
+
+WINDOW = (640, 480)
+TIMEOUT = 20.0
+
+
+@pytest.fixture(scope="module")
+def xserver():
+    with Xvfb() as server:
+        yield server
+
+
+class RunningProgram:
+    """``particles gui`` under test: its process, its report, its window."""
+
+    def __init__(self, xserver, tmp_path, extra=()):
+        self.x = xserver
+        self.report_path = tmp_path / "report.json"
+        self.log_path = tmp_path / "gui.log"
+        self.log = open(self.log_path, "w")
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "particles", "gui", "-n", "1000", "--grid", "32",
+             "--backend", "numpy", "--report-file", str(self.report_path), "--max-fps", "60",
+             *extra],
+            env=xserver.env, stdout=self.log, stderr=subprocess.STDOUT)
+        self.wait_for(lambda r: r["frame"] >= 5, "the first frames")
+        self.window = self.x.xdotool("search", "--sync", "--name", "CUDA Particles").split()[0]
+        # no window manager: give the window the focus and put the pointer on it
+        self.x.xdotool("windowfocus", "--sync", self.window)
+        self.x.xdotool("mousemove", "--window", self.window, "320", "240")
+
+    def report(self) -> dict:
+        return json.loads(self.report_path.read_text())
+
+    def wait_for(self, condition, what: str) -> dict:
+        deadline = time.monotonic() + TIMEOUT
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                raise AssertionError(f"the program exited ({self.process.returncode}) waiting "
+                                     f"for {what}:\n{self.log_path.read_text()}")
+            try:
+                report = self.report()
+            except (FileNotFoundError, json.JSONDecodeError):
+                report = None
+            if report is not None and condition(report):
+                return report
+            time.sleep(0.05)
+        raise AssertionError(f"timed out waiting for {what}; last report: {report}")
+
+    def frames_later(self, count: int = 5) -> dict:
+        """The report at least ``count`` frames after now (so a key has been drawn)."""
+        start = self.report()["frame"]
+        return self.wait_for(lambda r: r["frame"] >= start + count, f"{count} more frames")
+
+    def key(self, name: str, expect_last_key: str) -> dict:
+        self.x.xdotool("key", name)
+        self.wait_for(lambda r: r["last_key"] == expect_last_key, f"key {name!r}")
+        return self.frames_later()
+
+    def screen(self) -> np.ndarray:
+        return self.x.screenshot()[:WINDOW[1], :WINDOW[0]]  # the window sits at (0, 0)
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(10)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self.log.close()
+
+
+@pytest.fixture
+def program(xserver, tmp_path):
+    running = RunningProgram(xserver, tmp_path)
+    yield running
+    running.stop()
+
+
+def test_key_2_moves_the_particles(program):
+    before = program.key("space", " ")  # paused, so only the key can move them
+    after = program.key("2", "2")
+    assert after["paused"] and after["steps"] == before["steps"]
+    assert after["position_sum"] != pytest.approx(before["position_sum"], abs=1.0)
+
+
+def test_space_freezes_the_particles_across_frames(program):
+    first = program.key("space", " ")
+    assert first["paused"]
+    later = program.frames_later(20)
+    assert later["frame"] >= first["frame"] + 20
+    assert later["steps"] == first["steps"]
+    assert later["position_sum"] == first["position_sum"]
+    screen_a = program.screen()
+    program.frames_later(5)
+    assert np.array_equal(screen_a, program.screen())
+    running = program.key("space", " ")
+    assert not running["paused"]
+    assert program.frames_later(5)["steps"] > running["steps"]
+
+
+def test_enter_steps_exactly_once(program):
+    paused = program.key("space", " ")
+    stepped = program.key("Return", "\r")
+    assert stepped["steps"] == paused["steps"] + 1
+    assert stepped["position_sum"] != paused["position_sum"]
+    assert program.frames_later(10)["steps"] == stepped["steps"]
+
+
+def test_p_changes_the_image(program):
+    program.key("space", " ")
+    spheres = program.screen()
+    report = program.key("p", "p")
+    assert report["display_mode"] == "points"
+    points = program.screen()
+    changed = np.any(spheres != points, axis=2)
+    assert changed.sum() > 500
+    # points are single pixels: far fewer particle pixels than the sphere sprites
+    def particle_pixels(im):
+        coloured = (im[:, :, 0] != im[:, :, 1]) | (im[:, :, 1] != im[:, :, 2])
+        collider = np.all(im == (255, 0, 0), axis=2)
+        return (coloured & ~collider).sum()
+    assert 0 < particle_pixels(points) <= 1000 < particle_pixels(spheres)
+    assert program.key("p", "p")["display_mode"] == "spheres"
+
+
+def test_h_shows_the_sliders(program):
+    program.key("space", " ")
+    without = program.screen()
+    report = program.key("h", "h")
+    assert report["sliders_visible"]
+    assert report["slider_values"] == {
+        "time step": 0.5, "damping": 1.0, "gravity": 0.0003, "ball radius": 10.0,
+        "collide spring": 0.5, "collide damping": 0.02, "collide shear": 0.1,
+        "collide attract": 0.0}
+    with_sliders = program.screen()
+    panel = np.any(without[10:250, 10:210] != with_sliders[10:250, 10:210], axis=2)
+    assert panel.sum() > 1000  # text and eight bars
+    assert not np.any(without[300:, 400:] != with_sliders[300:, 400:])  # nothing else changed
+    # arrow keys: down selects "damping", left lowers it by its step 0.001
+    program.x.xdotool("key", "Down", "Left")
+    report = program.wait_for(lambda r: r["slider_values"]["damping"] < 1.0, "damping lowered")
+    assert report["slider_selected"] == "damping"
+    assert report["slider_values"]["damping"] == pytest.approx(0.999)
+
+
+def test_right_button_shows_the_menu_panel(program):
+    program.key("space", " ")
+    program.x.xdotool("mousemove", "--window", program.window, "100", "100")
+    without = program.screen()
+    program.x.xdotool("click", "3")
+    report = program.wait_for(lambda r: r["menu_visible"], "the menu panel")
+    program.frames_later()
+    with_menu = program.screen()
+    box = with_menu[105:290, 105:320]
+    assert np.mean(np.all(box == (30, 30, 40), axis=2)) > 0.5  # the panel's background
+    assert np.any(box != without[105:290, 105:320])
+    # clicking "Toggle animation [ ]" (seventh entry) sends space: running again
+    program.x.xdotool("mousemove", "--window", program.window, "150", str(100 + 6 + 6 * 18 + 9),
+                      "click", "1")
+    report = program.wait_for(lambda r: not r["menu_visible"], "the menu to close")
+    assert not report["paused"] and report["last_key"] == " "
+
+
+def test_q_quits_with_status_0(program):
+    program.x.xdotool("key", "q")
+    assert program.process.wait(TIMEOUT) == 0
