@@ -113,6 +113,8 @@ class ParticlesApp:
             raise
         self.width, self.height = self.window.framebuffer_size()
         self.reshape(self.width, self.height)
+        import glfw
+        self.cursor = self._to_pixels(*glfw.get_cursor_pos(self.window.window))
         self._install_callbacks()
         self._fps_frames, self._fps_start = 0, time.perf_counter()
         self.fps = 0.0
@@ -124,7 +126,7 @@ class ParticlesApp:
         glfw.set_char_callback(window, lambda _w, codepoint: self.key(chr(codepoint)))
         glfw.set_key_callback(window, self._on_key)
         glfw.set_mouse_button_callback(window, self._on_mouse_button)
-        glfw.set_cursor_pos_callback(window, lambda _w, x, y: self.motion(*self._to_pixels(x, y)))
+        glfw.set_cursor_pos_callback(window, self._on_cursor)
         glfw.set_framebuffer_size_callback(window, lambda _w, w, h: self.reshape(w, h))
         glfw.set_window_close_callback(window, lambda _w: self.request_quit())
 
@@ -148,13 +150,19 @@ class ParticlesApp:
             if key in special:
                 self.special(special[key])
 
-    def _on_mouse_button(self, window, button, action, mods) -> None:
+    def _on_cursor(self, _window, x: float, y: float) -> None:
+        self.cursor = self._to_pixels(x, y)
+        self.motion(*self.cursor)
+
+    def _on_mouse_button(self, _window, button, action, mods) -> None:
         import glfw
         glut_button = {glfw.MOUSE_BUTTON_LEFT: GLUT_LEFT, glfw.MOUSE_BUTTON_MIDDLE: GLUT_MIDDLE,
                        glfw.MOUSE_BUTTON_RIGHT: GLUT_RIGHT}.get(button)
         if glut_button is None:
             return
-        x, y = self._to_pixels(*glfw.get_cursor_pos(window))
+        # the position of the last motion event, not glfw.get_cursor_pos(): that asks the
+        # X server for the pointer now, which may be past events still in the queue
+        x, y = self.cursor
         self.mouse(glut_button, action == glfw.PRESS, x, y,
                    shift=bool(mods & glfw.MOD_SHIFT), ctrl=bool(mods & glfw.MOD_CONTROL))
 

@@ -50,7 +50,7 @@ class RunningProgram:
         self.window = self.x.xdotool("search", "--sync", "--name", "CUDA Particles").split()[0]
         # no window manager: give the window the focus and put the pointer on it
         self.x.xdotool("windowfocus", "--sync", self.window)
-        self.x.xdotool("mousemove", "--window", self.window, "320", "240")
+        self.x.xdotool("mousemove", "--window", self.window, "80", "60")
 
     def report(self) -> dict:
         return json.loads(self.report_path.read_text())
@@ -189,3 +189,48 @@ def test_right_button_shows_the_menu_panel(program):
 def test_q_quits_with_status_0(program):
     program.x.xdotool("key", "q")
     assert program.process.wait(TIMEOUT) == 0
+
+
+def test_left_drag_rotates_the_view_with_the_sample_gains(program):
+    program.key("space", " ")
+    program.x.xdotool("mousemove", "--window", program.window, "300", "200")
+    program.frames_later(2)
+    program.x.xdotool("mousedown", "1")
+    program.x.xdotool("mousemove", "--window", program.window, "350", "220")
+    program.x.xdotool("mouseup", "1")
+    report = program.wait_for(lambda r: r["camera_rotation"][1] != 0.0, "a rotation")
+    report = program.frames_later(3)
+    # rot.x += dy / 5, rot.y += dx / 5 (the motion may arrive in several events)
+    assert report["camera_rotation"][0] == pytest.approx(20 / 5.0)
+    assert report["camera_rotation"][1] == pytest.approx(50 / 5.0)
+
+
+def test_resizing_keeps_projection_and_point_scale(program):
+    program.x.xdotool("windowsize", "--sync", program.window, "500", "300")
+    report = program.wait_for(lambda r: r["window"] == [500, 300], "the new size")
+    assert report["point_scale"] == pytest.approx(300 / np.tan(np.radians(30.0)))
+    program.frames_later(3)
+    screen = program.x.screenshot()
+    window = screen[:300, :500]
+    # the cube (side 2 at distance 3) spans the same fraction of the height as before:
+    # its front face (z = 1, distance 2) is 1 / tan(30 deg) / 2 of the height tall
+    white_rows = np.nonzero(np.all(window == 255, axis=2).sum(axis=1) > 100)[0]
+    expected_half = 300 / 2 / np.tan(np.radians(30.0)) / 2  # pixels from centre to the face edge
+    assert white_rows.min() == pytest.approx(150 - expected_half, abs=2)
+    assert white_rows.max() == pytest.approx(150 + expected_half, abs=2)
+
+
+def test_demo_mode_after_2000_idle_frames(xserver, tmp_path):
+    # a small, fast program: 2000 frames take seconds, not minutes
+    running = RunningProgram(xserver, tmp_path,
+                             extra=("--max-fps", "0", "-n", "64", "--size", "160x120"))
+    try:
+        report = running.wait_for(lambda r: r["demo_mode"], "the demo mode")
+        assert report["frame"] >= 2000
+        turned = running.frames_later(10)["camera_rotation"][1]
+        assert turned > 0.0  # 0.1 degree per frame about y
+        running.x.xdotool("key", "v")
+        assert not running.wait_for(lambda r: r["last_key"] == "v", "key v")["demo_mode"]
+    finally:
+        running.stop()
+    assert "Entering demo mode" in running.log_path.read_text()
