@@ -234,3 +234,31 @@ def test_demo_mode_after_2000_idle_frames(xserver, tmp_path):
     finally:
         running.stop()
     assert "Entering demo mode" in running.log_path.read_text()
+
+
+def test_the_other_keys_of_the_sample(program):
+    start = program.key("space", " ")
+    added = program.key("3", "3")  # a ball of radius 10 under the lid: particles 0.. move
+    assert added["position_sum"] != start["position_sum"]
+    shot = program.key("4", "4")  # a ball thrown from the eye
+    assert shot["position_sum"] != added["position_sum"]
+    block = program.key("1", "1")
+    assert block["position_sum"] != shot["position_sum"]
+    assert not program.key("r", "r")["particles_drawn"]
+    assert program.key("w", "w")["wireframe"]
+    program.key("d", "d")
+    assert program.key("m", "m")["mode"] == "move"
+    # move mode: a left drag moves the collider 0.003 per pixel in the view plane
+    program.x.xdotool("mousemove", "--window", program.window, "300", "200")
+    program.frames_later(2)
+    program.x.xdotool("mousedown", "1")
+    program.x.xdotool("mousemove", "--window", program.window, "400", "200")
+    program.x.xdotool("mouseup", "1")
+    moved = program.wait_for(lambda r: r["collider"][0] != start["collider"][0], "the collider")
+    assert moved["collider"][0] == pytest.approx(start["collider"][0] + 100 * 0.003, abs=1e-5)
+    assert moved["collider"][1:] == pytest.approx(start["collider"][1:], abs=1e-6)
+    assert moved["camera_rotation"] == [0.0, 0.0, 0.0]  # the view stayed
+    assert program.key("v", "v")["mode"] == "view"
+    program.x.xdotool("key", "Escape")
+    assert program.process.wait(TIMEOUT) == 0
+    assert "maximum particles per cell = " in program.log_path.read_text()

@@ -1,0 +1,165 @@
+"""The drawing code's pieces that need no OpenGL: camera, colours, sliders, choices."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from particles import ParticleSystem
+from particles.app import sample_sliders
+from particles.render import camera
+from particles.render.context import choose_offscreen_platform, select_platform
+from particles.render.looks import color_ramp, get_look, particle_colors
+from particles.render.overlay import MENU_ENTRIES, MenuPanel
+
+
+def test_camera_moves_ten_percent_of_the_way_each_frame():
+    view = camera.Camera()
+    view.rotation[1] = 10.0
+    view.translation[2] = -4.0
+    view.follow()
+    assert view.rotation_lag[1] == pytest.approx(1.0)
+    assert view.translation_lag[2] == pytest.approx(-3.1)
+    for _ in range(200):
+        view.follow()
+    assert view.rotation_lag[1] == pytest.approx(10.0, abs=1e-4)
+
+
+def test_modelview_translates_then_rotates_about_x_then_y():
+    view = camera.Camera(translation=(0.5, 0.0, -3.0), rotation=(0.0, 90.0, 0.0))
+    # glTranslatef then glRotatef(90, y): world +x turns to eye -z, then moves by t
+    p = view.modelview() @ np.array([1.0, 0.0, 0.0, 1.0], dtype=np.float32)
+    assert p[:3] == pytest.approx([0.5, 0.0, -4.0], abs=1e-6)
+    view = camera.Camera(rotation=(90.0, 90.0, 0.0))
+    # Rx(90) Ry(90): +x -> (Ry) -z -> (Rx) +y
+    p = view.modelview() @ np.array([1.0, 0.0, 0.0, 1.0], dtype=np.float32)
+    assert p[:3] == pytest.approx([0.0, 1.0, -3.0], abs=1e-6)
+
+
+def test_perspective_is_glu_perspective():
+    m = camera.perspective(60.0, 4 / 3, 0.1, 100.0)
+    f = 1 / math.tan(math.radians(30))
+    assert m[0, 0] == pytest.approx(f * 3 / 4) and m[1, 1] == pytest.approx(f)
+    for z in (-0.1, -100.0):  # near and far planes land on depth -1 and +1
+        clip = m @ np.array([0, 0, z, 1.0])
+        assert clip[2] / clip[3] == pytest.approx(-1.0 if z == -0.1 else 1.0, abs=1e-5)
+
+
+def test_eye_to_world_inverts_the_modelview():
+    view = camera.Camera(translation=(0.2, -0.1, -3.0), rotation=(30.0, -45.0, 0.0))
+    m = view.modelview()
+    world = camera.eye_to_world_point((0.0, 0.0, -2.5), m)
+    eye = m @ np.append(world, 1.0)
+    assert eye[:3] == pytest.approx([0.0, 0.0, -2.5], abs=1e-5)
+    direction = camera.eye_to_world_vector((0.0, 0.0, -0.05), m)
+    assert (m[:3, :3] @ direction) == pytest.approx([0.0, 0.0, -0.05], abs=1e-6)
+
+
+def test_point_scale_is_height_over_tan_half_fov():
+    assert camera.point_scale(480) == pytest.approx(480 / math.tan(math.radians(30)))
+
+
+def test_colour_ramp_runs_through_the_seven_colours():
+    t = np.array([0, 1, 2, 3, 4, 5], dtype=np.float32) / 6 + 1e-7
+    expected = [(1, 0, 0), (1, 0.5, 0), (1, 1, 0), (0, 1, 0), (0, 1, 1), (0, 0, 1)]
+    assert color_ramp(t) == pytest.approx(np.array(expected, dtype=np.float32), abs=1e-5)
+    assert color_ramp(np.float32(1 / 12)) == pytest.approx([1.0, 0.25, 0.0], abs=1e-5)
+    colors = particle_colors(7, get_look("sample"))
+    assert colors[:, 3] == pytest.approx(1.0)
+    assert colors[6, :3] == pytest.approx(color_ramp(np.float32(6 / 7)))  # last: blue-magenta
+
+
+def test_thesis_look_makes_every_particle_blue():
+    colors = particle_colors(100, get_look("thesis"))
+    assert np.all(colors == np.array([0, 0, 1, 1], dtype=np.float32))
+    assert get_look("thesis").clear_color == (1.0, 1.0, 0.8)
+    with pytest.raises(ValueError, match=r"look must be one of \('sample', 'thesis'\); got 'x'"):
+        get_look("x")
+
+
+def test_sliders_have_the_sample_ranges_and_steps():
+    panel = sample_sliders(0.5)
+    table = [(s.name, s.value, s.minimum, s.maximum, s.step) for s in panel.sliders]
+    assert table == [
+        ("time step", 0.5, 0.0, 1.0, 0.01), ("damping", 1.0, 0.0, 1.0, 0.001),
+        ("gravity", 0.0003, 0.0, 0.001, 0.0001), ("ball radius", 10, 1, 20, 1),
+        ("collide spring", 0.5, 0.0, 1.0, 0.001), ("collide damping", 0.02, 0.0, 0.1, 0.001),
+        ("collide shear", 0.1, 0.0, 0.1, 0.001), ("collide attract", 0.0, 0.0, 0.1, 0.001)]
+
+
+def test_arrow_keys_select_and_change_sliders_within_their_range():
+    panel = sample_sliders(0.5)
+    panel.special("up")  # wraps to the last slider
+    assert panel.sliders[panel.selected].name == "collide attract"
+    panel.special("left")
+    assert panel["collide attract"].value == 0.0  # clamped at the minimum
+    for _ in range(4):
+        panel.special("down")
+    assert panel.sliders[panel.selected].name == "ball radius"
+    for _ in range(15):
+        panel.special("right")
+    assert panel["ball radius"].value == 20  # clamped at 20, an integer
+    panel.special("home")
+    assert panel["ball radius"].value == 10
+
+
+def test_slider_click_sets_the_value_from_the_bar():
+    panel = sample_sliders(0.5)
+    from particles.render.overlay import SLIDER_BAR_WIDTH, SLIDER_ORIGIN, SLIDER_ROW_HEIGHT
+    x0, y0 = SLIDER_ORIGIN
+    assert panel.press(x0 + SLIDER_BAR_WIDTH / 4, y0 + 2 * SLIDER_ROW_HEIGHT + 20)
+    assert panel.sliders[panel.selected].name == "gravity"
+    assert panel["gravity"].value == pytest.approx(0.00025)
+    assert not panel.press(x0 + SLIDER_BAR_WIDTH + 50, y0 + 5)  # beside the bars
+
+
+def test_menu_panel_lists_the_sample_entries_and_finds_them():
+    assert [entry for entry, _ in MENU_ENTRIES] == [
+        "Reset block [1]", "Reset random [2]", "Add sphere [3]", "View mode [v]",
+        "Move cursor mode [m]", "Toggle point rendering [p]", "Toggle animation [ ]",
+        "Step animation [ret]", "Toggle sliders [h]", "Quit (esc)"]
+    menu = MenuPanel()
+    menu.toggle(600, 470)  # near the corner: the panel moves in to stay on screen
+    left, top = menu.place(640, 480)
+    width, height = menu.size()
+    assert left + width <= 640 and top + height <= 480
+    assert menu.entry_at(left + 20, top + 6 + 9 * 18 + 5, 640, 480) == "\x1b"
+    assert menu.entry_at(left - 5, top + 20, 640, 480) is None
+
+
+def test_offscreen_platform_choice(monkeypatch):
+    monkeypatch.setenv("PARTICLES_GL", "osmesa")
+    assert choose_offscreen_platform() == "osmesa"
+    assert choose_offscreen_platform("egl") == "egl"
+    monkeypatch.setenv("PARTICLES_GL", "vulkan")
+    with pytest.raises(ValueError, match=r"PARTICLES_GL must be one of \('auto', 'osmesa', "
+                                         r"'egl'\); got 'vulkan'"):
+        choose_offscreen_platform()
+
+
+def test_a_second_platform_in_one_process_is_refused():
+    select_platform(choose_offscreen_platform())  # as the render tests do (a no-op after them)
+    import OpenGL.GL  # noqa: F401  (binds this process to that platform)
+    from particles.render.context import active_platform
+    bound = active_platform()
+    other = "glx" if bound != "glx" else "osmesa"
+    with pytest.raises(RuntimeError, match=f"already bound to the '{bound}' platform"):
+        select_platform(other)
+
+
+def test_bind_position_buffer_without_copy_adopts_the_buffer_as_it_is():
+    system = ParticleSystem(8, 4, backend="numpy")
+    system.reset("grid")
+    start = system.get_array("position")
+    shared = np.zeros((8, 4), dtype=np.float32)
+    system.bind_position_buffer(shared)
+    assert np.array_equal(shared, start)  # positions moved in
+    again = shared.copy()  # "the same storage at a new address"
+    again[0, 0] = 0.5
+    system.bind_position_buffer(again, copy=False)
+    assert system.get_array("position")[0, 0] == 0.5
+    system.update(0.5)
+    assert system.position_buffer is again
+    with pytest.raises(ValueError, match=r"float32 of shape \(8, 4\)"):
+        system.bind_position_buffer(np.zeros((8, 3), dtype=np.float32))
