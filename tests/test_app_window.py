@@ -7,6 +7,8 @@ frame buffer file, and the state the program writes with --report-file.
 from __future__ import annotations
 
 import json
+import os
+import re
 import subprocess
 import sys
 import time
@@ -262,3 +264,18 @@ def test_the_other_keys_of_the_sample(program):
     program.x.xdotool("key", "Escape")
     assert program.process.wait(TIMEOUT) == 0
     assert "maximum particles per cell = " in program.log_path.read_text()
+
+
+def test_title_shows_particle_count_and_fps(program):
+    program.wait_for(lambda r: r["fps"] > 0, "a first fps measurement")
+    program.frames_later(2)
+    title = program.x.xdotool("getwindowname", program.window).strip()
+    assert re.fullmatch(r"CUDA Particles \(1000 particles\): \d+\.\d fps", title), title
+
+
+def test_without_a_display_the_program_says_so_in_one_line():
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    result = subprocess.run([sys.executable, "-m", "particles", "gui", "--backend", "numpy"],
+                            env=env, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert result.stderr.count("\n") == 1 and "glfw could not initialise" in result.stderr

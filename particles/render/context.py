@@ -309,20 +309,29 @@ class WindowContext:
         select_platform(window_platform())
         import glfw
         self._glfw = glfw
+        glfw.ERROR_REPORTING = "ignore"  # failures become our own one-line errors below
         if not glfw.init():
-            raise RuntimeError("glfw could not initialise: no display? (set DISPLAY, or run "
-                               "under Xvfb; `particles snapshot` draws without one)")
+            raise RuntimeError(f"glfw could not initialise ({self._last_error()}); set DISPLAY "
+                               f"or run under Xvfb; `particles snapshot` draws without a display")
         glfw.window_hint(glfw.DEPTH_BITS, 24)
         glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
         glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
         glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_COMPAT_PROFILE)
         self.window = glfw.create_window(self.width, self.height, title, None, None)
         if not self.window:
+            reason = self._last_error()
             glfw.terminate()
-            raise RuntimeError("glfw could not open a window with an OpenGL 3.3 "
-                               "compatibility context")
+            raise RuntimeError(f"glfw could not open a window with an OpenGL 3.3 "
+                               f"compatibility context ({reason})")
         glfw.make_context_current(self.window)
         glfw.swap_interval(0)  # as the sample: no v-sync, so fps measures the work
+
+    def _last_error(self) -> str:
+        code, description = self._glfw.get_error()
+        if not code:
+            return "no reason given"
+        return description.decode(errors="replace") if isinstance(description, bytes) \
+            else str(description)
 
     def framebuffer_size(self) -> tuple[int, int]:
         return self._glfw.get_framebuffer_size(self.window)
