@@ -27,10 +27,10 @@ def _gpu_reason() -> str | None:
     usable, reason = cuda_status()
     if not usable:
         return f"needs the cuda backend: {reason}"
-    from particles.render.context import nvidia_egl_available
-    if not nvidia_egl_available():
-        return ("needs NVIDIA's EGL driver (libEGL_nvidia.so.0; in a container: "
-                "NVIDIA_DRIVER_CAPABILITIES must include graphics)")
+    from particles.render.context import nvidia_egl_status
+    usable, reason = nvidia_egl_status()
+    if not usable:
+        return f"needs EGL on the NVIDIA GPU: {reason}"
     return None
 
 

@@ -26,15 +26,34 @@ OFFSCREEN_PLATFORMS = ("auto", "osmesa", "egl")
 MAX_SIZE = 16384  # larger than any GL implementation here renders into
 
 
-def nvidia_egl_available() -> bool:
-    """An NVIDIA driver with its EGL vendor library, so EGL renders on the GPU."""
+EGL_VENDOR_DIRS = ("/etc/glvnd/egl_vendor.d", "/usr/share/glvnd/egl_vendor.d",
+                   "/usr/local/share/glvnd/egl_vendor.d")
+
+
+def nvidia_egl_status() -> tuple[bool, str]:
+    """(usable, reason): whether EGL can render on an NVIDIA GPU here, and why not."""
     if not (os.path.exists("/dev/nvidiactl") or os.path.exists("/proc/driver/nvidia/version")):
-        return False
+        return False, "no NVIDIA driver (/dev/nvidiactl)"
     try:
         ctypes.CDLL("libEGL_nvidia.so.0")
     except OSError:
-        return False
-    return True
+        return False, ("no libEGL_nvidia.so.0: the driver's EGL library is missing (in a "
+                       "container, NVIDIA_DRIVER_CAPABILITIES must include graphics)")
+    if os.environ.get("__EGL_VENDOR_LIBRARY_FILENAMES") or \
+            os.environ.get("__EGL_VENDOR_LIBRARY_DIRS"):
+        return True, "EGL vendor set by environment"
+    # libglvnd's libEGL finds vendors through these JSON files
+    for folder in EGL_VENDOR_DIRS:
+        if os.path.isdir(folder) and any("nvidia" in name.lower() for name in os.listdir(folder)):
+            return True, f"NVIDIA EGL vendor file in {folder}"
+    return False, ("libEGL_nvidia.so.0 is present but glvnd has no vendor file for it: write "
+                   '{"file_format_version": "1.0.0", "ICD": {"library_path": '
+                   '"libEGL_nvidia.so.0"}} to /usr/share/glvnd/egl_vendor.d/10_nvidia.json')
+
+
+def nvidia_egl_available() -> bool:
+    """An NVIDIA driver with its EGL vendor library, so EGL renders on the GPU."""
+    return nvidia_egl_status()[0]
 
 
 def choose_offscreen_platform(requested: str | None = None) -> str:
