@@ -236,14 +236,14 @@ class ParticlesApp:
             if entry_key is not None:
                 self.key(entry_key)
             return
-        if pressed:
-            self.button_state |= 1 << button
-        else:
-            self.button_state = 0
-        if shift:
-            self.button_state = 2
+        if not pressed:
+            self.button_state = 0  # (GLUT has no motion without a button; our cursor has)
+        elif shift:
+            self.button_state = 2  # shift + button pans, as the middle button
         elif ctrl:
-            self.button_state = 3
+            self.button_state = 3  # ctrl + button zooms, as left + middle
+        else:
+            self.button_state |= 1 << button
         self.ox, self.oy = x, y
         self._user_input()
         if self.display_sliders and button == GLUT_LEFT:

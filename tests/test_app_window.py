@@ -279,3 +279,21 @@ def test_without_a_display_the_program_says_so_in_one_line():
                             env=env, capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and "glfw could not initialise" in result.stderr
+
+
+def test_middle_drag_pans_and_ctrl_drag_zooms(program):
+    program.key("space", " ")
+    program.x.xdotool("mousemove", "--window", program.window, "300", "200")
+    program.frames_later(2)
+    program.x.xdotool("mousedown", "2")
+    program.x.xdotool("mousemove", "--window", program.window, "350", "230")
+    program.x.xdotool("mouseup", "2")
+    panned = program.wait_for(lambda r: r["camera_translation"][0] != 0.0, "a pan")
+    assert panned["camera_translation"][:2] == pytest.approx([50 / 100.0, -30 / 100.0])
+    program.x.xdotool("keydown", "ctrl", "mousedown", "1")
+    program.x.xdotool("mousemove", "--window", program.window, "350", "250")
+    program.x.xdotool("mouseup", "1", "keyup", "ctrl")
+    zoomed = program.wait_for(lambda r: r["camera_translation"][2] != -3.0, "a zoom")
+    # t.z += dy / 100 * 0.5 * |t.z|
+    assert zoomed["camera_translation"][2] == pytest.approx(-3.0 + 20 / 100.0 * 0.5 * 3.0)
+    assert zoomed["camera_rotation"] == [0.0, 0.0, 0.0]
