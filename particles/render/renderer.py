@@ -20,7 +20,7 @@ from OpenGL import GL
 
 from . import shaders
 from .camera import FOV_DEGREES, point_scale, scale, translation
-from .looks import DISPLAY_MODES, LOOKS, Look, check_mode, get_look, particle_colors  # noqa: F401
+from .looks import LOOKS, Look, check_mode, get_look, particle_colors
 
 CUBE_COLOR = (1.0, 1.0, 1.0, 1.0)
 COLLIDER_COLOR = (1.0, 0.0, 0.0, 1.0)
