@@ -163,3 +163,76 @@ def test_bind_position_buffer_without_copy_adopts_the_buffer_as_it_is():
     assert system.position_buffer is again
     with pytest.raises(ValueError, match=r"float32 of shape \(8, 4\)"):
         system.bind_position_buffer(np.zeros((8, 3), dtype=np.float32))
+
+
+class _PretendCudaSystem(ParticleSystem):
+    backend_name = "cuda"  # a NumPy system that PositionLink takes for a GPU one
+
+
+class _FakeMappedBuffer:
+    """Stands in for CudaGLBuffer: 'maps' to host arrays, at a new address on the third map."""
+
+    def __init__(self, gl_buffer, shape, dtype):
+        self.storage = np.zeros(shape, dtype)
+        self.views = [self.storage, self.storage, self.storage.view()]
+        self.maps = self.unmaps = self.closed = 0
+        FAKES.append(self)
+
+    def map(self):
+        self.maps += 1
+        return self.views[min(self.maps, 3) - 1]
+
+    def unmap(self):
+        self.unmaps += 1
+
+    def close(self):
+        self.closed += 1
+
+
+FAKES: list = []
+
+
+def test_position_link_steps_inside_the_mapped_buffer(monkeypatch):
+    from particles.render import interop
+    monkeypatch.setattr(interop, "gl_is_nvidia", lambda: True)
+    monkeypatch.setattr(interop, "CudaGLBuffer", _FakeMappedBuffer)
+    system = _PretendCudaSystem(64, 8, backend="numpy")
+    system.reset("grid")
+    start = system.get_array("position")
+
+    class NoUploads:  # interop must never copy positions to the renderer
+        position_vbo = 7
+
+        def upload_positions(self, positions):
+            raise AssertionError("interop uploaded positions")
+
+    link = interop.PositionLink(system, NoUploads(), "auto")
+    assert link.mode == "interop"
+    buffer = FAKES[-1]
+    with link.simulation():
+        assert system.position_buffer is buffer.storage
+        assert np.array_equal(buffer.storage, start)  # the first map moves the positions in
+        system.update(0.5)
+    assert (buffer.maps, buffer.unmaps) == (1, 1)
+    stepped = buffer.storage.copy()
+    assert not np.array_equal(stepped, start)
+    with link.simulation():  # same address: nothing rebinds or copies
+        assert system.position_buffer is buffer.storage
+    with pytest.raises(KeyError):
+        with link.simulation():  # a new address: adopted as it is; unmapped even on errors
+            assert system.position_buffer is buffer.views[2]
+            assert np.array_equal(system.get_array("position"), stepped)
+            raise KeyError("boom")
+    assert (buffer.maps, buffer.unmaps) == (3, 3)
+    link.close()
+    assert buffer.closed == 1
+
+
+def test_position_link_refuses_interop_on_numpy():
+    from particles.render import interop
+    system = ParticleSystem(8, 4, backend="numpy")
+    with pytest.raises(RuntimeError, match="interop 'on' is not possible here: the backend is "
+                                           "numpy"):
+        interop.PositionLink(system, None, "on")
+    with pytest.raises(ValueError, match=r"interop must be one of \('auto', 'on', 'off'\)"):
+        interop.PositionLink(system, None, "yes")
