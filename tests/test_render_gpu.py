@@ -3,12 +3,17 @@
 Each picture is made by ``particles snapshot`` in its own process, because a
 process binds PyOpenGL to one platform (EGL or OSMesa). Run on the device:
 
-    python3 -m pytest -q -m gpu tests/test_render_gpu.py
+    python3 -m pytest -q -rs -m gpu tests/test_render_gpu.py
+
+With PARTICLES_GPU_IMAGES=DIR the pictures are also copied to DIR to look at.
 """
 from __future__ import annotations
 
+import os
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -48,6 +53,10 @@ def snapshot(tmp_path, name: str, *args: str):
                              "--out", str(out), *args], capture_output=True, text=True,
                             timeout=300)
     assert result.returncode == 0, result.stderr
+    keep = os.environ.get("PARTICLES_GPU_IMAGES")
+    if keep:
+        Path(keep).mkdir(parents=True, exist_ok=True)
+        shutil.copy(out, Path(keep) / out.name)
     return load_png(out), result.stdout
 
 
@@ -71,8 +80,6 @@ def test_egl_snapshot_matches_osmesa_within_tolerance(tmp_path):
 
 
 def test_egl_default_scene_matches_the_golden_image(tmp_path):
-    from pathlib import Path
-
     from particles.render.snapshot import load_png
     image, log = snapshot(tmp_path, "golden", "--backend", "numpy", "--gl", "egl")
     golden = load_png(Path(__file__).parent / "golden" / "default_step0.png")
