@@ -27,7 +27,8 @@ MAX_SIZE = 16384  # larger than any GL implementation here renders into
 
 
 EGL_VENDOR_DIRS = ("/etc/glvnd/egl_vendor.d", "/usr/share/glvnd/egl_vendor.d",
-                   "/usr/local/share/glvnd/egl_vendor.d")
+                   "/usr/local/share/glvnd/egl_vendor.d")  # libglvnd's default search
+UNSEARCHED_EGL_VENDOR_DIRS = ("/usr/local/nvidia/share/glvnd/egl_vendor.d",)
 
 
 def nvidia_egl_status() -> tuple[bool, str]:
@@ -46,6 +47,11 @@ def nvidia_egl_status() -> tuple[bool, str]:
     for folder in EGL_VENDOR_DIRS:
         if os.path.isdir(folder) and any("nvidia" in name.lower() for name in os.listdir(folder)):
             return True, f"NVIDIA EGL vendor file in {folder}"
+    for folder in UNSEARCHED_EGL_VENDOR_DIRS:  # where some GPU containers put the driver's file
+        path = os.path.join(folder, "10_nvidia.json")
+        if os.path.exists(path):
+            return False, (f"glvnd does not look in {folder}: export "
+                           f"__EGL_VENDOR_LIBRARY_FILENAMES={path}")
     return False, ("libEGL_nvidia.so.0 is present but glvnd has no vendor file for it: write "
                    '{"file_format_version": "1.0.0", "ICD": {"library_path": '
                    '"libEGL_nvidia.so.0"}} to /usr/share/glvnd/egl_vendor.d/10_nvidia.json')
