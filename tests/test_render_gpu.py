@@ -71,6 +71,10 @@ def test_interop_draws_the_same_image_as_the_copy_path(tmp_path):
 
 
 def test_egl_snapshot_matches_osmesa_within_tolerance(tmp_path):
+    import ctypes.util
+    if ctypes.util.find_library("OSMesa") is None:
+        pytest.skip("no libOSMesa on this machine; the golden-image test below compares "
+                    "EGL with the OSMesa picture made on the CPU machine")
     common = ("--backend", "numpy", "--steps", "20")
     on_gpu, gpu_log = snapshot(tmp_path, "egl", *common, "--gl", "egl")
     in_software, _ = snapshot(tmp_path, "osmesa", *common, "--gl", "osmesa")
