@@ -1,4 +1,4 @@
-"""The ``particles`` command: ``bench`` (the sample's benchmark mode) and ``run``."""
+"""The ``particles`` command: ``bench`` (the sample's benchmark mode), ``run``, ``gui``, ``snapshot``."""
 from __future__ import annotations
 
 import argparse
@@ -71,8 +71,84 @@ def cmd_run(args) -> int:
     return 0
 
 
+def _view_scene(args):
+    """The named scene, with the sample's -n and -grid overrides."""
+    import dataclasses
+
+    from .sample_scene import get_scene
+    scene = get_scene(args.scene)
+    changes = {key: value for key, value in (("num_particles", args.n), ("grid_size", args.grid))
+               if value is not None}
+    return dataclasses.replace(scene, **changes) if changes else scene
+
+
+def cmd_gui(args) -> int:
+    # imported here: only these commands need glfw, PyOpenGL and Pillow
+    from .app import run_gui
+    from .render.snapshot import parse_size
+    scene = _view_scene(args)
+    return run_gui(scene, backend=args.backend, size=parse_size(args.size), look=args.look,
+                   interop=args.interop, mode=args.mode, report_file=args.report_file,
+                   max_frames=args.max_frames, max_fps=args.max_fps)
+
+
+def cmd_snapshot(args) -> int:
+    from .render.snapshot import parse_size, save_png, take_snapshot
+    scene = _view_scene(args)
+    if not args.out.lower().endswith(".png"):
+        raise ValueError(f"--out must name a .png file, got {args.out!r}")
+    image, info = take_snapshot(scene, steps=args.steps, size=parse_size(args.size),
+                                mode=args.mode, look=args.look, backend=args.backend,
+                                platform=args.gl, interop=args.interop)
+    path = save_png(image, args.out)
+    print(f"{path}: {image.shape[1]}x{image.shape[0]}, scene {scene.name!r}, {info.steps} steps, "
+          f"{args.mode}, look {args.look}; {info.backend}; positions by {info.positions}; "
+          f"{info.gl}")
+    return 0
+
+
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _add_view_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scene", nargs="?", default="default",
+                        help="scene name (for now: default, the sample's 16384-particle block)")
+    parser.add_argument("-n", type=_positive_int, metavar="N",
+                        help="number of particles instead of the scene's (the sample's -n)")
+    parser.add_argument("--grid", type=_positive_int, metavar="G",
+                        help="grid side instead of the scene's, a power of two (the sample's -grid)")
+    parser.add_argument("--size", default="640x480", help="image or window size WxH (640x480)")
+    parser.add_argument("--mode", choices=("spheres", "points"), default="spheres",
+                        help="particle display mode (spheres)")
+    parser.add_argument("--look", choices=("sample", "thesis"), default="sample",
+                        help="sample: grey background, colour ramp; thesis: cream, blue (sample)")
+    parser.add_argument("--backend", choices=BACKENDS, default="auto")
+    parser.add_argument("--interop", choices=("auto", "on", "off"), default="auto",
+                        help="share the position buffer between CUDA and OpenGL: auto = when "
+                             "the backend is cuda and OpenGL runs on the NVIDIA GPU; "
+                             "off = copy through the host (auto)")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line on stderr (and exit status 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="particles", description=__doc__)
+    parser = _Parser(prog="particles", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
     bench = sub.add_parser("bench", help="time update() as the sample's -benchmark mode")
@@ -91,6 +167,27 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--steps", type=int, default=200)
     run.add_argument("--backend", choices=BACKENDS, default="auto")
     run.set_defaults(func=cmd_run)
+
+    gui = sub.add_parser("gui", help="the sample's desktop program (a glfw window)")
+    _add_view_options(gui)
+    gui.add_argument("--report-file", metavar="PATH",
+                     help="write the program's state as JSON every frame (for tests; reads "
+                          "the positions back each frame)")
+    gui.add_argument("--max-frames", type=_positive_int, metavar="N",
+                     help="quit with status 0 after N frames")
+    gui.add_argument("--max-fps", type=float, default=0.0, metavar="F",
+                     help="at most F frames per second (0: as fast as possible, the sample's way)")
+    gui.set_defaults(func=cmd_gui)
+
+    snap = sub.add_parser("snapshot", help="draw a scene off screen into a PNG file")
+    _add_view_options(snap)
+    snap.add_argument("--out", required=True, metavar="FILE.png", help="PNG file to write")
+    snap.add_argument("--steps", type=_non_negative_int, default=0,
+                      help="updates before drawing (0)")
+    snap.add_argument("--gl", choices=("auto", "osmesa", "egl"), default=None,
+                      help="off-screen OpenGL: auto = EGL on an NVIDIA GPU, else OSMesa "
+                           "(default: $PARTICLES_GL or auto)")
+    snap.set_defaults(func=cmd_snapshot)
     return parser
 
 
