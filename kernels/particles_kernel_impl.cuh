@@ -1,7 +1,15 @@
 // Device code of the uniform-grid particle system (the CUDA Particles sample):
 // integrate, grid hashing, reorder/cell start, and DEM collisions.
+//
+// Model flags (RawModule -D options chosen by the scene, particles/scene.py):
+//   PARTICLES_COLLIDER  1 (default): collideD adds the collider sphere's force;
+//                       0: the term is not compiled in.
 #ifndef PARTICLES_KERNEL_IMPL_CUH
 #define PARTICLES_KERNEL_IMPL_CUH
+
+#ifndef PARTICLES_COLLIDER
+#define PARTICLES_COLLIDER 1
+#endif
 
 #include "particles_kernel.cuh"
 #include "vector_math.cuh"
@@ -185,9 +193,11 @@ extern "C" __global__ void collideD(float4 *newVel,                 // output: u
         }
     }
 
+#if PARTICLES_COLLIDER
     // collide with the cursor sphere (at rest, no attraction)
     force += collideSpheres(pos, cudaParams.colliderPos, vel, make_float3(0.0f),
                             cudaParams.particleRadius, cudaParams.colliderRadius, 0.0f);
+#endif
 
     // write new velocity back to the original unsorted location
     uint originalIndex = gridParticleIndex[index];

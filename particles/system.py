@@ -112,14 +112,17 @@ class ParticleSystem:
     particle_radius : the sample's 1/64; the cell size stays one diameter
     cuda_graph : on the GPU, replay each step as one captured CUDA graph
         (fewer launches from Python); ignored by the numpy backend
+    defines : model flags (backends/flags.py), e.g. {"PARTICLES_COLLIDER": 0}
+        for a scene without the collider; None builds today's kernels
     """
 
     def __init__(self, num_particles: int = 16384, grid_size=64, backend: str = "auto",
-                 particle_radius: float = 1.0 / 64.0, cuda_graph: bool = False):
+                 particle_radius: float = 1.0 / 64.0, cuda_graph: bool = False,
+                 defines: dict[str, object] | None = None):
         n = _require_int("num_particles", num_particles, 1, MAX_PARTICLES)
         sides = check_grid_size(grid_size)
         radius = _require_float("particle_radius", particle_radius, 0.0, 1.0, low_open=True)
-        self._backend, self.backend_note = make_backend(backend)
+        self._backend, self.backend_note = make_backend(backend, defines)
         self._num_particles = n
         self._grid_size = sides
         self._num_cells = sides[0] * sides[1] * sides[2]
@@ -170,6 +173,11 @@ class ParticleSystem:
     @property
     def backend_name(self) -> str:
         return self._backend.name
+
+    @property
+    def model_options(self) -> tuple[str, ...]:
+        """The compiler options of the kernels this system runs (base options and -D flags)."""
+        return tuple(self._backend.options)
 
     def _check_memory(self) -> None:
         need = self._num_particles * BYTES_PER_PARTICLE + self._num_cells * BYTES_PER_CELL

@@ -17,8 +17,14 @@ def cuda_status() -> tuple[bool, str]:
     return cuda.gpu_available()
 
 
-def make_backend(name: str = "auto"):
-    """Return (backend, note): note says which backend was taken and why."""
+def make_backend(name: str = "auto", defines: dict[str, object] | None = None):
+    """Return (backend, note): note says which backend was taken and why.
+
+    ``defines`` are the model flags (backends/flags.py): the cuda backend
+    compiles its module with them as -D options, the numpy one follows them.
+    """
+    from .flags import resolve
+    resolve(defines)  # refuse unknown flags and values before anything is built
     if not isinstance(name, str):
         raise TypeError(f"backend must be a string, one of {BACKENDS}; got {type(name).__name__}")
     if name not in BACKENDS:
@@ -27,7 +33,7 @@ def make_backend(name: str = "auto"):
         usable, reason = cuda_status()
         if usable:
             from .cuda import CudaBackend
-            backend = CudaBackend()
+            backend = CudaBackend(defines)
             return backend, f"backend: {backend.describe()}"
         if name == "cuda":
             raise RuntimeError(f"backend 'cuda' is not usable here: {reason}")
@@ -35,4 +41,4 @@ def make_backend(name: str = "auto"):
     else:
         note = "backend: numpy (CPU reference)"
     from .reference import ReferenceBackend
-    return ReferenceBackend(), note
+    return ReferenceBackend(defines), note

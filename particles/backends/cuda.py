@@ -20,6 +20,7 @@ except ImportError as exc:  # pragma: no cover - exercised on machines without c
 
 from ..params import SimParams
 from .cuda_source import BASE_OPTIONS, kernel_source
+from .flags import options as flag_options
 
 # launch shapes of the sample
 HASH_BLOCK = 256
@@ -37,7 +38,7 @@ _modules: dict[tuple, "cp.RawModule"] = {}
 
 def load_module(defines: dict[str, object] | None = None) -> "cp.RawModule":
     """One compiled module per option set, cached for the process (and on disk by cupy)."""
-    options = BASE_OPTIONS + tuple(f"-D{k}={v}" for k, v in sorted((defines or {}).items()))
+    options = BASE_OPTIONS + flag_options(defines)
     key = (cp.cuda.Device().id, options)
     module = _modules.get(key)
     if module is None:
@@ -155,6 +156,8 @@ class CudaBackend:
     xp = cp
 
     def __init__(self, defines: dict[str, object] | None = None):
+        self.defines = dict(defines or {})
+        self.options = BASE_OPTIONS + flag_options(self.defines)
         self.module = load_module(defines)
         self._params = SimParams()
         self._params_symbol = self.module.get_global("cudaParams")

@@ -13,6 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..params import SimParams
+from .cuda_source import BASE_OPTIONS
+from .flags import options as flag_options
+from .flags import resolve
 
 EMPTY_CELL = np.uint32(0xFFFFFFFF)
 _F = np.float32
@@ -28,8 +31,11 @@ class ReferenceBackend:
     name = "numpy"
     xp = np
 
-    def __init__(self) -> None:
+    def __init__(self, defines: dict[str, object] | None = None) -> None:
         self.params = SimParams()
+        self.defines = dict(defines or {})
+        self.options = BASE_OPTIONS + flag_options(self.defines)  # as the cuda module's
+        self.flags = resolve(self.defines)
 
     # -- memory ---------------------------------------------------------------
     def empty(self, shape, dtype) -> np.ndarray:
@@ -183,9 +189,10 @@ class ReferenceBackend:
                                                  radius, radius, attraction)
                         cell_force = np.where(use[:, None], cell_force + f, cell_force)
                     force = force + cell_force
-        collider = np.broadcast_to(p.colliderPos.as_array(), pos.shape)
-        force = force + self.collide_spheres(pos, collider, vel, np.zeros_like(vel), radius,
-                                             _F(p.colliderRadius), _F(0.0))
+        if self.flags["PARTICLES_COLLIDER"]:
+            collider = np.broadcast_to(p.colliderPos.as_array(), pos.shape)
+            force = force + self.collide_spheres(pos, collider, vel, np.zeros_like(vel), radius,
+                                                 _F(p.colliderRadius), _F(0.0))
         out = np.zeros((n, 4), dtype=_F)
         out[:, :3] = vel + force
         new_vel[grid_particle_index[:n]] = out

@@ -1,0 +1,35 @@
+"""Model flags: the ``-D`` options that decide which terms the kernels contain.
+
+A scene names the physics it uses (particles/scene.py); those choices become
+RawModule options (one compiled module per option set, cached) and the NumPy
+reference reads the same dictionary, so both backends leave out the same
+terms. A flag that is not given takes its default here, which is also the
+default in the CUDA headers: with no flags at all the kernels are today's.
+"""
+from __future__ import annotations
+
+# name -> (default, allowed values, what it switches)
+FLAGS: dict[str, tuple[int, tuple[int, ...], str]] = {
+    "PARTICLES_COLLIDER": (1, (0, 1), "collideD adds the collider sphere's force"),
+}
+
+
+def resolve(defines: dict[str, object] | None) -> dict[str, int]:
+    """Every flag with its value: the given ones checked, the others at their defaults."""
+    defines = dict(defines or {})
+    out = {}
+    for name, (default, allowed, _what) in FLAGS.items():
+        value = defines.pop(name, default)
+        if isinstance(value, bool):
+            value = int(value)
+        if value not in allowed:
+            raise ValueError(f"model flag {name} must be one of {allowed}, got {value!r}")
+        out[name] = int(value)
+    if defines:
+        raise ValueError(f"unknown model flag(s) {sorted(defines)}; known: {sorted(FLAGS)}")
+    return out
+
+
+def options(defines: dict[str, object] | None) -> tuple[str, ...]:
+    """The -D options of a flag set, sorted (only the flags that were given)."""
+    return tuple(f"-D{k}={int(v)}" for k, v in sorted((defines or {}).items()))
