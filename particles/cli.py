@@ -1,11 +1,9 @@
-"""The ``particles`` command: ``bench`` (the sample's benchmark mode), ``run``, ``gui``, ``snapshot``."""
+"""The ``particles`` command: ``scenes``, ``run``, ``bench`` (the sample's benchmark mode), ``gui``, ``snapshot``."""
 from __future__ import annotations
 
 import argparse
 import sys
 import time
-
-import numpy as np
 
 from .backends import BACKENDS
 from .system import ParticleSystem
@@ -48,38 +46,28 @@ def cmd_bench(args) -> int:
     return 0
 
 
-def cmd_run(args) -> int:
-    if args.scene != "default":
-        raise ValueError(f"scene must be 'default' (the sample's 16384-particle block); "
-                         f"got {args.scene!r}")
-    system = ParticleSystem(16384, 64, backend=args.backend)
-    print(system.backend_note)
-    system.reset("grid")
-    report_every = max(1, args.steps // 10)
-    t0 = time.perf_counter()
-    for step in range(1, args.steps + 1):
-        system.update(SAMPLE_TIMESTEP)
-        if step % report_every == 0 or step == args.steps:
-            vel = system.get_array("velocity")
-            pos = system.get_array("position")
-            speed = np.linalg.norm(vel[:, :3], axis=1)
-            rate = step * system.num_particles / (time.perf_counter() - t0)
-            print(f"step {step:6d}  t = {step * SAMPLE_TIMESTEP:8.1f}  mean height = "
-                  f"{pos[:, 1].mean():+.4f}  max speed = {speed.max():.5f}  "
-                  f"{rate / 1e3:10.1f} Kparticle-steps/s")
-    print(f"largest number of particles in one cell: {system.dump_grid()}")
+def cmd_scenes(args) -> int:
+    from .scene import list_scenes
+    for scene in list_scenes():
+        print(scene.summary())
     return 0
 
 
-def _view_scene(args):
-    """The named scene, with the sample's -n and -grid overrides."""
-    import dataclasses
+def cmd_run(args) -> int:
+    from .runner import run_scene
+    from .scene import load_scene
+    scene = load_scene(args.scene)
+    result = run_scene(scene, steps=args.steps, end_time=args.time, out=args.out,
+                       every=args.every, backend=args.backend, restart=args.restart,
+                       verbose=args.verbose, checkpoint_every=args.checkpoint_every,
+                       cuda_graph=args.graph)
+    return result.status
 
-    from .sample_scene import get_scene
-    scene = get_scene(args.scene)
-    changes = {key: value for key, value in (("num_particles", args.n), ("grid_size", args.grid))
-               if value is not None}
-    return dataclasses.replace(scene, **changes) if changes else scene
+
+def _view_scene(args):
+    """The named scene (or file), with the sample's -n and -grid overrides."""
+    from .scene import load_scene
+    return load_scene(args.scene).with_overrides(num_particles=args.n, grid_size=args.grid)
 
 
 def cmd_gui(args) -> int:
@@ -114,6 +102,14 @@ def _non_negative_int(text: str) -> int:
     return value
 
 
+def _non_negative_float(text: str) -> float:
+    import math
+    value = float(text)
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -123,7 +119,7 @@ def _positive_int(text: str) -> int:
 
 def _add_view_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", nargs="?", default="default",
-                        help="scene name (for now: default, the sample's 16384-particle block)")
+                        help="a built-in scene (see `particles scenes`) or FILE.toml (default)")
     parser.add_argument("-n", type=_positive_int, metavar="N",
                         help="number of particles instead of the scene's (the sample's -n)")
     parser.add_argument("--grid", type=_positive_int, metavar="G",
@@ -162,10 +158,28 @@ def build_parser() -> argparse.ArgumentParser:
                        help="replay each step as a captured CUDA graph (GPU only)")
     bench.set_defaults(func=cmd_bench)
 
-    run = sub.add_parser("run", help="run a scene and print its progress")
-    run.add_argument("scene", nargs="?", default="default")
-    run.add_argument("--steps", type=int, default=200)
+    scenes = sub.add_parser("scenes", help="list the built-in scenes, one line each")
+    scenes.set_defaults(func=cmd_scenes)
+
+    run = sub.add_parser("run", help="run a scene: progress, VTK frames, diagnostics, checkpoints")
+    run.add_argument("scene", help="a built-in scene (see `particles scenes`) or FILE.toml")
+    length = run.add_mutually_exclusive_group()
+    length.add_argument("--steps", type=_non_negative_int, metavar="N",
+                        help="run until step N (absolute; default: the scene's)")
+    length.add_argument("--time", type=_non_negative_float, metavar="T",
+                        help="run until simulated time T (absolute)")
+    run.add_argument("--out", metavar="DIR", help="output folder (default: out/<scene>)")
+    run.add_argument("--every", type=_positive_int, metavar="K",
+                     help="a frame and a diagnostics row every K steps (default: the scene's)")
+    run.add_argument("--checkpoint-every", type=_non_negative_int, metavar="C",
+                     help="a checkpoint every C steps (default: the scene's; always one at "
+                          "the end and on Ctrl-C)")
     run.add_argument("--backend", choices=BACKENDS, default="auto")
+    run.add_argument("--restart", metavar="FILE.npz", help="continue from a checkpoint")
+    run.add_argument("--graph", action="store_true",
+                     help="replay each DEM step as a captured CUDA graph (GPU only)")
+    run.add_argument("--verbose", "-v", action="store_true",
+                     help="print the model flags and compiler options of the kernels")
     run.set_defaults(func=cmd_run)
 
     gui = sub.add_parser("gui", help="the sample's desktop program (a glfw window)")
@@ -195,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, TypeError, MemoryError, RuntimeError) as exc:
+    except (ValueError, TypeError, MemoryError, RuntimeError, OSError) as exc:
         print(f"particles {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

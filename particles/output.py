@@ -12,6 +12,7 @@ from __future__ import annotations
 import base64
 import csv
 import math
+import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Mapping
 from xml.sax.saxutils import quoteattr
@@ -73,6 +74,26 @@ class FrameWriter:
         self.pvd_path = self.directory / f"{name}.pvd"
         self.frames: list[tuple[float, str]] = []
 
+    def resume(self, until_time: float) -> int:
+        """Continue an earlier run's series: keep its frames up to ``until_time``, number on.
+
+        Returns how many frames were kept. Frames after ``until_time`` (written
+        past the checkpoint a restart starts from) are dropped from the .pvd
+        and will be written again.
+        """
+        if not self.pvd_path.exists():
+            return 0
+        try:
+            root = ET.parse(self.pvd_path).getroot()
+        except ET.ParseError as exc:
+            raise ValueError(f"{self.pvd_path}: not a readable .pvd collection ({exc})") from None
+        kept = [(float(d.get("timestep")), d.get("file"))
+                for d in root.findall("./Collection/DataSet")
+                if float(d.get("timestep")) <= until_time * (1 + 1e-12) + 1e-300]
+        self.frames = kept
+        self._write_collection()
+        return len(kept)
+
     def write(self, time: float, points: np.ndarray, point_data: Mapping[str, np.ndarray]) -> Path:
         if not math.isfinite(time):
             raise ValueError(f"frame time must be finite, got {time}")
@@ -91,18 +112,29 @@ class FrameWriter:
 
 
 class DiagnosticsWriter:
-    """A CSV file with one row per output; the header comes from the first row's keys."""
+    """A CSV file with one row per output; the header comes from the first row's keys.
 
-    def __init__(self, path: str | Path):
+    ``resume_after_step``: continue an existing file, keeping its rows whose
+    ``step`` is at most that (a restart from a checkpoint at that step).
+    """
+
+    def __init__(self, path: str | Path, resume_after_step: int | None = None):
         self.path = Path(path)
         self._file = None
         self._writer = None
+        self._kept: list[dict] = []
+        if resume_after_step is not None and self.path.exists():
+            with self.path.open(newline="") as f:
+                self._kept = [r for r in csv.DictReader(f)
+                              if "step" in r and int(r["step"]) <= resume_after_step]
 
     def write(self, row: Mapping[str, float]) -> None:
         if self._writer is None:
             self._file = self.path.open("w", newline="")
             self._writer = csv.DictWriter(self._file, fieldnames=list(row))
             self._writer.writeheader()
+            for old in self._kept:
+                self._writer.writerow({k: old.get(k, "") for k in row})
         self._writer.writerow({k: (f"{v:.9g}" if isinstance(v, float) else v) for k, v in row.items()})
         self._file.flush()
 

@@ -317,11 +317,7 @@ class ParticleSystem:
         f = np.float32
         particle_radius = f(self.params.particleRadius)
         jitter = particle_radius * f(0.01)
-        steps = np.arange(-r, r + 1)
-        zz, yy, xx = np.meshgrid(steps, steps, steps, indexing="ij")  # z outer, x inner
-        d = np.stack([xx.ravel(), yy.ravel(), zz.ravel()], axis=1).astype(f) * spacing
-        length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
-        d = d[length <= particle_radius * f(2.0) * f(r)][:self._num_particles - start]
+        d = sphere_offsets(r, float(spacing), float(particle_radius))[:self._num_particles - start]
         count = len(d)
         if count:
             u = rng.frand_array(3 * count).reshape(count, 3)
@@ -410,6 +406,17 @@ class ParticleSystem:
 
     def get_particle_radius(self) -> float:
         return float(self.params.particleRadius)
+
+
+def sphere_offsets(r: int, spacing: float, particle_radius: float) -> np.ndarray:
+    """addSphere's lattice: offsets (k, 3) float32 of the ball of ``r`` diameters, z outer."""
+    f = np.float32
+    spacing, particle_radius = f(spacing), f(particle_radius)
+    steps = np.arange(-r, r + 1)
+    zz, yy, xx = np.meshgrid(steps, steps, steps, indexing="ij")  # z outer, x inner
+    d = np.stack([xx.ravel(), yy.ravel(), zz.ravel()], axis=1).astype(f) * spacing
+    length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+    return d[length <= particle_radius * f(2.0) * f(r)]
 
 
 def grid_cube_side(num_particles: int) -> int:

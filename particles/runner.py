@@ -1,0 +1,235 @@
+"""``particles run``: step a scene, show progress, write frames, diagnostics and checkpoints.
+
+Outputs in the run's folder (``--out``, default ``out/<scene>``):
+
+- ``frame_00000.vtu`` ... and ``<scene>.pvd``: VTK XML frames (ParaView,
+  meshio) at step 0, every ``every`` steps and at the end; points carry
+  ``velocity``, ``density`` and ``pressure`` (zeros in a DEM scene, which
+  has neither) and, in SPH scenes, ``type`` (0 fluid, 1 wall);
+- ``diagnostics.csv``: one row per frame (step, time, dt, kinetic energy,
+  largest speed, density min/mean/max, particles lost);
+- ``checkpoint_<step>.npz``: every ``checkpoint_every`` steps, at the end
+  and when stopped; ``--restart`` continues from one bit for bit.
+
+The run's end is absolute: ``--steps N`` stops at step N and ``--time T`` at
+simulated time T, so a stopped run restarted with the same command finishes
+the run it was. Ctrl-C (SIGINT) stops after the step in progress: the last
+frame, its diagnostics row and a checkpoint are written, files stay readable,
+and the exit status is 130.
+"""
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TextIO
+
+from .output import DiagnosticsWriter, FrameWriter
+from .simulation import Simulation
+
+
+def _clock(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "--:--"
+    seconds = int(round(seconds))
+    h, rest = divmod(seconds, 3600)
+    m, s = divmod(rest, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m:02d}:{s:02d}"
+
+
+class Progress:
+    """One status line on stderr: step, simulated time, particles per second, time left.
+
+    On a terminal the line is redrawn in place (at most 10 times a second);
+    otherwise a line is printed at every tenth of the run (and at least every
+    5 s), so logs stay short.
+    """
+
+    WIDTH = 24
+
+    def __init__(self, stream: TextIO, num_particles: int, end_step: int | None,
+                 end_time: float | None, start_step: int, start_time: float):
+        self.stream = stream
+        self.tty = hasattr(stream, "isatty") and stream.isatty()
+        self.n = num_particles
+        self.end_step, self.end_time = end_step, end_time
+        self.start_step, self.start_time = start_step, start_time
+        self.t0 = time.perf_counter()
+        self.last_draw = -math.inf
+        self.last_fraction = -1.0
+        self.line = ""
+
+    def fraction(self, step: int, sim_time: float) -> float:
+        if self.end_step is not None:
+            span = self.end_step - self.start_step
+            return 1.0 if span <= 0 else (step - self.start_step) / span
+        span = self.end_time - self.start_time
+        return 1.0 if span <= 0 else min(1.0, (sim_time - self.start_time) / span)
+
+    def text(self, step: int, sim_time: float) -> str:
+        elapsed = time.perf_counter() - self.t0
+        done = step - self.start_step
+        frac = self.fraction(step, sim_time)
+        rate = done * self.n / elapsed if elapsed > 0 and done else 0.0
+        left = elapsed * (1.0 - frac) / frac if frac > 0 else math.inf
+        filled = int(round(frac * self.WIDTH))
+        bar = "#" * filled + "." * (self.WIDTH - filled)
+        total = f"/{self.end_step}" if self.end_step is not None else ""
+        end_t = f"/{self.end_time:.6g}" if self.end_time is not None else ""
+        return (f"step {step}{total}  t = {sim_time:.6g}{end_t}  [{bar}] {100 * frac:5.1f}%  "
+                f"{rate / 1e6:.3g} M particles/s  left {_clock(left)}")
+
+    def update(self, step: int, sim_time: float, force: bool = False) -> None:
+        now = time.perf_counter()
+        frac = self.fraction(step, sim_time)
+        if self.tty:
+            if not force and now - self.last_draw < 0.1:
+                return
+            line = self.text(step, sim_time)
+            pad = max(0, len(self.line) - len(line))
+            self.stream.write("\r" + line + " " * pad)
+            self.line = line
+        else:
+            if not force and frac - self.last_fraction < 0.1 and now - self.last_draw < 5.0:
+                return
+            self.stream.write(self.text(step, sim_time) + "\n")
+            self.last_fraction = frac
+        self.stream.flush()
+        self.last_draw = now
+
+    def close(self) -> None:
+        if self.tty and self.line:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+@dataclass
+class RunResult:
+    status: int              # 0 finished, 130 stopped by SIGINT
+    steps: int
+    time: float
+    out: Path
+    checkpoint: Path | None
+    frames: int
+
+
+class _Stop:
+    """SIGINT sets a flag that the loop reads between steps; a second one stops at once."""
+
+    def __init__(self):
+        self.requested = False
+        self._old = None
+
+    def __enter__(self):
+        try:
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        except ValueError:  # not the main thread: Ctrl-C stays Python's KeyboardInterrupt
+            self._old = None
+        return self
+
+    def _handle(self, _signum, _frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        return False
+
+
+def run_scene(scene, steps: int | None = None, end_time: float | None = None,
+              out: str | Path | None = None, every: int | None = None, backend: str = "auto",
+              restart: str | Path | None = None, verbose: bool = False,
+              checkpoint_every: int | None = None, log: TextIO = sys.stderr,
+              cuda_graph: bool = False) -> RunResult:
+    """Run ``scene`` to step ``steps`` or time ``end_time`` (absolute; defaults from the scene)."""
+    if steps is not None and end_time is not None:
+        raise ValueError("give --steps or --time, not both")
+    if steps is None and end_time is None:
+        if scene.steps:
+            steps = scene.steps
+        else:
+            end_time = scene.t_end
+    if steps is not None and (isinstance(steps, bool) or steps < 0):
+        raise ValueError(f"--steps must be an integer >= 0, got {steps!r}")
+    if end_time is not None and not (math.isfinite(end_time) and end_time >= 0):
+        raise ValueError(f"--time must be a finite number >= 0, got {end_time!r}")
+    every = scene.output_every if every is None else every
+    if isinstance(every, bool) or every < 1:
+        raise ValueError(f"--every must be an integer >= 1, got {every!r}")
+    checkpoint_every = scene.checkpoint_every if checkpoint_every is None else checkpoint_every
+    if end_time is not None and scene.model == "dem":
+        steps = int(math.ceil(end_time / scene.timestep - 1e-9))  # fixed step: a step count
+        end_time = None
+    out = Path(out) if out is not None else Path("out") / scene.name
+
+    sim = Simulation(scene, backend, cuda_graph=cuda_graph)
+    if restart is not None:
+        sim.load_checkpoint(restart)
+    out.mkdir(parents=True, exist_ok=True)
+    frames = FrameWriter(out, scene.name)
+    diag = DiagnosticsWriter(out / "diagnostics.csv",
+                             resume_after_step=sim.steps if restart is not None else None)
+    if restart is not None:
+        frames.resume(sim.time)
+    print(f"scene {scene.name!r} ({scene.source}): {sim.num_particles} particles, "
+          f"{scene.model.upper()}; {sim.backend_note}", file=log)
+    if verbose:
+        print(f"model flags: {' '.join(f'-D{k}={v}' for k, v in sorted(scene.model_flags().items()))}",
+              file=log)
+        print(f"compiler options: {' '.join(sim.model_options)}", file=log)
+        if restart is not None:
+            print(f"restarted from {restart} at step {sim.steps}, t = {sim.time:.6g}", file=log)
+        print(f"output: {out} (every {every} steps"
+              f"{f', checkpoint every {checkpoint_every}' if checkpoint_every else ''})", file=log)
+
+    def finished() -> bool:
+        if steps is not None:
+            return sim.steps >= steps
+        return sim.time >= end_time - 1e-12
+
+    def write_output() -> None:
+        points, data = sim.fields()
+        frames.write(sim.time, points, data)
+        diag.write(sim.diagnostics(points, data))
+
+    last_output = None
+    checkpoint = None
+    progress = Progress(log, sim.num_particles, steps, end_time, sim.steps, sim.time)
+    status = 0
+    try:
+        with _Stop() as stop:
+            if restart is None or len(frames.frames) == 0:
+                write_output()
+                last_output = sim.steps
+            else:
+                last_output = sim.steps  # the checkpoint's frame was written by the first run
+            while not finished():
+                sim.step()
+                if sim.steps % every == 0:
+                    write_output()
+                    last_output = sim.steps
+                if checkpoint_every and sim.steps % checkpoint_every == 0:
+                    checkpoint = sim.save_checkpoint(out / f"checkpoint_{sim.steps:08d}.npz")
+                progress.update(sim.steps, sim.time)
+                if stop.requested:
+                    status = 130
+                    break
+            if last_output != sim.steps:
+                write_output()
+            checkpoint = sim.save_checkpoint(out / f"checkpoint_{sim.steps:08d}.npz")
+            progress.update(sim.steps, sim.time, force=True)
+    finally:
+        progress.close()
+        diag.close()
+    if status == 130:
+        print(f"stopped by Ctrl-C at step {sim.steps} (t = {sim.time:.6g}); frames, diagnostics "
+              f"and {checkpoint} are written; continue with --restart {checkpoint}", file=log)
+    else:
+        print(f"done: {sim.steps} steps, t = {sim.time:.6g}; {len(frames.frames)} frames in "
+              f"{frames.pvd_path}; checkpoint {checkpoint}", file=log)
+    return RunResult(status, sim.steps, sim.time, out, checkpoint, len(frames.frames))
