@@ -60,6 +60,7 @@ class Progress:
         self.t0 = time.perf_counter()
         self.last_draw = -math.inf
         self.last_fraction = -1.0
+        self.last_step = None
         self.line = ""
 
     def fraction(self, step: int, sim_time: float) -> float:
@@ -85,6 +86,8 @@ class Progress:
     def update(self, step: int, sim_time: float, force: bool = False) -> None:
         now = time.perf_counter()
         frac = self.fraction(step, sim_time)
+        if step == self.last_step and not self.tty:
+            return
         if self.tty:
             if not force and now - self.last_draw < 0.1:
                 return
@@ -99,6 +102,7 @@ class Progress:
             self.last_fraction = frac
         self.stream.flush()
         self.last_draw = now
+        self.last_step = step
 
     def close(self) -> None:
         if self.tty and self.line:
@@ -144,7 +148,7 @@ class _Stop:
 def run_scene(scene, steps: int | None = None, end_time: float | None = None,
               out: str | Path | None = None, every: int | None = None, backend: str = "auto",
               restart: str | Path | None = None, verbose: bool = False,
-              checkpoint_every: int | None = None, log: TextIO = sys.stderr,
+              checkpoint_every: int | None = None, log: TextIO | None = None,
               cuda_graph: bool = False) -> RunResult:
     """Run ``scene`` to step ``steps`` or time ``end_time`` (absolute; defaults from the scene)."""
     if steps is not None and end_time is not None:
@@ -158,6 +162,7 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
         raise ValueError(f"--steps must be an integer >= 0, got {steps!r}")
     if end_time is not None and not (math.isfinite(end_time) and end_time >= 0):
         raise ValueError(f"--time must be a finite number >= 0, got {end_time!r}")
+    log = sys.stderr if log is None else log
     every = scene.output_every if every is None else every
     if isinstance(every, bool) or every < 1:
         raise ValueError(f"--every must be an integer >= 1, got {every!r}")

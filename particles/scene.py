@@ -467,7 +467,7 @@ def parse_scene(text: str, source: str = "<scene>") -> Scene:
         scene = _parse_sph(root, name, description, source, text)
     root.finish()
     scene = dataclasses.replace(scene, seed=seed)
-    check_memory(scene.num_particles, f"{source}: [[block]] counts (total)")
+    check_memory(scene.num_particles, f"{source}: the scene's particles")
     return scene
 
 
@@ -548,9 +548,11 @@ def _inside_box(tbl: _Table, key: str, points, radius: float) -> None:
     lo, hi = -1.0 + radius, 1.0 - radius
     for p in points:
         if any(not (lo - 1e-9 <= v <= hi + 1e-9) for v in p):
+            where = "the box [-1, 1]^3" if radius == 0 else \
+                "the box [-1, 1]^3 less a particle radius"
             raise tbl.error(key, "the block lies (partly) outside the domain",
-                            f"particle centres within [{lo:g}, {hi:g}] on each axis (the box "
-                            f"[-1, 1]^3 less a particle radius)")
+                            f"{'corners' if radius == 0 else 'particle centres'} within "
+                            f"[{lo:g}, {hi:g}] on each axis ({where})")
 
 
 def _parse_dem_blocks(root: _Table, source: str, radius: float) -> list[Block]:
@@ -615,6 +617,8 @@ def _parse_dem_blocks(root: _Table, source: str, radius: float) -> list[Block]:
         blocks.append(blk)
         next_start = max(next_start, blk.start + blk.count)
         _check_count(next_start, f"{source}: [[block]] {k + 1} (total particles)")
+        check_memory(next_start, f"{source}: [[block]] {k + 1} count = {blk.count}"
+                                 + (f" (total {next_start})" if next_start != blk.count else ""))
     return blocks
 
 
