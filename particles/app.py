@@ -43,17 +43,30 @@ GLUT_LEFT, GLUT_MIDDLE, GLUT_RIGHT = 0, 1, 2
 VIEW, MOVE = "view", "move"
 
 
-def sample_sliders(timestep: float) -> SliderPanel:
-    """The sample's initParams(): eight sliders with their ranges and steps."""
+def sample_sliders(timestep: float, params=None) -> SliderPanel:
+    """The sample's initParams(): eight sliders with their ranges and steps.
+
+    With ``params`` (a SimParams) the sliders start at the scene's values
+    instead of the sample's (each clamped to the slider's range).
+    """
+    start = {"damping": 1.0, "gravity": 0.0003, "collide spring": 0.5,
+             "collide damping": 0.02, "collide shear": 0.1, "collide attract": 0.0}
+    if params is not None:
+        def short(v):  # the float32 as its shortest decimal: 0.0003, not 0.00030000001
+            return float(np.format_float_positional(np.float32(v), unique=True))
+        start = {"damping": short(params.globalDamping), "gravity": -short(params.gravity.y),
+                 "collide spring": short(params.spring), "collide damping": short(params.damping),
+                 "collide shear": short(params.shear),
+                 "collide attract": short(params.attraction)}
     return SliderPanel([
         Slider("time step", timestep, 0.0, 1.0, 0.01),
-        Slider("damping", 1.0, 0.0, 1.0, 0.001),
-        Slider("gravity", 0.0003, 0.0, 0.001, 0.0001),
+        Slider("damping", start["damping"], 0.0, 1.0, 0.001),
+        Slider("gravity", start["gravity"], 0.0, 0.001, 0.0001),
         Slider("ball radius", 10, 1, 20, 1, integer=True),
-        Slider("collide spring", 0.5, 0.0, 1.0, 0.001),
-        Slider("collide damping", 0.02, 0.0, 0.1, 0.001),
-        Slider("collide shear", 0.1, 0.0, 0.1, 0.001),
-        Slider("collide attract", 0.0, 0.0, 0.1, 0.001),
+        Slider("collide spring", start["collide spring"], 0.0, 1.0, 0.001),
+        Slider("collide damping", start["collide damping"], 0.0, 0.1, 0.001),
+        Slider("collide shear", start["collide shear"], 0.0, 0.1, 0.001),
+        Slider("collide attract", start["collide attract"], 0.0, 0.1, 0.001),
     ])
 
 
@@ -88,7 +101,8 @@ class ParticlesApp:
         self.demo_counter = 0
         self.button_state = 0
         self.ox = self.oy = 0.0
-        self.sliders = sample_sliders(scene.timestep)
+        self.sliders = sample_sliders(scene.timestep)  # the scene's values once its system exists
+        self._applied: dict[str, float] = {}
         self.menu = MenuPanel()
         self.frame = 0
         self.steps = 0
@@ -99,6 +113,8 @@ class ParticlesApp:
         try:
             self.system = scene.create_system(backend)
             print(self.system.backend_note, file=self.out)
+            self.sliders = sample_sliders(scene.timestep, self.system.params)
+            self._applied = {sl.name: sl.value for sl in self.sliders.sliders}
             # these import OpenGL.GL: only after the window has chosen the platform
             from .render.interop import PositionLink
             from .render.overlay import OverlayRenderer
@@ -321,14 +337,23 @@ class ParticlesApp:
         return self.sliders["time step"].value
 
     def apply_parameters(self) -> None:
-        """The sliders into the system, as the sample's display() before each update."""
-        s, v = self.system, self.sliders
-        s.set_damping(v["damping"].value)
-        s.set_gravity(-v["gravity"].value)
-        s.set_collide_spring(v["collide spring"].value)
-        s.set_collide_damping(v["collide damping"].value)
-        s.set_collide_shear(v["collide shear"].value)
-        s.set_collide_attraction(v["collide attract"].value)
+        """The sliders into the system, as the sample's display() before each update.
+
+        Only a slider that moved is applied, so a scene's own values (a gravity
+        with x or z parts, a damping outside a slider's range) stay until the
+        user changes them.
+        """
+        s = self.system
+        setters = {"damping": s.set_damping, "gravity": lambda g: s.set_gravity(-g),
+                   "collide spring": s.set_collide_spring,
+                   "collide damping": s.set_collide_damping,
+                   "collide shear": s.set_collide_shear,
+                   "collide attract": s.set_collide_attraction}
+        for name, setter in setters.items():
+            value = self.sliders[name].value
+            if self._applied.get(name) != value:
+                setter(value)
+                self._applied[name] = value
 
     # -- one frame ---------------------------------------------------------------
     def step_frame(self) -> None:

@@ -20,7 +20,7 @@ from imagediff import compare  # noqa: E402
 from particles import cli  # noqa: E402
 from particles.render.context import OffscreenContext  # noqa: E402
 from particles.render.snapshot import load_png, take_snapshot  # noqa: E402
-from particles.sample_scene import SampleScene, get_scene  # noqa: E402
+from particles.scene import load_scene  # noqa: E402
 
 GOLDEN = Path(__file__).parent / "golden" / "default_step0.png"
 SAMPLE_BACKGROUND = (64, 64, 64)       # clear colour 0.25 as 8-bit unorm: round(63.75)
@@ -155,7 +155,7 @@ def test_default_scene_step_0_matches_the_golden_image():
     """Regenerate (after a deliberate change) with:
     particles snapshot default --steps 0 --backend numpy --gl osmesa --out tests/golden/default_step0.png
     """
-    image, info = take_snapshot(get_scene("default"), steps=0, backend="numpy")
+    image, info = take_snapshot(load_scene("default"), steps=0, backend="numpy")
     golden = load_png(GOLDEN)
     difference = compare(image, golden)
     assert difference.within_tolerance, f"{info.gl}: {difference}"
@@ -163,7 +163,7 @@ def test_default_scene_step_0_matches_the_golden_image():
 
 def test_snapshot_steps_let_the_particles_fall():
     from particles import rng
-    scene = SampleScene(num_particles=512, grid_size=32, initial_config="random")
+    scene = load_scene("random").with_overrides(num_particles=512, grid_size=32)
     rng.srand(7)  # the same random start for both pictures
     before, _ = take_snapshot(scene, steps=0, size=(160, 120), backend="numpy")
     rng.srand(7)
@@ -188,7 +188,7 @@ def test_snapshot_command_writes_a_png(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["snapshot", "nope", "--out", "x.png"], "scene must be one of"),
+    (["snapshot", "nope", "--out", "x.png"], "not a built-in scene nor a .toml file"),
     (["snapshot", "--out", "x.jpg"], "must name a .png file"),
     (["snapshot", "--out", "x.png", "--size", "640"], "size must be 'WxH'"),
     (["snapshot", "--out", "x.png", "--size", "0x10"], "image width must be in [1, 16384], got 0"),
