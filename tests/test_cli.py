@@ -29,7 +29,10 @@ def test_bad_arguments_are_one_line_and_status_2():
     assert result.stderr.strip().count("\n") == 0 and "num_particles" in result.stderr
 
 
-def test_run_default_scene(capsys):
-    assert main(["run", "default", "--steps", "4", "--backend", "numpy"]) == 0
-    out = capsys.readouterr().out
-    assert "step      4" in out and "largest number of particles in one cell" in out
+def test_run_default_scene(capsys, tmp_path):
+    assert main(["run", "default", "--steps", "4", "--backend", "numpy", "--out",
+                 str(tmp_path), "--verbose"]) == 0
+    err = capsys.readouterr().err
+    assert "step 4/4" in err and "M particles/s" in err
+    assert "model flags: -DPARTICLES_COLLIDER=1" in err
+    assert "compiler options: --std=c++17 --fmad=false -DPARTICLES_COLLIDER=1" in err
