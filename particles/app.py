@@ -1,7 +1,8 @@
 """The desktop program (``particles gui``), mirroring the sample's particles.cpp.
 
 Keys: space pause; Enter one step; Esc or q quit; v view mode; m move-collider
-mode; p points/spheres; d largest cell; u dump particles; r draw particles
+mode; p points/spheres; c colour by index/speed (SPH: speed, density,
+pressure) with a colour legend; d largest cell; u dump particles; r draw particles
 on/off; 1 reset block; 2 reset random; 3 add sphere; 4 shoot sphere;
 w wireframe collider; h sliders (arrow keys: up/down select, left/right
 change). Mouse in view mode: left rotates, middle (or shift) pans,
@@ -27,8 +28,9 @@ import numpy as np
 from . import rng
 from .render.camera import Camera, eye_to_world_point, eye_to_world_vector
 from .render.context import WindowContext
-from .render.looks import DISPLAY_MODES, check_mode, get_look
-from .render.overlay import MENU_ENTRIES, MenuPanel, Slider, SliderPanel
+from .render.looks import DISPLAY_MODES, check_color_field, check_mode, color_fields, \
+    field_colors, field_unit, field_values, get_look, value_range
+from .render.overlay import MENU_ENTRIES, ColorLegend, MenuPanel, Slider, SliderPanel
 
 IDLE_DELAY = 2000          # frames without input before the demo mode
 DEMO_SPHERE_EVERY = 1000   # demo frames between spheres
@@ -91,6 +93,8 @@ class ParticlesApp:
         self.camera = Camera()
         self.modelview = self.camera.modelview()
         self.display_mode = "spheres"
+        self.color_field = "index"   # key c cycles through color_fields(system)
+        self.legend = ColorLegend()
         self.mode = VIEW
         self.display_enabled = True
         self.paused = False
@@ -115,6 +119,7 @@ class ParticlesApp:
             print(self.system.backend_note, file=self.out)
             self.sliders = sample_sliders(scene.timestep, self.system.params)
             self._applied = {sl.name: sl.value for sl in self.sliders.sliders}
+            self.color_field = color_fields(self.system)[0]
             # these import OpenGL.GL: only after the window has chosen the platform
             from .render.interop import PositionLink
             from .render.overlay import OverlayRenderer
@@ -230,7 +235,27 @@ class ParticlesApp:
             self.wireframe = not self.wireframe
         elif key == "h":
             self.display_sliders = not self.display_sliders
+        elif key == "c":
+            fields = color_fields(s)
+            at = fields.index(self.color_field) if self.color_field in fields else -1
+            self.set_color_field(fields[(at + 1) % len(fields)])
         self._user_input()
+
+    def set_color_field(self, name: str) -> None:
+        """Colour the particles by ``name`` ("index": the sample's ramp) and show its legend."""
+        self.color_field = check_color_field(name)
+        if name == "index":
+            self.renderer.set_look(self.renderer.look.name)
+        else:
+            self.update_colors()
+
+    def update_colors(self) -> None:
+        if self.color_field == "index":
+            return
+        values = field_values(self.system, self.color_field)
+        low, high = value_range(values)
+        self.renderer.particles.set_colors(field_colors(values, low, high))
+        self.legend.set(self.color_field, field_unit(self.system, self.color_field), low, high)
 
     def special(self, key: str) -> None:
         """Arrow, Home and End keys: the sliders, when they are shown."""
@@ -367,6 +392,7 @@ class ParticlesApp:
                 self.steps += 1
             if self.report_path is not None:
                 self.write_report()
+        self.update_colors()
         self.display()
         glfw.swap_buffers(self.window.window)
         self.frame += 1
@@ -378,11 +404,15 @@ class ParticlesApp:
         projection = Camera.projection(self.width, self.height)
         self.renderer.draw(self.modelview, projection, self.system.get_collider_pos(),
                            self.system.get_collider_radius(), self.display_mode,
-                           show_particles=self.display_enabled, wireframe=self.wireframe)
+                           show_particles=self.display_enabled, wireframe=self.wireframe,
+                           show_collider=getattr(self.scene, "show_collider", True))
         viewport = (self.width, self.height)
         if self.display_sliders:
             self.overlay.draw("sliders", self.sliders.version, self.sliders.image,
                               10, 10, viewport, invert=True)
+        if self.color_field != "index":
+            self.overlay.draw("legend", self.legend.version, self.legend.image,
+                              10, self.height - self.legend.HEIGHT - 10, viewport)
         if self.menu.visible:
             self.overlay.draw("menu", 0, self.menu.image,
                               *self.menu.place(self.width, self.height), viewport)
@@ -403,6 +433,8 @@ class ParticlesApp:
         return {
             "frame": self.frame, "steps": self.steps, "paused": self.paused,
             "display_mode": self.display_mode, "mode": self.mode,
+            "color_field": self.color_field,
+            "legend": [self.legend.field, self.legend.low, self.legend.high],
             "particles_drawn": self.display_enabled, "wireframe": self.wireframe,
             "sliders_visible": self.display_sliders, "menu_visible": self.menu.visible,
             "demo_mode": self.demo_mode, "last_key": self.last_key,

@@ -87,7 +87,7 @@ def cmd_snapshot(args) -> int:
         raise ValueError(f"--out must name a .png file, got {args.out!r}")
     image, info = take_snapshot(scene, steps=args.steps, size=parse_size(args.size),
                                 mode=args.mode, look=args.look, backend=args.backend,
-                                platform=args.gl, interop=args.interop)
+                                platform=args.gl, interop=args.interop, color=args.color)
     path = save_png(image, args.out)
     print(f"{path}: {image.shape[1]}x{image.shape[0]}, scene {scene.name!r}, {info.steps} steps, "
           f"{args.mode}, look {args.look}; {info.backend}; positions by {info.positions}; "
@@ -198,6 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
     snap.add_argument("--out", required=True, metavar="FILE.png", help="PNG file to write")
     snap.add_argument("--steps", type=_non_negative_int, default=0,
                       help="updates before drawing (0)")
+    snap.add_argument("--color", choices=("auto", "index", "speed", "density", "pressure"),
+                      default="auto", help="colour the particles by a field, with a legend "
+                                           "(auto: the sample's ramp for DEM, speed for SPH)")
     snap.add_argument("--gl", choices=("auto", "osmesa", "egl"), default=None,
                       help="off-screen OpenGL: auto = EGL on an NVIDIA GPU, else OSMesa "
                            "(default: $PARTICLES_GL or auto)")

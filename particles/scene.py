@@ -263,6 +263,11 @@ class Scene:
         h.update(repr(self.overrides).encode())
         return h.hexdigest()[:16]
 
+    @property
+    def show_collider(self) -> bool:
+        """Whether views draw the collider sphere (only where the scene has one)."""
+        return self.model == "dem" and self.dem.collider
+
     def model_flags(self) -> dict[str, int]:
         """The -D options this scene's kernels are built with (backends/flags.py)."""
         if self.model == "dem":

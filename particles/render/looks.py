@@ -61,3 +61,62 @@ def particle_colors(num_particles: int, look: Look) -> np.ndarray:
     else:
         colors[:, :3] = look.particle_color
     return colors
+
+
+# -- colour by a field (key c in the desktop program, --color in snapshots) -----------
+# "index" is the sample's ramp over the particle index; the others colour each
+# particle by a value, blue (low) to red (high) along the same ramp.
+COLOR_FIELDS = ("index", "speed", "density", "pressure")
+_BLUE_END = 5.0 / 6.0  # RAMP_COLORS[5] is blue: t in [0, 5/6] runs red .. blue
+
+
+def check_color_field(name: str) -> str:
+    if not isinstance(name, str) or name not in COLOR_FIELDS:
+        raise ValueError(f"colour field must be one of {COLOR_FIELDS}; got {name!r}")
+    return name
+
+
+def value_range(values: np.ndarray) -> tuple[float, float]:
+    """(low, high) of the finite values; a constant field gets a small symmetric span."""
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return 0.0, 1.0
+    lo, hi = float(v.min()), float(v.max())
+    if hi - lo <= 1e-12 * max(1.0, abs(hi)):
+        pad = max(abs(hi) * 1e-3, 1e-9)
+        lo, hi = lo - pad, hi + pad
+    return lo, hi
+
+
+def scale_colors(t) -> np.ndarray:
+    """Colours (k, 3) of t in [0, 1]: 0 blue, 1 red, through cyan, green, yellow, orange."""
+    t = np.clip(np.asarray(t, dtype=np.float32), 0.0, 1.0)
+    return color_ramp((np.float32(1.0) - t) * np.float32(_BLUE_END))
+
+
+def field_colors(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """The colour buffer (N, 4) float32 for ``values`` scaled over [lo, hi]."""
+    v = np.nan_to_num(np.asarray(values, dtype=np.float64), nan=lo, posinf=hi, neginf=lo)
+    colors = np.ones((len(v), 4), dtype=np.float32)
+    colors[:, :3] = scale_colors((v - lo) / (hi - lo))
+    return colors
+
+
+def color_fields(system) -> tuple[str, ...]:
+    """The colourings key c cycles through: SPH systems name theirs; DEM has index and speed."""
+    return tuple(getattr(system, "color_fields", ("index", "speed")))
+
+
+def field_values(system, name: str) -> np.ndarray:
+    """One value per particle for colouring: speed, density or pressure."""
+    if hasattr(system, "field_values"):
+        return system.field_values(name)
+    if name == "speed":
+        vel = system.get_array("velocity")[:, :3].astype(np.float64)
+        return np.sqrt((vel * vel).sum(axis=1))
+    return np.zeros(system.num_particles)  # DEM particles have no density or pressure
+
+
+def field_unit(system, name: str) -> str:
+    return getattr(system, "field_units", {}).get(name, "")

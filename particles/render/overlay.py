@@ -213,6 +213,49 @@ class MenuPanel:
         return np.asarray(image)
 
 
+class ColorLegend:
+    """The colour scale of a field: its name and unit, a bar from blue to red, low and high."""
+
+    WIDTH, HEIGHT = 230, 50
+    BAR = (8, 22, 222, 32)  # left, top, right, bottom inside the panel
+
+    def __init__(self):
+        self.field = ""
+        self.unit = ""
+        self.low = 0.0
+        self.high = 1.0
+        self.version = 0
+
+    def set(self, field_name: str, unit: str, low: float, high: float) -> None:
+        shown = (field_name, unit, f"{low:.4g}", f"{high:.4g}")
+        if shown != (self.field, self.unit, f"{self.low:.4g}", f"{self.high:.4g}"):
+            self.version += 1
+        self.field, self.unit, self.low, self.high = field_name, unit, low, high
+
+    def size(self) -> tuple[int, int]:
+        return self.WIDTH, self.HEIGHT
+
+    def image(self) -> np.ndarray:
+        """RGBA uint8, opaque: a dark box with the title, the bar and its two ends."""
+        from PIL import Image, ImageDraw
+
+        from .looks import scale_colors
+        image = Image.new("RGBA", self.size(), (30, 30, 40, 255))
+        draw = ImageDraw.Draw(image)
+        font = _font()
+        title = f"{self.field} ({self.unit})" if self.unit else self.field
+        draw.text((8, 3), title, fill=(255, 255, 255, 255), font=font)
+        left, top, right, bottom = self.BAR
+        ramp = (scale_colors(np.linspace(0.0, 1.0, right - left)) * 255).astype(np.uint8)
+        bar = np.repeat(ramp[None, :, :], bottom - top, axis=0)
+        image.paste(Image.fromarray(bar, "RGB"), (left, top))
+        draw.text((left, bottom + 1), f"{self.low:.4g}", fill=(255, 255, 255, 255), font=font)
+        high = f"{self.high:.4g}"
+        width = draw.textlength(high, font=font) if hasattr(draw, "textlength") else 6 * len(high)
+        draw.text((right - width, bottom + 1), high, fill=(255, 255, 255, 255), font=font)
+        return np.asarray(image)
+
+
 _FONT = None
 
 

@@ -109,6 +109,16 @@ class ParticleRenderer:
                            particle_colors(self.num_particles, look))
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
 
+    def set_colors(self, colors: np.ndarray) -> None:
+        """Replace the colour buffer with (N, 4) float32 colours (colour by a field)."""
+        colors = np.ascontiguousarray(colors, dtype=np.float32)
+        if colors.shape != (self.num_particles, 4):
+            raise ValueError(f"colors must have shape ({self.num_particles}, 4), "
+                             f"got {colors.shape}")
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self.color_vbo)
+        GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, colors.nbytes, colors)
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
+
     def set_window_size(self, width: int, height: int) -> None:
         self.window_height = int(height)
 

@@ -36,11 +36,18 @@ def parse_size(text: str) -> tuple[int, int]:
 
 def take_snapshot(scene, steps: int = 0, size: tuple[int, int] = (640, 480),
                   mode: str = "spheres", look: str = "sample", backend: str = "auto",
-                  platform: str | None = None, interop: str = "auto"
+                  platform: str | None = None, interop: str = "auto", color: str = "auto"
                   ) -> tuple[np.ndarray, SnapshotInfo]:
-    """Run ``steps`` updates of ``scene`` and draw it: ((H, W, 3) uint8 image, info)."""
+    """Run ``steps`` updates of ``scene`` and draw it: ((H, W, 3) uint8 image, info).
+
+    ``color``: "auto" (the scene's first colouring: the sample's index ramp for
+    DEM, speed for SPH), "index", "speed", "density" or "pressure"; a field
+    colouring draws its legend in the bottom-left corner.
+    """
     from .interop import check_interop
-    from .looks import check_mode, get_look
+    from .looks import check_color_field, check_mode, field_colors, get_look, value_range
+    if color != "auto":
+        check_color_field(color)
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
         raise ValueError(f"steps must be an integer >= 0, got {steps!r}")
     check_mode(mode)
@@ -60,9 +67,25 @@ def take_snapshot(scene, steps: int = 0, size: tuple[int, int] = (640, 480),
             with link.simulation():
                 for _ in range(int(steps)):
                     system.update(scene.timestep)
+            from .looks import color_fields, field_unit, field_values
+            field = color_fields(system)[0] if color == "auto" else color
+            legend = None
+            if field != "index":
+                from .overlay import ColorLegend
+                values = field_values(system, field)
+                low, high = value_range(values)
+                renderer.particles.set_colors(field_colors(values, low, high))
+                legend = ColorLegend()
+                legend.set(field, field_unit(system, field), low, high)
             camera = Camera()
             renderer.draw(camera.modelview(), Camera.projection(width, height),
-                          system.get_collider_pos(), system.get_collider_radius(), mode)
+                          system.get_collider_pos(), system.get_collider_radius(), mode,
+                          show_collider=getattr(scene, "show_collider", True))
+            if legend is not None:
+                from .overlay import OverlayRenderer
+                overlay = OverlayRenderer()
+                overlay.draw("legend", legend.version, legend.image, 10,
+                             height - legend.HEIGHT - 10, (width, height))
             image = context.read_pixels()
             info = SnapshotInfo(context.describe(), system.backend_note, link.mode, int(steps))
         finally:
