@@ -150,6 +150,19 @@ def test_p_changes_the_image(program):
     assert program.key("p", "p")["display_mode"] == "spheres"
 
 
+def test_c_colours_by_speed_with_a_legend(program):
+    before_report = program.key("space", " ")
+    assert before_report["color_field"] == "index"  # DEM starts with the sample's ramp
+    before = program.screen()
+    report = program.key("c", "c")
+    assert report["color_field"] == "speed" and report["legend"][0] == "speed"
+    assert report["legend"][1] < report["legend"][2]
+    after = program.screen()
+    legend = np.any(before[-60:-5, 5:245] != after[-60:-5, 5:245], axis=2)
+    assert legend.sum() > 2000  # the legend box in the bottom-left corner
+    assert program.key("c", "c")["color_field"] == "index"
+
+
 def test_h_shows_the_sliders(program):
     program.key("space", " ")
     without = program.screen()

@@ -236,3 +236,14 @@ def test_position_link_refuses_interop_on_numpy():
         interop.PositionLink(system, None, "on")
     with pytest.raises(ValueError, match=r"interop must be one of \('auto', 'on', 'off'\)"):
         interop.PositionLink(system, None, "yes")
+
+
+def test_field_colours_run_from_blue_to_red_and_ranges_are_never_empty():
+    from particles.render.looks import field_colors, scale_colors, value_range
+    np.testing.assert_allclose(scale_colors([0.0])[0], (0, 0, 1))
+    np.testing.assert_allclose(scale_colors([1.0])[0], (1, 0, 0))
+    colors = field_colors(np.array([1.0, 2.0, np.nan]), 1.0, 2.0)
+    assert colors.shape == (3, 4) and colors.dtype == np.float32 and (colors[:, 3] == 1).all()
+    lo, hi = value_range(np.full(5, 1000.0))
+    assert lo < 1000.0 < hi
+    assert value_range(np.array([np.nan])) == (0.0, 1.0)
