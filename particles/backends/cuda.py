@@ -9,6 +9,7 @@ a kernel launch on the current stream that neither allocates nor waits.
 from __future__ import annotations
 
 import ctypes
+from pathlib import Path
 
 import numpy as np
 
@@ -36,13 +37,19 @@ RADIX_MAX_DIGIT_BITS = 8
 _modules: dict[tuple, "cp.RawModule"] = {}
 
 
-def load_module(defines: dict[str, object] | None = None) -> "cp.RawModule":
-    """One compiled module per option set, cached for the process (and on disk by cupy)."""
+def load_module(defines: dict[str, object] | None = None, kernel_dir=None) -> "cp.RawModule":
+    """One compiled module per option set, cached for the process (and on disk by cupy).
+
+    ``kernel_dir``: compile the sources of another folder (benchmarks compare
+    with an older version of kernels/); None is this package's.
+    """
     options = BASE_OPTIONS + flag_options(defines)
-    key = (cp.cuda.Device().id, options)
+    key = (cp.cuda.Device().id, options, str(kernel_dir))
     module = _modules.get(key)
     if module is None:
-        module = cp.RawModule(code=kernel_source(), options=options, name_expressions=None)
+        source = kernel_source() if kernel_dir is None else \
+            kernel_source(kernel_dir=Path(kernel_dir))
+        module = cp.RawModule(code=source, options=options, name_expressions=None)
         module.compile()
         _modules[key] = module
     return module
@@ -155,12 +162,17 @@ class CudaBackend:
     name = "cuda"
     xp = cp
 
-    def __init__(self, defines: dict[str, object] | None = None):
+    def __init__(self, defines: dict[str, object] | None = None, kernel_dir=None,
+                 params_bytes: int | None = None):
         self.defines = dict(defines or {})
         self.options = BASE_OPTIONS + flag_options(self.defines)
-        self.module = load_module(defines)
+        self.module = load_module(defines, kernel_dir)
         self._params = SimParams()
         self._params_symbol = self.module.get_global("cudaParams")
+        # an older kernels/ (benchmarks) may have a shorter SimParams, whose fields are
+        # the prefix of ours: then params_bytes says how many bytes to upload
+        self._params_bytes = ctypes.sizeof(SimParams) if params_bytes is None else \
+            min(int(params_bytes), ctypes.sizeof(SimParams))
         self._f = {name: self.module.get_function(name) for name in (
             "integrateD", "calcHashD", "reorderDataAndFindCellStartD", "collideD")}
         self.sorter: RadixSorter | None = None
@@ -190,7 +202,7 @@ class CudaBackend:
         # keep our own copy alive until the copy has been issued from it
         self._params = params.copy()
         self._params_symbol.copy_from_host_async(ctypes.addressof(self._params),
-                                                 ctypes.sizeof(SimParams),
+                                                 self._params_bytes,
                                                  cp.cuda.get_current_stream())
 
     def integrate_system(self, pos, vel, delta_time: float, num_particles: int) -> None:
