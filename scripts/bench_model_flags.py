@@ -1,0 +1,248 @@
+"""What the model flags save: kernel times with a term compiled in and left out (GPU).
+
+Run on a GPU machine from the repository root:
+
+    python3 scripts/bench_model_flags.py [--steps 500] [--rounds 5] [--out docs/MODEL_FLAGS.md]
+
+Three measurements, each a median over ``rounds`` alternating runs (so clock
+drift hits every build alike), each run a fresh system stepped ``steps``
+times after a warm-up, timed with CUDA events:
+
+1. DEM default scene, whole step: its own build (the scene's flags) against
+   the kernels of a commit that has no SPH code at all (``--baseline-ref``,
+   extracted with ``git show`` into a temporary folder). Pass: within 2 %.
+2. DEM collideD with the collider term compiled in and left out (the
+   sphere-drop scene has no collider).
+3. SPH (when the SPH scenes exist): collideSPHD of a scene without
+   viscosity, built with the viscosity term in (runtime alpha = 0) and out.
+
+Writes a Markdown table with the card, the date and the command to ``--out``
+and the raw numbers next to it as JSON.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import shlex
+import statistics
+import subprocess
+import sys
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import cupy as cp  # noqa: E402
+
+from particles.backends.cuda import CudaBackend, device_name  # noqa: E402
+from particles.params import SimParams  # noqa: E402
+from particles.scene import load_scene  # noqa: E402
+from particles.system import ParticleSystem  # noqa: E402
+
+DEM_CALLS = ("integrate_system", "calc_hash", "sort_particles",
+             "reorder_data_and_find_cell_start", "collide")
+SPH_CALLS = ("sph_reorder", "sph_density", "sph_eos", "sph_wall_pressure", "sph_forces",
+             "sph_predictor", "sph_corrector")
+
+
+def kernel_dir_at(ref: str, into: Path) -> Path:
+    """kernels/ as it was at git ``ref``."""
+    names = subprocess.run(["git", "-C", str(ROOT), "ls-tree", "--name-only", f"{ref}:kernels"],
+                           check=True, capture_output=True, text=True).stdout.split()
+    into.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        text = subprocess.run(["git", "-C", str(ROOT), "show", f"{ref}:kernels/{name}"],
+                              check=True, capture_output=True, text=True).stdout
+        (into / name).write_text(text)
+    return into
+
+
+class Timer:
+    """CUDA events around each named backend call; totals in ms per step."""
+
+    def __init__(self, backend, calls):
+        self.events = []
+        for name in calls:
+            if not hasattr(backend, name):
+                continue
+            original = getattr(backend, name)
+
+            def wrapped(*args, _f=original, _name=name, **kw):
+                start, stop = cp.cuda.Event(), cp.cuda.Event()
+                start.record()
+                out = _f(*args, **kw)
+                stop.record()
+                self.events.append((_name, start, stop))
+                return out
+            setattr(backend, name, wrapped)
+
+    def per_step(self, steps: int) -> dict[str, float]:
+        cp.cuda.get_current_stream().synchronize()
+        totals = defaultdict(float)
+        for name, start, stop in self.events:
+            totals[name] += cp.cuda.get_elapsed_time(start, stop)
+        self.events.clear()
+        return {k: v / steps for k, v in totals.items()}
+
+
+def dem_system(scene, defines=None, kernel_dir=None, params_bytes=None):
+    system = scene.create_system("cuda")
+    if defines is not None or kernel_dir is not None:  # the same state, another module
+        backend = CudaBackend(defines if defines is not None else scene.model_flags(),
+                              kernel_dir=kernel_dir, params_bytes=params_bytes)
+        backend.prepare_sort(system.num_particles, system.key_bits)
+        system._backend = backend
+        system._params_dirty = True
+    return system
+
+
+def time_dem(make, steps: int, dt: float, per_kernel: bool) -> dict[str, float]:
+    system = make()
+    for _ in range(10):
+        system.update(dt)
+    system.synchronize()
+    if per_kernel:
+        timer = Timer(system.backend, DEM_CALLS)
+        for _ in range(steps):
+            system.update(dt)
+        return timer.per_step(steps)
+    start, stop = cp.cuda.Event(), cp.cuda.Event()
+    start.record()
+    for _ in range(steps):
+        system.update(dt)
+    stop.record()
+    stop.synchronize()
+    return {"step": cp.cuda.get_elapsed_time(start, stop) / steps}
+
+
+def median_of(builds: dict, rounds: int, run) -> dict[str, dict[str, float]]:
+    samples = {name: defaultdict(list) for name in builds}
+    for _ in range(rounds):
+        for name, make in builds.items():
+            for key, value in run(make).items():
+                samples[name][key].append(value)
+    return {name: {k: statistics.median(v) for k, v in s.items()} for name, s in samples.items()}
+
+
+def sph_measurement(steps: int, rounds: int):
+    """collideSPHD of an SPH scene without viscosity, the term compiled in and out."""
+    try:
+        from particles.sph import SPHSystem  # noqa: F401
+        scene = load_scene("thesis-tank")
+    except Exception as exc:  # no SPH in this build
+        return None, f"SPH not measured: {exc}"
+    flags = scene.model_flags()
+    if "PARTICLES_SPH_VISCOSITY" not in flags:
+        return None, "SPH not measured: no PARTICLES_SPH_VISCOSITY flag"
+    big = scene.sph.replace(dx=scene.sph.dx / 4) if hasattr(scene.sph, "replace") else scene.sph
+
+    def make(visc):
+        def build():
+            import dataclasses
+            sc = dataclasses.replace(scene, sph=big)
+            from particles.sph import SPHSystem
+            return SPHSystem(sc.sph, "cuda", defines=dict(flags, PARTICLES_SPH_VISCOSITY=visc))
+        return build
+
+    def run(build):
+        system = build()
+        for _ in range(3):
+            system.step()
+        system.backend.synchronize()
+        timer = Timer(system.backend, SPH_CALLS)
+        for _ in range(steps):
+            system.step()
+        return timer.per_step(steps)
+
+    builds = {"viscosity compiled in (alpha = 0)": make(1), "viscosity left out": make(0)}
+    return median_of(builds, rounds, run), f"scene thesis-tank at dx / 4 ({big.dx:.4g} m)"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=500)
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--baseline-ref", default="fc51399",
+                        help="a commit whose kernels/ has no SPH code (default: main before SPH)")
+    parser.add_argument("--out", default=str(ROOT / "docs" / "MODEL_FLAGS.md"))
+    args = parser.parse_args()
+    command = "python3 scripts/bench_model_flags.py " + shlex.join(sys.argv[1:])
+    card = device_name()
+    date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+
+    default = load_scene("default")
+    with tempfile.TemporaryDirectory() as tmp:
+        base_dir = kernel_dir_at(args.baseline_ref, Path(tmp) / "kernels")
+        # the baseline's SimParams is the sample's 16 fields: the prefix of ours
+        names = [n for n, _ in SimParams._fields_]
+        old_bytes = getattr(SimParams, names[names.index("boundaryDamping")]).offset + 4
+        builds = {
+            "default scene, its flags": lambda: dem_system(default),
+            f"no SPH code ({args.baseline_ref})": lambda: dem_system(
+                default, defines={}, kernel_dir=base_dir, params_bytes=old_bytes),
+        }
+        whole = median_of(builds, args.rounds,
+                          lambda make: time_dem(make, args.steps, 0.5, per_kernel=False))
+        kernels = median_of(builds, args.rounds,
+                            lambda make: time_dem(make, args.steps, 0.5, per_kernel=True))
+
+    drop = load_scene("sphere-drop")
+    collider = median_of({
+        "collider compiled in": lambda: dem_system(drop, defines={"PARTICLES_COLLIDER": 1}),
+        "collider left out (scene's flags)": lambda: dem_system(drop),
+    }, args.rounds, lambda make: time_dem(make, args.steps, 0.5, per_kernel=True))
+    sph, sph_note = sph_measurement(max(20, args.steps // 10), args.rounds)
+
+    names = list(whole)
+    ours, base = whole[names[0]]["step"], whole[names[1]]["step"]
+    ratio = ours / base
+    lines = [
+        "# What the model flags save",
+        "",
+        f"Card: {card}; date: {date}; command: `{command}`",
+        f"(medians of {args.rounds} alternating runs of {args.steps} steps after 10 warm-up "
+        f"steps, CUDA events).",
+        "",
+        "## DEM default scene: its build against kernels with no SPH code",
+        "",
+        "| build | ms per step | " + " | ".join(DEM_CALLS) + " |",
+        "|---|---|" + "---|" * len(DEM_CALLS),
+    ]
+    for name in names:
+        k = kernels[name]
+        lines.append(f"| {name} | {whole[name]['step']:.4f} | "
+                     + " | ".join(f"{k.get(c, 0):.4f}" for c in DEM_CALLS) + " |")
+    lines += ["", f"Ratio: {ratio:.4f} ({100 * (ratio - 1):+.2f} %); "
+                  f"{'within' if abs(ratio - 1) <= 0.02 else 'NOT within'} 2 %.", "",
+              "## DEM collideD with the collider term in and out (sphere-drop scene)", "",
+              "| build | collideD ms | whole step ms (sum of the calls) |", "|---|---|---|"]
+    for name, k in collider.items():
+        lines.append(f"| {name} | {k['collide']:.4f} | {sum(k.values()):.4f} |")
+    lines += ["", "## SPH: a scene without viscosity", ""]
+    if sph is None:
+        lines.append(sph_note)
+    else:
+        lines += [sph_note, "", "| build | " + " | ".join(SPH_CALLS) + " |",
+                  "|---|" + "---|" * len(SPH_CALLS)]
+        for name, k in sph.items():
+            lines.append(f"| {name} | " + " | ".join(f"{k.get(c, 0):.4f}" for c in SPH_CALLS)
+                         + " |")
+        lines.append("")
+        lines.append("(ms per step; each step evaluates the forces twice: predictor and "
+                     "corrector)")
+    text = "\n".join(lines) + "\n"
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    out.with_suffix(".json").write_text(json.dumps(
+        {"card": card, "date": date, "command": command, "dem_step": whole,
+         "dem_kernels": kernels, "collider": collider, "sph": sph}, indent=1))
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
