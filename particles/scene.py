@@ -428,7 +428,9 @@ def builtin_text(name: str) -> str:
 
 
 def list_scenes() -> list[Scene]:
-    return [load_scene(name) for name in builtin_names()]
+    """The built-in scenes: the sample's default first, then DEM, then SPH, by name."""
+    scenes = [load_scene(name) for name in builtin_names()]
+    return sorted(scenes, key=lambda s: (s.name != "default", s.model != "dem", s.name))
 
 
 def load_scene(name_or_path: str | os.PathLike) -> Scene:
