@@ -182,6 +182,11 @@ class _Table:
 
     def finish(self) -> None:
         unknown = [k for k in self.data if k not in self.used]
+        if unknown and self.title == "file":  # a table of the file's top level
+            key = unknown[0]
+            known = ", ".join(f"[{k}]" for k in sorted(self.used))
+            raise SceneError(f"{self.source}: [{key}]: unknown table for this model; "
+                             f"allowed: {known}")
         if unknown:
             key = unknown[0]
             known = ", ".join(sorted(self.used)) or "none"

@@ -91,6 +91,7 @@ BAD = {
     "unknown key": (GOOD.replace("dt = 0.5", "dt = 0.5\nsteps_ = 3"),
                     ["[time] steps_ = 3", "unknown key", "allowed: dt"]),
     "not toml": ("[scene\nname=", ["not valid TOML"]),
+    "unknown table": (GOOD + "[dme]\nspring = 1.0\n", ["[dme]: unknown table", "[dem]"]),
 }
 
 
