@@ -4,6 +4,7 @@
 // and the radix sort's radixSortHistogramD, radixSortScanD, radixSortScatterD.
 #include "particles_kernel_impl.cuh"
 #include "radixsort.cuh"
+#include "sph_kernel_impl.cuh"
 
 // sizeof(SimParams), then the byte offset of every field in declaration order:
 // the device half of the layout test against particles/params.py.

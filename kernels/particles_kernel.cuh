@@ -32,6 +32,21 @@ struct SimParams {
     float shear;
     float attraction;
     float boundaryDamping;
+
+    // ---- SPH (SI units; used only by sph_kernel_impl.cuh) ----
+    uint sphDim;           // 2 (x-y plane, z = 0) or 3
+    uint sphKernel;        // 0 Lucy quartic (thesis), 1 cubic spline, 2 Wendland C2
+    uint sphEos;           // 0 linear (thesis 2.8), 1 Tait
+    float sphH;            // smoothing length h (m)
+    float sphSupport;      // kernel support radius: h (Lucy) or 2h (m)
+    float sphKernelConst;  // alpha_d, the kernel's normalisation constant
+    float restDensity;     // rho_0 (kg/m^3)
+    float soundSpeed;      // c0 = Cs (m/s)
+    float taitGamma;       // gamma of Tait's equation
+    float taitB;           // B = c0^2 rho_0 / gamma (Pa)
+    float viscAlpha;       // Monaghan artificial viscosity alpha
+    float deltaSPH;        // density diffusion coefficient delta
+    float sphEta2;         // eta^2 = 0.01 h^2, regularises 1/r^2
 };
 
 // Every field in declaration order, for the layout probes (the host program in
@@ -52,6 +67,19 @@ struct SimParams {
     FIELD(damping)              \
     FIELD(shear)                \
     FIELD(attraction)           \
-    FIELD(boundaryDamping)
+    FIELD(boundaryDamping)      \
+    FIELD(sphDim)               \
+    FIELD(sphKernel)            \
+    FIELD(sphEos)               \
+    FIELD(sphH)                 \
+    FIELD(sphSupport)           \
+    FIELD(sphKernelConst)       \
+    FIELD(restDensity)          \
+    FIELD(soundSpeed)           \
+    FIELD(taitGamma)            \
+    FIELD(taitB)                \
+    FIELD(viscAlpha)            \
+    FIELD(deltaSPH)             \
+    FIELD(sphEta2)
 
 #endif  // PARTICLES_KERNEL_CUH

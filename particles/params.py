@@ -51,6 +51,20 @@ class SimParams(ctypes.Structure):
         ("shear", ctypes.c_float),
         ("attraction", ctypes.c_float),
         ("boundaryDamping", ctypes.c_float),
+        # ---- SPH (SI units), see particles/sph.py ----
+        ("sphDim", ctypes.c_uint32),
+        ("sphKernel", ctypes.c_uint32),
+        ("sphEos", ctypes.c_uint32),
+        ("sphH", ctypes.c_float),
+        ("sphSupport", ctypes.c_float),
+        ("sphKernelConst", ctypes.c_float),
+        ("restDensity", ctypes.c_float),
+        ("soundSpeed", ctypes.c_float),
+        ("taitGamma", ctypes.c_float),
+        ("taitB", ctypes.c_float),
+        ("viscAlpha", ctypes.c_float),
+        ("deltaSPH", ctypes.c_float),
+        ("sphEta2", ctypes.c_float),
     ]
 
     @classmethod

@@ -232,3 +232,58 @@ class CudaBackend:
         self.module.get_function("reportSimParamsLayoutD")((1,), (1,), (out,))
         n_fields = len(SimParams._fields_)
         return [int(v) for v in cp.asnumpy(out[:1 + n_fields])]
+
+    # -- SPH (kernels/sph_kernel_impl.cuh) -------------------------------------
+    SPH_BLOCK = 64
+
+    def _sph(self, name: str):
+        f = self._f.get(name)
+        if f is None:
+            f = self._f[name] = self.module.get_function(name)
+        return f
+
+    def _launch(self, name: str, n: int, args, block: int = 256) -> None:
+        blocks, threads = _blocks(n, block)
+        self._sph(name)((blocks,), (threads,), args)
+
+    def sph_reorder(self, sorted_rho, sorted_mass, sorted_type, grid_particle_index, rho, mass,
+                    ptype, num_particles: int) -> None:
+        self._launch("reorderSPHD", num_particles, (sorted_rho, sorted_mass, sorted_type,
+                                                    grid_particle_index, rho, mass, ptype,
+                                                    np.uint32(num_particles)))
+
+    def sph_density(self, densidad, kernel_sum, sorted_pos, sorted_mass, sorted_rho,
+                    grid_particle_index, cell_start, cell_end, num_particles: int) -> None:
+        self._launch("Densidad_updateD", num_particles,
+                     (densidad, kernel_sum, sorted_pos, sorted_mass, sorted_rho,
+                      grid_particle_index, cell_start, cell_end, np.uint32(num_particles)),
+                     self.SPH_BLOCK)
+
+    def sph_eos(self, press, rho, num_particles: int) -> None:
+        self._launch("eosD", num_particles, (press, rho, np.uint32(num_particles)))
+
+    def sph_wall_pressure(self, sorted_press, sorted_rho, sorted_pos, sorted_type, cell_start,
+                          cell_end, num_particles: int) -> None:
+        self._launch("wallPressureD", num_particles,
+                     (sorted_press, sorted_rho, sorted_pos, sorted_type, cell_start, cell_end,
+                      np.uint32(num_particles)), self.SPH_BLOCK)
+
+    def sph_forces(self, acc, drho, sorted_pos, sorted_vel, sorted_rho, sorted_press, sorted_mass,
+                   sorted_type, grid_particle_index, cell_start, cell_end,
+                   num_particles: int) -> None:
+        self._launch("collideSPHD", num_particles,
+                     (acc, drho, sorted_pos, sorted_vel, sorted_rho, sorted_press, sorted_mass,
+                      sorted_type, grid_particle_index, cell_start, cell_end,
+                      np.uint32(num_particles)), self.SPH_BLOCK)
+
+    def sph_predictor(self, pos_h, vel_h, rho_h, pos, vel, rho, acc, drho, ptype, half_dt: float,
+                      num_particles: int) -> None:
+        self._launch("sphPredictorD", num_particles,
+                     (pos_h, vel_h, rho_h, pos, vel, rho, acc, drho, ptype, np.float32(half_dt),
+                      np.uint32(num_particles)))
+
+    def sph_corrector(self, pos, vel, rho, rho_h, acc_h, drho_h, ptype, dt: float,
+                      num_particles: int) -> None:
+        self._launch("sphCorrectorD", num_particles,
+                     (pos, vel, rho, rho_h, acc_h, drho_h, ptype, np.float32(dt),
+                      np.uint32(num_particles)))

@@ -189,3 +189,226 @@ class ReferenceBackend:
         out = np.zeros((n, 4), dtype=_F)
         out[:, :3] = vel + force
         new_vel[grid_particle_index[:n]] = out
+
+    # -- SPH (twins of kernels/sph_kernel_impl.cuh) ----------------------------
+    # Same formulas and conventions as the kernels: inputs in sorted order,
+    # per-particle outputs to the unsorted slot, the same 27 (2D: 9) cells with
+    # the same hash wrap. Pair terms are float32; the sums over neighbours are
+    # accumulated in float64 (the tests allow 1e-5 relative on densities and
+    # 1e-4 on accelerations between this and the GPU).
+    def sph_pairs(self, sorted_pos, cell_start, cell_end, num_particles: int,
+                  include_self: bool = True):
+        """(i, j, d, r2) of every pair closer than the support found through the
+        neighbour cells; i, j sorted indices, d = pos_i - pos_j (float32)."""
+        p = self.params
+        n = num_particles
+        pos = sorted_pos[:n, :3].astype(_F)
+        gp = self.calc_grid_pos(pos).astype(np.int64)
+        zrange = (-1, 0, 1) if p.sphDim == 3 else (0,)
+        me = np.arange(n, dtype=np.int64)
+        ii, jj = [], []
+        for dz in zrange:
+            for dy in (-1, 0, 1):
+                for dx in (-1, 0, 1):
+                    h = self.calc_grid_hash(gp + np.array([dx, dy, dz]))
+                    start = cell_start[h]
+                    occupied = start != EMPTY_CELL
+                    s = np.where(occupied, start, 0).astype(np.int64)
+                    c = np.where(occupied, cell_end[h].astype(np.int64) - s, 0)
+                    total = int(c.sum())
+                    if total == 0:
+                        continue
+                    first = np.cumsum(c) - c
+                    i = np.repeat(me, c)
+                    j = np.repeat(s, c) + (np.arange(total, dtype=np.int64) - np.repeat(first, c))
+                    ii.append(i)
+                    jj.append(j)
+        if not ii:
+            e = np.zeros(0, dtype=np.int64)
+            return e, e, np.zeros((0, 3), _F), np.zeros(0, _F)
+        i = np.concatenate(ii)
+        j = np.concatenate(jj)
+        d = pos[i] - pos[j]
+        r2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
+        keep = np.sqrt(r2) < _F(p.sphSupport)
+        if not include_self:
+            keep &= i != j
+        return i[keep], j[keep], d[keep], r2[keep]
+
+    def sph_w(self, r: np.ndarray) -> np.ndarray:
+        """W(r) of the scene's kernel (float32), twin of sphW."""
+        p = self.params
+        h, a = _F(p.sphH), _F(p.sphKernelConst)
+        r = np.asarray(r, dtype=_F)
+        q = r / h
+        if p.sphKernel == 0:  # Lucy
+            u = _F(1.0) - q
+            w = a * (_F(1.0) + _F(3.0) * q) * (u * u * u)
+            return np.where(q >= 1, _F(0.0), w).astype(_F)
+        if p.sphKernel == 1:  # cubic spline
+            inner = a * (_F(1.0) - _F(1.5) * q * q + _F(0.75) * q * q * q)
+            u = _F(2.0) - q
+            outer = a * _F(0.25) * (u * u * u)
+            return np.where(q >= 2, _F(0.0), np.where(q < 1, inner, outer)).astype(_F)
+        u = _F(1.0) - _F(0.5) * q  # Wendland C2
+        w = a * (u * u) * (u * u) * (_F(2.0) * q + _F(1.0))
+        return np.where(q >= 2, _F(0.0), w).astype(_F)
+
+    def sph_f(self, r: np.ndarray) -> np.ndarray:
+        """F(r) = W'(r) / r (float32), twin of sphF: grad_i W_ij = F (r_i - r_j)."""
+        p = self.params
+        h, a = _F(p.sphH), _F(p.sphKernelConst)
+        r = np.asarray(r, dtype=_F)
+        q = r / h
+        h2 = h * h
+        if p.sphKernel == 0:
+            u = _F(1.0) - q
+            return np.where(q >= 1, _F(0.0), _F(-12.0) * a * (u * u) / h2).astype(_F)
+        if p.sphKernel == 1:
+            inner = a * (_F(-3.0) + _F(2.25) * q) / h2
+            u = _F(2.0) - q
+            with np.errstate(divide="ignore", invalid="ignore"):
+                outer = _F(-0.75) * a * (u * u) / (h2 * q)
+            return np.where(q >= 2, _F(0.0), np.where(q < 1, inner, outer)).astype(_F)
+        u = _F(1.0) - _F(0.5) * q
+        return np.where(q >= 2, _F(0.0), _F(-5.0) * a * (u * u * u) / h2).astype(_F)
+
+    def sph_pressure(self, rho: np.ndarray) -> np.ndarray:
+        """EOS: thesis (2.8) P = Cs^2 (rho - rho_0), or Tait."""
+        p = self.params
+        rho = np.asarray(rho, dtype=_F)
+        if p.sphEos == 1:
+            return (_F(p.taitB) * (np.power(rho / _F(p.restDensity), _F(p.taitGamma)) - _F(1.0))
+                    ).astype(_F)
+        c = _F(p.soundSpeed)
+        return (c * c * (rho - _F(p.restDensity))).astype(_F)
+
+    def sph_density_of(self, press: np.ndarray) -> np.ndarray:
+        p = self.params
+        press = np.asarray(press, dtype=_F)
+        if p.sphEos == 1:
+            return (_F(p.restDensity) * np.power(press / _F(p.taitB) + _F(1.0),
+                                                  _F(1.0) / _F(p.taitGamma))).astype(_F)
+        c = _F(p.soundSpeed)
+        return (_F(p.restDensity) + press / (c * c)).astype(_F)
+
+    def sph_reorder(self, sorted_rho, sorted_mass, sorted_type, grid_particle_index, rho, mass,
+                    ptype, num_particles: int) -> None:
+        idx = grid_particle_index[:num_particles]
+        sorted_rho[:num_particles] = rho[idx]
+        sorted_mass[:num_particles] = mass[idx]
+        sorted_type[:num_particles] = ptype[idx]
+
+    def sph_density(self, densidad, kernel_sum, sorted_pos, sorted_mass, sorted_rho,
+                    grid_particle_index, cell_start, cell_end, num_particles: int) -> None:
+        """Densidad_updateD: sum_j m_j W_ij (self included) and sum_j (m_j/rho_j) W_ij."""
+        n = num_particles
+        i, j, _d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n)
+        w = self.sph_w(np.sqrt(r2))
+        mass = sorted_mass[:n].astype(_F)
+        dens = np.bincount(i, weights=(w * mass[j]).astype(np.float64), minlength=n)
+        vol = (mass / sorted_rho[:n].astype(_F)).astype(_F)
+        ksum = np.bincount(i, weights=(w * vol[j]).astype(np.float64), minlength=n)
+        out = grid_particle_index[:n]
+        densidad[out] = dens.astype(_F)
+        kernel_sum[out] = ksum.astype(_F)
+
+    def sph_eos(self, press, rho, num_particles: int) -> None:
+        press[:num_particles] = self.sph_pressure(rho[:num_particles])
+
+    def sph_wall_pressure(self, sorted_press, sorted_rho, sorted_pos, sorted_type, cell_start,
+                          cell_end, num_particles: int) -> None:
+        """wallPressureD (Adami et al. 2012), in place on the sorted arrays."""
+        n = num_particles
+        ptype = sorted_type[:n]
+        i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n)
+        use = (ptype[i] == 1) & (ptype[j] == 0)
+        i, j, d, r2 = i[use], j[use], d[use], r2[use]
+        w = self.sph_w(np.sqrt(r2))
+        g = self.params.gravity.as_array()
+        gd = d[:, 0] * g[0] + d[:, 1] * g[1] + d[:, 2] * g[2]
+        sum_w = np.bincount(i, weights=w.astype(np.float64), minlength=n)
+        sum_p = np.bincount(i, weights=(sorted_press[j] * w).astype(np.float64), minlength=n)
+        sum_g = np.bincount(i, weights=(sorted_rho[j] * gd * w).astype(np.float64), minlength=n)
+        walls = ptype == 1
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pw = np.where(sum_w > 0, np.maximum((sum_p + sum_g) / sum_w, 0.0), 0.0).astype(_F)
+        sorted_press[:n][walls] = pw[walls]
+        sorted_rho[:n][walls] = self.sph_density_of(pw[walls])
+
+    def sph_forces(self, acc, drho, sorted_pos, sorted_vel, sorted_rho, sorted_press, sorted_mass,
+                   sorted_type, grid_particle_index, cell_start, cell_end,
+                   num_particles: int) -> None:
+        """collideSPHD: acceleration (+ gravity; w = the viscous time-step term) and drho/dt."""
+        p = self.params
+        n = num_particles
+        ptype = sorted_type[:n]
+        i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n, include_self=False)
+        use = ptype[i] == 0
+        i, j, d, r2 = i[use], j[use], d[use], r2[use]
+        r = np.sqrt(r2)
+        F = self.sph_f(r)
+        grad = d * F[:, None]
+        vel = sorted_vel[:n, :3].astype(_F).copy()
+        vel[ptype == 1] = 0.0
+        vij = vel[i] - vel[j]
+        vr = vij[:, 0] * d[:, 0] + vij[:, 1] * d[:, 1] + vij[:, 2] * d[:, 2]
+        h = _F(p.sphH)
+        mu = h * vr / (r2 + _F(p.sphEta2))
+        rho = sorted_rho[:n].astype(_F)
+        press = sorted_press[:n].astype(_F)
+        mass = sorted_mass[:n].astype(_F)
+        visc = np.where(vr < 0, -_F(p.viscAlpha) * _F(p.soundSpeed) * mu /
+                        (_F(0.5) * (rho[i] + rho[j])), _F(0.0)).astype(_F)
+        term = press[i] / (rho[i] * rho[i]) + press[j] / (rho[j] * rho[j]) + visc
+        pair_acc = grad * (-mass[j] * term)[:, None]
+        pair_drho = mass[j] * (vij[:, 0] * grad[:, 0] + vij[:, 1] * grad[:, 1] +
+                               vij[:, 2] * grad[:, 2])
+        if p.deltaSPH > 0:
+            c0 = _F(p.soundSpeed)
+            g = p.gravity.as_array()
+            dji = -d
+            rho_h = _F(p.restDensity) * (g[0] * dji[:, 0] + g[1] * dji[:, 1] + g[2] * dji[:, 2]) \
+                / (c0 * c0)
+            psi = _F(2.0) * (rho[j] - rho[i] - rho_h) * (-F) * r2 / (r2 + _F(p.sphEta2))
+            diff = _F(p.deltaSPH) * h * c0 * psi * (mass[j] / rho[j])
+            pair_drho = pair_drho + np.where(ptype[j] == 0, diff, _F(0.0))
+        out = np.zeros((n, 4), dtype=np.float64)
+        for k in range(3):
+            out[:, k] = np.bincount(i, weights=pair_acc[:, k].astype(np.float64), minlength=n)
+        g = p.gravity.as_array().astype(np.float64)
+        fluid = ptype == 0
+        out[fluid, :3] += g
+        vmax = np.zeros(n, dtype=np.float64)
+        np.maximum.at(vmax, i, np.abs(mu).astype(np.float64))
+        out[:, 3] = vmax
+        dr = np.bincount(i, weights=pair_drho.astype(np.float64), minlength=n)
+        out[~fluid] = 0.0
+        dr[~fluid] = 0.0
+        slot = grid_particle_index[:n]
+        acc[slot] = out.astype(_F)
+        drho[slot] = dr.astype(_F)
+
+    def sph_predictor(self, pos_h, vel_h, rho_h, pos, vel, rho, acc, drho, ptype, half_dt: float,
+                      num_particles: int) -> None:
+        n = num_particles
+        hdt = _F(half_dt)
+        fluid = ptype[:n] == 0
+        pos_h[:n] = pos[:n]
+        vel_h[:n] = vel[:n]
+        rho_h[:n] = rho[:n]
+        pos_h[:n, :3][fluid] = pos[:n, :3][fluid] + hdt * vel[:n, :3][fluid]
+        vel_h[:n, :3][fluid] = vel[:n, :3][fluid] + hdt * acc[:n, :3][fluid]
+        rho_h[:n][fluid] = rho[:n][fluid] + hdt * drho[:n][fluid]
+
+    def sph_corrector(self, pos, vel, rho, rho_h, acc_h, drho_h, ptype, dt: float,
+                      num_particles: int) -> None:
+        n = num_particles
+        dt = _F(dt)
+        f = ptype[:n] == 0
+        v = vel[:n, :3][f]
+        vn = v + dt * acc_h[:n, :3][f]
+        pos[:n, :3][f] = pos[:n, :3][f] + (_F(0.5) * dt) * (v + vn)
+        vel[:n, :3][f] = vn
+        eps = -drho_h[:n][f] / rho_h[:n][f] * dt
+        rho[:n][f] = rho[:n][f] * (_F(2.0) - eps) / (_F(2.0) + eps)

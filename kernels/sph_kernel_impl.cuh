@@ -1,0 +1,350 @@
+// SPH device code: the seed thesis's kernels done right, plus what a weakly
+// compressible fluid needs (Wendland C2 / cubic spline, continuity density
+// with delta-SPH diffusion, Monaghan viscosity, Adami wall pressures, a
+// symplectic integrator). SI units; the grid's cellSize is the kernel support.
+//
+// Every kernel here has a NumPy twin in particles/backends/reference.py
+// (section "SPH"); tests/test_sph_gpu.py compares them on random states.
+//
+// Conventions (as in the sample): inputs are in sorted (cell) order, outputs
+// that belong to a particle are written to its original (unsorted) slot.
+// Particle type: 0 = fluid, 1 = wall (fixed boundary particle).
+#ifndef SPH_KERNEL_IMPL_CUH
+#define SPH_KERNEL_IMPL_CUH
+
+#include "particles_kernel_impl.cuh"
+
+#define SPH_FLUID 0u
+#define SPH_WALL 1u
+#define SPH_KERNEL_LUCY 0u
+#define SPH_KERNEL_CUBIC 1u
+#define SPH_KERNEL_WENDLAND 2u
+#define SPH_EOS_LINEAR 0u
+#define SPH_EOS_TAIT 1u
+
+__device__ __forceinline__ float3 sphSub(float3 a, float3 b) { return a - b; }
+
+// ---- kernel functions: W(r) and F(r) with grad_i W_ij = F(r) (r_i - r_j) -------
+// q = r / h. Lucy (thesis 2.6): support h. Cubic spline, Wendland C2: support 2h.
+__device__ float sphW(float r)
+{
+    const float h = cudaParams.sphH;
+    const float a = cudaParams.sphKernelConst;
+    const float q = r / h;
+    if (cudaParams.sphKernel == SPH_KERNEL_LUCY) {
+        if (q >= 1.0f) return 0.0f;
+        float u = 1.0f - q;
+        return a * (1.0f + 3.0f * q) * (u * u * u);
+    } else if (cudaParams.sphKernel == SPH_KERNEL_CUBIC) {
+        if (q >= 2.0f) return 0.0f;
+        if (q < 1.0f) return a * (1.0f - 1.5f * q * q + 0.75f * q * q * q);
+        float u = 2.0f - q;
+        return a * 0.25f * (u * u * u);
+    } else {
+        if (q >= 2.0f) return 0.0f;
+        float u = 1.0f - 0.5f * q;
+        return a * (u * u) * (u * u) * (2.0f * q + 1.0f);
+    }
+}
+
+// F(r) = (dW/dr) / r; the thesis's derivative (2.7) is dW/dq = -12 alpha q (1-q)^2.
+__device__ float sphF(float r)
+{
+    const float h = cudaParams.sphH;
+    const float a = cudaParams.sphKernelConst;
+    const float q = r / h;
+    const float h2 = h * h;
+    if (cudaParams.sphKernel == SPH_KERNEL_LUCY) {
+        if (q >= 1.0f) return 0.0f;
+        float u = 1.0f - q;
+        return -12.0f * a * (u * u) / h2;
+    } else if (cudaParams.sphKernel == SPH_KERNEL_CUBIC) {
+        if (q >= 2.0f) return 0.0f;
+        if (q < 1.0f) return a * (-3.0f + 2.25f * q) / h2;
+        float u = 2.0f - q;
+        return -0.75f * a * (u * u) / (h2 * q);
+    } else {
+        if (q >= 2.0f) return 0.0f;
+        float u = 1.0f - 0.5f * q;
+        return -5.0f * a * (u * u * u) / h2;
+    }
+}
+
+// ---- equations of state -----------------------------------------------------
+// thesis (2.8): P = Cs^2 (rho - rho_0)
+__device__ float eosLinear(float rho)
+{
+    return cudaParams.soundSpeed * cudaParams.soundSpeed * (rho - cudaParams.restDensity);
+}
+
+// Tait: P = B ((rho / rho_0)^gamma - 1), B = c0^2 rho_0 / gamma
+__device__ float eosTait(float rho)
+{
+    return cudaParams.taitB * (powf(rho / cudaParams.restDensity, cudaParams.taitGamma) - 1.0f);
+}
+
+__device__ float sphPressure(float rho)
+{
+    return cudaParams.sphEos == SPH_EOS_TAIT ? eosTait(rho) : eosLinear(rho);
+}
+
+// inverse equation of state: the density that has pressure p
+__device__ float sphDensityOf(float p)
+{
+    if (cudaParams.sphEos == SPH_EOS_TAIT)
+        return cudaParams.restDensity * powf(p / cudaParams.taitB + 1.0f, 1.0f / cudaParams.taitGamma);
+    return cudaParams.restDensity + p / (cudaParams.soundSpeed * cudaParams.soundSpeed);
+}
+
+// gather the SPH per-particle data into sorted order ("masses sorted with the positions")
+extern "C" __global__ void reorderSPHD(float *sortedRho, float *sortedMass, uint *sortedType,
+                                       const uint *gridParticleIndex, const float *rho,
+                                       const float *mass, const uint *type, uint numParticles)
+{
+    uint index = blockIdx.x * blockDim.x + threadIdx.x;
+    if (index >= numParticles) return;
+    uint s = gridParticleIndex[index];
+    sortedRho[index] = rho[s];
+    sortedMass[index] = mass[s];
+    sortedType[index] = type[s];
+}
+
+// ---- density by summation (thesis section 2.4) ------------------------------
+// "Densidad entre particulas" = density between particles: one pair's term m_j W(r_ij)
+__device__ float Densidad_entre_particulas(float3 pos, float3 pos2, float masa2)
+{
+    float r = length(sphSub(pos, pos2));
+    return sphW(r) * masa2;
+}
+
+// "Densidad de la celda" = density of one cell: sum over the particles of one
+// neighbour cell, the particle itself INCLUDED; also sums the kernel sum
+// sum_j (m_j / rho_j) W_ij used for the Shepard normalisation.
+__device__ float Densidad_Cell(int3 gridPos, float3 pos, const float4 *sortedPos,
+                               const float *sortedMass, const float *sortedRho,
+                               const uint *cellStart, const uint *cellEnd, float &kernelSum)
+{
+    uint gridHash = calcGridHash(gridPos);
+    uint startIndex = cellStart[gridHash];
+    float Densidad = 0.0f;
+    if (startIndex != 0xffffffff) {
+        uint endIndex = cellEnd[gridHash];
+        for (uint j = startIndex; j < endIndex; j++) {
+            float3 pos2 = make_float3(sortedPos[j]);
+            float masa2 = sortedMass[j];
+            Densidad += Densidad_entre_particulas(pos, pos2, masa2);
+            kernelSum += Densidad_entre_particulas(pos, pos2, masa2 / sortedRho[j]);
+        }
+    }
+    return Densidad;
+}
+
+// "Actualizar densidad" = update density: 27 (9 in 2D) neighbour cells; writes the
+// plain summation sum_j m_j W_ij and the kernel sum sum_j V_j W_ij (V_j = m_j / rho_j)
+// to the particle's unsorted slot. rho = densidad / kernelSum is the Shepard-
+// normalised density.
+extern "C" __global__ void Densidad_updateD(float *densidad,          // output, unsorted
+                                            float *kernelSum,         // output, unsorted
+                                            const float4 *sortedPos, const float *sortedMass,
+                                            const float *sortedRho,   // for the volumes m/rho
+                                            const uint *gridParticleIndex,
+                                            const uint *cellStart, const uint *cellEnd,
+                                            uint numParticles)
+{
+    uint index = blockIdx.x * blockDim.x + threadIdx.x;
+    if (index >= numParticles) return;
+    float3 pos = make_float3(sortedPos[index]);
+    int3 gridPos = calcGridPos(pos);
+    int zr = cudaParams.sphDim == 3 ? 1 : 0;
+    float Densidad = 0.0f;
+    float sumW = 0.0f;
+    for (int z = -zr; z <= zr; z++)
+        for (int y = -1; y <= 1; y++)
+            for (int x = -1; x <= 1; x++) {
+                int3 neighbourPos = gridPos + make_int3(x, y, z);
+                Densidad += Densidad_Cell(neighbourPos, pos, sortedPos, sortedMass, sortedRho,
+                                          cellStart, cellEnd, sumW);
+            }
+    uint originalIndex = gridParticleIndex[index];
+    densidad[originalIndex] = Densidad;
+    kernelSum[originalIndex] = sumW;
+}
+
+// pressure from density (any order, elementwise): (2.8) or Tait
+extern "C" __global__ void eosD(float *press, const float *rho, uint numParticles)
+{
+    uint index = blockIdx.x * blockDim.x + threadIdx.x;
+    if (index >= numParticles) return;
+    press[index] = sphPressure(rho[index]);
+}
+
+// ---- walls: Adami, Hu & Adams (2012) pressure of the wall particles ----------------
+// p_w = (sum_f p_f W_wf + g . sum_f rho_f (r_w - r_f) W_wf) / sum_f W_wf (walls at
+// rest), clamped at 0 (no suction); rho_w from the inverse EOS. In place on the
+// sorted arrays, for wall particles only (walls read only fluid entries).
+extern "C" __global__ void wallPressureD(float *sortedPress, float *sortedRho,
+                                         const float4 *sortedPos, const uint *sortedType,
+                                         const uint *cellStart, const uint *cellEnd,
+                                         uint numParticles)
+{
+    uint index = blockIdx.x * blockDim.x + threadIdx.x;
+    if (index >= numParticles) return;
+    if (sortedType[index] != SPH_WALL) return;
+    float3 pos = make_float3(sortedPos[index]);
+    int3 gridPos = calcGridPos(pos);
+    int zr = cudaParams.sphDim == 3 ? 1 : 0;
+    float sumW = 0.0f, sumP = 0.0f, sumG = 0.0f;
+    for (int z = -zr; z <= zr; z++)
+        for (int y = -1; y <= 1; y++)
+            for (int x = -1; x <= 1; x++) {
+                uint gridHash = calcGridHash(gridPos + make_int3(x, y, z));
+                uint startIndex = cellStart[gridHash];
+                if (startIndex == 0xffffffff) continue;
+                uint endIndex = cellEnd[gridHash];
+                for (uint j = startIndex; j < endIndex; j++) {
+                    if (sortedType[j] != SPH_FLUID) continue;
+                    float3 d = sphSub(pos, make_float3(sortedPos[j]));
+                    float w = sphW(length(d));
+                    sumW += w;
+                    sumP += sortedPress[j] * w;
+                    sumG += sortedRho[j] * dot(cudaParams.gravity, d) * w;
+                }
+            }
+    float p = 0.0f;
+    if (sumW > 0.0f) p = fmaxf((sumP + sumG) / sumW, 0.0f);
+    sortedPress[index] = p;
+    sortedRho[index] = sphDensityOf(p);
+}
+
+// ---- forces: collideSPH -----------------------------------------------------
+// One pair's contribution to particle A: the symmetric pressure acceleration
+// -m_B (P_A/rho_A^2 + P_B/rho_B^2 + Pi_AB) grad_A W (thesis 2.32, correct gradient),
+// Monaghan's artificial viscosity Pi_AB, and to drho/dt the continuity term
+// m_B v_AB . grad_A W plus the delta-SPH density diffusion (fluid pairs only,
+// hydrostatic part removed as in Fourtakas et al. 2019).
+__device__ void collideSPH(float3 posA, float3 posB, float3 velA, float3 velB,
+                           float rhoA, float rhoB, float pressA, float pressB, float massB,
+                           uint typeB, float3 &acc, float &drho, float &viscDt)
+{
+    float3 rAB = sphSub(posA, posB);
+    float r2 = dot(rAB, rAB);
+    float r = sqrtf(r2);
+    if (r >= cudaParams.sphSupport) return;
+    float F = sphF(r);
+    float3 gradW = rAB * F;
+    float3 vAB = sphSub(velA, velB);
+    float vr = dot(vAB, rAB);
+    float h = cudaParams.sphH;
+    float mu = h * vr / (r2 + cudaParams.sphEta2);
+    float visc = 0.0f;
+    if (vr < 0.0f)
+        visc = -cudaParams.viscAlpha * cudaParams.soundSpeed * mu / (0.5f * (rhoA + rhoB));
+    float term = pressA / (rhoA * rhoA) + pressB / (rhoB * rhoB) + visc;
+    acc += gradW * (-massB * term);
+    drho += massB * dot(vAB, gradW);
+    if (typeB == SPH_FLUID && cudaParams.deltaSPH > 0.0f) {
+        float c0 = cudaParams.soundSpeed;
+        float rhoH = cudaParams.restDensity * dot(cudaParams.gravity, sphSub(posB, posA)) / (c0 * c0);
+        float psi = 2.0f * (rhoB - rhoA - rhoH) * (-F) * r2 / (r2 + cudaParams.sphEta2);
+        drho += cudaParams.deltaSPH * h * c0 * psi * (massB / rhoB);
+    }
+    viscDt = fmaxf(viscDt, fabsf(mu));
+}
+
+__device__ void collideSPHCell(int3 gridPos, uint index, float3 pos, float3 vel, float rho,
+                               float press, const float4 *sortedPos, const float4 *sortedVel,
+                               const float *sortedRho, const float *sortedPress,
+                               const float *sortedMass, const uint *sortedType,
+                               const uint *cellStart, const uint *cellEnd,
+                               float3 &acc, float &drho, float &viscDt)
+{
+    uint gridHash = calcGridHash(gridPos);
+    uint startIndex = cellStart[gridHash];
+    if (startIndex == 0xffffffff) return;
+    uint endIndex = cellEnd[gridHash];
+    for (uint j = startIndex; j < endIndex; j++) {
+        if (j == index) continue;
+        uint typeB = sortedType[j];
+        float3 velB = typeB == SPH_WALL ? make_float3(0.0f) : make_float3(sortedVel[j]);
+        collideSPH(pos, make_float3(sortedPos[j]), vel, velB, rho, sortedRho[j], press,
+                   sortedPress[j], sortedMass[j], typeB, acc, drho, viscDt);
+    }
+}
+
+// acceleration (with gravity; w = max_j |h v_ij . r_ij / (r_ij^2 + eta^2)| for the time
+// step) and drho/dt of every fluid particle, to the unsorted slot; walls get zeros.
+extern "C" __global__ void collideSPHD(float4 *acc, float *drho, const float4 *sortedPos,
+                                       const float4 *sortedVel, const float *sortedRho,
+                                       const float *sortedPress, const float *sortedMass,
+                                       const uint *sortedType, const uint *gridParticleIndex,
+                                       const uint *cellStart, const uint *cellEnd,
+                                       uint numParticles)
+{
+    uint index = blockIdx.x * blockDim.x + threadIdx.x;
+    if (index >= numParticles) return;
+    uint originalIndex = gridParticleIndex[index];
+    if (sortedType[index] != SPH_FLUID) {
+        acc[originalIndex] = make_float4(0.0f, 0.0f, 0.0f, 0.0f);
+        drho[originalIndex] = 0.0f;
+        return;
+    }
+    float3 pos = make_float3(sortedPos[index]);
+    float3 vel = make_float3(sortedVel[index]);
+    float rho = sortedRho[index];
+    float press = sortedPress[index];
+    int3 gridPos = calcGridPos(pos);
+    int zr = cudaParams.sphDim == 3 ? 1 : 0;
+    float3 a = make_float3(0.0f);
+    float d = 0.0f, viscDt = 0.0f;
+    for (int z = -zr; z <= zr; z++)
+        for (int y = -1; y <= 1; y++)
+            for (int x = -1; x <= 1; x++)
+                collideSPHCell(gridPos + make_int3(x, y, z), index, pos, vel, rho, press,
+                               sortedPos, sortedVel, sortedRho, sortedPress, sortedMass,
+                               sortedType, cellStart, cellEnd, a, d, viscDt);
+    a += cudaParams.gravity;
+    acc[originalIndex] = make_float4(a, viscDt);
+    drho[originalIndex] = d;
+}
+
+// ---- symplectic integrator (predictor / corrector, as DualSPHysics) -----------
+// predictor: half state from state n and its derivatives (unsorted arrays)
+extern "C" __global__ void sphPredictorD(float4 *posH, float4 *velH, float *rhoH,
+                                         const float4 *pos, const float4 *vel, const float *rho,
+                                         const float4 *acc, const float *drho, const uint *type,
+                                         float halfDt, uint numParticles)
+{
+    uint index = blockIdx.x * blockDim.x + threadIdx.x;
+    if (index >= numParticles) return;
+    float4 p = pos[index], v = vel[index];
+    if (type[index] != SPH_FLUID) {
+        posH[index] = p;
+        velH[index] = v;
+        rhoH[index] = rho[index];
+        return;
+    }
+    float4 a = acc[index];
+    posH[index] = make_float4(p.x + halfDt * v.x, p.y + halfDt * v.y, p.z + halfDt * v.z, p.w);
+    velH[index] = make_float4(v.x + halfDt * a.x, v.y + halfDt * a.y, v.z + halfDt * a.z, v.w);
+    rhoH[index] = rho[index] + halfDt * drho[index];
+}
+
+// corrector: state n+1 from state n and the derivatives at the half state
+extern "C" __global__ void sphCorrectorD(float4 *pos, float4 *vel, float *rho, const float *rhoH,
+                                         const float4 *accH, const float *drhoH, const uint *type,
+                                         float dt, uint numParticles)
+{
+    uint index = blockIdx.x * blockDim.x + threadIdx.x;
+    if (index >= numParticles) return;
+    if (type[index] != SPH_FLUID) return;
+    float4 p = pos[index], v = vel[index], a = accH[index];
+    float3 vn = make_float3(v.x + dt * a.x, v.y + dt * a.y, v.z + dt * a.z);
+    float hdt = 0.5f * dt;
+    pos[index] = make_float4(p.x + hdt * (v.x + vn.x), p.y + hdt * (v.y + vn.y),
+                             p.z + hdt * (v.z + vn.z), p.w);
+    vel[index] = make_float4(vn, v.w);
+    float eps = -drhoH[index] / rhoH[index] * dt;
+    rho[index] = rho[index] * (2.0f - eps) / (2.0f + eps);
+}
+
+#endif  // SPH_KERNEL_IMPL_CUH

@@ -1,0 +1,515 @@
+"""SPH set-up and time stepping (SI units): scenes, hydrostatic masses, h, alpha_d, c0, dt.
+
+The seed thesis (../shared/reference/thesis-sph.md) computed the density and
+pressure of a static water column with the Lucy kernel at h = 2 dx and the
+linear equation of state (2.8); ``thesis_tank`` is that case. ``hydrostatic``
+and ``dambreak`` run the weakly compressible scheme DualSPHysics uses by
+default: Wendland C2, continuity density with delta-SPH diffusion, Tait's
+equation, Monaghan viscosity, a symplectic predictor-corrector and a variable
+time step; walls are fixed boundary particles whose pressure is extrapolated
+from the fluid (Adami, Hu & Adams 2012).
+
+Scenes are plain data (``SPHScene``); ``build_particles`` turns one into arrays
+and ``SPHSystem`` runs it on a backend. 2D scenes live in the x-y plane
+(z = 0, gravity along -y) with 2D kernel constants.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .backends import make_backend
+from .params import Float3, SimParams, Uint3
+
+FLUID, WALL = 0, 1
+KERNELS = {"lucy": 0, "cubic": 1, "wendland": 2}
+EOSES = {"linear": 0, "tait": 1}
+DENSITY_MODES = ("summation", "continuity")
+MAX_GRID_CELLS = 2 ** 24
+
+
+class SPHDivergence(RuntimeError):
+    """A run stopped because a particle's state left the allowed range."""
+
+    def __init__(self, step: int, index: int, quantity: str, value, message: str):
+        super().__init__(message)
+        self.step, self.index, self.quantity, self.value = step, index, quantity, value
+
+
+# -- scenes --------------------------------------------------------------------
+@dataclass(frozen=True)
+class SPHScene:
+    """One SPH case, all lengths in m, densities in kg/m^3, pressures in Pa."""
+
+    name: str
+    kind: str                      # "block" (thesis), "hydrostatic", "dambreak"
+    dim: int = 2
+    dx: float = 0.05               # particle spacing
+    fluid_size: tuple = (1.0, 1.0, 0.0)   # fluid block (x, y, z); z unused in 2D
+    tank_size: tuple = (1.0, 1.0, 0.0)    # inner tank (x, y, z); 0 = no tank (thesis)
+    wall_layers: int = 3
+    kernel: str = "wendland"
+    h_factor: float = 2 ** 0.5     # h = h_factor * dx (DualSPHysics: coefh sqrt(d) dx)
+    eos: str = "tait"
+    density_mode: str = "continuity"
+    rest_density: float = 1000.0
+    sound_speed: float | None = None   # None: coef_sound * sqrt(g * fluid height)
+    coef_sound: float = 10.0
+    tait_gamma: float = 7.0
+    gravity: float = 9.8
+    specific_weight: float | None = None   # gamma = rho_0 g for the initial pressures
+    visc_alpha: float = 0.02
+    delta_sph: float = 0.1
+    cfl: float = 0.2
+    fixed_dt: float | None = None
+    t_end: float = 1.0
+    centre: tuple | None = None    # thesis: the block is centred on the origin
+
+    def replace(self, **changes) -> "SPHScene":
+        return dataclasses.replace(self, **changes)
+
+    # derived quantities ------------------------------------------------------
+    @property
+    def fluid_height(self) -> float:
+        return float(self.fluid_size[1])
+
+    @property
+    def h(self) -> float:
+        return self.h_factor * self.dx
+
+    @property
+    def support(self) -> float:
+        return self.h if self.kernel == "lucy" else 2.0 * self.h
+
+    @property
+    def c0(self) -> float:
+        if self.sound_speed is not None:
+            return float(self.sound_speed)
+        return self.coef_sound * math.sqrt(self.gravity * self.fluid_height)
+
+    @property
+    def gamma_w(self) -> float:
+        """Specific weight (N/m^3): the thesis's gamma = 9800."""
+        return self.specific_weight if self.specific_weight is not None \
+            else self.rest_density * self.gravity
+
+    def stable_dt(self) -> float:
+        """The largest stable step at rest: CFL * min(h / c0, sqrt(h / g))."""
+        return self.cfl * min(self.h / self.c0, math.sqrt(self.h / self.gravity))
+
+
+def kernel_constant(kernel: str, dim: int, h: float) -> float:
+    """alpha_d of W = alpha_d f(q): Lucy (2.25) 105/(16 pi h^3) in 3D, 5/(pi h^2) in 2D;
+    cubic spline 1/(pi h^3), 10/(7 pi h^2); Wendland C2 21/(16 pi h^3), 7/(4 pi h^2)."""
+    table = {("lucy", 3): 105.0 / (16.0 * math.pi), ("lucy", 2): 5.0 / math.pi,
+             ("cubic", 3): 1.0 / math.pi, ("cubic", 2): 10.0 / (7.0 * math.pi),
+             ("wendland", 3): 21.0 / (16.0 * math.pi), ("wendland", 2): 7.0 / (4.0 * math.pi)}
+    if (kernel, dim) not in table:
+        raise ValueError(f"kernel must be one of {tuple(KERNELS)} and dim 2 or 3; "
+                         f"got {kernel!r}, {dim}")
+    return table[(kernel, dim)] / h ** dim
+
+
+def thesis_tank() -> SPHScene:
+    """The thesis's static case: 1000 particles (10 per axis) in the 2 m cube, Lucy at
+    h = 2 dx, P = Cs^2 (rho - rho_0) with Cs = 100, gamma = 9800, g = 9.8."""
+    n = 10
+    dx = 2.0 / (n - 1)  # eq. 3.1
+    return SPHScene(name="thesis-tank", kind="block", dim=3, dx=dx,
+                    fluid_size=(n * dx, n * dx, n * dx), tank_size=(0.0, 0.0, 0.0),
+                    wall_layers=0, kernel="lucy", h_factor=2.0, eos="linear",
+                    density_mode="summation", rest_density=1000.0, sound_speed=100.0,
+                    gravity=9.8, specific_weight=9800.0, visc_alpha=0.0, delta_sph=0.0,
+                    centre=(0.0, 0.0, 0.0), t_end=0.0)
+
+
+def hydrostatic(resolution: int = 20, height: float = 1.0) -> SPHScene:
+    """Water at rest in an open tank (2D, width = depth), ``resolution`` particles deep."""
+    resolution = _check_resolution(resolution)
+    dx = height / resolution
+    return SPHScene(name="hydrostatic", kind="hydrostatic", dim=2, dx=dx,
+                    fluid_size=(height, height, 0.0), tank_size=(height, 1.2 * height, 0.0),
+                    visc_alpha=0.05, t_end=3.0 * math.sqrt(height / 9.8))
+
+
+def dambreak(resolution: int = 20, length: float = 1.0) -> SPHScene:
+    """A column L wide and 2L high at the left end of a tank 4L long (2D, Koshizuka & Oka);
+    ``resolution`` particles across L."""
+    resolution = _check_resolution(resolution)
+    dx = length / resolution
+    return SPHScene(name="dambreak", kind="dambreak", dim=2, dx=dx,
+                    fluid_size=(length, 2.0 * length, 0.0),
+                    tank_size=(4.0 * length, 2.5 * length, 0.0), coef_sound=10.0,
+                    visc_alpha=0.02, t_end=2.6 / math.sqrt(2.0 * 9.8 / length))
+
+
+SCENES = {"thesis-tank": thesis_tank, "hydrostatic": hydrostatic, "dambreak": dambreak}
+
+
+def _check_resolution(resolution) -> int:
+    if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)):
+        raise TypeError(f"resolution must be an integer, got {resolution!r}")
+    if not 4 <= resolution <= 2000:
+        raise ValueError(f"resolution must be in [4, 2000] particles, got {resolution}")
+    return int(resolution)
+
+
+# -- the thesis's hydrostatic initial state (eqs. 3.3-3.6) ---------------------------
+def hydrostatic_depth(y: np.ndarray, y_top: float, dx: float) -> np.ndarray:
+    """dZ = y_top + dx/2 - y: the free surface lies half a spacing above the top layer."""
+    return y_top + 0.5 * dx - np.asarray(y, dtype=np.float64)
+
+
+def hydrostatic_pressure(depth, gamma_w: float) -> np.ndarray:
+    """(3.3) P = gamma dZ."""
+    return gamma_w * np.asarray(depth, dtype=np.float64)
+
+
+def hydrostatic_density(depth, scene: SPHScene) -> np.ndarray:
+    """(3.4-3.5) the density whose EOS pressure is gamma dZ: linear (rho = (gamma dZ +
+    Cs^2 rho_0) / Cs^2) or Tait's inverse."""
+    p = hydrostatic_pressure(depth, scene.gamma_w)
+    if scene.eos == "linear":
+        return (p + scene.c0 ** 2 * scene.rest_density) / scene.c0 ** 2
+    b = scene.c0 ** 2 * scene.rest_density / scene.tait_gamma
+    return scene.rest_density * (p / b + 1.0) ** (1.0 / scene.tait_gamma)
+
+
+def hydrostatic_mass(depth, scene: SPHScene) -> np.ndarray:
+    """(3.6) m = dx^d rho."""
+    return scene.dx ** scene.dim * hydrostatic_density(depth, scene)
+
+
+# -- particles -----------------------------------------------------------------
+@dataclass
+class Particles:
+    pos: np.ndarray      # (N, 4) float32
+    vel: np.ndarray      # (N, 4) float32
+    rho: np.ndarray      # (N,) float32
+    mass: np.ndarray     # (N,) float32
+    ptype: np.ndarray    # (N,) uint32: 0 fluid, 1 wall
+    layer: np.ndarray    # (N,) int32: fluid row from the top (0 = top), -1 for walls
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return len(self.rho)
+
+
+def _lattice(counts, dx, origin, dim):
+    axes = [origin[k] + (np.arange(counts[k]) + 0.5) * dx for k in range(dim)]
+    mesh = np.meshgrid(*axes, indexing="ij")
+    pts = np.stack([m.ravel() for m in mesh], axis=1)
+    if dim == 2:
+        pts = np.concatenate([pts, np.zeros((len(pts), 1))], axis=1)
+    return pts
+
+
+def build_particles(scene: SPHScene) -> Particles:
+    """Fluid block at the tank's left end (or centred, for the thesis) and wall layers."""
+    d, dx = scene.dim, scene.dx
+    counts = [int(round(scene.fluid_size[k] / dx)) for k in range(d)]
+    origin = [0.0] * 3
+    if scene.centre is not None:
+        origin = [scene.centre[k] - 0.5 * counts[k] * dx for k in range(3)]
+    fluid = _lattice(counts, dx, origin, d)
+    y_top = origin[1] + (counts[1] - 0.5) * dx
+    depth = hydrostatic_depth(fluid[:, 1], y_top, dx)
+    rho_f = hydrostatic_density(depth, scene)
+    mass_f = hydrostatic_mass(depth, scene)
+    layer_f = np.rint((y_top - fluid[:, 1]) / dx).astype(np.int32)
+    walls = np.zeros((0, 3))
+    if scene.wall_layers > 0 and scene.tank_size[0] > 0:
+        nl = scene.wall_layers
+        tc = [int(round(scene.tank_size[k] / dx)) for k in range(d)]
+        outer = _lattice([c + 2 * nl for c in tc] + [1] * (3 - d), dx,
+                         [-nl * dx] * d + [0.0] * (3 - d), d)
+        inside = np.ones(len(outer), dtype=bool)
+        for k in range(d):
+            inside &= outer[:, k] > 0.0
+            if k != 1:  # open top
+                inside &= outer[:, k] < tc[k] * dx
+        walls = outer[~inside]
+    n_f, n_w = len(fluid), len(walls)
+    pos = np.zeros((n_f + n_w, 4), dtype=np.float32)
+    pos[:n_f, :3] = fluid
+    pos[n_f:, :3] = walls
+    pos[:, 3] = 1.0
+    rho = np.empty(n_f + n_w, dtype=np.float32)
+    rho[:n_f] = rho_f
+    rho[n_f:] = scene.rest_density
+    mass = np.empty(n_f + n_w, dtype=np.float32)
+    mass[:n_f] = mass_f
+    mass[n_f:] = scene.rest_density * dx ** d
+    ptype = np.zeros(n_f + n_w, dtype=np.uint32)
+    ptype[n_f:] = WALL
+    layer = np.full(n_f + n_w, -1, dtype=np.int32)
+    layer[:n_f] = layer_f
+    info = {"num_fluid": n_f, "num_wall": n_w, "counts": counts, "y_top": y_top,
+            "origin": origin}
+    return Particles(pos, np.zeros_like(pos), rho, mass, ptype, layer, info)
+
+
+def _pow2(k: int) -> int:
+    return 1 << max(0, int(k - 1).bit_length())
+
+
+def grid_for(scene: SPHScene, pos: np.ndarray):
+    """(worldOrigin, cellSize, gridSize): cells of the kernel support, power-of-two sides
+    covering the particles with room to move (a cell of margin, and the tank's height)."""
+    cell = scene.support
+    lo = pos[:, :3].min(axis=0).astype(np.float64)
+    hi = pos[:, :3].max(axis=0).astype(np.float64)
+    if scene.tank_size[0] > 0:
+        hi[1] = max(hi[1], scene.tank_size[1] + scene.wall_layers * scene.dx)
+    origin = lo - cell
+    sides = []
+    for k in range(3):
+        if k == 2 and scene.dim == 2:
+            sides.append(1)
+            origin[2] = -0.5 * cell
+            continue
+        need = int(math.ceil((hi[k] + cell - origin[k]) / cell)) + 1
+        sides.append(max(4, _pow2(need)))
+    cells = sides[0] * sides[1] * sides[2]
+    if cells > MAX_GRID_CELLS:
+        raise ValueError(f"scene {scene.name!r} needs a grid of {sides} = {cells} cells; at most "
+                         f"{MAX_GRID_CELLS} are allowed: lower the resolution")
+    return origin, cell, tuple(sides)
+
+
+def sim_params(scene: SPHScene, n: int, origin, cell: float, sides) -> SimParams:
+    p = SimParams.defaults(n, sides)
+    p.worldOrigin = Float3(*[float(v) for v in origin])
+    p.cellSize = Float3(cell, cell, cell)
+    p.gridSize = Uint3(*sides)
+    p.numCells = sides[0] * sides[1] * sides[2]
+    p.gravity = Float3(0.0, -scene.gravity, 0.0)
+    p.colliderRadius = 0.0
+    p.sphDim = scene.dim
+    p.sphKernel = KERNELS[scene.kernel]
+    p.sphEos = EOSES[scene.eos]
+    p.sphH = scene.h
+    p.sphSupport = scene.support
+    p.sphKernelConst = kernel_constant(scene.kernel, scene.dim, scene.h)
+    p.restDensity = scene.rest_density
+    p.soundSpeed = scene.c0
+    p.taitGamma = scene.tait_gamma
+    p.taitB = scene.c0 ** 2 * scene.rest_density / scene.tait_gamma
+    p.viscAlpha = scene.visc_alpha
+    p.deltaSPH = scene.delta_sph if scene.density_mode == "continuity" else 0.0
+    p.sphEta2 = 0.01 * scene.h ** 2
+    return p
+
+
+def check_scene(scene: SPHScene) -> None:
+    if scene.dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {scene.dim}")
+    if scene.kernel not in KERNELS:
+        raise ValueError(f"kernel must be one of {tuple(KERNELS)}, got {scene.kernel!r}")
+    if scene.eos not in EOSES:
+        raise ValueError(f"eos must be one of {tuple(EOSES)}, got {scene.eos!r}")
+    if scene.density_mode not in DENSITY_MODES:
+        raise ValueError(f"density_mode must be one of {DENSITY_MODES}, "
+                         f"got {scene.density_mode!r}")
+    for name in ("dx", "h_factor", "rest_density", "cfl"):
+        v = getattr(scene, name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+    if scene.kernel != "lucy" and scene.support > scene.wall_layers * scene.dx and \
+            scene.wall_layers > 0:
+        raise ValueError(f"wall_layers = {scene.wall_layers} do not cover the kernel support "
+                         f"{scene.support:.4g} m (dx = {scene.dx:.4g} m)")
+    if not 0 < scene.cfl <= 0.5:
+        raise ValueError(f"cfl must be in (0, 0.5], got {scene.cfl}")
+    if scene.fixed_dt is not None:
+        limit = scene.stable_dt()
+        if not (math.isfinite(scene.fixed_dt) and scene.fixed_dt > 0):
+            raise ValueError(f"fixed_dt must be a finite number > 0, got {scene.fixed_dt!r}")
+        if scene.fixed_dt > limit:
+            raise ValueError(
+                f"fixed_dt = {scene.fixed_dt:.4g} s is above the stable limit {limit:.4g} s "
+                f"(CFL {scene.cfl} x min(h / c0 = {scene.h / scene.c0:.4g} s, "
+                f"sqrt(h / g) = {math.sqrt(scene.h / scene.gravity):.4g} s))")
+
+
+# -- the system ----------------------------------------------------------------------
+class SPHSystem:
+    """Particles of one scene on a backend, stepped with the symplectic scheme.
+
+    One step: [hash, sort, reorder, (density), EOS, wall pressures, forces] at
+    state n -> dt -> predictor (half state) -> the same at the half state ->
+    corrector. Each step reads back two numbers for the time step and checks
+    the state (densities in [0.5, 1.5] rho_0, finite, inside the grid); a
+    violation raises SPHDivergence with the step, the particle and the value.
+    """
+
+    def __init__(self, scene: SPHScene, backend: str = "auto", check_every: int = 1):
+        check_scene(scene)
+        self.scene = scene
+        self.particles = build_particles(scene)
+        parts = self.particles
+        self.n = n = parts.n
+        self.origin, self.cell, self.sides = grid_for(scene, parts.pos)
+        self.num_cells = self.sides[0] * self.sides[1] * self.sides[2]
+        self._backend, self.backend_note = make_backend(backend)
+        b, xp = self._backend, self._backend.xp
+        self.params = sim_params(scene, n, self.origin, self.cell, self.sides)
+        b.set_parameters(self.params)
+        if hasattr(b, "prepare_sort"):
+            b.prepare_sort(n, max(1, (self.num_cells - 1).bit_length()))
+        up = lambda a: xp.asarray(np.ascontiguousarray(a))  # noqa: E731
+        self.pos, self.vel = up(parts.pos), up(parts.vel)
+        self.rho, self.mass, self.ptype = up(parts.rho), up(parts.mass), up(parts.ptype)
+        self.pos_h, self.vel_h = xp.zeros_like(self.pos), xp.zeros_like(self.vel)
+        self.rho_h = xp.zeros_like(self.rho)
+        self.acc, self.acc_h = xp.zeros_like(self.pos), xp.zeros_like(self.pos)
+        self.drho, self.drho_h = xp.zeros_like(self.rho), xp.zeros_like(self.rho)
+        self.sorted_pos, self.sorted_vel = b.empty((n, 4), np.float32), b.empty((n, 4), np.float32)
+        self.sorted_rho, self.sorted_mass = b.empty(n, np.float32), b.empty(n, np.float32)
+        self.sorted_press = b.empty(n, np.float32)
+        self.sorted_type = b.empty(n, np.uint32)
+        self.densidad, self.kernel_sum = b.empty(n, np.float32), b.empty(n, np.float32)
+        self.hash, self.index = b.empty(n, np.uint32), b.empty(n, np.uint32)
+        self.cell_start = xp.full(self.num_cells, 0xFFFFFFFF, dtype=np.uint32)
+        self.cell_end = xp.zeros(self.num_cells, dtype=np.uint32)
+        self._sorted_index = self.index
+        self._fluid = xp.asarray(parts.ptype == FLUID)
+        self.time = 0.0
+        self.steps = 0
+        self.check_every = int(check_every)
+        self.last_dt = 0.0
+        self._hi = np.array(self.origin) + np.array(self.sides) * self.cell
+
+    @property
+    def backend(self):
+        return self._backend
+
+    @property
+    def backend_name(self) -> str:
+        return self._backend.name
+
+    # -- pieces ------------------------------------------------------------------
+    def neighbours(self, pos, vel, rho) -> None:
+        """calc_hash -> sort -> reorder (positions, velocities, and rho, masses, types)."""
+        b, n = self._backend, self.n
+        b.calc_hash(self.hash, self.index, pos, n)
+        hashes, index = b.sort_particles(self.hash, self.index, n)
+        b.reorder_data_and_find_cell_start(self.cell_start, self.cell_end, self.sorted_pos,
+                                           self.sorted_vel, hashes, index, pos, vel, n,
+                                           self.num_cells)
+        b.sph_reorder(self.sorted_rho, self.sorted_mass, self.sorted_type, index, rho,
+                      self.mass, self.ptype, n)
+        self._sorted_index = index
+
+    def density_summation(self):
+        """Densidad_updateD on the current neighbour lists: (sum m W, sum V W), unsorted."""
+        self._backend.sph_density(self.densidad, self.kernel_sum, self.sorted_pos,
+                                  self.sorted_mass, self.sorted_rho, self._sorted_index,
+                                  self.cell_start, self.cell_end, self.n)
+        return self.densidad, self.kernel_sum
+
+    def evaluate(self, pos, vel, rho, acc, drho) -> None:
+        """Derivatives (acc, drho) of the state (pos, vel, rho)."""
+        b, n, xp = self._backend, self.n, self._backend.xp
+        self.neighbours(pos, vel, rho)
+        if self.scene.density_mode == "summation":
+            dens, ksum = self.density_summation()
+            rho[...] = xp.where(self._fluid, dens / ksum, rho)
+            b.sph_reorder(self.sorted_rho, self.sorted_mass, self.sorted_type, self._sorted_index,
+                          rho, self.mass, self.ptype, n)
+        b.sph_eos(self.sorted_press, self.sorted_rho, n)
+        b.sph_wall_pressure(self.sorted_press, self.sorted_rho, self.sorted_pos, self.sorted_type,
+                            self.cell_start, self.cell_end, n)
+        b.sph_forces(acc, drho, self.sorted_pos, self.sorted_vel, self.sorted_rho,
+                     self.sorted_press, self.sorted_mass, self.sorted_type, self._sorted_index,
+                     self.cell_start, self.cell_end, n)
+
+    def time_step(self) -> float:
+        """CFL * min(sqrt(h / max|a|), h / (c0 + max visc)) from the last evaluation."""
+        xp, s = self._backend.xp, self.scene
+        a = self.acc
+        amax2 = float(xp.max(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1] + a[:, 2] * a[:, 2]))
+        vmax = float(xp.max(a[:, 3]))
+        if not (math.isfinite(amax2) and math.isfinite(vmax)):
+            self._check(force=True)
+            raise SPHDivergence(self.steps, -1, "acceleration", amax2,
+                                f"step {self.steps}: non-finite acceleration")
+        dt_f = math.sqrt(s.h / math.sqrt(amax2)) if amax2 > 0 else math.inf
+        dt_cv = s.h / (s.c0 + vmax)
+        return s.cfl * min(dt_f, dt_cv)
+
+    def step(self) -> float:
+        """One symplectic step; returns dt."""
+        b, n = self._backend, self.n
+        self.evaluate(self.pos, self.vel, self.rho, self.acc, self.drho)
+        dt = self.scene.fixed_dt if self.scene.fixed_dt is not None else self.time_step()
+        b.sph_predictor(self.pos_h, self.vel_h, self.rho_h, self.pos, self.vel, self.rho,
+                        self.acc, self.drho, self.ptype, 0.5 * dt, n)
+        self.evaluate(self.pos_h, self.vel_h, self.rho_h, self.acc_h, self.drho_h)
+        b.sph_corrector(self.pos, self.vel, self.rho, self.rho_h, self.acc_h, self.drho_h,
+                        self.ptype, dt, n)
+        self.steps += 1
+        self.time += dt
+        self.last_dt = dt
+        if self.check_every and self.steps % self.check_every == 0:
+            self._check()
+        return dt
+
+    def run(self, t_end: float, callback=None, every: float | None = None,
+            max_steps: int = 10_000_000) -> None:
+        """Step until time t_end; ``callback(self)`` at t = 0 and every ``every`` seconds."""
+        next_t = 0.0
+        if callback is not None:
+            callback(self)
+            next_t = every if every else math.inf
+        while self.time < t_end - 1e-12 and self.steps < max_steps:
+            self.step()
+            if callback is not None and self.time >= next_t - 1e-12:
+                callback(self)
+                next_t += every
+
+    def _check(self, force: bool = False) -> None:
+        """Stop with the step, particle and value when the state is out of range."""
+        xp = self._backend.xp
+        rho0 = self.scene.rest_density
+        rho, pos, vel = self.rho, self.pos, self.vel
+        lo, hi = 0.5 * rho0, 1.5 * rho0
+        bad_rho = self._fluid & ~((rho >= lo) & (rho <= hi))
+        bad_pos = ~xp.isfinite(pos[:, :3]).all(axis=1)
+        bad_vel = ~xp.isfinite(vel[:, :3]).all(axis=1)
+        org = xp.asarray(np.asarray(self.origin, dtype=np.float32))
+        top = xp.asarray(self._hi.astype(np.float32))
+        outside = self._fluid & ((pos[:, :3] < org) | (pos[:, :3] >= top)).any(axis=1)
+        if not force and not bool((bad_rho | bad_pos | bad_vel | outside).any()):
+            return
+        for name, bad, values in (("density", bad_rho, rho), ("position", bad_pos, pos),
+                                  ("velocity", bad_vel, vel), ("position (outside the domain)",
+                                                               outside, pos)):
+            bad_h = self._backend.to_host(bad)
+            if bad_h.any():
+                i = int(np.argmax(bad_h))
+                value = self._backend.to_host(values[i])
+                value_s = f"{float(value):.6g} kg/m^3 (allowed [{lo:g}, {hi:g}])" \
+                    if name == "density" else np.array2string(value[:3], precision=6)
+                msg = (f"SPH run diverged at step {self.steps} (t = {self.time:.6g} s): particle "
+                       f"{i} has {name} {value_s}; {int(bad_h.sum())} particles out of range")
+                raise SPHDivergence(self.steps, i, name, value, msg)
+
+    # -- host views -------------------------------------------------------------
+    def host_state(self) -> dict:
+        b = self._backend
+        rho = b.to_host(self.rho)
+        press = _host_pressure(self.params, rho)
+        return {"pos": b.to_host(self.pos), "vel": b.to_host(self.vel), "rho": rho,
+                "press": press, "type": self.particles.ptype, "layer": self.particles.layer}
+
+
+def _host_pressure(params: SimParams, rho: np.ndarray) -> np.ndarray:
+    from .backends.reference import ReferenceBackend
+    ref = ReferenceBackend()
+    ref.set_parameters(params)
+    return ref.sph_pressure(rho)
