@@ -47,6 +47,7 @@ struct SimParams {
     float viscAlpha;       // Monaghan artificial viscosity alpha
     float deltaSPH;        // density diffusion coefficient delta
     float sphEta2;         // eta^2 = 0.01 h^2, regularises 1/r^2
+    uint sphWallNoSlip;    // 1: walls mirror the fluid velocity in the viscous term (no-slip)
 };
 
 // Every field in declaration order, for the layout probes (the host program in
@@ -80,6 +81,7 @@ struct SimParams {
     FIELD(taitB)                \
     FIELD(viscAlpha)            \
     FIELD(deltaSPH)             \
-    FIELD(sphEta2)
+    FIELD(sphEta2)              \
+    FIELD(sphWallNoSlip)
 
 #endif  // PARTICLES_KERNEL_CUH

@@ -180,10 +180,13 @@ extern "C" __global__ void eosD(float *press, const float *rho, uint numParticle
 
 // ---- walls: Adami, Hu & Adams (2012) pressure of the wall particles ----------------
 // p_w = (sum_f p_f W_wf + g . sum_f rho_f (r_w - r_f) W_wf) / sum_f W_wf (walls at
-// rest), clamped at 0 (no suction); rho_w from the inverse EOS. In place on the
-// sorted arrays, for wall particles only (walls read only fluid entries).
+// rest), clamped at 0 (no suction); rho_w from the inverse EOS. With sphWallNoSlip
+// the wall's velocity for the viscous term is -sum_f v_f W_wf / sum_f W_wf (Adami's
+// no-slip mirror), else 0. In place on the sorted arrays, for wall particles only
+// (walls read only fluid entries).
 extern "C" __global__ void wallPressureD(float *sortedPress, float *sortedRho,
-                                         const float4 *sortedPos, const uint *sortedType,
+                                         float4 *sortedVel, const float4 *sortedPos,
+                                         const uint *sortedType,
                                          const uint *cellStart, const uint *cellEnd,
                                          uint numParticles)
 {
@@ -194,6 +197,7 @@ extern "C" __global__ void wallPressureD(float *sortedPress, float *sortedRho,
     int3 gridPos = calcGridPos(pos);
     int zr = cudaParams.sphDim == 3 ? 1 : 0;
     float sumW = 0.0f, sumP = 0.0f, sumG = 0.0f;
+    float3 sumV = make_float3(0.0f);
     for (int z = -zr; z <= zr; z++)
         for (int y = -1; y <= 1; y++)
             for (int x = -1; x <= 1; x++) {
@@ -208,22 +212,29 @@ extern "C" __global__ void wallPressureD(float *sortedPress, float *sortedRho,
                     sumW += w;
                     sumP += sortedPress[j] * w;
                     sumG += sortedRho[j] * dot(cudaParams.gravity, d) * w;
+                    sumV += make_float3(sortedVel[j]) * w;
                 }
             }
     float p = 0.0f;
-    if (sumW > 0.0f) p = fmaxf((sumP + sumG) / sumW, 0.0f);
+    float3 v = make_float3(0.0f);
+    if (sumW > 0.0f) {
+        p = fmaxf((sumP + sumG) / sumW, 0.0f);
+        if (cudaParams.sphWallNoSlip) v = sumV / (-sumW);
+    }
     sortedPress[index] = p;
     sortedRho[index] = sphDensityOf(p);
+    sortedVel[index] = make_float4(v, 0.0f);
 }
 
 // ---- forces: collideSPH -----------------------------------------------------
-// One pair's contribution to particle A: the symmetric pressure acceleration
+// One pair's contribution to particle A (velB: B's velocity in the continuity
+// equation, 0 for walls; viscVelB: in the viscous term): the symmetric pressure acceleration
 // -m_B (P_A/rho_A^2 + P_B/rho_B^2 + Pi_AB) grad_A W (thesis 2.32, correct gradient),
 // Monaghan's artificial viscosity Pi_AB, and to drho/dt the continuity term
 // m_B v_AB . grad_A W plus the delta-SPH density diffusion (fluid pairs only,
 // hydrostatic part removed as in Fourtakas et al. 2019).
 __device__ void collideSPH(float3 posA, float3 posB, float3 velA, float3 velB,
-                           float rhoA, float rhoB, float pressA, float pressB, float massB,
+                           float3 viscVelB, float rhoA, float rhoB, float pressA, float pressB, float massB,
                            uint typeB, float3 &acc, float &drho, float &viscDt)
 {
     float3 rAB = sphSub(posA, posB);
@@ -233,7 +244,7 @@ __device__ void collideSPH(float3 posA, float3 posB, float3 velA, float3 velB,
     float F = sphF(r);
     float3 gradW = rAB * F;
     float3 vAB = sphSub(velA, velB);
-    float vr = dot(vAB, rAB);
+    float vr = dot(sphSub(velA, viscVelB), rAB);
     float h = cudaParams.sphH;
     float mu = h * vr / (r2 + cudaParams.sphEta2);
     float visc = 0.0f;
@@ -265,8 +276,9 @@ __device__ void collideSPHCell(int3 gridPos, uint index, float3 pos, float3 vel,
     for (uint j = startIndex; j < endIndex; j++) {
         if (j == index) continue;
         uint typeB = sortedType[j];
-        float3 velB = typeB == SPH_WALL ? make_float3(0.0f) : make_float3(sortedVel[j]);
-        collideSPH(pos, make_float3(sortedPos[j]), vel, velB, rho, sortedRho[j], press,
+        float3 viscVelB = make_float3(sortedVel[j]);  // walls: set by wallPressureD
+        float3 velB = typeB == SPH_WALL ? make_float3(0.0f) : viscVelB;
+        collideSPH(pos, make_float3(sortedPos[j]), vel, velB, viscVelB, rho, sortedRho[j], press,
                    sortedPress[j], sortedMass[j], typeB, acc, drho, viscDt);
     }
 }

@@ -70,6 +70,54 @@ def cmd_run(args) -> int:
     return 0
 
 
+VALIDATIONS = ("thesis", "hydrostatic", "dambreak")
+
+
+def cmd_validate(args) -> int:
+    """``particles validate CASE``: prints the comparison; exit 0 when every check passes."""
+    from . import validation as v
+    progress = None if args.quiet else (lambda line: print("  " + line, file=sys.stderr,
+                                                           flush=True))
+    if args.case == "thesis":
+        if args.resolution:
+            raise ValueError("validate thesis takes no --resolution (the thesis's 10 per axis)")
+        result = v.validate_thesis(args.backend)
+        print(result["backend"])
+        print(v.thesis_table_text(result))
+        results = [result]
+        if args.plot:
+            v.plot_thesis(result, args.plot)
+    else:
+        resolutions = args.resolution or [20]
+        for r in resolutions:
+            if not 4 <= r <= 2000:
+                raise ValueError(f"--resolution must be in [4, 2000], got {r}")
+        run, text, plot = {"hydrostatic": (v.validate_hydrostatic, v.hydrostatic_text,
+                                           v.plot_hydrostatic),
+                           "dambreak": (v.validate_dambreak, v.dambreak_text,
+                                        v.plot_dambreak)}[args.case]
+        results = []
+        for r in resolutions:
+            t0 = time.perf_counter()
+            result = run(r, backend=args.backend, progress=progress)
+            result["wall_seconds"] = time.perf_counter() - t0
+            print(result["backend"])
+            print(text(result))
+            print(f"({result['wall_seconds']:.1f} s)")
+            results.append(result)
+        if args.plot:
+            plot(results, args.plot)
+    if args.json:
+        v.write_json(results[0] if len(results) == 1 else {"case": args.case,
+                                                           "runs": results,
+                                                           "passed": all(r["passed"] for r in
+                                                                         results)},
+                     args.json)
+    passed = all(r["passed"] for r in results)
+    print("validation", args.case, "PASSED" if passed else "FAILED")
+    return 0 if passed else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="particles", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -88,6 +136,18 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--steps", type=int, default=200)
     run.add_argument("--backend", choices=BACKENDS, default="auto")
     run.set_defaults(func=cmd_run)
+
+    validate = sub.add_parser("validate", help="SPH validations: the thesis's table, a "
+                              "hydrostatic tank, the dam break against Koshizuka & Oka")
+    validate.add_argument("case", choices=VALIDATIONS)
+    validate.add_argument("--backend", choices=BACKENDS, default="auto")
+    validate.add_argument("--resolution", type=int, action="append", default=None,
+                          help="particles over the depth (hydrostatic) or across L (dambreak); "
+                               "repeat for several (defaults: hydrostatic 20, dambreak 20)")
+    validate.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    validate.add_argument("--plot", metavar="FILE", help="write a plot (PNG)")
+    validate.add_argument("--quiet", action="store_true", help="no progress lines")
+    validate.set_defaults(func=cmd_validate)
     return parser
 
 

@@ -65,6 +65,7 @@ class SimParams(ctypes.Structure):
         ("viscAlpha", ctypes.c_float),
         ("deltaSPH", ctypes.c_float),
         ("sphEta2", ctypes.c_float),
+        ("sphWallNoSlip", ctypes.c_uint32),
     ]
 
     @classmethod

@@ -64,6 +64,7 @@ class SPHScene:
     visc_alpha: float = 0.02
     delta_sph: float = 0.1
     cfl: float = 0.2
+    wall_no_slip: bool = False     # Adami's mirrored wall velocity in the viscous term
     fixed_dt: float | None = None
     t_end: float = 1.0
     centre: tuple | None = None    # thesis: the block is centred on the origin
@@ -302,6 +303,7 @@ def sim_params(scene: SPHScene, n: int, origin, cell: float, sides) -> SimParams
     p.viscAlpha = scene.visc_alpha
     p.deltaSPH = scene.delta_sph if scene.density_mode == "continuity" else 0.0
     p.sphEta2 = 0.01 * scene.h ** 2
+    p.sphWallNoSlip = 1 if scene.wall_no_slip else 0
     return p
 
 
@@ -422,8 +424,8 @@ class SPHSystem:
             b.sph_reorder(self.sorted_rho, self.sorted_mass, self.sorted_type, self._sorted_index,
                           rho, self.mass, self.ptype, n)
         b.sph_eos(self.sorted_press, self.sorted_rho, n)
-        b.sph_wall_pressure(self.sorted_press, self.sorted_rho, self.sorted_pos, self.sorted_type,
-                            self.cell_start, self.cell_end, n)
+        b.sph_wall_pressure(self.sorted_press, self.sorted_rho, self.sorted_vel, self.sorted_pos,
+                            self.sorted_type, self.cell_start, self.cell_end, n)
         b.sph_forces(acc, drho, self.sorted_pos, self.sorted_vel, self.sorted_rho,
                      self.sorted_press, self.sorted_mass, self.sorted_type, self._sorted_index,
                      self.cell_start, self.cell_end, n)
@@ -500,6 +502,10 @@ class SPHSystem:
                 raise SPHDivergence(self.steps, i, name, value, msg)
 
     # -- host views -------------------------------------------------------------
+    def xp_array(self, a) -> object:
+        """A float32 array of the backend (device memory on the GPU)."""
+        return self._backend.xp.asarray(np.ascontiguousarray(a, dtype=np.float32))
+
     def host_state(self) -> dict:
         b = self._backend
         rho = b.to_host(self.rho)

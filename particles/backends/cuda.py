@@ -262,10 +262,11 @@ class CudaBackend:
     def sph_eos(self, press, rho, num_particles: int) -> None:
         self._launch("eosD", num_particles, (press, rho, np.uint32(num_particles)))
 
-    def sph_wall_pressure(self, sorted_press, sorted_rho, sorted_pos, sorted_type, cell_start,
-                          cell_end, num_particles: int) -> None:
+    def sph_wall_pressure(self, sorted_press, sorted_rho, sorted_vel, sorted_pos, sorted_type,
+                          cell_start, cell_end, num_particles: int) -> None:
         self._launch("wallPressureD", num_particles,
-                     (sorted_press, sorted_rho, sorted_pos, sorted_type, cell_start, cell_end,
+                     (sorted_press, sorted_rho, sorted_vel, sorted_pos, sorted_type, cell_start,
+                      cell_end,
                       np.uint32(num_particles)), self.SPH_BLOCK)
 
     def sph_forces(self, acc, drho, sorted_pos, sorted_vel, sorted_rho, sorted_press, sorted_mass,

@@ -316,9 +316,10 @@ class ReferenceBackend:
     def sph_eos(self, press, rho, num_particles: int) -> None:
         press[:num_particles] = self.sph_pressure(rho[:num_particles])
 
-    def sph_wall_pressure(self, sorted_press, sorted_rho, sorted_pos, sorted_type, cell_start,
-                          cell_end, num_particles: int) -> None:
-        """wallPressureD (Adami et al. 2012), in place on the sorted arrays."""
+    def sph_wall_pressure(self, sorted_press, sorted_rho, sorted_vel, sorted_pos, sorted_type,
+                          cell_start, cell_end, num_particles: int) -> None:
+        """wallPressureD (Adami et al. 2012), in place on the sorted arrays: wall pressure,
+        density and (no-slip) the mirrored velocity for the viscous term."""
         n = num_particles
         ptype = sorted_type[:n]
         i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n)
@@ -335,6 +336,14 @@ class ReferenceBackend:
             pw = np.where(sum_w > 0, np.maximum((sum_p + sum_g) / sum_w, 0.0), 0.0).astype(_F)
         sorted_press[:n][walls] = pw[walls]
         sorted_rho[:n][walls] = self.sph_density_of(pw[walls])
+        vw = np.zeros((n, 4), dtype=np.float64)
+        if self.params.sphWallNoSlip:
+            for k in range(3):
+                sv = np.bincount(i, weights=(sorted_vel[j, k] * w).astype(np.float64),
+                                 minlength=n)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    vw[:, k] = np.where(sum_w > 0, sv / -sum_w, 0.0)
+        sorted_vel[:n][walls] = vw[walls].astype(_F)
 
     def sph_forces(self, acc, drho, sorted_pos, sorted_vel, sorted_rho, sorted_press, sorted_mass,
                    sorted_type, grid_particle_index, cell_start, cell_end,
@@ -349,10 +358,12 @@ class ReferenceBackend:
         r = np.sqrt(r2)
         F = self.sph_f(r)
         grad = d * F[:, None]
-        vel = sorted_vel[:n, :3].astype(_F).copy()
-        vel[ptype == 1] = 0.0
+        visc_vel = sorted_vel[:n, :3].astype(_F)
+        vel = visc_vel.copy()
+        vel[ptype == 1] = 0.0  # continuity: walls at rest; viscosity: their mirrored velocity
         vij = vel[i] - vel[j]
-        vr = vij[:, 0] * d[:, 0] + vij[:, 1] * d[:, 1] + vij[:, 2] * d[:, 2]
+        wij = visc_vel[i] - visc_vel[j]
+        vr = wij[:, 0] * d[:, 0] + wij[:, 1] * d[:, 1] + wij[:, 2] * d[:, 2]
         h = _F(p.sphH)
         mu = h * vr / (r2 + _F(p.sphEta2))
         rho = sorted_rho[:n].astype(_F)
@@ -380,7 +391,8 @@ class ReferenceBackend:
         fluid = ptype == 0
         out[fluid, :3] += g
         vmax = np.zeros(n, dtype=np.float64)
-        np.maximum.at(vmax, i, np.abs(mu).astype(np.float64))
+        with np.errstate(invalid="ignore"):
+            np.maximum.at(vmax, i, np.abs(mu).astype(np.float64))
         out[:, 3] = vmax
         dr = np.bincount(i, weights=pair_drho.astype(np.float64), minlength=n)
         out[~fluid] = 0.0

@@ -1,0 +1,353 @@
+"""Validation of the SPH code against the thesis, hydrostatics and Koshizuka & Oka.
+
+``validate_thesis``      Table 3-4 of the seed thesis: the hydrostatic masses, and the
+                         density and pressure computed statically (no motion) with the
+                         thesis's kernel (Lucy, h = 2 dx) and EOS (2.8).
+``validate_hydrostatic`` an open tank settles under gravity; the pressure of each
+                         layer against rho_0 g z.
+``validate_dambreak``    the surge front Z = x / L against T = t sqrt(2 g / L).
+
+Each returns a JSON-ready dict with ``passed`` and the numbers, and can plot.
+
+Density correction for the thesis case. Plain summation rho_i = sum_j m_j W_ij
+on the cubic lattice with the Lucy kernel at h = 2 dx gives 1.45 % too much in
+the interior (the lattice kernel sum sum_j dx^3 W_ij is 1.0145, not 1), which
+with Cs = 100 is 150 kPa of spurious pressure. We use the Shepard (kernel-sum)
+normalisation rho_i = sum_j m_j W_ij / sum_j (m_j / rho_j) W_ij, with the volumes
+m_j / rho_j = dx^3 of the thesis's particles (2.21); both numbers are reported.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from . import sph
+
+# Table 3-4 of the thesis: depth (m), P (Pa), rho (kg/m^3), m (kg); the level at
+# Z = 1.000 m is missing from the thesis's table and is filled in from (3.3)-(3.6).
+THESIS_TABLE = [
+    (0.111, 1088.889, 1000.109, 10.975), (0.333, 3266.667, 1000.327, 10.978),
+    (0.556, 5444.444, 1000.544, 10.980), (0.778, 7622.222, 1000.762, 10.982),
+    (1.000, 9800.000, 1000.980, 10.985), (1.222, 11977.778, 1001.198, 10.987),
+    (1.444, 14155.556, 1001.416, 10.989), (1.667, 16333.333, 1001.633, 10.992),
+    (1.889, 18511.111, 1001.851, 10.994), (2.111, 20688.889, 1002.069, 10.997),
+]
+THESIS_PROGRAM_LEVEL4 = {"density": 262.365, "pressure": 73763.51, "mass": 10.977}
+
+# Koshizuka & Oka (1996) surge front, T = t sqrt(2 g / L), Z = x / L
+KOSHIZUKA_OKA = [(0.000, 1.000), (0.381, 1.111), (0.769, 1.252), (1.153, 1.505),
+                 (1.537, 1.892), (1.935, 2.241), (2.323, 2.615), (2.719, 3.003),
+                 (3.096, 3.624)]
+
+
+# -- thesis ----------------------------------------------------------------------------
+def validate_thesis(backend: str = "auto") -> dict:
+    scene = sph.thesis_tank()
+    system = sph.SPHSystem(scene, backend=backend)
+    b = system.backend
+    system.neighbours(system.pos, system.vel, system.rho)
+    dens, ksum = system.density_summation()
+    raw = b.to_host(dens).astype(np.float64)
+    shepard = raw / b.to_host(ksum).astype(np.float64)
+    # pressures with the thesis's EOS kernel (2.8), on the backend
+    press = b.empty(system.n, np.float32)
+    b.sph_eos(press, system.xp_array(shepard), system.n)
+    p_corr = b.to_host(press).astype(np.float64)
+    b.sph_eos(press, system.xp_array(raw), system.n)
+    p_raw = b.to_host(press).astype(np.float64)
+
+    parts = system.particles
+    pos = parts.pos[:, :3].astype(np.float64)
+    dx, h = scene.dx, scene.h
+    half = 0.5 * parts.info["counts"][0] * dx          # the fluid block is [-half, half]^3
+    margin = half - np.abs(pos)                         # distance to the block's faces
+    inside_xz = (margin[:, 0] >= h - 1e-6) & (margin[:, 2] >= h - 1e-6)
+    inside = inside_xz & (margin[:, 1] >= h - 1e-6)
+    depth = sph.hydrostatic_depth(pos[:, 1], parts.info["y_top"], dx)
+    rho_th = sph.hydrostatic_density(depth, scene)
+    p_th = sph.hydrostatic_pressure(depth, scene.gamma_w)
+    mass = parts.mass.astype(np.float64)
+
+    levels = []
+    for k, (z_tab, p_tab, rho_tab, m_tab) in enumerate(THESIS_TABLE):
+        sel = (parts.layer == k) & inside_xz
+        d_th = float(np.mean(depth[sel]))
+        lvl = {
+            "level": k + 1, "depth_m": round(d_th, 6), "depth_table_m": z_tab,
+            "mass_kg": float(np.mean(mass[parts.layer == k])), "mass_table_kg": m_tab,
+            "density_theory": float(np.mean(rho_th[sel])), "density_table": rho_tab,
+            "density": float(np.mean(shepard[sel])),
+            "density_uncorrected": float(np.mean(raw[sel])),
+            "pressure_theory": float(np.mean(p_th[sel])), "pressure_table": p_tab,
+            "pressure": float(np.mean(p_corr[sel])),
+            "pressure_uncorrected": float(np.mean(p_raw[sel])),
+            "support_inside_fluid": bool(np.all(inside[sel])),
+        }
+        levels.append(lvl)
+    err_rho = np.abs(shepard - rho_th)
+    err_p = np.abs(p_corr - p_th) / p_th
+    l4 = levels[3]
+    checks = {
+        "masses_match_table_3dp": all(round(l["mass_kg"], 3) == l["mass_table_kg"]
+                                      for l in levels),
+        "level4_density_within_0.02": abs(l4["density"] - 1000.762) <= 0.02,
+        "level4_pressure_within_2pct": abs(l4["pressure"] - 7622.2) <= 0.02 * 7622.2,
+        "interior_density_within_0.02": bool(np.all(err_rho[inside] <= 0.02)),
+        "interior_pressure_within_2pct": bool(np.all(err_p[inside] <= 0.02)),
+    }
+    return {
+        "case": "thesis", "scene": scene.name, "backend": system.backend_note,
+        "num_particles": system.n, "dx_m": dx, "h_m": h, "alpha_d": system.params.sphKernelConst,
+        "correction": "Shepard: rho_i = sum_j m_j W_ij / sum_j (m_j/rho_j) W_ij",
+        "levels": levels,
+        "thesis_program_level4": THESIS_PROGRAM_LEVEL4,
+        "interior_particles": int(inside.sum()),
+        "interior_max_density_error": float(err_rho[inside].max()),
+        "interior_max_pressure_rel_error": float(err_p[inside].max()),
+        "interior_uncorrected_density_mean_excess_pct":
+            float(np.mean(raw[inside] / rho_th[inside] - 1.0) * 100.0),
+        "checks": checks, "passed": all(checks.values()),
+    }
+
+
+def thesis_table_text(result: dict) -> str:
+    head = (f"{'lvl':>3} {'Z (m)':>6} {'m (kg)':>7} {'m tab':>7} {'rho theory':>10} "
+            f"{'rho SPH':>10} {'rho plain':>10} {'p theory':>10} {'p SPH':>10} {'p plain':>10}"
+            f" {'thesis rho':>10} {'thesis p':>9}  support")
+    lines = [head]
+    for l in result["levels"]:
+        th_rho = f"{THESIS_PROGRAM_LEVEL4['density']:10.3f}" if l["level"] == 4 else f"{'':>10}"
+        th_p = f"{THESIS_PROGRAM_LEVEL4['pressure']:9.2f}" if l["level"] == 4 else f"{'':>9}"
+        lines.append(
+            f"{l['level']:3d} {l['depth_m']:6.3f} {l['mass_kg']:7.3f} {l['mass_table_kg']:7.3f} "
+            f"{l['density_theory']:10.3f} {l['density']:10.3f} {l['density_uncorrected']:10.3f} "
+            f"{l['pressure_theory']:10.1f} {l['pressure']:10.1f} "
+            f"{l['pressure_uncorrected']:10.1f} {th_rho} {th_p}  "
+            f"{'inside' if l['support_inside_fluid'] else 'crosses surface'}")
+    lines.append(f"rho SPH: {result['correction']}; rho plain: sum_j m_j W_ij (uncorrected, "
+                 f"{result['interior_uncorrected_density_mean_excess_pct']:+.2f} % in the interior)")
+    lines.append(f"{result['interior_particles']} particles with the support inside the fluid: "
+                 f"max |rho - theory| = {result['interior_max_density_error']:.4f} kg/m^3, "
+                 f"max |p - theory| / p = {100 * result['interior_max_pressure_rel_error']:.3f} %")
+    for name, ok in result["checks"].items():
+        lines.append(f"  {'PASS' if ok else 'FAIL'}  {name}")
+    return "\n".join(lines)
+
+
+def plot_thesis(result: dict, path: str) -> None:
+    plt = _pyplot()
+    lv = result["levels"]
+    z = [l["depth_m"] for l in lv]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4.5))
+    ax[0].plot([l["density_theory"] for l in lv], z, "k-", label="theory (3.4-3.5)")
+    ax[0].plot([l["density"] for l in lv], z, "o", label="SPH, Shepard-normalised")
+    ax[0].plot([l["density_uncorrected"] for l in lv], z, "x", label="SPH, plain summation")
+    ax[0].set_xlim(995, 1020)
+    ax[0].set_xlabel("density (kg/m$^3$)")
+    ax[0].set_ylabel("depth Z (m)")
+    ax[0].invert_yaxis()
+    ax[0].legend(fontsize=8)
+    ax[0].set_title("thesis tank: density by level (thesis got 262.4 at level 4)", fontsize=9)
+    ax[1].plot([l["pressure_theory"] for l in lv], z, "k-", label="theory gamma Z")
+    ax[1].plot([l["pressure"] for l in lv], z, "o", label="SPH, Shepard-normalised")
+    ax[1].plot([result["thesis_program_level4"]["pressure"]], [lv[3]["depth_m"]], "rs",
+               label="thesis program, level 4")
+    ax[1].set_xlabel("pressure (Pa)")
+    ax[1].invert_yaxis()
+    ax[1].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# -- hydrostatic -----------------------------------------------------------------------
+def layer_profile(state: dict, scene: sph.SPHScene) -> list[dict]:
+    """Mean pressure per initial fluid row, depth from the settled free surface."""
+    fluid = state["type"] == sph.FLUID
+    layer = state["layer"][fluid]
+    y = state["pos"][fluid, 1].astype(np.float64)
+    p = state["press"][fluid].astype(np.float64)
+    top = float(np.mean(y[layer == 0])) + 0.5 * scene.dx
+    rows = []
+    for k in range(int(layer.max()) + 1):
+        sel = layer == k
+        z = top - float(np.mean(y[sel]))
+        rows.append({"layer": k, "depth_m": z, "pressure": float(np.mean(p[sel])),
+                     "pressure_theory": scene.rest_density * scene.gravity * z})
+    return rows
+
+
+def validate_hydrostatic(resolution: int = 20, backend: str = "auto", t_end: float | None = None,
+                         progress=None) -> dict:
+    scene = sph.hydrostatic(resolution)
+    if t_end is not None:
+        scene = scene.replace(t_end=t_end)
+    system = sph.SPHSystem(scene, backend=backend)
+    history = []
+
+    def record(s):
+        st = s.host_state()
+        f = st["type"] == sph.FLUID
+        vmax = float(np.max(np.linalg.norm(st["vel"][f, :3], axis=1)))
+        history.append({"t": s.time, "steps": s.steps, "max_speed": vmax})
+        if progress:
+            progress(f"t = {s.time:.3f} s  steps = {s.steps}  max speed = {vmax:.4g} m/s")
+
+    system.run(scene.t_end, record, every=scene.t_end / 20)
+    state = system.host_state()
+    rows = layer_profile(state, scene)
+    H, rho0, g = scene.fluid_height, scene.rest_density, scene.gravity
+    tol = 0.02 * rho0 * g * H
+    deep = [r for r in rows if r["depth_m"] > 2.0 * scene.h]
+    worst = max(abs(r["pressure"] - r["pressure_theory"]) for r in deep)
+    fluid = state["type"] == sph.FLUID
+    pos = state["pos"][fluid]
+    W = scene.tank_size[0]
+    inside = (pos[:, 0] > 0) & (pos[:, 0] < W) & (pos[:, 1] > 0) & (pos[:, 1] < scene.tank_size[1])
+    vmax = history[-1]["max_speed"]
+    vref = math.sqrt(g * H)
+    checks = {
+        "layers_deeper_than_2h_within_2pct_rho0gH": worst <= tol,
+        "no_particle_left_the_tank": bool(np.all(inside)),
+        "max_speed_below_1pct_sqrt_gH": vmax < 0.01 * vref,
+    }
+    return {"case": "hydrostatic", "backend": system.backend_note, "resolution": resolution,
+            "num_particles": system.n, "num_fluid": int(fluid.sum()), "dx_m": scene.dx,
+            "h_m": scene.h, "c0": scene.c0, "t_end": system.time, "steps": system.steps,
+            "layers": rows, "worst_layer_error_Pa": worst,
+            "worst_layer_error_over_rho0gH": worst / (rho0 * g * H),
+            "tolerance_Pa": tol, "max_speed": vmax, "max_speed_over_sqrt_gH": vmax / vref,
+            "particles_outside": int((~inside).sum()), "history": history,
+            "checks": checks, "passed": all(checks.values())}
+
+
+def hydrostatic_text(r: dict) -> str:
+    lines = [f"hydrostatic, {r['resolution']} particles deep ({r['num_fluid']} fluid, "
+             f"{r['num_particles']} in all), t = {r['t_end']:.3f} s in {r['steps']} steps",
+             f"{'layer':>5} {'z (m)':>8} {'p SPH (Pa)':>11} {'rho0 g z':>10} {'err/rho0gH':>10}"]
+    H = r["tolerance_Pa"] / 0.02
+    for row in r["layers"]:
+        lines.append(f"{row['layer']:5d} {row['depth_m']:8.4f} {row['pressure']:11.1f} "
+                     f"{row['pressure_theory']:10.1f} "
+                     f"{(row['pressure'] - row['pressure_theory']) / H:+10.4f}")
+    lines.append(f"worst layer deeper than 2h: {r['worst_layer_error_over_rho0gH']:.4f} rho0 g H "
+                 f"(limit 0.02); max speed {r['max_speed_over_sqrt_gH']:.4f} sqrt(gH) "
+                 f"(limit 0.01); {r['particles_outside']} particles outside")
+    for name, ok in r["checks"].items():
+        lines.append(f"  {'PASS' if ok else 'FAIL'}  {name}")
+    return "\n".join(lines)
+
+
+def plot_hydrostatic(results: list[dict], path: str) -> None:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5, 5))
+    for r in results:
+        z = [row["depth_m"] for row in r["layers"]]
+        ax.plot([row["pressure"] for row in r["layers"]], z, ".", label=f"SPH, {r['resolution']} deep")
+    rows = results[-1]["layers"]
+    ax.plot([row["pressure_theory"] for row in rows], [row["depth_m"] for row in rows], "k-",
+            label="rho0 g z")
+    ax.invert_yaxis()
+    ax.set_xlabel("pressure (Pa)")
+    ax.set_ylabel("depth z (m)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# -- dam break -------------------------------------------------------------------------
+def surge_front(pos: np.ndarray, dx: float) -> float:
+    """Largest x of the fluid connected to the column along the floor: walk bins of width
+    dx from x = 0 and stop at the first empty bin (isolated droplets are ignored)."""
+    x = pos[:, 0]
+    x = x[x >= 0]
+    if len(x) == 0:
+        return 0.0
+    bins = np.floor(x / dx).astype(np.int64)
+    occupied = np.zeros(bins.max() + 2, dtype=bool)
+    occupied[bins] = True
+    empty = np.nonzero(~occupied)[0]
+    last = int(empty[0]) - 1  # last bin of the connected run
+    return float(x[bins == last].max() + 0.5 * dx)
+
+
+def validate_dambreak(resolution: int = 20, backend: str = "auto", progress=None) -> dict:
+    scene = sph.dambreak(resolution)
+    system = sph.SPHSystem(scene, backend=backend)
+    L, g = scene.fluid_size[0], scene.gravity
+    tscale = math.sqrt(2.0 * g / L)
+    series = []
+
+    def record(s):
+        st = s.host_state()
+        f = st["type"] == sph.FLUID
+        front = surge_front(st["pos"][f], scene.dx)
+        series.append({"T": s.time * tscale, "Z": front / L, "t": s.time, "steps": s.steps})
+        if progress:
+            progress(f"T = {s.time * tscale:.3f}  Z = {front / L:.3f}  steps = {s.steps}")
+
+    system.run(scene.t_end, record, every=0.05 / tscale)
+    T = np.array([p["T"] for p in series])
+    Z = np.array([p["Z"] for p in series])
+    points = []
+    for T_ko, Z_ko in KOSHIZUKA_OKA:
+        if T_ko > 2.5:
+            continue
+        z_sim = float(np.interp(T_ko, T, Z))
+        points.append({"T": T_ko, "Z_experiment": Z_ko, "Z_sph": z_sim,
+                       "rel_error": (z_sim - Z_ko) / Z_ko})
+    worst = max(abs(p["rel_error"]) for p in points)
+    checks = {"front_within_10pct_of_every_KO_point_T_le_2.5": worst <= 0.10}
+    return {"case": "dambreak", "backend": system.backend_note, "resolution": resolution,
+            "num_particles": system.n, "num_fluid": int(system.particles.info["num_fluid"]),
+            "dx_m": scene.dx, "h_m": scene.h, "c0": scene.c0, "L_m": L,
+            "steps": system.steps, "t_end": system.time, "points": points, "series": series,
+            "worst_rel_error": worst, "checks": checks, "passed": all(checks.values())}
+
+
+def dambreak_text(r: dict) -> str:
+    lines = [f"dam break, {r['resolution']} particles across L ({r['num_fluid']} fluid, "
+             f"{r['num_particles']} in all), {r['steps']} steps",
+             f"{'T':>6} {'Z K&O':>7} {'Z SPH':>7} {'error':>7}"]
+    for p in r["points"]:
+        lines.append(f"{p['T']:6.3f} {p['Z_experiment']:7.3f} {p['Z_sph']:7.3f} "
+                     f"{100 * p['rel_error']:+6.1f}%")
+    for name, ok in r["checks"].items():
+        lines.append(f"  {'PASS' if ok else 'FAIL'}  {name}")
+    return "\n".join(lines)
+
+
+def plot_dambreak(results: list[dict], path: str) -> None:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ko = np.array(KOSHIZUKA_OKA)
+    ax.plot(ko[:, 0], ko[:, 1], "ks", label="Koshizuka & Oka (1996)")
+    ax.fill_between(ko[:, 0], 0.9 * ko[:, 1], 1.1 * ko[:, 1], color="0.85", label="+-10 %")
+    for r in results:
+        ax.plot([p["T"] for p in r["series"]], [p["Z"] for p in r["series"]], "-",
+                label=f"SPH, L/dx = {r['resolution']}")
+    ax.set_xlabel("T = t sqrt(2g/L)")
+    ax.set_ylabel("Z = x_front / L")
+    ax.set_xlim(0, 3.2)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _pyplot():
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as exc:
+        raise RuntimeError("plots need matplotlib: pip install 'particles[dev]'") from exc
+    return plt
+
+
+def write_json(result, path: str) -> None:
+    with open(path, "w") as fh:
+        json.dump(result, fh, indent=2, default=float)

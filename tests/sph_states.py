@@ -1,0 +1,48 @@
+"""Random SPH states for twin tests: sorted arrays and cell lists built by the reference."""
+from __future__ import annotations
+
+import numpy as np
+
+from particles import sph
+from particles.backends.reference import ReferenceBackend
+
+
+def random_state(kernel: str = "wendland", dim: int = 3, eos: str = "tait", n: int = 3000,
+                 seed: int = 0, wall_fraction: float = 0.2, viscosity: float = 0.05,
+                 delta: float = 0.1):
+    """A scene's parameters with particles at random in a box a few supports wide."""
+    rng = np.random.default_rng(seed)
+    scene = sph.SPHScene(name="random", kind="random", dim=dim, dx=0.05, kernel=kernel,
+                         h_factor=1.3 if kernel != "lucy" else 2.0, eos=eos,
+                         sound_speed=30.0, visc_alpha=viscosity, delta_sph=delta,
+                         wall_layers=0, tank_size=(0.0, 0.0, 0.0))
+    side = 6 * scene.support
+    pos = np.zeros((n, 4), dtype=np.float32)
+    pos[:, :dim] = rng.uniform(0.0, side, size=(n, dim))
+    pos[:, 3] = 1.0
+    vel = np.zeros((n, 4), dtype=np.float32)
+    vel[:, :dim] = rng.normal(0.0, 1.0, size=(n, dim))
+    rho = rng.uniform(950.0, 1050.0, n).astype(np.float32)
+    mass = (rng.uniform(0.9, 1.1, n) * 1000.0 * scene.dx ** dim).astype(np.float32)
+    ptype = (rng.uniform(size=n) < wall_fraction).astype(np.uint32)
+    origin, cell, sides = sph.grid_for(scene, pos)
+    params = sph.sim_params(scene, n, origin, cell, sides)
+    ref = ReferenceBackend()
+    ref.set_parameters(params)
+    num_cells = sides[0] * sides[1] * sides[2]
+    h = np.empty(n, np.uint32)
+    idx = np.empty(n, np.uint32)
+    ref.calc_hash(h, idx, pos, n)
+    h, idx = ref.sort_particles(h, idx, n)
+    cs = np.full(num_cells, 0xFFFFFFFF, np.uint32)
+    ce = np.zeros(num_cells, np.uint32)
+    spos, svel = np.empty_like(pos), np.empty_like(vel)
+    ref.reorder_data_and_find_cell_start(cs, ce, spos, svel, h, idx, pos, vel, n, num_cells)
+    srho, smass, stype = np.empty_like(rho), np.empty_like(mass), np.empty_like(ptype)
+    ref.sph_reorder(srho, smass, stype, idx, rho, mass, ptype, n)
+    spress = ref.sph_pressure(srho)
+    return {"scene": scene, "params": params, "ref": ref, "n": n, "num_cells": num_cells,
+            "pos": pos, "vel": vel, "rho": rho, "mass": mass, "ptype": ptype,
+            "index": idx, "cell_start": cs, "cell_end": ce, "sorted_pos": spos,
+            "sorted_vel": svel, "sorted_rho": srho, "sorted_mass": smass,
+            "sorted_type": stype, "sorted_press": spress}

@@ -1,0 +1,88 @@
+"""The dynamic SPH solver on the reference backend: small hydrostatic and dam-break cases,
+refusals and divergence stops."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from particles import sph, validation
+
+
+def test_hydrostatic_small():
+    r = validation.validate_hydrostatic(20, backend="numpy")
+    assert r["checks"]["no_particle_left_the_tank"]
+    assert r["worst_layer_error_over_rho0gH"] <= 0.02
+    assert r["max_speed_over_sqrt_gH"] < 0.01
+    assert r["passed"]
+
+
+def test_dambreak_small():
+    r = validation.validate_dambreak(10, backend="numpy")
+    assert [p["T"] for p in r["points"]] == [0.0, 0.381, 0.769, 1.153, 1.537, 1.935, 2.323]
+    assert r["points"][0]["Z_sph"] == pytest.approx(1.0)
+    assert r["worst_rel_error"] <= 0.10
+    assert r["passed"]
+
+
+def test_fixed_dt_above_the_limit_is_refused():
+    scene = sph.hydrostatic(10)
+    limit = scene.stable_dt()
+    with pytest.raises(ValueError, match=r"above the stable limit") as info:
+        sph.SPHSystem(scene.replace(fixed_dt=2 * limit), backend="numpy")
+    assert f"{limit:.4g}" in str(info.value)
+    s = sph.SPHSystem(scene.replace(fixed_dt=0.9 * limit), backend="numpy")
+    assert s.step() == pytest.approx(0.9 * limit)
+
+
+def test_variable_dt_respects_the_limits():
+    s = sph.SPHSystem(sph.hydrostatic(10), backend="numpy")
+    dt = s.step()
+    sc = s.scene
+    assert 0 < dt <= sc.cfl * sc.h / sc.c0 * (1 + 1e-9)
+    assert dt <= sc.cfl * math.sqrt(sc.h / sc.gravity)
+
+
+def test_density_out_of_range_stops_the_run():
+    s = sph.SPHSystem(sph.hydrostatic(10), backend="numpy")
+    s.rho[7] = 1600.0
+    with pytest.raises(sph.SPHDivergence, match=r"step 1 .*particle 7 has density") as info:
+        s.step()
+    assert info.value.step == 1 and info.value.index == 7 and info.value.quantity == "density"
+    assert "[500, 1500]" in str(info.value)
+
+
+def test_non_finite_state_stops_the_run():
+    s = sph.SPHSystem(sph.hydrostatic(10), backend="numpy")
+    s.step()
+    s.vel[12, 0] = np.nan
+    with pytest.raises(sph.SPHDivergence) as info:
+        s.step()
+    assert info.value.index == 12 and info.value.quantity == "velocity"
+    assert "particle 12 has velocity [nan" in str(info.value).replace("[      nan", "[nan")
+
+
+def test_summation_density_mode_runs():
+    scene = sph.hydrostatic(10).replace(density_mode="summation", kernel="cubic")
+    s = sph.SPHSystem(scene, backend="numpy")
+    for _ in range(20):
+        s.step()
+    st = s.host_state()
+    f = st["type"] == sph.FLUID
+    assert np.all(np.isfinite(st["pos"][f])) and np.all(st["rho"][f] > 900)
+
+
+def test_scene_refusals():
+    with pytest.raises(ValueError, match="kernel"):
+        sph.SPHSystem(sph.hydrostatic(10).replace(kernel="gauss"), backend="numpy")
+    with pytest.raises(ValueError, match="wall_layers"):
+        sph.SPHSystem(sph.hydrostatic(10).replace(wall_layers=1), backend="numpy")
+    with pytest.raises(ValueError, match="resolution"):
+        sph.hydrostatic(2)
+
+
+def test_hydrostatic_masses_follow_eq_3_6():
+    s = sph.thesis_tank()
+    depth = np.array([0.778 - 0.0002222])
+    assert sph.hydrostatic_mass(depth, s)[0] == pytest.approx((2 / 9) ** 3 * 1000.762, abs=2e-3)

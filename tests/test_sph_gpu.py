@@ -1,0 +1,179 @@
+"""SPH kernels on the GPU against their NumPy twins, on fresh random states, with every
+output poisoned (NaN / 0xDEADBEEF) before the launch."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from particles.backends import cuda_status
+
+usable, reason = cuda_status()
+pytestmark = [pytest.mark.gpu, pytest.mark.skipif(not usable, reason=f"no GPU: {reason}")]
+
+if usable:
+    import cupy as cp
+    from particles.backends.cuda import CudaBackend
+
+from sph_states import random_state  # noqa: E402
+
+CASES = [("lucy", 3, "linear"), ("cubic", 3, "tait"), ("wendland", 3, "tait"),
+         ("wendland", 2, "tait"), ("cubic", 2, "linear")]
+
+
+@pytest.fixture(scope="module")
+def gpu():
+    return CudaBackend()
+
+
+def _nan(shape, dtype=np.float32):
+    return cp.full(shape, np.nan, dtype=dtype)
+
+
+def _up(a):
+    return cp.asarray(np.ascontiguousarray(a))
+
+
+def _setup(gpu, st):
+    gpu.set_parameters(st["params"])
+    return {k: _up(st[k]) for k in ("index", "cell_start", "cell_end", "sorted_pos", "sorted_vel",
+                                    "sorted_rho", "sorted_mass", "sorted_type", "sorted_press",
+                                    "rho", "mass", "ptype", "pos", "vel")}
+
+
+def test_simparams_layout_on_the_device(gpu):
+    from particles.params import SimParams
+    assert gpu.simparams_layout() == SimParams().layout()
+
+
+@pytest.mark.parametrize("seed", [11, 12])
+def test_reorder_sph(gpu, seed):
+    st = random_state(seed=seed, n=5000)
+    d = _setup(gpu, st)
+    n = st["n"]
+    r, m, t = _nan(n), _nan(n), cp.full(n, 0xDEADBEEF, dtype=cp.uint32)
+    gpu.sph_reorder(r, m, t, d["index"], d["rho"], d["mass"], d["ptype"], n)
+    np.testing.assert_array_equal(cp.asnumpy(r), st["sorted_rho"])
+    np.testing.assert_array_equal(cp.asnumpy(m), st["sorted_mass"])
+    np.testing.assert_array_equal(cp.asnumpy(t), st["sorted_type"])
+
+
+@pytest.mark.parametrize("kernel,dim,eos", CASES)
+def test_densidad_update(gpu, kernel, dim, eos):
+    st = random_state(kernel, dim, eos, n=6000 if dim == 3 else 1500, seed=21 + dim)
+    d = _setup(gpu, st)
+    n, ref = st["n"], st["ref"]
+    dens, ksum = _nan(n), _nan(n)
+    gpu.sph_density(dens, ksum, d["sorted_pos"], d["sorted_mass"], d["sorted_rho"], d["index"],
+                    d["cell_start"], d["cell_end"], n)
+    rd, rk = np.full(n, np.nan, np.float32), np.full(n, np.nan, np.float32)
+    ref.sph_density(rd, rk, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"], st["index"],
+                    st["cell_start"], st["cell_end"], n)
+    assert np.all(np.isfinite(rd))
+    np.testing.assert_allclose(cp.asnumpy(dens), rd, rtol=1e-5)
+    np.testing.assert_allclose(cp.asnumpy(ksum), rk, rtol=1e-5)
+
+
+@pytest.mark.parametrize("eos", ["linear", "tait"])
+def test_eos(gpu, eos):
+    st = random_state(eos=eos, n=4000, seed=31)
+    d = _setup(gpu, st)
+    n = st["n"]
+    out = _nan(n)
+    gpu.sph_eos(out, d["sorted_rho"], n)
+    expect = st["ref"].sph_pressure(st["sorted_rho"])
+    np.testing.assert_allclose(cp.asnumpy(out), expect, rtol=1e-5,
+                               atol=1e-5 * np.abs(expect).max())
+
+
+@pytest.mark.parametrize("kernel,dim,eos", CASES)
+@pytest.mark.parametrize("no_slip", [0, 1])
+def test_wall_pressure(gpu, kernel, dim, eos, no_slip):
+    st = random_state(kernel, dim, eos, n=5000 if dim == 3 else 1500, seed=41 + no_slip)
+    st["params"].sphWallNoSlip = no_slip
+    st["ref"].set_parameters(st["params"])
+    d = _setup(gpu, st)
+    n, ref = st["n"], st["ref"]
+    wall = st["sorted_type"] == 1
+    # poison the wall entries (the kernel writes exactly those)
+    for key in ("sorted_press", "sorted_rho"):
+        d[key][cp.asarray(wall)] = np.nan
+    d["sorted_vel"][cp.asarray(wall)] = np.nan
+    gpu.sph_wall_pressure(d["sorted_press"], d["sorted_rho"], d["sorted_vel"], d["sorted_pos"],
+                          d["sorted_type"], d["cell_start"], d["cell_end"], n)
+    p, r, v = st["sorted_press"].copy(), st["sorted_rho"].copy(), st["sorted_vel"].copy()
+    ref.sph_wall_pressure(p, r, v, st["sorted_pos"], st["sorted_type"], st["cell_start"],
+                          st["cell_end"], n)
+    scale = np.abs(p).max()
+    np.testing.assert_allclose(cp.asnumpy(d["sorted_press"]), p, rtol=1e-4, atol=1e-5 * scale)
+    np.testing.assert_allclose(cp.asnumpy(d["sorted_rho"]), r, rtol=1e-5)
+    np.testing.assert_allclose(cp.asnumpy(d["sorted_vel"]), v, rtol=1e-4,
+                               atol=1e-5 * np.abs(v).max())
+
+
+@pytest.mark.parametrize("kernel,dim,eos", CASES)
+def test_collide_sph(gpu, kernel, dim, eos):
+    st = random_state(kernel, dim, eos, n=6000 if dim == 3 else 1500, seed=51 + dim)
+    d = _setup(gpu, st)
+    n, ref = st["n"], st["ref"]
+    acc, drho = _nan((n, 4)), _nan(n)
+    gpu.sph_forces(acc, drho, d["sorted_pos"], d["sorted_vel"], d["sorted_rho"],
+                   d["sorted_press"], d["sorted_mass"], d["sorted_type"], d["index"],
+                   d["cell_start"], d["cell_end"], n)
+    ra, rd = np.full((n, 4), np.nan, np.float32), np.full(n, np.nan, np.float32)
+    ref.sph_forces(ra, rd, st["sorted_pos"], st["sorted_vel"], st["sorted_rho"],
+                   st["sorted_press"], st["sorted_mass"], st["sorted_type"], st["index"],
+                   st["cell_start"], st["cell_end"], n)
+    ga, gd = cp.asnumpy(acc), cp.asnumpy(drho)
+    assert np.all(np.isfinite(ga)) and np.all(np.isfinite(gd))
+    # 1e-4 relative, per particle, against the size of its acceleration (or the largest's 1e-6)
+    amag = np.linalg.norm(ra[:, :3], axis=1)
+    err = np.linalg.norm(ga[:, :3] - ra[:, :3], axis=1)
+    assert np.all(err <= 1e-4 * np.maximum(amag, 1e-2 * amag.max()))
+    np.testing.assert_allclose(gd, rd, rtol=1e-4, atol=1e-4 * np.abs(rd).max())
+    np.testing.assert_allclose(ga[:, 3], ra[:, 3], rtol=1e-4, atol=1e-6 * ra[:, 3].max())
+
+
+def test_predictor_corrector(gpu):
+    st = random_state(n=5000, seed=61)
+    d = _setup(gpu, st)
+    n, ref = st["n"], st["ref"]
+    rng = np.random.default_rng(62)
+    acc = rng.normal(size=(n, 4)).astype(np.float32)
+    drho = rng.normal(size=n).astype(np.float32)
+    ph, vh, rh = _nan((n, 4)), _nan((n, 4)), _nan(n)
+    gpu.sph_predictor(ph, vh, rh, d["pos"], d["vel"], d["rho"], _up(acc), _up(drho), d["ptype"],
+                      1e-3, n)
+    rph, rvh, rrh = (np.full((n, 4), np.nan, np.float32), np.full((n, 4), np.nan, np.float32),
+                     np.full(n, np.nan, np.float32))
+    ref.sph_predictor(rph, rvh, rrh, st["pos"], st["vel"], st["rho"], acc, drho, st["ptype"],
+                      1e-3, n)
+    np.testing.assert_allclose(cp.asnumpy(ph), rph, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(cp.asnumpy(vh), rvh, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(cp.asnumpy(rh), rrh, rtol=1e-6)
+    pos, vel, rho = st["pos"].copy(), st["vel"].copy(), st["rho"].copy()
+    gp, gv, gr = _up(pos), _up(vel), _up(rho)
+    gpu.sph_corrector(gp, gv, gr, rh, _up(acc), _up(drho), d["ptype"], 2e-3, n)
+    ref.sph_corrector(pos, vel, rho, rrh, acc, drho, st["ptype"], 2e-3, n)
+    np.testing.assert_allclose(cp.asnumpy(gp), pos, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(cp.asnumpy(gv), vel, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(cp.asnumpy(gr), rho, rtol=1e-6)
+
+
+def test_thesis_on_the_gpu():
+    from particles import validation
+    r = validation.validate_thesis("cuda")
+    assert r["passed"], r["checks"]
+    assert abs(r["levels"][3]["density"] - 1000.762) <= 0.02
+
+
+def test_short_runs_match_the_reference():
+    """A few steps of the dam break on both backends stay close (chaos grows later)."""
+    from particles import sph
+    out = {}
+    for b in ("numpy", "cuda"):
+        s = sph.SPHSystem(sph.dambreak(10), backend=b)
+        for _ in range(20):
+            s.step()
+        out[b] = s.host_state()
+    np.testing.assert_allclose(out["cuda"]["pos"], out["numpy"]["pos"], atol=1e-4)
+    np.testing.assert_allclose(out["cuda"]["rho"], out["numpy"]["rho"], rtol=1e-4)
