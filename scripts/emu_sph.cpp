@@ -1,0 +1,36 @@
+// Host emulation of the SPH kernels (kernels/sph_kernel_impl.cuh) for machines
+// without a GPU: the device code compiled by g++ with minimal stand-ins for the
+// CUDA built-ins, one "thread" per call (scripts/emu_sph.py drives it through
+// ctypes). Not a substitute for the GPU tests; a check of the kernels' logic.
+#include <cmath>
+#include <cstring>
+#include <algorithm>
+
+#define __CUDACC_RTC__ 1
+#define __device__
+#define __global__
+#define __constant__
+#define __forceinline__ inline
+#define __shared__
+#define __syncthreads()
+
+typedef unsigned int uint;
+struct float3 { float x, y, z; };
+struct float4 { float x, y, z, w; };
+struct int3 { int x, y, z; };
+struct uint3 { uint x, y, z; };
+inline float3 make_float3(float x, float y, float z) { return {x, y, z}; }
+inline float4 make_float4(float x, float y, float z, float w) { return {x, y, z, w}; }
+inline int3 make_int3(int x, int y, int z) { return {x, y, z}; }
+inline uint __umul24(uint a, uint b) { return a * b; }
+#include <math.h>
+
+uint sharedHash[1025];
+uint3 blockIdx = {0, 0, 0}, threadIdx = {0, 0, 0}, blockDim = {1, 1, 1};
+
+#include "../kernels/particles_kernel_impl.cuh"
+#include "../kernels/sph_kernel_impl.cuh"
+
+extern "C" void emuSetParams(const void *p, uint size) { std::memcpy(&cudaParams, p, size); }
+extern "C" uint emuParamsSize() { return (uint)sizeof(SimParams); }
+extern "C" void emuSetThread(uint i) { threadIdx.x = i; }

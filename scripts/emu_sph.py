@@ -1,0 +1,145 @@
+"""A backend that runs the SPH CUDA kernels compiled for the host (scripts/emu_sph.cpp).
+
+    python3 scripts/emu_sph.py            # twin checks of every SPH kernel + a short dam break
+
+Only for checking the kernels' logic where no GPU exists; the GPU tests are the real check.
+"""
+from __future__ import annotations
+
+import ctypes
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+from particles.backends.reference import ReferenceBackend  # noqa: E402
+
+
+def build() -> ctypes.CDLL:
+    out = Path(tempfile.gettempdir()) / "emu_sph.so"
+    subprocess.run(["g++", "-O2", "-std=c++17", "-ffp-contract=off", "-shared", "-fPIC", "-w",
+                    str(ROOT / "scripts" / "emu_sph.cpp"), "-o", str(out)], check=True)
+    return ctypes.CDLL(str(out))
+
+
+def _p(a):
+    return ctypes.c_void_p(a.ctypes.data) if isinstance(a, np.ndarray) else a
+
+
+class EmuBackend(ReferenceBackend):
+    """The reference backend with the SPH step functions replaced by the emulated kernels."""
+
+    name = "emu"
+
+    def __init__(self):
+        super().__init__()
+        self.lib = build()
+
+    def set_parameters(self, params):
+        super().set_parameters(params)
+        b = params.to_bytes()
+        assert self.lib.emuParamsSize() == len(b), "SimParams size differs from the header"
+        self.lib.emuSetParams(b, len(b))
+
+    def _run(self, name, n, *args):
+        f = getattr(self.lib, name)
+        cargs = [_p(a) if isinstance(a, np.ndarray) else a for a in args]
+        for i in range(n):
+            self.lib.emuSetThread(ctypes.c_uint(i))
+            f(*cargs)
+
+    def sph_reorder(self, sr, sm, st, idx, rho, mass, ptype, n):
+        self._run("reorderSPHD", n, sr, sm, st, idx, rho, mass, ptype, ctypes.c_uint(n))
+
+    def sph_density(self, dens, ksum, spos, smass, srho, idx, cs, ce, n):
+        self._run("Densidad_updateD", n, dens, ksum, spos, smass, srho, idx, cs, ce,
+                  ctypes.c_uint(n))
+
+    def sph_eos(self, press, rho, n):
+        self._run("eosD", n, press, rho, ctypes.c_uint(n))
+
+    def sph_wall_pressure(self, sp, sr, sv, spos, st, cs, ce, n):
+        self._run("wallPressureD", n, sp, sr, sv, spos, st, cs, ce, ctypes.c_uint(n))
+
+    def sph_forces(self, acc, drho, spos, svel, srho, spress, smass, st, idx, cs, ce, n):
+        self._run("collideSPHD", n, acc, drho, spos, svel, srho, spress, smass, st, idx, cs, ce,
+                  ctypes.c_uint(n))
+
+    def sph_predictor(self, ph, vh, rh, pos, vel, rho, acc, drho, pt, half_dt, n):
+        self._run("sphPredictorD", n, ph, vh, rh, pos, vel, rho, acc, drho, pt,
+                  ctypes.c_float(half_dt), ctypes.c_uint(n))
+
+    def sph_corrector(self, pos, vel, rho, rh, acc, drho, pt, dt, n):
+        self._run("sphCorrectorD", n, pos, vel, rho, rh, acc, drho, pt, ctypes.c_float(dt),
+                  ctypes.c_uint(n))
+
+
+def main() -> int:
+    from sph_states import random_state
+    emu = EmuBackend()
+    worst = {}
+    for kernel, dim, eos in [("lucy", 3, "linear"), ("cubic", 3, "tait"), ("wendland", 3, "tait"),
+                             ("wendland", 2, "tait"), ("cubic", 2, "linear")]:
+        for no_slip in (0, 1):
+            st = random_state(kernel, dim, eos, n=1500 if dim == 3 else 800, seed=5 + dim)
+            st["params"].sphWallNoSlip = no_slip
+            ref = st["ref"]
+            ref.set_parameters(st["params"])
+            emu.set_parameters(st["params"])
+            n = st["n"]
+            a = [np.full(n, np.nan, np.float32) for _ in range(4)]
+            ref.sph_density(a[0], a[1], st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
+                            st["index"], st["cell_start"], st["cell_end"], n)
+            emu.sph_density(a[2], a[3], st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
+                            st["index"], st["cell_start"], st["cell_end"], n)
+            worst["density"] = max(worst.get("density", 0), np.max(np.abs(a[2] / a[0] - 1)),
+                                   np.max(np.abs(a[3] / a[1] - 1)))
+            p1, r1, v1 = st["sorted_press"].copy(), st["sorted_rho"].copy(), st["sorted_vel"].copy()
+            p2, r2, v2 = p1.copy(), r1.copy(), v1.copy()
+            ref.sph_wall_pressure(p1, r1, v1, st["sorted_pos"], st["sorted_type"],
+                                  st["cell_start"], st["cell_end"], n)
+            emu.sph_wall_pressure(p2, r2, v2, st["sorted_pos"], st["sorted_type"],
+                                  st["cell_start"], st["cell_end"], n)
+            worst["wall p"] = max(worst.get("wall p", 0), np.max(np.abs(p2 - p1)) / np.abs(p1).max())
+            worst["wall v"] = max(worst.get("wall v", 0),
+                                  np.max(np.abs(v2 - v1)) / max(np.abs(v1).max(), 1e-30))
+            acc1, acc2 = np.full((n, 4), np.nan, np.float32), np.full((n, 4), np.nan, np.float32)
+            d1, d2 = np.full(n, np.nan, np.float32), np.full(n, np.nan, np.float32)
+            args = (st["sorted_pos"], st["sorted_vel"], st["sorted_rho"], st["sorted_press"],
+                    st["sorted_mass"], st["sorted_type"], st["index"], st["cell_start"],
+                    st["cell_end"], n)
+            ref.sph_forces(acc1, d1, *args)
+            emu.sph_forces(acc2, d2, *args)
+            am = np.linalg.norm(acc1[:, :3], axis=1)
+            e = np.linalg.norm(acc2[:, :3] - acc1[:, :3], axis=1) / np.maximum(am, 1e-2 * am.max())
+            worst["acc"] = max(worst.get("acc", 0), e.max())
+            worst["drho"] = max(worst.get("drho", 0), np.max(np.abs(d2 - d1)) / np.abs(d1).max())
+            worst["viscdt"] = max(worst.get("viscdt", 0),
+                                  np.max(np.abs(acc2[:, 3] - acc1[:, 3])) / acc1[:, 3].max())
+    for k, v in worst.items():
+        print(f"emulated kernel vs twin, worst relative difference: {k:8s} {v:.2e}")
+    ok = worst["density"] < 1e-5 and worst["acc"] < 1e-4 and worst["drho"] < 1e-4
+    # a short dam break through the emulated kernels against the reference
+    from particles import sph
+    states = {}
+    for name in ("numpy", "emu"):
+        s = sph.SPHSystem(sph.dambreak(8), backend="numpy")
+        if name == "emu":
+            s._backend = emu
+            emu.set_parameters(s.params)
+        for _ in range(10):
+            s.step()
+        states[name] = s.host_state()
+    dp = np.abs(states["emu"]["pos"] - states["numpy"]["pos"]).max()
+    print(f"dam break, 10 steps: max position difference {dp:.2e} m")
+    return 0 if ok and dp < 1e-4 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
