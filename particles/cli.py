@@ -73,6 +73,14 @@ def cmd_run(args) -> int:
 VALIDATIONS = ("thesis", "hydrostatic", "dambreak")
 
 
+def _resolutions(text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"resolution must be integers like 20 or 20,40,80; "
+                                         f"got {text!r}") from None
+
+
 def cmd_validate(args) -> int:
     """``particles validate CASE``: prints the comparison; exit 0 when every check passes."""
     from . import validation as v
@@ -88,7 +96,7 @@ def cmd_validate(args) -> int:
         if args.plot:
             v.plot_thesis(result, args.plot)
     else:
-        resolutions = args.resolution or [20]
+        resolutions = [r for group in (args.resolution or [[20]]) for r in group]
         for r in resolutions:
             if not 4 <= r <= 2000:
                 raise ValueError(f"--resolution must be in [4, 2000], got {r}")
@@ -141,9 +149,9 @@ def build_parser() -> argparse.ArgumentParser:
                               "hydrostatic tank, the dam break against Koshizuka & Oka")
     validate.add_argument("case", choices=VALIDATIONS)
     validate.add_argument("--backend", choices=BACKENDS, default="auto")
-    validate.add_argument("--resolution", type=int, action="append", default=None,
+    validate.add_argument("--resolution", type=_resolutions, action="append", default=None,
                           help="particles over the depth (hydrostatic) or across L (dambreak); "
-                               "repeat for several (defaults: hydrostatic 20, dambreak 20)")
+                               "several as 20,40,80 or by repeating the option (default 20)")
     validate.add_argument("--json", metavar="FILE", help="write the results as JSON")
     validate.add_argument("--plot", metavar="FILE", help="write a plot (PNG)")
     validate.add_argument("--quiet", action="store_true", help="no progress lines")
