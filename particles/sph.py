@@ -138,13 +138,14 @@ def hydrostatic(resolution: int = 20, height: float = 1.0) -> SPHScene:
 
 def dambreak(resolution: int = 20, length: float = 1.0) -> SPHScene:
     """A column L wide and 2L high at the left end of a tank 4L long (2D, Koshizuka & Oka);
-    ``resolution`` particles across L."""
+    ``resolution`` particles across L. Monaghan alpha = 0.1 and c0 = 10 sqrt(g 2L), as
+    PySPH's WCSPH dam_break_2d example that compares with the same data."""
     resolution = _check_resolution(resolution)
     dx = length / resolution
     return SPHScene(name="dambreak", kind="dambreak", dim=2, dx=dx,
                     fluid_size=(length, 2.0 * length, 0.0),
                     tank_size=(4.0 * length, 2.5 * length, 0.0), coef_sound=10.0,
-                    visc_alpha=0.02, t_end=2.6 / math.sqrt(2.0 * 9.8 / length))
+                    visc_alpha=0.1, t_end=2.6 / math.sqrt(2.0 * 9.8 / length))
 
 
 SCENES = {"thesis-tank": thesis_tank, "hydrostatic": hydrostatic, "dambreak": dambreak}

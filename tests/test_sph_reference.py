@@ -114,8 +114,8 @@ def test_forces_against_brute_force():
     pr = st["sorted_press"].astype(np.float64)
     m = st["sorted_mass"].astype(np.float64)
     wall = st["sorted_type"] == 1
+    # viscosity sees the walls' (mirrored) velocities as stored; continuity sees them at rest
     v = st["sorted_vel"][:, :3].astype(np.float64)
-    v[wall] = 0.0
     vij = v[:, None, :] - v[None, :, :]
     vr = (vij * d).sum(-1)
     mu = p.sphH * vr / (r ** 2 + p.sphEta2)
@@ -129,3 +129,19 @@ def test_forces_against_brute_force():
     out[st["index"]] = a
     np.testing.assert_allclose(acc[:, :3], out, rtol=1e-4, atol=1e-4 * np.abs(out).max())
     assert np.all(acc[st["ptype"] == 1] == 0.0)
+    # continuity (walls at rest) plus delta-SPH diffusion between fluid pairs
+    vc = v.copy()
+    vc[wall] = 0.0
+    vcij = vc[:, None, :] - vc[None, :, :]
+    cont = (m[None, :] * (vcij * F[:, :, None] * d).sum(-1)).sum(1)
+    g = np.array([0.0, p.gravity.y, 0.0])
+    rho_h = p.restDensity * (-(d * g).sum(-1)) / p.soundSpeed ** 2
+    r2 = r ** 2
+    psi = 2 * (rho[None, :] - rho[:, None] - rho_h) * (-F) * r2 / (r2 + p.sphEta2)
+    diff = p.deltaSPH * p.sphH * p.soundSpeed * psi * (m / rho)[None, :]
+    diff[:, wall] = 0.0
+    dr = cont + diff.sum(1)
+    dr[wall] = 0.0
+    outd = np.empty(n)
+    outd[st["index"]] = dr
+    np.testing.assert_allclose(drho, outd, rtol=1e-4, atol=1e-4 * np.abs(outd).max())
