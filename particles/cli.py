@@ -87,8 +87,9 @@ def cmd_validate(args) -> int:
     progress = None if args.quiet else (lambda line: print("  " + line, file=sys.stderr,
                                                            flush=True))
     if args.case == "thesis":
-        if args.resolution:
-            raise ValueError("validate thesis takes no --resolution (the thesis's 10 per axis)")
+        if args.resolution or args.dt is not None:
+            raise ValueError("validate thesis is static and takes no --resolution or --dt "
+                             "(the thesis's 10 particles per axis)")
         result = v.validate_thesis(args.backend)
         print(result["backend"])
         print(v.thesis_table_text(result))
@@ -107,7 +108,7 @@ def cmd_validate(args) -> int:
         results = []
         for r in resolutions:
             t0 = time.perf_counter()
-            result = run(r, backend=args.backend, progress=progress)
+            result = run(r, backend=args.backend, progress=progress, fixed_dt=args.dt)
             result["wall_seconds"] = time.perf_counter() - t0
             print(result["backend"])
             print(text(result))
@@ -152,6 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     validate.add_argument("--resolution", type=_resolutions, action="append", default=None,
                           help="particles over the depth (hydrostatic) or across L (dambreak); "
                                "several as 20,40,80 or by repeating the option (default 20)")
+    validate.add_argument("--dt", type=float, default=None,
+                          help="fixed time step in s (default: variable, CFL 0.2); a step above "
+                               "the stable limit is refused")
     validate.add_argument("--json", metavar="FILE", help="write the results as JSON")
     validate.add_argument("--plot", metavar="FILE", help="write a plot (PNG)")
     validate.add_argument("--quiet", action="store_true", help="no progress lines")

@@ -180,8 +180,8 @@ def layer_profile(state: dict, scene: sph.SPHScene) -> list[dict]:
 
 
 def validate_hydrostatic(resolution: int = 20, backend: str = "auto", t_end: float | None = None,
-                         progress=None) -> dict:
-    scene = sph.hydrostatic(resolution)
+                         progress=None, fixed_dt: float | None = None) -> dict:
+    scene = sph.hydrostatic(resolution).replace(fixed_dt=fixed_dt)
     if t_end is not None:
         scene = scene.replace(t_end=t_end)
     system = sph.SPHSystem(scene, backend=backend)
@@ -274,8 +274,9 @@ def surge_front(pos: np.ndarray, dx: float) -> float:
     return float(x[bins == last].max() + 0.5 * dx)
 
 
-def validate_dambreak(resolution: int = 20, backend: str = "auto", progress=None) -> dict:
-    scene = sph.dambreak(resolution)
+def validate_dambreak(resolution: int = 20, backend: str = "auto", progress=None,
+                      fixed_dt: float | None = None) -> dict:
+    scene = sph.dambreak(resolution).replace(fixed_dt=fixed_dt)
     system = sph.SPHSystem(scene, backend=backend)
     L, g = scene.fluid_size[0], scene.gravity
     tscale = math.sqrt(2.0 * g / L)

@@ -86,3 +86,13 @@ def test_hydrostatic_masses_follow_eq_3_6():
     s = sph.thesis_tank()
     depth = np.array([0.778 - 0.0002222])
     assert sph.hydrostatic_mass(depth, s)[0] == pytest.approx((2 / 9) ** 3 * 1000.762, abs=2e-3)
+
+
+def test_cli_refuses_a_fixed_dt_above_the_limit(capsys):
+    from particles import cli
+    rc = cli.main(["validate", "hydrostatic", "--backend", "numpy", "--resolution", "10",
+                   "--dt", "0.01"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    limit = sph.hydrostatic(10).stable_dt()
+    assert "above the stable limit" in err and f"{limit:.4g}" in err

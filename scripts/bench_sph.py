@@ -1,0 +1,50 @@
+"""Time SPH steps of a scene: steps per second and particle-steps per second.
+
+    python3 scripts/bench_sph.py --scene dambreak --resolution 100 --steps 200 --backend cuda
+
+Prints one line per resolution with the device, so that the resolution of a
+validation can be chosen to fit a time budget (steps of a full run: printed too).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from particles import sph  # noqa: E402
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--scene", choices=("hydrostatic", "dambreak"), default="dambreak")
+    ap.add_argument("--resolution", type=int, action="append")
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--backend", default="auto")
+    args = ap.parse_args(argv)
+    for res in args.resolution or [20]:
+        scene = sph.SCENES[args.scene](res)
+        s = sph.SPHSystem(scene, backend=args.backend)
+        for _ in range(10):
+            s.step()
+        s.backend.synchronize()
+        t0 = time.perf_counter()
+        t_sim0 = s.time
+        for _ in range(args.steps):
+            s.step()
+        s.backend.synchronize()
+        wall = time.perf_counter() - t0
+        dt = (s.time - t_sim0) / args.steps
+        full = math.ceil(scene.t_end / dt)
+        print(f"{args.scene} res {res}: {s.n} particles, {args.steps / wall:.1f} steps/s, "
+              f"{s.n * args.steps / wall / 1e6:.2f} Mparticle-steps/s, dt {dt:.3g} s, "
+              f"full run ~{full} steps ~{full / (args.steps / wall):.0f} s  [{s.backend_note}]",
+              flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
