@@ -278,8 +278,12 @@ __device__ void collideSPHCell(int3 gridPos, uint index, float3 pos, float3 vel,
         uint typeB = sortedType[j];
         float3 viscVelB = make_float3(sortedVel[j]);  // walls: set by wallPressureD
         float3 velB = typeB == SPH_WALL ? make_float3(0.0f) : viscVelB;
-        collideSPH(pos, make_float3(sortedPos[j]), vel, velB, viscVelB, rho, sortedRho[j], press,
-                   sortedPress[j], sortedMass[j], typeB, acc, drho, viscDt);
+        // a wall particle's mass is rho_w V_w (its volume V_w = m / rho_0 is fixed)
+        float rhoB = sortedRho[j];
+        float massB = typeB == SPH_WALL ? sortedMass[j] * (rhoB / cudaParams.restDensity)
+                                        : sortedMass[j];
+        collideSPH(pos, make_float3(sortedPos[j]), vel, velB, viscVelB, rho, rhoB, press,
+                   sortedPress[j], massB, typeB, acc, drho, viscDt);
     }
 }
 

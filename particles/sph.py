@@ -65,6 +65,8 @@ class SPHScene:
     delta_sph: float = 0.1
     cfl: float = 0.2
     wall_no_slip: bool = False     # Adami's mirrored wall velocity in the viscous term
+    settle_time: float = 0.0       # s of velocity relaxation v *= exp(-dt / settle_tau) first
+    settle_tau: float = 0.0
     fixed_dt: float | None = None
     t_end: float = 1.0
     centre: tuple | None = None    # thesis: the block is centred on the origin
@@ -131,9 +133,14 @@ def hydrostatic(resolution: int = 20, height: float = 1.0) -> SPHScene:
     """Water at rest in an open tank (2D, width = depth), ``resolution`` particles deep."""
     resolution = _check_resolution(resolution)
     dx = height / resolution
-    return SPHScene(name="hydrostatic", kind="hydrostatic", dim=2, dx=dx,
-                    fluid_size=(height, height, 0.0), tank_size=(height, 1.2 * height, 0.0),
-                    visc_alpha=0.05, t_end=3.0 * math.sqrt(height / 9.8))
+    # h = 1.5 dx: the lattice's gradient consistency sum_j V_j (r_j - r_i) grad_i W_ij is
+    # 0.9974 of the identity there (0.9922 at sqrt(2) dx), which sets the settled dp/dz
+    scene = SPHScene(name="hydrostatic", kind="hydrostatic", dim=2, dx=dx, h_factor=1.5,
+                     fluid_size=(height, height, 0.0), tank_size=(height, 1.2 * height, 0.0),
+                     visc_alpha=0.05, t_end=3.0 * math.sqrt(height / 9.8))
+    # settle: relax velocities for 2 sqrt(H/g) (the start's acoustic transient, whose
+    # velocity of 0.2 % sqrt(gH) already means 2 % of rho0 g H in pressure), then run free
+    return scene.replace(settle_time=2.0 * math.sqrt(height / 9.8), settle_tau=height / scene.c0)
 
 
 def dambreak(resolution: int = 20, length: float = 1.0) -> SPHScene:
@@ -326,6 +333,8 @@ def check_scene(scene: SPHScene) -> None:
             scene.wall_layers > 0:
         raise ValueError(f"wall_layers = {scene.wall_layers} do not cover the kernel support "
                          f"{scene.support:.4g} m (dx = {scene.dx:.4g} m)")
+    if scene.settle_time > 0 and not scene.settle_tau > 0:
+        raise ValueError(f"settle_tau must be > 0 when settle_time > 0, got {scene.settle_tau}")
     if not 0 < scene.cfl <= 0.5:
         raise ValueError(f"cfl must be in (0, 0.5], got {scene.cfl}")
     if scene.fixed_dt is not None:
@@ -455,6 +464,8 @@ class SPHSystem:
         self.evaluate(self.pos_h, self.vel_h, self.rho_h, self.acc_h, self.drho_h)
         b.sph_corrector(self.pos, self.vel, self.rho, self.rho_h, self.acc_h, self.drho_h,
                         self.ptype, dt, n)
+        if self.time < self.scene.settle_time:  # relaxation: damp the velocities (walls are 0)
+            self.vel[:, :3] *= np.float32(math.exp(-dt / self.scene.settle_tau))
         self.steps += 1
         self.time += dt
         self.last_dt = dt

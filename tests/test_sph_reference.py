@@ -112,8 +112,9 @@ def test_forces_against_brute_force():
     F[r >= p.sphSupport] = 0.0
     rho = st["sorted_rho"].astype(np.float64)
     pr = st["sorted_press"].astype(np.float64)
-    m = st["sorted_mass"].astype(np.float64)
     wall = st["sorted_type"] == 1
+    m = st["sorted_mass"].astype(np.float64)
+    m[wall] *= rho[wall] / p.restDensity  # walls: m = rho_w V_w
     # viscosity sees the walls' (mirrored) velocities as stored; continuity sees them at rest
     v = st["sorted_vel"][:, :3].astype(np.float64)
     vij = v[:, None, :] - v[None, :, :]

@@ -369,6 +369,8 @@ class ReferenceBackend:
         rho = sorted_rho[:n].astype(_F)
         press = sorted_press[:n].astype(_F)
         mass = sorted_mass[:n].astype(_F)
+        # a wall particle's mass is rho_w V_w (its volume V_w = m / rho_0 is fixed)
+        mass = np.where(ptype == 1, mass * (rho / _F(p.restDensity)), mass).astype(_F)
         visc = np.where(vr < 0, -_F(p.viscAlpha) * _F(p.soundSpeed) * mu /
                         (_F(0.5) * (rho[i] + rho[j])), _F(0.0)).astype(_F)
         term = press[i] / (rho[i] * rho[i]) + press[j] / (rho[j] * rho[j]) + visc
