@@ -447,9 +447,10 @@ class SPHSystem:
         amax2 = float(xp.max(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1] + a[:, 2] * a[:, 2]))
         vmax = float(xp.max(a[:, 3]))
         if not (math.isfinite(amax2) and math.isfinite(vmax)):
-            self._check(force=True)
-            raise SPHDivergence(self.steps, -1, "acceleration", amax2,
-                                f"step {self.steps}: non-finite acceleration")
+            self._check(force=True, step=self.steps + 1)
+            raise SPHDivergence(self.steps + 1, -1, "acceleration", amax2,
+                                f"SPH run diverged at step {self.steps + 1}: non-finite "
+                                f"acceleration (max |a|^2 = {amax2})")
         dt_f = math.sqrt(s.h / math.sqrt(amax2)) if amax2 > 0 else math.inf
         dt_cv = s.h / (s.c0 + vmax)
         return s.cfl * min(dt_f, dt_cv)
@@ -486,8 +487,9 @@ class SPHSystem:
                 callback(self)
                 next_t += every
 
-    def _check(self, force: bool = False) -> None:
+    def _check(self, force: bool = False, step: int | None = None) -> None:
         """Stop with the step, particle and value when the state is out of range."""
+        step = self.steps if step is None else step
         xp = self._backend.xp
         rho0 = self.scene.rest_density
         rho, pos, vel = self.rho, self.pos, self.vel
@@ -508,10 +510,11 @@ class SPHSystem:
                 i = int(np.argmax(bad_h))
                 value = self._backend.to_host(values[i])
                 value_s = f"{float(value):.6g} kg/m^3 (allowed [{lo:g}, {hi:g}])" \
-                    if name == "density" else np.array2string(value[:3], precision=6)
-                msg = (f"SPH run diverged at step {self.steps} (t = {self.time:.6g} s): particle "
+                    if name == "density" else \
+                    "(" + ", ".join(f"{float(c):.6g}" for c in np.ravel(value)[:3]) + ")"
+                msg = (f"SPH run diverged at step {step} (t = {self.time:.6g} s): particle "
                        f"{i} has {name} {value_s}; {int(bad_h.sum())} particles out of range")
-                raise SPHDivergence(self.steps, i, name, value, msg)
+                raise SPHDivergence(step, i, name, value, msg)
 
     # -- host views -------------------------------------------------------------
     def xp_array(self, a) -> object:

@@ -59,8 +59,8 @@ def test_non_finite_state_stops_the_run():
     s.vel[12, 0] = np.nan
     with pytest.raises(sph.SPHDivergence) as info:
         s.step()
-    assert info.value.index == 12 and info.value.quantity == "velocity"
-    assert "particle 12 has velocity [nan" in str(info.value).replace("[      nan", "[nan")
+    assert info.value.step == 2 and info.value.index == 12 and info.value.quantity == "velocity"
+    assert "particle 12 has velocity (nan, " in str(info.value)
 
 
 def test_summation_density_mode_runs():
