@@ -2,6 +2,8 @@
 output poisoned (NaN / 0xDEADBEEF) before the launch."""
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -14,7 +16,15 @@ if usable:
     import cupy as cp
     from particles.backends.cuda import CudaBackend
 
-from sph_states import random_state  # noqa: E402
+from sph_states import random_state as _random_state  # noqa: E402
+
+# fresh random states on every run; SPH_TEST_SEED=... repeats one (failures print it)
+SEED = int(os.environ.get("SPH_TEST_SEED", np.random.SeedSequence().entropy % 2 ** 31))
+
+
+def random_state(*args, seed: int = 0, **kwargs):
+    print(f"random SPH state: SPH_TEST_SEED={SEED} (offset {seed})")
+    return _random_state(*args, seed=SEED + seed, **kwargs)
 
 CASES = [("lucy", 3, "linear"), ("cubic", 3, "tait"), ("wendland", 3, "tait"),
          ("wendland", 2, "tait"), ("cubic", 2, "linear")]
