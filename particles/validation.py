@@ -125,7 +125,7 @@ def thesis_table_text(result: dict) -> str:
             f"{l['density_theory']:10.3f} {l['density']:10.3f} {l['density_uncorrected']:10.3f} "
             f"{l['pressure_theory']:10.1f} {l['pressure']:10.1f} "
             f"{l['pressure_uncorrected']:10.1f} {th_rho} {th_p}  "
-            f"{'inside' if l['support_inside_fluid'] else 'crosses surface'}")
+            f"{'inside' if l['support_inside_fluid'] else 'leaves the fluid'}")
     lines.append(f"rho SPH: {result['correction']}; rho plain: sum_j m_j W_ij (uncorrected, "
                  f"{result['interior_uncorrected_density_mean_excess_pct']:+.2f} % in the interior)")
     lines.append(f"{result['interior_particles']} particles with the support inside the fluid: "
