@@ -84,6 +84,8 @@ def _resolutions(text: str) -> list[int]:
 def cmd_validate(args) -> int:
     """``particles validate CASE``: prints the comparison; exit 0 when every check passes."""
     from . import validation as v
+    if args.plot:
+        v._pyplot()  # fail before a long run, not after it, when matplotlib is missing
     progress = None if args.quiet else (lambda line: print("  " + line, file=sys.stderr,
                                                            flush=True))
     if args.case == "thesis":
@@ -94,8 +96,7 @@ def cmd_validate(args) -> int:
         print(result["backend"])
         print(v.thesis_table_text(result))
         results = [result]
-        if args.plot:
-            v.plot_thesis(result, args.plot)
+        plot = lambda rs, path: v.plot_thesis(rs[0], path)  # noqa: E731
     else:
         resolutions = [r for group in (args.resolution or [[20]]) for r in group]
         for r in resolutions:
@@ -114,14 +115,14 @@ def cmd_validate(args) -> int:
             print(text(result))
             print(f"({result['wall_seconds']:.1f} s)")
             results.append(result)
-        if args.plot:
-            plot(results, args.plot)
     if args.json:
         v.write_json(results[0] if len(results) == 1 else {"case": args.case,
                                                            "runs": results,
                                                            "passed": all(r["passed"] for r in
                                                                          results)},
                      args.json)
+    if args.plot:
+        plot(results, args.plot)
     passed = all(r["passed"] for r in results)
     print("validation", args.case, "PASSED" if passed else "FAILED")
     return 0 if passed else 1
