@@ -81,11 +81,37 @@ def _resolutions(text: str) -> list[int]:
                                          f"got {text!r}") from None
 
 
+def _replot(args, v) -> int:
+    """--from-json: print the verdict of a saved run and plot it (no simulation)."""
+    import json
+    with open(args.from_json) as fh:
+        data = json.load(fh)
+    if data.get("case") != args.case:
+        raise ValueError(f"{args.from_json} holds case {data.get('case')!r}, not {args.case!r}")
+    results = data["runs"] if "runs" in data else [data]
+    text = {"thesis": v.thesis_table_text, "hydrostatic": v.hydrostatic_text,
+            "dambreak": v.dambreak_text}[args.case]
+    for r in results:
+        print(r["backend"])
+        print(text(r))
+    if args.plot:
+        if args.case == "thesis":
+            v.plot_thesis(results[0], args.plot)
+        else:
+            {"hydrostatic": v.plot_hydrostatic, "dambreak": v.plot_dambreak}[args.case](
+                results, args.plot)
+    passed = all(r["passed"] for r in results)
+    print("validation", args.case, "PASSED" if passed else "FAILED", f"(from {args.from_json})")
+    return 0 if passed else 1
+
+
 def cmd_validate(args) -> int:
     """``particles validate CASE``: prints the comparison; exit 0 when every check passes."""
     from . import validation as v
     if args.plot:
         v._pyplot()  # fail before a long run, not after it, when matplotlib is missing
+    if args.from_json:
+        return _replot(args, v)
     progress = None if args.quiet else (lambda line: print("  " + line, file=sys.stderr,
                                                            flush=True))
     if args.case == "thesis":
@@ -160,6 +186,8 @@ def build_parser() -> argparse.ArgumentParser:
     validate.add_argument("--json", metavar="FILE", help="write the results as JSON")
     validate.add_argument("--plot", metavar="FILE", help="write a plot (PNG)")
     validate.add_argument("--quiet", action="store_true", help="no progress lines")
+    validate.add_argument("--from-json", metavar="FILE",
+                          help="no run: print and plot the results saved by --json")
     validate.set_defaults(func=cmd_validate)
     return parser
 

@@ -65,3 +65,14 @@ def test_cli_writes_json_and_plot(tmp_path, capsys):
 def test_cli_rejects_resolution_for_thesis(capsys):
     assert cli.main(["validate", "thesis", "--backend", "numpy", "--resolution", "20"]) == 2
     assert "--resolution" in capsys.readouterr().err
+
+
+def test_cli_replots_from_json(tmp_path, capsys):
+    js, png = tmp_path / "t.json", tmp_path / "again.png"
+    assert cli.main(["validate", "thesis", "--backend", "numpy", "--json", str(js)]) == 0
+    capsys.readouterr()
+    assert cli.main(["validate", "thesis", "--from-json", str(js), "--plot", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "1000.762" in out and "from" in out
+    assert png.stat().st_size > 1000
+    assert cli.main(["validate", "dambreak", "--from-json", str(js)]) == 2
