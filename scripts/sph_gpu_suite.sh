@@ -12,6 +12,8 @@ mkdir -p "$OUT"
 export PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH} PYTHONUNBUFFERED=1
 HS_RES=${HS_RES:-20,40,80}
 DB_RES=${DB_RES:-25,50,100,200}
+BENCH_RES=${BENCH_RES:-100 200 400 800}
+BACKEND=${BACKEND:-cuda}
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$OUT/card.txt"
 python3 -c "import cupy; print('cupy', cupy.__version__)" | tee -a "$OUT/card.txt"
 plot() { python3 -c "import matplotlib" 2>/dev/null && echo "--plot $OUT/$1.png"; }
@@ -19,14 +21,14 @@ plot() { python3 -c "import matplotlib" 2>/dev/null && echo "--plot $OUT/$1.png"
 python3 -m pytest -m gpu -q -rs tests/test_sph_gpu.py ${PYTEST_ARGS:-} 2>&1 | tee "$OUT/sph_gpu_tests.log"
 suite=${PIPESTATUS[0]}
 status=0
-python3 -m particles validate thesis --backend cuda --json "$OUT/thesis.json" $(plot thesis) \
+python3 -m particles validate thesis --backend "$BACKEND" --json "$OUT/thesis.json" $(plot thesis) \
     2>&1 | tee "$OUT/thesis.txt" || status=1
-python3 -m particles validate hydrostatic --backend cuda --resolution "$HS_RES" --quiet \
+python3 -m particles validate hydrostatic --backend "$BACKEND" --resolution "$HS_RES" --quiet \
     --json "$OUT/hydrostatic.json" $(plot hydrostatic) 2>&1 | tee "$OUT/hydrostatic.txt" || status=1
-python3 -m particles validate dambreak --backend cuda --resolution "$DB_RES" --quiet \
+python3 -m particles validate dambreak --backend "$BACKEND" --resolution "$DB_RES" --quiet \
     --json "$OUT/dambreak.json" $(plot dambreak) 2>&1 | tee "$OUT/dambreak.txt" || status=1
-python3 scripts/bench_sph.py --scene dambreak --backend cuda --steps 200 \
-    --resolution 100 --resolution 200 --resolution 400 --resolution 800 2>&1 | tee "$OUT/sph_bench.txt"
+python3 scripts/bench_sph.py --scene dambreak --backend "$BACKEND" --steps 200 \
+    $(for r in $BENCH_RES; do echo --resolution $r; done) 2>&1 | tee "$OUT/sph_bench.txt"
 echo "== summary"
 tail -n 1 "$OUT/sph_gpu_tests.log"
 grep -h "^validation\|FAIL\|(.* s)$" "$OUT"/thesis.txt "$OUT"/hydrostatic.txt "$OUT"/dambreak.txt
