@@ -29,6 +29,9 @@ KERNELS = {"lucy": 0, "cubic": 1, "wendland": 2}
 EOSES = {"linear": 0, "tait": 1}
 DENSITY_MODES = ("summation", "continuity")
 MAX_GRID_CELLS = 2 ** 24
+# device bytes per particle of SPHSystem: 8 float4 arrays (pos, vel, their half-step and
+# sorted copies, acc, acc_h), 11 float and 6 uint32 arrays (rho, mass, press, ..., radix scratch)
+SPH_BYTES_PER_PARTICLE = 8 * 16 + 11 * 4 + 6 * 4
 
 
 class SPHDivergence(RuntimeError):
@@ -368,6 +371,7 @@ class SPHSystem:
         self.origin, self.cell, self.sides = grid_for(scene, parts.pos)
         self.num_cells = self.sides[0] * self.sides[1] * self.sides[2]
         self._backend, self.backend_note = make_backend(backend)
+        self._check_memory()
         b, xp = self._backend, self._backend.xp
         self.params = sim_params(scene, n, self.origin, self.cell, self.sides)
         b.set_parameters(self.params)
@@ -395,6 +399,16 @@ class SPHSystem:
         self.check_every = int(check_every)
         self.last_dt = 0.0
         self._hi = np.array(self.origin) + np.array(self.sides) * self.cell
+
+    def _check_memory(self) -> None:
+        from .system import _available_memory
+        need = self.n * SPH_BYTES_PER_PARTICLE + self.num_cells * 8
+        have, where = _available_memory(self._backend)
+        if need > have:
+            raise MemoryError(f"scene {self.scene.name!r}: {self.n} particles on a {self.sides} "
+                              f"grid need {need / 2**30:.2f} GiB of {where} "
+                              f"({SPH_BYTES_PER_PARTICLE} B per particle); only "
+                              f"{have / 2**30:.2f} GiB are free: lower the resolution")
 
     @property
     def backend(self):

@@ -96,3 +96,10 @@ def test_cli_refuses_a_fixed_dt_above_the_limit(capsys):
     assert rc == 2
     limit = sph.hydrostatic(10).stable_dt()
     assert "above the stable limit" in err and f"{limit:.4g}" in err
+
+
+def test_memory_that_would_not_fit_is_refused(monkeypatch):
+    import particles.system as system
+    monkeypatch.setattr(system, "_available_memory", lambda backend: (1000, "host memory"))
+    with pytest.raises(MemoryError, match="B per particle"):
+        sph.SPHSystem(sph.hydrostatic(10), backend="numpy")
