@@ -458,8 +458,9 @@ class SPHSystem:
         """CFL * min(sqrt(h / max|a|), h / (c0 + max visc)) from the last evaluation."""
         xp, s = self._backend.xp, self.scene
         a = self.acc
-        amax2 = float(xp.max(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1] + a[:, 2] * a[:, 2]))
-        vmax = float(xp.max(a[:, 3]))
+        both = xp.stack([xp.max(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1] + a[:, 2] * a[:, 2]),
+                         xp.max(a[:, 3])])
+        amax2, vmax = (float(v) for v in self._backend.to_host(both))  # one read-back
         if not (math.isfinite(amax2) and math.isfinite(vmax)):
             self._check(force=True, step=self.steps + 1)
             raise SPHDivergence(self.steps + 1, -1, "acceleration", amax2,
