@@ -146,6 +146,89 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
+VALIDATIONS = ("thesis", "hydrostatic", "dambreak")
+
+
+def _resolutions(text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"resolution must be integers like 20 or 20,40,80; "
+                                         f"got {text!r}") from None
+
+
+def _replot(args, v) -> int:
+    """--from-json: print the verdict of a saved run and plot it (no simulation)."""
+    import json
+    with open(args.from_json) as fh:
+        data = json.load(fh)
+    if data.get("case") != args.case:
+        raise ValueError(f"{args.from_json} holds case {data.get('case')!r}, not {args.case!r}")
+    results = data["runs"] if "runs" in data else [data]
+    text = {"thesis": v.thesis_table_text, "hydrostatic": v.hydrostatic_text,
+            "dambreak": v.dambreak_text}[args.case]
+    for r in results:
+        print(r["backend"])
+        print(text(r))
+    if args.plot:
+        if args.case == "thesis":
+            v.plot_thesis(results[0], args.plot)
+        else:
+            {"hydrostatic": v.plot_hydrostatic, "dambreak": v.plot_dambreak}[args.case](
+                results, args.plot)
+    passed = all(r["passed"] for r in results)
+    print("validation", args.case, "PASSED" if passed else "FAILED", f"(from {args.from_json})")
+    return 0 if passed else 1
+
+
+def cmd_validate(args) -> int:
+    """``particles validate CASE``: prints the comparison; exit 0 when every check passes."""
+    from . import validation as v
+    if args.plot:
+        v._pyplot()  # fail before a long run, not after it, when matplotlib is missing
+    if args.from_json:
+        return _replot(args, v)
+    progress = None if args.quiet else (lambda line: print("  " + line, file=sys.stderr,
+                                                           flush=True))
+    if args.case == "thesis":
+        if args.resolution or args.dt is not None:
+            raise ValueError("validate thesis is static and takes no --resolution or --dt "
+                             "(the thesis's 10 particles per axis)")
+        result = v.validate_thesis(args.backend)
+        print(result["backend"])
+        print(v.thesis_table_text(result))
+        results = [result]
+        plot = lambda rs, path: v.plot_thesis(rs[0], path)  # noqa: E731
+    else:
+        resolutions = [r for group in (args.resolution or [[20]]) for r in group]
+        for r in resolutions:
+            if not 4 <= r <= 2000:
+                raise ValueError(f"--resolution must be in [4, 2000], got {r}")
+        run, text, plot = {"hydrostatic": (v.validate_hydrostatic, v.hydrostatic_text,
+                                           v.plot_hydrostatic),
+                           "dambreak": (v.validate_dambreak, v.dambreak_text,
+                                        v.plot_dambreak)}[args.case]
+        results = []
+        for r in resolutions:
+            t0 = time.perf_counter()
+            result = run(r, backend=args.backend, progress=progress, fixed_dt=args.dt)
+            result["wall_seconds"] = time.perf_counter() - t0
+            print(result["backend"])
+            print(text(result))
+            print(f"({result['wall_seconds']:.1f} s)")
+            results.append(result)
+    if args.json:
+        v.write_json(results[0] if len(results) == 1 else {"case": args.case,
+                                                           "runs": results,
+                                                           "passed": all(r["passed"] for r in
+                                                                         results)},
+                     args.json)
+    if args.plot:
+        plot(results, args.plot)
+    passed = all(r["passed"] for r in results)
+    print("validation", args.case, "PASSED" if passed else "FAILED")
+    return 0 if passed else 1
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="particles", description=__doc__)
@@ -188,6 +271,23 @@ def build_parser() -> argparse.ArgumentParser:
                       help="off-screen OpenGL: auto = EGL on an NVIDIA GPU, else OSMesa "
                            "(default: $PARTICLES_GL or auto)")
     snap.set_defaults(func=cmd_snapshot)
+
+    validate = sub.add_parser("validate", help="SPH validations: the thesis's table, a "
+                              "hydrostatic tank, the dam break against Koshizuka & Oka")
+    validate.add_argument("case", choices=VALIDATIONS)
+    validate.add_argument("--backend", choices=BACKENDS, default="auto")
+    validate.add_argument("--resolution", type=_resolutions, action="append", default=None,
+                          help="particles over the depth (hydrostatic) or across L (dambreak); "
+                               "several as 20,40,80 or by repeating the option (default 20)")
+    validate.add_argument("--dt", type=float, default=None,
+                          help="fixed time step in s (default: variable, CFL 0.2); a step above "
+                               "the stable limit is refused")
+    validate.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    validate.add_argument("--plot", metavar="FILE", help="write a plot (PNG)")
+    validate.add_argument("--quiet", action="store_true", help="no progress lines")
+    validate.add_argument("--from-json", metavar="FILE",
+                          help="no run: print and plot the results saved by --json")
+    validate.set_defaults(func=cmd_validate)
     return parser
 
 
