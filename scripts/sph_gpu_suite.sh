@@ -18,8 +18,11 @@ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | 
 python3 -c "import cupy; print('cupy', cupy.__version__)" | tee -a "$OUT/card.txt"
 plot() { python3 -c "import matplotlib" 2>/dev/null && echo "--plot $OUT/$1.png"; }
 
-python3 -m pytest -m gpu -q -rs tests/test_sph_gpu.py ${PYTEST_ARGS:-} 2>&1 | tee "$OUT/sph_gpu_tests.log"
-suite=${PIPESTATUS[0]}
+suite=0
+if [ -z "${SKIP_TESTS:-}" ]; then  # scripts/gpu_suite.sh runs these with the whole GPU suite
+    python3 -m pytest -m gpu -q -rs tests/test_sph_gpu.py ${PYTEST_ARGS:-} 2>&1 | tee "$OUT/sph_gpu_tests.log"
+    suite=${PIPESTATUS[0]}
+fi
 status=0
 python3 -m particles validate thesis --backend "$BACKEND" --json "$OUT/thesis.json" $(plot thesis) \
     2>&1 | tee "$OUT/thesis.txt" || status=1
@@ -30,6 +33,6 @@ python3 -m particles validate dambreak --backend "$BACKEND" --resolution "$DB_RE
 python3 scripts/bench_sph.py --scene dambreak --backend "$BACKEND" --steps 200 \
     $(for r in $BENCH_RES; do echo --resolution $r; done) 2>&1 | tee "$OUT/sph_bench.txt"
 echo "== summary"
-tail -n 1 "$OUT/sph_gpu_tests.log"
+[ -f "$OUT/sph_gpu_tests.log" ] && tail -n 1 "$OUT/sph_gpu_tests.log"
 grep -h "^validation\|FAIL\|(.* s)$" "$OUT"/thesis.txt "$OUT"/hydrostatic.txt "$OUT"/dambreak.txt
 [ $suite -eq 0 ] && exit $status || exit $suite
