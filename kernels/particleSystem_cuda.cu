@@ -2,9 +2,17 @@
 // The kernels keep the sample's names and are extern "C" so that the host finds
 // them unmangled: integrateD, calcHashD, reorderDataAndFindCellStartD, collideD,
 // and the radix sort's radixSortHistogramD, radixSortScanD, radixSortScatterD.
+//
+// Model flag PARTICLES_SPH: 1 (default) compiles the SPH kernels in; 0 (DEM
+// scenes) leaves sph_kernel_impl.cuh out, so the module holds the sample's code only.
+#ifndef PARTICLES_SPH
+#define PARTICLES_SPH 1
+#endif
 #include "particles_kernel_impl.cuh"
 #include "radixsort.cuh"
+#if PARTICLES_SPH
 #include "sph_kernel_impl.cuh"
+#endif
 
 // sizeof(SimParams), then the byte offset of every field in declaration order:
 // the device half of the layout test against particles/params.py.

@@ -22,6 +22,35 @@
 #define SPH_EOS_LINEAR 0u
 #define SPH_EOS_TAIT 1u
 
+// Model flags (RawModule -D options chosen by the scene, particles/scene.py). The
+// defaults keep every choice to run time (cudaParams), as without flags.
+//   PARTICLES_SPH_KERNEL     -1: cudaParams.sphKernel; 0 Lucy, 1 cubic, 2 Wendland only
+//   PARTICLES_SPH_EOS        -1: cudaParams.sphEos; 0 linear, 1 Tait only
+//   PARTICLES_SPH_VISCOSITY  1: Monaghan's Pi_ij in collideSPH; 0: not compiled in
+//   PARTICLES_SPH_DELTA      1: delta-SPH density diffusion; 0: not compiled in
+//   PARTICLES_SPH_WALLS      1: wall particles (Adami pressures, wall mass and velocity);
+//                            0: fluid only (wallPressureD is empty and not launched)
+#ifndef PARTICLES_SPH_KERNEL
+#define PARTICLES_SPH_KERNEL -1
+#endif
+#ifndef PARTICLES_SPH_EOS
+#define PARTICLES_SPH_EOS -1
+#endif
+#ifndef PARTICLES_SPH_VISCOSITY
+#define PARTICLES_SPH_VISCOSITY 1
+#endif
+#ifndef PARTICLES_SPH_DELTA
+#define PARTICLES_SPH_DELTA 1
+#endif
+#ifndef PARTICLES_SPH_WALLS
+#define PARTICLES_SPH_WALLS 1
+#endif
+// a compile-time choice folds the branch away; -1 leaves it to cudaParams
+#define SPH_KERNEL_IS(k) (PARTICLES_SPH_KERNEL < 0 ? cudaParams.sphKernel == (k) \
+                                                   : PARTICLES_SPH_KERNEL == (int)(k))
+#define SPH_EOS_IS(e) (PARTICLES_SPH_EOS < 0 ? cudaParams.sphEos == (e) \
+                                             : PARTICLES_SPH_EOS == (int)(e))
+
 __device__ __forceinline__ float3 sphSub(float3 a, float3 b) { return a - b; }
 
 // ---- kernel functions: W(r) and F(r) with grad_i W_ij = F(r) (r_i - r_j) -------
@@ -31,11 +60,11 @@ __device__ float sphW(float r)
     const float h = cudaParams.sphH;
     const float a = cudaParams.sphKernelConst;
     const float q = r / h;
-    if (cudaParams.sphKernel == SPH_KERNEL_LUCY) {
+    if (SPH_KERNEL_IS(SPH_KERNEL_LUCY)) {
         if (q >= 1.0f) return 0.0f;
         float u = 1.0f - q;
         return a * (1.0f + 3.0f * q) * (u * u * u);
-    } else if (cudaParams.sphKernel == SPH_KERNEL_CUBIC) {
+    } else if (SPH_KERNEL_IS(SPH_KERNEL_CUBIC)) {
         if (q >= 2.0f) return 0.0f;
         if (q < 1.0f) return a * (1.0f - 1.5f * q * q + 0.75f * q * q * q);
         float u = 2.0f - q;
@@ -54,11 +83,11 @@ __device__ float sphF(float r)
     const float a = cudaParams.sphKernelConst;
     const float q = r / h;
     const float h2 = h * h;
-    if (cudaParams.sphKernel == SPH_KERNEL_LUCY) {
+    if (SPH_KERNEL_IS(SPH_KERNEL_LUCY)) {
         if (q >= 1.0f) return 0.0f;
         float u = 1.0f - q;
         return -12.0f * a * (u * u) / h2;
-    } else if (cudaParams.sphKernel == SPH_KERNEL_CUBIC) {
+    } else if (SPH_KERNEL_IS(SPH_KERNEL_CUBIC)) {
         if (q >= 2.0f) return 0.0f;
         if (q < 1.0f) return a * (-3.0f + 2.25f * q) / h2;
         float u = 2.0f - q;
@@ -85,13 +114,13 @@ __device__ float eosTait(float rho)
 
 __device__ float sphPressure(float rho)
 {
-    return cudaParams.sphEos == SPH_EOS_TAIT ? eosTait(rho) : eosLinear(rho);
+    return SPH_EOS_IS(SPH_EOS_TAIT) ? eosTait(rho) : eosLinear(rho);
 }
 
 // inverse equation of state: the density that has pressure p
 __device__ float sphDensityOf(float p)
 {
-    if (cudaParams.sphEos == SPH_EOS_TAIT)
+    if (SPH_EOS_IS(SPH_EOS_TAIT))
         return cudaParams.restDensity * powf(p / cudaParams.taitB + 1.0f, 1.0f / cudaParams.taitGamma);
     return cudaParams.restDensity + p / (cudaParams.soundSpeed * cudaParams.soundSpeed);
 }
@@ -192,6 +221,9 @@ extern "C" __global__ void wallPressureD(float *sortedPress, float *sortedRho,
 {
     uint index = blockIdx.x * blockDim.x + threadIdx.x;
     if (index >= numParticles) return;
+#if !PARTICLES_SPH_WALLS
+    return;  // a scene without walls: nothing to do (the host does not launch it)
+#endif
     if (sortedType[index] != SPH_WALL) return;
     float3 pos = make_float3(sortedPos[index]);
     int3 gridPos = calcGridPos(pos);
@@ -246,14 +278,18 @@ __device__ void collideSPH(float3 posA, float3 posB, float3 velA, float3 velB,
     float3 vAB = sphSub(velA, velB);
     float vr = dot(sphSub(velA, viscVelB), rAB);
     float h = cudaParams.sphH;
-    float mu = h * vr / (r2 + cudaParams.sphEta2);
+    float mu = h * vr / (r2 + cudaParams.sphEta2);  // also the time step's viscous term
+#if PARTICLES_SPH_VISCOSITY
     float visc = 0.0f;
     if (vr < 0.0f)
         visc = -cudaParams.viscAlpha * cudaParams.soundSpeed * mu / (0.5f * (rhoA + rhoB));
     float term = pressA / (rhoA * rhoA) + pressB / (rhoB * rhoB) + visc;
+#else
+    float term = pressA / (rhoA * rhoA) + pressB / (rhoB * rhoB);
+#endif
     acc += gradW * (-massB * term);
     drho += massB * dot(vAB, gradW);
-    if (typeB == SPH_FLUID && cudaParams.deltaSPH > 0.0f) {
+    if (PARTICLES_SPH_DELTA && typeB == SPH_FLUID && cudaParams.deltaSPH > 0.0f) {
         float c0 = cudaParams.soundSpeed;
         float rhoH = cudaParams.restDensity * dot(cudaParams.gravity, sphSub(posB, posA)) / (c0 * c0);
         float psi = 2.0f * (rhoB - rhoA - rhoH) * (-F) * r2 / (r2 + cudaParams.sphEta2);
@@ -275,6 +311,7 @@ __device__ void collideSPHCell(int3 gridPos, uint index, float3 pos, float3 vel,
     uint endIndex = cellEnd[gridHash];
     for (uint j = startIndex; j < endIndex; j++) {
         if (j == index) continue;
+#if PARTICLES_SPH_WALLS
         uint typeB = sortedType[j];
         float3 viscVelB = make_float3(sortedVel[j]);  // walls: set by wallPressureD
         float3 velB = typeB == SPH_WALL ? make_float3(0.0f) : viscVelB;
@@ -282,6 +319,13 @@ __device__ void collideSPHCell(int3 gridPos, uint index, float3 pos, float3 vel,
         float rhoB = sortedRho[j];
         float massB = typeB == SPH_WALL ? sortedMass[j] * (rhoB / cudaParams.restDensity)
                                         : sortedMass[j];
+#else  // fluid only
+        const uint typeB = SPH_FLUID;
+        float3 viscVelB = make_float3(sortedVel[j]);
+        float3 velB = viscVelB;
+        float rhoB = sortedRho[j];
+        float massB = sortedMass[j];
+#endif
         collideSPH(pos, make_float3(sortedPos[j]), vel, velB, viscVelB, rho, rhoB, press,
                    sortedPress[j], massB, typeB, acc, drho, viscDt);
     }

@@ -115,7 +115,8 @@ class ParticlesApp:
 
         self.window = WindowContext(*size, title=WINDOW_TITLE)
         try:
-            self.system = scene.create_system(backend)
+            self.system = scene.create_view(backend) if hasattr(scene, "create_view") \
+                else scene.create_system(backend)
             print(self.system.backend_note, file=self.out)
             self.sliders = sample_sliders(scene.timestep, self.system.params)
             self._applied = {sl.name: sl.value for sl in self.sliders.sliders}

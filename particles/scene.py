@@ -66,6 +66,9 @@ DOMAIN_UNITS = {"dem": "dimensionless", "sph": "SI"}
 # host bytes per particle: the reference backend's arrays plus the host copies
 # that initial states and outputs are built from
 HOST_BYTES_PER_PARTICLE = 2 * BYTES_PER_PARTICLE
+# SPH holds about 184 B of state per particle (two states for the predictor-corrector,
+# sorted copies, densities, masses, types) and builds its lattice in float64
+SPH_HOST_BYTES_PER_PARTICLE = 512
 
 
 class SceneError(ValueError):
@@ -168,6 +171,8 @@ class _Table:
     def vector(self, key, length, default=_MISSING, allowed=None) -> tuple[float, ...]:
         allowed = allowed or f"an array of {length} numbers"
         value = self._get(key, default, allowed)
+        if value is None and default is None:
+            return None
         if not isinstance(value, (list, tuple)) or len(value) != length or any(
                 isinstance(v, bool) or not isinstance(v, numbers.Real) for v in value):
             raise self.error(key, f"must be {length} numbers, got {_type_name(value)}", allowed)
@@ -276,7 +281,7 @@ class Scene:
     def model_flags(self) -> dict[str, int]:
         """The -D options this scene's kernels are built with (backends/flags.py)."""
         if self.model == "dem":
-            return {"PARTICLES_COLLIDER": int(self.dem.collider)}
+            return {"PARTICLES_COLLIDER": int(self.dem.collider), "PARTICLES_SPH": 0}
         return sph_model_flags(self.sph)
 
     def with_overrides(self, num_particles: int | None = None, grid_size=None) -> "Scene":
@@ -325,6 +330,13 @@ class Scene:
         system.set_iterations(self.iterations)
         self.initial_state(system)
         return system
+
+    def create_view(self, backend: str = "auto"):
+        """What the desktop program and snapshots draw: the DEM system, or an SPHView."""
+        if self.model == "sph":
+            from .sph_view import SPHView
+            return SPHView(self, backend)
+        return self.create_system(backend)
 
     def initial_state(self, system) -> None:
         """Write the blocks into a DEM system, in order (later blocks overwrite slots)."""
@@ -393,15 +405,16 @@ def _check_count(count, where: str) -> int:
     return int(count)
 
 
-def check_memory(num_particles: int, where: str) -> None:
+def check_memory(num_particles: int, where: str,
+                 bytes_per_particle: int = HOST_BYTES_PER_PARTICLE) -> None:
     """Refuse a particle count whose arrays cannot fit the host's free memory."""
-    need = num_particles * HOST_BYTES_PER_PARTICLE
+    need = num_particles * bytes_per_particle
     have = _available_host_memory()
     if need > have:
         raise SceneError(f"{where}: {num_particles} particles need {need / 2**30:.1f} GiB of "
-                         f"host memory ({HOST_BYTES_PER_PARTICLE} B per particle); only "
+                         f"host memory ({bytes_per_particle} B per particle); only "
                          f"{have / 2**30:.1f} GiB are free; allowed: at most "
-                         f"{have // HOST_BYTES_PER_PARTICLE} particles on this machine")
+                         f"{have // bytes_per_particle} particles on this machine")
 
 
 def _check_grid(value, where: str) -> tuple[int, int, int]:
@@ -479,7 +492,8 @@ def parse_scene(text: str, source: str = "<scene>") -> Scene:
         scene = _parse_sph(root, name, description, source, text)
     root.finish()
     scene = dataclasses.replace(scene, seed=seed)
-    check_memory(scene.num_particles, f"{source}: the scene's particles")
+    check_memory(scene.num_particles, f"{source}: the scene's particles",
+                 HOST_BYTES_PER_PARTICLE if model == "dem" else SPH_HOST_BYTES_PER_PARTICLE)
     return scene
 
 
@@ -635,13 +649,143 @@ def _parse_dem_blocks(root: _Table, source: str, radius: float) -> list[Block]:
 
 
 # -- SPH scenes (particles.sph) ----------------------------------------------------------------
+SPH_KERNELS = ("lucy", "cubic", "wendland")
+SPH_EOSES = ("linear", "tait")
+SPH_DENSITY = ("summation", "continuity")
+SPH_VISCOSITY = ("monaghan", "none")
+SPH_WALLS = ("adami", "none")
+SPH_INTEGRATORS = ("symplectic",)
+
+
 def _parse_sph(root: _Table, name, description, source, text) -> Scene:
-    raise SceneError(f"{source}: [scene] model = 'sph': SPH scenes are not available in this "
-                     f"build; allowed: 'dem'")
+    from . import sph as sphmod
+    dom = root.table("domain")
+    dom.choice("units", ("SI",), "SI", what="units for an SPH scene (metres, seconds, kg/m^3)")
+    dim = dom.integer("dim", 2, low=2, high=3,
+                      allowed="2 (the x-y plane, gravity along -y) or 3")
+    dom.finish()
+    dt, steps, t_end, _iterations, t = _parse_time(root, "sph")
+    cfl = t.number("cfl", 0.2, low=0.0, high=0.5, low_open=True)
+    settle_time = t.number("settle_time", 0.0, low=0.0,
+                           allowed="a number >= 0 (s of velocity relaxation at the start)")
+    settle_tau = t.number("settle_tau", 0.0, low=0.0,
+                          allowed="a number > 0 when settle_time > 0 (relaxation time, s)")
+    if settle_time > 0 and settle_tau <= 0:
+        raise t.error("settle_tau", "must be > 0 when settle_time > 0", "a number > 0 (s)")
+    t.finish()
+
+    raw = root._get("block", _MISSING, "one [[block]] table: the fluid box")
+    if not isinstance(raw, list) or len(raw) != 1:
+        raise root.error("block", "an SPH scene has one fluid block",
+                         "exactly one [[block]] of type 'box'")
+    b = _Table(raw[0], "[[block]] 1", source)
+    b.choice("type", BLOCK_TYPES["sph"], what="block type for an SPH scene")
+    size = b.vector("size", dim, allowed=f"{dim} lengths > 0 in m (the fluid box)")
+    dx = b.number("spacing", low=0.0, low_open=True,
+                  allowed="a number > 0 in m: the particle spacing dx")
+    if any(v <= 0 for v in size):
+        raise b.error("size", "lengths must be > 0", f"{dim} lengths > 0 in m")
+    counts = [int(round(v / dx)) for v in size]
+    if min(counts) < 1:
+        raise b.error("spacing", "larger than the block", "a spacing smaller than the block")
+    centre = b.vector("centre", dim, None, allowed=f"{dim} numbers in m (default: the block "
+                                                   f"sits in the tank's bottom-left corner)")
+    b.finish()
+
+    w = root.table("walls", {})
+    wall_type = w.choice("type", SPH_WALLS, "adami", what="wall treatment")
+    if wall_type == "none":
+        layers, tank = 0, (0.0,) * dim
+    else:
+        layers = w.integer("layers", 3, low=1, high=10)
+        tank = w.vector("tank", dim, allowed=f"{dim} lengths in m: the tank's inside")
+        if centre is not None:
+            raise b.error("centre", "a block in a tank sits in its corner",
+                          "no centre with walls (only with [walls] type = 'none')")
+        for k, (a, c) in enumerate(zip(size, tank)):
+            if a > c + 1e-9:
+                raise b.error("size", f"the block lies outside the domain: {'xyz'[k]} = {a:g} m "
+                              f"is wider than the tank's {c:g} m",
+                              f"at most the [walls] tank {list(tank)}")
+    no_slip = w.boolean("no_slip", False) if wall_type != "none" else False
+    w.finish()
+
+    ph = root.table("sph")
+    kernel = ph.choice("kernel", SPH_KERNELS, what="SPH kernel")
+    h_factor = ph.number("h_factor", 2 ** 0.5, low=0.0, low_open=True,
+                         allowed="a number > 0: h = h_factor dx")
+    density = ph.choice("density", SPH_DENSITY, what="density method")
+    delta = ph.number("delta_sph", 0.1 if density == "continuity" else 0.0, low=0.0, high=1.0)
+    eos = ph.choice("eos", SPH_EOSES, what="equation of state")
+    gamma = ph.number("tait_gamma", 7.0, low=1.0)
+    rho0 = ph.number("rest_density", 1000.0, low=0.0, low_open=True)
+    c_value = ph.data.get("sound_speed", "auto")
+    if c_value == "auto":
+        ph.used.add("sound_speed")
+        sound_speed = None
+    else:
+        sound_speed = ph.number("sound_speed", low=0.0, low_open=True,
+                                allowed="'auto' (coef_sound sqrt(g H)) or a speed > 0 in m/s")
+    coef_sound = ph.number("coef_sound", 10.0, low=0.0, low_open=True)
+    viscosity = ph.choice("viscosity", SPH_VISCOSITY, what="viscosity")
+    alpha = ph.number("visc_alpha", 0.0 if viscosity == "none" else 0.01, low=0.0, high=10.0)
+    if viscosity == "none" and alpha != 0:
+        raise ph.error("visc_alpha", "viscosity = 'none' takes no alpha", "0 or leave it out")
+    if viscosity == "monaghan" and alpha <= 0:
+        raise ph.error("visc_alpha", "Monaghan viscosity needs alpha > 0",
+                       "a number in (0, 10] (or viscosity = 'none')")
+    gravity = ph.number("gravity", 9.8, low=0.0,
+                        allowed="a number >= 0 in m/s^2, along -y")
+    weight = ph.number("specific_weight", None, low=0.0, low_open=True,
+                       allowed="a number > 0 in N/m^3 (default rho_0 g)") \
+        if ph.has("specific_weight") else None
+    ph.choice("integrator", SPH_INTEGRATORS, "symplectic", what="integrator")
+    ph.choice("precision", PRECISIONS, "float32", what="precision")
+    ph.finish()
+    every, checkpoint_every = _parse_output(root)
+
+    pad = lambda v: tuple(v) + (0.0,) * (3 - dim)  # noqa: E731
+    try:
+        scene_sph = sphmod.SPHScene(
+            name=name, kind="block" if wall_type == "none" else "tank", dim=dim, dx=dx,
+            fluid_size=pad(size), tank_size=pad(tank), wall_layers=layers, kernel=kernel,
+            h_factor=h_factor, eos=eos, density_mode=density, rest_density=rho0,
+            sound_speed=sound_speed, coef_sound=coef_sound, tait_gamma=gamma, gravity=gravity,
+            specific_weight=weight, visc_alpha=alpha, delta_sph=delta, cfl=cfl,
+            wall_no_slip=no_slip, settle_time=settle_time, settle_tau=settle_tau,
+            fixed_dt=dt if dt > 0 else None, t_end=t_end,
+            centre=pad(centre) if centre is not None else None)
+        sphmod.check_scene(scene_sph)
+    except ValueError as exc:
+        raise SceneError(f"{source}: {exc}; allowed: see particles/scenes/dambreak.toml") \
+            from None
+    n_fluid = int(np.prod(counts))
+    n_wall = 0
+    if layers:
+        tc = [int(round(v / dx)) for v in tank]
+        outer = np.prod([c + 2 * layers for c in tc])
+        inner = np.prod([c if k != 1 else c + layers for k, c in enumerate(tc)])
+        n_wall = int(outer - inner)
+    n = n_fluid + n_wall
+    _check_count(n, f"{source}: [[block]] 1 (fluid and wall particles)")
+    check_memory(n, f"{source}: [[block]] 1 spacing = {dx:g} ({n} particles)",
+                 SPH_HOST_BYTES_PER_PARTICLE)
+    try:
+        sphmod.grid_for(scene_sph, np.array([[0.0, 0.0, 0.0, 1.0],
+                                            [*[v + layers * dx for v in pad(tank if layers
+                                                                             else size)], 1.0]]))
+    except ValueError as exc:
+        raise SceneError(f"{source}: [[block]] 1 spacing = {dx:g}: {exc}; allowed: a coarser "
+                         f"spacing") from None
+    return Scene(name=name, description=description, model="sph", source=source, text=text,
+                 num_particles=n, timestep=dt, steps=steps, t_end=t_end, output_every=every,
+                 checkpoint_every=checkpoint_every, grid_size=(0, 0, 0), particle_radius=dx / 2,
+                 sph=scene_sph)
 
 
-def sph_model_flags(sph_scene) -> dict[str, int]:  # pragma: no cover - replaced with SPH
-    return {}
+def sph_model_flags(sph_scene) -> dict[str, int]:
+    from .sph import model_flags
+    return model_flags(sph_scene)
 
 
 __all__ = ["Scene", "SceneError", "Block", "DEMPhysics", "load_scene", "parse_scene",

@@ -144,9 +144,9 @@ class Simulation:
             "step": self.steps, "time": self.time, "dt": float(self.last_dt),
             "kinetic_energy": float(0.5 * (mass[use] * speed2[use]).sum()),
             "max_speed": float(math.sqrt(speed2[use].max(initial=0.0))),
-            "density_min": float(rho.min(initial=0.0)) if rho.size else 0.0,
+            "density_min": float(rho.min()) if rho.size else 0.0,
             "density_mean": float(rho.mean()) if rho.size else 0.0,
-            "density_max": float(rho.max(initial=0.0)) if rho.size else 0.0,
+            "density_max": float(rho.max()) if rho.size else 0.0,
             "particles_lost": self.lost(points),
         }
 

@@ -351,6 +351,38 @@ def check_scene(scene: SPHScene) -> None:
                 f"sqrt(h / g) = {math.sqrt(scene.h / scene.gravity):.4g} s))")
 
 
+# -- model flags ---------------------------------------------------------------------
+def model_flags(scene: SPHScene) -> dict[str, int]:
+    """The -D options of a scene's kernels: its kernel function and EOS fixed at compile
+    time, and the viscosity, delta-SPH and wall terms only where the scene uses them."""
+    walls = scene.wall_layers > 0 and scene.tank_size[0] > 0
+    return {"PARTICLES_COLLIDER": 0, "PARTICLES_SPH": 1,
+            "PARTICLES_SPH_KERNEL": KERNELS[scene.kernel], "PARTICLES_SPH_EOS": EOSES[scene.eos],
+            "PARTICLES_SPH_VISCOSITY": int(scene.visc_alpha > 0),
+            "PARTICLES_SPH_DELTA": int(scene.density_mode == "continuity"
+                                       and scene.delta_sph > 0),
+            "PARTICLES_SPH_WALLS": int(walls)}
+
+
+def check_flags(scene: SPHScene, defines: dict | None) -> dict[str, int]:
+    """The flags resolved; refused where they would leave out a term the scene uses."""
+    from .backends.flags import resolve
+    flags = resolve(defines)
+    need = model_flags(scene)
+    problems = []
+    if not flags["PARTICLES_SPH"]:
+        problems.append("PARTICLES_SPH=0 leaves the SPH kernels out")
+    for name in ("PARTICLES_SPH_KERNEL", "PARTICLES_SPH_EOS"):
+        if flags[name] >= 0 and flags[name] != need[name]:
+            problems.append(f"{name}={flags[name]} but the scene needs {need[name]}")
+    for name in ("PARTICLES_SPH_VISCOSITY", "PARTICLES_SPH_DELTA", "PARTICLES_SPH_WALLS"):
+        if need[name] and not flags[name]:
+            problems.append(f"{name}=0 but the scene uses that term")
+    if problems:
+        raise ValueError(f"model flags do not fit scene {scene.name!r}: " + "; ".join(problems))
+    return flags
+
+
 # -- the system ----------------------------------------------------------------------
 class SPHSystem:
     """Particles of one scene on a backend, stepped with the symplectic scheme.
@@ -362,15 +394,17 @@ class SPHSystem:
     violation raises SPHDivergence with the step, the particle and the value.
     """
 
-    def __init__(self, scene: SPHScene, backend: str = "auto", check_every: int = 1):
+    def __init__(self, scene: SPHScene, backend: str = "auto", check_every: int = 1,
+                 defines: dict | None = None):
         check_scene(scene)
+        self.flags = check_flags(scene, defines)
         self.scene = scene
         self.particles = build_particles(scene)
         parts = self.particles
         self.n = n = parts.n
         self.origin, self.cell, self.sides = grid_for(scene, parts.pos)
         self.num_cells = self.sides[0] * self.sides[1] * self.sides[2]
-        self._backend, self.backend_note = make_backend(backend)
+        self._backend, self.backend_note = make_backend(backend, defines)
         self._check_memory()
         b, xp = self._backend, self._backend.xp
         self.params = sim_params(scene, n, self.origin, self.cell, self.sides)
@@ -448,8 +482,10 @@ class SPHSystem:
             b.sph_reorder(self.sorted_rho, self.sorted_mass, self.sorted_type, self._sorted_index,
                           rho, self.mass, self.ptype, n)
         b.sph_eos(self.sorted_press, self.sorted_rho, n)
-        b.sph_wall_pressure(self.sorted_press, self.sorted_rho, self.sorted_vel, self.sorted_pos,
-                            self.sorted_type, self.cell_start, self.cell_end, n)
+        if self.flags["PARTICLES_SPH_WALLS"]:
+            b.sph_wall_pressure(self.sorted_press, self.sorted_rho, self.sorted_vel,
+                                self.sorted_pos, self.sorted_type, self.cell_start,
+                                self.cell_end, n)
         b.sph_forces(acc, drho, self.sorted_pos, self.sorted_vel, self.sorted_rho,
                      self.sorted_press, self.sorted_mass, self.sorted_type, self._sorted_index,
                      self.cell_start, self.cell_end, n)

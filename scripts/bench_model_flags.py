@@ -8,13 +8,14 @@ Three measurements, each a median over ``rounds`` alternating runs (so clock
 drift hits every build alike), each run a fresh system stepped ``steps``
 times after a warm-up, timed with CUDA events:
 
-1. DEM default scene, whole step: its own build (the scene's flags) against
-   the kernels of a commit that has no SPH code at all (``--baseline-ref``,
-   extracted with ``git show`` into a temporary folder). Pass: within 2 %.
+1. DEM default scene, whole step: the module with the SPH kernels compiled in
+   but unused (no flags) against the scene's own build (PARTICLES_SPH=0: no
+   SPH code at all), and, where git is there, the kernels of a commit before
+   SPH (``--baseline-ref``, extracted with ``git show``). Pass: within 2 %.
 2. DEM collideD with the collider term compiled in and left out (the
    sphere-drop scene has no collider).
-3. SPH (when the SPH scenes exist): collideSPHD of a scene without
-   viscosity, built with the viscosity term in (runtime alpha = 0) and out.
+3. SPH: the kernels of a scene without viscosity, walls or delta-SPH (the
+   thesis tank, refined): no flags, its flags with viscosity in, its flags.
 
 Writes a Markdown table with the card, the date and the command to ``--out``
 and the raw numbers next to it as JSON.
@@ -128,24 +129,20 @@ def median_of(builds: dict, rounds: int, run) -> dict[str, dict[str, float]]:
 
 
 def sph_measurement(steps: int, rounds: int):
-    """collideSPHD of an SPH scene without viscosity, the term compiled in and out."""
+    """An SPH scene without viscosity, walls or delta-SPH (the thesis tank at dx / 4, 64000
+    particles): kernel times with every choice at run time (no flags), with the scene's
+    flags but the viscosity term compiled in, and with the scene's flags."""
+    import dataclasses
     try:
-        from particles.sph import SPHSystem  # noqa: F401
+        from particles.sph import SPHSystem
         scene = load_scene("thesis-tank")
     except Exception as exc:  # no SPH in this build
         return None, f"SPH not measured: {exc}"
+    big = dataclasses.replace(scene.sph, dx=scene.sph.dx / 4)
     flags = scene.model_flags()
-    if "PARTICLES_SPH_VISCOSITY" not in flags:
-        return None, "SPH not measured: no PARTICLES_SPH_VISCOSITY flag"
-    big = scene.sph.replace(dx=scene.sph.dx / 4) if hasattr(scene.sph, "replace") else scene.sph
 
-    def make(visc):
-        def build():
-            import dataclasses
-            sc = dataclasses.replace(scene, sph=big)
-            from particles.sph import SPHSystem
-            return SPHSystem(sc.sph, "cuda", defines=dict(flags, PARTICLES_SPH_VISCOSITY=visc))
-        return build
+    def make(defines):
+        return lambda: SPHSystem(big, "cuda", defines=defines)
 
     def run(build):
         system = build()
@@ -157,8 +154,13 @@ def sph_measurement(steps: int, rounds: int):
             system.step()
         return timer.per_step(steps)
 
-    builds = {"viscosity compiled in (alpha = 0)": make(1), "viscosity left out": make(0)}
-    return median_of(builds, rounds, run), f"scene thesis-tank at dx / 4 ({big.dx:.4g} m)"
+    builds = {"no flags (all choices at run time, every term in)": make(None),
+              "scene flags, viscosity compiled in (alpha = 0)":
+                  make(dict(flags, PARTICLES_SPH_VISCOSITY=1)),
+              "scene flags (" + ", ".join(f"{k[10:]}={v}" for k, v in sorted(flags.items())
+                                          if k.startswith("PARTICLES_SPH")) + ")": make(flags)}
+    return median_of(builds, rounds, run), (f"scene thesis-tank at dx / 4 = {big.dx:.4g} m "
+                                            f"({40 ** 3} particles), {steps} steps")
 
 
 def main() -> int:
@@ -174,31 +176,38 @@ def main() -> int:
     date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
 
     default = load_scene("default")
-    with tempfile.TemporaryDirectory() as tmp:
-        base_dir = kernel_dir_at(args.baseline_ref, Path(tmp) / "kernels")
+    builds = {
+        "SPH compiled in, unused (no flags)": lambda: dem_system(default, defines={}),
+        "the scene's flags (PARTICLES_SPH=0: no SPH code)": lambda: dem_system(default),
+    }
+    tmp = tempfile.TemporaryDirectory()
+    try:
+        base_dir = kernel_dir_at(args.baseline_ref, Path(tmp.name) / "kernels")
         # the baseline's SimParams is the sample's 16 fields: the prefix of ours
         names = [n for n, _ in SimParams._fields_]
         old_bytes = getattr(SimParams, names[names.index("boundaryDamping")]).offset + 4
-        builds = {
-            "default scene, its flags": lambda: dem_system(default),
-            f"no SPH code ({args.baseline_ref})": lambda: dem_system(
-                default, defines={}, kernel_dir=base_dir, params_bytes=old_bytes),
-        }
-        whole = median_of(builds, args.rounds,
-                          lambda make: time_dem(make, args.steps, 0.5, per_kernel=False))
-        kernels = median_of(builds, args.rounds,
-                            lambda make: time_dem(make, args.steps, 0.5, per_kernel=True))
+        builds[f"kernels of {args.baseline_ref} (before SPH)"] = lambda: dem_system(
+            default, defines={}, kernel_dir=base_dir, params_bytes=old_bytes)
+    except (subprocess.CalledProcessError, FileNotFoundError) as exc:
+        print(f"no baseline from git ({exc}); comparing the two builds of this tree",
+              file=sys.stderr)
+    whole = median_of(builds, args.rounds,
+                      lambda make: time_dem(make, args.steps, 0.5, per_kernel=False))
+    kernels = median_of(builds, args.rounds,
+                        lambda make: time_dem(make, args.steps, 0.5, per_kernel=True))
+    tmp.cleanup()
 
     drop = load_scene("sphere-drop")
     collider = median_of({
-        "collider compiled in": lambda: dem_system(drop, defines={"PARTICLES_COLLIDER": 1}),
+        "collider compiled in (radius 0)": lambda: dem_system(
+            drop, defines=dict(drop.model_flags(), PARTICLES_COLLIDER=1)),
         "collider left out (scene's flags)": lambda: dem_system(drop),
     }, args.rounds, lambda make: time_dem(make, args.steps, 0.5, per_kernel=True))
     sph, sph_note = sph_measurement(max(20, args.steps // 10), args.rounds)
 
     names = list(whole)
-    ours, base = whole[names[0]]["step"], whole[names[1]]["step"]
-    ratio = ours / base
+    off, none = whole[names[0]]["step"], whole[names[1]]["step"]
+    ratio = off / none
     lines = [
         "# What the model flags save",
         "",
@@ -206,7 +215,7 @@ def main() -> int:
         f"(medians of {args.rounds} alternating runs of {args.steps} steps after 10 warm-up "
         f"steps, CUDA events).",
         "",
-        "## DEM default scene: its build against kernels with no SPH code",
+        "## DEM default scene: SPH compiled in but off, against no SPH code at all",
         "",
         "| build | ms per step | " + " | ".join(DEM_CALLS) + " |",
         "|---|---|" + "---|" * len(DEM_CALLS),
@@ -215,7 +224,7 @@ def main() -> int:
         k = kernels[name]
         lines.append(f"| {name} | {whole[name]['step']:.4f} | "
                      + " | ".join(f"{k.get(c, 0):.4f}" for c in DEM_CALLS) + " |")
-    lines += ["", f"Ratio: {ratio:.4f} ({100 * (ratio - 1):+.2f} %); "
+    lines += ["", f"SPH off / no SPH code: {ratio:.4f} ({100 * (ratio - 1):+.2f} %); "
                   f"{'within' if abs(ratio - 1) <= 0.02 else 'NOT within'} 2 %.", "",
               "## DEM collideD with the collider term in and out (sphere-drop scene)", "",
               "| build | collideD ms | whole step ms (sum of the calls) |", "|---|---|---|"]

@@ -38,13 +38,13 @@ def xserver():
 class RunningProgram:
     """``particles gui`` under test: its process, its report, its window."""
 
-    def __init__(self, xserver, tmp_path, extra=()):
+    def __init__(self, xserver, tmp_path, extra=(), scene=("-n", "1000", "--grid", "32")):
         self.x = xserver
         self.report_path = tmp_path / "report.json"
         self.log_path = tmp_path / "gui.log"
         self.log = open(self.log_path, "w")
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "particles", "gui", "-n", "1000", "--grid", "32",
+            [sys.executable, "-m", "particles", "gui", *scene,
              "--backend", "numpy", "--report-file", str(self.report_path), "--max-fps", "60",
              *extra],
             env=xserver.env, stdout=self.log, stderr=subprocess.STDOUT)
@@ -161,6 +161,19 @@ def test_c_colours_by_speed_with_a_legend(program):
     legend = np.any(before[-60:-5, 5:245] != after[-60:-5, 5:245], axis=2)
     assert legend.sum() > 2000  # the legend box in the bottom-left corner
     assert program.key("c", "c")["color_field"] == "index"
+
+
+def test_an_sph_scene_cycles_speed_density_pressure(xserver, tmp_path):
+    running = RunningProgram(xserver, tmp_path, scene=("thesis-tank",))
+    try:
+        first = running.key("space", " ")
+        assert first["color_field"] == "speed" and first["num_particles"] == 1000
+        fields = [running.key("c", "c")["color_field"] for _ in range(3)]
+        assert fields == ["density", "pressure", "speed"]
+        report = running.key("c", "c")
+        assert report["legend"][0] == "density" and 990 < report["legend"][1] < 1010
+    finally:
+        running.stop()
 
 
 def test_h_shows_the_sliders(program):

@@ -37,7 +37,7 @@ def test_the_collider_term_is_compiled_only_when_the_scene_has_one(nvcc, tmp_pat
 
 
 def test_flags_are_checked():
-    assert resolve(None) == {"PARTICLES_COLLIDER": 1}
+    assert resolve(None)["PARTICLES_COLLIDER"] == 1 and resolve(None)["PARTICLES_SPH"] == 1
     with pytest.raises(ValueError, match="PARTICLES_COLLIDER must be one of"):
         resolve({"PARTICLES_COLLIDER": 2})
     with pytest.raises(ValueError, match="unknown model flag"):
@@ -75,3 +75,46 @@ def test_the_default_flags_are_todays_kernels_bit_for_bit():
 def test_the_system_reports_its_options():
     s = ParticleSystem(64, 16, backend="numpy", defines={"PARTICLES_COLLIDER": 0})
     assert s.model_options == BASE_OPTIONS + ("-DPARTICLES_COLLIDER=0",)
+
+
+# -- SPH ---------------------------------------------------------------------------------
+def test_sph_flags_leave_out_what_a_scene_does_not_use(nvcc, tmp_path):
+    from particles.params import SimParams
+    from particles.scene import load_scene
+    visc = f"[cudaParams+{SimParams.viscAlpha.offset}]"
+    delta = f"[cudaParams+{SimParams.deltaSPH.offset}]"
+    full = _ptx(nvcc, tmp_path, {})
+    thesis = _ptx(nvcc, tmp_path, load_scene("thesis-tank").model_flags())
+    dem = _ptx(nvcc, tmp_path, load_scene("default").model_flags())
+    assert visc in _entry(full, "collideSPHD") and delta in _entry(full, "collideSPHD")
+    assert visc not in _entry(thesis, "collideSPHD") and delta not in _entry(thesis, "collideSPHD")
+    # no walls: wallPressureD is empty; Lucy and the linear EOS only
+    assert "ld.global" not in _entry(thesis, "wallPressureD")
+    assert f"[cudaParams+{SimParams.sphKernel.offset}]" not in thesis
+    assert f"[cudaParams+{SimParams.sphEos.offset}]" not in thesis
+    assert ".entry collideSPHD(" not in dem and ".entry collideD(" in dem  # DEM: no SPH code
+
+
+@pytest.mark.parametrize("name", ["thesis-tank", "dambreak"])
+def test_sph_scene_flags_give_the_runtime_choices_results_bit_for_bit(name):
+    from particles.scene import load_scene
+    from particles.sph import SPHSystem
+    scene = load_scene(name)
+    plain = SPHSystem(scene.sph, "numpy")
+    flagged = SPHSystem(scene.sph, "numpy", defines=scene.model_flags())
+    for s in (plain, flagged):
+        for _ in range(3):
+            s.step()
+    for a, b in ((plain.pos, flagged.pos), (plain.vel, flagged.vel), (plain.rho, flagged.rho)):
+        np.testing.assert_array_equal(a.view(np.uint32), b.view(np.uint32))
+
+
+def test_flags_that_would_drop_a_term_the_scene_uses_are_refused():
+    from particles.scene import load_scene
+    from particles.sph import SPHSystem
+    scene = load_scene("dambreak")
+    with pytest.raises(ValueError, match="PARTICLES_SPH_VISCOSITY=0 but the scene uses"):
+        SPHSystem(scene.sph, "numpy", defines=dict(scene.model_flags(),
+                                                   PARTICLES_SPH_VISCOSITY=0))
+    with pytest.raises(ValueError, match="PARTICLES_SPH_KERNEL=0 but the scene needs 2"):
+        SPHSystem(scene.sph, "numpy", defines={"PARTICLES_SPH_KERNEL": 0})

@@ -206,3 +206,18 @@ def test_snapshot_command_rejects_bad_input_with_one_line(argv, message, tmp_pat
     assert stop.value.code == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1, err
+
+
+@pytest.mark.parametrize("color", ["density", "pressure"])
+def test_an_sph_scene_draws_coloured_by_a_field_with_a_legend(color):
+    scene = load_scene("dambreak")
+    image, info = take_snapshot(scene, steps=2, size=(320, 240), backend="numpy", color=color)
+    assert info.positions == "copy"
+    legend = image[240 - 60:240 - 10, 10:240]
+    assert (np.abs(legend.astype(int) - SAMPLE_BACKGROUND).sum(axis=2) > 0).mean() > 0.9
+    red = (image[:, :, 0] > 150) & (image[:, :, 2] < 80)
+    blue = (image[:, :, 2] > 150) & (image[:, :, 0] < 80)
+    assert red[:170].any() and blue[:170].any()  # the field's range, above the legend
+    grey = (image[:, :, 0] == image[:, :, 1]) & (image[:, :, 1] == image[:, :, 2]) & \
+        (image[:, :, 0] > 70) & (image[:, :, 0] < 200)
+    assert grey[:170].sum() > 50  # the walls

@@ -62,7 +62,7 @@ def _state(path):
         return {k: z[k] for k in z.files}
 
 
-@pytest.mark.parametrize("name", ["sphere-drop"])
+@pytest.mark.parametrize("name", ["sphere-drop", "dambreak"])
 def test_restart_continues_bit_for_bit(tmp_path, name):
     scene = load_scene(name)
     straight = run_scene(scene, steps=20, out=tmp_path / "a", backend="numpy", every=5)
@@ -70,7 +70,9 @@ def test_restart_continues_bit_for_bit(tmp_path, name):
     second = run_scene(scene, steps=20, out=tmp_path / "b", backend="numpy", every=5,
                        restart=first.checkpoint)
     a, b = _state(straight.checkpoint), _state(second.checkpoint)
-    for key in ("position", "velocity", "rng_state", "params"):
+    keys = ("position", "velocity", "rng_state", "params") + \
+        (("density",) if scene.model == "sph" else ())
+    for key in keys:
         np.testing.assert_array_equal(a[key].view(np.uint8), b[key].view(np.uint8), err_msg=key)
     assert int(a["step"]) == int(b["step"]) == 20 and float(a["time"]) == float(b["time"])
     # the restarted folder holds one series 0..20, as the straight run's

@@ -27,6 +27,17 @@ spacing = 0.0625
 """
 
 
+def more_than_memory(sph: bool = False) -> int:
+    """A particle count this machine's free host memory cannot hold (skip where it could)."""
+    from particles.scene import HOST_BYTES_PER_PARTICLE, MAX_PARTICLES, \
+        SPH_HOST_BYTES_PER_PARTICLE, _available_host_memory
+    per = SPH_HOST_BYTES_PER_PARTICLE if sph else HOST_BYTES_PER_PARTICLE
+    count = _available_host_memory() // per + 1_000_000
+    if count > MAX_PARTICLES:
+        pytest.skip("this machine's memory holds the largest particle count indices allow")
+    return int(count)
+
+
 def write(tmp_path, text, name="scene.toml"):
     path = tmp_path / name
     path.write_text(textwrap.dedent(text))
@@ -45,7 +56,7 @@ def test_the_default_scene_is_the_samples_start():
     from particles import ParticleSystem
     scene = load_scene("default")
     assert (scene.num_particles, scene.grid_size, scene.timestep) == (16384, (64, 64, 64), 0.5)
-    assert scene.model_flags() == {"PARTICLES_COLLIDER": 1}
+    assert scene.model_flags() == {"PARTICLES_COLLIDER": 1, "PARTICLES_SPH": 0}
     ours = scene.create_system("numpy")
     sample = ParticleSystem(16384, 64, backend="numpy")
     sample.reset("grid")
@@ -55,7 +66,7 @@ def test_the_default_scene_is_the_samples_start():
 
 def test_a_scene_without_collider_leaves_its_term_out():
     scene = load_scene("sphere-drop")
-    assert scene.model_flags() == {"PARTICLES_COLLIDER": 0}
+    assert scene.model_flags() == {"PARTICLES_COLLIDER": 0, "PARTICLES_SPH": 0}
     system = scene.create_system("numpy")
     assert "-DPARTICLES_COLLIDER=0" in system.model_options
 
@@ -83,11 +94,6 @@ BAD = {
     "grid not a power of two": (GOOD.replace("grid_size = 32", "grid_size = 48"),
                                 ["[domain] grid_size = 48", "not a power of two",
                                  "a power of two"]),
-    "too many particles": (GOOD.replace('type = "box"', 'type = "grid"\ncount = 2000000000')
-                           .replace("min = [-0.5, -0.5, -0.5]\nmax = [0.5, 0.5, 0.5]\n"
-                                    "spacing = 0.0625\n", ""),
-                           ["[[block]] 1 count = 2000000000", "2000000000 particles need", "GiB of host memory",
-                            "allowed: at most"]),
     "unknown key": (GOOD.replace("dt = 0.5", "dt = 0.5\nsteps_ = 3"),
                     ["[time] steps_ = 3", "unknown key", "allowed: dt"]),
     "not toml": ("[scene\nname=", ["not valid TOML"]),
@@ -95,9 +101,17 @@ BAD = {
 }
 
 
-@pytest.mark.parametrize("case", sorted(BAD))
+def _too_many():
+    count = more_than_memory()
+    text = GOOD.replace('type = "box"', f'type = "grid"\ncount = {count}').replace(
+        "min = [-0.5, -0.5, -0.5]\nmax = [0.5, 0.5, 0.5]\nspacing = 0.0625\n", "")
+    return text, [f"[[block]] 1 count = {count}", f"{count} particles need",
+                  "GiB of host memory", "allowed: at most"]
+
+
+@pytest.mark.parametrize("case", sorted(BAD) + ["too many particles"])
 def test_bad_scene_files_name_the_key_and_exit_2(tmp_path, capsys, case):
-    text, words = BAD[case]
+    text, words = BAD[case] if case in BAD else _too_many()
     path = write(tmp_path, text)
     with pytest.raises(SceneError):
         load_scene(path)
@@ -139,3 +153,77 @@ def test_overrides_for_the_view_commands():
         load_scene("default").with_overrides(grid_size=24)
     with pytest.raises(SceneError, match="one grid or random block"):
         load_scene("sphere-drop").with_overrides(num_particles=10)
+
+
+SPH = """
+[scene]
+name = "tank"
+model = "sph"
+[domain]
+dim = 2
+[time]
+end_time = 0.1
+[[block]]
+type = "box"
+size = [0.5, 0.5]
+spacing = 0.05
+[walls]
+layers = 3
+tank = [1.0, 1.0]
+[sph]
+kernel = "wendland"
+density = "continuity"
+eos = "tait"
+viscosity = "monaghan"
+visc_alpha = 0.05
+"""
+
+SPH_BAD = {
+    "unknown kernel": (SPH.replace('"wendland"', '"gauss"'),
+                       ["[sph] kernel = 'gauss'", "unknown SPH kernel", "'lucy', 'cubic', "
+                                                                        "'wendland'"]),
+    "unknown density method": (SPH.replace('"continuity"', '"riemann"'),
+                               ["[sph] density = 'riemann'", "'summation', 'continuity'"]),
+    "block wider than the tank": (SPH.replace("size = [0.5, 0.5]", "size = [1.5, 0.5]"),
+                                  ["[[block]] 1 size = [1.5, 0.5]", "outside the domain"]),
+    "negative spacing": (SPH.replace("spacing = 0.05", "spacing = -0.05"),
+                         ["[[block]] 1 spacing = -0.05", "> 0"]),
+    "viscosity without alpha": (SPH.replace("visc_alpha = 0.05", "visc_alpha = 0.0"),
+                                ["[sph] visc_alpha = 0.0", "needs alpha > 0"]),
+}
+
+
+def _sph_too_fine():
+    dx = 0.5 / more_than_memory(sph=True) ** 0.5  # (0.5 / dx)^2 fluid particles alone
+    return SPH.replace("spacing = 0.05", f"spacing = {dx!r}"), \
+        [f"[[block]] 1 spacing = {dx:g}", "GiB of host memory", "allowed: at most"]
+
+
+@pytest.mark.parametrize("case", sorted(SPH_BAD) + ["too fine for memory"])
+def test_bad_sph_scene_files(tmp_path, capsys, case):
+    text, words = SPH_BAD[case] if case in SPH_BAD else _sph_too_fine()
+    path = write(tmp_path, text)
+    assert main(["run", str(path), "--backend", "numpy", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    for word in words:
+        assert word in err, (word, err)
+
+
+def test_the_sph_builtins_are_the_sph_modules_scenes():
+    import dataclasses
+
+    from particles import sph
+    for name, built in (("thesis-tank", sph.thesis_tank()), ("hydrostatic", sph.hydrostatic(20)),
+                        ("dambreak", sph.dambreak(20))):
+        scene = load_scene(name)
+        assert dataclasses.replace(scene.sph, kind=built.kind) == built, name
+        assert scene.num_particles == sph.build_particles(built).n
+
+
+def test_an_sph_file_runs(tmp_path):
+    scene = load_scene(write(tmp_path, SPH))
+    assert scene.model_flags()["PARTICLES_SPH_WALLS"] == 1
+    system = scene.create_system("numpy")
+    assert system.n == scene.num_particles
+    system.step()

@@ -11,6 +11,15 @@ from __future__ import annotations
 # name -> (default, allowed values, what it switches)
 FLAGS: dict[str, tuple[int, tuple[int, ...], str]] = {
     "PARTICLES_COLLIDER": (1, (0, 1), "collideD adds the collider sphere's force"),
+    "PARTICLES_SPH": (1, (0, 1), "the SPH kernels are in the module (sph_kernel_impl.cuh)"),
+    "PARTICLES_SPH_KERNEL": (-1, (-1, 0, 1, 2),
+                             "SPH kernel function: -1 cudaParams.sphKernel, 0 Lucy, 1 cubic "
+                             "spline, 2 Wendland C2"),
+    "PARTICLES_SPH_EOS": (-1, (-1, 0, 1), "equation of state: -1 cudaParams.sphEos, 0 linear, "
+                                          "1 Tait"),
+    "PARTICLES_SPH_VISCOSITY": (1, (0, 1), "Monaghan's artificial viscosity in collideSPH"),
+    "PARTICLES_SPH_DELTA": (1, (0, 1), "delta-SPH density diffusion in collideSPH"),
+    "PARTICLES_SPH_WALLS": (1, (0, 1), "wall particles: Adami pressures, wall mass, velocity"),
 }
 
 

@@ -242,17 +242,27 @@ class ReferenceBackend:
             keep &= i != j
         return i[keep], j[keep], d[keep], r2[keep]
 
+    def _sph_kernel(self) -> int:
+        """The kernel function: the model flag's, or (-1) the params' as the kernels do."""
+        k = self.flags["PARTICLES_SPH_KERNEL"]
+        return int(self.params.sphKernel) if k < 0 else k
+
+    def _sph_eos(self) -> int:
+        e = self.flags["PARTICLES_SPH_EOS"]
+        return int(self.params.sphEos) if e < 0 else e
+
     def sph_w(self, r: np.ndarray) -> np.ndarray:
         """W(r) of the scene's kernel (float32), twin of sphW."""
         p = self.params
         h, a = _F(p.sphH), _F(p.sphKernelConst)
         r = np.asarray(r, dtype=_F)
         q = r / h
-        if p.sphKernel == 0:  # Lucy
+        kernel = self._sph_kernel()
+        if kernel == 0:  # Lucy
             u = _F(1.0) - q
             w = a * (_F(1.0) + _F(3.0) * q) * (u * u * u)
             return np.where(q >= 1, _F(0.0), w).astype(_F)
-        if p.sphKernel == 1:  # cubic spline
+        if kernel == 1:  # cubic spline
             inner = a * (_F(1.0) - _F(1.5) * q * q + _F(0.75) * q * q * q)
             u = _F(2.0) - q
             outer = a * _F(0.25) * (u * u * u)
@@ -268,10 +278,11 @@ class ReferenceBackend:
         r = np.asarray(r, dtype=_F)
         q = r / h
         h2 = h * h
-        if p.sphKernel == 0:
+        kernel = self._sph_kernel()
+        if kernel == 0:
             u = _F(1.0) - q
             return np.where(q >= 1, _F(0.0), _F(-12.0) * a * (u * u) / h2).astype(_F)
-        if p.sphKernel == 1:
+        if kernel == 1:
             inner = a * (_F(-3.0) + _F(2.25) * q) / h2
             u = _F(2.0) - q
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -284,7 +295,7 @@ class ReferenceBackend:
         """EOS: thesis (2.8) P = Cs^2 (rho - rho_0), or Tait."""
         p = self.params
         rho = np.asarray(rho, dtype=_F)
-        if p.sphEos == 1:
+        if self._sph_eos() == 1:
             return (_F(p.taitB) * (np.power(rho / _F(p.restDensity), _F(p.taitGamma)) - _F(1.0))
                     ).astype(_F)
         c = _F(p.soundSpeed)
@@ -293,7 +304,7 @@ class ReferenceBackend:
     def sph_density_of(self, press: np.ndarray) -> np.ndarray:
         p = self.params
         press = np.asarray(press, dtype=_F)
-        if p.sphEos == 1:
+        if self._sph_eos() == 1:
             return (_F(p.restDensity) * np.power(press / _F(p.taitB) + _F(1.0),
                                                   _F(1.0) / _F(p.taitGamma))).astype(_F)
         c = _F(p.soundSpeed)
@@ -327,6 +338,8 @@ class ReferenceBackend:
                           cell_start, cell_end, num_particles: int) -> None:
         """wallPressureD (Adami et al. 2012), in place on the sorted arrays: wall pressure,
         density and (no-slip) the mirrored velocity for the viscous term."""
+        if not self.flags["PARTICLES_SPH_WALLS"]:
+            return  # the kernel is empty in a build without walls
         n = num_particles
         ptype = sorted_type[:n]
         i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n)
@@ -365,9 +378,11 @@ class ReferenceBackend:
         r = np.sqrt(r2)
         F = self.sph_f(r)
         grad = d * F[:, None]
+        walls = bool(self.flags["PARTICLES_SPH_WALLS"])
         visc_vel = sorted_vel[:n, :3].astype(_F)
         vel = visc_vel.copy()
-        vel[ptype == 1] = 0.0  # continuity: walls at rest; viscosity: their mirrored velocity
+        if walls:
+            vel[ptype == 1] = 0.0  # continuity: walls at rest; viscosity: their mirrored velocity
         vij = vel[i] - vel[j]
         wij = visc_vel[i] - visc_vel[j]
         vr = wij[:, 0] * d[:, 0] + wij[:, 1] * d[:, 1] + wij[:, 2] * d[:, 2]
@@ -377,14 +392,17 @@ class ReferenceBackend:
         press = sorted_press[:n].astype(_F)
         mass = sorted_mass[:n].astype(_F)
         # a wall particle's mass is rho_w V_w (its volume V_w = m / rho_0 is fixed)
-        mass = np.where(ptype == 1, mass * (rho / _F(p.restDensity)), mass).astype(_F)
-        visc = np.where(vr < 0, -_F(p.viscAlpha) * _F(p.soundSpeed) * mu /
-                        (_F(0.5) * (rho[i] + rho[j])), _F(0.0)).astype(_F)
-        term = press[i] / (rho[i] * rho[i]) + press[j] / (rho[j] * rho[j]) + visc
+        if walls:
+            mass = np.where(ptype == 1, mass * (rho / _F(p.restDensity)), mass).astype(_F)
+        term = press[i] / (rho[i] * rho[i]) + press[j] / (rho[j] * rho[j])
+        if self.flags["PARTICLES_SPH_VISCOSITY"]:
+            visc = np.where(vr < 0, -_F(p.viscAlpha) * _F(p.soundSpeed) * mu /
+                            (_F(0.5) * (rho[i] + rho[j])), _F(0.0)).astype(_F)
+            term = term + visc
         pair_acc = grad * (-mass[j] * term)[:, None]
         pair_drho = mass[j] * (vij[:, 0] * grad[:, 0] + vij[:, 1] * grad[:, 1] +
                                vij[:, 2] * grad[:, 2])
-        if p.deltaSPH > 0:
+        if self.flags["PARTICLES_SPH_DELTA"] and p.deltaSPH > 0:
             c0 = _F(p.soundSpeed)
             g = p.gravity.as_array()
             dji = -d
@@ -392,7 +410,7 @@ class ReferenceBackend:
                 / (c0 * c0)
             psi = _F(2.0) * (rho[j] - rho[i] - rho_h) * (-F) * r2 / (r2 + _F(p.sphEta2))
             diff = _F(p.deltaSPH) * h * c0 * psi * (mass[j] / rho[j])
-            pair_drho = pair_drho + np.where(ptype[j] == 0, diff, _F(0.0))
+            pair_drho = pair_drho + (np.where(ptype[j] == 0, diff, _F(0.0)) if walls else diff)
         out = np.zeros((n, 4), dtype=np.float64)
         for k in range(3):
             out[:, k] = np.bincount(i, weights=pair_acc[:, k].astype(np.float64), minlength=n)

@@ -117,9 +117,12 @@ class PositionLink:
         check_interop(interop)
         self.system = system
         self.renderer = particle_renderer
-        possible = system.backend_name == "cuda" and gl_is_nvidia()
+        shareable = getattr(system, "supports_interop", True)
+        possible = shareable and system.backend_name == "cuda" and gl_is_nvidia()
         if interop == "on" and not possible:
-            why = ("the backend is numpy" if system.backend_name != "cuda"
+            why = ("the positions are drawn through a host copy (an SPH scene in view "
+                   "coordinates)" if not shareable
+                   else "the backend is numpy" if system.backend_name != "cuda"
                    else "the OpenGL context is not on an NVIDIA GPU")
             raise RuntimeError(f"interop 'on' is not possible here: {why}")
         self.mode = "interop" if possible and interop != "off" else "copy"

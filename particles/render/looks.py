@@ -95,11 +95,16 @@ def scale_colors(t) -> np.ndarray:
     return color_ramp((np.float32(1.0) - t) * np.float32(_BLUE_END))
 
 
+NO_VALUE_COLOR = (0.6, 0.6, 0.6)  # particles without a value (SPH walls): grey
+
+
 def field_colors(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """The colour buffer (N, 4) float32 for ``values`` scaled over [lo, hi]."""
-    v = np.nan_to_num(np.asarray(values, dtype=np.float64), nan=lo, posinf=hi, neginf=lo)
+    """The colour buffer (N, 4) float32 for ``values`` scaled over [lo, hi]; NaN is grey."""
+    raw = np.asarray(values, dtype=np.float64)
+    v = np.nan_to_num(raw, nan=lo, posinf=hi, neginf=lo)
     colors = np.ones((len(v), 4), dtype=np.float32)
     colors[:, :3] = scale_colors((v - lo) / (hi - lo))
+    colors[np.isnan(raw), :3] = NO_VALUE_COLOR
     return colors
 
 

@@ -55,7 +55,8 @@ def take_snapshot(scene, steps: int = 0, size: tuple[int, int] = (640, 480),
     check_interop(interop)
     width, height = size
     with OffscreenContext(width, height, platform) as context:
-        system = scene.create_system(backend)
+        system = scene.create_view(backend) if hasattr(scene, "create_view") \
+            else scene.create_system(backend)
         # the renderer imports OpenGL.GL, so only now that the platform is chosen
         from .camera import Camera
         from .interop import PositionLink

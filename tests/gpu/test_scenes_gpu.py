@@ -71,3 +71,31 @@ def test_restart_on_the_gpu_is_bit_for_bit(tmp_path, name):
         for key in a.files:
             if a[key].dtype.kind in "fiu":
                 np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+# -- SPH model flags on the GPU ------------------------------------------------------------
+@pytest.mark.parametrize("name", ["thesis-tank", "dambreak"])
+def test_sph_scene_flags_on_the_gpu_are_the_runtime_choices_bit_for_bit(name):
+    from particles.sph import SPHSystem
+    scene = load_scene(name)
+    plain = SPHSystem(scene.sph, "cuda")                        # every choice at run time
+    flagged = SPHSystem(scene.sph, "cuda", defines=scene.model_flags())
+    for s in (plain, flagged):
+        for _ in range(20):
+            s.step()
+    for a, b in ((plain.pos, flagged.pos), (plain.vel, flagged.vel), (plain.rho, flagged.rho)):
+        np.testing.assert_array_equal(cp.asnumpy(a).view(np.uint32),
+                                      cp.asnumpy(b).view(np.uint32))
+
+
+@pytest.mark.parametrize("name", ["thesis-tank", "dambreak"])
+def test_sph_scene_flags_on_the_gpu_match_the_reference_with_the_same_flags(name):
+    from particles.sph import SPHSystem
+    scene = load_scene(name)
+    systems = [SPHSystem(scene.sph, b, defines=scene.model_flags()) for b in ("cuda", "numpy")]
+    for s in systems:
+        for _ in range(5):
+            s.step()
+    gpu, ref = (s.host_state() for s in systems)  # tolerances of tests/test_sph_gpu.py
+    np.testing.assert_allclose(gpu["pos"], ref["pos"], atol=1e-4)
+    np.testing.assert_allclose(gpu["rho"], ref["rho"], rtol=1e-4)
