@@ -41,7 +41,6 @@ import cupy as cp  # noqa: E402
 from particles.backends.cuda import CudaBackend, device_name  # noqa: E402
 from particles.params import SimParams  # noqa: E402
 from particles.scene import load_scene  # noqa: E402
-from particles.system import ParticleSystem  # noqa: E402
 
 DEM_CALLS = ("integrate_system", "calc_hash", "sort_particles",
              "reorder_data_and_find_cell_start", "collide")
