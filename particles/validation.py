@@ -208,6 +208,10 @@ def validate_hydrostatic(resolution: int = 20, backend: str = "auto", t_end: flo
     inside = (pos[:, 0] > 0) & (pos[:, 0] < W) & (pos[:, 1] > 0) & (pos[:, 1] < scene.tank_size[1])
     vmax = history[-1]["max_speed"]
     vref = math.sqrt(g * H)
+    speeds = np.linalg.norm(state["vel"][fluid, :3], axis=1)
+    k = int(np.argmax(speeds))
+    fastest = {"index": int(np.nonzero(fluid)[0][k]), "x": float(pos[k, 0]), "y": float(pos[k, 1]),
+               "layer": int(state["layer"][fluid][k]), "speed": float(speeds[k])}
     checks = {
         "layers_deeper_than_2h_within_2pct_rho0gH": worst <= tol,
         "no_particle_left_the_tank": bool(np.all(inside)),
@@ -219,7 +223,8 @@ def validate_hydrostatic(resolution: int = 20, backend: str = "auto", t_end: flo
             "layers": rows, "worst_layer_error_Pa": worst,
             "worst_layer_error_over_rho0gH": worst / (rho0 * g * H),
             "tolerance_Pa": tol, "max_speed": vmax, "max_speed_over_sqrt_gH": vmax / vref,
-            "particles_outside": int((~inside).sum()), "history": history,
+            "particles_outside": int((~inside).sum()), "fastest_particle": fastest,
+            "history": history,
             "checks": checks, "passed": all(checks.values())}
 
 
@@ -235,6 +240,10 @@ def hydrostatic_text(r: dict) -> str:
     lines.append(f"worst layer deeper than 2h: {r['worst_layer_error_over_rho0gH']:.4f} rho0 g H "
                  f"(limit 0.02); max speed {r['max_speed_over_sqrt_gH']:.4f} sqrt(gH) "
                  f"(limit 0.01); {r['particles_outside']} particles outside")
+    f = r.get("fastest_particle")
+    if f:
+        lines.append(f"fastest particle {f['index']} (layer {f['layer']}) at x = {f['x']:.4f}, "
+                     f"y = {f['y']:.4f} m: {f['speed']:.4g} m/s")
     for name, ok in r["checks"].items():
         lines.append(f"  {'PASS' if ok else 'FAIL'}  {name}")
     return "\n".join(lines)
