@@ -227,3 +227,12 @@ def test_an_sph_file_runs(tmp_path):
     system = scene.create_system("numpy")
     assert system.n == scene.num_particles
     system.step()
+
+
+def test_the_random_scene_is_the_samples_key_2_at_the_start():
+    from particles import ParticleSystem
+    sample = ParticleSystem(16384, 64, backend="numpy")
+    sample.reset("grid")    # the program's start
+    sample.reset("random")  # key 2
+    ours = load_scene("random").create_system("numpy")
+    np.testing.assert_array_equal(ours.get_array("position"), sample.get_array("position"))
