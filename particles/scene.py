@@ -288,13 +288,14 @@ class Scene:
         """The sample's -n and -grid on a scene of one grid or random block."""
         changes, overrides = {}, list(self.overrides)
         if num_particles is not None:
-            if self.model != "dem" or len(self.blocks) != 1 or \
-                    self.blocks[0].type not in ("grid", "random"):
+            whole = self.model == "dem" and all(
+                b.type in ("grid", "random") and b.start == 0 for b in self.blocks)
+            if not whole:
                 raise SceneError(f"{self.source}: -n applies to a DEM scene of one grid or "
-                                 f"random block; scene {self.name!r} has "
-                                 f"{len(self.blocks)} block(s)")
+                                 f"random block (or such blocks over each other); scene "
+                                 f"{self.name!r} has other blocks")
             count = _check_count(num_particles, f"{self.source}: -n")
-            changes["blocks"] = (dataclasses.replace(self.blocks[0], count=count),)
+            changes["blocks"] = tuple(dataclasses.replace(b, count=count) for b in self.blocks)
             changes["num_particles"] = count
             overrides.append(("num_particles", count))
         if grid_size is not None:

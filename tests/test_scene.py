@@ -151,7 +151,7 @@ def test_overrides_for_the_view_commands():
     assert scene.fingerprint != load_scene("default").fingerprint
     with pytest.raises(SceneError, match="power of two"):
         load_scene("default").with_overrides(grid_size=24)
-    with pytest.raises(SceneError, match="one grid or random block"):
+    with pytest.raises(SceneError, match=r"one grid or\s+random block"):
         load_scene("sphere-drop").with_overrides(num_particles=10)
 
 
