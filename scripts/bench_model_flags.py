@@ -39,6 +39,7 @@ sys.path.insert(0, str(ROOT))
 import cupy as cp  # noqa: E402
 
 from particles.backends.cuda import CudaBackend, device_name  # noqa: E402
+from particles.cli import time_updates  # noqa: E402
 from particles.params import SimParams  # noqa: E402
 from particles.scene import load_scene  # noqa: E402
 
@@ -101,21 +102,15 @@ def dem_system(scene, defines=None, kernel_dir=None, params_bytes=None):
 
 def time_dem(make, steps: int, dt: float, per_kernel: bool) -> dict[str, float]:
     system = make()
+    if not per_kernel:  # the bench command's timing: CUDA events after a warm-up, in seconds
+        return {"step": time_updates(system, steps, dt) * 1e3}
     for _ in range(10):
         system.update(dt)
     system.synchronize()
-    if per_kernel:
-        timer = Timer(system.backend, DEM_CALLS)
-        for _ in range(steps):
-            system.update(dt)
-        return timer.per_step(steps)
-    start, stop = cp.cuda.Event(), cp.cuda.Event()
-    start.record()
+    timer = Timer(system.backend, DEM_CALLS)
     for _ in range(steps):
         system.update(dt)
-    stop.record()
-    stop.synchronize()
-    return {"step": cp.cuda.get_elapsed_time(start, stop) / steps}
+    return timer.per_step(steps)
 
 
 def median_of(builds: dict, rounds: int, run) -> dict[str, dict[str, float]]:
