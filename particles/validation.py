@@ -131,9 +131,7 @@ def thesis_table_text(result: dict) -> str:
     lines.append(f"{result['interior_particles']} particles with the support inside the fluid: "
                  f"max |rho - theory| = {result['interior_max_density_error']:.4f} kg/m^3, "
                  f"max |p - theory| / p = {100 * result['interior_max_pressure_rel_error']:.3f} %")
-    for name, ok in result["checks"].items():
-        lines.append(f"  {'PASS' if ok else 'FAIL'}  {name}")
-    return "\n".join(lines)
+    return "\n".join(lines + _check_lines(result))
 
 
 def plot_thesis(result: dict, path: str) -> None:
@@ -244,9 +242,12 @@ def hydrostatic_text(r: dict) -> str:
     if f:
         lines.append(f"fastest particle {f['index']} (layer {f['layer']}) at x = {f['x']:.4f}, "
                      f"y = {f['y']:.4f} m: {f['speed']:.4g} m/s")
-    for name, ok in r["checks"].items():
-        lines.append(f"  {'PASS' if ok else 'FAIL'}  {name}")
-    return "\n".join(lines)
+    return "\n".join(lines + _check_lines(r))
+
+
+def _check_lines(result: dict) -> list[str]:
+    """One PASS/FAIL line per acceptance check of a validation result."""
+    return [f"  {'PASS' if ok else 'FAIL'}  {name}" for name, ok in result["checks"].items()]
 
 
 def plot_hydrostatic(results: list[dict], path: str) -> None:
@@ -325,9 +326,7 @@ def dambreak_text(r: dict) -> str:
     for p in r["points"]:
         lines.append(f"{p['T']:6.3f} {p['Z_experiment']:7.3f} {p['Z_sph']:7.3f} "
                      f"{100 * p['rel_error']:+6.1f}%")
-    for name, ok in r["checks"].items():
-        lines.append(f"  {'PASS' if ok else 'FAIL'}  {name}")
-    return "\n".join(lines)
+    return "\n".join(lines + _check_lines(r))
 
 
 def plot_dambreak(results: list[dict], path: str) -> None:

@@ -111,13 +111,7 @@ class ParticleRenderer:
 
     def set_colors(self, colors: np.ndarray) -> None:
         """Replace the colour buffer with (N, 4) float32 colours (colour by a field)."""
-        colors = np.ascontiguousarray(colors, dtype=np.float32)
-        if colors.shape != (self.num_particles, 4):
-            raise ValueError(f"colors must have shape ({self.num_particles}, 4), "
-                             f"got {colors.shape}")
-        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self.color_vbo)
-        GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, colors.nbytes, colors)
-        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
+        self._write_per_particle(self.color_vbo, "colors", colors)
 
     def set_window_size(self, width: int, height: int) -> None:
         self.window_height = int(height)
@@ -134,12 +128,16 @@ class ParticleRenderer:
 
     def upload_positions(self, positions: np.ndarray) -> None:
         """Copy (N, 4) float32 host positions into the position buffer (glBufferSubData)."""
-        positions = np.ascontiguousarray(positions, dtype=np.float32)
-        if positions.shape != (self.num_particles, 4):
-            raise ValueError(f"positions must have shape ({self.num_particles}, 4), "
-                             f"got {positions.shape}")
-        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self.position_vbo)
-        GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, positions.nbytes, positions)
+        self._write_per_particle(self.position_vbo, "positions", positions)
+
+    def _write_per_particle(self, vbo: int, name: str, values: np.ndarray) -> None:
+        """Replace a buffer of one float4 per particle with (N, 4) host values."""
+        values = np.ascontiguousarray(values, dtype=np.float32)
+        if values.shape != (self.num_particles, 4):
+            raise ValueError(f"{name} must have shape ({self.num_particles}, 4), "
+                             f"got {values.shape}")
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, vbo)
+        GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, values.nbytes, values)
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
 
     def display(self, mode: str, modelview: np.ndarray, projection: np.ndarray) -> None:
