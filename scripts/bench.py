@@ -85,7 +85,9 @@ DEM_VARIANTS = [
     ("graph+fused", dict(cuda_graph=True, fuse_integrate_hash=True, sort="radix")),
     ("graph+fused+cupy-sort", dict(cuda_graph=True, fuse_integrate_hash=True, sort="cupy")),
 ]
-SPH_VARIANTS = ["cfl-dt", "fixed-dt"]
+# symplectic (the scene's) with the CFL step, then with it fixed, then Verlet (one
+# evaluation per step, the balanced preset's scheme) with the CFL step
+SPH_VARIANTS = ["cfl-dt", "fixed-dt", "verlet-cfl-dt"]
 NATIVE_SHARE = 0.25  # of a DEM case's time for the native sample
 # the native driver's wrappers -> the rows of the kernel tables (its sort is Thrust's, 32 bits)
 NATIVE_LABEL = {"setParameters": "setParameters (native: cudaMemcpyToSymbol)",
@@ -224,6 +226,11 @@ def run_sph(case: Case, backend: str, seconds: float, save=None) -> dict:
             if name == "fixed-dt":  # the last CFL step, fixed: no read-back per step
                 dt = s.last_dt if s.last_dt > 0 else scene.stable_dt()
                 s.scene = s.scene.replace(fixed_dt=dt)
+            elif name == "verlet-cfl-dt":  # its own system: sphVerletD is compiled on demand
+                s = None
+                _free_pool(backend)
+                s = sph.SPHSystem(scene.replace(integrator="verlet"), backend=backend,
+                                  check_every=0)
             times = perf.time_steps(s.step, clock, warmup=5, max_steps=steps_target,
                                     seconds=0.55 * share, batch=20)
             if k == 0:
@@ -232,10 +239,10 @@ def run_sph(case: Case, backend: str, seconds: float, save=None) -> dict:
                                               seconds=0.2 * share)
             occupied = perf.occupied_cells(s)
             model = perf.sph_bytes(out["n_fluid"], out["n_wall"], s.num_cells, out["key_bits"],
-                                   dim=scene.dim, occupied=occupied,
+                                   dim=s.scene.dim, occupied=occupied,
                                    walls=bool(s.flags["PARTICLES_SPH_WALLS"]),
-                                   summation=scene.density_mode == "summation",
-                                   integrator=scene.integrator)
+                                   summation=s.scene.density_mode == "summation",
+                                   integrator=s.scene.integrator)
             rho = s.backend.to_host(s.rho)
             v.update(ms=times, ms_median=perf.median(times), ms_mean=sum(times) / len(times),
                      steps=len(times), warmup=5, kernels_ms=_relabel_sort(kernels, "radix"),
@@ -532,11 +539,12 @@ def target_lines(data: dict) -> list[str]:
             lines.append(f"- {case['name']}: {ratio:.1f}x the bandwidth floor; target 3x: "
                          f"{verdict}")
     for row in sph_rows(data):
-        if row[2] == SPH_VARIANTS[0] and row[-1] != "-":
+        if row[2] in ("cfl-dt", "verlet-cfl-dt") and row[-1] != "-":
             ratio = float(row[-1].rstrip("x"))
             verdict = "met" if ratio <= 3 else f"missed by {ratio / 3:.2f}x"
-            lines.append(f"- {row[0]}: SPH step {ratio:.2f}x the DEM step per particle "
-                         f"(nearest DEM size); target 3x: {verdict}")
+            scheme = "Verlet" if row[2].startswith("verlet") else "symplectic"
+            lines.append(f"- {row[0]}: SPH step ({scheme}) {ratio:.2f}x the DEM step per "
+                         f"particle (nearest DEM size); target 3x: {verdict}")
     return lines
 
 
@@ -580,7 +588,8 @@ def _render_markdown(data: dict) -> str:
     if rows:
         out += ["## SPH dam break against DEM", "",
                 "cfl-dt: the scheme's variable step (one read-back of max |a| and the viscous "
-                "term per step), checks off; fixed-dt: the last CFL step kept, no read-back. "
+                "term per step), checks off; fixed-dt: the last CFL step kept, no read-back; "
+                "verlet-cfl-dt: Verlet (one evaluation per step, the balanced preset's scheme). "
                 "Per particle against the DEM case nearest in N (its fastest variant).", "",
                 markdown_table(["case", "N", "variant", "ms/step", "M particles/s",
                                 "ns per particle-step", "DEM ns per particle-step",
