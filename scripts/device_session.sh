@@ -5,6 +5,7 @@
 #   2. the performance tables (bench.py, native sample if carried)  scripts/perf_device.sh
 #      and the model-flag costs                                     scripts/bench_model_flags.py
 #   3. the thesis and hydrostatic validations on the GPU            scripts/sph_gpu_suite.sh
+#      and, with DAMBREAK_SECONDS > 0, a dam-break trend (DB_TREND)  particles validate dambreak
 #   4. the accuracy study                                            scripts/accuracy_device.sh
 #   5. compute-sanitizer memcheck of the core GPU tests              scripts/sanitizer.sh
 # Each phase gets its share of what is left (SHARES, seconds, capped by the time
@@ -55,6 +56,18 @@ if [ "$s" -gt 20 ]; then
     OUT=$W/sph SKIP_TESTS=1 SKIP_DAMBREAK=1 BENCH_RES="${BENCH_RES:-200 800}" HS_RES="${HS_RES:-20,40}" \
         timeout -k 5 "$s" bash scripts/sph_gpu_suite.sh > "$W/sph.log" 2>&1
     note "3 sph validations (exit $?, ${s} s allowed)"
+fi
+
+s=$(share "${DAMBREAK_SECONDS:-0}")  # off by default: a trend of the dam break on the GPU
+if [ "$s" -gt 30 ]; then
+    mkdir -p "$W/dambreak"
+    plot=$(python3 -c "import matplotlib" 2>/dev/null && echo "--plot $W/dambreak/dambreak_trend.png")
+    PYTHONPATH=$PWD timeout -k 5 "$s" python3 -m particles validate dambreak --backend "${DB_BACKEND:-cuda}" \
+        --resolution "${DB_TREND:-40,80,160}" --quiet --json "$W/dambreak/dambreak_trend.json" \
+        $plot > "$W/dambreak/dambreak_trend.txt" 2>&1
+    note "3b dam break trend ${DB_TREND:-40,80,160} (exit $?, ${s} s allowed)"
+    while read -r line; do summary+=("  $line"); done < <(grep -h -E "resolution|worst|PASS|FAIL" \
+        "$W/dambreak/dambreak_trend.txt" 2>/dev/null | head -n 8)
 fi
 
 s=$(share "${STUDY_SECONDS:-75}")
