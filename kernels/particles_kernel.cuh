@@ -49,6 +49,7 @@ struct SimParams {
     float sphEta2;         // eta^2 = 0.01 h^2, regularises 1/r^2
     uint sphWallNoSlip;    // 1: walls mirror the fluid velocity in the viscous term (no-slip)
     float sphLaminarNu;    // kinematic viscosity nu_0 of the laminar term (m^2/s), 0: none
+    float sphPeriodZ;      // period of z (m) for a periodic slab, 0: not periodic
 };
 
 // Every field in declaration order, for the layout probes (the host program in
@@ -84,6 +85,7 @@ struct SimParams {
     FIELD(deltaSPH)             \
     FIELD(sphEta2)              \
     FIELD(sphWallNoSlip)        \
-    FIELD(sphLaminarNu)
+    FIELD(sphLaminarNu)         \
+    FIELD(sphPeriodZ)
 
 #endif  // PARTICLES_KERNEL_CUH

@@ -67,6 +67,7 @@ class SimParams(ctypes.Structure):
         ("sphEta2", ctypes.c_float),
         ("sphWallNoSlip", ctypes.c_uint32),
         ("sphLaminarNu", ctypes.c_float),
+        ("sphPeriodZ", ctypes.c_float),
     ]
 
     @classmethod
