@@ -223,15 +223,17 @@ class ReferenceBackend:
         return out
 
     def sph_pairs(self, sorted_pos, cell_start, cell_end, num_particles: int,
-                  include_self: bool = True):
+                  include_self: bool = True, rows=None, cols=None):
         """(i, j, d, r2) of every pair closer than the support found through the
-        neighbour cells; i, j sorted indices, d = pos_i - pos_j (float32)."""
+        neighbour cells; i, j sorted indices, d = pos_i - pos_j (float32). ``rows`` /
+        ``cols`` (boolean masks over the sorted particles): only the pairs whose i / j
+        they hold, in the same order."""
         p = self.params
         n = num_particles
         pos = sorted_pos[:n, :3].astype(_F)
-        gp = self.calc_grid_pos(pos).astype(np.int64)
         zrange = (-1, 0, 1) if p.sphDim == 3 else (0,)
-        me = np.arange(n, dtype=np.int64)
+        me = np.arange(n, dtype=np.int64) if rows is None else np.nonzero(rows[:n])[0]
+        gp = self.calc_grid_pos(pos[me]).astype(np.int64)
         ii, jj = [], []
         for dz in zrange:
             for dy in (-1, 0, 1):
@@ -254,6 +256,9 @@ class ReferenceBackend:
             return e, e, np.zeros((0, 3), _F), np.zeros(0, _F)
         i = np.concatenate(ii)
         j = np.concatenate(jj)
+        if cols is not None:
+            wanted = cols[:n][j]
+            i, j = i[wanted], j[wanted]
         with np.errstate(over="ignore", invalid="ignore"):  # positions outside the world
             d = pos[i] - pos[j]
             r2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
@@ -362,9 +367,9 @@ class ReferenceBackend:
             return  # the kernel is empty in a build without walls
         n = num_particles
         ptype = sorted_type[:n]
-        i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n)
-        use = (ptype[i] == 1) & (ptype[j] == 0)
-        i, j, d, r2 = i[use], j[use], d[use], r2[use]
+        # wall rows, fluid neighbours
+        i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n, rows=ptype == 1,
+                                     cols=ptype == 0)
         w = self.sph_w(np.sqrt(r2))
         g = self.params.gravity.as_array()
         gd = d[:, 0] * g[0] + d[:, 1] * g[1] + d[:, 2] * g[2]
@@ -391,9 +396,8 @@ class ReferenceBackend:
         p = self.params
         n = num_particles
         ptype = sorted_type[:n]
-        i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n, include_self=False)
-        use = ptype[i] == 0
-        i, j, d, r2 = i[use], j[use], d[use], r2[use]
+        i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n, include_self=False,
+                                     rows=ptype == 0)
         r = np.sqrt(r2)
         F = self.sph_f(r)
         grad = d * F[:, None]
