@@ -62,6 +62,13 @@
 #ifndef PARTICLES_SPH_ACCUM64
 #define PARTICLES_SPH_ACCUM64 0
 #endif
+//   PARTICLES_SPH_PERIODIC   0: no periodic axis; 1: z is periodic with period
+//                            cudaParams.sphPeriodZ when it is > 0 (the minimum image in
+//                            every pair separation, the integrators wrap z into
+//                            [worldOrigin.z, worldOrigin.z + P)); scenes with periodic_z
+#ifndef PARTICLES_SPH_PERIODIC
+#define PARTICLES_SPH_PERIODIC 0
+#endif
 // the type of a sum over neighbours (sph_acc) and its three components (sphAcc3)
 #if PARTICLES_SPH_ACCUM64
 typedef double sph_acc;
@@ -82,6 +89,29 @@ __device__ __forceinline__ void sphAdd(sphAcc3 &s, float3 v)
                                              : PARTICLES_SPH_EOS == (int)(e))
 
 __device__ __forceinline__ float3 sphSub(float3 a, float3 b) { return a - b; }
+
+// the separation a - b of two POSITIONS; in a periodic slab its z component is the
+// minimum image. The cells across the seam are found by calcGridHash's wrap, since
+// gridSize.z * cellSize.z = P (the host makes it so, with gridSize.z >= 4).
+__device__ __forceinline__ float3 sphRelPos(float3 a, float3 b)
+{
+    float3 d = a - b;
+#if PARTICLES_SPH_PERIODIC
+    const float P = cudaParams.sphPeriodZ;
+    if (P > 0.0f) d.z -= P * rintf(d.z / P);
+#endif
+    return d;
+}
+
+// a fluid particle's new z taken back into the slab [worldOrigin.z, worldOrigin.z + P)
+__device__ __forceinline__ float sphWrapZ(float z)
+{
+#if PARTICLES_SPH_PERIODIC
+    const float P = cudaParams.sphPeriodZ;
+    if (P > 0.0f) z -= P * floorf((z - cudaParams.worldOrigin.z) / P);
+#endif
+    return z;
+}
 
 // ---- kernel functions: W(r) and F(r) with grad_i W_ij = F(r) (r_i - r_j) -------
 // q = r / h; beyond the support, and for a NaN distance (a particle at NaN or Inf), 0. Lucy (thesis 2.6): support h. Cubic spline, Wendland C2: support 2h.
@@ -172,7 +202,7 @@ extern "C" __global__ void reorderSPHD(float *sortedRho, float *sortedMass, uint
 // "Densidad entre particulas" = density between particles: one pair's term m_j W(r_ij)
 __device__ float Densidad_entre_particulas(float3 pos, float3 pos2, float masa2)
 {
-    float r = length(sphSub(pos, pos2));
+    float r = length(sphRelPos(pos, pos2));
     return sphW(r) * masa2;
 }
 
@@ -269,7 +299,7 @@ extern "C" __global__ void wallPressureD(float *sortedPress, float *sortedRho,
                 uint endIndex = cellEnd[gridHash];
                 for (uint j = startIndex; j < endIndex; j++) {
                     if (sortedType[j] != SPH_FLUID) continue;
-                    float3 d = sphSub(pos, make_float3(sortedPos[j]));
+                    float3 d = sphRelPos(pos, make_float3(sortedPos[j]));
                     float r = length(d);
                     if (!(r < cudaParams.sphSupport)) continue;  // as the reference's pairs
                     float w = sphW(r);
@@ -303,7 +333,7 @@ __device__ void collideSPH(float3 posA, float3 posB, float3 velA, float3 velB,
                            float3 viscVelB, float rhoA, float rhoB, float pressA, float pressB, float massB,
                            uint typeB, sphAcc3 &acc, sph_acc &drho, float &viscDt)
 {
-    float3 rAB = sphSub(posA, posB);
+    float3 rAB = sphRelPos(posA, posB);
     float r2 = dot(rAB, rAB);
     float r = sqrtf(r2);
     if (!(r < cudaParams.sphSupport)) return;  // NaN-safe, as the reference's pair filter
@@ -333,7 +363,7 @@ __device__ void collideSPH(float3 posA, float3 posB, float3 velA, float3 velB,
     drho += (sph_acc)(massB * dot(vAB, gradW));
     if (PARTICLES_SPH_DELTA && typeB == SPH_FLUID && cudaParams.deltaSPH > 0.0f) {
         float c0 = cudaParams.soundSpeed;
-        float rhoH = cudaParams.restDensity * dot(cudaParams.gravity, sphSub(posB, posA)) / (c0 * c0);
+        float rhoH = cudaParams.restDensity * dot(cudaParams.gravity, sphRelPos(posB, posA)) / (c0 * c0);
         float psi = 2.0f * (rhoB - rhoA - rhoH) * (-F) * r2 / (r2 + cudaParams.sphEta2);
         drho += (sph_acc)(cudaParams.deltaSPH * h * c0 * psi * (massB / rhoB));
     }
@@ -427,7 +457,8 @@ extern "C" __global__ void sphPredictorD(float4 *posH, float4 *velH, float *rhoH
         return;
     }
     float4 a = acc[index];
-    posH[index] = make_float4(p.x + halfDt * v.x, p.y + halfDt * v.y, p.z + halfDt * v.z, p.w);
+    posH[index] = make_float4(p.x + halfDt * v.x, p.y + halfDt * v.y,
+                              sphWrapZ(p.z + halfDt * v.z), p.w);
     velH[index] = make_float4(v.x + halfDt * a.x, v.y + halfDt * a.y, v.z + halfDt * a.z, v.w);
     rhoH[index] = rho[index] + halfDt * drho[index];
 }
@@ -444,7 +475,7 @@ extern "C" __global__ void sphCorrectorD(float4 *pos, float4 *vel, float *rho, c
     float3 vn = make_float3(v.x + dt * a.x, v.y + dt * a.y, v.z + dt * a.z);
     float hdt = 0.5f * dt;
     pos[index] = make_float4(p.x + hdt * (v.x + vn.x), p.y + hdt * (v.y + vn.y),
-                             p.z + hdt * (v.z + vn.z), p.w);
+                             sphWrapZ(p.z + hdt * (v.z + vn.z)), p.w);
     vel[index] = make_float4(vn, v.w);
     float eps = -drhoH[index] / rhoH[index] * dt;
     rho[index] = rho[index] * (2.0f - eps) / (2.0f + eps);
@@ -471,7 +502,7 @@ extern "C" __global__ void sphVerletD(float4 *pos, float4 *vel, float *rho, floa
     float halfDt2 = 0.5f * dt * dt;
     float twoDt = 2.0f * dt;
     pos[index] = make_float4(p.x + dt * v.x + halfDt2 * a.x, p.y + dt * v.y + halfDt2 * a.y,
-                             p.z + dt * v.z + halfDt2 * a.z, p.w);
+                             sphWrapZ(p.z + dt * v.z + halfDt2 * a.z), p.w);
     float3 vn;
     float rn;
     if (euler) {

@@ -26,6 +26,9 @@ FLAGS: dict[str, tuple[int, tuple[int, ...], str]] = {
                                         "module (scenes with integrator = 'verlet')"),
     "PARTICLES_SPH_ACCUM64": (0, (0, 1), "SPH neighbour sums accumulated in double (precision "
                                          "'mixed'); 0: in float"),
+    "PARTICLES_SPH_PERIODIC": (0, (0, 1), "z periodic with period sphPeriodZ: the minimum image "
+                                          "in pair separations, the integrators wrap z "
+                                          "(scenes with periodic_z = true)"),
 }
 
 

@@ -222,12 +222,36 @@ class ReferenceBackend:
         np.add.at(out, i, np.asarray(terms, dtype=_F))
         return out
 
+    def _period_z(self):
+        """P of a periodic slab (float32), or None: the kernels' PARTICLES_SPH_PERIODIC
+        with sphPeriodZ > 0."""
+        period = _F(self.params.sphPeriodZ)
+        return period if self.flags["PARTICLES_SPH_PERIODIC"] and period > 0 else None
+
+    def sph_rel_pos(self, d: np.ndarray) -> np.ndarray:
+        """sphRelPos's twin on separations d = a - b (in place): in a periodic slab the
+        z component becomes the minimum image, dz - P rint(dz / P)."""
+        period = self._period_z()
+        if period is not None:
+            with np.errstate(over="ignore", invalid="ignore"):
+                d[..., 2] = d[..., 2] - period * np.rint(d[..., 2] / period)
+        return d
+
+    def sph_wrap_z(self, z: np.ndarray) -> np.ndarray:
+        """sphWrapZ's twin: z taken back into [worldOrigin.z, worldOrigin.z + P)."""
+        period = self._period_z()
+        if period is None:
+            return z
+        origin = _F(self.params.worldOrigin.z)
+        with np.errstate(over="ignore", invalid="ignore"):
+            return z - period * np.floor((z - origin) / period)
+
     def sph_pairs(self, sorted_pos, cell_start, cell_end, num_particles: int,
                   include_self: bool = True, rows=None, cols=None):
         """(i, j, d, r2) of every pair closer than the support found through the
-        neighbour cells; i, j sorted indices, d = pos_i - pos_j (float32). ``rows`` /
-        ``cols`` (boolean masks over the sorted particles): only the pairs whose i / j
-        they hold, in the same order."""
+        neighbour cells; i, j sorted indices, d = pos_i - pos_j (float32; in a periodic
+        slab its z is the minimum image). ``rows`` / ``cols`` (boolean masks over the
+        sorted particles): only the pairs whose i / j they hold, in the same order."""
         p = self.params
         n = num_particles
         pos = sorted_pos[:n, :3].astype(_F)
@@ -260,7 +284,7 @@ class ReferenceBackend:
             wanted = cols[:n][j]
             i, j = i[wanted], j[wanted]
         with np.errstate(over="ignore", invalid="ignore"):  # positions outside the world
-            d = pos[i] - pos[j]
+            d = self.sph_rel_pos(pos[i] - pos[j])
             r2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
         keep = np.sqrt(r2) < _F(p.sphSupport)
         if not include_self:
@@ -439,7 +463,7 @@ class ReferenceBackend:
         if self.flags["PARTICLES_SPH_DELTA"] and p.deltaSPH > 0:
             c0 = _F(p.soundSpeed)
             g = p.gravity.as_array()
-            dji = -d
+            dji = -d  # sphRelPos(posB, posA): the minimum image is odd, so exactly -d
             rho_h = _F(p.restDensity) * (g[0] * dji[:, 0] + g[1] * dji[:, 1] + g[2] * dji[:, 2]) \
                 / (c0 * c0)
             psi = _F(2.0) * (rho[j] - rho[i] - rho_h) * (-F) * r2 / (r2 + _F(p.sphEta2))
@@ -478,6 +502,7 @@ class ReferenceBackend:
         vel_h[:n] = vel[:n]
         rho_h[:n] = rho[:n]
         pos_h[:n, :3][fluid] = pos[:n, :3][fluid] + hdt * vel[:n, :3][fluid]
+        pos_h[:n, 2][fluid] = self.sph_wrap_z(pos_h[:n, 2][fluid])
         vel_h[:n, :3][fluid] = vel[:n, :3][fluid] + hdt * acc[:n, :3][fluid]
         rho_h[:n][fluid] = rho[:n][fluid] + hdt * drho[:n][fluid]
 
@@ -489,6 +514,7 @@ class ReferenceBackend:
         v = vel[:n, :3][f]
         vn = v + dt * acc_h[:n, :3][f]
         pos[:n, :3][f] = pos[:n, :3][f] + (_F(0.5) * dt) * (v + vn)
+        pos[:n, 2][f] = self.sph_wrap_z(pos[:n, 2][f])
         vel[:n, :3][f] = vn
         eps = -drho_h[:n][f] / rho_h[:n][f] * dt
         rho[:n][f] = rho[:n][f] * (_F(2.0) - eps) / (_F(2.0) + eps)
@@ -505,6 +531,7 @@ class ReferenceBackend:
         p, v, vm, a = pos[:n, :3][f], vel[:n, :3][f], vel_m1[:n, :3][f], acc[:n, :3][f]
         r, rm, dr = rho[:n][f], rho_m1[:n][f], drho[:n][f]
         pos[:n, :3][f] = p + dt * v + half_dt2 * a
+        pos[:n, 2][f] = self.sph_wrap_z(pos[:n, 2][f])
         if euler:
             vn, rn = v + dt * a, r + dt * dr
         else:
