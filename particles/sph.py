@@ -11,7 +11,9 @@ from the fluid (Adami, Hu & Adams 2012).
 
 Scenes are plain data (``SPHScene``); ``build_particles`` turns one into arrays
 and ``SPHSystem`` runs it on a backend. 2D scenes live in the x-y plane
-(z = 0, gravity along -y) with 2D kernel constants.
+(z = 0, gravity along -y) with 2D kernel constants. A periodic slab
+(``periodic_z``, ``dambreak(slab=True)``) is 3D with z periodic over [0, P):
+the quasi-2D limit of a thin slab without side walls.
 """
 from __future__ import annotations
 
@@ -37,7 +39,10 @@ VERLET_CORRECTIVE_EVERY = 40
 # neighbour sums accumulated in double (PARTICLES_SPH_ACCUM64). A float64 state is not built.
 PRECISIONS = ("float32", "mixed")
 # model flags whose default is 0 (their code is compiled only for the scenes that use it)
-OPT_IN_FLAGS = ("PARTICLES_SPH_LAMINAR", "PARTICLES_SPH_VERLET", "PARTICLES_SPH_ACCUM64")
+OPT_IN_FLAGS = ("PARTICLES_SPH_LAMINAR", "PARTICLES_SPH_VERLET", "PARTICLES_SPH_ACCUM64",
+                "PARTICLES_SPH_PERIODIC")
+# a periodic slab spans this many grid cells in z: -1, 0, +1 must be three distinct cells
+PERIODIC_CELLS_Z = 4
 MAX_GRID_CELLS = 2 ** 24
 # device bytes per particle of SPHSystem: 8 float4 arrays (pos, vel, their half-step and
 # sorted copies, acc, acc_h), 11 float and 6 uint32 arrays (rho, mass, press, ..., radix scratch)
@@ -87,6 +92,7 @@ class SPHScene:
     centre: tuple | None = None    # thesis: the block is centred on the origin
     precision: str = "float32"     # PRECISIONS
     static: bool = False           # evaluate rho and p each step, never move (the thesis case)
+    periodic_z: bool = False       # a slab periodic in z (dim 3, walls around x and y only)
 
     def replace(self, **changes) -> "SPHScene":
         return dataclasses.replace(self, **changes)
@@ -115,6 +121,17 @@ class SPHScene:
         """Specific weight (N/m^3): the thesis's gamma = 9800."""
         return self.specific_weight if self.specific_weight is not None \
             else self.rest_density * self.gravity
+
+    @property
+    def period_layers(self) -> int:
+        """nz, the particle layers of a periodic slab: the fewest whose period nz dx spans
+        PERIODIC_CELLS_Z cells at least one kernel support wide."""
+        return int(math.ceil(PERIODIC_CELLS_Z * self.support / self.dx - 1e-9))
+
+    @property
+    def period_z(self) -> float:
+        """P = nz dx, the period of z (m); 0 when z is not periodic."""
+        return self.period_layers * self.dx if self.periodic_z else 0.0
 
     def stable_dt(self) -> float:
         """The largest stable step at rest: CFL * min(h / c0, sqrt(h / g)), and with a
@@ -173,23 +190,36 @@ WATER_NU = 1.0e-6
 DAMBREAK_COEF_SOUND = 10.0 * math.sqrt(2.0)
 
 
-def dambreak(resolution: int = 20, length: float = DAMBREAK_LENGTH) -> SPHScene:
+def dambreak(resolution: int = 20, length: float = DAMBREAK_LENGTH,
+             slab: bool = False) -> SPHScene:
     """A column L wide and 2L high at the left end of a tank 4L long (2D, Koshizuka & Oka);
     ``resolution`` particles across L. The experiment's scale and fluid: L = 0.146 m, water
     (laminar viscosity nu = 1e-6 m^2/s) on no-slip walls (Adami's mirrored velocities).
     c0 = 10 sqrt(2 g H), H = 2L (Monaghan's rule c0 = 10 v_ref with v_ref = sqrt(2 g H),
     the free-fall speed from the column's top: Mach <= 0.1) and Monaghan alpha = 0.1, as
-    PySPH's WCSPH dam_break_2d example that compares with the same data (docs/SPH.md)."""
+    PySPH's WCSPH dam_break_2d example that compares with the same data (docs/SPH.md).
+
+    ``slab``: the same in 3D, quasi-2D: a thin slab periodic in z (``period_layers``
+    layers, the period four kernel supports), walls around x and y only, the same h."""
     resolution = _check_resolution(resolution)
+    if not isinstance(slab, bool):
+        raise TypeError(f"slab must be True or False, got {slab!r}")
     dx = length / resolution
-    return SPHScene(name="dambreak", kind="dambreak", dim=2, dx=dx,
+    return SPHScene(name="dambreak-slab" if slab else "dambreak", kind="dambreak",
+                    dim=3 if slab else 2, periodic_z=slab, dx=dx,
                     fluid_size=(length, 2.0 * length, 0.0),
                     tank_size=(4.0 * length, 2.5 * length, 0.0), coef_sound=DAMBREAK_COEF_SOUND,
                     visc_alpha=0.1, laminar_nu=WATER_NU, wall_no_slip=True,
                     t_end=2.6 / math.sqrt(2.0 * 9.8 / length))
 
 
-SCENES = {"thesis-tank": thesis_tank, "hydrostatic": hydrostatic, "dambreak": dambreak}
+def dambreak_slab(resolution: int = 20, length: float = DAMBREAK_LENGTH) -> SPHScene:
+    """``dambreak`` as a quasi-2D slab periodic in z (``dambreak(..., slab=True)``)."""
+    return dambreak(resolution, length, slab=True)
+
+
+SCENES = {"thesis-tank": thesis_tank, "hydrostatic": hydrostatic, "dambreak": dambreak,
+          "dambreak-slab": dambreak_slab}
 
 
 # -- quality presets: the one place they are defined ---------------------------------
@@ -293,10 +323,23 @@ def _lattice(counts, dx, origin, dim):
     return pts
 
 
+def _extrude_z(points: np.ndarray, layers: int, dx: float) -> np.ndarray:
+    """x-y points (z = 0) repeated on ``layers`` layers z = (k + 1/2) dx, z fastest."""
+    out = np.repeat(points, layers, axis=0)
+    out[:, 2] = np.tile((np.arange(layers) + 0.5) * dx, len(points))
+    return out
+
+
 def build_particles(scene: SPHScene) -> Particles:
-    """Fluid block at the tank's left end (or centred, for the thesis) and wall layers."""
+    """Fluid block at the tank's left end (or centred, for the thesis) and wall layers.
+    A periodic slab: the x-y lattices repeated on ``period_layers`` layers in z (the fluid
+    fills the period), walls around x and y only."""
     d, dx = scene.dim, scene.dx
-    counts = [int(round(scene.fluid_size[k] / dx)) for k in range(d)]
+    # the axes that have a size and walls: x, y in a periodic slab
+    dw = 2 if scene.periodic_z else d
+    counts = [int(round(scene.fluid_size[k] / dx)) for k in range(dw)]
+    if scene.periodic_z:
+        counts.append(scene.period_layers)
     origin = [0.0] * 3
     if scene.centre is not None:
         origin = [scene.centre[k] - 0.5 * counts[k] * dx for k in range(3)]
@@ -309,15 +352,17 @@ def build_particles(scene: SPHScene) -> Particles:
     walls = np.zeros((0, 3))
     if scene.wall_layers > 0 and scene.tank_size[0] > 0:
         nl = scene.wall_layers
-        tc = [int(round(scene.tank_size[k] / dx)) for k in range(d)]
-        outer = _lattice([c + 2 * nl for c in tc] + [1] * (3 - d), dx,
-                         [-nl * dx] * d + [0.0] * (3 - d), d)
+        tc = [int(round(scene.tank_size[k] / dx)) for k in range(dw)]
+        outer = _lattice([c + 2 * nl for c in tc] + [1] * (3 - dw), dx,
+                         [-nl * dx] * dw + [0.0] * (3 - dw), dw)
         inside = np.ones(len(outer), dtype=bool)
-        for k in range(d):
+        for k in range(dw):
             inside &= outer[:, k] > 0.0
             if k != 1:  # open top
                 inside &= outer[:, k] < tc[k] * dx
         walls = outer[~inside]
+        if scene.periodic_z:
+            walls = _extrude_z(walls, scene.period_layers, dx)
     n_f, n_w = len(fluid), len(walls)
     pos = np.zeros((n_f + n_w, 4), dtype=np.float32)
     pos[:n_f, :3] = fluid
@@ -334,7 +379,7 @@ def build_particles(scene: SPHScene) -> Particles:
     layer = np.full(n_f + n_w, -1, dtype=np.int32)
     layer[:n_f] = layer_f
     info = {"num_fluid": n_f, "num_wall": n_w, "counts": counts, "y_top": y_top,
-            "origin": origin}
+            "origin": origin, "period_z": scene.period_z}
     return Particles(pos, np.zeros_like(pos), rho, mass, ptype, layer, info)
 
 
@@ -344,8 +389,14 @@ def _pow2(k: int) -> int:
 
 def grid_for(scene: SPHScene, pos: np.ndarray):
     """(worldOrigin, cellSize, gridSize): cells of the kernel support, power-of-two sides
-    covering the particles with room to move (a cell of margin, and the tank's height)."""
+    covering the particles with room to move (a cell of margin, and the tank's height).
+    A periodic slab [0, P) in z: PERIODIC_CELLS_Z cells of P / 4 span it, so that the
+    hash's wrap in z is the periodic image."""
     cell = scene.support
+    if scene.periodic_z:
+        # one cell size serves every axis (SPHSystem, the checks): P / 4 on all three,
+        # which is >= the support by the choice of nz, so one cell around still suffices
+        cell = scene.period_z / PERIODIC_CELLS_Z
     lo = pos[:, :3].min(axis=0).astype(np.float64)
     hi = pos[:, :3].max(axis=0).astype(np.float64)
     if scene.tank_size[0] > 0:
@@ -356,6 +407,10 @@ def grid_for(scene: SPHScene, pos: np.ndarray):
         if k == 2 and scene.dim == 2:
             sides.append(1)
             origin[2] = -0.5 * cell
+            continue
+        if k == 2 and scene.periodic_z:
+            sides.append(PERIODIC_CELLS_Z)
+            origin[2] = 0.0  # the lattices' layers lie at (k + 1/2) dx in [0, P)
             continue
         need = int(math.ceil((hi[k] + cell - origin[k]) / cell)) + 1
         sides.append(max(4, _pow2(need)))
@@ -398,6 +453,15 @@ def sim_params(scene: SPHScene, n: int, origin, cell: float, sides) -> SimParams
     p.sphEta2 = 0.01 * scene.h ** 2
     p.sphWallNoSlip = 1 if scene.wall_no_slip else 0
     p.sphLaminarNu = scene.laminar_nu
+    if scene.periodic_z:
+        period = scene.period_z
+        # the kernels find the cells across the seam through the hash's wrap: the grid must
+        # span exactly one period in z, in at least 4 cells (-1, 0, +1 distinct)
+        if sides[2] < PERIODIC_CELLS_Z or abs(sides[2] * cell - period) > 1e-6 * period:
+            raise ValueError(f"a periodic slab needs grid side z >= {PERIODIC_CELLS_Z} with "
+                             f"side z x cell = the period {period:.6g} m; got side z "
+                             f"{sides[2]}, cell {cell:.6g} m")
+        p.sphPeriodZ = period
     return p
 
 
@@ -427,6 +491,7 @@ def check_scene(scene: SPHScene) -> None:
             scene.wall_layers > 0:
         raise ValueError(f"wall_layers = {scene.wall_layers} do not cover the kernel support "
                          f"{scene.support:.4g} m (dx = {scene.dx:.4g} m)")
+    _check_periodic(scene)
     if scene.settle_time > 0 and not scene.settle_tau > 0:
         raise ValueError(f"settle_tau must be > 0 when settle_time > 0, got {scene.settle_tau}")
     if not 0 < scene.cfl <= 0.5:
@@ -444,6 +509,27 @@ def check_scene(scene: SPHScene) -> None:
                    if scene.laminar_nu > 0 else "") + ")")
 
 
+def _check_periodic(scene: SPHScene) -> None:
+    """periodic_z: a 3D scene whose tank has walls around x and y only."""
+    if not isinstance(scene.periodic_z, bool):
+        raise ValueError(f"periodic_z must be true or false, got {scene.periodic_z!r}")
+    if not scene.periodic_z:
+        return
+    if scene.dim != 3:
+        raise ValueError(f"periodic_z needs dim = 3 (a slab periodic in z), got dim = "
+                         f"{scene.dim}; allowed: dim 3 with periodic_z, or dim 2 without it")
+    if scene.tank_size[0] > 0 and scene.tank_size[2] != 0:
+        raise ValueError(f"periodic_z: the tank has z walls (tank z = {scene.tank_size[2]:g} m); "
+                         f"allowed: tank z = 0, walls around x and y only, extruded through "
+                         f"the period")
+    if scene.fluid_size[2] != 0:
+        raise ValueError(f"periodic_z: the fluid fills the period in z (nz dx), got fluid z = "
+                         f"{scene.fluid_size[2]:g} m; allowed: fluid z = 0")
+    if scene.centre is not None:
+        raise ValueError("periodic_z: a slab's fluid block sits at the tank's corner; allowed: "
+                         "no centre")
+
+
 # -- model flags ---------------------------------------------------------------------
 def model_flags(scene: SPHScene) -> dict[str, int]:
     """The -D options of a scene's kernels: its kernel function and EOS fixed at compile
@@ -457,7 +543,8 @@ def model_flags(scene: SPHScene) -> dict[str, int]:
             "PARTICLES_SPH_WALLS": int(walls),
             "PARTICLES_SPH_LAMINAR": int(scene.laminar_nu > 0),
             "PARTICLES_SPH_VERLET": int(scene.integrator == "verlet"),
-            "PARTICLES_SPH_ACCUM64": int(scene.precision == "mixed")}
+            "PARTICLES_SPH_ACCUM64": int(scene.precision == "mixed"),
+            "PARTICLES_SPH_PERIODIC": int(scene.periodic_z)}
 
 
 def check_flags(scene: SPHScene, defines: dict | None) -> dict[str, int]:
@@ -472,7 +559,7 @@ def check_flags(scene: SPHScene, defines: dict | None) -> dict[str, int]:
         if flags[name] >= 0 and flags[name] != need[name]:
             problems.append(f"{name}={flags[name]} but the scene needs {need[name]}")
     for name in ("PARTICLES_SPH_VISCOSITY", "PARTICLES_SPH_DELTA", "PARTICLES_SPH_WALLS",
-                 "PARTICLES_SPH_LAMINAR", "PARTICLES_SPH_VERLET"):
+                 "PARTICLES_SPH_LAMINAR", "PARTICLES_SPH_VERLET", "PARTICLES_SPH_PERIODIC"):
         if need[name] and not flags[name]:
             problems.append(f"{name}=0 but the scene uses that term")
     if need["PARTICLES_SPH_ACCUM64"] and not flags["PARTICLES_SPH_ACCUM64"]:
@@ -680,9 +767,12 @@ class SPHSystem:
         bad_rho = self._fluid & ~((rho >= lo) & (rho <= hi))
         bad_pos = ~xp.isfinite(pos[:, :3]).all(axis=1)
         bad_vel = ~xp.isfinite(vel[:, :3]).all(axis=1)
-        org = xp.asarray(np.asarray(self.origin, dtype=np.float32))
-        top = xp.asarray(self._hi.astype(np.float32))
-        outside = self._fluid & ((pos[:, :3] < org) | (pos[:, :3] >= top)).any(axis=1)
+        # a periodic z is wrapped by the integrators into [o, o + P] (o + P, the seam's
+        # other side, only by rounding): there only x and y can leave the grid
+        k = 2 if self.scene.periodic_z else 3
+        org = xp.asarray(np.asarray(self.origin, dtype=np.float32)[:k])
+        top = xp.asarray(self._hi.astype(np.float32)[:k])
+        outside = self._fluid & ((pos[:, :k] < org) | (pos[:, :k] >= top)).any(axis=1)
         if not force and not bool((bad_rho | bad_pos | bad_vel | outside).any()):
             return
         for name, bad, values in (("density", bad_rho, rho), ("position", bad_pos, pos),
