@@ -666,6 +666,14 @@ def _parse_sph(root: _Table, name, description, source, text) -> Scene:
                       allowed="2 (the x-y plane, gravity along -y) or 3")
     dom.finish()
     ph = root.table("sph")
+    # a slab periodic in z: the block and the tank give x and y; z is the period, nz dx
+    periodic = ph.boolean("periodic_z", False)
+    if periodic and dim != 3:
+        raise ph.error("periodic_z", f"a slab periodic in z needs [domain] dim = 3, got {dim}",
+                       "periodic_z = true with dim = 3, or false")
+    sides = 2 if periodic else dim  # lengths given for the block and the tank
+    side_text = "2 lengths > 0 in m (x, y: a periodic slab's z is its period)" if periodic \
+        else f"{dim} lengths > 0 in m"
     # quality preset (particles.sph.QUALITY_PRESETS): defaults for the keys the file leaves out
     quality = ph.choice("quality", sphmod.QUALITIES, what="quality preset") \
         if ph.has("quality") else None
@@ -687,13 +695,13 @@ def _parse_sph(root: _Table, name, description, source, text) -> Scene:
                          "exactly one [[block]] of type 'box'")
     b = _Table(raw[0], "[[block]] 1", source)
     b.choice("type", BLOCK_TYPES["sph"], what="block type for an SPH scene")
-    size = b.vector("size", dim, allowed=f"{dim} lengths > 0 in m (the fluid box)")
+    size = b.vector("size", sides, allowed=f"{side_text} (the fluid box)")
     dx = b.number("spacing", low=0.0, low_open=True,
                   allowed="a number > 0 in m: the particle spacing dx (a quality preset "
                           "divides it by its resolution_factor)")
     dx /= preset.get("resolution_factor", 1.0)
     if any(v <= 0 for v in size):
-        raise b.error("size", "lengths must be > 0", f"{dim} lengths > 0 in m")
+        raise b.error("size", "lengths must be > 0", side_text)
     counts = [int(round(v / dx)) for v in size]
     if min(counts) < 1:
         raise b.error("spacing", "larger than the block", "a spacing smaller than the block")
@@ -704,10 +712,10 @@ def _parse_sph(root: _Table, name, description, source, text) -> Scene:
     w = root.table("walls", {})
     wall_type = w.choice("type", SPH_WALLS, "adami", what="wall treatment")
     if wall_type == "none":
-        layers, tank = 0, (0.0,) * dim
+        layers, tank = 0, (0.0,) * sides
     else:
         layers = w.integer("layers", 3, low=1, high=10)
-        tank = w.vector("tank", dim, allowed=f"{dim} lengths in m: the tank's inside")
+        tank = w.vector("tank", sides, allowed=f"{side_text}: the tank's inside")
         if centre is not None:
             raise b.error("centre", "a block in a tank sits in its corner",
                           "no centre with walls (only with [walls] type = 'none')")
@@ -758,7 +766,7 @@ def _parse_sph(root: _Table, name, description, source, text) -> Scene:
     ph.finish()
     every, checkpoint_every = _parse_output(root)
 
-    pad = lambda v: tuple(v) + (0.0,) * (3 - dim)  # noqa: E731
+    pad = lambda v: tuple(v) + (0.0,) * (3 - len(v))  # noqa: E731
     try:
         scene_sph = sphmod.SPHScene(
             name=name, kind="block" if wall_type == "none" else "tank", dim=dim, dx=dx,
@@ -767,7 +775,7 @@ def _parse_sph(root: _Table, name, description, source, text) -> Scene:
             sound_speed=sound_speed, coef_sound=coef_sound, tait_gamma=gamma, gravity=gravity,
             specific_weight=weight, visc_alpha=alpha, delta_sph=delta, cfl=cfl,
             wall_no_slip=no_slip, settle_time=settle_time, settle_tau=settle_tau,
-            integrator=integrator, laminar_nu=laminar,
+            integrator=integrator, laminar_nu=laminar, periodic_z=periodic,
             fixed_dt=dt if dt > 0 else None, t_end=t_end,
             centre=pad(centre) if centre is not None else None, precision=precision,
             static=static)
@@ -775,13 +783,15 @@ def _parse_sph(root: _Table, name, description, source, text) -> Scene:
     except ValueError as exc:
         raise SceneError(f"{source}: {exc}; allowed: see particles/scenes/dambreak.toml") \
             from None
-    n_fluid = int(np.prod(counts))
+    # a periodic slab repeats the x-y lattices on nz layers
+    repeat_z = scene_sph.period_layers if periodic else 1
+    n_fluid = int(np.prod(counts)) * repeat_z
     n_wall = 0
     if layers:
         tc = [int(round(v / dx)) for v in tank]
         outer = np.prod([c + 2 * layers for c in tc])
         inner = np.prod([c if k != 1 else c + layers for k, c in enumerate(tc)])
-        n_wall = int(outer - inner)
+        n_wall = int(outer - inner) * repeat_z
     n = n_fluid + n_wall
     _check_count(n, f"{source}: [[block]] 1 (fluid and wall particles)")
     check_memory(n, f"{source}: [[block]] 1 spacing = {dx:g} ({n} particles)",
