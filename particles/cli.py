@@ -190,6 +190,9 @@ def cmd_validate(args) -> int:
         return _replot(args, v)
     progress = None if args.quiet else (lambda line: print("  " + line, file=sys.stderr,
                                                            flush=True))
+    if args.slab and args.case != "dambreak":
+        raise ValueError(f"--slab applies to validate dambreak (a quasi-2D slab periodic in "
+                         f"z), not to {args.case}")
     if args.case == "thesis":
         if args.resolution or args.dt is not None:
             raise ValueError("validate thesis is static and takes no --resolution or --dt "
@@ -211,7 +214,8 @@ def cmd_validate(args) -> int:
         results = []
         for r in resolutions:
             t0 = time.perf_counter()
-            result = run(r, backend=args.backend, progress=progress, fixed_dt=args.dt)
+            extra = {"slab": True} if args.slab else {}
+            result = run(r, backend=args.backend, progress=progress, fixed_dt=args.dt, **extra)
             result["wall_seconds"] = time.perf_counter() - t0
             print(result["backend"])
             print(text(result))
@@ -313,6 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     validate.add_argument("--dt", type=float, default=None,
                           help="fixed time step in s (default: variable, CFL 0.2); a step above "
                                "the stable limit is refused")
+    validate.add_argument("--slab", action="store_true",
+                          help="dambreak: in 3D, a thin slab periodic in z (quasi-2D) instead "
+                               "of the 2D plane")
     validate.add_argument("--json", metavar="FILE", help="write the results as JSON")
     validate.add_argument("--plot", metavar="FILE", help="write a plot (PNG)")
     validate.add_argument("--quiet", action="store_true", help="no progress lines")

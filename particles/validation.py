@@ -302,13 +302,21 @@ def surge_front(pos: np.ndarray, dx: float) -> float:
     return float(x[bins == last].max() + 0.5 * dx)
 
 
+def dambreak_geometry(scene: sph.SPHScene) -> str:
+    """'2d', or 'periodic slab, nz layers, period P m'."""
+    if scene.periodic_z:
+        return f"periodic slab, {scene.period_layers} layers, period {scene.period_z:.6g} m"
+    return f"{scene.dim}d"
+
+
 def validate_dambreak(resolution: int = 20, backend: str = "auto", progress=None,
                       fixed_dt: float | None = None, length: float | None = None,
-                      changes: dict | None = None, snapshots=()) -> dict:
+                      changes: dict | None = None, snapshots=(), slab: bool = False) -> dict:
     """The front against Koshizuka & Oka; ``length`` (m) and ``changes`` (SPHScene fields)
-    vary the scene; ``snapshots``: times T at which the fluid state is kept (``snapshots``)."""
-    scene = (sph.dambreak(resolution) if length is None else
-             sph.dambreak(resolution, length=length)).replace(fixed_dt=fixed_dt, **(changes or {}))
+    vary the scene; ``snapshots``: times T at which the fluid state is kept (``snapshots``);
+    ``slab``: the quasi-2D scene, a 3D slab periodic in z (``sph.dambreak(slab=True)``)."""
+    scene = sph.dambreak(resolution, length=sph.DAMBREAK_LENGTH if length is None else length,
+                         slab=slab).replace(fixed_dt=fixed_dt, **(changes or {}))
     system = sph.SPHSystem(scene, backend=backend)
     snaps, want = [], sorted(snapshots)
     L, g = scene.fluid_size[0], scene.gravity
@@ -343,7 +351,7 @@ def validate_dambreak(resolution: int = 20, backend: str = "auto", progress=None
               second_digitisation() if T2 <= 2.5 and T2 <= T[-1]]
     checks = {"front_within_10pct_of_every_KO_point_T_le_2.5": worst <= 0.10}
     return {"case": "dambreak", "backend": system.backend_note, "resolution": resolution,
-            "integrator": scene.integrator,
+            "geometry": dambreak_geometry(scene), "integrator": scene.integrator,
             "num_particles": system.n, "num_fluid": int(system.particles.info["num_fluid"]),
             "dx_m": scene.dx, "h_m": scene.h, "c0": scene.c0, "L_m": L,
             "steps": system.steps, "t_end": system.time, "points": points, "series": series,
@@ -357,8 +365,8 @@ def validate_dambreak(resolution: int = 20, backend: str = "auto", progress=None
 
 
 def dambreak_text(r: dict) -> str:
-    lines = [f"dam break, {r['resolution']} particles across L ({r['num_fluid']} fluid, "
-             f"{r['num_particles']} in all), {r['steps']} steps",
+    lines = [f"dam break ({r.get('geometry', '2d')}), {r['resolution']} particles across L "
+             f"({r['num_fluid']} fluid, {r['num_particles']} in all), {r['steps']} steps",
              f"{'T':>6} {'Z K&O':>7} {'Z SPH':>7} {'error':>7}"]
     for p in r["points"]:
         lines.append(f"{p['T']:6.3f} {p['Z_experiment']:7.3f} {p['Z_sph']:7.3f} "
@@ -380,8 +388,10 @@ def plot_dambreak(results: list[dict], path: str) -> None:
     ax.plot(sd[:, 0], sd[:, 1], "k^", mfc="none", ms=5,
             label="same experiment, second digitisation")
     for r in results:
-        ax.plot([p["T"] for p in r["series"]], [p["Z"] for p in r["series"]], "-",
-                label=f"SPH, L/dx = {r['resolution']}")
+        slab = r.get("geometry", "2d").startswith("periodic slab")
+        ax.plot([p["T"] for p in r["series"]], [p["Z"] for p in r["series"]],
+                "--" if slab else "-",
+                label=f"SPH{' slab' if slab else ''}, L/dx = {r['resolution']}")
     ax.set_xlabel("T = t sqrt(2g/L)")
     ax.set_ylabel("Z = x_front / L")
     ax.set_xlim(0, 3.2)
