@@ -1,7 +1,8 @@
 """A backend that runs the SPH CUDA kernels compiled for the host (scripts/emu_sph.cpp).
 
     python3 scripts/emu_sph.py            # twin checks of every SPH kernel + short dam breaks
-                                          # (each integrator), then with PARTICLES_SPH_ACCUM64=1
+                                          # (each integrator), then with PARTICLES_SPH_ACCUM64=1,
+                                          # then with PARTICLES_SPH_PERIODIC=1 (a z-periodic slab)
 
 Only for checking the kernels' logic where no GPU exists; the GPU tests are the real check.
 """
@@ -169,6 +170,123 @@ def check_accum64() -> float:
     return float(worst)
 
 
+def kernel_differences(ref: ReferenceBackend, emu: EmuBackend, st: dict) -> dict:
+    """Worst relative differences of Densidad_updateD, wallPressureD and collideSPHD
+    against their twins on one sorted state (``st``'s params set on both), every output
+    poisoned first (the wall entries, which wallPressureD writes in place)."""
+    n = st["n"]
+    out = {}
+    a = [np.full(n, np.nan, np.float32) for _ in range(4)]
+    ref.sph_density(a[0], a[1], st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
+                    st["index"], st["cell_start"], st["cell_end"], n)
+    emu.sph_density(a[2], a[3], st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
+                    st["index"], st["cell_start"], st["cell_end"], n)
+    out["density"] = max(np.max(np.abs(a[2] / a[0] - 1)), np.max(np.abs(a[3] / a[1] - 1)))
+    wall = st["sorted_type"] == 1
+    p1, r1, v1 = st["sorted_press"].copy(), st["sorted_rho"].copy(), st["sorted_vel"].copy()
+    for arr in (p1, r1, v1):
+        arr[wall] = np.nan
+    p2, r2, v2 = p1.copy(), r1.copy(), v1.copy()
+    ref.sph_wall_pressure(p1, r1, v1, st["sorted_pos"], st["sorted_type"],
+                          st["cell_start"], st["cell_end"], n)
+    emu.sph_wall_pressure(p2, r2, v2, st["sorted_pos"], st["sorted_type"],
+                          st["cell_start"], st["cell_end"], n)
+    out["wall p"] = np.max(np.abs(p2 - p1)) / np.abs(p1).max()
+    out["wall v"] = np.max(np.abs(v2 - v1)) / max(np.abs(v1).max(), 1e-30)
+    acc1, d1, acc2, d2 = forces_on_both(ref, emu, st)
+    am = np.linalg.norm(acc1[:, :3], axis=1)
+    out["acc"] = (np.linalg.norm(acc2[:, :3] - acc1[:, :3], axis=1)
+                  / np.maximum(am, 1e-2 * am.max())).max()
+    out["drho"] = np.max(np.abs(d2 - d1)) / np.abs(d1).max()
+    out["viscdt"] = np.max(np.abs(acc2[:, 3] - acc1[:, 3])) / acc1[:, 3].max()
+    # a NaN left anywhere (an output not written) makes the difference NaN: count it as 1
+    return {k: float(v) if np.isfinite(v) else 1.0 for k, v in out.items()}
+
+
+# the periodic slab's build: PARTICLES_SPH_PERIODIC with the opt-in terms above
+PERIODIC_FLAGS = {"PARTICLES_SPH_PERIODIC": 1, **EMU_FLAGS}
+
+
+def periodic_integrators_equal(a: ReferenceBackend, b: ReferenceBackend) -> tuple[bool, int]:
+    """sphPredictorD, sphCorrectorD and sphVerletD (both branches) of ``a`` and ``b`` on a
+    random slab, with a step long enough to carry particles across the seam: equal to the
+    bit (the same float32 operations, the z wrap included), and how many fluid particles
+    the predictor carried across."""
+    from sph_states import random_state
+    st = random_state(n=700, seed=19, periodic=True)
+    a.set_parameters(st["params"])
+    b.set_parameters(st["params"])
+    rng = np.random.default_rng(20)
+    n, dt = st["n"], 0.05
+    acc = rng.normal(size=(n, 4)).astype(np.float32)
+    drho = rng.normal(size=n).astype(np.float32)
+    vm1 = rng.normal(size=(n, 4)).astype(np.float32)
+    rm1 = rng.uniform(990, 1010, n).astype(np.float32)
+    outs = []
+    for be in (a, b):
+        half = [np.full((n, 4), np.nan, np.float32), np.full((n, 4), np.nan, np.float32),
+                np.full(n, np.nan, np.float32)]
+        be.sph_predictor(*half, st["pos"], st["vel"], st["rho"], acc, drho, st["ptype"],
+                         0.5 * dt, n)
+        full = [st["pos"].copy(), st["vel"].copy(), st["rho"].copy()]
+        be.sph_corrector(*full, half[2], acc, drho, st["ptype"], dt, n)
+        verlet = []
+        for euler in (False, True):
+            arrs = [st["pos"].copy(), st["vel"].copy(), st["rho"].copy(), vm1.copy(), rm1.copy()]
+            be.sph_verlet(*arrs, acc, drho, st["ptype"], dt, euler, n)
+            verlet += arrs
+        outs.append(half + full + verlet)
+    equal = all(np.array_equal(x.view(np.uint32), y.view(np.uint32)) for x, y in zip(*outs))
+    fluid = st["ptype"] == 0
+    unwrapped = st["pos"][fluid, 2] + np.float32(0.5 * dt) * st["vel"][fluid, 2]
+    crossed = int(((unwrapped < 0) | (unwrapped >= st["params"].sphPeriodZ)).sum())
+    return equal, crossed
+
+
+def check_periodic() -> dict:
+    """The emulated kernels built with PARTICLES_SPH_PERIODIC=1 (and the laminar term and
+    Verlet) against the twin with the same flags on random slabs whose z fills the period
+    (about half the neighbours across the seam), outputs poisoned: worst relative
+    differences ("integrators": 0 when equal to the bit and some particle crossed, else 1;
+    "slab dam break": the largest position difference after 10 steps, m)."""
+    from sph_states import random_state
+    emu = EmuBackend(PERIODIC_FLAGS)
+    ref = ReferenceBackend(PERIODIC_FLAGS)
+    worst = {}
+    for kernel, eos, no_slip, nu in [("wendland", "tait", 1, 0.05), ("cubic", "linear", 0, 0.0),
+                                     ("lucy", "linear", 1, 0.0)]:
+        st = random_state(kernel, 3, eos, n=1500, seed=17, periodic=True)
+        st["params"].sphWallNoSlip = no_slip
+        st["params"].sphLaminarNu = nu
+        ref.set_parameters(st["params"])
+        emu.set_parameters(st["params"])
+        for k, v in kernel_differences(ref, emu, st).items():
+            worst[k] = max(worst.get(k, 0), v)
+    equal, crossed = periodic_integrators_equal(ref, emu)
+    worst["integrators"] = 0.0 if equal and crossed > 0 else 1.0
+    # a short slab dam break through the emulated kernels against the reference
+    from particles import sph
+    states = {}
+    for name in ("numpy", "emu"):
+        s = sph.SPHSystem(sph.dambreak(6, slab=True), backend="numpy")
+        if name == "emu":
+            s._backend = emu
+            emu.set_parameters(s.params)
+        for _ in range(10):
+            s.step()
+        states[name] = s.host_state()
+    worst["slab dam break"] = float(np.abs(states["emu"]["pos"] - states["numpy"]["pos"]).max())
+    for k, v in worst.items():
+        print(f"periodic slab (PARTICLES_SPH_PERIODIC=1), emulated vs twin: {k:14s} {v:.2e}"
+              + (f" ({crossed} particles across the seam)" if k == "integrators" else ""))
+    return worst
+
+
+def periodic_ok(worst: dict) -> bool:
+    return worst["density"] < 1e-5 and worst["acc"] < 1e-4 and worst["drho"] < 1e-4 and \
+        worst["wall p"] < 1e-4 and worst["integrators"] == 0 and worst["slab dam break"] < 1e-4
+
+
 def main() -> int:
     from sph_states import random_state
     emu = EmuBackend(EMU_FLAGS)
@@ -181,30 +299,8 @@ def main() -> int:
             ref = st["ref"]
             ref.set_parameters(st["params"])
             emu.set_parameters(st["params"])
-            n = st["n"]
-            a = [np.full(n, np.nan, np.float32) for _ in range(4)]
-            ref.sph_density(a[0], a[1], st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
-                            st["index"], st["cell_start"], st["cell_end"], n)
-            emu.sph_density(a[2], a[3], st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
-                            st["index"], st["cell_start"], st["cell_end"], n)
-            worst["density"] = max(worst.get("density", 0), np.max(np.abs(a[2] / a[0] - 1)),
-                                   np.max(np.abs(a[3] / a[1] - 1)))
-            p1, r1, v1 = st["sorted_press"].copy(), st["sorted_rho"].copy(), st["sorted_vel"].copy()
-            p2, r2, v2 = p1.copy(), r1.copy(), v1.copy()
-            ref.sph_wall_pressure(p1, r1, v1, st["sorted_pos"], st["sorted_type"],
-                                  st["cell_start"], st["cell_end"], n)
-            emu.sph_wall_pressure(p2, r2, v2, st["sorted_pos"], st["sorted_type"],
-                                  st["cell_start"], st["cell_end"], n)
-            worst["wall p"] = max(worst.get("wall p", 0), np.max(np.abs(p2 - p1)) / np.abs(p1).max())
-            worst["wall v"] = max(worst.get("wall v", 0),
-                                  np.max(np.abs(v2 - v1)) / max(np.abs(v1).max(), 1e-30))
-            acc1, d1, acc2, d2 = forces_on_both(ref, emu, st)
-            am = np.linalg.norm(acc1[:, :3], axis=1)
-            e = np.linalg.norm(acc2[:, :3] - acc1[:, :3], axis=1) / np.maximum(am, 1e-2 * am.max())
-            worst["acc"] = max(worst.get("acc", 0), e.max())
-            worst["drho"] = max(worst.get("drho", 0), np.max(np.abs(d2 - d1)) / np.abs(d1).max())
-            worst["viscdt"] = max(worst.get("viscdt", 0),
-                                  np.max(np.abs(acc2[:, 3] - acc1[:, 3])) / acc1[:, 3].max())
+            for k, v in kernel_differences(ref, emu, st).items():
+                worst[k] = max(worst.get(k, 0), v)
     # the laminar term (compiled in above; with nu_0 = 0 it adds nothing to the checks above)
     from particles.backends.reference import ReferenceBackend as _Ref
     st = random_state("wendland", 2, "tait", n=800, seed=8)
@@ -244,4 +340,5 @@ def main() -> int:
 
 if __name__ == "__main__":
     rc = main()
-    sys.exit(rc or (0 if check_accum64() < 1e-6 else 1))
+    rc = rc or (0 if check_accum64() < 1e-6 else 1)
+    sys.exit(rc or (0 if periodic_ok(check_periodic()) else 1))

@@ -9,16 +9,22 @@ from particles.backends.reference import ReferenceBackend
 
 def random_state(kernel: str = "wendland", dim: int = 3, eos: str = "tait", n: int = 3000,
                  seed: int = 0, wall_fraction: float = 0.2, viscosity: float = 0.05,
-                 delta: float = 0.1):
-    """A scene's parameters with particles at random in a box a few supports wide."""
+                 delta: float = 0.1, periodic: bool = False):
+    """A scene's parameters with particles at random in a box a few supports wide.
+    ``periodic``: a 3D slab periodic in z, z at random over the whole period [0, P) (so
+    about half the neighbours lie across the seam); ``ref`` then has the periodic flag."""
     rng = np.random.default_rng(seed)
-    scene = sph.SPHScene(name="random", kind="random", dim=dim, dx=0.05, kernel=kernel,
-                         h_factor=1.3 if kernel != "lucy" else 2.0, eos=eos,
+    scene = sph.SPHScene(name="random", kind="random", dim=3 if periodic else dim, dx=0.05,
+                         kernel=kernel, h_factor=1.3 if kernel != "lucy" else 2.0, eos=eos,
                          sound_speed=30.0, visc_alpha=viscosity, delta_sph=delta,
-                         wall_layers=0, tank_size=(0.0, 0.0, 0.0))
+                         wall_layers=0, tank_size=(0.0, 0.0, 0.0), periodic_z=periodic)
+    dim = scene.dim
     side = 6 * scene.support
     pos = np.zeros((n, 4), dtype=np.float32)
     pos[:, :dim] = rng.uniform(0.0, side, size=(n, dim))
+    if periodic:
+        pos[:, 2] = rng.uniform(0.0, scene.period_z, size=n)
+        pos[:4, 2] = [0.0, 0.0, np.nextafter(np.float32(scene.period_z), np.float32(0)), 1e-7]
     pos[:, 3] = 1.0
     vel = np.zeros((n, 4), dtype=np.float32)
     vel[:, :dim] = rng.normal(0.0, 1.0, size=(n, dim))
@@ -27,7 +33,7 @@ def random_state(kernel: str = "wendland", dim: int = 3, eos: str = "tait", n: i
     ptype = (rng.uniform(size=n) < wall_fraction).astype(np.uint32)
     origin, cell, sides = sph.grid_for(scene, pos)
     params = sph.sim_params(scene, n, origin, cell, sides)
-    ref = ReferenceBackend()
+    ref = ReferenceBackend({"PARTICLES_SPH_PERIODIC": 1} if periodic else None)
     ref.set_parameters(params)
     num_cells = sides[0] * sides[1] * sides[2]
     h = np.empty(n, np.uint32)

@@ -11,17 +11,26 @@ import pytest
 pytestmark = pytest.mark.skipif(shutil.which("g++") is None, reason="needs g++")
 
 
-def test_emulated_kernels_match_the_twins(capsys):
+def _emu_sph():
     path = Path(__file__).resolve().parents[1] / "scripts" / "emu_sph.py"
     spec = importlib.util.spec_from_file_location("emu_sph", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    assert mod.main() == 0, capsys.readouterr().out
+    return mod
+
+
+def test_emulated_kernels_match_the_twins(capsys):
+    assert _emu_sph().main() == 0, capsys.readouterr().out
 
 
 def test_emulated_kernels_with_float64_sums_match_the_twin():
-    path = Path(__file__).resolve().parents[1] / "scripts" / "emu_sph.py"
-    spec = importlib.util.spec_from_file_location("emu_sph", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    assert mod.check_accum64() < 1e-6
+    assert _emu_sph().check_accum64() < 1e-6
+
+
+def test_emulated_periodic_kernels_match_the_twin(capsys):
+    """PARTICLES_SPH_PERIODIC=1 on random slabs straddling the seam, outputs poisoned: the
+    pair sums to the tolerances of the GPU tests, the integrators (z wrap) to the bit."""
+    mod = _emu_sph()
+    worst = mod.check_periodic()
+    assert mod.periodic_ok(worst), capsys.readouterr().out
+    assert worst["integrators"] == 0.0
