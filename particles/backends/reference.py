@@ -258,15 +258,24 @@ class ReferenceBackend:
         zrange = (-1, 0, 1) if p.sphDim == 3 else (0,)
         me = np.arange(n, dtype=np.int64) if rows is None else np.nonzero(rows[:n])[0]
         gp = self.calc_grid_pos(pos[me]).astype(np.int64)
+        # each cell's list cut down to the wanted j: the sorted particles are in hash order,
+        # so a cell's wanted j are one run of ``wanted``, found by their hashes
+        if cols is not None:
+            wanted = np.nonzero(cols[:n])[0]
+            wanted_hash = self.calc_grid_hash(self.calc_grid_pos(pos[wanted]))
         ii, jj = [], []
         for dz in zrange:
             for dy in (-1, 0, 1):
                 for dx in (-1, 0, 1):
                     h = self.calc_grid_hash(gp + np.array([dx, dy, dz]))
-                    start = cell_start[h]
-                    occupied = start != EMPTY_CELL
-                    s = np.where(occupied, start, 0).astype(np.int64)
-                    c = np.where(occupied, cell_end[h].astype(np.int64) - s, 0)
+                    if cols is None:
+                        start = cell_start[h]
+                        occupied = start != EMPTY_CELL
+                        s = np.where(occupied, start, 0).astype(np.int64)
+                        c = np.where(occupied, cell_end[h].astype(np.int64) - s, 0)
+                    else:
+                        s = np.searchsorted(wanted_hash, h, "left")
+                        c = np.searchsorted(wanted_hash, h, "right") - s
                     total = int(c.sum())
                     if total == 0:
                         continue
@@ -274,17 +283,15 @@ class ReferenceBackend:
                     i = np.repeat(me, c)
                     j = np.repeat(s, c) + (np.arange(total, dtype=np.int64) - np.repeat(first, c))
                     ii.append(i)
-                    jj.append(j)
+                    jj.append(j if cols is None else wanted[j])
         if not ii:
             e = np.zeros(0, dtype=np.int64)
             return e, e, np.zeros((0, 3), _F), np.zeros(0, _F)
         i = np.concatenate(ii)
         j = np.concatenate(jj)
-        if cols is not None:
-            wanted = cols[:n][j]
-            i, j = i[wanted], j[wanted]
         with np.errstate(over="ignore", invalid="ignore"):  # positions outside the world
-            d = self.sph_rel_pos(pos[i] - pos[j])
+            # np.take: the same rows as pos[i], three times faster on many pairs
+            d = self.sph_rel_pos(np.take(pos, i, axis=0) - np.take(pos, j, axis=0))
             r2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
         keep = np.sqrt(r2) < _F(p.sphSupport)
         if not include_self:
