@@ -35,6 +35,14 @@ def random_state(kernel: str = "wendland", dim: int = 3, eos: str = "tait", n: i
     params = sph.sim_params(scene, n, origin, cell, sides)
     ref = ReferenceBackend({"PARTICLES_SPH_PERIODIC": 1} if periodic else None)
     ref.set_parameters(params)
+    return {"scene": scene, "params": params, "ref": ref,
+            **sorted_state(ref, sides, pos, vel, rho, mass, ptype)}
+
+
+def sorted_state(ref: ReferenceBackend, sides, pos, vel, rho, mass, ptype) -> dict:
+    """The unsorted arrays with their hash, sort, reorder and cell lists on the reference's
+    grid (``sides``), and the EOS pressures in sorted order."""
+    n = len(pos)
     num_cells = sides[0] * sides[1] * sides[2]
     h = np.empty(n, np.uint32)
     idx = np.empty(n, np.uint32)
@@ -47,7 +55,7 @@ def random_state(kernel: str = "wendland", dim: int = 3, eos: str = "tait", n: i
     srho, smass, stype = np.empty_like(rho), np.empty_like(mass), np.empty_like(ptype)
     ref.sph_reorder(srho, smass, stype, idx, rho, mass, ptype, n)
     spress = ref.sph_pressure(srho)
-    return {"scene": scene, "params": params, "ref": ref, "n": n, "num_cells": num_cells,
+    return {"n": n, "num_cells": num_cells, "sides": tuple(sides),
             "pos": pos, "vel": vel, "rho": rho, "mass": mass, "ptype": ptype,
             "index": idx, "cell_start": cs, "cell_end": ce, "sorted_pos": spos,
             "sorted_vel": svel, "sorted_rho": srho, "sorted_mass": smass,

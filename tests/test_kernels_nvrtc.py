@@ -89,6 +89,7 @@ def _flag_sets():
         if flags not in sets:
             sets.append(flags)
     sets.append({name: 1 for name in OPT_IN_FLAGS})
+    sets.append({"PARTICLES_SPH_PERIODIC": 1})  # the periodic slab alone
     return sets
 
 
@@ -106,3 +107,28 @@ def test_the_rawmodule_source_compiles_with_nvrtc_as_cupy_calls_it(defines):
         assert f".entry {kernel}(" in ptx, kernel
     # the __constant__ symbol get_global finds, unmangled, as large as the ctypes mirror
     assert f".const .align 4 .b8 cudaParams[{ctypes.sizeof(SimParams)}];" in ptx
+
+
+def _entry(ptx: str, name: str) -> str:
+    start = ptx.index(f".entry {name}(")
+    nxt = ptx.find(".entry ", start + 1)
+    return ptx[start:nxt if nxt > 0 else None]
+
+
+def test_the_periodic_code_is_compiled_only_with_its_flag():
+    """sphPeriodZ is read (the minimum image, the z wrap) only with PARTICLES_SPH_PERIODIC=1;
+    with 0 the kernels are those without the flag, to the character."""
+    period = f"[cudaParams+{SimParams.sphPeriodZ.offset}]"
+    ptx = {}
+    for name, defines in (("none", None), ("off", {"PARTICLES_SPH_PERIODIC": 0}),
+                          ("on", {"PARTICLES_SPH_PERIODIC": 1})):
+        options = BASE_OPTIONS + flag_options(defines) + CUPY_OPTIONS + ("-arch=compute_90",)
+        rc, log, ptx[name] = nvrtc_compile(kernel_source(), options)
+        assert rc == 0, log
+    assert ptx["off"] == ptx["none"]
+    assert period not in ptx["none"]
+    for kernel in ("Densidad_updateD", "wallPressureD", "collideSPHD", "sphPredictorD",
+                   "sphCorrectorD"):
+        assert period in _entry(ptx["on"], kernel), kernel
+    for kernel in ("eosD", "reorderSPHD", "collideD", "integrateD"):
+        assert _entry(ptx["on"], kernel) == _entry(ptx["none"], kernel), kernel

@@ -215,7 +215,8 @@ def test_the_sph_builtins_are_the_sph_modules_scenes():
 
     from particles import sph
     for name, built in (("thesis-tank", sph.thesis_tank()), ("hydrostatic", sph.hydrostatic(20)),
-                        ("dambreak", sph.dambreak(20))):
+                        ("dambreak", sph.dambreak(20)),
+                        ("dambreak-slab", sph.dambreak(20, slab=True))):
         scene = load_scene(name)
         assert dataclasses.replace(scene.sph, kind=built.kind) == built, name
         assert scene.num_particles == sph.build_particles(built).n

@@ -246,6 +246,118 @@ def test_verlet_short_runs_match_the_reference():
     np.testing.assert_allclose(out["cuda"]["rho"], out["numpy"]["rho"], rtol=1e-4)
 
 
+# the periodic slab's build (PARTICLES_SPH_PERIODIC) with the other opt-in terms
+PERIODIC = {"PARTICLES_SPH_PERIODIC": 1, "PARTICLES_SPH_LAMINAR": 1, "PARTICLES_SPH_VERLET": 1}
+
+
+@pytest.fixture(scope="module")
+def gpu_periodic():
+    return CudaBackend(PERIODIC)
+
+
+def _periodic_state(kernel, eos, seed, no_slip=1, nu=0.05):
+    """A random slab whose z fills the period (about half the neighbours across the seam),
+    with its twin built with the same flags."""
+    from particles.backends.reference import ReferenceBackend
+    st = random_state(kernel, 3, eos, n=6000, seed=seed, periodic=True)
+    st["params"].sphWallNoSlip = no_slip
+    st["params"].sphLaminarNu = nu
+    ref = ReferenceBackend(PERIODIC)
+    ref.set_parameters(st["params"])
+    return st, ref
+
+
+@pytest.mark.parametrize("kernel,eos", [("wendland", "tait"), ("cubic", "linear"),
+                                        ("lucy", "linear")])
+def test_periodic_density_and_wall_pressure(gpu_periodic, kernel, eos):
+    st, ref = _periodic_state(kernel, eos, seed=71)
+    d = _setup(gpu_periodic, st)
+    n = st["n"]
+    dens, ksum = _nan(n), _nan(n)
+    gpu_periodic.sph_density(dens, ksum, d["sorted_pos"], d["sorted_mass"], d["sorted_rho"],
+                             d["index"], d["cell_start"], d["cell_end"], n)
+    rd, rk = np.full(n, np.nan, np.float32), np.full(n, np.nan, np.float32)
+    ref.sph_density(rd, rk, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"], st["index"],
+                    st["cell_start"], st["cell_end"], n)
+    np.testing.assert_allclose(cp.asnumpy(dens), rd, rtol=1e-5)
+    np.testing.assert_allclose(cp.asnumpy(ksum), rk, rtol=1e-5)
+    wall = cp.asarray(st["sorted_type"] == 1)
+    for key in ("sorted_press", "sorted_rho", "sorted_vel"):
+        d[key][wall] = np.nan
+    gpu_periodic.sph_wall_pressure(d["sorted_press"], d["sorted_rho"], d["sorted_vel"],
+                                   d["sorted_pos"], d["sorted_type"], d["cell_start"],
+                                   d["cell_end"], n)
+    p, r, v = st["sorted_press"].copy(), st["sorted_rho"].copy(), st["sorted_vel"].copy()
+    ref.sph_wall_pressure(p, r, v, st["sorted_pos"], st["sorted_type"], st["cell_start"],
+                          st["cell_end"], n)
+    np.testing.assert_allclose(cp.asnumpy(d["sorted_press"]), p, rtol=1e-4,
+                               atol=1e-5 * np.abs(p).max())
+    np.testing.assert_allclose(cp.asnumpy(d["sorted_rho"]), r, rtol=1e-5)
+    np.testing.assert_allclose(cp.asnumpy(d["sorted_vel"]), v, rtol=1e-4,
+                               atol=1e-5 * np.abs(v).max())
+
+
+@pytest.mark.parametrize("kernel,eos", [("wendland", "tait"), ("cubic", "linear")])
+@pytest.mark.parametrize("no_slip", [0, 1])
+def test_periodic_collide_sph(gpu_periodic, kernel, eos, no_slip):
+    st, ref = _periodic_state(kernel, eos, seed=73 + no_slip, no_slip=no_slip)
+    d = _setup(gpu_periodic, st)
+    ga, gd, ra, rd = _forces_on_both(gpu_periodic, ref, st, d)
+    _assert_forces_close(ga, gd, ra, rd)
+    np.testing.assert_allclose(ga[:, 3], ra[:, 3], rtol=1e-4, atol=1e-6 * ra[:, 3].max())
+
+
+def test_periodic_integrators_wrap_z(gpu_periodic):
+    """sphPredictorD, sphCorrectorD, sphVerletD with a step that carries particles across
+    the seam: the twin's z wrap, poisoned half-state outputs written."""
+    st, ref = _periodic_state("wendland", "tait", seed=75)
+    gpu_periodic.set_parameters(st["params"])
+    n, dt = st["n"], 0.05
+    rng = np.random.default_rng(76)
+    acc = rng.normal(size=(n, 4)).astype(np.float32)
+    drho = rng.normal(size=n).astype(np.float32)
+    ph, vh, rh = _nan((n, 4)), _nan((n, 4)), _nan(n)
+    gpu_periodic.sph_predictor(ph, vh, rh, _up(st["pos"]), _up(st["vel"]), _up(st["rho"]),
+                               _up(acc), _up(drho), _up(st["ptype"]), 0.5 * dt, n)
+    rph, rvh, rrh = (np.full((n, 4), np.nan, np.float32), np.full((n, 4), np.nan, np.float32),
+                     np.full(n, np.nan, np.float32))
+    ref.sph_predictor(rph, rvh, rrh, st["pos"], st["vel"], st["rho"], acc, drho, st["ptype"],
+                      0.5 * dt, n)
+    np.testing.assert_allclose(cp.asnumpy(ph), rph, rtol=1e-6, atol=1e-7)
+    period = st["params"].sphPeriodZ
+    fluid = st["ptype"] == 0
+    unwrapped = st["pos"][fluid, 2] + np.float32(0.5 * dt) * st["vel"][fluid, 2]
+    assert ((unwrapped < 0) | (unwrapped >= period)).sum() > 0  # some crossed the seam
+    assert np.all((rph[:, 2] >= 0) & (rph[:, 2] <= period))
+    pos, vel, rho = st["pos"].copy(), st["vel"].copy(), st["rho"].copy()
+    gp, gv, gr = _up(pos), _up(vel), _up(rho)
+    gpu_periodic.sph_corrector(gp, gv, gr, rh, _up(acc), _up(drho), _up(st["ptype"]), dt, n)
+    ref.sph_corrector(pos, vel, rho, rrh, acc, drho, st["ptype"], dt, n)
+    np.testing.assert_allclose(cp.asnumpy(gp), pos, rtol=1e-6, atol=1e-7)
+    vm1 = rng.normal(size=(n, 4)).astype(np.float32)
+    rm1 = rng.uniform(950.0, 1050.0, n).astype(np.float32)
+    for euler in (False, True):
+        host = [st["pos"].copy(), st["vel"].copy(), st["rho"].copy(), vm1.copy(), rm1.copy()]
+        dev = [_up(a) for a in host]
+        gpu_periodic.sph_verlet(*dev, _up(acc), _up(drho), _up(st["ptype"]), dt, euler, n)
+        ref.sph_verlet(*host, acc, drho, st["ptype"], dt, euler, n)
+        for g, h in zip(dev, host):
+            np.testing.assert_allclose(cp.asnumpy(g), h, rtol=1e-6, atol=1e-7)
+
+
+def test_periodic_slab_short_run_matches_the_reference():
+    """A few steps of the slab dam break on both backends stay close."""
+    from particles import sph
+    out = {}
+    for b in ("numpy", "cuda"):
+        s = sph.SPHSystem(sph.dambreak(6, slab=True), backend=b)
+        for _ in range(10):
+            s.step()
+        out[b] = s.host_state()
+    np.testing.assert_allclose(out["cuda"]["pos"], out["numpy"]["pos"], atol=1e-4)
+    np.testing.assert_allclose(out["cuda"]["rho"], out["numpy"]["rho"], rtol=1e-4)
+
+
 def test_thesis_on_the_gpu():
     from particles import validation
     r = validation.validate_thesis("cuda")
