@@ -21,7 +21,8 @@ from particles import sph  # noqa: E402
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--scene", choices=("hydrostatic", "dambreak"), default="dambreak")
+    ap.add_argument("--scene", choices=("hydrostatic", "dambreak", "dambreak-slab"),
+                    default="dambreak")
     ap.add_argument("--resolution", type=int, action="append")
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--backend", default="auto")
