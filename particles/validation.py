@@ -387,11 +387,13 @@ def plot_dambreak(results: list[dict], path: str) -> None:
     sd = np.array(second_digitisation())
     ax.plot(sd[:, 0], sd[:, 1], "k^", mfc="none", ms=5,
             label="same experiment, second digitisation")
+    colours = {}  # a slab's line takes the colour of the 2D one at its resolution
     for r in results:
         slab = r.get("geometry", "2d").startswith("periodic slab")
-        ax.plot([p["T"] for p in r["series"]], [p["Z"] for p in r["series"]],
-                "--" if slab else "-",
-                label=f"SPH{' slab' if slab else ''}, L/dx = {r['resolution']}")
+        line, = ax.plot([p["T"] for p in r["series"]], [p["Z"] for p in r["series"]],
+                        "--" if slab else "-", color=colours.get(r["resolution"]),
+                        label=f"SPH{' slab' if slab else ''}, L/dx = {r['resolution']}")
+        colours.setdefault(r["resolution"], line.get_color())
     ax.set_xlabel("T = t sqrt(2g/L)")
     ax.set_ylabel("Z = x_front / L")
     ax.set_xlim(0, 3.2)
