@@ -222,25 +222,60 @@ class ReferenceBackend:
         np.add.at(out, i, np.asarray(terms, dtype=_F))
         return out
 
+    def _period_z(self):
+        """P of a periodic slab (float32), or None: the kernels' PARTICLES_SPH_PERIODIC
+        with sphPeriodZ > 0."""
+        period = _F(self.params.sphPeriodZ)
+        return period if self.flags["PARTICLES_SPH_PERIODIC"] and period > 0 else None
+
+    def sph_rel_pos(self, d: np.ndarray) -> np.ndarray:
+        """sphRelPos's twin on separations d = a - b (in place): in a periodic slab the
+        z component becomes the minimum image, dz - P rint(dz / P)."""
+        period = self._period_z()
+        if period is not None:
+            with np.errstate(over="ignore", invalid="ignore"):
+                d[..., 2] = d[..., 2] - period * np.rint(d[..., 2] / period)
+        return d
+
+    def sph_wrap_z(self, z: np.ndarray) -> np.ndarray:
+        """sphWrapZ's twin: z taken back into [worldOrigin.z, worldOrigin.z + P)."""
+        period = self._period_z()
+        if period is None:
+            return z
+        origin = _F(self.params.worldOrigin.z)
+        with np.errstate(over="ignore", invalid="ignore"):
+            return z - period * np.floor((z - origin) / period)
+
     def sph_pairs(self, sorted_pos, cell_start, cell_end, num_particles: int,
-                  include_self: bool = True):
+                  include_self: bool = True, rows=None, cols=None):
         """(i, j, d, r2) of every pair closer than the support found through the
-        neighbour cells; i, j sorted indices, d = pos_i - pos_j (float32)."""
+        neighbour cells; i, j sorted indices, d = pos_i - pos_j (float32; in a periodic
+        slab its z is the minimum image). ``rows`` / ``cols`` (boolean masks over the
+        sorted particles): only the pairs whose i / j they hold, in the same order."""
         p = self.params
         n = num_particles
         pos = sorted_pos[:n, :3].astype(_F)
-        gp = self.calc_grid_pos(pos).astype(np.int64)
         zrange = (-1, 0, 1) if p.sphDim == 3 else (0,)
-        me = np.arange(n, dtype=np.int64)
+        me = np.arange(n, dtype=np.int64) if rows is None else np.nonzero(rows[:n])[0]
+        gp = self.calc_grid_pos(pos[me]).astype(np.int64)
+        # each cell's list cut down to the wanted j: the sorted particles are in hash order,
+        # so a cell's wanted j are one run of ``wanted``, found by their hashes
+        if cols is not None:
+            wanted = np.nonzero(cols[:n])[0]
+            wanted_hash = self.calc_grid_hash(self.calc_grid_pos(pos[wanted]))
         ii, jj = [], []
         for dz in zrange:
             for dy in (-1, 0, 1):
                 for dx in (-1, 0, 1):
                     h = self.calc_grid_hash(gp + np.array([dx, dy, dz]))
-                    start = cell_start[h]
-                    occupied = start != EMPTY_CELL
-                    s = np.where(occupied, start, 0).astype(np.int64)
-                    c = np.where(occupied, cell_end[h].astype(np.int64) - s, 0)
+                    if cols is None:
+                        start = cell_start[h]
+                        occupied = start != EMPTY_CELL
+                        s = np.where(occupied, start, 0).astype(np.int64)
+                        c = np.where(occupied, cell_end[h].astype(np.int64) - s, 0)
+                    else:
+                        s = np.searchsorted(wanted_hash, h, "left")
+                        c = np.searchsorted(wanted_hash, h, "right") - s
                     total = int(c.sum())
                     if total == 0:
                         continue
@@ -248,14 +283,15 @@ class ReferenceBackend:
                     i = np.repeat(me, c)
                     j = np.repeat(s, c) + (np.arange(total, dtype=np.int64) - np.repeat(first, c))
                     ii.append(i)
-                    jj.append(j)
+                    jj.append(j if cols is None else wanted[j])
         if not ii:
             e = np.zeros(0, dtype=np.int64)
             return e, e, np.zeros((0, 3), _F), np.zeros(0, _F)
         i = np.concatenate(ii)
         j = np.concatenate(jj)
         with np.errstate(over="ignore", invalid="ignore"):  # positions outside the world
-            d = pos[i] - pos[j]
+            # np.take: the same rows as pos[i], three times faster on many pairs
+            d = self.sph_rel_pos(np.take(pos, i, axis=0) - np.take(pos, j, axis=0))
             r2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
         keep = np.sqrt(r2) < _F(p.sphSupport)
         if not include_self:
@@ -362,9 +398,9 @@ class ReferenceBackend:
             return  # the kernel is empty in a build without walls
         n = num_particles
         ptype = sorted_type[:n]
-        i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n)
-        use = (ptype[i] == 1) & (ptype[j] == 0)
-        i, j, d, r2 = i[use], j[use], d[use], r2[use]
+        # wall rows, fluid neighbours
+        i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n, rows=ptype == 1,
+                                     cols=ptype == 0)
         w = self.sph_w(np.sqrt(r2))
         g = self.params.gravity.as_array()
         gd = d[:, 0] * g[0] + d[:, 1] * g[1] + d[:, 2] * g[2]
@@ -391,9 +427,8 @@ class ReferenceBackend:
         p = self.params
         n = num_particles
         ptype = sorted_type[:n]
-        i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n, include_self=False)
-        use = ptype[i] == 0
-        i, j, d, r2 = i[use], j[use], d[use], r2[use]
+        i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n, include_self=False,
+                                     rows=ptype == 0)
         r = np.sqrt(r2)
         F = self.sph_f(r)
         grad = d * F[:, None]
@@ -435,7 +470,7 @@ class ReferenceBackend:
         if self.flags["PARTICLES_SPH_DELTA"] and p.deltaSPH > 0:
             c0 = _F(p.soundSpeed)
             g = p.gravity.as_array()
-            dji = -d
+            dji = -d  # sphRelPos(posB, posA): the minimum image is odd, so exactly -d
             rho_h = _F(p.restDensity) * (g[0] * dji[:, 0] + g[1] * dji[:, 1] + g[2] * dji[:, 2]) \
                 / (c0 * c0)
             psi = _F(2.0) * (rho[j] - rho[i] - rho_h) * (-F) * r2 / (r2 + _F(p.sphEta2))
@@ -474,6 +509,7 @@ class ReferenceBackend:
         vel_h[:n] = vel[:n]
         rho_h[:n] = rho[:n]
         pos_h[:n, :3][fluid] = pos[:n, :3][fluid] + hdt * vel[:n, :3][fluid]
+        pos_h[:n, 2][fluid] = self.sph_wrap_z(pos_h[:n, 2][fluid])
         vel_h[:n, :3][fluid] = vel[:n, :3][fluid] + hdt * acc[:n, :3][fluid]
         rho_h[:n][fluid] = rho[:n][fluid] + hdt * drho[:n][fluid]
 
@@ -485,6 +521,7 @@ class ReferenceBackend:
         v = vel[:n, :3][f]
         vn = v + dt * acc_h[:n, :3][f]
         pos[:n, :3][f] = pos[:n, :3][f] + (_F(0.5) * dt) * (v + vn)
+        pos[:n, 2][f] = self.sph_wrap_z(pos[:n, 2][f])
         vel[:n, :3][f] = vn
         eps = -drho_h[:n][f] / rho_h[:n][f] * dt
         rho[:n][f] = rho[:n][f] * (_F(2.0) - eps) / (_F(2.0) + eps)
@@ -501,6 +538,7 @@ class ReferenceBackend:
         p, v, vm, a = pos[:n, :3][f], vel[:n, :3][f], vel_m1[:n, :3][f], acc[:n, :3][f]
         r, rm, dr = rho[:n][f], rho_m1[:n][f], drho[:n][f]
         pos[:n, :3][f] = p + dt * v + half_dt2 * a
+        pos[:n, 2][f] = self.sph_wrap_z(pos[:n, 2][f])
         if euler:
             vn, rn = v + dt * a, r + dt * dr
         else:
