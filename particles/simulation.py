@@ -47,11 +47,13 @@ def _params_bytes(params: SimParams) -> np.ndarray:
 
 
 def _params_from_bytes(data: np.ndarray) -> SimParams:
-    p = SimParams()
+    p = SimParams()  # zeros: a field added since the checkpoint reads 0, its "off" value
     raw = np.ascontiguousarray(data, dtype=np.uint8).tobytes()
-    if len(raw) != ctypes.sizeof(SimParams):
-        raise CheckpointError(f"checkpoint SimParams has {len(raw)} bytes, this build's has "
-                              f"{ctypes.sizeof(SimParams)}")
+    older = ctypes.sizeof(SimParams) - SimParams.sphPeriodZ.size  # before sphPeriodZ
+    if len(raw) not in (ctypes.sizeof(SimParams), older):
+        raise CheckpointError(f"checkpoint SimParams has {len(raw)} bytes; this build reads "
+                              f"{ctypes.sizeof(SimParams)} (or {older}, written before "
+                              f"sphPeriodZ)")
     ctypes.memmove(ctypes.addressof(p), raw, len(raw))
     return p
 

@@ -53,7 +53,7 @@ fi
 
 s=$(share "${SPH_SECONDS:-50}")
 if [ "$s" -gt 20 ]; then
-    OUT=$W/sph SKIP_TESTS=1 SKIP_DAMBREAK=1 BENCH_RES="${BENCH_RES:-200 800}" HS_RES="${HS_RES:-20,40}" \
+    OUT=$W/sph SKIP_TESTS=1 SKIP_DAMBREAK=1 BENCH_RES="${BENCH_RES:-200 800}" HS_RES="${HS_RES:-20,40}" SLAB_RES="${SLAB_RES:-}" \
         timeout -k 5 "$s" bash scripts/sph_gpu_suite.sh > "$W/sph.log" 2>&1
     note "3 sph validations (exit $?, ${s} s allowed)"
 fi

@@ -7,6 +7,7 @@
 # Expected on one H100: tests ~2 min (module compile + NumPy twins), thesis
 # seconds, hydrostatic 20,40,80 ~1 min, dam break (scripts/sph_dambreak_gpu.sh: the
 # trend 20,40,80 and the finest resolution whose run fits 5 minutes) ~7 min.
+# SLAB_RES=20,40 adds the periodic slab's dam break (particles validate dambreak --slab).
 # Over the 10-minute limit of one device command: run it in two, e.g.
 #   SKIP_DAMBREAK=1 scripts/sph_gpu_suite.sh      then      scripts/sph_dambreak_gpu.sh
 set -uo pipefail
@@ -30,6 +31,11 @@ python3 -m particles validate thesis --backend "$BACKEND" --json "$OUT/thesis.js
     2>&1 | tee "$OUT/thesis.txt" || status=1
 python3 -m particles validate hydrostatic --backend "$BACKEND" --resolution "$HS_RES" --quiet \
     --json "$OUT/hydrostatic.json" $(plot hydrostatic) 2>&1 | tee "$OUT/hydrostatic.txt" || status=1
+if [ -n "${SLAB_RES:-}" ]; then  # the quasi-2D periodic slab (12 layers in z) beside the 2D runs
+    python3 -m particles validate dambreak --slab --backend "$BACKEND" --resolution "$SLAB_RES" \
+        --quiet --json "$OUT/dambreak_slab.json" $(plot dambreak_slab) 2>&1 \
+        | tee "$OUT/dambreak_slab.txt" || status=1
+fi
 if [ -z "${SKIP_DAMBREAK:-}" ]; then  # the trend and the finest resolution that fits 5 minutes
     OUT=$OUT BACKEND=$BACKEND bash scripts/sph_dambreak_gpu.sh || status=1
 fi
@@ -38,5 +44,5 @@ python3 scripts/bench_sph.py --scene dambreak --backend "$BACKEND" --steps 200 \
 echo "== summary"
 [ -f "$OUT/sph_gpu_tests.log" ] && tail -n 1 "$OUT/sph_gpu_tests.log"
 grep -h "^validation\|FAIL\|(.* s)$\|^fine run" "$OUT"/thesis.txt "$OUT"/hydrostatic.txt \
-    "$OUT"/dambreak_trend.txt "$OUT"/dambreak_fine.txt 2>/dev/null
+    "$OUT"/dambreak_trend.txt "$OUT"/dambreak_fine.txt "$OUT"/dambreak_slab.txt 2>/dev/null
 [ $suite -eq 0 ] && exit $status || exit $suite

@@ -86,6 +86,29 @@ def test_restart_continues_bit_for_bit(tmp_path, name):
     np.testing.assert_array_equal(last_a.points, last_b.points)
 
 
+def test_a_checkpoint_from_before_sph_period_z_restarts(tmp_path):
+    """Checkpoints hold SimParams' bytes; those written before sphPeriodZ (4 bytes
+    shorter) restart as if written now, with the period 0; other sizes are refused."""
+    scene = load_scene("dambreak")
+    first = run_scene(scene, steps=5, out=tmp_path / "now", backend="numpy", every=5)
+    with np.load(first.checkpoint) as z:
+        data = {k: z[k] for k in z.files}
+    assert data["params"][-4:].view(np.float32)[0] == 0.0  # not periodic
+    old = tmp_path / "old.npz"
+    np.savez(old, **{**data, "params": data["params"][:-4]})
+    again = run_scene(scene, steps=10, out=tmp_path / "a", backend="numpy", every=5,
+                      restart=first.checkpoint)
+    from_old = run_scene(scene, steps=10, out=tmp_path / "b", backend="numpy", every=5,
+                         restart=old)
+    a, b = _state(again.checkpoint), _state(from_old.checkpoint)
+    for key in ("position", "velocity", "density", "params"):
+        np.testing.assert_array_equal(a[key].view(np.uint8), b[key].view(np.uint8), err_msg=key)
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **{**data, "params": data["params"][:-8]})
+    with pytest.raises(Exception, match="SimParams has 160 bytes"):
+        run_scene(scene, steps=10, out=tmp_path / "c", backend="numpy", restart=bad)
+
+
 def test_a_checkpoint_of_another_scene_is_refused(tmp_path, capsys):
     first = run_scene(load_scene("random"), steps=1, out=tmp_path, backend="numpy")
     assert main(["run", "default", "--restart", str(first.checkpoint), "--backend", "numpy",
