@@ -761,6 +761,10 @@ def _parse_sph(root: _Table, name, description, source, text) -> Scene:
         if ph.has("specific_weight") else None
     integrator = ph.choice("integrator", sphmod.INTEGRATORS,
                            preset.get("integrator", sphmod.INTEGRATORS[0]), what="integrator")
+    verlet_steps = ph.integer("verlet_steps", None, low=1,
+                              allowed="a whole number >= 1: Verlet's corrective step every so "
+                                      "many steps (default: the measured stable N_s, "
+                                      "docs/SPH.md)") if ph.has("verlet_steps") else None
     precision = ph.choice("precision", sphmod.PRECISIONS, preset.get("precision", "float32"),
                           what="precision ('mixed': float32 with float64 sums)")
     ph.finish()
@@ -776,6 +780,7 @@ def _parse_sph(root: _Table, name, description, source, text) -> Scene:
             specific_weight=weight, visc_alpha=alpha, delta_sph=delta, cfl=cfl,
             wall_no_slip=no_slip, settle_time=settle_time, settle_tau=settle_tau,
             integrator=integrator, laminar_nu=laminar, periodic_z=periodic,
+            verlet_steps=verlet_steps,
             fixed_dt=dt if dt > 0 else None, t_end=t_end,
             centre=pad(centre) if centre is not None else None, precision=precision,
             static=static)

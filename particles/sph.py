@@ -31,10 +31,16 @@ KERNELS = {"lucy": 0, "cubic": 1, "wendland": 2}
 EOSES = {"linear": 0, "tait": 1}
 DENSITY_MODES = ("summation", "continuity")
 # time integrators (SPHScene.integrator): DualSPHysics's symplectic predictor-corrector
-# (the default) and Monaghan's Verlet with a first-order corrective step every
-# VERLET_CORRECTIVE_EVERY steps (DualSPHysics's VerletSteps = 40)
+# (the default) and Monaghan's Verlet with a first-order corrective step every N_s steps
+# (SPHScene.corrective_every; DualSPHysics's VerletSteps = 40 is the most)
 INTEGRATORS = ("symplectic", "verlet")
 VERLET_CORRECTIVE_EVERY = 40
+# Leapfrog amplifies a diffusion term (it is unstable for diffusion at any step), and the
+# delta-SPH term is one; the corrective step resets the growth. Measured on the reference
+# backend (docs/SPH.md): the dam break and the hydrostatic tank diverge once
+# delta * CFL * N_s reaches 0.8 to 1.0 (DualSPHysics's 0.1 x 0.2 x 40 = 0.8 sits on that
+# edge) and run at 0.6 and below, so N_s defaults to the largest with delta CFL N_s <= 0.6.
+VERLET_DIFFUSION_BUDGET = 0.6
 # "float32": state, pair terms and neighbour sums in float; "mixed": the same with the
 # neighbour sums accumulated in double (PARTICLES_SPH_ACCUM64). A float64 state is not built.
 PRECISIONS = ("float32", "mixed")
@@ -93,6 +99,7 @@ class SPHScene:
     precision: str = "float32"     # PRECISIONS
     static: bool = False           # evaluate rho and p each step, never move (the thesis case)
     periodic_z: bool = False       # a slab periodic in z (dim 3, walls around x and y only)
+    verlet_steps: int | None = None  # Verlet's N_s; None: corrective_every's measured default
 
     def replace(self, **changes) -> "SPHScene":
         return dataclasses.replace(self, **changes)
@@ -132,6 +139,18 @@ class SPHScene:
     def period_z(self) -> float:
         """P = nz dx, the period of z (m); 0 when z is not periodic."""
         return self.period_layers * self.dx if self.periodic_z else 0.0
+
+    @property
+    def corrective_every(self) -> int:
+        """N_s: Verlet takes its first-order corrective step every N_s steps; the scene's
+        verlet_steps, else 40 capped where delta-SPH would grow (VERLET_DIFFUSION_BUDGET)."""
+        if self.verlet_steps is not None:
+            return int(self.verlet_steps)
+        delta = self.delta_sph if self.density_mode == "continuity" else 0.0
+        if delta > 0 and self.cfl > 0:
+            return max(1, min(VERLET_CORRECTIVE_EVERY,
+                              int(VERLET_DIFFUSION_BUDGET / (delta * self.cfl) + 1e-9)))
+        return VERLET_CORRECTIVE_EVERY
 
     def stable_dt(self) -> float:
         """The largest stable step at rest: CFL * min(h / c0, sqrt(h / g)), and with a
@@ -474,6 +493,12 @@ def check_scene(scene: SPHScene) -> None:
         raise ValueError(f"eos must be one of {tuple(EOSES)}, got {scene.eos!r}")
     if scene.integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {INTEGRATORS}, got {scene.integrator!r}")
+    if scene.verlet_steps is not None and (isinstance(scene.verlet_steps, bool) or
+                                           not isinstance(scene.verlet_steps, (int, np.integer))
+                                           or scene.verlet_steps < 1):
+        raise ValueError(f"verlet_steps must be a whole number >= 1 (Verlet's corrective step "
+                         f"every so many steps) or None for the measured default, got "
+                         f"{scene.verlet_steps!r}")
     if scene.precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {PRECISIONS}, got {scene.precision!r} "
                          f"('mixed': float32 with float64 sums; a float64 state is not built)")
@@ -710,9 +735,9 @@ class SPHSystem:
         self.evaluate(self.pos, self.vel, self.rho, self.acc, self.drho)
         dt = self.scene.fixed_dt if self.scene.fixed_dt is not None else self.time_step()
         if self.scene.integrator == "verlet":
-            # vel_h, rho_h hold v^{n-1}, rho^{n-1}; the first step and every 40th are the
+            # vel_h, rho_h hold v^{n-1}, rho^{n-1}; the first step and every N_s-th are the
             # first-order corrective step (so no v^{-1} is needed)
-            euler = self.steps % VERLET_CORRECTIVE_EVERY == 0
+            euler = self.steps % self.scene.corrective_every == 0
             b.sph_verlet(self.pos, self.vel, self.rho, self.vel_h, self.rho_h, self.acc,
                          self.drho, self.ptype, dt, euler, n)
         else:

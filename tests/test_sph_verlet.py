@@ -3,6 +3,8 @@ against a hand-computed update, the corrective-step schedule, the scene key and 
 and a hydrostatic tank that stays at rest."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -58,8 +60,12 @@ def test_the_integrator_names():
         sph.SPHSystem(sph.hydrostatic(10).replace(integrator="euler"), backend="numpy")
 
 
-def test_the_corrective_step_comes_first_and_every_40_steps(monkeypatch):
-    s = sph.SPHSystem(sph.hydrostatic(8).replace(integrator="verlet"), backend="numpy")
+@pytest.mark.parametrize("verlet_steps, every", [(None, 30), (40, 40), (7, 7)])
+def test_the_corrective_step_comes_first_and_every_n_s_steps(monkeypatch, verlet_steps, every):
+    # the default N_s at delta 0.1, CFL 0.2 is 30: delta CFL N_s <= 0.6 (docs/SPH.md)
+    scene = sph.hydrostatic(8).replace(integrator="verlet", verlet_steps=verlet_steps)
+    assert scene.corrective_every == every
+    s = sph.SPHSystem(scene, backend="numpy")
     seen = []
     real = s.backend.sph_verlet
 
@@ -68,9 +74,36 @@ def test_the_corrective_step_comes_first_and_every_40_steps(monkeypatch):
         real(*args)
 
     monkeypatch.setattr(s.backend, "sph_verlet", spy)
-    for _ in range(sph.VERLET_CORRECTIVE_EVERY + 2):
+    for _ in range(every + 2):
         s.step()
-    assert seen == [True] + [False] * 39 + [True, False]
+    assert seen == [True] + [False] * (every - 1) + [True, False]
+
+
+def test_the_default_n_s_follows_delta_and_cfl():
+    base = sph.dambreak(10).replace(integrator="verlet")
+    assert base.corrective_every == 30
+    assert base.replace(cfl=0.4).corrective_every == 15
+    assert base.replace(delta_sph=0.05).corrective_every == 40      # capped at DualSPHysics's
+    assert base.replace(delta_sph=0.0).corrective_every == 40       # no diffusion term
+    assert base.replace(density_mode="summation").corrective_every == 40
+    with pytest.raises(ValueError, match="verlet_steps must be a whole number >= 1"):
+        sph.SPHSystem(base.replace(verlet_steps=0), backend="numpy")
+
+
+def test_verlet_at_cfl_0_25_runs_with_the_default_n_s_and_diverges_with_40():
+    """Leapfrog grows the delta-SPH diffusion between corrective steps: at CFL 0.25 the
+    dam break runs through with the default N_s (24) and stops, with the step and the
+    particle, at N_s = 40 (delta CFL N_s = 1.0)."""
+    scene = sph.dambreak(10).replace(integrator="verlet", cfl=0.25)
+    t_run = 1.6 / math.sqrt(2 * 9.8 / sph.DAMBREAK_LENGTH)  # T = 1.6; N_s = 40 stops at T ~ 1.3
+    assert scene.corrective_every == 24
+    s = sph.SPHSystem(scene, backend="numpy")
+    s.run(t_run)
+    assert s.time >= t_run
+    s40 = sph.SPHSystem(scene.replace(verlet_steps=40), backend="numpy")
+    with pytest.raises(sph.SPHDivergence, match="density") as stop:
+        s40.run(t_run)
+    assert stop.value.step > 0 and stop.value.index >= 0
 
 
 def test_verlet_is_a_scene_key_and_a_model_flag():
@@ -84,6 +117,12 @@ def test_verlet_is_a_scene_key_and_a_model_flag():
         scene_mod.parse_scene(text.replace('"verlet"', '"leapfrog"'), "bad.toml")
     with pytest.raises(ValueError, match="PARTICLES_SPH_VERLET=0 but the scene uses"):
         sph.SPHSystem(sc.sph, "numpy", defines=dict(sc.model_flags(), PARTICLES_SPH_VERLET=0))
+    steps = scene_mod.parse_scene(text.replace('integrator = "verlet"',
+                                               'integrator = "verlet"\nverlet_steps = 20'), "n.toml")
+    assert steps.sph.verlet_steps == 20 and steps.sph.corrective_every == 20
+    with pytest.raises(scene_mod.SceneError, match="verlet_steps"):
+        scene_mod.parse_scene(text.replace('integrator = "verlet"',
+                                           'integrator = "verlet"\nverlet_steps = 0'), "bad.toml")
 
 
 def test_hydrostatic_tank_stays_at_rest_with_verlet():
