@@ -266,20 +266,27 @@ def check_periodic() -> dict:
     worst["integrators"] = 0.0 if equal and crossed > 0 else 1.0
     # a short slab dam break through the emulated kernels against the reference
     from particles import sph
-    states = {}
-    for name in ("numpy", "emu"):
-        s = sph.SPHSystem(sph.dambreak(6, slab=True), backend="numpy")
-        if name == "emu":
-            s._backend = emu
-            emu.set_parameters(s.params)
-        for _ in range(10):
-            s.step()
-        states[name] = s.host_state()
-    worst["slab dam break"] = float(np.abs(states["emu"]["pos"] - states["numpy"]["pos"]).max())
+    worst["slab dam break"] = emulated_run_difference(sph.dambreak(6, slab=True), emu)
     for k, v in worst.items():
         print(f"periodic slab (PARTICLES_SPH_PERIODIC=1), emulated vs twin: {k:14s} {v:.2e}"
               + (f" ({crossed} particles across the seam)" if k == "integrators" else ""))
     return worst
+
+
+def emulated_run_difference(scene, emu, steps: int = 10) -> float:
+    """Largest position difference (m) after ``steps`` steps of ``scene`` on the reference
+    and on the emulated kernels (the same system, its backend swapped)."""
+    from particles import sph
+    states = []
+    for backend in (None, emu):
+        s = sph.SPHSystem(scene, backend="numpy")
+        if backend is not None:
+            s._backend = backend
+            backend.set_parameters(s.params)
+        for _ in range(steps):
+            s.step()
+        states.append(s.host_state()["pos"])
+    return float(np.abs(states[1] - states[0]).max())
 
 
 def periodic_ok(worst: dict) -> bool:
@@ -324,16 +331,7 @@ def main() -> int:
     from particles import sph
     dp = 0.0
     for integrator in sph.INTEGRATORS:
-        states = {}
-        for name in ("numpy", "emu"):
-            s = sph.SPHSystem(sph.dambreak(8).replace(integrator=integrator), backend="numpy")
-            if name == "emu":
-                s._backend = emu
-                emu.set_parameters(s.params)
-            for _ in range(10):
-                s.step()
-            states[name] = s.host_state()
-        d = float(np.abs(states["emu"]["pos"] - states["numpy"]["pos"]).max())
+        d = emulated_run_difference(sph.dambreak(8).replace(integrator=integrator), emu)
         print(f"dam break ({integrator}), 10 steps: max position difference {d:.2e} m")
         dp = max(dp, d)
     return 0 if ok and dp < 1e-4 else 1
