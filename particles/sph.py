@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .backends import make_backend
+from .backends import OnBackend, make_backend
 from .params import Float3, SimParams, Uint3
 
 FLUID, WALL = 0, 1
@@ -596,7 +596,7 @@ def check_flags(scene: SPHScene, defines: dict | None) -> dict[str, int]:
 
 
 # -- the system ----------------------------------------------------------------------
-class SPHSystem:
+class SPHSystem(OnBackend):
     """Particles of one scene on a backend, stepped with the symplectic scheme or Verlet.
 
     One symplectic step: [hash, sort, reorder, (density), EOS, wall pressures,
@@ -661,14 +661,6 @@ class SPHSystem:
                               f"grid need {need / 2**30:.2f} GiB of {where} "
                               f"({SPH_BYTES_PER_PARTICLE} B per particle); only "
                               f"{have / 2**30:.2f} GiB are free: lower the resolution")
-
-    @property
-    def backend(self):
-        return self._backend
-
-    @property
-    def backend_name(self) -> str:
-        return self._backend.name
 
     # -- pieces ------------------------------------------------------------------
     def neighbours(self, pos, vel, rho) -> None:

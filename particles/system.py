@@ -21,7 +21,7 @@ from typing import TextIO
 import numpy as np
 
 from . import rng
-from .backends import make_backend
+from .backends import OnBackend, make_backend
 from .params import Float3, SimParams
 
 ARRAYS = ("position", "velocity")
@@ -102,7 +102,7 @@ def _available_memory(backend) -> tuple[int, str]:
         return sys.maxsize, "host memory"
 
 
-class ParticleSystem:
+class ParticleSystem(OnBackend):
     """The sample's ParticleSystem: ``reset``, ``add_sphere``, ``update``, arrays, dumps.
 
     Parameters
@@ -179,14 +179,6 @@ class ParticleSystem:
     def key_bits(self) -> int:
         """Bits of the cell hash that the sort looks at (18 for 64^3)."""
         return self._key_bits
-
-    @property
-    def backend(self):
-        return self._backend
-
-    @property
-    def backend_name(self) -> str:
-        return self._backend.name
 
     @property
     def model_options(self) -> tuple[str, ...]:

@@ -8,6 +8,20 @@ from __future__ import annotations
 BACKENDS = ("auto", "cuda", "numpy")
 
 
+class OnBackend:
+    """A system that runs on one backend (``self._backend``, from make_backend)."""
+
+    _backend: object
+
+    @property
+    def backend(self):
+        return self._backend
+
+    @property
+    def backend_name(self) -> str:
+        return self._backend.name
+
+
 def cuda_status() -> tuple[bool, str]:
     """(usable, reason): whether the cuda backend can run here, and why not."""
     try:
