@@ -90,6 +90,16 @@ def test_the_default_n_s_follows_delta_and_cfl():
         sph.SPHSystem(base.replace(verlet_steps=0), backend="numpy")
 
 
+@pytest.mark.parametrize("cfl", [0.3, 0.5])
+def test_verlet_runs_the_whole_dam_break_up_to_the_largest_cfl(cfl):
+    """With the default N_s (20 at CFL 0.3, 12 at 0.5, the largest CFL allowed) the dam
+    break runs to its end (T = 2.6)."""
+    scene = sph.dambreak(10).replace(integrator="verlet", cfl=cfl)
+    s = sph.SPHSystem(scene, backend="numpy")
+    s.run(scene.t_end)
+    assert s.time >= scene.t_end and scene.corrective_every == {0.3: 20, 0.5: 12}[cfl]
+
+
 def test_verlet_at_cfl_0_25_runs_with_the_default_n_s_and_diverges_with_40():
     """Leapfrog grows the delta-SPH diffusion between corrective steps: at CFL 0.25 the
     dam break runs through with the default N_s (24) and stops, with the step and the
