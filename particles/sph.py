@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .backends import OnBackend, make_backend
+from .backends.flags import FLAGS
 from .params import Float3, SimParams, Uint3
 
 FLUID, WALL = 0, 1
@@ -44,9 +45,9 @@ VERLET_DIFFUSION_BUDGET = 0.6
 # "float32": state, pair terms and neighbour sums in float; "mixed": the same with the
 # neighbour sums accumulated in double (PARTICLES_SPH_ACCUM64). A float64 state is not built.
 PRECISIONS = ("float32", "mixed")
-# model flags whose default is 0 (their code is compiled only for the scenes that use it)
-OPT_IN_FLAGS = ("PARTICLES_SPH_LAMINAR", "PARTICLES_SPH_VERLET", "PARTICLES_SPH_ACCUM64",
-                "PARTICLES_SPH_PERIODIC")
+# the SPH model flags whose default is 0 (compiled only for the scenes that use them)
+OPT_IN_FLAGS = tuple(name for name, (default, _, _) in FLAGS.items()
+                     if name.startswith("PARTICLES_SPH_") and default == 0)
 # a periodic slab spans this many grid cells in z: -1, 0, +1 must be three distinct cells
 PERIODIC_CELLS_Z = 4
 MAX_GRID_CELLS = 2 ** 24
@@ -650,7 +651,11 @@ class SPHSystem(OnBackend):
         self.steps = 0
         self.check_every = int(check_every)
         self.last_dt = 0.0
-        self._hi = np.array(self.origin) + np.array(self.sides) * self.cell
+        # the grid's bounds for the check, on the backend once (a periodic z cannot leave)
+        hi = np.array(self.origin) + np.array(self.sides) * self.cell
+        k = 2 if scene.periodic_z else 3
+        self._grid_lo = xp.asarray(np.asarray(self.origin, dtype=np.float32)[:k])
+        self._grid_hi = xp.asarray(hi.astype(np.float32)[:k])
 
     def _check_memory(self) -> None:
         from .system import _available_memory
@@ -786,10 +791,9 @@ class SPHSystem(OnBackend):
         bad_vel = ~xp.isfinite(vel[:, :3]).all(axis=1)
         # a periodic z is wrapped by the integrators into [o, o + P] (o + P, the seam's
         # other side, only by rounding): there only x and y can leave the grid
-        k = 2 if self.scene.periodic_z else 3
-        org = xp.asarray(np.asarray(self.origin, dtype=np.float32)[:k])
-        top = xp.asarray(self._hi.astype(np.float32)[:k])
-        outside = self._fluid & ((pos[:, :k] < org) | (pos[:, :k] >= top)).any(axis=1)
+        k = len(self._grid_lo)
+        outside = self._fluid & ((pos[:, :k] < self._grid_lo) |
+                                 (pos[:, :k] >= self._grid_hi)).any(axis=1)
         if not force and not bool((bad_rho | bad_pos | bad_vel | outside).any()):
             return
         for name, bad, values in (("density", bad_rho, rho), ("position", bad_pos, pos),

@@ -24,19 +24,18 @@ SUMMARY_MARKERS = ("passed", "failed", "Throughput", "x floor", "target", "worst
                    "FAIL", "validation ", "preset ", "sanitizer", "ERROR SUMMARY")
 
 
-def unpack(archive: Path, into: Path) -> None:
-    with tarfile.open(archive) as tar:
-        tar.extractall(into, filter="data")
-    for inner in list(into.rglob("*.tgz")):  # the accuracy phase packs its own archive
+def unpack_inner(tree: Path) -> None:
+    """Archives inside the session (the accuracy phase packs its own) unpacked in place."""
+    for inner in list(tree.rglob("*.tgz")):
         with tarfile.open(inner) as tar:
             tar.extractall(inner.parent, filter="data")
 
 
 def card_of(tree: Path) -> str:
     for card in sorted(tree.rglob("card.txt")):
-        line = card.read_text().splitlines()[0] if card.read_text().strip() else ""
-        if "NVIDIA" in line or "H100" in line or "H200" in line:
-            return line.strip()
+        lines = card.read_text().splitlines()
+        if lines and any(name in lines[0] for name in ("NVIDIA", "H100", "H200")):
+            return lines[0].strip()
     return ""
 
 
@@ -95,10 +94,10 @@ def main(argv=None) -> int:
         tree = Path(tmp)
         if args.archive.is_dir():
             shutil.copytree(args.archive, tree, dirs_exist_ok=True)
-            for inner in list(tree.rglob("*.tgz")):
-                unpack(inner, inner.parent)
         else:
-            unpack(args.archive, tree)
+            with tarfile.open(args.archive) as tar:
+                tar.extractall(tree, filter="data")
+        unpack_inner(tree)
         card = card_of(tree)
         print(f"session card: {card or 'none (no NVIDIA card named in card.txt)'}")
         pairs = plan(tree, args.docs)

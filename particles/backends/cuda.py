@@ -390,11 +390,10 @@ class CudaBackend:
             f = self._f[name] = self.module.get_function(name)
         return f
 
-    _sph = _kernel
 
     def _launch(self, name: str, n: int, args, block: int = 256) -> None:
         blocks, threads = _blocks(n, block)
-        self._sph(name)((blocks,), (threads,), args)
+        self._kernel(name)((blocks,), (threads,), args)
 
     def sph_reorder(self, sorted_rho, sorted_mass, sorted_type, grid_particle_index, rho, mass,
                     ptype, num_particles: int) -> None:
