@@ -7,6 +7,13 @@ from particles import sph
 from particles.backends.reference import ReferenceBackend
 
 
+def hydrostatic_text(*sph_lines: str) -> str:
+    """The built-in hydrostatic scene file with ``sph_lines`` added to its [sph] table."""
+    from particles.scene import builtin_text
+    return builtin_text("hydrostatic").replace(
+        'kernel = "wendland"', "\n".join(('kernel = "wendland"',) + sph_lines))
+
+
 def random_state(kernel: str = "wendland", dim: int = 3, eos: str = "tait", n: int = 3000,
                  seed: int = 0, wall_fraction: float = 0.2, viscosity: float = 0.05,
                  delta: float = 0.1, periodic: bool = False):

@@ -10,6 +10,7 @@ import pytest
 from particles import scene as scene_mod
 from particles import sph
 from particles.backends.reference import ReferenceBackend
+from sph_states import hydrostatic_text
 
 
 def _pair_forces(nu: float, flag: int, r: float = 0.03):
@@ -56,8 +57,7 @@ def test_without_the_flag_there_is_no_term():
 
 
 def test_laminar_viscosity_is_a_scene_key_and_a_model_flag():
-    text = scene_mod.builtin_text("hydrostatic").replace(
-        'kernel = "wendland"', 'kernel = "wendland"\nlaminar_viscosity = 1e-6')
+    text = hydrostatic_text('laminar_viscosity = 1e-6')
     sc = scene_mod.parse_scene(text, "laminar.toml")
     assert sc.sph.laminar_nu == 1e-6
     assert sc.model_flags()["PARTICLES_SPH_LAMINAR"] == 1

@@ -11,6 +11,7 @@ import pytest
 from particles import scene as scene_mod
 from particles import sph, validation
 from particles.backends.reference import ReferenceBackend
+from sph_states import hydrostatic_text
 
 
 def _state():
@@ -117,8 +118,7 @@ def test_verlet_at_cfl_0_25_runs_with_the_default_n_s_and_diverges_with_40():
 
 
 def test_verlet_is_a_scene_key_and_a_model_flag():
-    text = scene_mod.builtin_text("hydrostatic").replace(
-        'kernel = "wendland"', 'kernel = "wendland"\nintegrator = "verlet"')
+    text = hydrostatic_text('integrator = "verlet"')
     sc = scene_mod.parse_scene(text, "verlet.toml")
     assert sc.sph.integrator == "verlet"
     assert sc.model_flags()["PARTICLES_SPH_VERLET"] == 1
