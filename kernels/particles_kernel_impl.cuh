@@ -5,15 +5,37 @@
 // Model flags (RawModule -D options chosen by the scene, particles/scene.py):
 //   PARTICLES_COLLIDER  1 (default): collideD adds the collider sphere's force;
 //                       0: the term is not compiled in.
+//   PARTICLES_SPH_FLOAT64  0 (default): real = float; 1 (SPH scenes of precision
+//                       "float64"): real = double, so calcHashD and
+//                       reorderDataAndFindCellStartD, which the SPH step launches, read and
+//                       write double positions (the DEM kernels stay float)
 #ifndef PARTICLES_KERNEL_IMPL_CUH
 #define PARTICLES_KERNEL_IMPL_CUH
 
 #ifndef PARTICLES_COLLIDER
 #define PARTICLES_COLLIDER 1
 #endif
+#ifndef PARTICLES_SPH_FLOAT64
+#define PARTICLES_SPH_FLOAT64 0
+#endif
 
 #include "particles_kernel.cuh"
 #include "vector_math.cuh"
+
+// the SPH state's scalar and vectors (SimParams stays float: parameters are float constants)
+#if PARTICLES_SPH_FLOAT64
+typedef double real;
+typedef double3 real3;
+typedef dvec4 real4;
+#define make_real3 make_double3
+#define make_real4 make_dvec4
+#else
+typedef float real;
+typedef float3 real3;
+typedef float4 real4;
+#define make_real3 make_float3
+#define make_real4 make_float4
+#endif
 
 // simulation parameters in constant memory (uploaded with RawModule.get_global)
 __constant__ SimParams cudaParams;
@@ -70,6 +92,18 @@ __device__ int3 calcGridPos(float3 p)
     return gridPos;
 }
 
+#if PARTICLES_SPH_FLOAT64
+// the same in double for a double state (origin and cell size converted exactly)
+__device__ int3 calcGridPos(double3 p)
+{
+    int3 gridPos;
+    gridPos.x = (int)floor((p.x - cudaParams.worldOrigin.x) / cudaParams.cellSize.x);
+    gridPos.y = (int)floor((p.y - cudaParams.worldOrigin.y) / cudaParams.cellSize.y);
+    gridPos.z = (int)floor((p.z - cudaParams.worldOrigin.z) / cudaParams.cellSize.z);
+    return gridPos;
+}
+#endif
+
 // calculate address in grid from position; wraps, so grid sides are powers of two
 __device__ uint calcGridHash(int3 gridPos)
 {
@@ -83,14 +117,14 @@ __device__ uint calcGridHash(int3 gridPos)
 // calculate grid hash value for each particle
 extern "C" __global__ void calcHashD(uint *gridParticleHash,   // output
                           uint *gridParticleIndex,  // output
-                          const float4 *pos,        // input: positions
+                          const real4 *pos,         // input: positions
                           uint numParticles)
 {
     uint index = blockIdx.x * blockDim.x + threadIdx.x;
     if (index >= numParticles) return;
 
-    float4 p = pos[index];
-    int3 gridPos = calcGridPos(make_float3(p));
+    real4 p = pos[index];
+    int3 gridPos = calcGridPos(make_real3(p));
     gridParticleHash[index] = calcGridHash(gridPos);
     gridParticleIndex[index] = index;
 }
@@ -116,12 +150,12 @@ extern "C" __global__ void integrateAndHashD(float4 *pos, float4 *vel,
 // in the sorted hash array (cellStart must be 0xffffffff beforehand)
 extern "C" __global__ void reorderDataAndFindCellStartD(uint *cellStart,                // output
                                              uint *cellEnd,                  // output
-                                             float4 *sortedPos,              // output
-                                             float4 *sortedVel,              // output
+                                             real4 *sortedPos,               // output
+                                             real4 *sortedVel,               // output
                                              const uint *gridParticleHash,   // input: sorted hashes
                                              const uint *gridParticleIndex,  // input: sorted indices
-                                             const float4 *oldPos,           // input: unsorted
-                                             const float4 *oldVel,           // input: unsorted
+                                             const real4 *oldPos,            // input: unsorted
+                                             const real4 *oldVel,            // input: unsorted
                                              uint numParticles)
 {
     extern __shared__ uint sharedHash[];  // blockDim.x + 1 elements

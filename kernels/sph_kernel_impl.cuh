@@ -35,6 +35,10 @@
 //                            drho/dt, wall sums) in float, one rounding per add;
 //                            1: the same float pair terms, summed in double (scene
 //                            precision = "mixed"); the stored state stays float
+//   PARTICLES_SPH_FLOAT64    0: the state and its arithmetic in float; 1 (precision =
+//                            "float64"): real = double (particles_kernel_impl.cuh), the
+//                            state, every pair term and sum in double; cudaParams stays
+//                            float, each parameter converted exactly where it is used
 #ifndef PARTICLES_SPH_KERNEL
 #define PARTICLES_SPH_KERNEL -1
 #endif
@@ -70,13 +74,13 @@
 #define PARTICLES_SPH_PERIODIC 0
 #endif
 // the type of a sum over neighbours (sph_acc) and its three components (sphAcc3)
-#if PARTICLES_SPH_ACCUM64
+#if PARTICLES_SPH_ACCUM64 || PARTICLES_SPH_FLOAT64
 typedef double sph_acc;
 #else
 typedef float sph_acc;
 #endif
 struct sphAcc3 { sph_acc x, y, z; };
-__device__ __forceinline__ void sphAdd(sphAcc3 &s, float3 v)
+__device__ __forceinline__ void sphAdd(sphAcc3 &s, real3 v)
 {
     s.x += (sph_acc)v.x;
     s.y += (sph_acc)v.y;
@@ -88,107 +92,129 @@ __device__ __forceinline__ void sphAdd(sphAcc3 &s, float3 v)
 #define SPH_EOS_IS(e) (PARTICLES_SPH_EOS < 0 ? cudaParams.sphEos == (e) \
                                              : PARTICLES_SPH_EOS == (int)(e))
 
-__device__ __forceinline__ float3 sphSub(float3 a, float3 b) { return a - b; }
+// math in the state's precision: the float calls as before, or their double versions;
+// gravity (a float3 parameter) as a real3
+#if PARTICLES_SPH_FLOAT64
+#define sphSqrt sqrt
+#define sphRint rint
+#define sphFloor floor
+#define sphPow pow
+#define sphFmax fmax
+#define sphFabs fabs
+#define SPH_GRAVITY make_double3(cudaParams.gravity)
+#else
+#define sphSqrt sqrtf
+#define sphRint rintf
+#define sphFloor floorf
+#define sphPow powf
+#define sphFmax fmaxf
+#define sphFabs fabsf
+#define SPH_GRAVITY cudaParams.gravity
+#endif
+
+__device__ __forceinline__ real3 sphSub(real3 a, real3 b) { return a - b; }
 
 // the separation a - b of two POSITIONS; in a periodic slab its z component is the
 // minimum image. The cells across the seam are found by calcGridHash's wrap, since
 // gridSize.z * cellSize.z = P (the host makes it so, with gridSize.z >= 4).
-__device__ __forceinline__ float3 sphRelPos(float3 a, float3 b)
+__device__ __forceinline__ real3 sphRelPos(real3 a, real3 b)
 {
-    float3 d = a - b;
+    real3 d = a - b;
 #if PARTICLES_SPH_PERIODIC
-    const float P = cudaParams.sphPeriodZ;
-    if (P > 0.0f) d.z -= P * rintf(d.z / P);
+    const real P = cudaParams.sphPeriodZ;
+    if (P > 0.0f) d.z -= P * sphRint(d.z / P);
 #endif
     return d;
 }
 
 // a fluid particle's new z taken back into the slab [worldOrigin.z, worldOrigin.z + P)
-__device__ __forceinline__ float sphWrapZ(float z)
+__device__ __forceinline__ real sphWrapZ(real z)
 {
 #if PARTICLES_SPH_PERIODIC
-    const float P = cudaParams.sphPeriodZ;
-    if (P > 0.0f) z -= P * floorf((z - cudaParams.worldOrigin.z) / P);
+    const real P = cudaParams.sphPeriodZ;
+    if (P > 0.0f) z -= P * sphFloor((z - cudaParams.worldOrigin.z) / P);
 #endif
     return z;
 }
 
 // ---- kernel functions: W(r) and F(r) with grad_i W_ij = F(r) (r_i - r_j) -------
 // q = r / h; beyond the support, and for a NaN distance (a particle at NaN or Inf), 0. Lucy (thesis 2.6): support h. Cubic spline, Wendland C2: support 2h.
-__device__ float sphW(float r)
+__device__ real sphW(real r)
 {
-    const float h = cudaParams.sphH;
-    const float a = cudaParams.sphKernelConst;
-    const float q = r / h;
+    const real h = cudaParams.sphH;
+    const real a = cudaParams.sphKernelConst;
+    const real q = r / h;
     if (SPH_KERNEL_IS(SPH_KERNEL_LUCY)) {
         if (!(q < 1.0f)) return 0.0f;  // NaN-safe: a NaN distance adds nothing
-        float u = 1.0f - q;
+        real u = 1.0f - q;
         return a * (1.0f + 3.0f * q) * (u * u * u);
     } else if (SPH_KERNEL_IS(SPH_KERNEL_CUBIC)) {
         if (!(q < 2.0f)) return 0.0f;
         if (q < 1.0f) return a * (1.0f - 1.5f * q * q + 0.75f * q * q * q);
-        float u = 2.0f - q;
+        real u = 2.0f - q;
         return a * 0.25f * (u * u * u);
     } else {
         if (!(q < 2.0f)) return 0.0f;
-        float u = 1.0f - 0.5f * q;
+        real u = 1.0f - 0.5f * q;
         return a * (u * u) * (u * u) * (2.0f * q + 1.0f);
     }
 }
 
 // F(r) = (dW/dr) / r; the thesis's derivative (2.7) is dW/dq = -12 alpha q (1-q)^2.
-__device__ float sphF(float r)
+__device__ real sphF(real r)
 {
-    const float h = cudaParams.sphH;
-    const float a = cudaParams.sphKernelConst;
-    const float q = r / h;
-    const float h2 = h * h;
+    const real h = cudaParams.sphH;
+    const real a = cudaParams.sphKernelConst;
+    const real q = r / h;
+    const real h2 = h * h;
     if (SPH_KERNEL_IS(SPH_KERNEL_LUCY)) {
         if (!(q < 1.0f)) return 0.0f;  // NaN-safe: a NaN distance adds nothing
-        float u = 1.0f - q;
+        real u = 1.0f - q;
         return -12.0f * a * (u * u) / h2;
     } else if (SPH_KERNEL_IS(SPH_KERNEL_CUBIC)) {
         if (!(q < 2.0f)) return 0.0f;
         if (q < 1.0f) return a * (-3.0f + 2.25f * q) / h2;
-        float u = 2.0f - q;
+        real u = 2.0f - q;
         return -0.75f * a * (u * u) / (h2 * q);
     } else {
         if (!(q < 2.0f)) return 0.0f;
-        float u = 1.0f - 0.5f * q;
+        real u = 1.0f - 0.5f * q;
         return -5.0f * a * (u * u * u) / h2;
     }
 }
 
 // ---- equations of state -----------------------------------------------------
 // thesis (2.8): P = Cs^2 (rho - rho_0)
-__device__ float eosLinear(float rho)
+__device__ real eosLinear(real rho)
 {
-    return cudaParams.soundSpeed * cudaParams.soundSpeed * (rho - cudaParams.restDensity);
+    return (real)cudaParams.soundSpeed * cudaParams.soundSpeed * (rho - cudaParams.restDensity);
 }
 
 // Tait: P = B ((rho / rho_0)^gamma - 1), B = c0^2 rho_0 / gamma
-__device__ float eosTait(float rho)
+__device__ real eosTait(real rho)
 {
-    return cudaParams.taitB * (powf(rho / cudaParams.restDensity, cudaParams.taitGamma) - 1.0f);
+    return cudaParams.taitB *
+           (sphPow(rho / cudaParams.restDensity, (real)cudaParams.taitGamma) - 1.0f);
 }
 
-__device__ float sphPressure(float rho)
+__device__ real sphPressure(real rho)
 {
     return SPH_EOS_IS(SPH_EOS_TAIT) ? eosTait(rho) : eosLinear(rho);
 }
 
 // inverse equation of state: the density that has pressure p
-__device__ float sphDensityOf(float p)
+__device__ real sphDensityOf(real p)
 {
     if (SPH_EOS_IS(SPH_EOS_TAIT))
-        return cudaParams.restDensity * powf(p / cudaParams.taitB + 1.0f, 1.0f / cudaParams.taitGamma);
-    return cudaParams.restDensity + p / (cudaParams.soundSpeed * cudaParams.soundSpeed);
+        return cudaParams.restDensity * sphPow(p / cudaParams.taitB + 1.0f,
+                                               1.0f / (real)cudaParams.taitGamma);
+    return cudaParams.restDensity + p / ((real)cudaParams.soundSpeed * cudaParams.soundSpeed);
 }
 
 // gather the SPH per-particle data into sorted order ("masses sorted with the positions")
-extern "C" __global__ void reorderSPHD(float *sortedRho, float *sortedMass, uint *sortedType,
-                                       const uint *gridParticleIndex, const float *rho,
-                                       const float *mass, const uint *type, uint numParticles)
+extern "C" __global__ void reorderSPHD(real *sortedRho, real *sortedMass, uint *sortedType,
+                                       const uint *gridParticleIndex, const real *rho,
+                                       const real *mass, const uint *type, uint numParticles)
 {
     uint index = blockIdx.x * blockDim.x + threadIdx.x;
     if (index >= numParticles) return;
@@ -200,9 +226,9 @@ extern "C" __global__ void reorderSPHD(float *sortedRho, float *sortedMass, uint
 
 // ---- density by summation (thesis section 2.4) ------------------------------
 // "Densidad entre particulas" = density between particles: one pair's term m_j W(r_ij)
-__device__ float Densidad_entre_particulas(float3 pos, float3 pos2, float masa2)
+__device__ real Densidad_entre_particulas(real3 pos, real3 pos2, real masa2)
 {
-    float r = length(sphRelPos(pos, pos2));
+    real r = length(sphRelPos(pos, pos2));
     return sphW(r) * masa2;
 }
 
@@ -210,8 +236,8 @@ __device__ float Densidad_entre_particulas(float3 pos, float3 pos2, float masa2)
 // one neighbour cell, the particle itself INCLUDED, to the running sums (in sph_acc,
 // pair by pair, so the sum's order is the cells' then the particles'); also the
 // kernel sum sum_j (m_j / rho_j) W_ij used for the Shepard normalisation.
-__device__ void Densidad_Cell(int3 gridPos, float3 pos, const float4 *sortedPos,
-                              const float *sortedMass, const float *sortedRho,
+__device__ void Densidad_Cell(int3 gridPos, real3 pos, const real4 *sortedPos,
+                              const real *sortedMass, const real *sortedRho,
                               const uint *cellStart, const uint *cellEnd, sph_acc &Densidad,
                               sph_acc &kernelSum)
 {
@@ -220,8 +246,8 @@ __device__ void Densidad_Cell(int3 gridPos, float3 pos, const float4 *sortedPos,
     if (startIndex != 0xffffffff) {
         uint endIndex = cellEnd[gridHash];
         for (uint j = startIndex; j < endIndex; j++) {
-            float3 pos2 = make_float3(sortedPos[j]);
-            float masa2 = sortedMass[j];
+            real3 pos2 = make_real3(sortedPos[j]);
+            real masa2 = sortedMass[j];
             Densidad += (sph_acc)Densidad_entre_particulas(pos, pos2, masa2);
             kernelSum += (sph_acc)Densidad_entre_particulas(pos, pos2, masa2 / sortedRho[j]);
         }
@@ -232,17 +258,17 @@ __device__ void Densidad_Cell(int3 gridPos, float3 pos, const float4 *sortedPos,
 // plain summation sum_j m_j W_ij and the kernel sum sum_j V_j W_ij (V_j = m_j / rho_j)
 // to the particle's unsorted slot. rho = densidad / kernelSum is the Shepard-
 // normalised density.
-extern "C" __global__ void Densidad_updateD(float *densidad,          // output, unsorted
-                                            float *kernelSum,         // output, unsorted
-                                            const float4 *sortedPos, const float *sortedMass,
-                                            const float *sortedRho,   // for the volumes m/rho
+extern "C" __global__ void Densidad_updateD(real *densidad,           // output, unsorted
+                                            real *kernelSum,          // output, unsorted
+                                            const real4 *sortedPos, const real *sortedMass,
+                                            const real *sortedRho,    // for the volumes m/rho
                                             const uint *gridParticleIndex,
                                             const uint *cellStart, const uint *cellEnd,
                                             uint numParticles)
 {
     uint index = blockIdx.x * blockDim.x + threadIdx.x;
     if (index >= numParticles) return;
-    float3 pos = make_float3(sortedPos[index]);
+    real3 pos = make_real3(sortedPos[index]);
     int3 gridPos = calcGridPos(pos);
     int zr = cudaParams.sphDim == 3 ? 1 : 0;
     sph_acc Densidad = 0.0f;
@@ -255,12 +281,12 @@ extern "C" __global__ void Densidad_updateD(float *densidad,          // output,
                               cellEnd, Densidad, sumW);
             }
     uint originalIndex = gridParticleIndex[index];
-    densidad[originalIndex] = (float)Densidad;
-    kernelSum[originalIndex] = (float)sumW;
+    densidad[originalIndex] = (real)Densidad;
+    kernelSum[originalIndex] = (real)sumW;
 }
 
 // pressure from density (any order, elementwise): (2.8) or Tait
-extern "C" __global__ void eosD(float *press, const float *rho, uint numParticles)
+extern "C" __global__ void eosD(real *press, const real *rho, uint numParticles)
 {
     uint index = blockIdx.x * blockDim.x + threadIdx.x;
     if (index >= numParticles) return;
@@ -273,8 +299,8 @@ extern "C" __global__ void eosD(float *press, const float *rho, uint numParticle
 // the wall's velocity for the viscous term is -sum_f v_f W_wf / sum_f W_wf (Adami's
 // no-slip mirror), else 0. In place on the sorted arrays, for wall particles only
 // (walls read only fluid entries).
-extern "C" __global__ void wallPressureD(float *sortedPress, float *sortedRho,
-                                         float4 *sortedVel, const float4 *sortedPos,
+extern "C" __global__ void wallPressureD(real *sortedPress, real *sortedRho,
+                                         real4 *sortedVel, const real4 *sortedPos,
                                          const uint *sortedType,
                                          const uint *cellStart, const uint *cellEnd,
                                          uint numParticles)
@@ -285,7 +311,7 @@ extern "C" __global__ void wallPressureD(float *sortedPress, float *sortedRho,
     return;  // a scene without walls: nothing to do (the host does not launch it)
 #endif
     if (sortedType[index] != SPH_WALL) return;
-    float3 pos = make_float3(sortedPos[index]);
+    real3 pos = make_real3(sortedPos[index]);
     int3 gridPos = calcGridPos(pos);
     int zr = cudaParams.sphDim == 3 ? 1 : 0;
     sph_acc sumW = 0.0f, sumP = 0.0f, sumG = 0.0f;
@@ -299,27 +325,27 @@ extern "C" __global__ void wallPressureD(float *sortedPress, float *sortedRho,
                 uint endIndex = cellEnd[gridHash];
                 for (uint j = startIndex; j < endIndex; j++) {
                     if (sortedType[j] != SPH_FLUID) continue;
-                    float3 d = sphRelPos(pos, make_float3(sortedPos[j]));
-                    float r = length(d);
+                    real3 d = sphRelPos(pos, make_real3(sortedPos[j]));
+                    real r = length(d);
                     if (!(r < cudaParams.sphSupport)) continue;  // as the reference's pairs
-                    float w = sphW(r);
+                    real w = sphW(r);
                     sumW += (sph_acc)w;
                     sumP += (sph_acc)(sortedPress[j] * w);
-                    sumG += (sph_acc)(sortedRho[j] * dot(cudaParams.gravity, d) * w);
-                    sphAdd(sumV, make_float3(sortedVel[j]) * w);
+                    sumG += (sph_acc)(sortedRho[j] * dot(SPH_GRAVITY, d) * w);
+                    sphAdd(sumV, make_real3(sortedVel[j]) * w);
                 }
             }
-    float p = 0.0f;
-    float3 v = make_float3(0.0f);
+    real p = 0.0f;
+    real3 v = make_real3(0.0f);
     if (sumW > 0.0f) {
-        p = fmaxf((float)((sumP + sumG) / sumW), 0.0f);
+        p = sphFmax((real)((sumP + sumG) / sumW), (real)0.0f);
         if (cudaParams.sphWallNoSlip)
-            v = make_float3((float)(sumV.x / -sumW), (float)(sumV.y / -sumW),
-                            (float)(sumV.z / -sumW));
+            v = make_real3((real)(sumV.x / -sumW), (real)(sumV.y / -sumW),
+                           (real)(sumV.z / -sumW));
     }
     sortedPress[index] = p;
     sortedRho[index] = sphDensityOf(p);
-    sortedVel[index] = make_float4(v, 0.0f);
+    sortedVel[index] = make_real4(v, 0.0f);
 }
 
 // ---- forces: collideSPH -----------------------------------------------------
@@ -329,53 +355,53 @@ extern "C" __global__ void wallPressureD(float *sortedPress, float *sortedRho,
 // Monaghan's artificial viscosity Pi_AB, the laminar term (PARTICLES_SPH_LAMINAR), and
 // to drho/dt the continuity term m_B v_AB . grad_A W plus the delta-SPH density
 // diffusion (fluid pairs only, hydrostatic part removed as in Fourtakas et al. 2019).
-__device__ void collideSPH(float3 posA, float3 posB, float3 velA, float3 velB,
-                           float3 viscVelB, float rhoA, float rhoB, float pressA, float pressB, float massB,
-                           uint typeB, sphAcc3 &acc, sph_acc &drho, float &viscDt)
+__device__ void collideSPH(real3 posA, real3 posB, real3 velA, real3 velB,
+                           real3 viscVelB, real rhoA, real rhoB, real pressA, real pressB, real massB,
+                           uint typeB, sphAcc3 &acc, sph_acc &drho, real &viscDt)
 {
-    float3 rAB = sphRelPos(posA, posB);
-    float r2 = dot(rAB, rAB);
-    float r = sqrtf(r2);
+    real3 rAB = sphRelPos(posA, posB);
+    real r2 = dot(rAB, rAB);
+    real r = sphSqrt(r2);
     if (!(r < cudaParams.sphSupport)) return;  // NaN-safe, as the reference's pair filter
-    float F = sphF(r);
-    float3 gradW = rAB * F;
-    float3 vAB = sphSub(velA, velB);
-    float vr = dot(sphSub(velA, viscVelB), rAB);
-    float h = cudaParams.sphH;
-    float mu = h * vr / (r2 + cudaParams.sphEta2);  // also the time step's viscous term
+    real F = sphF(r);
+    real3 gradW = rAB * F;
+    real3 vAB = sphSub(velA, velB);
+    real vr = dot(sphSub(velA, viscVelB), rAB);
+    real h = cudaParams.sphH;
+    real mu = h * vr / (r2 + cudaParams.sphEta2);  // also the time step's viscous term
 #if PARTICLES_SPH_VISCOSITY
-    float visc = 0.0f;
-    if (vr < 0.0f)
-        visc = -cudaParams.viscAlpha * cudaParams.soundSpeed * mu / (0.5f * (rhoA + rhoB));
-    float term = pressA / (rhoA * rhoA) + pressB / (rhoB * rhoB) + visc;
+    real visc = 0.0f;
+    if (vr < 0.0f)  // (real): alpha c0 in the state's precision, not rounded to float first
+        visc = -(real)cudaParams.viscAlpha * cudaParams.soundSpeed * mu / (0.5f * (rhoA + rhoB));
+    real term = pressA / (rhoA * rhoA) + pressB / (rhoB * rhoB) + visc;
 #else
-    float term = pressA / (rhoA * rhoA) + pressB / (rhoB * rhoB);
+    real term = pressA / (rhoA * rhoA) + pressB / (rhoB * rhoB);
 #endif
     sphAdd(acc, gradW * (-massB * term));
 #if PARTICLES_SPH_LAMINAR
     // laminar viscosity (Lo & Shao 2002, as DualSPHysics): m_B 4 nu_0 (r_AB . grad_A W)
     // / ((rho_A + rho_B)(r^2 + eta^2)) v_AB, with the wall's (mirrored) viscous velocity;
     // a sum term of its own, after the pressure term (the reference's order)
-    float lam = 4.0f * cudaParams.sphLaminarNu * (F * r2) /
-                ((rhoA + rhoB) * (r2 + cudaParams.sphEta2));
+    real lam = 4.0f * (real)cudaParams.sphLaminarNu * (F * r2) /
+               ((rhoA + rhoB) * (r2 + cudaParams.sphEta2));
     sphAdd(acc, sphSub(velA, viscVelB) * (massB * lam));
 #endif
     drho += (sph_acc)(massB * dot(vAB, gradW));
     if (PARTICLES_SPH_DELTA && typeB == SPH_FLUID && cudaParams.deltaSPH > 0.0f) {
-        float c0 = cudaParams.soundSpeed;
-        float rhoH = cudaParams.restDensity * dot(cudaParams.gravity, sphRelPos(posB, posA)) / (c0 * c0);
-        float psi = 2.0f * (rhoB - rhoA - rhoH) * (-F) * r2 / (r2 + cudaParams.sphEta2);
+        real c0 = cudaParams.soundSpeed;
+        real rhoH = cudaParams.restDensity * dot(SPH_GRAVITY, sphRelPos(posB, posA)) / (c0 * c0);
+        real psi = 2.0f * (rhoB - rhoA - rhoH) * (-F) * r2 / (r2 + cudaParams.sphEta2);
         drho += (sph_acc)(cudaParams.deltaSPH * h * c0 * psi * (massB / rhoB));
     }
-    viscDt = fmaxf(viscDt, fabsf(mu));
+    viscDt = sphFmax(viscDt, sphFabs(mu));
 }
 
-__device__ void collideSPHCell(int3 gridPos, uint index, float3 pos, float3 vel, float rho,
-                               float press, const float4 *sortedPos, const float4 *sortedVel,
-                               const float *sortedRho, const float *sortedPress,
-                               const float *sortedMass, const uint *sortedType,
+__device__ void collideSPHCell(int3 gridPos, uint index, real3 pos, real3 vel, real rho,
+                               real press, const real4 *sortedPos, const real4 *sortedVel,
+                               const real *sortedRho, const real *sortedPress,
+                               const real *sortedMass, const uint *sortedType,
                                const uint *cellStart, const uint *cellEnd,
-                               sphAcc3 &acc, sph_acc &drho, float &viscDt)
+                               sphAcc3 &acc, sph_acc &drho, real &viscDt)
 {
     uint gridHash = calcGridHash(gridPos);
     uint startIndex = cellStart[gridHash];
@@ -385,29 +411,29 @@ __device__ void collideSPHCell(int3 gridPos, uint index, float3 pos, float3 vel,
         if (j == index) continue;
 #if PARTICLES_SPH_WALLS
         uint typeB = sortedType[j];
-        float3 viscVelB = make_float3(sortedVel[j]);  // walls: set by wallPressureD
-        float3 velB = typeB == SPH_WALL ? make_float3(0.0f) : viscVelB;
+        real3 viscVelB = make_real3(sortedVel[j]);  // walls: set by wallPressureD
+        real3 velB = typeB == SPH_WALL ? make_real3(0.0f) : viscVelB;
         // a wall particle's mass is rho_w V_w (its volume V_w = m / rho_0 is fixed)
-        float rhoB = sortedRho[j];
-        float massB = typeB == SPH_WALL ? sortedMass[j] * (rhoB / cudaParams.restDensity)
-                                        : sortedMass[j];
+        real rhoB = sortedRho[j];
+        real massB = typeB == SPH_WALL ? sortedMass[j] * (rhoB / cudaParams.restDensity)
+                                       : sortedMass[j];
 #else  // fluid only
         const uint typeB = SPH_FLUID;
-        float3 viscVelB = make_float3(sortedVel[j]);
-        float3 velB = viscVelB;
-        float rhoB = sortedRho[j];
-        float massB = sortedMass[j];
+        real3 viscVelB = make_real3(sortedVel[j]);
+        real3 velB = viscVelB;
+        real rhoB = sortedRho[j];
+        real massB = sortedMass[j];
 #endif
-        collideSPH(pos, make_float3(sortedPos[j]), vel, velB, viscVelB, rho, rhoB, press,
+        collideSPH(pos, make_real3(sortedPos[j]), vel, velB, viscVelB, rho, rhoB, press,
                    sortedPress[j], massB, typeB, acc, drho, viscDt);
     }
 }
 
 // acceleration (with gravity; w = max_j |h v_ij . r_ij / (r_ij^2 + eta^2)| for the time
 // step) and drho/dt of every fluid particle, to the unsorted slot; walls get zeros.
-extern "C" __global__ void collideSPHD(float4 *acc, float *drho, const float4 *sortedPos,
-                                       const float4 *sortedVel, const float *sortedRho,
-                                       const float *sortedPress, const float *sortedMass,
+extern "C" __global__ void collideSPHD(real4 *acc, real *drho, const real4 *sortedPos,
+                                       const real4 *sortedVel, const real *sortedRho,
+                                       const real *sortedPress, const real *sortedMass,
                                        const uint *sortedType, const uint *gridParticleIndex,
                                        const uint *cellStart, const uint *cellEnd,
                                        uint numParticles)
@@ -416,68 +442,68 @@ extern "C" __global__ void collideSPHD(float4 *acc, float *drho, const float4 *s
     if (index >= numParticles) return;
     uint originalIndex = gridParticleIndex[index];
     if (sortedType[index] != SPH_FLUID) {
-        acc[originalIndex] = make_float4(0.0f, 0.0f, 0.0f, 0.0f);
+        acc[originalIndex] = make_real4(0.0f, 0.0f, 0.0f, 0.0f);
         drho[originalIndex] = 0.0f;
         return;
     }
-    float3 pos = make_float3(sortedPos[index]);
-    float3 vel = make_float3(sortedVel[index]);
-    float rho = sortedRho[index];
-    float press = sortedPress[index];
+    real3 pos = make_real3(sortedPos[index]);
+    real3 vel = make_real3(sortedVel[index]);
+    real rho = sortedRho[index];
+    real press = sortedPress[index];
     int3 gridPos = calcGridPos(pos);
     int zr = cudaParams.sphDim == 3 ? 1 : 0;
     sphAcc3 a = {0.0f, 0.0f, 0.0f};
     sph_acc d = 0.0f;
-    float viscDt = 0.0f;
+    real viscDt = 0.0f;
     for (int z = -zr; z <= zr; z++)
         for (int y = -1; y <= 1; y++)
             for (int x = -1; x <= 1; x++)
                 collideSPHCell(gridPos + make_int3(x, y, z), index, pos, vel, rho, press,
                                sortedPos, sortedVel, sortedRho, sortedPress, sortedMass,
                                sortedType, cellStart, cellEnd, a, d, viscDt);
-    float3 g = cudaParams.gravity;
-    acc[originalIndex] = make_float4((float)a.x + g.x, (float)a.y + g.y, (float)a.z + g.z, viscDt);
-    drho[originalIndex] = (float)d;
+    real3 g = SPH_GRAVITY;
+    acc[originalIndex] = make_real4((real)a.x + g.x, (real)a.y + g.y, (real)a.z + g.z, viscDt);
+    drho[originalIndex] = (real)d;
 }
 
 // ---- symplectic integrator (predictor / corrector, as DualSPHysics) -----------
 // predictor: half state from state n and its derivatives (unsorted arrays)
-extern "C" __global__ void sphPredictorD(float4 *posH, float4 *velH, float *rhoH,
-                                         const float4 *pos, const float4 *vel, const float *rho,
-                                         const float4 *acc, const float *drho, const uint *type,
-                                         float halfDt, uint numParticles)
+extern "C" __global__ void sphPredictorD(real4 *posH, real4 *velH, real *rhoH,
+                                         const real4 *pos, const real4 *vel, const real *rho,
+                                         const real4 *acc, const real *drho, const uint *type,
+                                         real halfDt, uint numParticles)
 {
     uint index = blockIdx.x * blockDim.x + threadIdx.x;
     if (index >= numParticles) return;
-    float4 p = pos[index], v = vel[index];
+    real4 p = pos[index], v = vel[index];
     if (type[index] != SPH_FLUID) {
         posH[index] = p;
         velH[index] = v;
         rhoH[index] = rho[index];
         return;
     }
-    float4 a = acc[index];
-    posH[index] = make_float4(p.x + halfDt * v.x, p.y + halfDt * v.y,
-                              sphWrapZ(p.z + halfDt * v.z), p.w);
-    velH[index] = make_float4(v.x + halfDt * a.x, v.y + halfDt * a.y, v.z + halfDt * a.z, v.w);
+    real4 a = acc[index];
+    posH[index] = make_real4(p.x + halfDt * v.x, p.y + halfDt * v.y,
+                             sphWrapZ(p.z + halfDt * v.z), p.w);
+    velH[index] = make_real4(v.x + halfDt * a.x, v.y + halfDt * a.y, v.z + halfDt * a.z, v.w);
     rhoH[index] = rho[index] + halfDt * drho[index];
 }
 
 // corrector: state n+1 from state n and the derivatives at the half state
-extern "C" __global__ void sphCorrectorD(float4 *pos, float4 *vel, float *rho, const float *rhoH,
-                                         const float4 *accH, const float *drhoH, const uint *type,
-                                         float dt, uint numParticles)
+extern "C" __global__ void sphCorrectorD(real4 *pos, real4 *vel, real *rho, const real *rhoH,
+                                         const real4 *accH, const real *drhoH, const uint *type,
+                                         real dt, uint numParticles)
 {
     uint index = blockIdx.x * blockDim.x + threadIdx.x;
     if (index >= numParticles) return;
     if (type[index] != SPH_FLUID) return;
-    float4 p = pos[index], v = vel[index], a = accH[index];
-    float3 vn = make_float3(v.x + dt * a.x, v.y + dt * a.y, v.z + dt * a.z);
-    float hdt = 0.5f * dt;
-    pos[index] = make_float4(p.x + hdt * (v.x + vn.x), p.y + hdt * (v.y + vn.y),
-                             sphWrapZ(p.z + hdt * (v.z + vn.z)), p.w);
-    vel[index] = make_float4(vn, v.w);
-    float eps = -drhoH[index] / rhoH[index] * dt;
+    real4 p = pos[index], v = vel[index], a = accH[index];
+    real3 vn = make_real3(v.x + dt * a.x, v.y + dt * a.y, v.z + dt * a.z);
+    real hdt = 0.5f * dt;
+    pos[index] = make_real4(p.x + hdt * (v.x + vn.x), p.y + hdt * (v.y + vn.y),
+                            sphWrapZ(p.z + hdt * (v.z + vn.z)), p.w);
+    vel[index] = make_real4(vn, v.w);
+    real eps = -drhoH[index] / rhoH[index] * dt;
     rho[index] = rho[index] * (2.0f - eps) / (2.0f + eps);
 }
 
@@ -490,31 +516,31 @@ extern "C" __global__ void sphCorrectorD(float4 *pos, float4 *vel, float *rho, c
 // or, on the corrective step (euler != 0, every N_s steps; the host decides),
 //   v^{n+1} = v^n + dt a^n,            rho^{n+1} = rho^n + dt (drho/dt)^n,
 // which couples the two leapfrog chains again. velM1, rhoM1 then hold v^n, rho^n.
-extern "C" __global__ void sphVerletD(float4 *pos, float4 *vel, float *rho, float4 *velM1,
-                                      float *rhoM1, const float4 *acc, const float *drho,
-                                      const uint *type, float dt, uint euler, uint numParticles)
+extern "C" __global__ void sphVerletD(real4 *pos, real4 *vel, real *rho, real4 *velM1,
+                                      real *rhoM1, const real4 *acc, const real *drho,
+                                      const uint *type, real dt, uint euler, uint numParticles)
 {
     uint index = blockIdx.x * blockDim.x + threadIdx.x;
     if (index >= numParticles) return;
     if (type[index] != SPH_FLUID) return;
-    float4 p = pos[index], v = vel[index], vm = velM1[index], a = acc[index];
-    float r = rho[index], rm = rhoM1[index], dr = drho[index];
-    float halfDt2 = 0.5f * dt * dt;
-    float twoDt = 2.0f * dt;
-    pos[index] = make_float4(p.x + dt * v.x + halfDt2 * a.x, p.y + dt * v.y + halfDt2 * a.y,
-                             sphWrapZ(p.z + dt * v.z + halfDt2 * a.z), p.w);
-    float3 vn;
-    float rn;
+    real4 p = pos[index], v = vel[index], vm = velM1[index], a = acc[index];
+    real r = rho[index], rm = rhoM1[index], dr = drho[index];
+    real halfDt2 = 0.5f * dt * dt;
+    real twoDt = 2.0f * dt;
+    pos[index] = make_real4(p.x + dt * v.x + halfDt2 * a.x, p.y + dt * v.y + halfDt2 * a.y,
+                            sphWrapZ(p.z + dt * v.z + halfDt2 * a.z), p.w);
+    real3 vn;
+    real rn;
     if (euler) {
-        vn = make_float3(v.x + dt * a.x, v.y + dt * a.y, v.z + dt * a.z);
+        vn = make_real3(v.x + dt * a.x, v.y + dt * a.y, v.z + dt * a.z);
         rn = r + dt * dr;
     } else {
-        vn = make_float3(vm.x + twoDt * a.x, vm.y + twoDt * a.y, vm.z + twoDt * a.z);
+        vn = make_real3(vm.x + twoDt * a.x, vm.y + twoDt * a.y, vm.z + twoDt * a.z);
         rn = rm + twoDt * dr;
     }
     velM1[index] = v;
     rhoM1[index] = r;
-    vel[index] = make_float4(vn, v.w);
+    vel[index] = make_real4(vn, v.w);
     rho[index] = rn;
 }
 #endif  // PARTICLES_SPH_VERLET

@@ -14,11 +14,17 @@ import ctypes
 import ctypes.util
 import glob
 import os
+import re
+import shutil
+import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import pytest
 
-from particles.backends.cuda_source import BASE_OPTIONS, kernel_source
+from particles.backends.cuda_source import BASE_OPTIONS, KERNEL_DIR as KERNEL_DIR_NOW, kernel_source
+from particles.backends.flags import FLAGS
 from particles.backends.flags import options as flag_options
 from particles.params import SimParams
 
@@ -90,6 +96,8 @@ def _flag_sets():
             sets.append(flags)
     sets.append({name: 1 for name in OPT_IN_FLAGS})
     sets.append({"PARTICLES_SPH_PERIODIC": 1})  # the periodic slab alone
+    from particles import sph
+    sets.append(dict(sph.model_flags(sph.dambreak(8)), PARTICLES_SPH_FLOAT64=1))  # a float64 state
     return sets
 
 
@@ -132,3 +140,101 @@ def test_the_periodic_code_is_compiled_only_with_its_flag():
         assert period in _entry(ptx["on"], kernel), kernel
     for kernel in ("eosD", "reorderSPHD", "collideD", "integrateD"):
         assert _entry(ptx["on"], kernel) == _entry(ptx["none"], kernel), kernel
+
+
+# -- the float64 state (PARTICLES_SPH_FLOAT64) ---------------------------------------------
+# The last commit before it: its kernels/ are what every float build must still compile to.
+PRE_FLOAT64 = "ceafe7b83c5b238eba946d59bee0a8bcb05d7ac4"
+ROOT = Path(__file__).resolve().parents[1]
+# instructions whose type is f32 / f64 (not register names like %f64)
+F32_OP = re.compile(r"^\s+([a-z][\w.]*\.f32\b[\w.]*)", re.MULTILINE)
+F64_OP = re.compile(r"^\s+([a-z][\w.]*\.f64\b[\w.]*)", re.MULTILINE)
+# what a float64 SPH kernel may still do in f32: load a float parameter, convert it exactly to
+# double, compare it with a constant (P > 0, delta > 0)
+F32_IN_FLOAT64 = re.compile(r"^(ld\.const\.f32|cvt(\.ftz)?\.f64\.f32|setp\.\w+(\.ftz)?\.f32)$")
+SPH_STEP_KERNELS = SPH_KERNELS + ("calcHashD", "reorderDataAndFindCellStartD")
+
+
+def _pre_float64_kernels(tmp_path) -> Path:
+    """kernels/ of PRE_FLOAT64 written to a folder (skip where git or the commit is missing)."""
+    if shutil.which("git") is None:
+        pytest.skip("no git to read the kernels of before the float64 state")
+    names = subprocess.run(["git", "-C", str(ROOT), "ls-tree", "--name-only", PRE_FLOAT64,
+                            "kernels/"], capture_output=True, text=True)
+    if names.returncode != 0:
+        pytest.skip(f"commit {PRE_FLOAT64[:7]} is not in this checkout: {names.stderr.strip()}")
+    out = tmp_path / "kernels"
+    out.mkdir()
+    for name in names.stdout.split():
+        text = subprocess.run(["git", "-C", str(ROOT), "show", f"{PRE_FLOAT64}:{name}"],
+                              check=True, capture_output=True, text=True).stdout
+        (out / Path(name).name).write_text(text)
+    return out
+
+
+def _float_flag_sets():
+    """Flag sets that existed before the float64 state: the built-in scenes', the opt-in and
+    periodic builds of _flag_sets, and every flag at each of its other values alone."""
+    from particles.sph import OPT_IN_FLAGS
+    sets = [s for s in _flag_sets() if not (s or {}).get("PARTICLES_SPH_FLOAT64")]
+    sets.append({k: 1 for k in OPT_IN_FLAGS if k != "PARTICLES_SPH_FLOAT64"})
+    for name, (default, allowed, _what) in FLAGS.items():
+        if name != "PARTICLES_SPH_FLOAT64":
+            sets += [{name: v} for v in allowed if v != default and {name: v} not in sets]
+    return sets
+
+
+def _ptx(kernel_dir, defines) -> str:
+    options = BASE_OPTIONS + flag_options(defines) + CUPY_OPTIONS + ("-arch=compute_90",)
+    rc, log, ptx = nvrtc_compile(kernel_source(kernel_dir=Path(kernel_dir)), options)
+    assert rc == 0, log
+    return ptx
+
+
+def test_the_float_build_is_the_ptx_of_before_the_float64_state(tmp_path):
+    """With PARTICLES_SPH_FLOAT64 at 0 (left out or given) every flag set compiles to the PTX
+    of PRE_FLOAT64's kernels, to the byte: real, real3, real4, make_real*, the sph* math
+    names and the (real) casts are float, float3, float4, the float calls and no-ops there.
+    (When the kernels change on purpose later, this test has done its job: move the pin.)"""
+    before_dir = _pre_float64_kernels(tmp_path)
+    sets = _float_flag_sets()
+    jobs = []
+    for defines in sets:
+        jobs += [(before_dir, defines), (KERNEL_DIR_NOW, defines),
+                 (KERNEL_DIR_NOW, dict(defines or {}, PARTICLES_SPH_FLOAT64=0))]
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # NVRTC releases the GIL
+        ptx = list(pool.map(lambda job: _ptx(*job), jobs))
+    for k, defines in enumerate(sets):
+        before, now, given = ptx[3 * k:3 * k + 3]
+        assert now == before, f"flags {defines}: the float build's PTX changed"
+        assert given == before, f"flags {defines} + PARTICLES_SPH_FLOAT64=0: the PTX changed"
+
+
+def _ops(ptx: str, kernel: str, pattern) -> set:
+    return set(pattern.findall(_entry(ptx, kernel)))
+
+
+@pytest.mark.parametrize("defines", [
+    {"PARTICLES_SPH_FLOAT64": 1},
+    {"PARTICLES_SPH_FLOAT64": 1, "PARTICLES_SPH_LAMINAR": 1, "PARTICLES_SPH_VERLET": 1,
+     "PARTICLES_SPH_PERIODIC": 1}], ids=["float64", "float64+opt-in"])
+def test_the_float64_build_does_the_sph_arithmetic_in_double(defines):
+    """Every kernel the SPH step launches: no f32 arithmetic, no rounding to float; float
+    parameters are only loaded, converted to double exactly and compared with constants."""
+    ptx = _ptx(KERNEL_DIR_NOW, defines)
+    verlet = ("sphVerletD",) if defines.get("PARTICLES_SPH_VERLET") else ()
+    for kernel in SPH_STEP_KERNELS + verlet:
+        f32 = {op for op in _ops(ptx, kernel, F32_OP) if not F32_IN_FLOAT64.match(op)}
+        assert not f32, f"{kernel}: float operations in the float64 build: {sorted(f32)}"
+        assert not any(".f32.f64" in op for op in _ops(ptx, kernel, F64_OP)), kernel
+    for kernel in ("Densidad_updateD", "collideSPHD", "wallPressureD", "sphPredictorD"):
+        assert {"add.rn.f64", "mul.rn.f64"} & _ops(ptx, kernel, F64_OP), kernel
+    # the DEM kernels of the same module stay float
+    assert not _ops(ptx, "collideD", F64_OP) and not _ops(ptx, "integrateD", F64_OP)
+
+
+def test_the_float_build_has_no_double_arithmetic():
+    """Without PARTICLES_SPH_FLOAT64 (and PARTICLES_SPH_ACCUM64) no kernel computes in f64."""
+    ptx = _ptx(KERNEL_DIR_NOW, {"PARTICLES_SPH_LAMINAR": 1, "PARTICLES_SPH_VERLET": 1,
+                                "PARTICLES_SPH_PERIODIC": 1})
+    assert not F64_OP.findall(ptx)

@@ -12,7 +12,8 @@ from particles.backends.flags import options, resolve
 
 
 def _ptx(nvcc, tmp_path, defines):
-    out = tmp_path / ("k" + "".join(options(defines)).replace("-D", "_").replace("=", "") + ".ptx")
+    out = tmp_path / ("k" + "".join(options(defines)).replace("-DPARTICLES", "").replace("=", "")
+                      + ".ptx")
     result = subprocess.run([nvcc, "-ptx", "-arch=sm_90", *BASE_OPTIONS, *options(defines),
                              "-Wno-deprecated-gpu-targets", str(KERNEL_DIR / MAIN_SOURCE),
                              "-o", str(out)], capture_output=True, text=True)

@@ -26,6 +26,8 @@ FLAGS: dict[str, tuple[int, tuple[int, ...], str]] = {
                                         "module (scenes with integrator = 'verlet')"),
     "PARTICLES_SPH_ACCUM64": (0, (0, 1), "SPH neighbour sums accumulated in double (precision "
                                          "'mixed'); 0: in float"),
+    "PARTICLES_SPH_FLOAT64": (0, (0, 1), "the SPH state and all its arithmetic in double "
+                                         "(precision 'float64'; SimParams stays float); 0: float"),
     "PARTICLES_SPH_PERIODIC": (0, (0, 1), "z periodic with period sphPeriodZ: the minimum image "
                                           "in pair separations, the integrators wrap z "
                                           "(scenes with periodic_z = true)"),
