@@ -16,10 +16,12 @@ def hydrostatic_text(*sph_lines: str) -> str:
 
 def random_state(kernel: str = "wendland", dim: int = 3, eos: str = "tait", n: int = 3000,
                  seed: int = 0, wall_fraction: float = 0.2, viscosity: float = 0.05,
-                 delta: float = 0.1, periodic: bool = False):
+                 delta: float = 0.1, periodic: bool = False, real=np.float32):
     """A scene's parameters with particles at random in a box a few supports wide.
     ``periodic``: a 3D slab periodic in z, z at random over the whole period [0, P) (so
-    about half the neighbours lie across the seam); ``ref`` then has the periodic flag."""
+    about half the neighbours lie across the seam); ``ref`` then has the periodic flag.
+    ``real``: the state's dtype; np.float64 draws it in float64 (not float32 values) and
+    gives ``ref`` the flag PARTICLES_SPH_FLOAT64."""
     rng = np.random.default_rng(seed)
     scene = sph.SPHScene(name="random", kind="random", dim=3 if periodic else dim, dx=0.05,
                          kernel=kernel, h_factor=1.3 if kernel != "lucy" else 2.0, eos=eos,
@@ -27,20 +29,23 @@ def random_state(kernel: str = "wendland", dim: int = 3, eos: str = "tait", n: i
                          wall_layers=0, tank_size=(0.0, 0.0, 0.0), periodic_z=periodic)
     dim = scene.dim
     side = 6 * scene.support
-    pos = np.zeros((n, 4), dtype=np.float32)
+    pos = np.zeros((n, 4), dtype=real)
     pos[:, :dim] = rng.uniform(0.0, side, size=(n, dim))
     if periodic:
         pos[:, 2] = rng.uniform(0.0, scene.period_z, size=n)
-        pos[:4, 2] = [0.0, 0.0, np.nextafter(np.float32(scene.period_z), np.float32(0)), 1e-7]
+        pos[:4, 2] = [0.0, 0.0, np.nextafter(real(scene.period_z), real(0)), 1e-7]
     pos[:, 3] = 1.0
-    vel = np.zeros((n, 4), dtype=np.float32)
+    vel = np.zeros((n, 4), dtype=real)
     vel[:, :dim] = rng.normal(0.0, 1.0, size=(n, dim))
-    rho = rng.uniform(950.0, 1050.0, n).astype(np.float32)
-    mass = (rng.uniform(0.9, 1.1, n) * 1000.0 * scene.dx ** dim).astype(np.float32)
+    rho = rng.uniform(950.0, 1050.0, n).astype(real)
+    mass = (rng.uniform(0.9, 1.1, n) * 1000.0 * scene.dx ** dim).astype(real)
     ptype = (rng.uniform(size=n) < wall_fraction).astype(np.uint32)
     origin, cell, sides = sph.grid_for(scene, pos)
     params = sph.sim_params(scene, n, origin, cell, sides)
-    ref = ReferenceBackend({"PARTICLES_SPH_PERIODIC": 1} if periodic else None)
+    flags = {"PARTICLES_SPH_PERIODIC": 1} if periodic else {}
+    if real == np.float64:
+        flags["PARTICLES_SPH_FLOAT64"] = 1
+    ref = ReferenceBackend(flags or None)
     ref.set_parameters(params)
     return {"scene": scene, "params": params, "ref": ref,
             **sorted_state(ref, sides, pos, vel, rho, mass, ptype)}

@@ -6,7 +6,8 @@ the sort is stable, an empty cell has ``cellStart = 0xffffffff``, and collide
 writes each particle's new velocity to its original (unsorted) slot with w = 0.
 The arithmetic is float32, one operation at a time in the kernels' order, so
 that with the module compiled ``--fmad=false`` the GPU and this backend agree
-to the bit.
+to the bit; with PARTICLES_SPH_FLOAT64 the SPH functions (and the hash of their
+positions) do the same operations in float64 (``self.real``).
 """
 from __future__ import annotations
 
@@ -36,6 +37,8 @@ class ReferenceBackend:
         self.defines = dict(defines or {})
         self.options = BASE_OPTIONS + flag_options(self.defines)  # as the cuda module's
         self.flags = resolve(self.defines)
+        # the SPH state's dtype: the kernels' real (float64 with PARTICLES_SPH_FLOAT64)
+        self.real = np.float64 if self.flags["PARTICLES_SPH_FLOAT64"] else _F
 
     # -- memory ---------------------------------------------------------------
     def empty(self, shape, dtype) -> np.ndarray:
@@ -96,11 +99,12 @@ class ReferenceBackend:
         self.calc_hash(grid_particle_hash, grid_particle_index, pos, num_particles)
 
     def calc_grid_pos(self, p: np.ndarray) -> np.ndarray:
-        """floorf((p - worldOrigin) / cellSize) as int32, saturating like CUDA's cvt."""
+        """floorf((p - worldOrigin) / cellSize) as int32, saturating like CUDA's cvt; in
+        float64 with PARTICLES_SPH_FLOAT64 (the kernels' calcGridPos(double3))."""
         params = self.params
-        origin = params.worldOrigin.as_array()
-        cell = params.cellSize.as_array()
-        g = np.floor((p[..., :3].astype(_F) - origin) / cell).astype(np.float64)
+        origin = params.worldOrigin.as_array().astype(self.real)
+        cell = params.cellSize.as_array().astype(self.real)
+        g = np.floor((p[..., :3].astype(self.real) - origin) / cell).astype(np.float64)
         g = np.nan_to_num(g, nan=0.0, posinf=2147483647.0, neginf=-2147483648.0)
         return np.clip(g, -2147483648.0, 2147483647.0).astype(np.int64).astype(np.int32)
 
@@ -210,22 +214,25 @@ class ReferenceBackend:
     # the same hash wrap. Pair terms are float32; the sums over neighbours are
     # accumulated as the kernels do (``_sum``): float32 in their order, or with
     # PARTICLES_SPH_ACCUM64 in float64 (the tests allow 1e-5 relative on
-    # densities and 1e-4 on accelerations between this and the GPU).
+    # densities and 1e-4 on accelerations between this and the GPU). With
+    # PARTICLES_SPH_FLOAT64 all of it is float64 (``real``): state, pair terms,
+    # sums, the parameters converted from their float32 values as the kernels do.
     def _sum(self, i: np.ndarray, terms: np.ndarray, n: int) -> np.ndarray:
         """sum_j of the pair terms into n slots, as the kernels accumulate: float64 with
-        PARTICLES_SPH_ACCUM64 (precision 'mixed'), else float32 added pair by pair in the
-        pairs' order, which is the kernels' (cells z, y, x, then the particles of a cell;
-        np.add.at is sequential and unbuffered)."""
-        if self.flags["PARTICLES_SPH_ACCUM64"]:
+        PARTICLES_SPH_ACCUM64 (precision 'mixed') or PARTICLES_SPH_FLOAT64, else float32
+        added pair by pair in the pairs' order, which is the kernels' (cells z, y, x, then
+        the particles of a cell; np.add.at is sequential and unbuffered; so is bincount)."""
+        if self.flags["PARTICLES_SPH_ACCUM64"] or self.real is np.float64:
             return np.bincount(i, weights=np.asarray(terms, dtype=np.float64), minlength=n)
         out = np.zeros(n, dtype=_F)
         np.add.at(out, i, np.asarray(terms, dtype=_F))
         return out
 
     def _period_z(self):
-        """P of a periodic slab (float32), or None: the kernels' PARTICLES_SPH_PERIODIC
+        """P of a periodic slab (in ``real``), or None: the kernels' PARTICLES_SPH_PERIODIC
         with sphPeriodZ > 0."""
-        period = _F(self.params.sphPeriodZ)
+        real = self.real
+        period = real(self.params.sphPeriodZ)
         return period if self.flags["PARTICLES_SPH_PERIODIC"] and period > 0 else None
 
     def sph_rel_pos(self, d: np.ndarray) -> np.ndarray:
@@ -239,22 +246,24 @@ class ReferenceBackend:
 
     def sph_wrap_z(self, z: np.ndarray) -> np.ndarray:
         """sphWrapZ's twin: z taken back into [worldOrigin.z, worldOrigin.z + P)."""
+        real = self.real
         period = self._period_z()
         if period is None:
             return z
-        origin = _F(self.params.worldOrigin.z)
+        origin = real(self.params.worldOrigin.z)
         with np.errstate(over="ignore", invalid="ignore"):
             return z - period * np.floor((z - origin) / period)
 
     def sph_pairs(self, sorted_pos, cell_start, cell_end, num_particles: int,
                   include_self: bool = True, rows=None, cols=None):
         """(i, j, d, r2) of every pair closer than the support found through the
-        neighbour cells; i, j sorted indices, d = pos_i - pos_j (float32; in a periodic
+        neighbour cells; i, j sorted indices, d = pos_i - pos_j (``real``; in a periodic
         slab its z is the minimum image). ``rows`` / ``cols`` (boolean masks over the
         sorted particles): only the pairs whose i / j they hold, in the same order."""
+        real = self.real
         p = self.params
         n = num_particles
-        pos = sorted_pos[:n, :3].astype(_F)
+        pos = sorted_pos[:n, :3].astype(real)
         zrange = (-1, 0, 1) if p.sphDim == 3 else (0,)
         me = np.arange(n, dtype=np.int64) if rows is None else np.nonzero(rows[:n])[0]
         gp = self.calc_grid_pos(pos[me]).astype(np.int64)
@@ -286,14 +295,14 @@ class ReferenceBackend:
                     jj.append(j if cols is None else wanted[j])
         if not ii:
             e = np.zeros(0, dtype=np.int64)
-            return e, e, np.zeros((0, 3), _F), np.zeros(0, _F)
+            return e, e, np.zeros((0, 3), real), np.zeros(0, real)
         i = np.concatenate(ii)
         j = np.concatenate(jj)
         with np.errstate(over="ignore", invalid="ignore"):  # positions outside the world
             # np.take: the same rows as pos[i], three times faster on many pairs
             d = self.sph_rel_pos(np.take(pos, i, axis=0) - np.take(pos, j, axis=0))
             r2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
-        keep = np.sqrt(r2) < _F(p.sphSupport)
+        keep = np.sqrt(r2) < real(p.sphSupport)
         if not include_self:
             keep &= i != j
         return i[keep], j[keep], d[keep], r2[keep]
@@ -308,63 +317,67 @@ class ReferenceBackend:
         return int(self.params.sphEos) if e < 0 else e
 
     def sph_w(self, r: np.ndarray) -> np.ndarray:
-        """W(r) of the scene's kernel (float32), twin of sphW."""
+        """W(r) of the scene's kernel (``real``), twin of sphW."""
+        real = self.real
         p = self.params
-        h, a = _F(p.sphH), _F(p.sphKernelConst)
-        r = np.asarray(r, dtype=_F)
+        h, a = real(p.sphH), real(p.sphKernelConst)
+        r = np.asarray(r, dtype=real)
         q = r / h
         kernel = self._sph_kernel()
         if kernel == 0:  # Lucy
-            u = _F(1.0) - q
-            w = a * (_F(1.0) + _F(3.0) * q) * (u * u * u)
-            return np.where(~(q < 1), _F(0.0), w).astype(_F)
+            u = real(1.0) - q
+            w = a * (real(1.0) + real(3.0) * q) * (u * u * u)
+            return np.where(~(q < 1), real(0.0), w).astype(real)
         if kernel == 1:  # cubic spline
-            inner = a * (_F(1.0) - _F(1.5) * q * q + _F(0.75) * q * q * q)
-            u = _F(2.0) - q
-            outer = a * _F(0.25) * (u * u * u)
-            return np.where(~(q < 2), _F(0.0), np.where(q < 1, inner, outer)).astype(_F)
-        u = _F(1.0) - _F(0.5) * q  # Wendland C2
-        w = a * (u * u) * (u * u) * (_F(2.0) * q + _F(1.0))
-        return np.where(~(q < 2), _F(0.0), w).astype(_F)
+            inner = a * (real(1.0) - real(1.5) * q * q + real(0.75) * q * q * q)
+            u = real(2.0) - q
+            outer = a * real(0.25) * (u * u * u)
+            return np.where(~(q < 2), real(0.0), np.where(q < 1, inner, outer)).astype(real)
+        u = real(1.0) - real(0.5) * q  # Wendland C2
+        w = a * (u * u) * (u * u) * (real(2.0) * q + real(1.0))
+        return np.where(~(q < 2), real(0.0), w).astype(real)
 
     def sph_f(self, r: np.ndarray) -> np.ndarray:
-        """F(r) = W'(r) / r (float32), twin of sphF: grad_i W_ij = F (r_i - r_j)."""
+        """F(r) = W'(r) / r (``real``), twin of sphF: grad_i W_ij = F (r_i - r_j)."""
+        real = self.real
         p = self.params
-        h, a = _F(p.sphH), _F(p.sphKernelConst)
-        r = np.asarray(r, dtype=_F)
+        h, a = real(p.sphH), real(p.sphKernelConst)
+        r = np.asarray(r, dtype=real)
         q = r / h
         h2 = h * h
         kernel = self._sph_kernel()
         if kernel == 0:
-            u = _F(1.0) - q
-            return np.where(~(q < 1), _F(0.0), _F(-12.0) * a * (u * u) / h2).astype(_F)
+            u = real(1.0) - q
+            return np.where(~(q < 1), real(0.0), real(-12.0) * a * (u * u) / h2).astype(real)
         if kernel == 1:
-            inner = a * (_F(-3.0) + _F(2.25) * q) / h2
-            u = _F(2.0) - q
+            inner = a * (real(-3.0) + real(2.25) * q) / h2
+            u = real(2.0) - q
             with np.errstate(divide="ignore", invalid="ignore"):
-                outer = _F(-0.75) * a * (u * u) / (h2 * q)
-            return np.where(~(q < 2), _F(0.0), np.where(q < 1, inner, outer)).astype(_F)
-        u = _F(1.0) - _F(0.5) * q
-        return np.where(~(q < 2), _F(0.0), _F(-5.0) * a * (u * u * u) / h2).astype(_F)
+                outer = real(-0.75) * a * (u * u) / (h2 * q)
+            return np.where(~(q < 2), real(0.0), np.where(q < 1, inner, outer)).astype(real)
+        u = real(1.0) - real(0.5) * q
+        return np.where(~(q < 2), real(0.0), real(-5.0) * a * (u * u * u) / h2).astype(real)
 
     def sph_pressure(self, rho: np.ndarray) -> np.ndarray:
         """EOS: thesis (2.8) P = Cs^2 (rho - rho_0), or Tait."""
+        real = self.real
         p = self.params
-        rho = np.asarray(rho, dtype=_F)
+        rho = np.asarray(rho, dtype=real)
         if self._sph_eos() == 1:
-            return (_F(p.taitB) * (np.power(rho / _F(p.restDensity), _F(p.taitGamma)) - _F(1.0))
-                    ).astype(_F)
-        c = _F(p.soundSpeed)
-        return (c * c * (rho - _F(p.restDensity))).astype(_F)
+            return (real(p.taitB) * (np.power(rho / real(p.restDensity), real(p.taitGamma))
+                                     - real(1.0))).astype(real)
+        c = real(p.soundSpeed)
+        return (c * c * (rho - real(p.restDensity))).astype(real)
 
     def sph_density_of(self, press: np.ndarray) -> np.ndarray:
+        real = self.real
         p = self.params
-        press = np.asarray(press, dtype=_F)
+        press = np.asarray(press, dtype=real)
         if self._sph_eos() == 1:
-            return (_F(p.restDensity) * np.power(press / _F(p.taitB) + _F(1.0),
-                                                  _F(1.0) / _F(p.taitGamma))).astype(_F)
-        c = _F(p.soundSpeed)
-        return (_F(p.restDensity) + press / (c * c)).astype(_F)
+            return (real(p.restDensity) * np.power(press / real(p.taitB) + real(1.0),
+                                                  real(1.0) / real(p.taitGamma))).astype(real)
+        c = real(p.soundSpeed)
+        return (real(p.restDensity) + press / (c * c)).astype(real)
 
     def sph_reorder(self, sorted_rho, sorted_mass, sorted_type, grid_particle_index, rho, mass,
                     ptype, num_particles: int) -> None:
@@ -376,16 +389,17 @@ class ReferenceBackend:
     def sph_density(self, densidad, kernel_sum, sorted_pos, sorted_mass, sorted_rho,
                     grid_particle_index, cell_start, cell_end, num_particles: int) -> None:
         """Densidad_updateD: sum_j m_j W_ij (self included) and sum_j (m_j/rho_j) W_ij."""
+        real = self.real
         n = num_particles
         i, j, _d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n)
         w = self.sph_w(np.sqrt(r2))
-        mass = sorted_mass[:n].astype(_F)
+        mass = sorted_mass[:n].astype(real)
         dens = self._sum(i, w * mass[j], n)
-        vol = (mass / sorted_rho[:n].astype(_F)).astype(_F)
+        vol = (mass / sorted_rho[:n].astype(real)).astype(real)
         ksum = self._sum(i, w * vol[j], n)
         out = grid_particle_index[:n]
-        densidad[out] = dens.astype(_F)
-        kernel_sum[out] = ksum.astype(_F)
+        densidad[out] = dens.astype(real)
+        kernel_sum[out] = ksum.astype(real)
 
     def sph_eos(self, press, rho, num_particles: int) -> None:
         press[:num_particles] = self.sph_pressure(rho[:num_particles])
@@ -394,6 +408,7 @@ class ReferenceBackend:
                           cell_start, cell_end, num_particles: int) -> None:
         """wallPressureD (Adami et al. 2012), in place on the sorted arrays: wall pressure,
         density and (no-slip) the mirrored velocity for the viscous term."""
+        real = self.real
         if not self.flags["PARTICLES_SPH_WALLS"]:
             return  # the kernel is empty in a build without walls
         n = num_particles
@@ -402,14 +417,14 @@ class ReferenceBackend:
         i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n, rows=ptype == 1,
                                      cols=ptype == 0)
         w = self.sph_w(np.sqrt(r2))
-        g = self.params.gravity.as_array()
+        g = self.params.gravity.as_array().astype(real)
         gd = d[:, 0] * g[0] + d[:, 1] * g[1] + d[:, 2] * g[2]
         sum_w = self._sum(i, w, n)
         sum_p = self._sum(i, sorted_press[j] * w, n)
         sum_g = self._sum(i, sorted_rho[j] * gd * w, n)
         walls = ptype == 1
         with np.errstate(divide="ignore", invalid="ignore"):
-            pw = np.where(sum_w > 0, np.maximum((sum_p + sum_g) / sum_w, 0.0), 0.0).astype(_F)
+            pw = np.where(sum_w > 0, np.maximum((sum_p + sum_g) / sum_w, 0.0), 0.0).astype(real)
         sorted_press[:n][walls] = pw[walls]
         sorted_rho[:n][walls] = self.sph_density_of(pw[walls])
         vw = np.zeros((n, 4), dtype=np.float64)
@@ -418,12 +433,13 @@ class ReferenceBackend:
                 sv = self._sum(i, sorted_vel[j, k] * w, n)
                 with np.errstate(divide="ignore", invalid="ignore"):
                     vw[:, k] = np.where(sum_w > 0, sv / -sum_w, 0.0)
-        sorted_vel[:n][walls] = vw[walls].astype(_F)
+        sorted_vel[:n][walls] = vw[walls].astype(real)
 
     def sph_forces(self, acc, drho, sorted_pos, sorted_vel, sorted_rho, sorted_press, sorted_mass,
                    sorted_type, grid_particle_index, cell_start, cell_end,
                    num_particles: int) -> None:
         """collideSPHD: acceleration (+ gravity; w = the viscous time-step term) and drho/dt."""
+        real = self.real
         p = self.params
         n = num_particles
         ptype = sorted_type[:n]
@@ -433,77 +449,78 @@ class ReferenceBackend:
         F = self.sph_f(r)
         grad = d * F[:, None]
         walls = bool(self.flags["PARTICLES_SPH_WALLS"])
-        visc_vel = sorted_vel[:n, :3].astype(_F)
+        visc_vel = sorted_vel[:n, :3].astype(real)
         vel = visc_vel.copy()
         if walls:
             vel[ptype == 1] = 0.0  # continuity: walls at rest; viscosity: their mirrored velocity
         vij = vel[i] - vel[j]
         wij = visc_vel[i] - visc_vel[j]
         vr = wij[:, 0] * d[:, 0] + wij[:, 1] * d[:, 1] + wij[:, 2] * d[:, 2]
-        h = _F(p.sphH)
-        mu = h * vr / (r2 + _F(p.sphEta2))
-        rho = sorted_rho[:n].astype(_F)
-        press = sorted_press[:n].astype(_F)
-        mass = sorted_mass[:n].astype(_F)
+        h = real(p.sphH)
+        mu = h * vr / (r2 + real(p.sphEta2))
+        rho = sorted_rho[:n].astype(real)
+        press = sorted_press[:n].astype(real)
+        mass = sorted_mass[:n].astype(real)
         # a wall particle's mass is rho_w V_w (its volume V_w = m / rho_0 is fixed)
         if walls:
-            mass = np.where(ptype == 1, mass * (rho / _F(p.restDensity)), mass).astype(_F)
+            mass = np.where(ptype == 1, mass * (rho / real(p.restDensity)), mass).astype(real)
         term = press[i] / (rho[i] * rho[i]) + press[j] / (rho[j] * rho[j])
         if self.flags["PARTICLES_SPH_VISCOSITY"]:
-            visc = np.where(vr < 0, -_F(p.viscAlpha) * _F(p.soundSpeed) * mu /
-                            (_F(0.5) * (rho[i] + rho[j])), _F(0.0)).astype(_F)
+            visc = np.where(vr < 0, -real(p.viscAlpha) * real(p.soundSpeed) * mu /
+                            (real(0.5) * (rho[i] + rho[j])), real(0.0)).astype(real)
             term = term + visc
         pair_acc = grad * (-mass[j] * term)[:, None]
         if self.flags["PARTICLES_SPH_LAMINAR"]:
             # laminar viscosity (Lo & Shao): m_j 4 nu_0 (r_ij . grad W) / ((rho_i + rho_j)
             # (r^2 + eta^2)) v_ij, v_j the wall's mirrored viscous velocity
-            lam = _F(4.0) * _F(p.sphLaminarNu) * (F * r2) / ((rho[i] + rho[j]) *
-                                                              (r2 + _F(p.sphEta2)))
-            lam_acc = (wij * (mass[j] * lam)[:, None]).astype(_F)
+            lam = real(4.0) * real(p.sphLaminarNu) * (F * r2) / ((rho[i] + rho[j]) *
+                                                              (r2 + real(p.sphEta2)))
+            lam_acc = (wij * (mass[j] * lam)[:, None]).astype(real)
             # the kernel adds the pressure term, then the laminar term, pair by pair
             acc_i = np.repeat(i, 2)
-            pair_acc = np.stack([pair_acc.astype(_F), lam_acc], axis=1).reshape(-1, 3)
+            pair_acc = np.stack([pair_acc.astype(real), lam_acc], axis=1).reshape(-1, 3)
         else:
             acc_i = i
         pair_drho = mass[j] * (vij[:, 0] * grad[:, 0] + vij[:, 1] * grad[:, 1] +
                                vij[:, 2] * grad[:, 2])
         if self.flags["PARTICLES_SPH_DELTA"] and p.deltaSPH > 0:
-            c0 = _F(p.soundSpeed)
-            g = p.gravity.as_array()
+            c0 = real(p.soundSpeed)
+            g = p.gravity.as_array().astype(real)
             dji = -d  # sphRelPos(posB, posA): the minimum image is odd, so exactly -d
-            rho_h = _F(p.restDensity) * (g[0] * dji[:, 0] + g[1] * dji[:, 1] + g[2] * dji[:, 2]) \
+            rho_h = real(p.restDensity) * (g[0] * dji[:, 0] + g[1] * dji[:, 1] + g[2] * dji[:, 2]) \
                 / (c0 * c0)
-            psi = _F(2.0) * (rho[j] - rho[i] - rho_h) * (-F) * r2 / (r2 + _F(p.sphEta2))
-            diff = _F(p.deltaSPH) * h * c0 * psi * (mass[j] / rho[j])
-            diff = np.where(ptype[j] == 0, diff, _F(0.0)) if walls else diff
+            psi = real(2.0) * (rho[j] - rho[i] - rho_h) * (-F) * r2 / (r2 + real(p.sphEta2))
+            diff = real(p.deltaSPH) * h * c0 * psi * (mass[j] / rho[j])
+            diff = np.where(ptype[j] == 0, diff, real(0.0)) if walls else diff
             # the kernel adds the continuity term, then the diffusion term, pair by pair
             pair_i = np.repeat(i, 2)
-            pair_drho = np.stack([pair_drho, diff.astype(_F)], axis=1).ravel()
+            pair_drho = np.stack([pair_drho, diff.astype(real)], axis=1).ravel()
         else:
             pair_i = i
-        acc_dtype = np.float64 if self.flags["PARTICLES_SPH_ACCUM64"] else _F
+        acc_dtype = np.float64 if self.flags["PARTICLES_SPH_ACCUM64"] else real
         out = np.zeros((n, 4), dtype=acc_dtype)
         for k in range(3):
             out[:, k] = self._sum(acc_i, pair_acc[:, k], n)
-        out = out.astype(_F)  # the kernel rounds the sum to float, then adds gravity
-        g = p.gravity.as_array().astype(_F)
+        out = out.astype(real)  # the kernel rounds the sum to float, then adds gravity
+        g = p.gravity.as_array().astype(real)
         fluid = ptype == 0
         out[fluid, :3] += g
-        vmax = np.zeros(n, dtype=_F)
+        vmax = np.zeros(n, dtype=real)
         with np.errstate(invalid="ignore"):
-            np.maximum.at(vmax, i, np.abs(mu).astype(_F))
+            np.maximum.at(vmax, i, np.abs(mu).astype(real))
         out[:, 3] = vmax
         dr = self._sum(pair_i, pair_drho, n)
         out[~fluid] = 0.0
         dr[~fluid] = 0.0
         slot = grid_particle_index[:n]
-        acc[slot] = out.astype(_F)
-        drho[slot] = dr.astype(_F)
+        acc[slot] = out.astype(real)
+        drho[slot] = dr.astype(real)
 
     def sph_predictor(self, pos_h, vel_h, rho_h, pos, vel, rho, acc, drho, ptype, half_dt: float,
                       num_particles: int) -> None:
+        real = self.real
         n = num_particles
-        hdt = _F(half_dt)
+        hdt = real(half_dt)
         fluid = ptype[:n] == 0
         pos_h[:n] = pos[:n]
         vel_h[:n] = vel[:n]
@@ -515,25 +532,27 @@ class ReferenceBackend:
 
     def sph_corrector(self, pos, vel, rho, rho_h, acc_h, drho_h, ptype, dt: float,
                       num_particles: int) -> None:
+        real = self.real
         n = num_particles
-        dt = _F(dt)
+        dt = real(dt)
         f = ptype[:n] == 0
         v = vel[:n, :3][f]
         vn = v + dt * acc_h[:n, :3][f]
-        pos[:n, :3][f] = pos[:n, :3][f] + (_F(0.5) * dt) * (v + vn)
+        pos[:n, :3][f] = pos[:n, :3][f] + (real(0.5) * dt) * (v + vn)
         pos[:n, 2][f] = self.sph_wrap_z(pos[:n, 2][f])
         vel[:n, :3][f] = vn
         eps = -drho_h[:n][f] / rho_h[:n][f] * dt
-        rho[:n][f] = rho[:n][f] * (_F(2.0) - eps) / (_F(2.0) + eps)
+        rho[:n][f] = rho[:n][f] * (real(2.0) - eps) / (real(2.0) + eps)
 
     def sph_verlet(self, pos, vel, rho, vel_m1, rho_m1, acc, drho, ptype, dt: float, euler: bool,
                    num_particles: int) -> None:
         """sphVerletD: r += dt v + dt^2/2 a; v = v^{n-1} + 2 dt a, rho = rho^{n-1} + 2 dt drho
         (or, ``euler``, v + dt a and rho + dt drho); vel_m1, rho_m1 <- v^n, rho^n. In place."""
+        real = self.real
         n = num_particles
-        dt = _F(dt)
-        half_dt2 = _F(0.5) * dt * dt
-        two_dt = _F(2.0) * dt
+        dt = real(dt)
+        half_dt2 = real(0.5) * dt * dt
+        two_dt = real(2.0) * dt
         f = ptype[:n] == 0
         p, v, vm, a = pos[:n, :3][f], vel[:n, :3][f], vel_m1[:n, :3][f], acc[:n, :3][f]
         r, rm, dr = rho[:n][f], rho_m1[:n][f], drho[:n][f]
