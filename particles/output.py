@@ -42,7 +42,9 @@ def _data_array(name: str, array: np.ndarray) -> str:
 def write_vtu(path: str | Path, points: np.ndarray, point_data: Mapping[str, np.ndarray]) -> Path:
     """One frame: ``points`` (N, 3) and arrays of N scalars or (N, 3) vectors."""
     path = Path(path)
-    points = np.asarray(points, dtype=np.float32)
+    points = np.asarray(points)  # float32, or float64 from a float64 state
+    if points.dtype != np.float64:
+        points = points.astype(np.float32)
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f"points must have shape (N, 3), got {points.shape}")
     n = len(points)

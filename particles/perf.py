@@ -321,6 +321,8 @@ def array_bytes(*owners, device_only: bool = False) -> int:
             continue
         visited.add(id(obj))
         for value in list(vars(obj).values()) if hasattr(obj, "__dict__") else []:
+            if isinstance(value, type):  # a dtype such as SPHSystem.real, not an array
+                continue
             if hasattr(value, "nbytes") and hasattr(value, "shape") and hasattr(value, "dtype"):
                 if device_only and not type(value).__module__.startswith("cupy"):
                     continue

@@ -66,9 +66,18 @@ DOMAIN_UNITS = {"dem": "dimensionless", "sph": "SI"}
 # host bytes per particle: the reference backend's arrays plus the host copies
 # that initial states and outputs are built from
 HOST_BYTES_PER_PARTICLE = 2 * BYTES_PER_PARTICLE
-# SPH holds about 184 B of state per particle (two states for the predictor-corrector,
+# SPH holds about 196 B of state per particle (two states for the predictor-corrector,
 # sorted copies, densities, masses, types) and builds its lattice in float64
 SPH_HOST_BYTES_PER_PARTICLE = 512
+
+
+def sph_host_bytes_per_particle(precision: str) -> int:
+    """Host bytes per SPH particle: 512, and for a float64 state twice (reference arrays
+    and host copies) the extra of its 8-byte reals."""
+    if precision != "float64":
+        return SPH_HOST_BYTES_PER_PARTICLE
+    from .sph import sph_bytes_per_particle
+    return SPH_HOST_BYTES_PER_PARTICLE + 2 * (sph_bytes_per_particle(8) - sph_bytes_per_particle(4))
 
 
 class SceneError(ValueError):
@@ -494,7 +503,8 @@ def parse_scene(text: str, source: str = "<scene>") -> Scene:
     root.finish()
     scene = dataclasses.replace(scene, seed=seed)
     check_memory(scene.num_particles, f"{source}: the scene's particles",
-                 HOST_BYTES_PER_PARTICLE if model == "dem" else SPH_HOST_BYTES_PER_PARTICLE)
+                 HOST_BYTES_PER_PARTICLE if model == "dem" else
+                 sph_host_bytes_per_particle(scene.sph.precision))
     return scene
 
 
@@ -766,7 +776,8 @@ def _parse_sph(root: _Table, name, description, source, text) -> Scene:
                                       "many steps (default: the measured stable N_s, "
                                       "docs/SPH.md)") if ph.has("verlet_steps") else None
     precision = ph.choice("precision", sphmod.PRECISIONS, preset.get("precision", "float32"),
-                          what="precision ('mixed': float32 with float64 sums)")
+                          what="precision ('mixed': float32 with float64 sums; 'float64': "
+                               "a float64 state)")
     ph.finish()
     every, checkpoint_every = _parse_output(root)
 
@@ -800,7 +811,7 @@ def _parse_sph(root: _Table, name, description, source, text) -> Scene:
     n = n_fluid + n_wall
     _check_count(n, f"{source}: [[block]] 1 (fluid and wall particles)")
     check_memory(n, f"{source}: [[block]] 1 spacing = {dx:g} ({n} particles)",
-                 SPH_HOST_BYTES_PER_PARTICLE)
+                 sph_host_bytes_per_particle(precision))
     try:
         sphmod.grid_for(scene_sph, np.array([[0.0, 0.0, 0.0, 1.0],
                                             [*[v + layers * dx for v in pad(tank if layers

@@ -8,7 +8,8 @@ ParticleSystem or an SPHSystem) and gives both the same face for
   count what has been done;
 - ``fields()`` is what a frame holds: points (N, 3) and the point arrays
   ``velocity`` (N, 3), ``density`` and ``pressure`` (N,) (a DEM scene has no
-  density or pressure: zero arrays, so every frame has the same arrays);
+  density or pressure: zero arrays, so every frame has the same arrays), in
+  the state's dtype (float64 for an SPH scene of precision "float64");
 - ``diagnostics()`` is one CSV row: time, dt, kinetic energy, largest speed,
   density min/mean/max, particles lost (outside the domain or not finite);
 - ``save_checkpoint`` / ``load_checkpoint``: an .npz with everything the
@@ -111,10 +112,10 @@ class Simulation:
             zero = np.zeros(len(pos), dtype=np.float32)
             return pos[:, :3].copy(), {"velocity": vel[:, :3].copy(), "density": zero,
                                        "pressure": zero.copy()}
-        st = self.system.host_state()
+        st = self.system.host_state()  # in the state's dtype: a float64 state gives float64 frames
         return st["pos"][:, :3].copy(), {
-            "velocity": st["vel"][:, :3].copy(), "density": st["rho"].astype(np.float32),
-            "pressure": np.asarray(st["press"], dtype=np.float32),
+            "velocity": st["vel"][:, :3].copy(), "density": st["rho"].copy(),
+            "pressure": np.asarray(st["press"], dtype=st["rho"].dtype),
             "type": np.asarray(st["type"], dtype=np.int32)}
 
     def lost(self, points: np.ndarray) -> int:
@@ -213,6 +214,9 @@ class Simulation:
             b, xp = s.backend, s.backend.xp
             for name, key in (("pos", "position"), ("vel", "velocity"), ("rho", "density"),
                               ("mass", "mass"), ("ptype", "ptype")):
+                if data[key].dtype != getattr(s, name).dtype:  # stored bits, restored as they are
+                    raise CheckpointError(f"checkpoint {path}: {key} is {data[key].dtype}, this "
+                                          f"run's state is {getattr(s, name).dtype}")
                 getattr(s, name)[...] = xp.asarray(data[key])
             if s.scene.integrator == "verlet":
                 s.vel_h[...] = xp.asarray(data["velocity_prev"])

@@ -43,17 +43,25 @@ VERLET_CORRECTIVE_EVERY = 40
 # edge) and run at 0.6 and below, so N_s defaults to the largest with delta CFL N_s <= 0.6.
 VERLET_DIFFUSION_BUDGET = 0.6
 # "float32": state, pair terms and neighbour sums in float; "mixed": the same with the
-# neighbour sums accumulated in double (PARTICLES_SPH_ACCUM64). A float64 state is not built.
-PRECISIONS = ("float32", "mixed")
+# neighbour sums accumulated in double (PARTICLES_SPH_ACCUM64); "float64": the state and all
+# its arithmetic in double (PARTICLES_SPH_FLOAT64; the parameters stay float constants).
+PRECISIONS = ("float32", "mixed", "float64")
 # the SPH model flags whose default is 0 (compiled only for the scenes that use them)
 OPT_IN_FLAGS = tuple(name for name, (default, _, _) in FLAGS.items()
                      if name.startswith("PARTICLES_SPH_") and default == 0)
 # a periodic slab spans this many grid cells in z: -1, 0, +1 must be three distinct cells
 PERIODIC_CELLS_Z = 4
 MAX_GRID_CELLS = 2 ** 24
-# device bytes per particle of SPHSystem: 8 float4 arrays (pos, vel, their half-step and
-# sorted copies, acc, acc_h), 11 float and 6 uint32 arrays (rho, mass, press, ..., radix scratch)
-SPH_BYTES_PER_PARTICLE = 8 * 16 + 11 * 4 + 6 * 4
+
+
+def sph_bytes_per_particle(real_bytes: int = 4) -> int:
+    """Device bytes per particle of SPHSystem with ``real_bytes``-byte reals (4, or 8 for
+    precision "float64"): 8 real4 arrays (pos, vel, their half-step and sorted copies, acc,
+    acc_h), 11 real and 6 uint32 arrays (rho, mass, press, ..., radix scratch)."""
+    return 8 * 4 * real_bytes + 11 * real_bytes + 6 * 4
+
+
+SPH_BYTES_PER_PARTICLE = sph_bytes_per_particle(4)  # float32 and mixed
 
 
 class SPHDivergence(RuntimeError):
@@ -162,6 +170,11 @@ class SPHScene:
     def viscous_dt(self) -> float:
         """0.125 h^2 / nu_0: the explicit limit of the laminar term (inf without one)."""
         return 0.125 * self.h ** 2 / self.laminar_nu if self.laminar_nu > 0 else math.inf
+
+
+def state_dtype(scene: SPHScene) -> type:
+    """The dtype of a scene's state arrays: np.float64 for precision "float64", else float32."""
+    return np.float64 if scene.precision == "float64" else np.float32
 
 
 def kernel_constant(kernel: str, dim: int, h: float) -> float:
@@ -321,10 +334,10 @@ def hydrostatic_mass(depth, scene: SPHScene) -> np.ndarray:
 # -- particles -----------------------------------------------------------------
 @dataclass
 class Particles:
-    pos: np.ndarray      # (N, 4) float32
-    vel: np.ndarray      # (N, 4) float32
-    rho: np.ndarray      # (N,) float32
-    mass: np.ndarray     # (N,) float32
+    pos: np.ndarray      # (N, 4) state_dtype: float32, float64 for precision "float64"
+    vel: np.ndarray      # (N, 4) state_dtype
+    rho: np.ndarray      # (N,) state_dtype
+    mass: np.ndarray     # (N,) state_dtype
     ptype: np.ndarray    # (N,) uint32: 0 fluid, 1 wall
     layer: np.ndarray    # (N,) int32: fluid row from the top (0 = top), -1 for walls
     info: dict = field(default_factory=dict)
@@ -384,14 +397,15 @@ def build_particles(scene: SPHScene) -> Particles:
         if scene.periodic_z:
             walls = _extrude_z(walls, scene.period_layers, dx)
     n_f, n_w = len(fluid), len(walls)
-    pos = np.zeros((n_f + n_w, 4), dtype=np.float32)
+    real = state_dtype(scene)  # a float64 state starts from the float64 lattice, unrounded
+    pos = np.zeros((n_f + n_w, 4), dtype=real)
     pos[:n_f, :3] = fluid
     pos[n_f:, :3] = walls
     pos[:, 3] = 1.0
-    rho = np.empty(n_f + n_w, dtype=np.float32)
+    rho = np.empty(n_f + n_w, dtype=real)
     rho[:n_f] = rho_f
     rho[n_f:] = scene.rest_density
-    mass = np.empty(n_f + n_w, dtype=np.float32)
+    mass = np.empty(n_f + n_w, dtype=real)
     mass[:n_f] = mass_f
     mass[n_f:] = scene.rest_density * dx ** d
     ptype = np.zeros(n_f + n_w, dtype=np.uint32)
@@ -502,7 +516,7 @@ def check_scene(scene: SPHScene) -> None:
                          f"{scene.verlet_steps!r}")
     if scene.precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {PRECISIONS}, got {scene.precision!r} "
-                         f"('mixed': float32 with float64 sums; a float64 state is not built)")
+                         f"('mixed': float32 with float64 sums; 'float64': a float64 state)")
     if scene.density_mode not in DENSITY_MODES:
         raise ValueError(f"density_mode must be one of {DENSITY_MODES}, "
                          f"got {scene.density_mode!r}")
@@ -570,6 +584,7 @@ def model_flags(scene: SPHScene) -> dict[str, int]:
             "PARTICLES_SPH_LAMINAR": int(scene.laminar_nu > 0),
             "PARTICLES_SPH_VERLET": int(scene.integrator == "verlet"),
             "PARTICLES_SPH_ACCUM64": int(scene.precision == "mixed"),
+            "PARTICLES_SPH_FLOAT64": int(scene.precision == "float64"),
             "PARTICLES_SPH_PERIODIC": int(scene.periodic_z)}
 
 
@@ -591,6 +606,9 @@ def check_flags(scene: SPHScene, defines: dict | None) -> dict[str, int]:
     if need["PARTICLES_SPH_ACCUM64"] and not flags["PARTICLES_SPH_ACCUM64"]:
         problems.append(f"PARTICLES_SPH_ACCUM64=0 but the scene's precision is "
                         f"{scene.precision!r}")
+    if flags["PARTICLES_SPH_FLOAT64"] != need["PARTICLES_SPH_FLOAT64"]:  # the state's dtype
+        problems.append(f"PARTICLES_SPH_FLOAT64={flags['PARTICLES_SPH_FLOAT64']} but the "
+                        f"scene's precision is {scene.precision!r} (1 for 'float64' only)")
     if problems:
         raise ValueError(f"model flags do not fit scene {scene.name!r}: " + "; ".join(problems))
     return flags
@@ -606,6 +624,8 @@ class SPHSystem(OnBackend):
     sphVerletD (one evaluation per step instead of two). Each step reads back two numbers for the time step and checks
     the state (densities in [0.5, 1.5] rho_0, finite, inside the grid); a
     violation raises SPHDivergence with the step, the particle and the value.
+    The state arrays are of dtype ``real``: float32, or float64 for precision
+    "float64" (PARTICLES_SPH_FLOAT64); host_state and checkpoints keep it.
     """
 
     def __init__(self, scene: SPHScene, backend: str = "auto", check_every: int = 1,
@@ -616,6 +636,7 @@ class SPHSystem(OnBackend):
                 or None
         self.flags = check_flags(scene, defines)
         self.scene = scene
+        self.real = state_dtype(scene)  # the flags agree (check_flags)
         self.particles = build_particles(scene)
         parts = self.particles
         self.n = n = parts.n
@@ -637,11 +658,12 @@ class SPHSystem(OnBackend):
         self.rho_initial = self.rho.copy() if scene.static else None
         self.acc, self.acc_h = xp.zeros_like(self.pos), xp.zeros_like(self.pos)
         self.drho, self.drho_h = xp.zeros_like(self.rho), xp.zeros_like(self.rho)
-        self.sorted_pos, self.sorted_vel = b.empty((n, 4), np.float32), b.empty((n, 4), np.float32)
-        self.sorted_rho, self.sorted_mass = b.empty(n, np.float32), b.empty(n, np.float32)
-        self.sorted_press = b.empty(n, np.float32)
+        real = self.real
+        self.sorted_pos, self.sorted_vel = b.empty((n, 4), real), b.empty((n, 4), real)
+        self.sorted_rho, self.sorted_mass = b.empty(n, real), b.empty(n, real)
+        self.sorted_press = b.empty(n, real)
         self.sorted_type = b.empty(n, np.uint32)
-        self.densidad, self.kernel_sum = b.empty(n, np.float32), b.empty(n, np.float32)
+        self.densidad, self.kernel_sum = b.empty(n, real), b.empty(n, real)
         self.hash, self.index = b.empty(n, np.uint32), b.empty(n, np.uint32)
         self.cell_start = xp.full(self.num_cells, 0xFFFFFFFF, dtype=np.uint32)
         self.cell_end = xp.zeros(self.num_cells, dtype=np.uint32)
@@ -654,17 +676,23 @@ class SPHSystem(OnBackend):
         # the grid's bounds for the check, on the backend once (a periodic z cannot leave)
         hi = np.array(self.origin) + np.array(self.sides) * self.cell
         k = 2 if scene.periodic_z else 3
-        self._grid_lo = xp.asarray(np.asarray(self.origin, dtype=np.float32)[:k])
-        self._grid_hi = xp.asarray(hi.astype(np.float32)[:k])
+        self._grid_lo = xp.asarray(np.asarray(self.origin, dtype=real)[:k])
+        self._grid_hi = xp.asarray(hi.astype(real)[:k])
+
+    @property
+    def bytes_per_particle(self) -> int:
+        """Device bytes per particle of this system's arrays (8-byte reals for float64)."""
+        return sph_bytes_per_particle(np.dtype(self.real).itemsize)
 
     def _check_memory(self) -> None:
         from .system import _available_memory
-        need = self.n * SPH_BYTES_PER_PARTICLE + self.num_cells * 8
+        per = self.bytes_per_particle
+        need = self.n * per + self.num_cells * 8
         have, where = _available_memory(self._backend)
         if need > have:
             raise MemoryError(f"scene {self.scene.name!r}: {self.n} particles on a {self.sides} "
                               f"grid need {need / 2**30:.2f} GiB of {where} "
-                              f"({SPH_BYTES_PER_PARTICLE} B per particle); only "
+                              f"({per} B per particle); only "
                               f"{have / 2**30:.2f} GiB are free: lower the resolution")
 
     # -- pieces ------------------------------------------------------------------
@@ -744,7 +772,7 @@ class SPHSystem(OnBackend):
             b.sph_corrector(self.pos, self.vel, self.rho, self.rho_h, self.acc_h, self.drho_h,
                             self.ptype, dt, n)
         if self.time < self.scene.settle_time:  # relaxation: damp the velocities (walls are 0)
-            self.vel[:, :3] *= np.float32(math.exp(-dt / self.scene.settle_tau))
+            self.vel[:, :3] *= self.real(math.exp(-dt / self.scene.settle_tau))
         self.steps += 1
         self.time += dt
         self.last_dt = dt
@@ -812,10 +840,12 @@ class SPHSystem(OnBackend):
 
     # -- host views -------------------------------------------------------------
     def xp_array(self, a) -> object:
-        """A float32 array of the backend (device memory on the GPU)."""
-        return self._backend.xp.asarray(np.ascontiguousarray(a, dtype=np.float32))
+        """An array of the backend in the state's dtype (device memory on the GPU)."""
+        return self._backend.xp.asarray(np.ascontiguousarray(a, dtype=self.real))
 
     def host_state(self) -> dict:
+        """Host copies of the state in its own dtype (float64 for precision "float64"):
+        pos, vel, rho, press (the EOS of rho, in the same precision), type, layer."""
         b = self._backend
         rho = b.to_host(self.rho)
         press = _host_pressure(self.params, rho)
@@ -825,6 +855,6 @@ class SPHSystem(OnBackend):
 
 def _host_pressure(params: SimParams, rho: np.ndarray) -> np.ndarray:
     from .backends.reference import ReferenceBackend
-    ref = ReferenceBackend()
+    ref = ReferenceBackend({"PARTICLES_SPH_FLOAT64": int(rho.dtype == np.float64)})
     ref.set_parameters(params)
     return ref.sph_pressure(rho)

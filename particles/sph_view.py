@@ -61,7 +61,8 @@ class SPHView:
         self.sph.backend.synchronize()
 
     def get_array(self, name: str) -> np.ndarray:
-        """"position" in view coordinates (the box), "velocity" in m/s; (N, 4) float32."""
+        """"position" in view coordinates (the box), "velocity" in m/s; (N, 4) float32
+        whatever the state's precision (what OpenGL draws; host_state keeps float64)."""
         b = self.sph.backend
         if name == "position":
             pos = b.to_host(self.sph.pos).astype(np.float64)

@@ -65,7 +65,7 @@ def validate_thesis(backend: str = "auto") -> dict:
     raw = b.to_host(dens).astype(np.float64)
     shepard = raw / b.to_host(ksum).astype(np.float64)
     # pressures with the thesis's EOS kernel (2.8), on the backend
-    press = b.empty(system.n, np.float32)
+    press = b.empty(system.n, system.real)
     b.sph_eos(press, system.xp_array(shepard), system.n)
     p_corr = b.to_host(press).astype(np.float64)
     b.sph_eos(press, system.xp_array(raw), system.n)

@@ -15,10 +15,10 @@ simulated second.
 The sweep is one factor at a time around a baseline (Wendland C2, continuity density,
 the first integrator sph.INTEGRATORS lists, CFL 0.2, float32) at each resolution of
 --levels (default 10, 20, 40, 80: each twice as fine): kernel (Lucy with the same
-support, cubic spline), density (summation), precision ('mixed'; a float64 state is not
-built and is listed as skipped), every other integrator, CFL 0.1 and 0.4. The three
-quality presets (sph.QUALITY_PRESETS, relative to the resolution --levels[1]) are
-always measured, and the script says whether each lies on the measured Pareto front.
+support, cubic spline), density (summation), precision ('mixed', 'float64'), every other
+integrator, CFL 0.1 and 0.4. The three quality presets (sph.QUALITY_PRESETS, relative to
+the resolution --levels[1]) are always measured, and the script says whether each lies
+on the measured Pareto front.
 
 Points run in priority order (baselines coarse to fine but the finest, the presets, the
 finest baseline, the variants at the middle resolutions, then at the coarsest and the finest); a point whose estimated
@@ -54,7 +54,7 @@ CFLS = (0.1, 0.4)
 KERNEL_VARIANTS = ("lucy", "cubic")
 PRECISION_VARIANTS = ("mixed", "float64")
 # a variant's cost relative to the baseline's, for the budget's estimates only
-COST_GUESS = {"summation": 1.3, "mixed": 1.15}
+COST_GUESS = {"summation": 1.3, "mixed": 1.15, "float64": 1.5}
 
 
 @dataclass
@@ -347,7 +347,8 @@ def doc_text(points, meta, stem, has_plot) -> str:
          "time around the baseline (Wendland C2, continuity + delta-SPH, "
          f"{meta['integrators'][0]}, CFL 0.2, float32); Lucy runs at twice h_factor (the same "
          "support). `mixed` = float32 state and pair terms, neighbour sums in float64 "
-         "(PARTICLES_SPH_ACCUM64); a float64 state is not built. Front = the Pareto front "
+         "(PARTICLES_SPH_ACCUM64); `float64` = the state and all its arithmetic in float64 "
+         "(PARTICLES_SPH_FLOAT64; parameters float constants). Front = the Pareto front "
          "(no other point both cheaper and more accurate), marked **F**. `summation` is the "
          "plain sum rho_i = sum_j m_j W_ij (free-surface particles miss part of their "
          "support, hence its larger error near the surface).", ""]
@@ -504,7 +505,7 @@ def main(argv=None) -> int:
             used = time.perf_counter() - start
             left = args.seconds - used
             if pt.precision not in sph.PRECISIONS:
-                pt.status = f"skipped: precision {pt.precision!r} is not built (state is float32)"
+                pt.status = f"skipped: precision {pt.precision!r} is not one of {sph.PRECISIONS}"
                 continue
             est = estimate(pt, points, args.time_scale)
             if est is not None and est > left:

@@ -208,7 +208,7 @@ def run_sph(case: Case, backend: str, seconds: float, save=None) -> dict:
                    setup_s=time.perf_counter() - t0, backend=s.backend_note,
                    array_bytes=perf.array_bytes(s, device_only=backend == "cuda"),
                    pool_bytes=None if used0 is None else used1 - used0,
-                   model_bytes_per_particle=sph.SPH_BYTES_PER_PARTICLE)
+                   model_bytes_per_particle=s.bytes_per_particle)
     except Exception as exc:  # noqa: BLE001
         out["error"] = _error(exc)
         return out

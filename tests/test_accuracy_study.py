@@ -29,7 +29,7 @@ def test_the_study_runs_small_and_writes_its_table(tmp_path, capsys):
     assert {p["case"] for p in points} == {"hydrostatic", "dambreak"}
     ok = [p for p in points if p["status"] == "ok"]
     assert len(ok) >= 20 and all(p["error"] >= 0 and p["cost_s_per_simulated_s"] > 0 for p in ok)
-    assert any(p["status"].startswith("skipped: precision 'float64'") for p in points)
+    assert {p["precision"] for p in ok} == {"float32", "mixed", "float64"}  # float64 is built
     assert all(data["pareto"][case] for case in ("hydrostatic", "dambreak"))
     assert len(data["preset_verdicts"]) == 6
     doc = (tmp_path / "ACCURACY.md").read_text()

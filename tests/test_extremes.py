@@ -104,7 +104,8 @@ def _refusals():
         "SPH kernel": (lambda: sph.check_scene(sph.hydrostatic(6).replace(kernel="gauss")),
                        ValueError, ["kernel", "'gauss'", "'lucy', 'cubic', 'wendland'"]),
         "SPH precision": (lambda: sph.check_scene(sph.hydrostatic(6).replace(
-            precision="float64")), ValueError, ["precision", "'float64'", "'float32', 'mixed'"]),
+            precision="float16")), ValueError, ["precision", "'float16'",
+                                                "'float32', 'mixed', 'float64'"]),
         "quality": (lambda: sph.apply_quality(sph.hydrostatic(6), "best"), ValueError,
                     ["quality", "'best'", "'fast', 'balanced', 'accurate'"]),
         "cfl": (lambda: sph.check_scene(sph.hydrostatic(6).replace(cfl=0.9)), ValueError,

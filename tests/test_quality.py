@@ -74,8 +74,8 @@ def test_a_scene_file_names_a_preset(tmp_path):
 @pytest.mark.parametrize("key, value, words", [
     ("quality", '"best"', ["[sph] quality = 'best'", "unknown quality preset",
                            "'fast', 'balanced', 'accurate'"]),
-    ("precision", '"float64"', ["[sph] precision = 'float64'", "unknown precision",
-                                "'float32', 'mixed'"]),
+    ("precision", '"float16"', ["[sph] precision = 'float16'", "unknown precision",
+                                "'float32', 'mixed', 'float64'"]),
     ("quality", "3", ["[sph] quality = 3", "must be a string"]),
 ])
 def test_bad_preset_or_precision_in_a_file_is_one_line_and_status_2(tmp_path, capsys, key,
@@ -91,9 +91,9 @@ def test_bad_preset_or_precision_in_a_file_is_one_line_and_status_2(tmp_path, ca
 
 
 def test_precision_is_validated_by_the_scene_and_the_flags():
-    with pytest.raises(ValueError, match=r"precision must be one of \('float32', 'mixed'\), "
-                                         r"got 'float64'"):
-        sph.check_scene(sph.hydrostatic(10).replace(precision="float64"))
+    with pytest.raises(ValueError, match=r"precision must be one of \('float32', 'mixed', "
+                                         r"'float64'\), got 'float16'"):
+        sph.check_scene(sph.hydrostatic(10).replace(precision="float16"))
     mixed = sph.hydrostatic(10).replace(precision="mixed")
     with pytest.raises(ValueError, match="PARTICLES_SPH_ACCUM64=0 but the scene's precision"):
         sph.check_flags(mixed, {"PARTICLES_SPH_ACCUM64": 0})
@@ -117,13 +117,13 @@ def test_float64_sums_are_closer_to_the_exact_sums():
 
 
 @pytest.mark.parametrize("arch", ["sm_90", "sm_75"])
-def test_the_mixed_precision_kernels_compile_without_warnings(nvcc, tmp_path, arch):
+@pytest.mark.parametrize("precision", ["mixed", "float64"])
+def test_the_mixed_and_float64_kernels_compile_without_warnings(nvcc, tmp_path, arch, precision):
     import subprocess
 
     from particles.backends.cuda_source import BASE_OPTIONS, KERNEL_DIR, MAIN_SOURCE
-    from particles.scene import load_scene
-    flags = dict(load_scene("dambreak").model_flags(), PARTICLES_SPH_ACCUM64=1)
-    out = tmp_path / "mixed.ptx"
+    flags = sph.model_flags(sph.dambreak(8).replace(precision=precision))
+    out = tmp_path / f"{precision}.ptx"
     result = subprocess.run(
         [nvcc, "-ptx", f"-arch={arch}", *BASE_OPTIONS, "-Xcudafe", "--display_error_number",
          "-Wno-deprecated-gpu-targets", *[f"-D{k}={v}" for k, v in sorted(flags.items())],

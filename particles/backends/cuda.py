@@ -23,6 +23,7 @@ except ImportError as exc:  # pragma: no cover - exercised on machines without c
 from ..params import SimParams
 from .cuda_source import BASE_OPTIONS, kernel_source
 from .flags import options as flag_options
+from .flags import resolve
 
 # launch shapes of the sample
 HASH_BLOCK = 256
@@ -292,6 +293,8 @@ class CudaBackend:
                  params_bytes: int | None = None):
         self.defines = dict(defines or {})
         self.options = BASE_OPTIONS + flag_options(self.defines)
+        # the SPH kernels' real (their arrays' dtype and their time step's type)
+        self.real = np.float64 if resolve(self.defines)["PARTICLES_SPH_FLOAT64"] else np.float32
         self.module = load_module(defines, kernel_dir)
         self._params = SimParams()
         self._params_symbol = self.module.get_global("cudaParams")
@@ -348,6 +351,7 @@ class CudaBackend:
                                            np.float32(delta_time), np.uint32(num_particles)))
 
     def calc_hash(self, grid_particle_hash, grid_particle_index, pos, num_particles: int) -> None:
+        self._check_real("calcHashD", (pos,))
         blocks, threads = _blocks(num_particles, HASH_BLOCK)
         self._f["calcHashD"]((blocks,), (threads,), (grid_particle_hash, grid_particle_index, pos,
                                                      np.uint32(num_particles)))
@@ -358,6 +362,7 @@ class CudaBackend:
     def reorder_data_and_find_cell_start(self, cell_start, cell_end, sorted_pos, sorted_vel,
                                          grid_particle_hash, grid_particle_index, old_pos,
                                          old_vel, num_particles: int, num_cells: int) -> None:
+        self._check_real("reorderDataAndFindCellStartD", (sorted_pos, sorted_vel, old_pos, old_vel))
         cell_start[:num_cells].fill(0xFFFFFFFF)  # a memset kernel, as the sample's cudaMemset
         blocks, threads = _blocks(num_particles, REORDER_BLOCK)
         self._f["reorderDataAndFindCellStartD"](
@@ -390,8 +395,17 @@ class CudaBackend:
             f = self._f[name] = self.module.get_function(name)
         return f
 
+    def _check_real(self, name: str, args) -> None:
+        """Refuse a float array of another dtype than the module's real (the kernel would
+        misread its bytes): float32, float64 with PARTICLES_SPH_FLOAT64=1."""
+        for a in args:
+            if isinstance(a, cp.ndarray) and a.dtype.kind == "f" and a.dtype != self.real:
+                raise TypeError(f"{name} of this module takes {np.dtype(self.real).name} arrays "
+                                f"(PARTICLES_SPH_FLOAT64={int(self.real is np.float64)}), got "
+                                f"{a.dtype}")
 
     def _launch(self, name: str, n: int, args, block: int = 256) -> None:
+        self._check_real(name, args)
         blocks, threads = _blocks(n, block)
         self._kernel(name)((blocks,), (threads,), args)
 
@@ -429,18 +443,18 @@ class CudaBackend:
     def sph_predictor(self, pos_h, vel_h, rho_h, pos, vel, rho, acc, drho, ptype, half_dt: float,
                       num_particles: int) -> None:
         self._launch("sphPredictorD", num_particles,
-                     (pos_h, vel_h, rho_h, pos, vel, rho, acc, drho, ptype, np.float32(half_dt),
+                     (pos_h, vel_h, rho_h, pos, vel, rho, acc, drho, ptype, self.real(half_dt),
                       np.uint32(num_particles)))
 
     def sph_corrector(self, pos, vel, rho, rho_h, acc_h, drho_h, ptype, dt: float,
                       num_particles: int) -> None:
         self._launch("sphCorrectorD", num_particles,
-                     (pos, vel, rho, rho_h, acc_h, drho_h, ptype, np.float32(dt),
+                     (pos, vel, rho, rho_h, acc_h, drho_h, ptype, self.real(dt),
                       np.uint32(num_particles)))
 
     def sph_verlet(self, pos, vel, rho, vel_m1, rho_m1, acc, drho, ptype, dt: float, euler: bool,
                    num_particles: int) -> None:
         """sphVerletD (in the module only with the model flag PARTICLES_SPH_VERLET=1)."""
         self._launch("sphVerletD", num_particles,
-                     (pos, vel, rho, vel_m1, rho_m1, acc, drho, ptype, np.float32(dt),
+                     (pos, vel, rho, vel_m1, rho_m1, acc, drho, ptype, self.real(dt),
                       np.uint32(1 if euler else 0), np.uint32(num_particles)))
