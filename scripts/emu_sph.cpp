@@ -1,4 +1,5 @@
-// Host emulation of the SPH kernels (kernels/sph_kernel_impl.cuh) for machines
+// Host emulation of the SPH kernels (kernels/sph_kernel_impl.cuh, and the hash and reorder
+// of particles_kernel_impl.cuh that the SPH step launches) for machines
 // without a GPU: the device code compiled by g++ with minimal stand-ins for the
 // CUDA built-ins, one "thread" per call (scripts/emu_sph.py drives it through
 // ctypes). Not a substitute for the GPU tests; a check of the kernels' logic.
@@ -13,14 +14,17 @@
 #define __forceinline__ inline
 #define __shared__
 #define __syncthreads()
+#define __align__(n) alignas(n)
 
 typedef unsigned int uint;
 struct float3 { float x, y, z; };
 struct float4 { float x, y, z, w; };
+struct double3 { double x, y, z; };  // -DPARTICLES_SPH_FLOAT64=1: the double state
 struct int3 { int x, y, z; };
 struct uint3 { uint x, y, z; };
 inline float3 make_float3(float x, float y, float z) { return {x, y, z}; }
 inline float4 make_float4(float x, float y, float z, float w) { return {x, y, z, w}; }
+inline double3 make_double3(double x, double y, double z) { return {x, y, z}; }
 inline int3 make_int3(int x, int y, int z) { return {x, y, z}; }
 inline uint __umul24(uint a, uint b) { return a * b; }
 #include <math.h>
@@ -33,4 +37,12 @@ uint3 blockIdx = {0, 0, 0}, threadIdx = {0, 0, 0}, blockDim = {1, 1, 1};
 
 extern "C" void emuSetParams(const void *p, uint size) { std::memcpy(&cudaParams, p, size); }
 extern "C" uint emuParamsSize() { return (uint)sizeof(SimParams); }
-extern "C" void emuSetThread(uint i) { threadIdx.x = i; }
+extern "C" void emuSetThread(uint i) { blockIdx.x = 0; blockDim.x = 1; threadIdx.x = i; }
+// thread `thread` of block `block` of `dim` threads, for the kernel with shared memory
+// (reorderDataAndFindCellStartD): run in order, each reads what its predecessor wrote
+extern "C" void emuSetBlockThread(uint block, uint thread, uint dim)
+{
+    blockIdx.x = block;
+    blockDim.x = dim;
+    threadIdx.x = thread;
+}

@@ -2,7 +2,8 @@
 
     python3 scripts/emu_sph.py            # twin checks of every SPH kernel + short dam breaks
                                           # (each integrator), then with PARTICLES_SPH_ACCUM64=1,
-                                          # then with PARTICLES_SPH_PERIODIC=1 (a z-periodic slab)
+                                          # then with PARTICLES_SPH_PERIODIC=1 (a z-periodic slab),
+                                          # then with PARTICLES_SPH_FLOAT64=1 (a float64 state)
 
 Only for checking the kernels' logic where no GPU exists; the GPU tests are the real check.
 """
@@ -45,6 +46,7 @@ class EmuBackend(ReferenceBackend):
     def __init__(self, defines: dict | None = None):
         super().__init__(defines)
         self.lib = build(defines)
+        self._dt = ctypes.c_double if self.real is np.float64 else ctypes.c_float  # real dt
 
     def set_parameters(self, params):
         super().set_parameters(params)
@@ -57,6 +59,18 @@ class EmuBackend(ReferenceBackend):
         cargs = [_p(a) if isinstance(a, np.ndarray) else a for a in args]
         for i in range(n):
             self.lib.emuSetThread(ctypes.c_uint(i))
+            f(*cargs)
+
+    def calc_hash(self, h, idx, pos, n):
+        self._run("calcHashD", n, h, idx, pos, ctypes.c_uint(n))
+
+    def reorder_data_and_find_cell_start(self, cs, ce, spos, svel, h, idx, pos, vel, n, cells):
+        cs[:cells] = 0xFFFFFFFF
+        f = self.lib.reorderDataAndFindCellStartD
+        cargs = [_p(a) for a in (cs, ce, spos, svel, h, idx, pos, vel)] + [ctypes.c_uint(n)]
+        for i in range(n):  # blocks of 256 as the cuda backend's, threads in order
+            self.lib.emuSetBlockThread(ctypes.c_uint(i // 256), ctypes.c_uint(i % 256),
+                                       ctypes.c_uint(256))
             f(*cargs)
 
     def sph_reorder(self, sr, sm, st, idx, rho, mass, ptype, n):
@@ -78,14 +92,14 @@ class EmuBackend(ReferenceBackend):
 
     def sph_predictor(self, ph, vh, rh, pos, vel, rho, acc, drho, pt, half_dt, n):
         self._run("sphPredictorD", n, ph, vh, rh, pos, vel, rho, acc, drho, pt,
-                  ctypes.c_float(half_dt), ctypes.c_uint(n))
+                  self._dt(half_dt), ctypes.c_uint(n))
 
     def sph_corrector(self, pos, vel, rho, rh, acc, drho, pt, dt, n):
-        self._run("sphCorrectorD", n, pos, vel, rho, rh, acc, drho, pt, ctypes.c_float(dt),
+        self._run("sphCorrectorD", n, pos, vel, rho, rh, acc, drho, pt, self._dt(dt),
                   ctypes.c_uint(n))
 
     def sph_verlet(self, pos, vel, rho, vm1, rm1, acc, drho, pt, dt, euler, n):
-        self._run("sphVerletD", n, pos, vel, rho, vm1, rm1, acc, drho, pt, ctypes.c_float(dt),
+        self._run("sphVerletD", n, pos, vel, rho, vm1, rm1, acc, drho, pt, self._dt(dt),
                   ctypes.c_uint(1 if euler else 0), ctypes.c_uint(n))
 
 
@@ -96,10 +110,10 @@ EMU_FLAGS = {"PARTICLES_SPH_LAMINAR": 1, "PARTICLES_SPH_VERLET": 1}
 
 def forces_on_both(a, b, st):
     """sph_forces of two backends on the same sorted state, outputs poisoned first."""
-    n = st["n"]
+    n, real = st["n"], st["sorted_pos"].dtype
     out = []
     for backend in (a, b):
-        acc, drho = np.full((n, 4), np.nan, np.float32), np.full(n, np.nan, np.float32)
+        acc, drho = np.full((n, 4), np.nan, real), np.full(n, np.nan, real)
         backend.sph_forces(acc, drho, st["sorted_pos"], st["sorted_vel"], st["sorted_rho"],
                            st["sorted_press"], st["sorted_mass"], st["sorted_type"], st["index"],
                            st["cell_start"], st["cell_end"], n)
@@ -108,25 +122,10 @@ def forces_on_both(a, b, st):
 
 
 def verlet_equal(a: ReferenceBackend, b: ReferenceBackend) -> bool:
-    """sphVerletD of ``a`` and ``b`` (both branches) on a random state: the same float32
-    operations, so equal to the bit."""
+    """sphVerletD (both branches), sphPredictorD and sphCorrectorD of ``a`` and ``b`` on a
+    random state: the same float32 operations, so equal to the bit."""
     from sph_states import random_state
-    st = random_state(n=700, seed=9)
-    rng = np.random.default_rng(10)
-    n = st["n"]
-    acc = rng.normal(size=(n, 4)).astype(np.float32)
-    drho = rng.normal(size=n).astype(np.float32)
-    vm1 = rng.normal(size=(n, 4)).astype(np.float32)
-    rm1 = rng.uniform(990, 1010, n).astype(np.float32)
-    equal = True
-    for euler in (False, True):
-        out = []
-        for be in (a, b):
-            arrs = [st["pos"].copy(), st["vel"].copy(), st["rho"].copy(), vm1.copy(), rm1.copy()]
-            be.sph_verlet(*arrs, acc, drho, st["ptype"], 1.3e-3, euler, n)
-            out.append(arrs)
-        equal &= all(np.array_equal(x, y) for x, y in zip(*out))
-    return bool(equal)
+    return integrators_equal(a, b, random_state(n=700, seed=9), 1.3e-3, seed=10)[0]
 
 
 def check_accum64() -> float:
@@ -174,9 +173,9 @@ def kernel_differences(ref: ReferenceBackend, emu: EmuBackend, st: dict) -> dict
     """Worst relative differences of Densidad_updateD, wallPressureD and collideSPHD
     against their twins on one sorted state (``st``'s params set on both), every output
     poisoned first (the wall entries, which wallPressureD writes in place)."""
-    n = st["n"]
+    n, real = st["n"], st["sorted_pos"].dtype
     out = {}
-    a = [np.full(n, np.nan, np.float32) for _ in range(4)]
+    a = [np.full(n, np.nan, real) for _ in range(4)]
     ref.sph_density(a[0], a[1], st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
                     st["index"], st["cell_start"], st["cell_end"], n)
     emu.sph_density(a[2], a[3], st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
@@ -207,25 +206,25 @@ def kernel_differences(ref: ReferenceBackend, emu: EmuBackend, st: dict) -> dict
 PERIODIC_FLAGS = {"PARTICLES_SPH_PERIODIC": 1, **EMU_FLAGS}
 
 
-def periodic_integrators_equal(a: ReferenceBackend, b: ReferenceBackend) -> tuple[bool, int]:
-    """sphPredictorD, sphCorrectorD and sphVerletD (both branches) of ``a`` and ``b`` on a
-    random slab, with a step long enough to carry particles across the seam: equal to the
-    bit (the same float32 operations, the z wrap included), and how many fluid particles
-    the predictor carried across."""
-    from sph_states import random_state
-    st = random_state(n=700, seed=19, periodic=True)
+def integrators_equal(a: ReferenceBackend, b: ReferenceBackend, st: dict, dt: float,
+                      seed: int) -> tuple[bool, int]:
+    """sphPredictorD, sphCorrectorD and sphVerletD (both branches) of ``a`` and ``b`` on the
+    random state ``st`` (its params set on both; derivatives drawn with ``seed``), half-state
+    outputs poisoned: equal to the bit (the same operations in the state's dtype, a periodic
+    slab's z wrap included), and how many fluid particles the predictor carried across the
+    seam (0 where z is not periodic)."""
     a.set_parameters(st["params"])
     b.set_parameters(st["params"])
-    rng = np.random.default_rng(20)
-    n, dt = st["n"], 0.05
-    acc = rng.normal(size=(n, 4)).astype(np.float32)
-    drho = rng.normal(size=n).astype(np.float32)
-    vm1 = rng.normal(size=(n, 4)).astype(np.float32)
-    rm1 = rng.uniform(990, 1010, n).astype(np.float32)
+    rng = np.random.default_rng(seed)
+    n, real = st["n"], st["pos"].dtype
+    acc = rng.normal(size=(n, 4)).astype(real)
+    drho = rng.normal(size=n).astype(real)
+    vm1 = rng.normal(size=(n, 4)).astype(real)
+    rm1 = rng.uniform(990, 1010, n).astype(real)
     outs = []
     for be in (a, b):
-        half = [np.full((n, 4), np.nan, np.float32), np.full((n, 4), np.nan, np.float32),
-                np.full(n, np.nan, np.float32)]
+        half = [np.full((n, 4), np.nan, real), np.full((n, 4), np.nan, real),
+                np.full(n, np.nan, real)]
         be.sph_predictor(*half, st["pos"], st["vel"], st["rho"], acc, drho, st["ptype"],
                          0.5 * dt, n)
         full = [st["pos"].copy(), st["vel"].copy(), st["rho"].copy()]
@@ -236,11 +235,13 @@ def periodic_integrators_equal(a: ReferenceBackend, b: ReferenceBackend) -> tupl
             be.sph_verlet(*arrs, acc, drho, st["ptype"], dt, euler, n)
             verlet += arrs
         outs.append(half + full + verlet)
-    equal = all(np.array_equal(x.view(np.uint32), y.view(np.uint32)) for x, y in zip(*outs))
+    equal = all(np.array_equal(x.view(np.uint8), y.view(np.uint8)) for x, y in zip(*outs))
+    period = st["params"].sphPeriodZ
+    if not period:
+        return equal, 0
     fluid = st["ptype"] == 0
-    unwrapped = st["pos"][fluid, 2] + np.float32(0.5 * dt) * st["vel"][fluid, 2]
-    crossed = int(((unwrapped < 0) | (unwrapped >= st["params"].sphPeriodZ)).sum())
-    return equal, crossed
+    unwrapped = st["pos"][fluid, 2] + real.type(0.5 * dt) * st["vel"][fluid, 2]
+    return equal, int(((unwrapped < 0) | (unwrapped >= period)).sum())
 
 
 def check_periodic() -> dict:
@@ -262,7 +263,8 @@ def check_periodic() -> dict:
         emu.set_parameters(st["params"])
         for k, v in kernel_differences(ref, emu, st).items():
             worst[k] = max(worst.get(k, 0), v)
-    equal, crossed = periodic_integrators_equal(ref, emu)
+    equal, crossed = integrators_equal(ref, emu, random_state(n=700, seed=19, periodic=True),
+                                       0.05, seed=20)
     worst["integrators"] = 0.0 if equal and crossed > 0 else 1.0
     # a short slab dam break through the emulated kernels against the reference
     from particles import sph
@@ -292,6 +294,90 @@ def emulated_run_difference(scene, emu, steps: int = 10) -> float:
 def periodic_ok(worst: dict) -> bool:
     return worst["density"] < 1e-5 and worst["acc"] < 1e-4 and worst["drho"] < 1e-4 and \
         worst["wall p"] < 1e-4 and worst["integrators"] == 0 and worst["slab dam break"] < 1e-4
+
+
+def neighbours_equal(emu: EmuBackend, st: dict) -> bool:
+    """calcHashD, (the twin's sort,) reorderDataAndFindCellStartD and reorderSPHD emulated on
+    the unsorted arrays of ``st``, outputs poisoned: the twin's hashes, cells and sorted
+    copies (``st``'s), to the bit."""
+    n, cells, real = st["n"], st["num_cells"], st["pos"].dtype
+    h, idx = np.full(n, 0xDEADBEEF, np.uint32), np.full(n, 0xDEADBEEF, np.uint32)
+    emu.calc_hash(h, idx, st["pos"], n)
+    h, idx = emu.sort_particles(h, idx, n)
+    cs, ce = np.full(cells, 0xDEADBEEF, np.uint32), np.full(cells, 0xDEADBEEF, np.uint32)
+    out = {"sorted_pos": np.full((n, 4), np.nan, real), "sorted_vel": np.full((n, 4), np.nan, real),
+           "sorted_rho": np.full(n, np.nan, real), "sorted_mass": np.full(n, np.nan, real),
+           "sorted_type": np.full(n, 0xDEADBEEF, np.uint32)}
+    emu.reorder_data_and_find_cell_start(cs, ce, out["sorted_pos"], out["sorted_vel"], h, idx,
+                                         st["pos"], st["vel"], n, cells)
+    emu.sph_reorder(out["sorted_rho"], out["sorted_mass"], out["sorted_type"], idx, st["rho"],
+                    st["mass"], st["ptype"], n)
+    used = st["cell_start"] != 0xFFFFFFFF
+    return np.array_equal(idx, st["index"]) and np.array_equal(cs, st["cell_start"]) and \
+        np.array_equal(ce[used], st["cell_end"][used]) and \
+        all(np.array_equal(v, st[k]) for k, v in out.items())
+
+
+# the float64 build: PARTICLES_SPH_FLOAT64 with every opt-in term (the periodic code only acts
+# where sphPeriodZ > 0, so one build serves the plain states and the slabs)
+FLOAT64_FLAGS = {"PARTICLES_SPH_FLOAT64": 1, **PERIODIC_FLAGS}
+# float64 against its float64 twin: the same IEEE double operations in the same order (pow
+# from the same C library), so equal but for the order-free rounding of a few ulps; 1e-12
+# relative (about 4500 ulps) still leaves room for the cancellation in a particle's sum of
+# ~50 pair terms of either sign, measured against 1e-2 of the largest (a condition number
+# up to ~1e3); float32's checks allow 1e-5 to 1e-4.
+FLOAT64_TOLERANCE = 1e-12
+
+
+def check_float64() -> dict:
+    """The emulated kernels built with PARTICLES_SPH_FLOAT64=1 (and every opt-in term)
+    against the float64 twin, on float64 random states (plain, and slabs across the seam),
+    every output poisoned: worst relative differences of eosD and the sums as
+    kernel_differences; "hash, cells, reorder" (neighbours_equal) and "integrators"
+    (sphPredictorD, sphCorrectorD, sphVerletD): 0 when equal to the bit, else 1;
+    "<scene> (<integrator>)": the largest position difference (m) after 10 steps of a
+    float64 dam break through the emulated kernels."""
+    from sph_states import random_state
+    from particles import sph
+    emu = EmuBackend(FLOAT64_FLAGS)
+    ref = ReferenceBackend(FLOAT64_FLAGS)
+    worst = {}
+    cases = [(k, d, e, slip, 0.0, False) for k, d, e in [
+        ("lucy", 3, "linear"), ("cubic", 3, "tait"), ("wendland", 3, "tait"),
+        ("wendland", 2, "tait"), ("cubic", 2, "linear")] for slip in (0, 1)]
+    cases += [("wendland", 2, "tait", 1, 0.05, False), ("wendland", 3, "tait", 1, 0.05, True),
+              ("cubic", 3, "linear", 0, 0.0, True)]
+    equal = True
+    for c, (kernel, dim, eos, slip, nu, periodic) in enumerate(cases):
+        st = random_state(kernel, dim, eos, n=1200 if dim == 3 else 800, seed=30 + c,
+                          periodic=periodic, real=np.float64)
+        st["params"].sphWallNoSlip = slip
+        st["params"].sphLaminarNu = nu
+        ref.set_parameters(st["params"])
+        emu.set_parameters(st["params"])
+        diffs = kernel_differences(ref, emu, st)
+        n = st["n"]
+        press = np.full(n, np.nan)
+        emu.sph_eos(press, st["sorted_rho"], n)
+        diffs["eos"] = float(np.max(np.abs(press - st["sorted_press"])) /
+                             np.abs(st["sorted_press"]).max())
+        diffs["hash, cells, reorder"] = 0.0 if neighbours_equal(emu, st) else 1.0
+        for k, v in diffs.items():
+            worst[k] = max(worst.get(k, 0), v)
+        equal &= integrators_equal(ref, emu, st, 0.05 if periodic else 1.3e-3, seed=40 + c)[0]
+    worst["integrators"] = 0.0 if equal else 1.0
+    for scene in (sph.dambreak(8), sph.dambreak(6, slab=True)):
+        for integrator in sph.INTEGRATORS if not scene.periodic_z else ("symplectic",):
+            run = scene.replace(precision="float64", integrator=integrator)
+            worst[f"{scene.name} ({integrator})"] = emulated_run_difference(run, emu)
+    for k, v in worst.items():
+        print(f"float64 state (PARTICLES_SPH_FLOAT64=1), emulated vs float64 twin: {k:24s} "
+              f"{v:.2e}{' m' if '(' in k else ''}")
+    return worst
+
+
+def float64_ok(worst: dict) -> bool:
+    return all(v < FLOAT64_TOLERANCE for v in worst.values()) and worst["integrators"] == 0
 
 
 def main() -> int:
@@ -339,4 +425,5 @@ def main() -> int:
 if __name__ == "__main__":
     rc = main()
     rc = rc or (0 if check_accum64() < 1e-6 else 1)
-    sys.exit(rc or (0 if periodic_ok(check_periodic()) else 1))
+    rc = rc or (0 if periodic_ok(check_periodic()) else 1)
+    sys.exit(rc or (0 if float64_ok(check_float64()) else 1))

@@ -34,3 +34,14 @@ def test_emulated_periodic_kernels_match_the_twin(capsys):
     worst = mod.check_periodic()
     assert mod.periodic_ok(worst), capsys.readouterr().out
     assert worst["integrators"] == 0.0
+
+
+def test_emulated_float64_kernels_match_the_float64_twin(capsys):
+    """PARTICLES_SPH_FLOAT64=1 on float64 random states (plain and slabs), outputs poisoned:
+    every SPH kernel within FLOAT64_TOLERANCE (1e-12 relative; the same double operations,
+    so in practice equal but for pow's last bit), the integrators to the bit, and 10-step
+    float64 dam breaks (each integrator, and the slab) within 1e-12 m."""
+    mod = _emu_sph()
+    worst = mod.check_float64()
+    assert mod.float64_ok(worst), capsys.readouterr().out
+    assert worst["integrators"] == 0.0 and mod.FLOAT64_TOLERANCE == 1e-12
