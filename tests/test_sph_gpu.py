@@ -55,32 +55,40 @@ def test_simparams_layout_on_the_device(gpu):
     assert gpu.simparams_layout() == SimParams().layout()
 
 
-@pytest.mark.parametrize("seed", [11, 12])
-def test_reorder_sph(gpu, seed):
-    st = random_state(seed=seed, n=5000)
-    d = _setup(gpu, st)
-    n = st["n"]
-    r, m, t = _nan(n), _nan(n), cp.full(n, 0xDEADBEEF, dtype=cp.uint32)
+def _assert_reorder_sph(gpu, st, d):
+    """reorderSPHD on poisoned outputs (the state's dtype): the twin's sorted copies."""
+    n, real = st["n"], st["rho"].dtype
+    r, m, t = _nan(n, real), _nan(n, real), cp.full(n, 0xDEADBEEF, dtype=cp.uint32)
     gpu.sph_reorder(r, m, t, d["index"], d["rho"], d["mass"], d["ptype"], n)
     np.testing.assert_array_equal(cp.asnumpy(r), st["sorted_rho"])
     np.testing.assert_array_equal(cp.asnumpy(m), st["sorted_mass"])
     np.testing.assert_array_equal(cp.asnumpy(t), st["sorted_type"])
 
 
-@pytest.mark.parametrize("kernel,dim,eos", CASES)
-def test_densidad_update(gpu, kernel, dim, eos):
-    st = random_state(kernel, dim, eos, n=6000 if dim == 3 else 1500, seed=21 + dim)
-    d = _setup(gpu, st)
-    n, ref = st["n"], st["ref"]
-    dens, ksum = _nan(n), _nan(n)
+@pytest.mark.parametrize("seed", [11, 12])
+def test_reorder_sph(gpu, seed):
+    st = random_state(seed=seed, n=5000)
+    _assert_reorder_sph(gpu, st, _setup(gpu, st))
+
+
+def _assert_density_close(gpu, ref, st, d, rtol=1e-5):
+    """Densidad_updateD on poisoned outputs (the state's dtype) against its twin."""
+    n, real = st["n"], st["rho"].dtype
+    dens, ksum = _nan(n, real), _nan(n, real)
     gpu.sph_density(dens, ksum, d["sorted_pos"], d["sorted_mass"], d["sorted_rho"], d["index"],
                     d["cell_start"], d["cell_end"], n)
-    rd, rk = np.full(n, np.nan, np.float32), np.full(n, np.nan, np.float32)
+    rd, rk = np.full(n, np.nan, real), np.full(n, np.nan, real)
     ref.sph_density(rd, rk, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"], st["index"],
                     st["cell_start"], st["cell_end"], n)
     assert np.all(np.isfinite(rd))
-    np.testing.assert_allclose(cp.asnumpy(dens), rd, rtol=1e-5)
-    np.testing.assert_allclose(cp.asnumpy(ksum), rk, rtol=1e-5)
+    np.testing.assert_allclose(cp.asnumpy(dens), rd, rtol=rtol)
+    np.testing.assert_allclose(cp.asnumpy(ksum), rk, rtol=rtol)
+
+
+@pytest.mark.parametrize("kernel,dim,eos", CASES)
+def test_densidad_update(gpu, kernel, dim, eos):
+    st = random_state(kernel, dim, eos, n=6000 if dim == 3 else 1500, seed=21 + dim)
+    _assert_density_close(gpu, st["ref"], st, _setup(gpu, st))
 
 
 @pytest.mark.parametrize("eos", ["linear", "tait"])
@@ -121,13 +129,14 @@ def test_wall_pressure(gpu, kernel, dim, eos, no_slip):
 
 
 def _forces_on_both(gpu, ref, st, d):
-    """collideSPHD on poisoned outputs and its twin on the same sorted state; both finite."""
-    n = st["n"]
-    acc, drho = _nan((n, 4)), _nan(n)
+    """collideSPHD on poisoned outputs (the state's dtype) and its twin on the same sorted
+    state; both finite."""
+    n, real = st["n"], st["rho"].dtype
+    acc, drho = _nan((n, 4), real), _nan(n, real)
     gpu.sph_forces(acc, drho, d["sorted_pos"], d["sorted_vel"], d["sorted_rho"],
                    d["sorted_press"], d["sorted_mass"], d["sorted_type"], d["index"],
                    d["cell_start"], d["cell_end"], n)
-    ra, rd = np.full((n, 4), np.nan, np.float32), np.full(n, np.nan, np.float32)
+    ra, rd = np.full((n, 4), np.nan, real), np.full(n, np.nan, real)
     ref.sph_forces(ra, rd, st["sorted_pos"], st["sorted_vel"], st["sorted_rho"],
                    st["sorted_press"], st["sorted_mass"], st["sorted_type"], st["index"],
                    st["cell_start"], st["cell_end"], n)
@@ -136,12 +145,12 @@ def _forces_on_both(gpu, ref, st, d):
     return ga, gd, ra, rd
 
 
-def _assert_forces_close(ga, gd, ra, rd):
-    # 1e-4 relative, per particle, against the size of its acceleration (or the largest's 1e-6)
+def _assert_forces_close(ga, gd, ra, rd, tol=1e-4):
+    # tol relative, per particle, against the size of its acceleration (or 1e-2 of the largest)
     amag = np.linalg.norm(ra[:, :3], axis=1)
     err = np.linalg.norm(ga[:, :3] - ra[:, :3], axis=1)
-    assert np.all(err <= 1e-4 * np.maximum(amag, 1e-2 * amag.max()))
-    np.testing.assert_allclose(gd, rd, rtol=1e-4, atol=1e-4 * np.abs(rd).max())
+    assert np.all(err <= tol * np.maximum(amag, 1e-2 * amag.max())), err.max()
+    np.testing.assert_allclose(gd, rd, rtol=tol, atol=tol * np.abs(rd).max())
 
 
 @pytest.mark.parametrize("kernel,dim,eos", CASES)
@@ -273,14 +282,7 @@ def test_periodic_density_and_wall_pressure(gpu_periodic, kernel, eos):
     st, ref = _periodic_state(kernel, eos, seed=71)
     d = _setup(gpu_periodic, st)
     n = st["n"]
-    dens, ksum = _nan(n), _nan(n)
-    gpu_periodic.sph_density(dens, ksum, d["sorted_pos"], d["sorted_mass"], d["sorted_rho"],
-                             d["index"], d["cell_start"], d["cell_end"], n)
-    rd, rk = np.full(n, np.nan, np.float32), np.full(n, np.nan, np.float32)
-    ref.sph_density(rd, rk, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"], st["index"],
-                    st["cell_start"], st["cell_end"], n)
-    np.testing.assert_allclose(cp.asnumpy(dens), rd, rtol=1e-5)
-    np.testing.assert_allclose(cp.asnumpy(ksum), rk, rtol=1e-5)
+    _assert_density_close(gpu_periodic, ref, st, d)
     wall = cp.asarray(st["sorted_type"] == 1)
     for key in ("sorted_press", "sorted_rho", "sorted_vel"):
         d[key][wall] = np.nan
@@ -376,3 +378,172 @@ def test_short_runs_match_the_reference():
         out[b] = s.host_state()
     np.testing.assert_allclose(out["cuda"]["pos"], out["numpy"]["pos"], atol=1e-4)
     np.testing.assert_allclose(out["cuda"]["rho"], out["numpy"]["rho"], rtol=1e-4)
+
+
+# -- the float64 state (PARTICLES_SPH_FLOAT64) ------------------------------------------------
+# Float64 kernels against the float64 twin: the same IEEE double operations in the same order
+# (--fmad=false keeps them unfused), so they differ only where CUDA's pow (2 ulp) differs from
+# the C library's; 1e-12 relative leaves room for the cancellation in a sum of ~50 pair terms
+# of either sign, per particle against 1e-2 of the largest (condition number up to ~1e3).
+F64 = {"PARTICLES_SPH_FLOAT64": 1, "PARTICLES_SPH_LAMINAR": 1, "PARTICLES_SPH_VERLET": 1,
+       "PARTICLES_SPH_PERIODIC": 1}  # every opt-in term: laminar needs nu_0 > 0, periodic P > 0
+TOL64 = 1e-12
+
+
+@pytest.fixture(scope="module")
+def gpu64():
+    return CudaBackend(F64)
+
+
+def _state64(kernel="wendland", dim=3, eos="tait", n=4000, seed=0, periodic=False,
+             no_slip=1, nu=0.0):
+    """A fresh random float64 state and its float64 twin (the same flags as gpu64)."""
+    from particles.backends.reference import ReferenceBackend
+    st = random_state(kernel, dim, eos, n=n, seed=seed, periodic=periodic, real=np.float64)
+    st["params"].sphWallNoSlip = no_slip
+    st["params"].sphLaminarNu = nu
+    ref = ReferenceBackend(F64)
+    ref.set_parameters(st["params"])
+    return st, ref
+
+
+def test_float64_arrays_are_required(gpu64):
+    st, _ref = _state64(n=500, seed=80)
+    d = _setup(gpu64, st)
+    n = st["n"]
+    with pytest.raises(TypeError, match="takes float64 arrays"):
+        gpu64.sph_eos(_nan(n), d["sorted_rho"], n)
+    with pytest.raises(TypeError, match="takes float32 arrays"):
+        CudaBackend().sph_eos(_nan(n, np.float64), d["sorted_rho"], n)
+
+
+def test_float64_hash_reorder_and_reorder_sph(gpu64):
+    """calcHashD, reorderDataAndFindCellStartD (cupy's sort between) and reorderSPHD of
+    float64 positions: the twin's hashes, cells and sorted copies, to the bit."""
+    st, ref = _state64(n=6000, seed=81)
+    d = _setup(gpu64, st)
+    n, cells = st["n"], st["num_cells"]
+    h, idx = cp.full(n, 0xDEADBEEF, cp.uint32), cp.full(n, 0xDEADBEEF, cp.uint32)
+    gpu64.calc_hash(h, idx, d["pos"], n)
+    rh, ridx = np.empty(n, np.uint32), np.empty(n, np.uint32)
+    ref.calc_hash(rh, ridx, st["pos"], n)
+    np.testing.assert_array_equal(cp.asnumpy(h), rh)
+    gpu64.prepare_sort(n, max(1, (cells - 1).bit_length()))
+    h, idx = gpu64.sort_particles(h, idx, n)
+    cs, ce = cp.full(cells, 0xDEADBEEF, cp.uint32), cp.full(cells, 0xDEADBEEF, cp.uint32)
+    sp, sv = _nan((n, 4), np.float64), _nan((n, 4), np.float64)
+    gpu64.reorder_data_and_find_cell_start(cs, ce, sp, sv, h, idx, d["pos"], d["vel"], n, cells)
+    np.testing.assert_array_equal(cp.asnumpy(idx), st["index"])
+    np.testing.assert_array_equal(cp.asnumpy(cs), st["cell_start"])
+    occupied = st["cell_start"] != 0xFFFFFFFF
+    np.testing.assert_array_equal(cp.asnumpy(ce)[occupied], st["cell_end"][occupied])
+    np.testing.assert_array_equal(cp.asnumpy(sp), st["sorted_pos"])
+    np.testing.assert_array_equal(cp.asnumpy(sv), st["sorted_vel"])
+    _assert_reorder_sph(gpu64, st, d)
+
+
+@pytest.mark.parametrize("kernel,dim,eos", CASES)
+def test_float64_densidad_update_and_eos(gpu64, kernel, dim, eos):
+    st, ref = _state64(kernel, dim, eos, n=6000 if dim == 3 else 1500, seed=82 + dim)
+    d = _setup(gpu64, st)
+    n = st["n"]
+    _assert_density_close(gpu64, ref, st, d, rtol=TOL64)
+    press = _nan(n, np.float64)
+    gpu64.sph_eos(press, d["sorted_rho"], n)
+    expect = st["sorted_press"]
+    np.testing.assert_allclose(cp.asnumpy(press), expect, rtol=TOL64,
+                               atol=TOL64 * np.abs(expect).max())
+
+
+@pytest.mark.parametrize("kernel,dim,eos", CASES)
+@pytest.mark.parametrize("no_slip", [0, 1])
+def test_float64_wall_pressure(gpu64, kernel, dim, eos, no_slip):
+    st, ref = _state64(kernel, dim, eos, n=5000 if dim == 3 else 1500, seed=84 + no_slip,
+                       no_slip=no_slip)
+    d = _setup(gpu64, st)
+    n = st["n"]
+    wall = cp.asarray(st["sorted_type"] == 1)
+    for key in ("sorted_press", "sorted_rho", "sorted_vel"):
+        d[key][wall] = np.nan
+    gpu64.sph_wall_pressure(d["sorted_press"], d["sorted_rho"], d["sorted_vel"], d["sorted_pos"],
+                            d["sorted_type"], d["cell_start"], d["cell_end"], n)
+    p, r, v = st["sorted_press"].copy(), st["sorted_rho"].copy(), st["sorted_vel"].copy()
+    ref.sph_wall_pressure(p, r, v, st["sorted_pos"], st["sorted_type"], st["cell_start"],
+                          st["cell_end"], n)
+    np.testing.assert_allclose(cp.asnumpy(d["sorted_press"]), p, rtol=TOL64,
+                               atol=TOL64 * np.abs(p).max())
+    np.testing.assert_allclose(cp.asnumpy(d["sorted_rho"]), r, rtol=TOL64)
+    np.testing.assert_allclose(cp.asnumpy(d["sorted_vel"]), v, rtol=TOL64,
+                               atol=TOL64 * max(np.abs(v).max(), 1e-30))
+
+
+@pytest.mark.parametrize("kernel,dim,eos", CASES)
+@pytest.mark.parametrize("nu", [0.0, 0.05])
+def test_float64_collide_sph(gpu64, kernel, dim, eos, nu):
+    st, ref = _state64(kernel, dim, eos, n=6000 if dim == 3 else 1500, seed=86 + dim, nu=nu)
+    d = _setup(gpu64, st)
+    ga, gd, ra, rd = _forces_on_both(gpu64, ref, st, d)
+    _assert_forces_close(ga, gd, ra, rd, tol=TOL64)
+    np.testing.assert_allclose(ga[:, 3], ra[:, 3], rtol=TOL64, atol=TOL64 * ra[:, 3].max())
+
+
+@pytest.mark.parametrize("kernel,eos", [("wendland", "tait"), ("cubic", "linear")])
+def test_float64_periodic_slab_sums(gpu64, kernel, eos):
+    """Density, wall pressure and forces of a float64 slab straddling the seam."""
+    st, ref = _state64(kernel, 3, eos, n=6000, seed=88, periodic=True, nu=0.05)
+    d = _setup(gpu64, st)
+    _assert_density_close(gpu64, ref, st, d, rtol=TOL64)
+    ga, gd, ra, rd = _forces_on_both(gpu64, ref, st, d)
+    _assert_forces_close(ga, gd, ra, rd, tol=TOL64)
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_float64_integrators(gpu64, periodic):
+    """sphPredictorD, sphCorrectorD and sphVerletD (both branches) on a float64 state (a slab:
+    with a step that carries particles across the seam), half-state outputs poisoned: the
+    twin's values to the bit (the same double operations), walls left as they were."""
+    st, ref = _state64(n=5000, seed=90 + periodic, periodic=periodic)
+    gpu64.set_parameters(st["params"])
+    n, dt = st["n"], 0.05 if periodic else 1.3e-3
+    rng = np.random.default_rng(SEED + 92)
+    acc, drho = rng.normal(size=(n, 4)), rng.normal(size=n)
+    vm1, rm1 = rng.normal(size=(n, 4)), rng.uniform(950.0, 1050.0, n)
+    ph, vh, rh = _nan((n, 4), np.float64), _nan((n, 4), np.float64), _nan(n, np.float64)
+    gpu64.sph_predictor(ph, vh, rh, _up(st["pos"]), _up(st["vel"]), _up(st["rho"]), _up(acc),
+                        _up(drho), _up(st["ptype"]), 0.5 * dt, n)
+    rph, rvh, rrh = np.full((n, 4), np.nan), np.full((n, 4), np.nan), np.full(n, np.nan)
+    ref.sph_predictor(rph, rvh, rrh, st["pos"], st["vel"], st["rho"], acc, drho, st["ptype"],
+                      0.5 * dt, n)
+    for g, h in ((ph, rph), (vh, rvh), (rh, rrh)):
+        np.testing.assert_array_equal(cp.asnumpy(g), h)
+    host = [st["pos"].copy(), st["vel"].copy(), st["rho"].copy()]
+    dev = [_up(a) for a in host]
+    gpu64.sph_corrector(*dev, rh, _up(acc), _up(drho), _up(st["ptype"]), dt, n)
+    ref.sph_corrector(*host, rrh, acc, drho, st["ptype"], dt, n)
+    for g, h in zip(dev, host):
+        np.testing.assert_array_equal(cp.asnumpy(g), h)
+    for euler in (False, True):
+        host = [st["pos"].copy(), st["vel"].copy(), st["rho"].copy(), vm1.copy(), rm1.copy()]
+        dev = [_up(a) for a in host]
+        gpu64.sph_verlet(*dev, _up(acc), _up(drho), _up(st["ptype"]), dt, euler, n)
+        ref.sph_verlet(*host, acc, drho, st["ptype"], dt, euler, n)
+        for g, h in zip(dev, host):
+            np.testing.assert_array_equal(cp.asnumpy(g), h)
+
+
+@pytest.mark.parametrize("integrator", ["symplectic", "verlet"])
+def test_float64_short_runs_match_the_reference(integrator):
+    """20 steps of a float64 dam break on both backends: the same double arithmetic but for
+    pow's last bits, so 1e-11 m apart at most (float32 runs: 1e-4 m)."""
+    from particles import sph
+    out = {}
+    for b in ("numpy", "cuda"):
+        s = sph.SPHSystem(sph.dambreak(10).replace(precision="float64", integrator=integrator),
+                          backend=b)
+        assert s.pos.dtype == s.sorted_pos.dtype == s.acc.dtype == np.float64
+        for _ in range(20):
+            s.step()
+        out[b] = s.host_state()
+    assert out["cuda"]["pos"].dtype == np.float64
+    np.testing.assert_allclose(out["cuda"]["pos"], out["numpy"]["pos"], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(out["cuda"]["rho"], out["numpy"]["rho"], rtol=1e-12)

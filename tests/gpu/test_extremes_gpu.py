@@ -177,34 +177,42 @@ def test_100k_steps_of_a_settled_tank_on_the_gpu():
 
 
 # -- precision -----------------------------------------------------------------------------
-@pytest.mark.parametrize("accum64", [0, 1])
-def test_sph_sums_match_the_reference_with_the_same_precision_flag(accum64):
-    """Densities and accelerations of the kernels built with PARTICLES_SPH_ACCUM64 = 0 / 1
-    against the twin with the same flag (float32 sums in the kernels' order / float64)."""
+# precision: its flags, the state's dtype and the largest difference allowed (float64: the same
+# double operations as the twin, tests/test_sph_gpu.py's TOL64)
+PRECISIONS = {"float32": ({}, F, 1e-6, 1e-5),
+              "mixed": ({"PARTICLES_SPH_ACCUM64": 1}, F, 1e-6, 1e-5),
+              "float64": ({"PARTICLES_SPH_FLOAT64": 1}, np.float64, 1e-12, 1e-12)}
+
+
+@pytest.mark.parametrize("precision", list(PRECISIONS))
+def test_sph_sums_match_the_reference_with_the_same_precision_flag(precision):
+    """Densities and accelerations of the kernels built for each scene precision against the
+    twin with the same flags (float32 sums in the kernels' order / float64 sums / a float64
+    state), outputs poisoned."""
     from sph_states import random_state
     from particles.backends.reference import ReferenceBackend
-    flags = {"PARTICLES_SPH_ACCUM64": accum64}
-    st = random_state("wendland", 3, n=4000, seed=21)
+    flags, real, dens_tol, acc_tol = PRECISIONS[precision]
+    st = random_state("wendland", 3, n=4000, seed=21, real=real)
     n = st["n"]
     gpu, ref = CudaBackend(flags), ReferenceBackend(flags)
     gpu.set_parameters(st["params"])
     ref.set_parameters(st["params"])
     up = lambda a: cp.asarray(np.ascontiguousarray(a))  # noqa: E731
-    d, k = cp.full(n, np.nan, cp.float32), cp.full(n, np.nan, cp.float32)
+    d, k = cp.full(n, np.nan, real), cp.full(n, np.nan, real)
     gpu.sph_density(d, k, up(st["sorted_pos"]), up(st["sorted_mass"]), up(st["sorted_rho"]),
                     up(st["index"]), up(st["cell_start"]), up(st["cell_end"]), n)
-    rd, rk = np.empty(n, F), np.empty(n, F)
+    rd, rk = np.empty(n, real), np.empty(n, real)
     ref.sph_density(rd, rk, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"], st["index"],
                     st["cell_start"], st["cell_end"], n)
     dens_diff = float(np.max(np.abs(cp.asnumpy(d) / rd - 1)))
     keys = ("sorted_pos", "sorted_vel", "sorted_rho", "sorted_press", "sorted_mass",
             "sorted_type", "index", "cell_start", "cell_end")
-    acc, drho = cp.full((n, 4), np.nan, cp.float32), cp.full(n, np.nan, cp.float32)
+    acc, drho = cp.full((n, 4), np.nan, real), cp.full(n, np.nan, real)
     gpu.sph_forces(acc, drho, *[up(st[key]) for key in keys], n)
-    racc, rdrho = np.empty((n, 4), F), np.empty(n, F)
+    racc, rdrho = np.empty((n, 4), real), np.empty(n, real)
     ref.sph_forces(racc, rdrho, *[st[key] for key in keys], n)
     a, ra = cp.asnumpy(acc)[:, :3], racc[:, :3]
     am = np.linalg.norm(ra, axis=1)
     acc_diff = float((np.linalg.norm(a - ra, axis=1) / np.maximum(am, 1e-2 * am.max())).max())
-    print(f"ACCUM64={accum64}: density {dens_diff:.2e}, acceleration {acc_diff:.2e}")
-    assert dens_diff < 1e-6 and acc_diff < 1e-5
+    print(f"{precision}: density {dens_diff:.2e}, acceleration {acc_diff:.2e}")
+    assert dens_diff < dens_tol and acc_diff < acc_tol
