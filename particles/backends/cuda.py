@@ -351,7 +351,6 @@ class CudaBackend:
                                            np.float32(delta_time), np.uint32(num_particles)))
 
     def calc_hash(self, grid_particle_hash, grid_particle_index, pos, num_particles: int) -> None:
-        self._check_real("calcHashD", (pos,))
         blocks, threads = _blocks(num_particles, HASH_BLOCK)
         self._f["calcHashD"]((blocks,), (threads,), (grid_particle_hash, grid_particle_index, pos,
                                                      np.uint32(num_particles)))
@@ -362,7 +361,6 @@ class CudaBackend:
     def reorder_data_and_find_cell_start(self, cell_start, cell_end, sorted_pos, sorted_vel,
                                          grid_particle_hash, grid_particle_index, old_pos,
                                          old_vel, num_particles: int, num_cells: int) -> None:
-        self._check_real("reorderDataAndFindCellStartD", (sorted_pos, sorted_vel, old_pos, old_vel))
         cell_start[:num_cells].fill(0xFFFFFFFF)  # a memset kernel, as the sample's cudaMemset
         blocks, threads = _blocks(num_particles, REORDER_BLOCK)
         self._f["reorderDataAndFindCellStartD"](
