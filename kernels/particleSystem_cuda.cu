@@ -20,10 +20,11 @@
 extern "C" __global__ void reportSimParamsLayoutD(uint *out)
 {
     if (threadIdx.x != 0 || blockIdx.x != 0) return;
-    const char *base = (const char *)&cudaParams;
+    // offsetof, not address arithmetic on cudaParams: NVRTC 13's code generator stops
+    // with "constant expressions are not supported" on the difference of two addresses
     uint k = 0;
     out[k++] = (uint)sizeof(SimParams);
-#define REPORT_OFFSET(name) out[k++] = (uint)((const char *)&cudaParams.name - base);
+#define REPORT_OFFSET(name) out[k++] = (uint)__builtin_offsetof(SimParams, name);
     SIMPARAMS_FIELDS(REPORT_OFFSET)
 #undef REPORT_OFFSET
 }

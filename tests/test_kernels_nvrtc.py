@@ -169,6 +169,9 @@ def _pre_float64_kernels(tmp_path) -> Path:
         text = subprocess.run(["git", "-C", str(ROOT), "show", f"{PRE_FLOAT64}:{name}"],
                               check=True, capture_output=True, text=True).stdout
         (out / Path(name).name).write_text(text)
+    # the translation unit's own code (the layout probe) changed since for NVRTC 13; the
+    # float64 state is in the headers, so today's unit over the pinned headers
+    shutil.copy(ROOT / "kernels" / "particleSystem_cuda.cu", out / "particleSystem_cuda.cu")
     return out
 
 
