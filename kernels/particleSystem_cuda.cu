@@ -20,11 +20,14 @@
 extern "C" __global__ void reportSimParamsLayoutD(uint *out)
 {
     if (threadIdx.x != 0 || blockIdx.x != 0) return;
-    // offsetof, not address arithmetic on cudaParams: NVRTC 13's code generator stops
-    // with "constant expressions are not supported" on the difference of two addresses
+    // offsets within a local SimParams, not within cudaParams: NVRTC 13.0's code
+    // generator stops ("constant expressions are not supported") on address differences
+    // inside a __constant__ variable, and 13.0-13.2 know no __builtin_offsetof
+    SimParams layout;
+    const char *base = (const char *)&layout;
     uint k = 0;
     out[k++] = (uint)sizeof(SimParams);
-#define REPORT_OFFSET(name) out[k++] = (uint)__builtin_offsetof(SimParams, name);
+#define REPORT_OFFSET(name) out[k++] = (uint)((const char *)&layout.name - base);
     SIMPARAMS_FIELDS(REPORT_OFFSET)
 #undef REPORT_OFFSET
 }
