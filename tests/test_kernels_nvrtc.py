@@ -53,6 +53,10 @@ def _find_nvrtc():
         if not path:
             continue
         try:
+            # 13.0 finds its builtins library only on the loader's path: load it first
+            for builtins in sorted(glob.glob(os.path.join(os.path.dirname(path),
+                                                          "libnvrtc-builtins.so.*"))):
+                ctypes.CDLL(builtins, mode=ctypes.RTLD_GLOBAL)
             return ctypes.CDLL(path)
         except OSError:
             continue
