@@ -112,6 +112,10 @@ def test_the_rawmodule_source_compiles_with_nvrtc_as_cupy_calls_it(defines):
     rc, log, ptx = nvrtc_compile(kernel_source(), options)
     assert rc == 0, log
     assert log.strip() == "", log
+    # cupy on an H100 asks NVRTC for sm_90 machine code, which runs its code generator and
+    # ptxas too: where NVRTC 13.0 failed on the device (docs/DEVICE.md)
+    rc, log, _ = nvrtc_compile(kernel_source(), options[:-1] + ("-arch=sm_90",))
+    assert rc == 0 and log.strip() == "", log
     wanted = DEM_KERNELS + (SPH_KERNELS if (defines or {}).get("PARTICLES_SPH", 1) else ())
     if (defines or {}).get("PARTICLES_SPH_VERLET"):
         wanted += ("sphVerletD",)
