@@ -12,6 +12,7 @@ copied from a session that did not run on a GPU (its card.txt names no NVIDIA ca
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import subprocess
 import sys
@@ -56,6 +57,29 @@ def plan(tree: Path, docs: Path) -> list[tuple[Path, Path]]:
     wanted += [("dambreak/dambreak_trend.json", figures / "dambreak_trend_cuda.json"),
                ("dambreak/dambreak_trend.txt", figures / "dambreak_trend_cuda.txt")]
     return [(tree / src, dst) for src, dst in wanted if (tree / src).is_file()]
+
+
+def measured_nothing(src: Path) -> str:
+    """Why a report that measured none of ours must not replace the one in docs/ ('' if it
+    measured something): a performance run whose every variant failed (the first device
+    run: every module failed to compile), an accuracy study without one finished point."""
+    if src.name == "PERFORMANCE.json" or src.name == "PERFORMANCE.md":
+        try:
+            data = json.loads(src.with_name("PERFORMANCE.json").read_text())
+        except (OSError, ValueError):
+            return "no readable PERFORMANCE.json beside it"
+        if not any("error" not in v for c in data.get("cases", []) for v in c.get("variants", [])):
+            return "every variant of every case failed"
+    if src.name == "accuracy_cuda.json" or src.name == "ACCURACY.md":
+        json_path = src.parents[1] / "docs" / "figures" / "accuracy_cuda.json" \
+            if src.name == "ACCURACY.md" else src
+        try:
+            data = json.loads(json_path.read_text())
+        except (OSError, ValueError):
+            return "no readable accuracy_cuda.json"
+        if not any(p.get("status") == "ok" for p in data.get("points", [])):
+            return "no point of the study finished"
+    return ""
 
 
 def plots(copied: list[Path]) -> list[list[str]]:
@@ -106,6 +130,10 @@ def main(argv=None) -> int:
             pairs = []
         copied = []
         for src, dst in pairs:
+            why = measured_nothing(src)
+            if why:
+                print(f"not copied {src.relative_to(tree)}: {why} (docs keep {dst.name})")
+                continue
             print(f"{'would copy' if args.dry_run else 'copy'} {src.relative_to(tree)} -> {dst}")
             if not args.dry_run:
                 dst.parent.mkdir(parents=True, exist_ok=True)
