@@ -63,16 +63,15 @@ def measured_nothing(src: Path) -> str:
     """Why a report that measured none of ours must not replace the one in docs/ ('' if it
     measured something): a performance run whose every variant failed (the first device
     run: every module failed to compile), an accuracy study without one finished point."""
-    if src.name == "PERFORMANCE.json" or src.name == "PERFORMANCE.md":
+    if src.stem == "PERFORMANCE":
         try:
             data = json.loads(src.with_name("PERFORMANCE.json").read_text())
         except (OSError, ValueError):
             return "no readable PERFORMANCE.json beside it"
         if not any("error" not in v for c in data.get("cases", []) for v in c.get("variants", [])):
             return "every variant of every case failed"
-    if src.name == "accuracy_cuda.json" or src.name == "ACCURACY.md":
-        json_path = src.parents[1] / "docs" / "figures" / "accuracy_cuda.json" \
-            if src.name == "ACCURACY.md" else src
+    if src.name in ("accuracy_cuda.json", "ACCURACY.md"):
+        json_path = src.parent / "figures" / "accuracy_cuda.json" if src.suffix == ".md" else src
         try:
             data = json.loads(json_path.read_text())
         except (OSError, ValueError):

@@ -23,7 +23,7 @@ except ImportError as exc:  # pragma: no cover - exercised on machines without c
 from ..params import SimParams
 from .cuda_source import BASE_OPTIONS, kernel_source
 from .flags import options as flag_options
-from .flags import resolve
+from .flags import real_dtype, resolve
 
 # launch shapes of the sample
 HASH_BLOCK = 256
@@ -294,7 +294,7 @@ class CudaBackend:
         self.defines = dict(defines or {})
         self.options = BASE_OPTIONS + flag_options(self.defines)
         # the SPH kernels' real (their arrays' dtype and their time step's type)
-        self.real = np.float64 if resolve(self.defines)["PARTICLES_SPH_FLOAT64"] else np.float32
+        self.real = real_dtype(resolve(self.defines))
         self.module = load_module(defines, kernel_dir)
         self._params = SimParams()
         self._params_symbol = self.module.get_global("cudaParams")

@@ -8,6 +8,8 @@ default in the CUDA headers: with no flags at all the kernels are today's.
 """
 from __future__ import annotations
 
+import numpy as np
+
 # name -> (default, allowed values, what it switches)
 FLAGS: dict[str, tuple[int, tuple[int, ...], str]] = {
     "PARTICLES_COLLIDER": (1, (0, 1), "collideD adds the collider sphere's force"),
@@ -53,3 +55,8 @@ def resolve(defines: dict[str, object] | None) -> dict[str, int]:
 def options(defines: dict[str, object] | None) -> tuple[str, ...]:
     """The -D options of a flag set, sorted (only the flags that were given)."""
     return tuple(f"-D{k}={int(v)}" for k, v in sorted((defines or {}).items()))
+
+
+def real_dtype(flags: dict[str, int]) -> type:
+    """The kernels' ``real`` for resolved flags: the SPH state's dtype on either backend."""
+    return np.float64 if flags["PARTICLES_SPH_FLOAT64"] else np.float32

@@ -16,7 +16,7 @@ import numpy as np
 from ..params import SimParams
 from .cuda_source import BASE_OPTIONS
 from .flags import options as flag_options
-from .flags import resolve
+from .flags import real_dtype, resolve
 
 EMPTY_CELL = np.uint32(0xFFFFFFFF)
 _F = np.float32
@@ -38,7 +38,7 @@ class ReferenceBackend:
         self.options = BASE_OPTIONS + flag_options(self.defines)  # as the cuda module's
         self.flags = resolve(self.defines)
         # the SPH state's dtype: the kernels' real (float64 with PARTICLES_SPH_FLOAT64)
-        self.real = np.float64 if self.flags["PARTICLES_SPH_FLOAT64"] else _F
+        self.real = real_dtype(self.flags)
 
     # -- memory ---------------------------------------------------------------
     def empty(self, shape, dtype) -> np.ndarray:
