@@ -126,9 +126,11 @@ def test_the_rawmodule_source_compiles_with_nvrtc_as_cupy_calls_it(defines):
 
 
 def _entry(ptx: str, name: str) -> str:
+    """One kernel's PTX, from its .entry to its closing brace (not the next kernel's name)."""
     start = ptx.index(f".entry {name}(")
     nxt = ptx.find(".entry ", start + 1)
-    return ptx[start:nxt if nxt > 0 else None]
+    body = ptx[start:nxt if nxt > 0 else None]
+    return body[:body.rindex("}") + 1]
 
 
 def test_the_periodic_code_is_compiled_only_with_its_flag():
@@ -203,8 +205,8 @@ def _ptx(kernel_dir, defines) -> str:
 
 
 def test_the_float_build_is_the_ptx_of_before_the_float64_state(tmp_path):
-    """With PARTICLES_SPH_FLOAT64 at 0 (left out or given) every flag set compiles to the PTX
-    of PRE_FLOAT64's kernels, to the byte: real, real3, real4, make_real*, the sph* math
+    """With PARTICLES_SPH_FLOAT64 at 0 (left out or given) every flag set compiles each of
+    PRE_FLOAT64's kernels to its PTX of then, to the byte: real, real3, real4, make_real*, the sph* math
     names and the (real) casts are float, float3, float4, the float calls and no-ops there.
     (When the kernels change on purpose later, this test has done its job: move the pin.)"""
     before_dir = _pre_float64_kernels(tmp_path)
@@ -217,8 +219,25 @@ def test_the_float_build_is_the_ptx_of_before_the_float64_state(tmp_path):
         ptx = list(pool.map(lambda job: _ptx(*job), jobs))
     for k, defines in enumerate(sets):
         before, now, given = ptx[3 * k:3 * k + 3]
-        assert now == before, f"flags {defines}: the float build's PTX changed"
-        assert given == before, f"flags {defines} + PARTICLES_SPH_FLOAT64=0: the PTX changed"
+        assert now == given, f"flags {defines} + PARTICLES_SPH_FLOAT64=0: the PTX changed"
+        assert _preamble(now) == _preamble(before), f"flags {defines}: the module's globals"
+        for kernel in _entries(before):  # kernels added since (collideRowsD) may follow
+            assert _numbered(_entry(now, kernel)) == _numbered(_entry(before, kernel)), \
+                f"flags {defines}: the float build's PTX of {kernel} changed"
+
+
+def _entries(ptx: str) -> list[str]:
+    return re.findall(r"\.entry (\w+)\(", ptx)
+
+
+def _numbered(entry: str) -> str:
+    """A kernel's PTX without its place in the module (labels carry the kernel's number)."""
+    return re.sub(r"(\$L__BB|__local_depot)\d+", r"\1#", entry)
+
+
+def _preamble(ptx: str) -> str:
+    """The PTX before its first kernel: version, target, the __constant__ and global arrays."""
+    return ptx[:ptx.index(".entry ")].rsplit("\n", 2)[0]
 
 
 def _ops(ptx: str, kernel: str, pattern) -> set:

@@ -157,3 +157,15 @@ def test_sort_option_is_checked():
     with pytest.raises(ValueError, match="sort must be one of"):
         ParticleSystem(10, 16, backend="numpy", sort="quick")
     assert ParticleSystem(10, 16, backend="numpy", sort="cupy").sort == "cupy"
+
+
+def test_collide_option_is_checked_and_reaches_the_kernel_report():
+    with pytest.raises(ValueError, match=r"collide must be one of \('cells', 'rows'\); got 'x'"):
+        ParticleSystem(10, 16, backend="numpy", collide="x")
+    ps = ParticleSystem(3000, 32, backend="numpy", particle_radius=1 / 32, collide="rows")
+    ps.reset("grid")
+    kernels, _ = perf.time_kernels(ps, perf.dem_instrumented_step(ps), perf.Clock("numpy"), 2)
+    assert "collideRowsD" in kernels and "collideD" not in kernels
+    assert "collideRowsD" in perf.dem_bytes(3000, 32 ** 3, 15, collide="rows")
+    report = perf.dem_kernel_report(ps, step_ms=1.0, steps=2)
+    assert "collideRowsD" in report["bytes"] and "collideD" not in report["bytes"]

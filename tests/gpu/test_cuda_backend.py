@@ -133,19 +133,28 @@ def test_reorder_and_cell_start_are_bit_identical(rng):
     np.testing.assert_array_equal(gsvel.view(np.uint32), svel.view(np.uint32))
 
 
-def test_collide_velocities_agree_within_1e6_relative(rng):
-    n = 60_000  # dense enough in [-0.6, 0.6]^3 for many contacts
-    ref, gpu = both(rng, n)
-    pos, vel = grid_state(rng, n, spread=0.6)
+def sorted_dem_state(rng, ref, n, spread):
+    """A random state sorted by the reference: sorted arrays, index and cell lists."""
+    pos, vel = grid_state(rng, n, spread=spread)
     h, i = np.empty(n, np.uint32), np.empty(n, np.uint32)
     ref.calc_hash(h, i, pos, n)
     ref.sort_particles(h, i, n)
     start, end = np.empty(NUM_CELLS, np.uint32), np.empty(NUM_CELLS, np.uint32)
     spos, svel = np.empty_like(pos), np.empty_like(vel)
     ref.reorder_data_and_find_cell_start(start, end, spos, svel, h, i, pos, vel, n, NUM_CELLS)
+    return spos, svel, i, start, end
+
+
+# 60 000 in [-0.6, 0.6]^3: dense, many contacts; in [-1.05, 1.05]^3 some particles lie
+# outside the world and on its x faces, where collideRowsD takes its cell-by-cell path
+@pytest.mark.parametrize("n, spread", [(60_000, 0.6), (300_000, 1.05)])
+@pytest.mark.parametrize("method", ["collide", "collide_rows"])
+def test_collide_velocities_agree_within_1e6_relative(rng, method, n, spread):
+    ref, gpu = both(rng, n)
+    spos, svel, i, start, end = sorted_dem_state(rng, ref, n, spread)
     new_vel = poisoned((n, 4), np.float32)
-    gpu.collide(new_vel, cp.asarray(spos), cp.asarray(svel), cp.asarray(i), cp.asarray(start),
-                cp.asarray(end), n, NUM_CELLS)
+    getattr(gpu, method)(new_vel, cp.asarray(spos), cp.asarray(svel), cp.asarray(i),
+                         cp.asarray(start), cp.asarray(end), n, NUM_CELLS)
     expected = np.full((n, 4), np.nan, np.float32)
     ref.collide(expected, spos, svel, i, start, end, n, NUM_CELLS)
     got = cp.asnumpy(new_vel)
@@ -154,6 +163,19 @@ def test_collide_velocities_agree_within_1e6_relative(rng):
     assert changed.sum() > 1000, "the random state must have contacts"
     scale = np.abs(expected).max()
     assert np.abs(got - expected).max() <= 1e-6 * scale
+
+
+def test_collide_rows_has_the_bits_of_collide(rng):
+    """collideRowsD sums what collideD sums in the same order: equal to the bit."""
+    n = 300_000
+    ref, gpu = both(rng, n)
+    state = [cp.asarray(a) for a in sorted_dem_state(rng, ref, n, 1.05)]
+    out = []
+    for method in ("collide", "collide_rows"):
+        new_vel = poisoned((n, 4), np.float32)
+        getattr(gpu, method)(new_vel, *state, n, NUM_CELLS)
+        out.append(cp.asnumpy(new_vel).view(np.uint32))
+    np.testing.assert_array_equal(out[0], out[1])
 
 
 @pytest.mark.parametrize("steps", [1, 10, 100])
@@ -168,8 +190,10 @@ def test_default_scene_matches_the_reference(steps):
         assert np.abs(gpu_arr - ref_arr).max() <= 1e-5, name
 
 
-@pytest.mark.parametrize("options", [{}, {"cuda_graph": True, "fuse_integrate_hash": True,
-                                          "sort": "cupy"}], ids=["plain", "graph-fused-cupysort"])
+@pytest.mark.parametrize("options", [
+    {}, {"cuda_graph": True, "fuse_integrate_hash": True, "sort": "cupy"},
+    {"cuda_graph": True, "fuse_integrate_hash": True, "collide": "rows"}],
+    ids=["plain", "graph-fused-cupysort", "graph-fused-rows"])
 def test_update_allocates_nothing(options):
     ps = ParticleSystem(16384, 64, backend="cuda", **options)
     ps.reset("grid")
