@@ -4,15 +4,16 @@
 //   radixSortHistogramD  one block per tile: digit counts -> counts[digit][tile]
 //   radixSortScanD       one block per digit: exclusive scan of its row over tiles
 //   radixSortScatterD    one block per tile: stable rank of each key, scatter
-// The host side (particles/backends/cuda.py, RadixSorter) picks the digit
-// width and ping-pongs between two buffers.
+// A tile is RADIX_THREADS * itemsPerThread keys. The host side
+// (particles/backends/cuda.py, RadixSorter) picks the digit width and the items per
+// thread (few for few keys, so that small sorts still fill the GPU with tiles) and
+// ping-pongs between two buffers.
 #ifndef RADIXSORT_CUH
 #define RADIXSORT_CUH
 
 #define RADIX_THREADS 256                      // threads per block, all kernels
 #define RADIX_WARPS (RADIX_THREADS / 32)
-#define RADIX_ITEMS 16                         // keys per thread per tile
-#define RADIX_TILE (RADIX_THREADS * RADIX_ITEMS)
+#define RADIX_MAX_ITEMS 16                     // keys per thread per tile, at most
 #define RADIX_MAX_DIGITS 256                   // 8-bit digits at most
 
 __device__ __forceinline__ uint laneMaskLt()
@@ -51,15 +52,15 @@ __device__ uint blockExclusiveScan(uint value, uint &total)
 }
 
 extern "C" __global__ void radixSortHistogramD(uint *counts, const uint *keys, uint numKeys,
-                                    uint shift, uint numDigits)
+                                    uint shift, uint numDigits, uint itemsPerThread)
 {
     __shared__ uint histogram[RADIX_MAX_DIGITS];
     const uint tile = blockIdx.x, numTiles = gridDim.x;
     for (uint d = threadIdx.x; d < numDigits; d += RADIX_THREADS) histogram[d] = 0;
     __syncthreads();
 
-    const uint tileStart = tile * RADIX_TILE;
-    for (uint item = 0; item < RADIX_ITEMS; item++) {
+    const uint tileStart = tile * RADIX_THREADS * itemsPerThread;
+    for (uint item = 0; item < itemsPerThread; item++) {
         uint i = tileStart + item * RADIX_THREADS + threadIdx.x;
         // out-of-range threads take a digit no key has, so they match nobody
         uint digit = i < numKeys ? (keys[i] >> shift) & (numDigits - 1) : RADIX_MAX_DIGITS;
@@ -96,7 +97,7 @@ extern "C" __global__ void radixSortScanD(uint *counts, uint *digitTotals, uint 
 extern "C" __global__ void radixSortScatterD(uint *keysOut, uint *valuesOut,
                                   const uint *keysIn, const uint *valuesIn, uint numKeys,
                                   const uint *counts, const uint *digitTotals,
-                                  uint shift, uint numDigits)
+                                  uint shift, uint numDigits, uint itemsPerThread)
 {
     __shared__ uint digitOffset[RADIX_MAX_DIGITS];       // next output slot of each digit
     __shared__ uint warpDigitBase[RADIX_WARPS][RADIX_MAX_DIGITS];
@@ -113,11 +114,13 @@ extern "C" __global__ void radixSortScatterD(uint *keysOut, uint *valuesOut,
         if (d < numDigits) digitOffset[d] = smallerDigits + counts[d * numTiles + tile];
     }
 
-    const uint tileStart = tile * RADIX_TILE;
-    for (uint item = 0; item < RADIX_ITEMS; item++) {
+    const uint tileStart = tile * RADIX_THREADS * itemsPerThread;
+    const uint digitBits = __ffs(numDigits) - 1;  // numDigits is a power of two
+    for (uint item = 0; item < itemsPerThread; item++) {
         __syncthreads();  // previous round's reads of warpDigitBase are done
-        for (uint k = threadIdx.x; k < RADIX_WARPS * RADIX_MAX_DIGITS; k += RADIX_THREADS)
-            (&warpDigitBase[0][0])[k] = 0;
+        // only the digits in use: each warp's row from 0 to numDigits
+        for (uint k = threadIdx.x; k < (RADIX_WARPS << digitBits); k += RADIX_THREADS)
+            warpDigitBase[k >> digitBits][k & (numDigits - 1)] = 0;
         __syncthreads();
 
         // keys of this round in input order: warp-major, then lane

@@ -52,6 +52,8 @@ import time
 
 import numpy as np
 
+from .backends.radix_plan import digit_plan, items_per_thread, num_tiles
+
 EMPTY_CELL = 0xFFFFFFFF
 
 # backend method -> the kernel it launches (the label of its time and bytes)
@@ -76,8 +78,8 @@ KERNEL_OF = {
 
 # -- the bytes model -------------------------------------------------------------------
 def radix_passes(key_bits: int) -> int:
-    """Passes of our radix sort: digits of at most 8 bits (backends/cuda.py digit_plan)."""
-    return -(-max(1, int(key_bits)) // 8)
+    """Passes of our radix sort: digits of at most 8 bits (backends/radix_plan.py)."""
+    return len(digit_plan(key_bits))
 
 
 def sort_bytes(n: int, key_bits: int, kind: str = "radix") -> int:
@@ -85,11 +87,11 @@ def sort_bytes(n: int, key_bits: int, kind: str = "radix") -> int:
     if n <= 1:
         return 0
     if kind == "radix":
-        passes = radix_passes(key_bits)
-        width = -(-max(1, int(key_bits)) // passes)
-        tiles = -(-n // 4096)
-        counts = 4 * 4 * (1 << width) * tiles  # written, scanned (read + write), read
-        return passes * (20 * n + counts)
+        plan = digit_plan(key_bits)
+        tiles = num_tiles(n, items_per_thread(n))
+        # counts written, scanned (read + write), read: per pass, over its digits
+        counts = sum(4 * 4 * (1 << bits) * tiles for _, bits in plan)
+        return len(plan) * 20 * n + counts
     if kind == "cupy":
         return 4 * n + 4 * 24 * n + 16 * n
     raise ValueError(f"sort kind must be 'radix' or 'cupy', got {kind!r}")

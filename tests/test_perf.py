@@ -13,8 +13,8 @@ def test_dem_bytes_model_counts_each_array_once_per_step():
     model = perf.dem_bytes(n, cells, 18, occupied=1000)
     assert model["integrateD"] == 64 * n
     assert model["calcHashD"] == 24 * n
-    # 18 key bits: 3 passes of 6-bit digits; 4 tiles of 4096 keys
-    assert model["sort"] == 3 * (20 * n + 4 * 4 * 64 * 4)
+    # 18 key bits: 3 passes of 6-bit digits; 64 tiles of 256 keys (one per thread)
+    assert model["sort"] == 3 * (20 * n + 4 * 4 * 64 * 64)
     assert model["reorderDataAndFindCellStartD"] == 72 * n + 4 * cells + 8 * 1000
     assert model["collideD"] == 52 * n + 4 * 27 * 1000 + 4 * 1000
     fused = perf.dem_bytes(n, cells, 18, occupied=1000, fused=True)
@@ -26,7 +26,7 @@ def test_dem_bytes_model_counts_each_array_once_per_step():
 def test_sort_bytes_follow_the_passes_and_the_kind():
     assert perf.radix_passes(18) == 3 and perf.radix_passes(24) == 3 and perf.radix_passes(8) == 1
     assert perf.sort_bytes(1, 18) == 0
-    assert perf.sort_bytes(4096, 8) == 20 * 4096 + 4 * 4 * 256
+    assert perf.sort_bytes(4096, 8) == 20 * 4096 + 4 * 4 * 256 * 16  # 16 tiles of 256 keys
     assert perf.sort_bytes(1000, 18, "cupy") == 116 * 1000
     with pytest.raises(ValueError, match="sort kind"):
         perf.sort_bytes(10, 18, "bogus")
@@ -169,3 +169,14 @@ def test_collide_option_is_checked_and_reaches_the_kernel_report():
     assert "collideRowsD" in perf.dem_bytes(3000, 32 ** 3, 15, collide="rows")
     report = perf.dem_kernel_report(ps, step_ms=1.0, steps=2)
     assert "collideRowsD" in report["bytes"] and "collideD" not in report["bytes"]
+
+
+def test_the_radix_plan_sorts_only_the_key_bits_in_tiles_that_fill_the_gpu():
+    from particles.backends.radix_plan import digit_plan, items_per_thread, num_tiles
+    assert digit_plan(18) == [(0, 6), (6, 6), (12, 6)]
+    assert digit_plan(24) == [(0, 8), (8, 8), (16, 8)]
+    assert digit_plan(9) == [(0, 5), (5, 4)] and digit_plan(1) == [(0, 1)]
+    # few keys: one per thread; many: up to 16, keeping at least 1024 tiles
+    assert [items_per_thread(n) for n in (1, 16384, 262144, 2 ** 20, 2 ** 21, 2 ** 24)] == \
+        [1, 1, 1, 4, 8, 16]
+    assert num_tiles(16384, 1) == 64 and num_tiles(2 ** 24, 16) == 4096 and num_tiles(0, 4) == 1

@@ -24,16 +24,13 @@ from ..params import SimParams
 from .cuda_source import BASE_OPTIONS, kernel_source
 from .flags import options as flag_options
 from .flags import real_dtype, resolve
+from .radix_plan import RADIX_THREADS, digit_plan, items_per_thread, num_tiles
 
 # launch shapes of the sample
 HASH_BLOCK = 256
 REORDER_BLOCK = 256
 INTEGRATE_BLOCK = 256
 COLLIDE_BLOCK = 64
-# must match radixsort.cuh
-RADIX_THREADS = 256
-RADIX_TILE = 256 * 16
-RADIX_MAX_DIGIT_BITS = 8
 
 
 _modules: dict[tuple, "cp.RawModule"] = {}
@@ -79,14 +76,6 @@ def _blocks(n: int, block: int) -> tuple[int, int]:
     return (n + threads - 1) // threads, threads
 
 
-def digit_plan(key_bits: int) -> list[tuple[int, int]]:
-    """(shift, digit bits) of each pass: as few passes as 8-bit digits allow, evenly split."""
-    key_bits = max(1, int(key_bits))
-    passes = -(-key_bits // RADIX_MAX_DIGIT_BITS)
-    width = -(-key_bits // passes)
-    return [(p * width, min(width, key_bits - p * width)) for p in range(passes)]
-
-
 class RadixSorter:
     """Stable LSD radix sort of (uint32 key, uint32 value) pairs over ``key_bits`` bits.
 
@@ -99,7 +88,9 @@ class RadixSorter:
         self.capacity = int(capacity)
         self.key_bits = int(key_bits)
         self.plan = digit_plan(key_bits)
-        max_tiles = max(1, -(-self.capacity // RADIX_TILE))
+        # tiles sized for the capacity; fewer keys make fewer tiles of the same size
+        self.items = items_per_thread(self.capacity)
+        max_tiles = num_tiles(self.capacity, self.items)
         max_digits = 1 << max(bits for _, bits in self.plan)
         self.alt_keys = cp.empty(self.capacity, dtype=cp.uint32)
         self.alt_values = cp.empty(self.capacity, dtype=cp.uint32)
@@ -115,17 +106,17 @@ class RadixSorter:
         m = self.backend.module
         hist, scan, scatter = (m.get_function("radixSortHistogramD"), m.get_function("radixSortScanD"),
                                m.get_function("radixSortScatterD"))
-        tiles = -(-n // RADIX_TILE)
+        tiles, items = num_tiles(n, self.items), np.uint32(self.items)
         src = (keys, values)
         dst = (self.alt_keys, self.alt_values)
         for shift, bits in self.plan:
             digits = 1 << bits
             hist((tiles,), (RADIX_THREADS,), (self.counts, src[0], np.uint32(n), np.uint32(shift),
-                                              np.uint32(digits)))
+                                              np.uint32(digits), items))
             scan((digits,), (RADIX_THREADS,), (self.counts, self.digit_totals, np.uint32(tiles)))
             scatter((tiles,), (RADIX_THREADS,), (dst[0], dst[1], src[0], src[1], np.uint32(n),
                                                  self.counts, self.digit_totals, np.uint32(shift),
-                                                 np.uint32(digits)))
+                                                 np.uint32(digits), items))
             src, dst = dst, src
         return src
 

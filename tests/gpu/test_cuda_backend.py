@@ -7,7 +7,7 @@ pytestmark = pytest.mark.gpu
 cp = pytest.importorskip("cupy")
 
 from particles import ParticleSystem  # noqa: E402
-from particles.backends.cuda import CudaBackend, RadixSorter, digit_plan  # noqa: E402
+from particles.backends.cuda import CudaBackend, RadixSorter  # noqa: E402
 from particles.backends.reference import EMPTY_CELL, ReferenceBackend  # noqa: E402
 from particles.params import Float3, SimParams  # noqa: E402
 
@@ -79,14 +79,18 @@ def test_calc_hash_is_bit_identical_inside_and_outside_the_world(rng):
     np.testing.assert_array_equal(cp.asnumpy(i), ri)
 
 
-@pytest.mark.parametrize("n", [1, 2, 1000, 65537, 2 ** 20, 2 ** 24])
-@pytest.mark.parametrize("key_bits", [18, 24])
-def test_radix_sort_equals_numpy_stable_argsort(gpu, rng, n, key_bits):
+# n from one key to 2^24 (1 to 16 keys per thread per tile), digits of 3 to 8 bits, and a
+# sorter made for more keys than it sorts (its tiles are sized for its capacity)
+@pytest.mark.parametrize("n, capacity", [(1, 1), (2, 2), (1000, 1000), (65537, 65537),
+                                         (2 ** 20, 2 ** 20), (2 ** 24, 2 ** 24),
+                                         (5000, 2 ** 22), (300_001, 2 ** 21)])
+@pytest.mark.parametrize("key_bits", [3, 9, 18, 24])
+def test_radix_sort_equals_numpy_stable_argsort(gpu, rng, n, capacity, key_bits):
     keys = rng.integers(0, 2 ** key_bits, n, dtype=np.uint32)
     if n > 1000:  # long runs of equal keys, as sorted particles make
-        keys[: n // 3] = rng.integers(0, 64, n // 3, dtype=np.uint32)
+        keys[: n // 3] = rng.integers(0, min(64, 2 ** key_bits), n // 3, dtype=np.uint32)
     values = rng.permutation(n).astype(np.uint32)
-    sorter = RadixSorter(gpu, n, key_bits)
+    sorter = RadixSorter(gpu, capacity, key_bits)
     sorter.alt_keys.fill(POISON_U32)
     sorter.alt_values.fill(POISON_U32)
     dk, dv = cp.asarray(keys), cp.asarray(values)
@@ -94,12 +98,6 @@ def test_radix_sort_equals_numpy_stable_argsort(gpu, rng, n, key_bits):
     order = np.argsort(keys, kind="stable")
     np.testing.assert_array_equal(cp.asnumpy(out_k), keys[order])
     np.testing.assert_array_equal(cp.asnumpy(out_v), values[order])
-
-
-def test_digit_plan_covers_only_the_key_bits():
-    assert digit_plan(18) == [(0, 6), (6, 6), (12, 6)]
-    assert digit_plan(24) == [(0, 8), (8, 8), (16, 8)]
-    assert digit_plan(1) == [(0, 1)]
 
 
 def grid_state(rng, n, spread=1.0):
