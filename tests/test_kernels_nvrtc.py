@@ -156,6 +156,9 @@ def test_the_periodic_code_is_compiled_only_with_its_flag():
 # The last commit before it: its kernels/ are what every float build must still compile to.
 PRE_FLOAT64 = "ceafe7b83c5b238eba946d59bee0a8bcb05d7ac4"
 ROOT = Path(__file__).resolve().parents[1]
+# kernels changed on purpose since, with nothing of the float64 state in them: the radix
+# sort's tile size became a launch argument
+CHANGED_SINCE_PRE_FLOAT64 = {"radixSortHistogramD", "radixSortScatterD"}
 # instructions whose type is f32 / f64 (not register names like %f64)
 F32_OP = re.compile(r"^\s+([a-z][\w.]*\.f32\b[\w.]*)", re.MULTILINE)
 F64_OP = re.compile(r"^\s+([a-z][\w.]*\.f64\b[\w.]*)", re.MULTILINE)
@@ -221,7 +224,7 @@ def test_the_float_build_is_the_ptx_of_before_the_float64_state(tmp_path):
         before, now, given = ptx[3 * k:3 * k + 3]
         assert now == given, f"flags {defines} + PARTICLES_SPH_FLOAT64=0: the PTX changed"
         assert _preamble(now) == _preamble(before), f"flags {defines}: the module's globals"
-        for kernel in _entries(before):  # kernels added since (collideRowsD) may follow
+        for kernel in set(_entries(before)) - CHANGED_SINCE_PRE_FLOAT64:  # added ones may follow
             assert _numbered(_entry(now, kernel)) == _numbered(_entry(before, kernel)), \
                 f"flags {defines}: the float build's PTX of {kernel} changed"
 
