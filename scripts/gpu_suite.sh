@@ -33,8 +33,9 @@ fi
 for cfg in "${configs[@]}"; do
     python3 -m particles bench $cfg -i 300 --backend cuda 2>&1 | grep -v "^$" | sed "s/^/[$cfg] /" | tee -a "$OUT/bench.log"
 done
-# the core first, the long extreme cases last, so that a cut-short run says most
-python3 -m pytest -m gpu -q -rfEs --durations=15 ${PYTEST_ARGS:-} tests/gpu/test_cuda_backend.py \
+# the core first, the long extreme cases last, so that a cut-short run says most; -v names
+# each result as it comes, so a run stopped by its time bound still says what failed
+python3 -m pytest -m gpu -v --tb=short -rfEs --durations=15 ${PYTEST_ARGS:-} tests/gpu/test_cuda_backend.py \
     tests/test_sph_gpu.py tests/gpu/test_perf_options.py tests/test_render_gpu.py \
     tests/gpu/test_scenes_gpu.py tests/gpu/test_extremes_gpu.py tests 2>&1 | tee "$OUT/gpu_suite.log"
 suite=${PIPESTATUS[0]}
