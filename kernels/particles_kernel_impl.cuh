@@ -229,6 +229,21 @@ __device__ float3 collideCell(int3 gridPos, uint index, float3 pos, float3 vel,
     return force;
 }
 
+// the end of collideD and collideRowsD: the collider's force, then the new velocity
+// written back to the particle's original unsorted slot
+__device__ void collideColliderAndStore(float4 *newVel, const uint *gridParticleIndex, uint index,
+                                        float3 pos, float3 vel, float3 force)
+{
+#if PARTICLES_COLLIDER
+    // collide with the cursor sphere (at rest, no attraction)
+    force += collideSpheres(pos, cudaParams.colliderPos, vel, make_float3(0.0f),
+                            cudaParams.particleRadius, cudaParams.colliderRadius, 0.0f);
+#endif
+
+    uint originalIndex = gridParticleIndex[index];
+    newVel[originalIndex] = make_float4(vel + force, 0.0f);
+}
+
 extern "C" __global__ void collideD(float4 *newVel,                 // output: unsorted velocities
                          const float4 *oldPos,           // input: sorted positions
                          const float4 *oldVel,           // input: sorted velocities
@@ -252,15 +267,7 @@ extern "C" __global__ void collideD(float4 *newVel,                 // output: u
         }
     }
 
-#if PARTICLES_COLLIDER
-    // collide with the cursor sphere (at rest, no attraction)
-    force += collideSpheres(pos, cudaParams.colliderPos, vel, make_float3(0.0f),
-                            cudaParams.particleRadius, cudaParams.colliderRadius, 0.0f);
-#endif
-
-    // write new velocity back to the original unsorted location
-    uint originalIndex = gridParticleIndex[index];
-    newVel[originalIndex] = make_float4(vel + force, 0.0f);
+    collideColliderAndStore(newVel, gridParticleIndex, index, pos, vel, force);
 }
 
 // -- collideRowsD: collideD's sums, in its order, with fewer memory reads ------------------
@@ -333,13 +340,7 @@ extern "C" __global__ void collideRowsD(float4 *newVel,                 // outpu
         }
     }
 
-#if PARTICLES_COLLIDER
-    force += collideSpheres(pos, cudaParams.colliderPos, vel, make_float3(0.0f),
-                            cudaParams.particleRadius, cudaParams.colliderRadius, 0.0f);
-#endif
-
-    uint originalIndex = gridParticleIndex[index];
-    newVel[originalIndex] = make_float4(vel + force, 0.0f);
+    collideColliderAndStore(newVel, gridParticleIndex, index, pos, vel, force);
 }
 
 #endif  // PARTICLES_KERNEL_IMPL_CUH

@@ -220,15 +220,4 @@ def test_dump_grid_on_the_gpu_matches_the_reference():
     assert systems[0].dump_grid() == systems[1].dump_grid()
 
 
-def test_a_graph_replayed_step_is_bit_identical_to_launching_each_kernel():
-    plain = ParticleSystem(16384, 64, backend="cuda")
-    graphed = ParticleSystem(16384, 64, backend="cuda", cuda_graph=True)
-    for s in (plain, graphed):
-        s.reset("grid")
-        for _ in range(20):
-            s.update(0.5)
-        s.set_collide_spring(0.4)  # a parameter change between replays reaches the graph
-        for _ in range(5):
-            s.update(0.25)          # a new time step recaptures
-    for name in ("position", "velocity"):
-        np.testing.assert_array_equal(plain.get_array(name), graphed.get_array(name))
+# a graph-replayed step against launching each kernel: tests/gpu/test_perf_options.py

@@ -98,7 +98,8 @@ def test_cupy_sort_allocates_nothing_after_it_is_prepared(rng):
     assert (pool.used_bytes(), pool.total_bytes()) == before
 
 
-VARIANTS = [dict(fuse_integrate_hash=True), dict(sort="cupy"), dict(collide="rows"),
+VARIANTS = [dict(cuda_graph=True), dict(fuse_integrate_hash=True), dict(sort="cupy"),
+            dict(collide="rows"),
             dict(cuda_graph=True, fuse_integrate_hash=True),
             dict(cuda_graph=True, fuse_integrate_hash=True, sort="cupy"),
             dict(cuda_graph=True, fuse_integrate_hash=True, collide="rows")]
