@@ -38,7 +38,7 @@ sys.path.insert(0, str(ROOT))
 
 import cupy as cp  # noqa: E402
 
-from particles.backends.cuda import CudaBackend, device_name  # noqa: E402
+from particles.backends.cuda import CudaBackend, RadixSorter, device_name  # noqa: E402
 from particles.cli import time_updates  # noqa: E402
 from particles.params import SimParams  # noqa: E402
 from particles.scene import load_scene  # noqa: E402
@@ -57,8 +57,17 @@ def kernel_dir_at(ref: str, into: Path) -> Path:
     for name in names:
         text = subprocess.run(["git", "-C", str(ROOT), "show", f"{ref}:kernels/{name}"],
                               check=True, capture_output=True, text=True).stdout
-        (into / name).write_text(text)
+        (into / name).write_text(_probe_on_a_local(text))
     return into
+
+
+def _probe_on_a_local(text: str) -> str:
+    """An old layout probe measured offsets inside the __constant__ cudaParams, which NVRTC
+    13.0 cannot compile ("constant expressions are not supported"); the same offsets within
+    a local SimParams, as today's probe does."""
+    return text.replace("const char *base = (const char *)&cudaParams;",
+                        "SimParams layout;\n    const char *base = (const char *)&layout;") \
+        .replace("(const char *)&cudaParams.name", "(const char *)&layout.name")
 
 
 class Timer:
@@ -94,7 +103,10 @@ def dem_system(scene, defines=None, kernel_dir=None, params_bytes=None):
     if defines is not None or kernel_dir is not None:  # the same state, another module
         backend = CudaBackend(defines if defines is not None else scene.model_flags(),
                               kernel_dir=kernel_dir, params_bytes=params_bytes)
-        backend.prepare_sort(system.num_particles, system.key_bits)
+        if kernel_dir is None:
+            backend.prepare_sort(system.num_particles, system.key_bits)
+        else:  # an older kernels/: its radix kernels take other arguments; sort with today's
+            backend.sorter = RadixSorter(CudaBackend({}), system.num_particles, system.key_bits)
         system._backend = backend
         system._params_dirty = True
     return system
@@ -180,8 +192,9 @@ def main() -> int:
         # the baseline's SimParams is the sample's 16 fields: the prefix of ours
         names = [n for n, _ in SimParams._fields_]
         old_bytes = getattr(SimParams, names[names.index("boundaryDamping")]).offset + 4
-        builds[f"kernels of {args.baseline_ref} (before SPH)"] = lambda: dem_system(
-            default, defines={}, kernel_dir=base_dir, params_bytes=old_bytes)
+        label = f"kernels of {args.baseline_ref} (before SPH; sorted by today's radix kernels)"
+        builds[label] = lambda: dem_system(default, defines={}, kernel_dir=base_dir,
+                                           params_bytes=old_bytes)
     except (subprocess.CalledProcessError, FileNotFoundError) as exc:
         print(f"no baseline from git ({exc}); comparing the two builds of this tree",
               file=sys.stderr)

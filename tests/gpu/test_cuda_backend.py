@@ -96,8 +96,9 @@ def test_radix_sort_equals_numpy_stable_argsort(gpu, rng, n, capacity, key_bits)
     dk, dv = cp.asarray(keys), cp.asarray(values)
     out_k, out_v = sorter.sort(dk, dv, n)
     order = np.argsort(keys, kind="stable")
-    np.testing.assert_array_equal(cp.asnumpy(out_k), keys[order])
-    np.testing.assert_array_equal(cp.asnumpy(out_v), values[order])
+    # the result may lie in the sorter's own buffers, which hold ``capacity`` keys
+    np.testing.assert_array_equal(cp.asnumpy(out_k[:n]), keys[order])
+    np.testing.assert_array_equal(cp.asnumpy(out_v[:n]), values[order])
 
 
 def grid_state(rng, n, spread=1.0):
