@@ -229,21 +229,6 @@ __device__ float3 collideCell(int3 gridPos, uint index, float3 pos, float3 vel,
     return force;
 }
 
-// the end of collideD and collideRowsD: the collider's force, then the new velocity
-// written back to the particle's original unsorted slot
-__device__ void collideColliderAndStore(float4 *newVel, const uint *gridParticleIndex, uint index,
-                                        float3 pos, float3 vel, float3 force)
-{
-#if PARTICLES_COLLIDER
-    // collide with the cursor sphere (at rest, no attraction)
-    force += collideSpheres(pos, cudaParams.colliderPos, vel, make_float3(0.0f),
-                            cudaParams.particleRadius, cudaParams.colliderRadius, 0.0f);
-#endif
-
-    uint originalIndex = gridParticleIndex[index];
-    newVel[originalIndex] = make_float4(vel + force, 0.0f);
-}
-
 extern "C" __global__ void collideD(float4 *newVel,                 // output: unsorted velocities
                          const float4 *oldPos,           // input: sorted positions
                          const float4 *oldVel,           // input: sorted velocities
@@ -267,80 +252,15 @@ extern "C" __global__ void collideD(float4 *newVel,                 // output: u
         }
     }
 
-    collideColliderAndStore(newVel, gridParticleIndex, index, pos, vel, force);
-}
+#if PARTICLES_COLLIDER
+    // collide with the cursor sphere (at rest, no attraction)
+    force += collideSpheres(pos, cudaParams.colliderPos, vel, make_float3(0.0f),
+                            cudaParams.particleRadius, cudaParams.colliderRadius, 0.0f);
+#endif
 
-// -- collideRowsD: collideD's sums, in its order, with fewer memory reads ------------------
-// The sorted slots of a particle in [startIndex, endIndex) against `index`: collideCell's
-// loop, but a neighbour's velocity is read only when the two spheres touch (collideSpheres
-// gives no force otherwise), which halves the bytes read per neighbour.
-__device__ float3 collideSlots(uint startIndex, uint endIndex, uint index, float3 pos,
-                               float3 vel, const float4 *oldPos, const float4 *oldVel)
-{
-    const float r = cudaParams.particleRadius;
-    float3 force = make_float3(0.0f);
-    for (uint j = startIndex; j < endIndex; j++) {
-        if (j != index) {
-            float3 pos2 = make_float3(oldPos[j]);
-            bool touching = length(pos2 - pos) < r + r;  // collideSpheres' own test
-            float3 vel2 = touching ? make_float3(oldVel[j]) : make_float3(0.0f);
-            force += collideSpheres(pos, pos2, vel, vel2, r, r, cudaParams.attraction);
-        }
-    }
-    return force;
-}
-
-// collideD with each row of three neighbour cells (x - 1, x, x + 1) read together: their
-// hashes are consecutive, so their particles are one run of sorted slots, and one cellEnd
-// read (the last occupied cell's) bounds it; the other cells end where the next occupied
-// one starts. Rows that wrap in x (a particle on the grid's x faces or outside the world)
-// take the cell-by-cell path. Each cell's force is still summed on its own and added in
-// collideD's order (empty cells add zero there too), so the result has collideD's bits.
-extern "C" __global__ void collideRowsD(float4 *newVel,                 // output: unsorted velocities
-                             const float4 *oldPos,           // input: sorted positions
-                             const float4 *oldVel,           // input: sorted velocities
-                             const uint *gridParticleIndex,  // input: sorted particle indices
-                             const uint *cellStart, const uint *cellEnd, uint numParticles)
-{
-    const uint EMPTY = 0xffffffff;
-    uint index = blockIdx.x * blockDim.x + threadIdx.x;
-    if (index >= numParticles) return;
-
-    float3 pos = make_float3(oldPos[index]);
-    float3 vel = make_float3(oldVel[index]);
-    int3 gridPos = calcGridPos(pos);
-    bool rowInside = gridPos.x >= 1 && gridPos.x + 1 < (int)cudaParams.gridSize.x;
-
-    float3 force = make_float3(0.0f);
-    for (int z = -1; z <= 1; z++) {
-        for (int y = -1; y <= 1; y++) {
-            uint start[3], end[3];
-            uint first = calcGridHash(gridPos + make_int3(-1, y, z));
-            if (rowInside) {  // cells first, first + 1, first + 2
-                for (int x = 0; x < 3; x++) start[x] = cellStart[first + x];
-                uint last = start[2] != EMPTY ? 2 : start[1] != EMPTY ? 1 : 0;
-                bool occupied = min(start[0], min(start[1], start[2])) != EMPTY;
-                uint runEnd = occupied ? cellEnd[first + last] : EMPTY;
-                end[2] = runEnd;
-                end[1] = start[2] != EMPTY ? start[2] : runEnd;
-                end[0] = start[1] != EMPTY ? start[1] : end[1];
-            } else {
-                for (int x = 0; x < 3; x++) {
-                    uint hash = x == 0 ? first : calcGridHash(gridPos + make_int3(x - 1, y, z));
-                    start[x] = cellStart[hash];
-                    end[x] = start[x] != EMPTY ? cellEnd[hash] : EMPTY;
-                }
-            }
-            for (int x = 0; x < 3; x++) {
-                if (start[x] != EMPTY)
-                    force += collideSlots(start[x], end[x], index, pos, vel, oldPos, oldVel);
-                else
-                    force += make_float3(0.0f);  // as collideCell's empty cell: keeps the bits
-            }
-        }
-    }
-
-    collideColliderAndStore(newVel, gridParticleIndex, index, pos, vel, force);
+    // write new velocity back to the original unsorted location
+    uint originalIndex = gridParticleIndex[index];
+    newVel[originalIndex] = make_float4(vel + force, 0.0f);
 }
 
 #endif  // PARTICLES_KERNEL_IMPL_CUH

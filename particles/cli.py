@@ -6,7 +6,7 @@ import sys
 import time
 
 from .backends import BACKENDS
-from .system import COLLIDES, SORTS, ParticleSystem
+from .system import SORTS, ParticleSystem
 
 SAMPLE_TIMESTEP = 0.5
 BENCH_LINE = ("particles, Throughput = %.4f KParticles/s, Time = %.5f s, Size = %u particles, "
@@ -37,8 +37,7 @@ def time_updates(system: ParticleSystem, iterations: int, dt: float = SAMPLE_TIM
 
 def cmd_bench(args) -> int:
     system = ParticleSystem(args.n, args.grid, backend=args.backend, particle_radius=args.radius,
-                            cuda_graph=args.graph, fuse_integrate_hash=args.fuse, sort=args.sort,
-                            collide=args.collide)
+                            cuda_graph=args.graph, fuse_integrate_hash=args.fuse, sort=args.sort)
     print(system.backend_note, file=sys.stderr)
     system.reset("grid")
     print(f"Run {system.num_particles} particles simulation for {args.i} iterations...\n")
@@ -253,10 +252,6 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--sort", choices=SORTS, default="radix",
                        help="radix: ours, over the key bits in use; cupy: cupy's Thrust sort "
                             "(GPU only; radix)")
-    bench.add_argument("--collide", choices=COLLIDES, default="cells",
-                       help="cells: collideD, the sample's 27-cell loop; rows: collideRowsD, "
-                            "rows of three cells and velocities read on contact, the same bits "
-                            "(cells)")
     bench.add_argument("--kernels", action="store_true",
                        help="after the benchmark line: per-kernel ms, the bytes each must move "
                             "and the floor at the measured copy bandwidth")

@@ -64,7 +64,6 @@ KERNEL_OF = {
     "sort_particles": "sort",
     "reorder_data_and_find_cell_start": "reorderDataAndFindCellStartD",
     "collide": "collideD",
-    "collide_rows": "collideRowsD",
     "sph_reorder": "reorderSPHD",
     "sph_density": "Densidad_updateD",
     "sph_eos": "eosD",
@@ -106,8 +105,7 @@ def reorder_bytes(n: int, n_cells: int, occupied: int) -> int:
 
 
 def dem_bytes(n: int, n_cells: int, key_bits: int, occupied: int | None = None,
-              fused: bool = False, sort: str = "radix",
-              collide: str = "cells") -> dict[str, int]:
+              fused: bool = False, sort: str = "radix") -> dict[str, int]:
     """Bytes per kernel of one DEM step; ``occupied`` cells default to min(N, C)."""
     k = min(n, n_cells) if occupied is None else int(occupied)
     out: dict[str, int] = {}
@@ -118,8 +116,7 @@ def dem_bytes(n: int, n_cells: int, key_bits: int, occupied: int | None = None,
         out["calcHashD"] = 24 * n
     out["sort"] = sort_bytes(n, key_bits, sort)
     out["reorderDataAndFindCellStartD"] = reorder_bytes(n, n_cells, k)
-    # collideRowsD reads less from the caches, not less from memory: the same floor
-    out["collideRowsD" if collide == "rows" else "collideD"] = 52 * n + _cell_reads(n_cells, k, 27)
+    out["collideD"] = 52 * n + _cell_reads(n_cells, k, 27)
     return out
 
 
@@ -369,8 +366,7 @@ def dem_kernel_report(system, step_ms: float, steps: int = 20, bandwidth: dict |
     kernels, done = time_kernels(system, dem_instrumented_step(system), clock, steps)
     sort = getattr(system, "sort", "radix") if system.backend_name == "cuda" else "radix"
     model = dem_bytes(system.num_particles, system.num_cells, system.key_bits,
-                      occupied_cells(system), getattr(system, "fuse_integrate_hash", False), sort,
-                      getattr(system, "collide", "cells"))
+                      occupied_cells(system), getattr(system, "fuse_integrate_hash", False), sort)
     return {"kernels_ms": kernels, "kernel_steps": done, "bytes": model, "step_ms": step_ms,
             "bandwidth": bandwidth, "num_particles": system.num_particles,
             "array_bytes": array_bytes(system, device_only=system.backend_name == "cuda"),

@@ -27,7 +27,6 @@ from .params import Float3, SimParams
 ARRAYS = ("position", "velocity")
 CONFIGS = ("grid", "random")
 SORTS = ("radix", "cupy")  # ours over the key bits in use; cupy's Thrust sort
-COLLIDES = ("cells", "rows")  # collideD (the sample's), collideRowsD (the same bits, fewer reads)
 # device bytes per particle: pos, vel, sorted pos, sorted vel (float4 each),
 # hash and index and the sort's second copies (uint32 each)
 BYTES_PER_PARTICLE = 4 * 16 + 4 * 4
@@ -121,26 +120,19 @@ class ParticleSystem(OnBackend):
     sort : "radix" (ours, over the key bits in use) or "cupy" (cupy's Thrust
         sort); both stable, so the results are the same; the numpy backend
         always sorts with NumPy
-    collide : "cells" (collideD, the sample's loop over 27 cells) or "rows"
-        (collideRowsD: rows of three cells read as one run of sorted slots, and a
-        neighbour's velocity read only on contact); the same sums in the same order,
-        so the same bits; the numpy backend's collide is the twin of both
     """
 
     def __init__(self, num_particles: int = 16384, grid_size=64, backend: str = "auto",
                  particle_radius: float = 1.0 / 64.0, cuda_graph: bool = False,
                  defines: dict[str, object] | None = None, fuse_integrate_hash: bool = False,
-                 sort: str = "radix", collide: str = "cells"):
+                 sort: str = "radix"):
         n = _require_int("num_particles", num_particles, 1, MAX_PARTICLES)
         sides = check_grid_size(grid_size)
         radius = _require_float("particle_radius", particle_radius, 0.0, 1.0, low_open=True)
         if not isinstance(sort, str) or sort not in SORTS:
             raise ValueError(f"sort must be one of {SORTS}; got {sort!r}")
-        if not isinstance(collide, str) or collide not in COLLIDES:
-            raise ValueError(f"collide must be one of {COLLIDES}; got {collide!r}")
         self.fuse_integrate_hash = bool(fuse_integrate_hash)
         self.sort = sort
-        self.collide = collide
         self._backend, self.backend_note = make_backend(backend, defines)
         self._num_particles = n
         self._grid_size = sides
@@ -233,8 +225,7 @@ class ParticleSystem(OnBackend):
             b.reorder_data_and_find_cell_start(self._cell_start, self._cell_end, self._sorted_pos,
                                                self._sorted_vel, hashes, index, self._pos,
                                                self._vel, n, self._num_cells)
-            collide = b.collide_rows if self.collide == "rows" else b.collide
-            collide(self._vel, self._sorted_pos, self._sorted_vel, index, self._cell_start,
+            b.collide(self._vel, self._sorted_pos, self._sorted_vel, index, self._cell_start,
                       self._cell_end, n, self._num_cells)
 
     def synchronize(self) -> None:

@@ -5,9 +5,9 @@
 Run on a GPU machine (scripts/perf_device.sh does, with the native binary of
 .native/ when it is there). Cases: the DEM default physics at N = 16384
 (grid 64), 262144 (grid 64), 2097152 (grid 128, radius 1/128) and 16777216
-(grid 256, radius 1/256), each in five variants (kernel by kernel; a CUDA
+(grid 256, radius 1/256), each in four variants (kernel by kernel; a CUDA
 graph; the graph with integrate+hash fused; that with cupy's sort instead of
-ours; the fused graph with collideRowsD instead of collideD), and the SPH dam break (particles/sph.py dambreak, 2D) at resolutions
+ours), and the SPH dam break (particles/sph.py dambreak, 2D) at resolutions
 707 and 2000 (about 1 and 8 million particles), with the CFL time step (one
 read-back per step) and with a fixed one. For each: ms per step (median of
 the steps after a warm-up, CUDA events either side of each), particles per
@@ -84,8 +84,6 @@ DEM_VARIANTS = [
     ("graph", dict(cuda_graph=True, fuse_integrate_hash=False, sort="radix")),
     ("graph+fused", dict(cuda_graph=True, fuse_integrate_hash=True, sort="radix")),
     ("graph+fused+cupy-sort", dict(cuda_graph=True, fuse_integrate_hash=True, sort="cupy")),
-    ("graph+fused+rows", dict(cuda_graph=True, fuse_integrate_hash=True, sort="radix",
-                              collide="rows")),
 ]
 # symplectic (the scene's) with the CFL step, then with it fixed, then Verlet (one
 # evaluation per step, the balanced preset's scheme) with the CFL step
@@ -168,8 +166,7 @@ def run_dem(case: Case, backend: str, seconds: float, variants=None, save=None) 
             occupied = perf.occupied_cells(ps)
             sort = options["sort"] if backend == "cuda" else "radix"
             model = perf.dem_bytes(case.n, ps.num_cells, ps.key_bits, occupied,
-                                   options["fuse_integrate_hash"], sort,
-                                   options.get("collide", "cells"))
+                                   options["fuse_integrate_hash"], sort)
             final = ps.get_array("position")
             v.update(ms=times, ms_median=perf.median(times), ms_mean=sum(times) / len(times),
                      steps=len(times), warmup=10, kernels_ms=_relabel_sort(kernels, sort),

@@ -27,7 +27,6 @@ inline float4 make_float4(float x, float y, float z, float w) { return {x, y, z,
 inline double3 make_double3(double x, double y, double z) { return {x, y, z}; }
 inline int3 make_int3(int x, int y, int z) { return {x, y, z}; }
 inline uint __umul24(uint a, uint b) { return a * b; }
-inline uint min(uint a, uint b) { return a < b ? a : b; }
 #include <math.h>
 
 uint sharedHash[1025];

@@ -73,12 +73,6 @@ class EmuBackend(ReferenceBackend):
                                        ctypes.c_uint(256))
             f(*cargs)
 
-    def collide(self, new_vel, spos, svel, idx, cs, ce, n, cells):
-        self._run("collideD", n, new_vel, spos, svel, idx, cs, ce, ctypes.c_uint(n))
-
-    def collide_rows(self, new_vel, spos, svel, idx, cs, ce, n, cells):
-        self._run("collideRowsD", n, new_vel, spos, svel, idx, cs, ce, ctypes.c_uint(n))
-
     def sph_reorder(self, sr, sm, st, idx, rho, mass, ptype, n):
         self._run("reorderSPHD", n, sr, sm, st, idx, rho, mass, ptype, ctypes.c_uint(n))
 
@@ -384,58 +378,6 @@ def check_float64() -> dict:
 
 def float64_ok(worst: dict) -> bool:
     return all(v < FLOAT64_TOLERANCE for v in worst.values()) and worst["integrators"] == 0
-
-
-def dem_collide_differences(seed: int = 0) -> dict:
-    """collideD and collideRowsD emulated, against each other (bits) and the reference's
-    collide (worst difference over the largest speed), on random DEM states sorted by the
-    reference, outputs poisoned: dense and sparse, inside and outside the world, on cell
-    faces and the world's x faces, every particle in one cell, grids of unequal sides and
-    one of 2 cells in x (its x - 1 and x + 1 are one cell)."""
-    from particles.params import Float3, SimParams
-    rng = np.random.default_rng(seed)
-    emu, ref = EmuBackend(), ReferenceBackend()
-    out = {"cases": 0, "bits_differ": 0, "vs_reference": 0.0, "contacts": 0}
-    for grid, n, spread, extra in [((8, 8, 8), 3000, 1.0, "faces"), ((16, 4, 8), 2500, 1.1, ""),
-                                   ((8, 8, 8), 400, 0.06, "one-cell"), ((2, 8, 4), 800, 1.0, ""),
-                                   ((32, 32, 32), 5000, 0.5, "")]:
-        p = SimParams.defaults(n, grid)
-        p.spring, p.damping, p.shear, p.attraction = 0.5, 0.02, 0.1, 0.003
-        p.colliderPos = Float3(0.1, -0.2, 0.05)
-        p.particleRadius = 1.0 / max(grid)
-        for b in (emu, ref):
-            b.set_parameters(p)
-        cells = grid[0] * grid[1] * grid[2]
-        pos = np.zeros((n, 4), np.float32)
-        pos[:, :3] = rng.uniform(-spread, spread, (n, 3))
-        if extra == "faces":  # exactly on cell faces and on the world's x faces
-            cell = np.float32(2.0 / grid[0])
-            pos[:300, 0] = (rng.integers(-grid[0] // 2, grid[0] // 2 + 1, 300) * cell)
-            pos[300:340, 0] = rng.choice(np.array([-1.0, 1.0], np.float32), 40)
-        if extra == "one-cell":  # all inside cell (4, 4, 4): [0, 0.25)^3
-            pos[:, :3] = rng.uniform(0.0, 0.2499, (n, 3))
-        pos[:, 3] = 1.0
-        vel = rng.normal(0.0, 0.01, (n, 4)).astype(np.float32)
-        h, i = np.empty(n, np.uint32), np.empty(n, np.uint32)
-        ref.calc_hash(h, i, pos, n)
-        h, i = ref.sort_particles(h, i, n)
-        cs, ce = np.empty(cells, np.uint32), np.full(cells, 0xDEADBEEF, np.uint32)
-        spos, svel = np.empty_like(pos), np.empty_like(vel)
-        ref.reorder_data_and_find_cell_start(cs, ce, spos, svel, h, i, pos, vel, n, cells)
-        got = {}
-        for b, method in ((emu, "collide"), (emu, "collide_rows"), (ref, "collide")):
-            v = np.full((n, 4), np.nan, np.float32)
-            getattr(b, method)(v, spos, svel, i, cs, ce, n, cells)
-            got[(b.name, method)] = v
-        a, r, expected = got[("emu", "collide")], got[("emu", "collide_rows")], \
-            got[(ref.name, "collide")]
-        out["cases"] += 1
-        out["bits_differ"] += int((a.view(np.uint32) != r.view(np.uint32)).sum())
-        scale = float(np.abs(expected).max())
-        out["vs_reference"] = max(out["vs_reference"],
-                                  float(np.abs(r - expected).max()) / scale)
-        out["contacts"] += int((np.abs(expected[:, :3] - vel[:, :3]).max(axis=1) > 0).sum())
-    return out
 
 
 def main() -> int:

@@ -159,18 +159,6 @@ def test_sort_option_is_checked():
     assert ParticleSystem(10, 16, backend="numpy", sort="cupy").sort == "cupy"
 
 
-def test_collide_option_is_checked_and_reaches_the_kernel_report():
-    with pytest.raises(ValueError, match=r"collide must be one of \('cells', 'rows'\); got 'x'"):
-        ParticleSystem(10, 16, backend="numpy", collide="x")
-    ps = ParticleSystem(3000, 32, backend="numpy", particle_radius=1 / 32, collide="rows")
-    ps.reset("grid")
-    kernels, _ = perf.time_kernels(ps, perf.dem_instrumented_step(ps), perf.Clock("numpy"), 2)
-    assert "collideRowsD" in kernels and "collideD" not in kernels
-    assert "collideRowsD" in perf.dem_bytes(3000, 32 ** 3, 15, collide="rows")
-    report = perf.dem_kernel_report(ps, step_ms=1.0, steps=2)
-    assert "collideRowsD" in report["bytes"] and "collideD" not in report["bytes"]
-
-
 def test_the_radix_plan_sorts_only_the_key_bits_in_tiles_that_fill_the_gpu():
     from particles.backends.radix_plan import digit_plan, items_per_thread, num_tiles
     assert digit_plan(18) == [(0, 6), (6, 6), (12, 6)]

@@ -46,12 +46,3 @@ def test_emulated_float64_kernels_match_the_float64_twin(capsys):
     assert mod.float64_ok(worst), capsys.readouterr().out
     assert worst["integrators"] == 0.0 and mod.FLOAT64_TOLERANCE == 1e-12
 
-
-def test_emulated_collide_rows_has_the_bits_of_collide():
-    """collideRowsD (rows of three cells, velocities read on contact) against collideD,
-    both compiled for the host, on random states with edges, faces, one crowded cell and a
-    grid two cells wide: the same bits; and both against the reference's collide."""
-    worst = _emu_sph().dem_collide_differences()
-    assert worst["cases"] == 5 and worst["contacts"] > 2000
-    assert worst["bits_differ"] == 0
-    assert worst["vs_reference"] <= 1e-6

@@ -367,14 +367,6 @@ class CudaBackend:
                                                     grid_particle_index, cell_start, cell_end,
                                                     np.uint32(num_particles)))
 
-    def collide_rows(self, new_vel, sorted_pos, sorted_vel, grid_particle_index, cell_start,
-                     cell_end, num_particles: int, num_cells: int) -> None:
-        """collide through collideRowsD: the same bits, fewer reads (kernels/particles_kernel_impl.cuh)."""
-        blocks, threads = _blocks(num_particles, COLLIDE_BLOCK)
-        self._kernel("collideRowsD")((blocks,), (threads,),
-                                     (new_vel, sorted_pos, sorted_vel, grid_particle_index,
-                                      cell_start, cell_end, np.uint32(num_particles)))
-
     # -- probes ---------------------------------------------------------------
     def simparams_layout(self) -> list[int]:
         out = cp.full(64, 0xFFFFFFFF, dtype=cp.uint32)

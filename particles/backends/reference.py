@@ -208,9 +208,6 @@ class ReferenceBackend:
         out[:, :3] = vel + force
         new_vel[grid_particle_index[:n]] = out
 
-    # collideRowsD sums what collideD sums, in the same order: one twin for both
-    collide_rows = collide
-
     # -- SPH (twins of kernels/sph_kernel_impl.cuh) ----------------------------
     # Same formulas and conventions as the kernels: inputs in sorted order,
     # per-particle outputs to the unsorted slot, the same 27 (2D: 9) cells with

@@ -145,14 +145,13 @@ def sorted_dem_state(rng, ref, n, spread):
 
 
 # 60 000 in [-0.6, 0.6]^3: dense, many contacts; in [-1.05, 1.05]^3 some particles lie
-# outside the world and on its x faces, where collideRowsD takes its cell-by-cell path
+# outside the world and on its faces (the hash wraps there)
 @pytest.mark.parametrize("n, spread", [(60_000, 0.6), (300_000, 1.05)])
-@pytest.mark.parametrize("method", ["collide", "collide_rows"])
-def test_collide_velocities_agree_within_1e6_relative(rng, method, n, spread):
+def test_collide_velocities_agree_within_1e6_relative(rng, n, spread):
     ref, gpu = both(rng, n)
     spos, svel, i, start, end = sorted_dem_state(rng, ref, n, spread)
     new_vel = poisoned((n, 4), np.float32)
-    getattr(gpu, method)(new_vel, cp.asarray(spos), cp.asarray(svel), cp.asarray(i),
+    gpu.collide(new_vel, cp.asarray(spos), cp.asarray(svel), cp.asarray(i),
                          cp.asarray(start), cp.asarray(end), n, NUM_CELLS)
     expected = np.full((n, 4), np.nan, np.float32)
     ref.collide(expected, spos, svel, i, start, end, n, NUM_CELLS)
@@ -162,19 +161,6 @@ def test_collide_velocities_agree_within_1e6_relative(rng, method, n, spread):
     assert changed.sum() > 1000, "the random state must have contacts"
     scale = np.abs(expected).max()
     assert np.abs(got - expected).max() <= 1e-6 * scale
-
-
-def test_collide_rows_has_the_bits_of_collide(rng):
-    """collideRowsD sums what collideD sums in the same order: equal to the bit."""
-    n = 300_000
-    ref, gpu = both(rng, n)
-    state = [cp.asarray(a) for a in sorted_dem_state(rng, ref, n, 1.05)]
-    out = []
-    for method in ("collide", "collide_rows"):
-        new_vel = poisoned((n, 4), np.float32)
-        getattr(gpu, method)(new_vel, *state, n, NUM_CELLS)
-        out.append(cp.asnumpy(new_vel).view(np.uint32))
-    np.testing.assert_array_equal(out[0], out[1])
 
 
 @pytest.mark.parametrize("steps", [1, 10, 100])
@@ -191,8 +177,8 @@ def test_default_scene_matches_the_reference(steps):
 
 @pytest.mark.parametrize("options", [
     {}, {"cuda_graph": True, "fuse_integrate_hash": True, "sort": "cupy"},
-    {"cuda_graph": True, "fuse_integrate_hash": True, "collide": "rows"}],
-    ids=["plain", "graph-fused-cupysort", "graph-fused-rows"])
+    {"cuda_graph": True, "fuse_integrate_hash": True, "sort": "radix"}],
+    ids=["plain", "graph-fused-cupysort", "graph-fused-radix"])
 def test_update_allocates_nothing(options):
     ps = ParticleSystem(16384, 64, backend="cuda", **options)
     ps.reset("grid")

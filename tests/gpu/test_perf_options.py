@@ -99,10 +99,8 @@ def test_cupy_sort_allocates_nothing_after_it_is_prepared(rng):
 
 
 VARIANTS = [dict(cuda_graph=True), dict(fuse_integrate_hash=True), dict(sort="cupy"),
-            dict(collide="rows"),
             dict(cuda_graph=True, fuse_integrate_hash=True),
-            dict(cuda_graph=True, fuse_integrate_hash=True, sort="cupy"),
-            dict(cuda_graph=True, fuse_integrate_hash=True, collide="rows")]
+            dict(cuda_graph=True, fuse_integrate_hash=True, sort="cupy")]
 
 
 @pytest.mark.parametrize("options", VARIANTS,
