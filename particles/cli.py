@@ -39,6 +39,9 @@ def cmd_bench(args) -> int:
     system = ParticleSystem(args.n, args.grid, backend=args.backend, particle_radius=args.radius,
                             cuda_graph=args.graph, fuse_integrate_hash=args.fuse, sort=args.sort)
     print(system.backend_note, file=sys.stderr)
+    print(f"step: {'one CUDA graph' if system._graph is not None else 'launch by launch'}, "
+          f"{'integrateAndHashD' if system.fuse_integrate_hash else 'integrateD + calcHashD'}, "
+          f"sort {system.sort}", file=sys.stderr)
     system.reset("grid")
     print(f"Run {system.num_particles} particles simulation for {args.i} iterations...\n")
     seconds = time_updates(system, args.i, warmup=0 if system.backend_name == "numpy" else 10)
@@ -245,13 +248,14 @@ def build_parser() -> argparse.ArgumentParser:
                        help="particle radius (1/64); the cell size stays one diameter")
     bench.add_argument("-i", type=int, default=300, help="timed iterations (300)")
     bench.add_argument("--backend", choices=BACKENDS, default="auto")
-    bench.add_argument("--graph", action="store_true",
-                       help="replay each step as a captured CUDA graph (GPU only)")
-    bench.add_argument("--fuse", action="store_true",
-                       help="integrate and hash in one kernel (integrateAndHashD)")
-    bench.add_argument("--sort", choices=SORTS, default="radix",
+    bench.add_argument("--graph", action=argparse.BooleanOptionalAction, default=True,
+                       help="replay each step as a captured CUDA graph (GPU only; on)")
+    bench.add_argument("--fuse", action=argparse.BooleanOptionalAction, default=True,
+                       help="integrate and hash in one kernel, integrateAndHashD (on)")
+    bench.add_argument("--sort", choices=SORTS, default="auto",
                        help="radix: ours, over the key bits in use; cupy: cupy's Thrust sort "
-                            "(GPU only; radix)")
+                            "(GPU only); auto: radix below 2^20 particles, cupy from there "
+                            "(auto). --no-graph --no-fuse --sort radix: the sample's sequence")
     bench.add_argument("--kernels", action="store_true",
                        help="after the benchmark line: per-kernel ms, the bytes each must move "
                             "and the floor at the measured copy bandwidth")

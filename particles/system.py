@@ -26,11 +26,17 @@ from .params import Float3, SimParams
 
 ARRAYS = ("position", "velocity")
 CONFIGS = ("grid", "random")
-SORTS = ("radix", "cupy")  # ours over the key bits in use; cupy's Thrust sort
+SORTS = ("auto", "radix", "cupy")  # auto: by N; ours over the key bits in use; cupy's Thrust
+# "auto" takes cupy's sort from this many particles up: on the H100 (docs/PERFORMANCE.md,
+# 2026-12-15) ours was the faster at 16384 and 262144 particles, cupy's at 2097152 and 16777216
+CUPY_SORT_FROM = 2 ** 20
 # device bytes per particle: pos, vel, sorted pos, sorted vel (float4 each),
 # hash and index and the sort's second copies (uint32 each)
 BYTES_PER_PARTICLE = 4 * 16 + 4 * 4
 BYTES_PER_CELL = 2 * 4  # cellStart, cellEnd
+# cupy's sort holds more than ours' second key/value buffers: the 64-bit permutation and
+# Thrust's scratch (measured on the H100: 104.2 against 88.3 B per particle held)
+CUPY_SORT_EXTRA_BYTES = 16
 MAX_PARTICLES = 2 ** 31 - 1  # indices are uint32 and kernels index with int
 MAX_GRID_CELLS = 2 ** 24  # calcGridHash multiplies with __umul24
 
@@ -112,26 +118,34 @@ class ParticleSystem(OnBackend):
     backend : "auto" (cuda where a GPU is usable, else numpy), "cuda" or "numpy"
     particle_radius : the sample's 1/64; the cell size stays one diameter
     cuda_graph : on the GPU, replay each step as one captured CUDA graph
-        (fewer launches from Python); ignored by the numpy backend
+        (fewer launches from Python; 1.7x faster at 16384 particles, the same
+        within 1 % from 262144 up, docs/PERFORMANCE.md); ignored by the numpy backend
     defines : model flags (backends/flags.py), e.g. {"PARTICLES_COLLIDER": 0}
         for a scene without the collider; None builds today's kernels
     fuse_integrate_hash : integrate and hash in one kernel (integrateAndHashD),
         bit-identical to the two; the numpy backend runs its twin
-    sort : "radix" (ours, over the key bits in use) or "cupy" (cupy's Thrust
-        sort); both stable, so the results are the same; the numpy backend
-        always sorts with NumPy
+    sort : "radix" (ours, over the key bits in use), "cupy" (cupy's Thrust
+        sort) or "auto" (radix below CUPY_SORT_FROM particles, cupy from there,
+        the faster of the two as measured); all stable, so the results are the
+        same; the numpy backend always sorts with NumPy. ``self.sort`` says
+        which sort runs.
+    The defaults (graph, fused, auto sort) are the measured fastest choices;
+    ``cuda_graph=False, fuse_integrate_hash=False, sort="radix"`` runs the
+    sample's kernel sequence launch by launch, with the same bits.
     """
 
     def __init__(self, num_particles: int = 16384, grid_size=64, backend: str = "auto",
-                 particle_radius: float = 1.0 / 64.0, cuda_graph: bool = False,
-                 defines: dict[str, object] | None = None, fuse_integrate_hash: bool = False,
-                 sort: str = "radix"):
+                 particle_radius: float = 1.0 / 64.0, cuda_graph: bool = True,
+                 defines: dict[str, object] | None = None, fuse_integrate_hash: bool = True,
+                 sort: str = "auto"):
         n = _require_int("num_particles", num_particles, 1, MAX_PARTICLES)
         sides = check_grid_size(grid_size)
         radius = _require_float("particle_radius", particle_radius, 0.0, 1.0, low_open=True)
         if not isinstance(sort, str) or sort not in SORTS:
             raise ValueError(f"sort must be one of {SORTS}; got {sort!r}")
         self.fuse_integrate_hash = bool(fuse_integrate_hash)
+        if sort == "auto":
+            sort = "cupy" if n >= CUPY_SORT_FROM else "radix"
         self.sort = sort
         self._backend, self.backend_note = make_backend(backend, defines)
         self._num_particles = n
@@ -186,12 +200,14 @@ class ParticleSystem(OnBackend):
         return tuple(self._backend.options)
 
     def _check_memory(self) -> None:
-        need = self._num_particles * BYTES_PER_PARTICLE + self._num_cells * BYTES_PER_CELL
+        per_particle = BYTES_PER_PARTICLE + \
+            (CUPY_SORT_EXTRA_BYTES if self.sort == "cupy" and self._backend.name == "cuda" else 0)
+        need = self._num_particles * per_particle + self._num_cells * BYTES_PER_CELL
         have, where = _available_memory(self._backend)
         if need > have:
             raise MemoryError(
                 f"{self._num_particles} particles on a {self._grid_size} grid need "
-                f"{need / 2**30:.2f} GiB of {where} ({BYTES_PER_PARTICLE} B per particle, "
+                f"{need / 2**30:.2f} GiB of {where} ({per_particle} B per particle, "
                 f"{BYTES_PER_CELL} B per cell); only {have / 2**30:.2f} GiB are free")
 
     # -- the step ------------------------------------------------------------------

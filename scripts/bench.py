@@ -694,11 +694,18 @@ def _child(name: str, backend: str, seconds: float, timeout: float) -> dict:
 
 
 def _git_commit() -> str:
+    """HEAD, and how many files the measured tree changes from it (the device machine's git
+    may hold an older HEAD than the working tree it was sent)."""
+    def git(*args):
+        return subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True, text=True,
+                              timeout=10).stdout
     try:
-        return subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
-                              capture_output=True, text=True, timeout=10).stdout.strip() or "?"
+        head = git("rev-parse", "--short", "HEAD").strip() or "?"
+        changed = [ln for ln in git("status", "--porcelain", "--untracked-files=no").splitlines()
+                   if ln.strip()]
     except (OSError, subprocess.TimeoutExpired):
         return "?"
+    return f"{head} + {len(changed)} changed files" if changed else head
 
 
 def _card() -> str | None:

@@ -25,10 +25,13 @@ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | 
 python3 -c "import cupy; print('cupy', cupy.__version__)" | tee -a "$OUT/card.txt"
 
 : > "$OUT/bench.log"
+# the defaults (a CUDA graph, integrate+hash fused, the sort chosen by N), then, unless
+# BENCH_PLAIN=0, the sample's sequence launch by launch
 configs=("-n 16384 --grid 64" "-n 262144 --grid 64" "-n 2097152 --grid 128 --radius 0.0078125")
-if [ "${BENCH_GRAPH:-1}" != 0 ]; then  # the same with the step replayed as a CUDA graph
-    configs+=("-n 16384 --grid 64 --graph" "-n 262144 --grid 64 --graph"
-              "-n 2097152 --grid 128 --radius 0.0078125 --graph")
+if [ "${BENCH_PLAIN:-1}" != 0 ]; then
+    plain="--no-graph --no-fuse --sort radix"
+    configs+=("-n 16384 --grid 64 $plain" "-n 262144 --grid 64 $plain"
+              "-n 2097152 --grid 128 --radius 0.0078125 $plain")
 fi
 for cfg in "${configs[@]}"; do
     python3 -m particles bench $cfg -i 300 --backend cuda 2>&1 | grep -v "^$" | sed "s/^/[$cfg] /" | tee -a "$OUT/bench.log"

@@ -96,7 +96,8 @@ def test_time_steps_stops_on_the_time_budget_after_min_steps():
 
 
 def test_kernel_recorder_times_every_step_function_and_restores_the_backend():
-    ps = ParticleSystem(512, 16, backend="numpy", particle_radius=1 / 16)
+    ps = ParticleSystem(512, 16, backend="numpy", particle_radius=1 / 16,
+                        fuse_integrate_hash=False)
     ps.reset("grid")
     ps.update(0.5)
     backend = ps.backend
@@ -121,7 +122,7 @@ def test_copy_bandwidth_on_the_host():
 
 def test_bench_kernels_keeps_the_sample_line_first(capsys):
     assert main(["bench", "-n", "2048", "--grid", "32", "--radius", str(1 / 32), "-i", "2",
-                 "--backend", "numpy", "--kernels", "--kernel-steps", "2"]) == 0
+                 "--backend", "numpy", "--kernels", "--kernel-steps", "2", "--no-fuse"]) == 0
     lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.strip()]
     assert lines[0].startswith("Run 2048 particles")
     assert re.match(r"^particles, Throughput = \d+\.\d{4} KParticles/s", lines[1])
@@ -157,6 +158,15 @@ def test_sort_option_is_checked():
     with pytest.raises(ValueError, match="sort must be one of"):
         ParticleSystem(10, 16, backend="numpy", sort="quick")
     assert ParticleSystem(10, 16, backend="numpy", sort="cupy").sort == "cupy"
+
+
+def test_the_defaults_are_the_measured_fastest_options():
+    from particles.system import CUPY_SORT_FROM
+    small = ParticleSystem(16384, 64, backend="numpy")
+    assert small.fuse_integrate_hash and small.sort == "radix"
+    assert CUPY_SORT_FROM == 2 ** 20
+    big = ParticleSystem(CUPY_SORT_FROM, 64, backend="numpy")
+    assert big.sort == "cupy"  # named; the numpy backend still sorts with NumPy
 
 
 def test_the_radix_plan_sorts_only_the_key_bits_in_tiles_that_fill_the_gpu():

@@ -151,8 +151,8 @@ def test_collide_velocities_agree_within_1e6_relative(rng, n, spread):
     ref, gpu = both(rng, n)
     spos, svel, i, start, end = sorted_dem_state(rng, ref, n, spread)
     new_vel = poisoned((n, 4), np.float32)
-    gpu.collide(new_vel, cp.asarray(spos), cp.asarray(svel), cp.asarray(i),
-                         cp.asarray(start), cp.asarray(end), n, NUM_CELLS)
+    gpu.collide(new_vel, cp.asarray(spos), cp.asarray(svel), cp.asarray(i), cp.asarray(start),
+                cp.asarray(end), n, NUM_CELLS)
     expected = np.full((n, 4), np.nan, np.float32)
     ref.collide(expected, spos, svel, i, start, end, n, NUM_CELLS)
     got = cp.asnumpy(new_vel)
@@ -176,9 +176,9 @@ def test_default_scene_matches_the_reference(steps):
 
 
 @pytest.mark.parametrize("options", [
-    {}, {"cuda_graph": True, "fuse_integrate_hash": True, "sort": "cupy"},
-    {"cuda_graph": True, "fuse_integrate_hash": True, "sort": "radix"}],
-    ids=["plain", "graph-fused-cupysort", "graph-fused-radix"])
+    {"cuda_graph": False, "fuse_integrate_hash": False, "sort": "radix"}, {},
+    {"cuda_graph": True, "fuse_integrate_hash": True, "sort": "cupy"}],
+    ids=["plain", "defaults", "graph-fused-cupysort"])
 def test_update_allocates_nothing(options):
     ps = ParticleSystem(16384, 64, backend="cuda", **options)
     ps.reset("grid")

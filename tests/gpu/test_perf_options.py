@@ -98,16 +98,20 @@ def test_cupy_sort_allocates_nothing_after_it_is_prepared(rng):
     assert (pool.used_bytes(), pool.total_bytes()) == before
 
 
-VARIANTS = [dict(cuda_graph=True), dict(fuse_integrate_hash=True), dict(sort="cupy"),
+PLAIN = dict(cuda_graph=False, fuse_integrate_hash=False, sort="radix")  # the sample's sequence
+# each option alone and together; None: the constructor's defaults (the measured fastest)
+VARIANTS = [None, dict(cuda_graph=True), dict(fuse_integrate_hash=True), dict(sort="cupy"),
             dict(cuda_graph=True, fuse_integrate_hash=True),
             dict(cuda_graph=True, fuse_integrate_hash=True, sort="cupy")]
 
 
 @pytest.mark.parametrize("options", VARIANTS,
-                         ids=lambda o: "+".join(f"{k}={v}" for k, v in sorted(o.items())))
+                         ids=lambda o: "defaults" if o is None else
+                         "+".join(f"{k}={v}" for k, v in sorted(o.items())))
 def test_each_speed_option_gives_the_same_bits_as_the_plain_step(options):
-    plain = ParticleSystem(16384, 64, backend="cuda", cuda_graph=False)
-    fast = ParticleSystem(16384, 64, backend="cuda", **options)
+    plain = ParticleSystem(16384, 64, backend="cuda", **PLAIN)
+    fast = ParticleSystem(16384, 64, backend="cuda", **({} if options is None else
+                                                         dict(PLAIN, **options)))
     for s in (plain, fast):
         s.reset("grid")
         for _ in range(20):
@@ -119,7 +123,7 @@ def test_each_speed_option_gives_the_same_bits_as_the_plain_step(options):
         np.testing.assert_array_equal(plain.get_array(name).view(np.uint32),
                                       fast.get_array(name).view(np.uint32))
     assert plain.dump_grid() == fast.dump_grid()
-    if options.get("cuda_graph"):  # the graph was really captured and replayed
+    if options is None or options.get("cuda_graph"):  # really captured and replayed
         assert fast._graph is not None and fast._graph.failure is None
         assert fast._graph.graph is not None
 
