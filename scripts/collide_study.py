@@ -23,11 +23,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import cupy as cp  # noqa: E402
+try:  # GPU only; without cupy (CI) the module still gives restrict_copy to its test
+    import cupy as cp
 
-from particles import sph  # noqa: E402
-from particles.backends.cuda import CudaBackend  # noqa: E402
-from particles.system import ParticleSystem, grid_positions  # noqa: E402
+    from particles import sph
+    from particles.backends.cuda import CudaBackend
+    from particles.system import ParticleSystem, grid_positions
+except ImportError:  # pragma: no cover - machines without cupy
+    cp = None
 
 DEM_CASES = {262144: (64, 1 / 64), 2097152: (128, 1 / 128), 16777216: (256, 1 / 256)}
 BLOCKS = (64, 128, 256)

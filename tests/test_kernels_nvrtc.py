@@ -271,3 +271,21 @@ def test_the_float_build_has_no_double_arithmetic():
     ptx = _ptx(KERNEL_DIR_NOW, {"PARTICLES_SPH_LAMINAR": 1, "PARTICLES_SPH_VERLET": 1,
                                 "PARTICLES_SPH_PERIODIC": 1})
     assert not F64_OP.findall(ptx)
+
+
+def test_the_collide_studys_restrict_copy_compiles_to_read_only_loads(tmp_path):
+    """scripts/collide_study.py times the pair kernels with their pointers __restrict__ (a
+    copy of kernels/): that copy compiles, and collideD and collideSPHD then load through
+    the read-only path (ld.global.nc) only, so the study measures what it says."""
+    import importlib.util
+    path = ROOT / "scripts" / "collide_study.py"
+    spec = importlib.util.spec_from_file_location("collide_study", path)
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    kernel_dir = study.restrict_copy(tmp_path / "kernels")
+    plain = _ptx(KERNEL_DIR_NOW, None)
+    restricted = _ptx(kernel_dir, None)
+    for kernel in ("collideD", "collideSPHD"):
+        loads = re.findall(r"ld\.global(\.nc)?", _entry(restricted, kernel))
+        assert loads and all(nc for nc in loads), kernel
+        assert not any(re.findall(r"ld\.global(\.nc)", _entry(plain, kernel))), kernel
