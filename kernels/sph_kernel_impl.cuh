@@ -545,4 +545,55 @@ extern "C" __global__ void sphVerletD(real4 *pos, real4 *vel, real *rho, real4 *
 }
 #endif  // PARTICLES_SPH_VERLET
 
+// -- the CFL time step's two maxima in one pass ---------------------------------------------
+// sphMaxAccelerationD: maxBits[0] = the largest |a|^2 and maxBits[1] = the largest acc.w (the
+// viscous term of the sound-speed limit) over all particles, as order-preserving bit patterns
+// (sphOrderedBits), so that an integer atomicMax orders them as numbers; a NaN orders above
+// every number, so a diverged run still shows. |a|^2 = (x x + y y) + z z with each product and
+// sum rounded on its own (no fused multiply-add): the bits of the host-side expression
+// a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1] + a[:, 2] * a[:, 2]. maxBits must be zero beforehand.
+// One read of acc, a warp reduction, one atomic per warp; blockDim a multiple of 32.
+#if PARTICLES_SPH_FLOAT64
+typedef unsigned long long realBits;
+__device__ __forceinline__ realBits sphOrderedBits(real v)
+{
+    if (isnan(v)) return 0xffffffffffffffffull;
+    realBits u = (realBits)__double_as_longlong(v);
+    return (u & 0x8000000000000000ull) ? ~u : (u | 0x8000000000000000ull);
+}
+#define sphMulRn __dmul_rn
+#define sphAddRn __dadd_rn
+#else
+typedef uint realBits;
+__device__ __forceinline__ realBits sphOrderedBits(real v)
+{
+    if (isnan(v)) return 0xffffffffu;
+    realBits u = __float_as_uint(v);
+    return (u & 0x80000000u) ? ~u : (u | 0x80000000u);
+}
+#define sphMulRn __fmul_rn
+#define sphAddRn __fadd_rn
+#endif
+
+extern "C" __global__ void sphMaxAccelerationD(realBits *maxBits, const real4 *acc,
+                                               uint numParticles)
+{
+    realBits maxA2 = 0, maxW = 0;  // 0 orders below every number
+    for (uint i = blockIdx.x * blockDim.x + threadIdx.x; i < numParticles;
+         i += blockDim.x * gridDim.x) {
+        real4 a = acc[i];
+        real a2 = sphAddRn(sphAddRn(sphMulRn(a.x, a.x), sphMulRn(a.y, a.y)), sphMulRn(a.z, a.z));
+        maxA2 = max(maxA2, sphOrderedBits(a2));
+        maxW = max(maxW, sphOrderedBits(a.w));
+    }
+    for (int offset = 16; offset > 0; offset >>= 1) {
+        maxA2 = max(maxA2, __shfl_xor_sync(0xffffffffu, maxA2, offset));
+        maxW = max(maxW, __shfl_xor_sync(0xffffffffu, maxW, offset));
+    }
+    if ((threadIdx.x & 31) == 0) {
+        atomicMax(&maxBits[0], maxA2);
+        atomicMax(&maxBits[1], maxW);
+    }
+}
+
 #endif  // SPH_KERNEL_IMPL_CUH

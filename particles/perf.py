@@ -72,6 +72,7 @@ KERNEL_OF = {
     "sph_predictor": "sphPredictorD",
     "sph_corrector": "sphCorrectorD",
     "sph_verlet": "sphVerletD",
+    "sph_max_acceleration": "sphMaxAccelerationD",
 }
 
 

@@ -615,6 +615,12 @@ def check_flags(scene: SPHScene, defines: dict | None) -> dict[str, int]:
 
 
 # -- the system ----------------------------------------------------------------------
+# how time_step finds max |a|^2 and max acc.w: "array" (array expressions of the backend:
+# on the GPU several cupy kernels over strided columns), "kernel" (sphMaxAccelerationD, one
+# pass); the same numbers. "array" stays the default until the kernel is timed on the device.
+CFL_MAXIMA = ("array", "kernel")
+
+
 class SPHSystem(OnBackend):
     """Particles of one scene on a backend, stepped with the symplectic scheme or Verlet.
 
@@ -626,11 +632,15 @@ class SPHSystem(OnBackend):
     violation raises SPHDivergence with the step, the particle and the value.
     The state arrays are of dtype ``real``: float32, or float64 for precision
     "float64" (PARTICLES_SPH_FLOAT64); host_state and checkpoints keep it.
+    ``cfl_maxima`` (CFL_MAXIMA) says how the time step's two maxima are found.
     """
 
     def __init__(self, scene: SPHScene, backend: str = "auto", check_every: int = 1,
-                 defines: dict | None = None):
+                 defines: dict | None = None, cfl_maxima: str = "array"):
         check_scene(scene)
+        if cfl_maxima not in CFL_MAXIMA:
+            raise ValueError(f"cfl_maxima must be one of {CFL_MAXIMA}; got {cfl_maxima!r}")
+        self.cfl_maxima = cfl_maxima
         if defines is None:  # terms compiled only when a scene asks for them, the sums' type
             defines = {k: v for k, v in model_flags(scene).items() if k in OPT_IN_FLAGS and v} \
                 or None
@@ -740,9 +750,12 @@ class SPHSystem(OnBackend):
         """CFL * min(sqrt(h / max|a|), h / (c0 + max visc)) from the last evaluation."""
         xp, s = self._backend.xp, self.scene
         a = self.acc
-        both = xp.stack([xp.max(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1] + a[:, 2] * a[:, 2]),
-                         xp.max(a[:, 3])])
-        amax2, vmax = (float(v) for v in self._backend.to_host(both))  # one read-back
+        if self.cfl_maxima == "kernel":  # one pass (sphMaxAccelerationD), the same bits
+            amax2, vmax = self._backend.sph_max_acceleration(a, self.n)
+        else:
+            both = xp.stack([xp.max(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1] + a[:, 2] * a[:, 2]),
+                             xp.max(a[:, 3])])
+            amax2, vmax = (float(v) for v in self._backend.to_host(both))  # one read-back
         if not (math.isfinite(amax2) and math.isfinite(vmax)):
             self._check(force=True, step=self.steps + 1)
             raise SPHDivergence(self.steps + 1, -1, "acceleration", amax2,

@@ -87,7 +87,7 @@ DEM_VARIANTS = [
 ]
 # symplectic (the scene's) with the CFL step, then with it fixed, then Verlet (one
 # evaluation per step, the balanced preset's scheme) with the CFL step
-SPH_VARIANTS = ["cfl-dt", "fixed-dt", "verlet-cfl-dt"]
+SPH_VARIANTS = ["cfl-dt", "cfl-dt-kernel", "fixed-dt", "verlet-cfl-dt"]
 NATIVE_SHARE = 0.25  # of a DEM case's time for the native sample
 # the native driver's wrappers -> the rows of the kernel tables (its sort is Thrust's, 32 bits)
 NATIVE_LABEL = {"setParameters": "setParameters (native: cudaMemcpyToSymbol)",
@@ -223,7 +223,9 @@ def run_sph(case: Case, backend: str, seconds: float, save=None) -> dict:
             v["error"] = f"skipped: {left:.1f} s of the case's budget left"
             continue
         try:
-            if name == "fixed-dt":  # the last CFL step, fixed: no read-back per step
+            if name == "cfl-dt-kernel":  # the same step, its two maxima in one kernel
+                s.cfl_maxima = "kernel"
+            elif name == "fixed-dt":  # the last CFL step, fixed: no read-back per step
                 dt = s.last_dt if s.last_dt > 0 else scene.stable_dt()
                 s.scene = s.scene.replace(fixed_dt=dt)
             elif name == "verlet-cfl-dt":  # its own system: sphVerletD is compiled on demand
@@ -539,10 +541,11 @@ def target_lines(data: dict) -> list[str]:
             lines.append(f"- {case['name']}: {ratio:.1f}x the bandwidth floor; target 3x: "
                          f"{verdict}")
     for row in sph_rows(data):
-        if row[2] in ("cfl-dt", "verlet-cfl-dt") and row[-1] != "-":
+        if row[2] in ("cfl-dt", "cfl-dt-kernel", "verlet-cfl-dt") and row[-1] != "-":
             ratio = float(row[-1].rstrip("x"))
             verdict = "met" if ratio <= 3 else f"missed by {ratio / 3:.2f}x"
-            scheme = "Verlet" if row[2].startswith("verlet") else "symplectic"
+            scheme = "Verlet" if row[2].startswith("verlet") else \
+                "symplectic, maxima by kernel" if row[2].endswith("kernel") else "symplectic"
             lines.append(f"- {row[0]}: SPH step ({scheme}) {ratio:.2f}x the DEM step per "
                          f"particle (nearest DEM size); target 3x: {verdict}")
     return lines
@@ -588,7 +591,9 @@ def _render_markdown(data: dict) -> str:
     if rows:
         out += ["## SPH dam break against DEM", "",
                 "cfl-dt: the scheme's variable step (one read-back of max |a| and the viscous "
-                "term per step), checks off; fixed-dt: the last CFL step kept, no read-back; "
+                "term per step, found by cupy array expressions), checks off; cfl-dt-kernel: "
+                "the same with the two maxima found by sphMaxAccelerationD in one pass; "
+                "fixed-dt: the last CFL step kept, no read-back; "
                 "verlet-cfl-dt: Verlet (one evaluation per step, the balanced preset's scheme). "
                 "Per particle against the DEM case nearest in N (its fastest variant).", "",
                 markdown_table(["case", "N", "variant", "ms/step", "M particles/s",

@@ -27,10 +27,22 @@ inline float4 make_float4(float x, float y, float z, float w) { return {x, y, z,
 inline double3 make_double3(double x, double y, double z) { return {x, y, z}; }
 inline int3 make_int3(int x, int y, int z) { return {x, y, z}; }
 inline uint __umul24(uint a, uint b) { return a * b; }
+// sphMaxAccelerationD's built-ins: one thread per block, so the warp shuffle is the value itself
+typedef unsigned long long ull;
+inline uint max(uint a, uint b) { return a > b ? a : b; }
+inline ull max(ull a, ull b) { return a > b ? a : b; }
+template <class T> inline T __shfl_xor_sync(uint, T v, int) { return v; }
+template <class T> inline void atomicMax(T *a, T v) { if (v > *a) *a = v; }
+inline float __fmul_rn(float a, float b) { return a * b; }
+inline float __fadd_rn(float a, float b) { return a + b; }
+inline double __dmul_rn(double a, double b) { return a * b; }
+inline double __dadd_rn(double a, double b) { return a + b; }
+inline uint __float_as_uint(float f) { uint u; std::memcpy(&u, &f, 4); return u; }
+inline long long __double_as_longlong(double d) { long long u; std::memcpy(&u, &d, 8); return u; }
 #include <math.h>
 
 uint sharedHash[1025];
-uint3 blockIdx = {0, 0, 0}, threadIdx = {0, 0, 0}, blockDim = {1, 1, 1};
+uint3 blockIdx = {0, 0, 0}, threadIdx = {0, 0, 0}, blockDim = {1, 1, 1}, gridDim = {1, 1, 1};
 
 #include "../kernels/particles_kernel_impl.cuh"
 #include "../kernels/sph_kernel_impl.cuh"
@@ -46,3 +58,4 @@ extern "C" void emuSetBlockThread(uint block, uint thread, uint dim)
     blockDim.x = dim;
     threadIdx.x = thread;
 }
+extern "C" void emuSetGridDim(uint blocks) { gridDim.x = blocks; }

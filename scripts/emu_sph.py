@@ -73,6 +73,18 @@ class EmuBackend(ReferenceBackend):
                                        ctypes.c_uint(256))
             f(*cargs)
 
+    def sph_max_acceleration(self, acc, n):
+        """sphMaxAccelerationD with one thread per block (n blocks), from zeroed maxima."""
+        from particles.backends.reference import from_ordered_bits
+        bits = np.zeros(2, np.uint64 if self.real is np.float64 else np.uint32)
+        self.lib.emuSetGridDim(ctypes.c_uint(n))
+        for i in range(n):
+            self.lib.emuSetBlockThread(ctypes.c_uint(i), ctypes.c_uint(0), ctypes.c_uint(1))
+            self.lib.sphMaxAccelerationD(_p(bits), _p(acc), ctypes.c_uint(n))
+        self.lib.emuSetGridDim(ctypes.c_uint(1))
+        a2, w = from_ordered_bits(bits, self.real)
+        return float(a2), float(w)
+
     def sph_reorder(self, sr, sm, st, idx, rho, mass, ptype, n):
         self._run("reorderSPHD", n, sr, sm, st, idx, rho, mass, ptype, ctypes.c_uint(n))
 

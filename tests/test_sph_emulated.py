@@ -6,6 +6,7 @@ import importlib.util
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.skipif(shutil.which("g++") is None, reason="needs g++")
@@ -46,3 +47,23 @@ def test_emulated_float64_kernels_match_the_float64_twin(capsys):
     assert mod.float64_ok(worst), capsys.readouterr().out
     assert worst["integrators"] == 0.0 and mod.FLOAT64_TOLERANCE == 1e-12
 
+
+
+@pytest.mark.parametrize("real", [np.float32, np.float64], ids=["float32", "float64"])
+def test_emulated_cfl_maxima_equal_the_twin(real):
+    """sphMaxAccelerationD compiled for the host against the reference's maxima: random
+    accelerations with negative components, the largest |a|^2 and acc.w found exactly, and a
+    NaN anywhere reported as NaN (a diverged run must still stop)."""
+    from particles.backends.reference import ReferenceBackend
+    flags = {"PARTICLES_SPH_FLOAT64": 1} if real is np.float64 else {}
+    emu, ref = _emu_sph().EmuBackend(flags), ReferenceBackend(flags)
+    rng = np.random.default_rng(3)
+    acc = rng.normal(0.0, 50.0, (2000, 4)).astype(real)
+    acc[:, 3] = np.abs(acc[:, 3])
+    assert emu.sph_max_acceleration(acc, 2000) == ref.sph_max_acceleration(acc, 2000)
+    a = acc.astype(np.float64)
+    assert ref.sph_max_acceleration(acc, 2000)[0] == pytest.approx(
+        float(np.max((a[:, :3] ** 2).sum(axis=1))), rel=1e-6)
+    acc[777, 1] = np.nan
+    a2, w = emu.sph_max_acceleration(acc, 2000)
+    assert np.isnan(a2) and w == ref.sph_max_acceleration(acc, 2000)[1]

@@ -547,3 +547,35 @@ def test_float64_short_runs_match_the_reference(integrator):
     assert out["cuda"]["pos"].dtype == np.float64
     np.testing.assert_allclose(out["cuda"]["pos"], out["numpy"]["pos"], rtol=0, atol=1e-11)
     np.testing.assert_allclose(out["cuda"]["rho"], out["numpy"]["rho"], rtol=1e-12)
+
+
+@pytest.mark.parametrize("real", [np.float32, np.float64], ids=["float32", "float64"])
+@pytest.mark.parametrize("n", [1, 31, 1000, 1_000_003])
+def test_cfl_maxima_kernel_equals_the_twin(real, n):
+    """sphMaxAccelerationD against the reference's maxima on fresh random accelerations (the
+    maxima buffer poisoned first: the call must zero it), and a NaN reported as NaN."""
+    from particles.backends.reference import ReferenceBackend
+    flags = {"PARTICLES_SPH_FLOAT64": 1} if real is np.float64 else {}
+    gpu, ref = CudaBackend(flags), ReferenceBackend(flags)
+    rng = np.random.default_rng(SEED + n)
+    acc = rng.normal(0.0, 50.0, (n, 4)).astype(real)
+    acc[:, 3] = np.abs(acc[:, 3])
+    gpu._max_bits = cp.full(2, 0xDEADBEEF, np.uint64 if real is np.float64 else np.uint32)
+    assert gpu.sph_max_acceleration(_up(acc), n) == ref.sph_max_acceleration(acc, n)
+    acc[n // 2, 2] = np.nan
+    a2, w = gpu.sph_max_acceleration(_up(acc), n)
+    assert np.isnan(a2) and w == ref.sph_max_acceleration(acc, n)[1]
+
+
+def test_cfl_maxima_by_kernel_give_the_same_run():
+    """A dam break with its time step's maxima from sphMaxAccelerationD and from cupy's
+    array expressions: the same time steps and states, to the bit."""
+    from particles import sph
+    runs = [sph.SPHSystem(sph.dambreak(10), backend="cuda", cfl_maxima=m)
+            for m in sph.CFL_MAXIMA]
+    dts = [[s.step() for _ in range(30)] for s in runs]
+    assert dts[0] == dts[1]
+    for name in ("pos", "vel", "rho"):
+        a, b = (cp.asnumpy(getattr(s, name)) for s in runs)
+        np.testing.assert_array_equal(a.view(np.uint32 if a.dtype == np.float32 else np.uint64),
+                                      b.view(np.uint32 if b.dtype == np.float32 else np.uint64))

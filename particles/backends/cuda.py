@@ -25,6 +25,7 @@ from .cuda_source import BASE_OPTIONS, kernel_source
 from .flags import options as flag_options
 from .flags import real_dtype, resolve
 from .radix_plan import RADIX_THREADS, digit_plan, items_per_thread, num_tiles
+from .reference import from_ordered_bits
 
 # launch shapes of the sample
 HASH_BLOCK = 256
@@ -397,6 +398,23 @@ class CudaBackend:
         self._check_real(name, args)
         blocks, threads = _blocks(n, block)
         self._kernel(name)((blocks,), (threads,), args)
+
+    def sph_max_acceleration(self, acc, num_particles: int) -> tuple[float, float]:
+        """(max |a|^2, max acc.w) by sphMaxAccelerationD: one pass over acc, then one
+        read-back of two numbers (the CFL time step's inputs)."""
+        bits = np.uint64 if self.real is np.float64 else np.uint32
+        buf = getattr(self, "_max_bits", None)
+        if buf is None or buf.dtype != bits:
+            buf = self._max_bits = cp.zeros(2, dtype=bits)  # once: later steps allocate nothing
+        buf.fill(0)
+        self._check_real("sphMaxAccelerationD", (acc,))
+        threads = 256  # a few blocks per multiprocessor, each thread striding over the rest
+        sms = cp.cuda.Device().attributes["MultiProcessorCount"]
+        blocks = max(1, min(-(-num_particles // threads), 4 * sms))
+        self._kernel("sphMaxAccelerationD")((blocks,), (threads,),
+                                            (buf, acc, np.uint32(num_particles)))
+        a2, w = from_ordered_bits(cp.asnumpy(buf), self.real)
+        return float(a2), float(w)
 
     def sph_reorder(self, sorted_rho, sorted_mass, sorted_type, grid_particle_index, rho, mass,
                     ptype, num_particles: int) -> None:

@@ -22,6 +22,24 @@ EMPTY_CELL = np.uint32(0xFFFFFFFF)
 _F = np.float32
 
 
+def ordered_bits(values: np.ndarray) -> np.ndarray:
+    """sphOrderedBits: float32 -> uint32 or float64 -> uint64 patterns that order as the
+    numbers do (negatives flipped, positives with the sign bit set); NaN is all ones."""
+    values = np.asarray(values)
+    bits = np.uint64 if values.dtype == np.float64 else np.uint32
+    sign = bits(1) << bits(8 * values.dtype.itemsize - 1)
+    u = values.view(bits)
+    out = np.where(u & sign, ~u, u | sign).astype(bits)
+    return np.where(np.isnan(values), ~bits(0), out)
+
+
+def from_ordered_bits(bits: np.ndarray, real) -> np.ndarray:
+    """The numbers of ordered_bits' patterns, as ``real``."""
+    bits = np.asarray(bits, dtype=np.uint64 if real is np.float64 else np.uint32)
+    sign = bits.dtype.type(1) << bits.dtype.type(8 * bits.dtype.itemsize - 1)
+    return np.where(bits & sign, bits ^ sign, ~bits).astype(bits.dtype).view(real)
+
+
 def _xyz(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return a[..., 0], a[..., 1], a[..., 2]
 
@@ -400,6 +418,13 @@ class ReferenceBackend:
         out = grid_particle_index[:n]
         densidad[out] = dens.astype(real)
         kernel_sum[out] = ksum.astype(real)
+
+    def sph_max_acceleration(self, acc, num_particles: int) -> tuple[float, float]:
+        """sphMaxAccelerationD's twin: (max |a|^2, max acc.w) over the particles, each product
+        and sum rounded on its own in the state's dtype; a NaN anywhere gives NaN."""
+        a = acc[:num_particles]
+        a2 = a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1] + a[:, 2] * a[:, 2]
+        return float(np.max(a2)), float(np.max(a[:, 3]))
 
     def sph_eos(self, press, rho, num_particles: int) -> None:
         press[:num_particles] = self.sph_pressure(rho[:num_particles])
