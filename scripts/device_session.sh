@@ -3,6 +3,7 @@
 # budget (TOTAL_SECONDS, default 520), and always packs what it wrote:
 #   1. the GPU suite (pytest -m gpu) and the sample's bench lines   scripts/gpu_suite.sh
 #   2. the performance tables (bench.py, native sample if carried)  scripts/perf_device.sh
+#      with COLLIDE_SECONDS > 0, the pair kernels' block/loads study  scripts/collide_study.py
 #      and the model-flag costs                                     scripts/bench_model_flags.py
 #   3. the thesis and hydrostatic validations on the GPU            scripts/sph_gpu_suite.sh
 #      and, with DAMBREAK_SECONDS > 0, a dam-break trend (DB_TREND)  particles validate dambreak
@@ -39,6 +40,16 @@ if [ "$s" -gt 40 ]; then
     OUT=$W/perf PERF_TESTS=0 BENCH_SECONDS=$(( s - 30 )) timeout -k 5 "$s" bash scripts/perf_device.sh \
         > "$W/perf.log" 2>&1
     note "2 perf (exit $?, ${s} s allowed): $(tail -n 1 "$W/perf.log")"
+fi
+
+s=$(share "${COLLIDE_SECONDS:-0}")  # off by default: scripts/collide_study.py (issue 7's collide)
+if [ "$s" -gt 40 ]; then
+    mkdir -p "$W/collide"
+    PYTHONPATH=$PWD timeout -k 5 "$s" python3 scripts/collide_study.py \
+        --out "$W/collide/collide_study.md" > "$W/collide/collide_study.log" 2>&1
+    note "2a collide study (exit $?, ${s} s allowed)"
+    while read -r line; do summary+=("  $line"); done < <(grep -h "^|" \
+        "$W/collide/collide_study.md" 2>/dev/null | tail -n +3 | head -n 20)
 fi
 
 s=$(share "${FLAGS_SECONDS:-35}")

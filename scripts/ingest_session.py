@@ -50,7 +50,8 @@ def plan(tree: Path, docs: Path) -> list[tuple[Path, Path]]:
               ("accuracy/docs/figures/accuracy_cuda.json", figures / "accuracy_cuda.json"),
               ("suite/gpu_suite.log", figures / "gpu_suite_cuda.txt"),
               ("suite/bench.log", figures / "bench_lines_cuda.txt"),
-              ("sanitizer/sanitizer_summary.txt", figures / "sanitizer_cuda.txt")]
+              ("sanitizer/sanitizer_summary.txt", figures / "sanitizer_cuda.txt"),
+              ("collide/collide_study.md", figures / "collide_study_cuda.md")]
     for case in ("thesis", "hydrostatic", "dambreak_slab"):
         wanted += [(f"sph/{case}.json", figures / f"{case}_cuda.json"),
                    (f"sph/{case}.txt", figures / f"{case}_cuda.txt")]
