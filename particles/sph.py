@@ -657,8 +657,12 @@ class SPHSystem(OnBackend):
         b, xp = self._backend, self._backend.xp
         self.params = sim_params(scene, n, self.origin, self.cell, self.sides)
         b.set_parameters(self.params)
-        if hasattr(b, "prepare_sort"):
-            b.prepare_sort(n, max(1, (self.num_cells - 1).bit_length()))
+        if hasattr(b, "prepare_sort"):  # the faster sort for N, as ParticleSystem's "auto"
+            from .system import CUPY_SORT_FROM
+            self.sort = "cupy" if n >= CUPY_SORT_FROM else "radix"
+            b.prepare_sort(n, max(1, (self.num_cells - 1).bit_length()), self.sort)
+        else:
+            self.sort = "numpy"
         up = lambda a: xp.asarray(np.ascontiguousarray(a))  # noqa: E731
         self.pos, self.vel = up(parts.pos), up(parts.vel)
         self.rho, self.mass, self.ptype = up(parts.rho), up(parts.mass), up(parts.ptype)
@@ -695,8 +699,9 @@ class SPHSystem(OnBackend):
         return sph_bytes_per_particle(np.dtype(self.real).itemsize)
 
     def _check_memory(self) -> None:
-        from .system import _available_memory
-        per = self.bytes_per_particle
+        from .system import CUPY_SORT_EXTRA_BYTES, CUPY_SORT_FROM, _available_memory
+        per = self.bytes_per_particle + (CUPY_SORT_EXTRA_BYTES if self._backend.name == "cuda"
+                                         and self.n >= CUPY_SORT_FROM else 0)
         need = self.n * per + self.num_cells * 8
         have, where = _available_memory(self._backend)
         if need > have:

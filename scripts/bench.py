@@ -240,15 +240,16 @@ def run_sph(case: Case, backend: str, seconds: float, save=None) -> dict:
             kernels, done = perf.time_kernels(s, s.step, clock, case.kernel_steps,
                                               seconds=0.2 * share)
             occupied = perf.occupied_cells(s)
+            sort = s.sort if backend == "cuda" else "radix"
             model = perf.sph_bytes(out["n_fluid"], out["n_wall"], s.num_cells, out["key_bits"],
                                    dim=s.scene.dim, occupied=occupied,
                                    walls=bool(s.flags["PARTICLES_SPH_WALLS"]),
                                    summation=s.scene.density_mode == "summation",
-                                   integrator=s.scene.integrator)
+                                   integrator=s.scene.integrator, sort=sort)
             rho = s.backend.to_host(s.rho)
             v.update(ms=times, ms_median=perf.median(times), ms_mean=sum(times) / len(times),
-                     steps=len(times), warmup=5, kernels_ms=_relabel_sort(kernels, "radix"),
-                     kernel_steps=done, bytes=_relabel_sort(model, "radix"), occupied=occupied,
+                     steps=len(times), warmup=5, kernels_ms=_relabel_sort(kernels, sort),
+                     kernel_steps=done, bytes=_relabel_sort(model, sort), occupied=occupied,
                      dt=s.last_dt, sim_time=s.time, finite=bool(np.isfinite(rho).all()))
         except Exception as exc:  # noqa: BLE001
             v["error"] = _error(exc)
