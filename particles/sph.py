@@ -26,6 +26,7 @@ import numpy as np
 from .backends import OnBackend, make_backend
 from .backends.flags import FLAGS
 from .params import Float3, SimParams, Uint3
+from .system import auto_sort, sort_extra_bytes
 
 FLUID, WALL = 0, 1
 KERNELS = {"lucy": 0, "cubic": 1, "wendland": 2}
@@ -653,16 +654,14 @@ class SPHSystem(OnBackend):
         self.origin, self.cell, self.sides = grid_for(scene, parts.pos)
         self.num_cells = self.sides[0] * self.sides[1] * self.sides[2]
         self._backend, self.backend_note = make_backend(backend, defines)
+        # the faster sort for N, as ParticleSystem's "auto"; the numpy backend sorts with NumPy
+        self.sort = auto_sort(n) if self._backend.name == "cuda" else "numpy"
         self._check_memory()
         b, xp = self._backend, self._backend.xp
         self.params = sim_params(scene, n, self.origin, self.cell, self.sides)
         b.set_parameters(self.params)
-        if hasattr(b, "prepare_sort"):  # the faster sort for N, as ParticleSystem's "auto"
-            from .system import CUPY_SORT_FROM
-            self.sort = "cupy" if n >= CUPY_SORT_FROM else "radix"
+        if hasattr(b, "prepare_sort"):
             b.prepare_sort(n, max(1, (self.num_cells - 1).bit_length()), self.sort)
-        else:
-            self.sort = "numpy"
         up = lambda a: xp.asarray(np.ascontiguousarray(a))  # noqa: E731
         self.pos, self.vel = up(parts.pos), up(parts.vel)
         self.rho, self.mass, self.ptype = up(parts.rho), up(parts.mass), up(parts.ptype)
@@ -699,9 +698,8 @@ class SPHSystem(OnBackend):
         return sph_bytes_per_particle(np.dtype(self.real).itemsize)
 
     def _check_memory(self) -> None:
-        from .system import CUPY_SORT_EXTRA_BYTES, CUPY_SORT_FROM, _available_memory
-        per = self.bytes_per_particle + (CUPY_SORT_EXTRA_BYTES if self._backend.name == "cuda"
-                                         and self.n >= CUPY_SORT_FROM else 0)
+        from .system import _available_memory  # looked up at the call (tests replace it)
+        per = self.bytes_per_particle + sort_extra_bytes(self._backend, self.sort)
         need = self.n * per + self.num_cells * 8
         have, where = _available_memory(self._backend)
         if need > have:

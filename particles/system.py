@@ -30,6 +30,16 @@ SORTS = ("auto", "radix", "cupy")  # auto: by N; ours over the key bits in use; 
 # "auto" takes cupy's sort from this many particles up: on the H100 (docs/PERFORMANCE.md,
 # 2026-12-15) ours was the faster at 16384 and 262144 particles, cupy's at 2097152 and 16777216
 CUPY_SORT_FROM = 2 ** 20
+
+
+def sort_extra_bytes(backend, sort: str) -> int:
+    """Device bytes per particle a sort holds beyond BYTES_PER_PARTICLE's second buffers."""
+    return CUPY_SORT_EXTRA_BYTES if sort == "cupy" and backend.name == "cuda" else 0
+
+
+def auto_sort(num_particles: int) -> str:
+    """The sort "auto" names for this many particles: the faster one as measured."""
+    return "cupy" if num_particles >= CUPY_SORT_FROM else "radix"
 # device bytes per particle: pos, vel, sorted pos, sorted vel (float4 each),
 # hash and index and the sort's second copies (uint32 each)
 BYTES_PER_PARTICLE = 4 * 16 + 4 * 4
@@ -145,7 +155,7 @@ class ParticleSystem(OnBackend):
             raise ValueError(f"sort must be one of {SORTS}; got {sort!r}")
         self.fuse_integrate_hash = bool(fuse_integrate_hash)
         if sort == "auto":
-            sort = "cupy" if n >= CUPY_SORT_FROM else "radix"
+            sort = auto_sort(n)
         self.sort = sort
         self._backend, self.backend_note = make_backend(backend, defines)
         self._num_particles = n
@@ -200,8 +210,7 @@ class ParticleSystem(OnBackend):
         return tuple(self._backend.options)
 
     def _check_memory(self) -> None:
-        per_particle = BYTES_PER_PARTICLE + \
-            (CUPY_SORT_EXTRA_BYTES if self.sort == "cupy" and self._backend.name == "cuda" else 0)
+        per_particle = BYTES_PER_PARTICLE + sort_extra_bytes(self._backend, self.sort)
         need = self._num_particles * per_particle + self._num_cells * BYTES_PER_CELL
         have, where = _available_memory(self._backend)
         if need > have:

@@ -295,12 +295,10 @@ def test_the_model_flag_benchs_pre_sph_baseline_compiles(tmp_path):
     """scripts/bench_model_flags.py compares with the kernels of a commit before SPH; their
     layout probe took offsets inside the __constant__ cudaParams, which NVRTC 13.0 (the
     device's) cannot compile. The script's rewrite of that probe makes them compile."""
-    import importlib.util
-    spec = importlib.util.spec_from_file_location(
-        "bench_model_flags", ROOT / "scripts" / "bench_model_flags.py")
     if shutil.which("git") is None:
         pytest.skip("no git")
-    source = (ROOT / "scripts" / "bench_model_flags.py").read_text()
+    script = ROOT / "scripts" / "bench_model_flags.py"
+    source = script.read_text()
     ref = re.search(r'"--baseline-ref", default="(\w+)"', source).group(1)
     probe = subprocess.run(["git", "-C", str(ROOT), "cat-file", "-e", ref],
                            capture_output=True)
@@ -309,7 +307,7 @@ def test_the_model_flag_benchs_pre_sph_baseline_compiles(tmp_path):
     # the two functions alone: the script imports cupy at the top
     namespace = {"subprocess": subprocess, "Path": Path, "ROOT": ROOT}
     start, end = source.index("def kernel_dir_at"), source.index("class Timer")
-    exec(compile(source[start:end], spec.origin, "exec"), namespace)
+    exec(compile(source[start:end], str(script), "exec"), namespace)
     kernel_dir = namespace["kernel_dir_at"](ref, tmp_path / "kernels")
     options = BASE_OPTIONS + CUPY_OPTIONS + ("-arch=sm_90",)
     rc, log, _ = nvrtc_compile(kernel_source(kernel_dir=kernel_dir), options)

@@ -297,6 +297,9 @@ class CudaBackend:
         self._f = {name: self.module.get_function(name) for name in (
             "integrateD", "calcHashD", "reorderDataAndFindCellStartD", "collideD")}
         self.sorter: RadixSorter | CupySorter | None = None
+        # sphMaxAccelerationD's two maxima (bits of real's width) and its grid's bound
+        self._max_bits = cp.zeros(2, dtype=np.uint64 if self.real is np.float64 else np.uint32)
+        self._multiprocessors = cp.cuda.Device().attributes["MultiProcessorCount"]
 
     # -- memory ---------------------------------------------------------------
     def empty(self, shape, dtype):
@@ -402,18 +405,13 @@ class CudaBackend:
     def sph_max_acceleration(self, acc, num_particles: int) -> tuple[float, float]:
         """(max |a|^2, max acc.w) by sphMaxAccelerationD: one pass over acc, then one
         read-back of two numbers (the CFL time step's inputs)."""
-        bits = np.uint64 if self.real is np.float64 else np.uint32
-        buf = getattr(self, "_max_bits", None)
-        if buf is None or buf.dtype != bits:
-            buf = self._max_bits = cp.zeros(2, dtype=bits)  # once: later steps allocate nothing
-        buf.fill(0)
+        self._max_bits.fill(0)
         self._check_real("sphMaxAccelerationD", (acc,))
         threads = 256  # a few blocks per multiprocessor, each thread striding over the rest
-        sms = cp.cuda.Device().attributes["MultiProcessorCount"]
-        blocks = max(1, min(-(-num_particles // threads), 4 * sms))
+        blocks = max(1, min(-(-num_particles // threads), 4 * self._multiprocessors))
         self._kernel("sphMaxAccelerationD")((blocks,), (threads,),
-                                            (buf, acc, np.uint32(num_particles)))
-        a2, w = from_ordered_bits(cp.asnumpy(buf), self.real)
+                                            (self._max_bits, acc, np.uint32(num_particles)))
+        a2, w = from_ordered_bits(cp.asnumpy(self._max_bits), self.real)
         return float(a2), float(w)
 
     def sph_reorder(self, sorted_rho, sorted_mass, sorted_type, grid_particle_index, rho, mass,

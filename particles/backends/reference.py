@@ -22,19 +22,9 @@ EMPTY_CELL = np.uint32(0xFFFFFFFF)
 _F = np.float32
 
 
-def ordered_bits(values: np.ndarray) -> np.ndarray:
-    """sphOrderedBits: float32 -> uint32 or float64 -> uint64 patterns that order as the
-    numbers do (negatives flipped, positives with the sign bit set); NaN is all ones."""
-    values = np.asarray(values)
-    bits = np.uint64 if values.dtype == np.float64 else np.uint32
-    sign = bits(1) << bits(8 * values.dtype.itemsize - 1)
-    u = values.view(bits)
-    out = np.where(u & sign, ~u, u | sign).astype(bits)
-    return np.where(np.isnan(values), ~bits(0), out)
-
-
 def from_ordered_bits(bits: np.ndarray, real) -> np.ndarray:
-    """The numbers of ordered_bits' patterns, as ``real``."""
+    """The numbers of sphOrderedBits' patterns (kernels/sph_kernel_impl.cuh: negatives
+    flipped, positives with the sign bit set, NaN all ones), as ``real``."""
     bits = np.asarray(bits, dtype=np.uint64 if real is np.float64 else np.uint32)
     sign = bits.dtype.type(1) << bits.dtype.type(8 * bits.dtype.itemsize - 1)
     return np.where(bits & sign, bits ^ sign, ~bits).astype(bits.dtype).view(real)
