@@ -1,12 +1,12 @@
-"""Speed against accuracy of the SPH solver, measured (issue 6).
+"""Speed against accuracy of the SPH solver, measured.
 
     python3 scripts/accuracy_study.py --backend cuda --seconds 300 --out docs
 
 Two cases, each error against the reference solution:
-  hydrostatic  the tank of particles.sph.hydrostatic settles (velocity relaxation for
+  hydrostatic  the tank of particles.cases.hydrostatic settles (velocity relaxation for
                2 sqrt(H/g), then runs free to 2.5 sqrt(H/g)); error = RMS over the fluid
                layers of (p_layer - rho_0 g z) / (rho_0 g H)
-  dambreak     the column of particles.sph.dambreak to T = 2.6; error = RMS over the
+  dambreak     the column of particles.cases.dambreak to T = 2.6; error = RMS over the
                Koshizuka & Oka points with 0 < T <= 2.5 of (Z_sph - Z_ko) / Z_ko
 against the cost of each point: the wall time of its run (synchronised with the device
 after each stretch of steps; the first step, which compiles the module, excluded) per
@@ -46,7 +46,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from particles import sph, validation  # noqa: E402
+from particles import validation
+from particles.models import sph
+from particles.scene import cases
 
 CASES = ("hydrostatic", "dambreak")
 BASE = {"kernel": "wendland", "density": "continuity", "cfl": 0.2, "precision": "float32"}
@@ -86,8 +88,8 @@ class Point:
 
 # -- scenes ---------------------------------------------------------------------------
 def make_scene(pt: Point, time_scale: float = 1.0) -> sph.SPHScene:
-    base = sph.hydrostatic(pt.resolution) if pt.case == "hydrostatic" else \
-        sph.dambreak(pt.resolution)
+    base = cases.hydrostatic(pt.resolution) if pt.case == "hydrostatic" else \
+        cases.dambreak(pt.resolution)
     changes = {"kernel": pt.kernel, "density_mode": pt.density, "cfl": pt.cfl,
                "precision": pt.precision}
     if pt.kernel == "lucy":  # Lucy's support is h: twice h_factor keeps the same neighbours
@@ -213,7 +215,7 @@ def build_points(levels: list[int], integrators: tuple[str, ...]) -> list[Point]
             add(case, res, "baseline")
     mid = levels[1] if len(levels) > 1 else levels[0]
     for q, preset in sph.QUALITY_PRESETS.items():   # 2: the presets
-        res = max(4, int(round(mid * preset["resolution_factor"])))
+        res = max(4, round(mid * preset["resolution_factor"]))
         for case in CASES:
             add(case, res, f"preset {q}", kernel=preset["kernel"],
                 density=preset["density_mode"], integrator=preset["integrator"],
@@ -333,38 +335,38 @@ def _fmt(v, spec=".3g"):
 
 
 def doc_text(points, meta, stem, has_plot) -> str:
-    L = ["# Speed against accuracy (issue 6)", "",
+    L = ["# Speed against accuracy", "",
          f"Measured by `scripts/accuracy_study.py` on **{meta['device']}**, {meta['date']}; "
          f"command: `{meta['command']}`; budget {meta['budget_s']:.0f} s, used "
          f"{meta.get('used_s', 0):.0f} s{'' if meta.get('finished') else ' (run unfinished)'}."
          + (f" {meta['relabelled']}" if meta.get("relabelled") else ""),
          "",
-         "Errors: **hydrostatic** = RMS over the fluid layers of (p - rho_0 g z) / "
-         "(rho_0 g H) after settling (relaxation for 2 sqrt(H/g), free to 2.5 sqrt(H/g)); "
-         "**dambreak** = RMS over the Koshizuka & Oka points with 0 < T <= 2.5 of "
-         "(Z_sph - Z_ko) / Z_ko. Cost = wall seconds of the run (device synchronised, first "
-         "three steps, with the compilation, excluded) per simulated second. Resolution: particles "
-         "over the depth H (hydrostatic) or across the column L (dambreak). One factor at a "
-         "time around the baseline (Wendland C2, continuity + delta-SPH, "
-         f"{meta['integrators'][0]}, CFL 0.2, float32); Lucy runs at twice h_factor (the same "
-         "support). `mixed` = float32 state and pair terms, neighbour sums in float64 "
-         "(PARTICLES_SPH_ACCUM64); `float64` = the state and all its arithmetic in float64 "
-         "(PARTICLES_SPH_FLOAT64; parameters float constants). Front = the Pareto front "
-         "(no other point both cheaper and more accurate), marked **F**. `summation` is the "
-         "plain sum rho_i = sum_j m_j W_ij (free-surface particles miss part of their "
-         "support, hence its larger error near the surface).", ""]
+         ("Errors: **hydrostatic** = RMS over the fluid layers of (p - rho_0 g z) / "
+          "(rho_0 g H) after settling (relaxation for 2 sqrt(H/g), free to 2.5 sqrt(H/g)); "
+          "**dambreak** = RMS over the Koshizuka & Oka points with 0 < T <= 2.5 of "
+          "(Z_sph - Z_ko) / Z_ko. Cost = wall seconds of the run (device synchronised, first "
+          "three steps, with the compilation, excluded) per simulated second. Resolution: particles "
+          "over the depth H (hydrostatic) or across the column L (dambreak). One factor at a "
+          "time around the baseline (Wendland C2, continuity + delta-SPH, "
+          f"{meta['integrators'][0]}, CFL 0.2, float32); Lucy runs at twice h_factor (the same "
+          "support). `mixed` = float32 state and pair terms, neighbour sums in float64 "
+          "(PARTICLES_SPH_ACCUM64); `float64` = the state and all its arithmetic in float64 "
+          "(PARTICLES_SPH_FLOAT64; parameters float constants). Front = the Pareto front "
+          "(no other point both cheaper and more accurate), marked **F**. `summation` is the "
+          "plain sum rho_i = sum_j m_j W_ij (free-surface particles miss part of their "
+          "support, hence its larger error near the surface)."), ""]
     if meta["backend"] == "numpy":
-        L += ["**CPU run** (numpy reference): its costs are NumPy's, not the kernels' "
-              "(float32 sums use the sequential np.add.at, slower than the float64 bincount "
-              "of `mixed`), and small levels; the device run replaces this page.", ""]
+        L += [("**CPU run** (numpy reference): its costs are NumPy's, not the kernels' "
+               "(float32 sums use the sequential np.add.at, slower than the float64 bincount "
+               "of `mixed`), and small levels; a run on the cuda backend measures the kernels."), ""]
     if has_plot:
         L += [f"![error against cost](figures/{stem}.png)", ""]
     for case in CASES:
         mine = [p for p in points if p.case == case]
         front = pareto(mine)
         L += [f"## {case}", "",
-              "| point | res | N | kernel | density | integrator | CFL | precision | steps | "
-              "cost (s/s) | error | front | status |",
+              ("| point | res | N | kernel | density | integrator | CFL | precision | steps | "
+               "cost (s/s) | error | front | status |"),
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         ran = [p for p in mine if p.status != "pending" and not p.status.startswith("skipped")]
         for p in sorted(ran, key=lambda p: (p.cost is None, p.cost or 0)):
@@ -378,10 +380,10 @@ def doc_text(points, meta, stem, has_plot) -> str:
             L += ["Not run: " + "; ".join(f"{', '.join(p.labels)} at {p.resolution} "
                                           f"({p.status})" for p in skipped), ""]
     L += ["## Quality presets", "",
-          "Defined in one place, `particles/sph.py` `QUALITY_PRESETS`; a scene names one "
-          "with `[sph] quality = \"fast\" | \"balanced\" | \"accurate\"` (keys the file "
-          "gives itself win; `resolution_factor` divides the block's spacing). Measured "
-          f"here relative to resolution {meta['preset_base_resolution']}.", "",
+          ("Defined in one place, `particles.models.sph` `QUALITY_PRESETS`; a scene names one "
+           "with `[sph] quality = \"fast\" | \"balanced\" | \"accurate\"` (keys the file "
+           "gives itself win; `resolution_factor` divides the block's spacing). Measured "
+           f"here relative to resolution {meta['preset_base_resolution']}."), "",
           "| preset | resolution factor | kernel | density | integrator | CFL | precision |",
           "|---|---|---|---|---|---|---|"]
     for q, pr in sph.QUALITY_PRESETS.items():
@@ -441,14 +443,14 @@ def plot(points, path, meta) -> None:
 
 
 def relabel_presets(points: list[Point], base_resolution: int) -> None:
-    """Mark the points whose choices are today's QUALITY_PRESETS (a run's JSON keeps the
+    """Mark the points whose choices are the current QUALITY_PRESETS (a run's JSON keeps the
     labels of the presets it ran with): every point is a measured configuration, so a
     preset redefined as one of them is measured too; one that is none stays unmeasured."""
     for pt in points:
         pt.labels = [lab for lab in pt.labels if not lab.startswith("preset ")]
     by_key = {pt.key: pt for pt in points}
     for q, preset in sph.QUALITY_PRESETS.items():
-        res = max(4, int(round(base_resolution * preset["resolution_factor"])))
+        res = max(4, round(base_resolution * preset["resolution_factor"]))
         for case in CASES:
             key = Point(case, res, preset["kernel"], preset["density_mode"],
                         preset["integrator"], preset["cfl"], preset["precision"]).key
@@ -471,7 +473,7 @@ def replot(args) -> int:
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     meta = dict(data["meta"], relabelled=(
         f"Rewritten {stamp} from that run's JSON (`--from-json`) with the presets of "
-        f"particles/sph.py at the time, each matched to the measured point of its choices."))
+        f"particles.models.sph at the time, each matched to the measured point of its choices."))
     write_outputs(args, points, meta, final=True)
     for v in preset_verdicts(points):
         print(f"preset {v['preset']:8s} {v['case']:11s} error {_fmt(v['error'], '.4f')} cost "
@@ -485,7 +487,7 @@ def _levels(text: str) -> list[int]:
     return [int(v) for v in text.split(",") if v.strip()]
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--backend", default="auto", choices=("auto", "cuda", "numpy"))
     ap.add_argument("--seconds", type=float, default=300.0, help="total budget (300)")
@@ -496,10 +498,15 @@ def main(argv=None) -> int:
                     help="multiply the simulated times (smoke tests only; 1)")
     ap.add_argument("--from-json", metavar="FILE",
                     help="no run: rewrite ACCURACY.md and the plot in --out from a saved JSON "
-                         "(e.g. the device's, on a machine with matplotlib)")
+                         "(e.g. a GPU run's, on a machine with matplotlib)")
     args = ap.parse_args(argv)
-    if args.from_json:
-        return replot(args)
+    args.argv = sys.argv[1:] if argv is None else list(argv)
+    return args
+
+
+def run_study(args) -> tuple[list[Point], dict]:
+    """Every point of the sweep that fits the budget, the outputs rewritten after each;
+    SIGTERM or Ctrl-C ends the sweep early with what was measured."""
     start = time.perf_counter()
     from particles.backends import make_backend
     backend, _note = make_backend(args.backend)
@@ -508,7 +515,7 @@ def main(argv=None) -> int:
     meta = {"device": device, "backend": backend.name, "date": _dt.datetime.now(
         _dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         "command": "python3 scripts/accuracy_study.py " + " ".join(
-            shlex.quote(a) for a in (sys.argv[1:] if argv is None else list(argv))),
+            shlex.quote(a) for a in args.argv),
         "host": platform.node(), "budget_s": args.seconds, "levels": args.levels,
         "integrators": list(integrators), "time_scale": args.time_scale,
         "preset_base_resolution": args.levels[1] if len(args.levels) > 1 else args.levels[0]}
@@ -557,17 +564,32 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, old_handler)
     meta["used_s"] = time.perf_counter() - start
     write_outputs(args, points, meta, final=True)
-    print("== accuracy study summary")
+    return points, meta
+
+
+def summary_lines(points: list[Point], meta: dict, out) -> list[str]:
+    """The last lines printed: each case's front, each preset's verdict, the count."""
+    lines = ["== accuracy study summary"]
     for case in CASES:
         front = pareto([p for p in points if p.case == case])
-        print(f"{case} front: " + "; ".join(f"{describe(p)} ({_fmt(p.cost)} s/s, "
-                                            f"{_fmt(p.error, '.4f')})" for p in front))
+        lines.append(f"{case} front: " + "; ".join(f"{describe(p)} ({_fmt(p.cost)} s/s, "
+                                                   f"{_fmt(p.error, '.4f')})" for p in front))
     for v in preset_verdicts(points):
-        print(f"preset {v['preset']:8s} {v['case']:11s} error {_fmt(v['error'], '.4f')} cost "
-              f"{_fmt(v['cost'])}: {v['verdict']}")
+        lines.append(f"preset {v['preset']:8s} {v['case']:11s} error {_fmt(v['error'], '.4f')} "
+                     f"cost {_fmt(v['cost'])}: {v['verdict']}")
     n_ok = sum(p.status == "ok" for p in points)
-    print(f"{n_ok} of {len(points)} points measured in {meta['used_s']:.0f} s; "
-          f"{Path(args.out) / 'ACCURACY.md'}")
+    lines.append(f"{n_ok} of {len(points)} points measured in {meta['used_s']:.0f} s; "
+                 f"{Path(out) / 'ACCURACY.md'}")
+    return lines
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    if args.from_json:
+        return replot(args)
+    points, meta = run_study(args)
+    for line in summary_lines(points, meta, args.out):
+        print(line)
     return 0
 
 

@@ -36,12 +36,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import cupy as cp  # noqa: E402
+import cupy as cp
 
-from particles.backends.cuda import CudaBackend, RadixSorter, device_name  # noqa: E402
-from particles.cli import time_updates  # noqa: E402
-from particles.params import SimParams  # noqa: E402
-from particles.scene import load_scene  # noqa: E402
+from particles.backends.cuda import CudaBackend, RadixSorter, device_name
+from particles.cli import time_updates
+from particles.params import SimParams
+from particles.scene import load_scene
 
 DEM_CALLS = ("integrate_system", "calc_hash", "sort_particles",
              "reorder_data_and_find_cell_start", "collide")
@@ -99,7 +99,7 @@ class Timer:
 
 
 def dem_system(scene, defines=None, kernel_dir=None, params_bytes=None):
-    system = scene.create_system("cuda")
+    system = scene.create_model("cuda")
     # the sample's five launches for every build: the pre-SPH kernels have no integrateAndHashD
     system.fuse_integrate_hash = False
     if defines is not None or kernel_dir is not None:  # the same state, another module
@@ -142,10 +142,11 @@ def sph_measurement(steps: int, rounds: int, resolution: int = 300):
     flags), with the scene's flags but the viscosity term compiled in, and with the scene's
     flags (no viscosity code)."""
     try:
-        from particles import sph as sph_module
-        scene = sph_module.hydrostatic(resolution).replace(visc_alpha=0.0)
+        from particles.models import sph as sph_module
+        from particles.scene import cases
+        scene = cases.hydrostatic(resolution).replace(visc_alpha=0.0)
         flags = sph_module.model_flags(scene)
-    except Exception as exc:  # no SPH in this build
+    except Exception as exc:  # noqa: BLE001 - no SPH in this build
         return None, f"SPH not measured: {exc}"
 
     def make(defines):
@@ -221,8 +222,8 @@ def main() -> int:
         "# What the model flags save",
         "",
         f"Card: {card}; date: {date}; command: `{command}`",
-        f"(medians of {args.rounds} alternating runs of {args.steps} steps after 10 warm-up "
-        f"steps, CUDA events).",
+        (f"(medians of {args.rounds} alternating runs of {args.steps} steps after 10 warm-up "
+         f"steps, CUDA events)."),
         "",
         "## DEM default scene: SPH compiled in but off, against no SPH code at all",
         "",
@@ -233,8 +234,8 @@ def main() -> int:
         k = kernels[name]
         lines.append(f"| {name} | {whole[name]['step']:.4f} | "
                      + " | ".join(f"{k.get(c, 0):.4f}" for c in DEM_CALLS) + " |")
-    lines += ["", f"SPH off / no SPH code: {ratio:.4f} ({100 * (ratio - 1):+.2f} %); "
-                  f"{'within' if abs(ratio - 1) <= 0.02 else 'NOT within'} 2 %.", "",
+    lines += ["", (f"SPH off / no SPH code: {ratio:.4f} ({100 * (ratio - 1):+.2f} %); "
+                   f"{'within' if abs(ratio - 1) <= 0.02 else 'NOT within'} 2 %."), "",
               "## DEM collideD with the collider term in and out (sphere-drop scene)", "",
               "| build | collideD ms | whole step ms (sum of the calls) |", "|---|---|---|"]
     for name, k in collider.items():

@@ -16,7 +16,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from particles import sph  # noqa: E402
+from particles.models import sph
+from particles.scene import cases
 
 
 def main(argv=None) -> int:
@@ -33,7 +34,7 @@ def main(argv=None) -> int:
     rows = []
     for res in args.resolution or [20]:
         try:
-            scene = sph.SCENES[args.scene](res)
+            scene = cases.SCENES[args.scene](res)
             if args.integrator:
                 scene = scene.replace(integrator=args.integrator)
             s = sph.SPHSystem(scene, backend=args.backend)

@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from particles import validation  # noqa: E402
+from particles import validation
 
 
 def main(argv=None) -> int:

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# compute-sanitizer memcheck over the GPU core tests (issue 6: no out-of-bounds access,
-# particles outside the world included). Run on a GPU machine from the repository root;
-# logs to $OUT (or ./out), one "ERROR SUMMARY: N errors" line per file printed.
+# compute-sanitizer memcheck over the GPU core tests: no out-of-bounds access, particles
+# outside the world included. Run on a CUDA machine from the repository root:
+#   bash scripts/sanitizer.sh [OUTDIR]          (OUTDIR: ./gpu-check/sanitizer by default)
+# Logs go to OUTDIR; one "ERROR SUMMARY: N errors" line per file is printed and kept in
+# OUTDIR/sanitizer_summary.txt.
 #
 # cupy's memory pool is turned off (PARTICLES_CUPY_POOL=0, honoured by tests/conftest.py):
 # inside a pooled block an access past an array's end lands in another array and memcheck
@@ -14,11 +16,11 @@
 #   SANITIZER_SECONDS  total time bound (default 170)
 #   SANITIZER_FILES    the test files (default below)
 set -uo pipefail
-OUT=${OUT:-out}
-mkdir -p "$OUT"
+OUTDIR=${1:-gpu-check/sanitizer}
+mkdir -p "$OUTDIR"
 export PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH} PYTHONUNBUFFERED=1 PARTICLES_CUPY_POOL=0
 TOTAL=${SANITIZER_SECONDS:-170}
-FILES=${SANITIZER_FILES:-"tests/gpu/test_extremes_gpu.py tests/gpu/test_cuda_backend.py tests/test_sph_gpu.py"}
+FILES=${SANITIZER_FILES:-"tests/gpu/test_extremes_gpu.py tests/gpu/test_cuda_backend.py tests/gpu/test_sph_gpu.py"}
 SKIP="not 100k and not 2_pow_24 and not more_particles_than and not stable_step and not 1000_sound"
 
 CS=$(command -v compute-sanitizer 2>/dev/null)
@@ -30,16 +32,16 @@ if [ -z "$CS" ]; then
     CS=$(timeout 20 find / -xdev -name compute-sanitizer -type f -perm -u+x 2>/dev/null | head -n 1)
 fi
 if [ -z "$CS" ]; then
-    echo "sanitizer: compute-sanitizer not found (PATH, /usr/local/cuda*/bin)" | tee "$OUT/sanitizer_summary.txt"
+    echo "sanitizer: compute-sanitizer not found (PATH, /usr/local/cuda*/bin)" | tee "$OUTDIR/sanitizer_summary.txt"
     exit 3
 fi
-"$CS" --version 2>&1 | tail -n 1 | tee "$OUT/sanitizer_version.txt"
+"$CS" --version 2>&1 | tail -n 1 | tee "$OUTDIR/sanitizer_version.txt"
 OPTS=(--tool memcheck --leak-check no)
 "$CS" --help 2>&1 | grep -q -- "--report-api-errors" && OPTS+=(--report-api-errors no)
 
 start=$(date +%s)
 status=0
-: > "$OUT/sanitizer_summary.txt"
+: > "$OUTDIR/sanitizer_summary.txt"
 n=$(echo $FILES | wc -w)
 for f in $FILES; do
     name=$(basename "$f" .py)
@@ -47,20 +49,20 @@ for f in $FILES; do
     if [ "$f" = "${FILES%% *}" ] && [ "$n" -gt 1 ]; then share=$(( left / 2 )); else share=$(( left / n )); fi
     n=$(( n - 1 ))
     if [ "$share" -lt 15 ]; then
-        echo "$name: not run (time bound spent)" | tee -a "$OUT/sanitizer_summary.txt"; status=1; continue
+        echo "$name: not run (time bound spent)" | tee -a "$OUTDIR/sanitizer_summary.txt"; status=1; continue
     fi
-    log=$OUT/memcheck_$name.log
+    log=$OUTDIR/memcheck_$name.log
     timeout -k 10 "$share" "$CS" "${OPTS[@]}" --log-file "$log" \
         python3 -m pytest -q -m gpu -p no:cacheprovider "$f" -k "$SKIP" \
-        > "$OUT/memcheck_$name.pytest.log" 2>&1
+        > "$OUTDIR/memcheck_$name.pytest.log" 2>&1
     rc=$?
     summary=$(grep -h "ERROR SUMMARY" "$log" 2>/dev/null | tail -n 1)
     invalid=$(grep -c "Invalid __global__\|Invalid __shared__\|Out-of-range\|Misaligned" "$log" 2>/dev/null)
     [ "$rc" -eq 124 ] || [ "$rc" -eq 137 ] && summary="cut by its ${share} s bound, no summary; ${invalid:-0} invalid accesses logged so far"
-    echo "$name: ${summary:-no ERROR SUMMARY line} (exit $rc; pytest: $(tail -n 1 "$OUT/memcheck_$name.pytest.log"))" \
-        | tee -a "$OUT/sanitizer_summary.txt"
+    echo "$name: ${summary:-no ERROR SUMMARY line} (exit $rc; pytest: $(tail -n 1 "$OUTDIR/memcheck_$name.pytest.log"))" \
+        | tee -a "$OUTDIR/sanitizer_summary.txt"
     case "$summary" in *"ERROR SUMMARY: 0 errors"*) ;; *) status=1 ;; esac
-    # keep the logs small enough to come back
+    # a run with many reports writes hundreds of megabytes: its first megabyte says enough
     [ -f "$log" ] && [ "$(stat -c %s "$log")" -gt 2000000 ] && { head -c 1000000 "$log" > "$log.head"; mv "$log.head" "$log"; }
 done
 exit $status

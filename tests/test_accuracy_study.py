@@ -1,5 +1,6 @@
-"""scripts/accuracy_study.py end to end on the NumPy reference at toy sizes (no timings
-checked): every point is run or listed, the front and the preset verdicts are written."""
+"""scripts/accuracy_study.py on the NumPy reference at toy sizes (no timings checked): its
+arguments, the sweep (every point run or listed), the outputs with the front and the preset
+verdicts, the summary, and the page rewritten from a saved JSON."""
 from __future__ import annotations
 
 import importlib.util
@@ -19,12 +20,25 @@ def _study():
     return mod
 
 
+SMALL = ["--backend", "numpy", "--levels", "4,5", "--time-scale", "0.02"]
+
+
+def test_the_arguments():
+    study = _study()
+    args = study.parse_args([])
+    assert (args.backend, args.seconds, args.out, args.levels, args.time_scale,
+            args.from_json) == ("auto", 300.0, "docs", [10, 20, 40, 80], 1.0, None)
+    args = study.parse_args(SMALL + ["--seconds", "60", "--out", "x"])
+    assert args.levels == [4, 5] and args.seconds == 60.0 and args.argv[-2:] == ["--out", "x"]
+
+
 def test_the_study_runs_small_and_writes_its_table(tmp_path, capsys):
     study = _study()
-    assert study.main(["--backend", "numpy", "--seconds", "60", "--levels", "4,5",
-                       "--time-scale", "0.02", "--out", str(tmp_path)]) == 0
-    out = capsys.readouterr().out
+    args = study.parse_args(SMALL + ["--seconds", "60", "--out", str(tmp_path)])
+    measured, meta = study.run_study(args)
+    assert meta["finished"] and meta["command"].endswith(" ".join(args.argv))
     data = json.loads((tmp_path / "figures" / "accuracy_numpy.json").read_text())
+    assert [p["status"] for p in data["points"]] == [p.status for p in measured]
     points = data["points"]
     assert {p["case"] for p in points} == {"hydrostatic", "dambreak"}
     ok = [p for p in points if p["status"] == "ok"]
@@ -34,18 +48,42 @@ def test_the_study_runs_small_and_writes_its_table(tmp_path, capsys):
     assert len(data["preset_verdicts"]) == 6
     doc = (tmp_path / "ACCURACY.md").read_text()
     assert "numpy (CPU reference)" in doc and "**F**" in doc and "## Quality presets" in doc
-    assert "preset fast" in out and "== accuracy study summary" in out
-    # the device's JSON replotted elsewhere gives the same table
+    lines = study.summary_lines(measured, meta, tmp_path)
+    assert lines[0] == "== accuracy study summary" and sum("preset " in ln for ln in lines) == 6
+    assert lines[-1].endswith(str(tmp_path / "ACCURACY.md"))
+    capsys.readouterr()
+    # the JSON replotted elsewhere (e.g. where matplotlib is) gives the same table
     again = tmp_path / "again"
-    assert study.main(["--from-json", str(tmp_path / "figures" / "accuracy_numpy.json"),
-                       "--out", str(again)]) == 0
+    assert study.replot(study.parse_args(["--from-json", str(tmp_path / "figures" /
+                                                             "accuracy_numpy.json"),
+                                          "--out", str(again)])) == 0
+    assert "preset fast" in capsys.readouterr().out
     assert (again / "ACCURACY.md").read_text().split("\n")[4:] == doc.split("\n")[4:]
+
+
+def test_the_summary_names_the_fronts_and_the_presets():
+    study = _study()
+    P = study.Point
+    fast = P("hydrostatic", 10, "wendland", "continuity", "symplectic", 0.4, "float32",
+             labels=["preset fast"], status="ok", error=0.009, cost=0.35)
+    slow = P("hydrostatic", 20, "wendland", "continuity", "symplectic", 0.2, "float32",
+             labels=["baseline"], status="ok", error=0.02, cost=1.5)
+    skipped = P("dambreak", 10, "wendland", "continuity", "symplectic", 0.2, "float32",
+                status="skipped: budget spent")
+    lines = study.summary_lines([fast, slow, skipped], {"used_s": 12.3}, "docs")
+    assert lines[0] == "== accuracy study summary"
+    assert lines[1].startswith("hydrostatic front: hydrostatic r10 ") and "r20" not in lines[1]
+    assert lines[2] == "dambreak front: "
+    assert any(ln.startswith("preset fast     hydrostatic error 0.0090 cost 0.35: on the front")
+               for ln in lines)
+    assert lines[-1] == f"2 of 3 points measured in 12 s; {Path('docs') / 'ACCURACY.md'}"
 
 
 def test_a_tiny_budget_skips_and_says_so(tmp_path):
     study = _study()
-    study.main(["--backend", "numpy", "--seconds", "0.5", "--levels", "4,5",
-                "--time-scale", "0.02", "--out", str(tmp_path)])
+    points, _meta = study.run_study(study.parse_args(SMALL + ["--seconds", "0.5", "--out",
+                                                              str(tmp_path)]))
+    assert any(p.status.startswith("skipped") for p in points)
     data = json.loads((tmp_path / "figures" / "accuracy_numpy.json").read_text())
     assert any(p["status"].startswith("skipped") for p in data["points"])
 
@@ -54,7 +92,7 @@ def test_a_redefined_preset_is_found_among_the_measured_points(monkeypatch):
     """--from-json marks today's presets: a preset redefined as a measured configuration
     takes that point, the old preset's label goes, one that matches no point stays absent."""
     study = _study()
-    from particles import sph
+    from particles.models import sph
     P = study.Point
     cubic = P("hydrostatic", 20, "cubic", "continuity", "symplectic", 0.2, "float32",
               labels=["kernel cubic"], status="ok", error=0.003, cost=1.4)

@@ -1,21 +1,20 @@
-"""scripts/bench.py on the CPU: its tables from fake timings, the native driver's lines, a whole
-run on the numpy backend with small cases (a stand-in native binary, one failing)."""
-import importlib.util
+"""scripts/bench.py and scripts/bench_report.py on the CPU: the report's tables from fake
+timings, the native driver's lines, the arguments, and a whole run on the numpy backend with
+small cases (each in its own process; a stand-in native binary, one failing)."""
 import json
 import math
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SPEC = importlib.util.spec_from_file_location("bench_script", ROOT / "scripts" / "bench.py")
-bench = importlib.util.module_from_spec(SPEC)
-sys.modules["bench_script"] = bench  # dataclasses look their module up
-SPEC.loader.exec_module(bench)
+sys.path.insert(0, str(ROOT / "scripts"))  # as when a script there runs
 
-from particles import perf  # noqa: E402
+import bench
+import bench_report as report
+
+from particles import perf
 
 
 def dem_variant(name, ms, n, cells=64 ** 3, fused=False, sort="radix"):
@@ -61,7 +60,7 @@ def fake_data(native_ms=1.0):
 
 
 def test_the_speed_table_puts_ours_over_native_last():
-    rows = bench.speed_rows(fake_data(native_ms=1.2))
+    rows = report.speed_rows(fake_data(native_ms=1.2))
     graph_fused = next(r for r in rows if r[0] == "dem-16k" and r[2] == "graph+fused")
     assert graph_fused[3] == "0.3000" and graph_fused[-2] == "1.2000"
     assert graph_fused[-1] == "4.00x"
@@ -75,24 +74,24 @@ def test_the_speed_table_puts_ours_over_native_last():
 
 def test_the_best_variant_and_the_targets():
     data = fake_data(native_ms=0.5)
-    assert bench.best_variant(data["cases"][0])["variant"] == "graph+fused"
-    lines = bench.target_lines(data)
+    assert report.best_variant(data["cases"][0])["variant"] == "graph+fused"
+    lines = report.target_lines(data)
     assert any("dem-16k: 1.67x the native" in ln and "missed by 1.20x" in ln for ln in lines)
     assert any("dem-2m: not measured" in ln for ln in lines)
     assert any("sph-1m" in ln and "target 3x" in ln for ln in lines)
-    met = bench.target_lines(fake_data(native_ms=0.9))
+    met = report.target_lines(fake_data(native_ms=0.9))
     assert any("dem-16k: 3.00x" in ln and ln.endswith(": met") for ln in met)
 
 
 def test_sorts_compare_the_two_graph_fused_variants():
-    rows = bench.sort_rows(fake_data())
+    rows = report.sort_rows(fake_data())
     assert rows == [["dem-16k", "16384", "18", f"{0.3 / 8:.4f}", f"{0.35 / 8:.4f}", "0.3000",
                      "0.3500", "radix"]]
 
 
 def test_kernel_table_has_the_native_wrappers_beside_our_kernels():
     data = fake_data()
-    table = bench.kernel_table(data["cases"][0], 3e12)
+    table = report.kernel_table(data["cases"][0], 3e12)
     lines = table.splitlines()
     assert lines[0].startswith("| kernel | bytes | B/particle | floor ms | launches ms |")
     assert lines[0].endswith("native ms |")
@@ -105,7 +104,7 @@ def test_kernel_table_has_the_native_wrappers_beside_our_kernels():
 
 
 def test_sph_against_dem_per_particle():
-    rows = bench.sph_rows(fake_data())
+    rows = report.sph_rows(fake_data())
     (row,) = rows
     per_sph = 0.11 / 1100
     per_dem = 0.3 / 16384
@@ -115,9 +114,9 @@ def test_sph_against_dem_per_particle():
 
 def test_the_whole_page_renders_and_survives_holes():
     data = fake_data()
-    page = bench.render_markdown(data)
+    page = report.render_markdown(data)
     for heading in ("# Performance", "## Steps: ours against the native sample",
-                    "## Sorts:", "## SPH dam break against DEM", "## Targets (issue 7)",
+                    "## Sorts:", "## SPH dam break against DEM", "## Targets",
                     "## Kernels", "## Memory", "## The bytes model"):
         assert heading in page
     assert "- card: Fake GPU" in page and "3000.0 GB/s" in page
@@ -125,9 +124,9 @@ def test_the_whole_page_renders_and_survives_holes():
     data["cases"].append({"name": "dem-16m", "kind": "dem", "error": "timed out", "variants": []})
     data["bandwidth"] = {"bandwidth": float("nan"), "method": "failed", "bytes_copied": 0,
                          "repeats": 0, "ms": float("nan")}
-    page = bench.render_markdown(data)
+    page = report.render_markdown(data)
     assert "## Kernels" in page and "timed out" in page
-    lines = bench.summary_lines(data)
+    lines = report.summary_lines(data)
     assert lines[0].startswith("== bench summary: Fake GPU")
     assert any(ln.startswith("dem-16m") and "FAILED" in ln for ln in lines)
 
@@ -152,7 +151,7 @@ def test_parse_native_lines():
 def test_init_checksum_is_the_sum_of_the_position_words():
     import numpy as np
 
-    from particles.system import grid_positions
+    from particles.models.dem import grid_positions
     pos = grid_positions(16384, 1 / 64)
     # the value the native driver prints for `16384 64 0.015625 0` (C library rand, glibc)
     assert int(pos.view(np.uint32).sum(dtype=np.uint64)) == 174997851493649
@@ -166,20 +165,33 @@ reorderDataAndFindCellStart=1 collide=1 steps=$7"
 """
 
 
+def test_the_arguments():
+    args = bench.parse_args(["--backend", "numpy", "--cases", "dem-test", "--seconds", "30"])
+    assert (args.backend, args.cases, args.seconds, args.native, args.one) == \
+        ("numpy", "dem-test", 30.0, None, None)
+    assert Path(args.out) == ROOT / "docs" / "PERFORMANCE.md"
+    assert args.argv == ["--backend", "numpy", "--cases", "dem-test", "--seconds", "30"]
+    with pytest.raises(SystemExit):
+        bench.parse_args(["--backend", "opencl"])
+    args = bench.parse_args(["--cases", "dem-nope", "--backend", "numpy"])
+    with pytest.raises(SystemExit, match="unknown case 'dem-nope'"):
+        bench.run_all(args)
+
+
 @pytest.mark.parametrize("native_ok", [True, False])
-def test_a_whole_run_on_the_numpy_backend(tmp_path, native_ok):
+def test_a_whole_run_on_the_numpy_backend(tmp_path, capsys, native_ok):
     native = tmp_path / "native"
     native.write_text(FAKE_NATIVE if native_ok else "#!/bin/sh\necho no device >&2\nexit 1\n")
     native.chmod(0o755)
     out = tmp_path / "PERF.md"
-    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench.py"), "--backend",
-                             "numpy", "--cases", "dem-test,sph-test", "--seconds", "60",
-                             "--native", str(native), "--out", str(out)],
-                            capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stderr
-    tail = result.stdout.strip().splitlines()
-    assert tail[-1].startswith("wrote ") and any(ln.startswith("== bench summary") for ln in tail)
-    data = json.loads(out.with_suffix(".json").read_text())
+    args = bench.parse_args(["--backend", "numpy", "--cases", "dem-test,sph-test", "--seconds",
+                             "60", "--native", str(native), "--out", str(out)])
+    written = []
+    data = bench.run_all(args, written.append)  # each case in a child process
+    assert len(written) == 2 and "bench: dem-test done" in capsys.readouterr().out
+    json_path = bench.write_outputs(out, data)
+    assert json_path == out.with_suffix(".json")
+    assert json.loads(json_path.read_text()) == json.loads(json.dumps(data))
     dem, sph = data["cases"]
     assert [v["variant"] for v in dem["variants"]] == [v for v, _ in bench.DEM_VARIANTS]
     assert all("ms_median" in v and v["finite"] for v in dem["variants"])
@@ -191,9 +203,27 @@ def test_a_whole_run_on_the_numpy_backend(tmp_path, native_ok):
     assert all("ms_median" in v for v in sph["variants"])
     assert "collideSPHD" in sph["variants"][0]["kernels_ms"]
     page = out.read_text()
+    assert page == report.render_markdown(data)
     if native_ok:
         assert dem["native"]["ms_median"] == 9.5 and dem["native"]["steps"] == steps.pop()
         assert "| dem-test | 4096 | launches |" in page
     else:
         assert "error" in dem["native"] and "native sample not measured" in page
     assert math.isfinite(data["bandwidth"]["bandwidth"])
+    lines = report.summary_lines(data)
+    assert lines[0].startswith("== bench summary") and any(ln.startswith("dem-test") for ln in lines)
+
+
+def test_one_case_in_this_process_keeps_what_each_variant_measured(tmp_path):
+    """What a child does with --one: one case, its result saved after each variant."""
+    saved = []
+    result = bench.run_one("sph-test", "numpy", 30.0, save=lambda r: saved.append(json.dumps(r)))
+    assert result["name"] == "sph-test" and result["n"] == result["n_fluid"] + result["n_wall"]
+    assert [v["variant"] for v in result["variants"]] == bench.SPH_VARIANTS
+    assert len(saved) == len(bench.SPH_VARIANTS)
+    assert json.loads(saved[-1])["variants"] == json.loads(json.dumps(result["variants"]))
+    args = bench.parse_args(["--one", "no-such-case", "--backend", "numpy",
+                             "--json-out", str(tmp_path / "r.json")])
+    assert bench.run_child(args) == 0  # a failure is the parent's to report
+    failed = json.loads((tmp_path / "r.json").read_text())
+    assert failed["name"] == "no-such-case" and failed["error"].startswith("KeyError")
