@@ -28,7 +28,7 @@ import numpy as np
 from . import rng
 from .render.camera import Camera, eye_to_world_point, eye_to_world_vector
 from .render.context import WindowContext
-from .render.looks import DISPLAY_MODES, check_color_field, check_mode, color_fields, \
+from .render.looks import DISPLAY_MODES, ViewFit, check_color_field, check_mode, color_fields, \
     field_colors, field_unit, field_values, get_look, value_range
 from .render.overlay import MENU_ENTRIES, ColorLegend, MenuPanel, Slider, SliderPanel
 
@@ -45,31 +45,29 @@ GLUT_LEFT, GLUT_MIDDLE, GLUT_RIGHT = 0, 1, 2
 VIEW, MOVE = "view", "move"
 
 
-def sample_sliders(timestep: float, params=None) -> SliderPanel:
-    """The sample's initParams(): eight sliders with their ranges and steps.
+BALL_RADIUS = "ball radius"  # keys 3 and 4: the sample's ball radius slider, in diameters
 
-    With ``params`` (a SimParams) the sliders start at the scene's values
-    instead of the sample's (each clamped to the slider's range).
-    """
-    start = {"damping": 1.0, "gravity": 0.0003, "collide spring": 0.5,
-             "collide damping": 0.02, "collide shear": 0.1, "collide attract": 0.0}
-    if params is not None:
-        def short(v):  # the float32 as its shortest decimal: 0.0003, not 0.00030000001
-            return float(np.format_float_positional(np.float32(v), unique=True))
-        start = {"damping": short(params.globalDamping), "gravity": -short(params.gravity.y),
-                 "collide spring": short(params.spring), "collide damping": short(params.damping),
-                 "collide shear": short(params.shear),
-                 "collide attract": short(params.attraction)}
-    return SliderPanel([
-        Slider("time step", timestep, 0.0, 1.0, 0.01),
-        Slider("damping", start["damping"], 0.0, 1.0, 0.001),
-        Slider("gravity", start["gravity"], 0.0, 0.001, 0.0001),
-        Slider("ball radius", 10, 1, 20, 1, integer=True),
-        Slider("collide spring", start["collide spring"], 0.0, 1.0, 0.001),
-        Slider("collide damping", start["collide damping"], 0.0, 0.1, 0.001),
-        Slider("collide shear", start["collide shear"], 0.0, 0.1, 0.001),
-        Slider("collide attract", start["collide attract"], 0.0, 0.1, 0.001),
-    ])
+
+def sample_sliders(timestep: float, params=None) -> SliderPanel:
+    """The sample's initParams(): eight sliders with their ranges and steps, at the
+    sample's values (``params``: a DEM model's, whose values they start at instead)."""
+    if params is None:
+        from .models.dem import ParticleSystem
+        params = ParticleSystem(1, 1, backend="numpy")
+    return model_sliders(params, timestep)
+
+
+def model_sliders(model, timestep: float | None = None) -> SliderPanel:
+    """The model's settings (``model.parameters()``) as sliders, each clamped to its
+    range; a model that takes balls gets the sample's ball radius after the gravity."""
+    sliders = []
+    for name, (value, low, high, step, _setter) in model.parameters().items():
+        if name == "time step" and timestep is not None:
+            value = timestep
+        sliders.append(Slider(name, value, low, high, step))
+        if name == "gravity" and model.takes_spheres:
+            sliders.append(Slider(BALL_RADIUS, 10, 1, 20, 1, integer=True))
+    return SliderPanel(sliders)
 
 
 class ParticlesApp:
@@ -105,7 +103,7 @@ class ParticlesApp:
         self.demo_counter = 0
         self.button_state = 0
         self.ox = self.oy = 0.0
-        self.sliders = sample_sliders(scene.timestep)  # the scene's values once its system exists
+        self.sliders = SliderPanel([])  # the model's settings once it exists
         self._applied: dict[str, float] = {}
         self.menu = MenuPanel()
         self.frame = 0
@@ -115,10 +113,10 @@ class ParticlesApp:
 
         self.window = WindowContext(*size, title=WINDOW_TITLE)
         try:
-            self.system = scene.create_view(backend) if hasattr(scene, "create_view") \
-                else scene.create_system(backend)
+            self.system = scene.create_model(backend)
+            self.fit = ViewFit(self.system)
             print(self.system.backend_note, file=self.out)
-            self.sliders = sample_sliders(scene.timestep, self.system.params)
+            self.sliders = model_sliders(self.system)
             self._applied = {sl.name: sl.value for sl in self.sliders.sliders}
             self.color_field = color_fields(self.system)[0]
             # these import OpenGL.GL: only after the window has chosen the platform
@@ -126,9 +124,9 @@ class ParticlesApp:
             from .render.overlay import OverlayRenderer
             from .render.renderer import SceneRenderer
             self.renderer = SceneRenderer(self.system.num_particles,
-                                          self.system.get_particle_radius(), look)
+                                          self.fit.length(self.system.particle_radius), look)
             self.overlay = OverlayRenderer()
-            self.link = PositionLink(self.system, self.renderer.particles, interop)
+            self.link = PositionLink(self.system, self.renderer.particles, interop, self.fit)
             print(f"positions: {self.link.mode}", file=self.out)
         except BaseException:
             self.window.close()
@@ -207,7 +205,8 @@ class ParticlesApp:
         if key == " ":
             self.paused = not self.paused
         elif key == "\r":
-            s.update(self.timestep)
+            self.apply_parameters()
+            s.step()
             self.steps += 1
         elif key in ("\x1b", "q"):
             self.request_quit()
@@ -318,17 +317,17 @@ class ParticlesApp:
                 move = (0.0, 0.0, dy * MOVE_SPEED)
             else:
                 move = None
-            if move is not None:
-                position = self.system.get_collider_pos() + eye_to_world_vector(move, self.modelview)
-                self.system.set_collider_pos(position)
+            collider = self.system.collider
+            if move is not None and collider is not None:
+                collider.position = collider.position + eye_to_world_vector(move, self.modelview)
         self.ox, self.oy = x, y
         self._user_input()
 
     def add_sphere(self) -> None:
         """Key 3: a ball of radius ``ball radius`` at a random place under the lid."""
         f = np.float32
-        pr = f(self.system.get_particle_radius())
-        ballr = int(self.sliders["ball radius"].value)
+        pr = f(self.system.particle_radius)
+        ballr = int(self._ball_radius())
         tr = pr + (pr * f(2.0)) * f(ballr)
         x = f(-1.0) + tr + rng.frand() * (f(2.0) - tr * f(2.0))
         z = f(-1.0) + tr + rng.frand() * (f(2.0) - tr * f(2.0))
@@ -337,11 +336,15 @@ class ParticlesApp:
 
     def shoot_sphere(self) -> None:
         """Key 4: a ball thrown from the eye into the view."""
-        pr = self.system.get_particle_radius()
+        pr = self.system.particle_radius
         velocity = eye_to_world_vector((0.0, 0.0, -SHOOT_SPEED), self.modelview)
         position = eye_to_world_point((0.0, 0.0, -SHOOT_DISTANCE), self.modelview)
         self.system.add_sphere(0, (*position, 0.0), (*velocity, 0.0),
-                               int(self.sliders["ball radius"].value), pr * 2.0)
+                               int(self._ball_radius()), pr * 2.0)
+
+    def _ball_radius(self) -> int:
+        names = [sl.name for sl in self.sliders.sliders]
+        return int(self.sliders[BALL_RADIUS].value) if BALL_RADIUS in names else 10
 
     def idle(self) -> None:
         """The sample's idle(): the demo mode after IDLE_DELAY frames without input."""
@@ -353,29 +356,20 @@ class ParticlesApp:
             self.camera.rotation[1] += DEMO_TURN_DEGREES
             self.demo_counter += 1
             if self.demo_counter > DEMO_SPHERE_EVERY:
-                self.sliders.set_value("ball radius", 10 + rng.rand() % 10)
+                if BALL_RADIUS in [sl.name for sl in self.sliders.sliders]:
+                    self.sliders.set_value(BALL_RADIUS, 10 + rng.rand() % 10)
                 self.add_sphere()
                 self.demo_counter = 0
 
     # -- parameters ------------------------------------------------------------
-    @property
-    def timestep(self) -> float:
-        return self.sliders["time step"].value
-
     def apply_parameters(self) -> None:
-        """The sliders into the system, as the sample's display() before each update.
+        """The sliders into the model, as the sample's display() before each update.
 
         Only a slider that moved is applied, so a scene's own values (a gravity
         with x or z parts, a damping outside a slider's range) stay until the
         user changes them.
         """
-        s = self.system
-        setters = {"damping": s.set_damping, "gravity": lambda g: s.set_gravity(-g),
-                   "collide spring": s.set_collide_spring,
-                   "collide damping": s.set_collide_damping,
-                   "collide shear": s.set_collide_shear,
-                   "collide attract": s.set_collide_attraction}
-        for name, setter in setters.items():
+        for name, (_value, _low, _high, _step, setter) in self.system.parameters().items():
             value = self.sliders[name].value
             if self._applied.get(name) != value:
                 setter(value)
@@ -389,7 +383,7 @@ class ParticlesApp:
             self.idle()
             if not self.paused:
                 self.apply_parameters()
-                self.system.update(self.timestep)
+                self.system.step()
                 self.steps += 1
             if self.report_path is not None:
                 self.write_report()
@@ -403,10 +397,12 @@ class ParticlesApp:
         self.camera.follow()
         self.modelview = self.camera.modelview()
         projection = Camera.projection(self.width, self.height)
-        self.renderer.draw(self.modelview, projection, self.system.get_collider_pos(),
-                           self.system.get_collider_radius(), self.display_mode,
+        collider = self.system.collider
+        self.renderer.draw(self.modelview, projection,
+                           collider.position if collider else np.zeros(3, np.float32),
+                           collider.radius if collider else 0.0, self.display_mode,
                            show_particles=self.display_enabled, wireframe=self.wireframe,
-                           show_collider=getattr(self.scene, "show_collider", True))
+                           show_collider=collider is not None)
         viewport = (self.width, self.height)
         if self.display_sliders:
             self.overlay.draw("sliders", self.sliders.version, self.sliders.image,
@@ -430,7 +426,8 @@ class ParticlesApp:
 
     def state(self) -> dict:
         """What the program shows, for --report-file (reads the positions: call while mapped)."""
-        positions = self.system.get_array("position")
+        positions = self.system.positions()
+        collider = self.system.collider
         return {
             "frame": self.frame, "steps": self.steps, "paused": self.paused,
             "display_mode": self.display_mode, "mode": self.mode,
@@ -439,11 +436,12 @@ class ParticlesApp:
             "particles_drawn": self.display_enabled, "wireframe": self.wireframe,
             "sliders_visible": self.display_sliders, "menu_visible": self.menu.visible,
             "demo_mode": self.demo_mode, "last_key": self.last_key,
-            "slider_selected": self.sliders.sliders[self.sliders.selected].name,
+            "slider_selected": (self.sliders.sliders[self.sliders.selected].name
+                                if self.sliders.sliders else None),
             "slider_values": {sl.name: sl.value for sl in self.sliders.sliders},
             "num_particles": self.system.num_particles,
             "position_sum": float(positions[:, :3].astype(np.float64).sum()),
-            "collider": [float(c) for c in self.system.get_collider_pos()],
+            "collider": [float(c) for c in collider.position] if collider else [],
             "camera_translation": [float(c) for c in self.camera.translation],
             "camera_rotation": [float(c) for c in self.camera.rotation],
             "window": [self.width, self.height],

@@ -6,7 +6,8 @@ import sys
 import time
 
 from .backends import BACKENDS
-from .system import SORTS, ParticleSystem
+from .grid import SORTS
+from .models.dem import ParticleSystem
 
 SAMPLE_TIMESTEP = 0.5
 BENCH_LINE = ("particles, Throughput = %.4f KParticles/s, Time = %.5f s, Size = %u particles, "
@@ -39,7 +40,7 @@ def cmd_bench(args) -> int:
     system = ParticleSystem(args.n, args.grid, backend=args.backend, particle_radius=args.radius,
                             cuda_graph=args.graph, fuse_integrate_hash=args.fuse, sort=args.sort)
     print(system.backend_note, file=sys.stderr)
-    print(f"step: {'one CUDA graph' if system._graph is not None else 'launch by launch'}, "
+    print(f"step: {'one CUDA graph' if system.grid.capture.active else 'launch by launch'}, "
           f"{'integrateAndHashD' if system.fuse_integrate_hash else 'integrateD + calcHashD'}, "
           f"sort {system.sort}", file=sys.stderr)
     system.reset("grid")
@@ -283,8 +284,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "the end and on Ctrl-C)")
     run.add_argument("--backend", choices=BACKENDS, default="auto")
     run.add_argument("--restart", metavar="FILE.npz", help="continue from a checkpoint")
-    run.add_argument("--graph", action="store_true",
-                     help="replay each DEM step as a captured CUDA graph (GPU only)")
+    run.add_argument("--graph", action=argparse.BooleanOptionalAction, default=True,
+                     help="replay each step as one captured CUDA graph (GPU only; on)")
     run.add_argument("--verbose", "-v", action="store_true",
                      help="print the model flags and compiler options of the kernels")
     run.set_defaults(func=cmd_run)

@@ -114,3 +114,19 @@ class SimParams(ctypes.Structure):
                 value = tuple(value.as_array().tolist())
             parts.append(f"{name}={value!r}")
         return "SimParams(" + ", ".join(parts) + ")"
+
+
+def params_bytes(params: SimParams) -> np.ndarray:
+    return np.frombuffer(params.to_bytes(), dtype=np.uint8).copy()
+
+
+def params_from_bytes(data: np.ndarray) -> SimParams:
+    p = SimParams()  # zeros: a field added since the checkpoint reads 0, its "off" value
+    raw = np.ascontiguousarray(data, dtype=np.uint8).tobytes()
+    older = ctypes.sizeof(SimParams) - SimParams.sphPeriodZ.size  # before sphPeriodZ
+    if len(raw) not in (ctypes.sizeof(SimParams), older):
+        raise ValueError(f"checkpoint SimParams has {len(raw)} bytes; this build reads "
+                              f"{ctypes.sizeof(SimParams)} (or {older}, written before "
+                              f"sphPeriodZ)")
+    ctypes.memmove(ctypes.addressof(p), raw, len(raw))
+    return p

@@ -252,37 +252,23 @@ class KernelRecorder:
         return out
 
 
-def time_kernels(system, run_step, clock: Clock, steps: int = 20,
+def time_kernels(model, clock: Clock, steps: int = 20,
                  seconds: float = 5.0) -> tuple[dict[str, float], int]:
-    """Median ms per kernel over instrumented steps: ``run_step()`` runs one step while
-    ``system._backend`` is a KernelRecorder (launch by launch, never a graph)."""
-    backend = system._backend
-    recorder = KernelRecorder(backend, clock)
+    """Median ms per kernel over instrumented steps: each step is launched kernel by kernel
+    (``model.step_launches()``, never a graph) with a KernelRecorder as the backend."""
+    recorder = KernelRecorder(model.backend, clock)
     per: dict[str, list[float]] = {}
     deadline = time.perf_counter() + seconds
     done = 0
-    system._backend = recorder
-    try:
+    with model.backend_swapped(recorder):
         while done < steps:
-            run_step()
+            model.step_launches()
             for label, ms in recorder.take().items():
                 per.setdefault(label, []).append(ms)
             done += 1
             if done >= 3 and time.perf_counter() > deadline:
                 break
-    finally:
-        system._backend = backend
     return {label: median(v) for label, v in per.items()}, done
-
-
-def dem_instrumented_step(system, dt: float = 0.5):
-    """One DEM step launch by launch (for time_kernels), parameters uploaded first."""
-    def run():
-        if system._params_dirty:
-            system._backend.set_parameters(system.params)
-            system._params_dirty = False
-        system._step(dt / system.get_iterations())
-    return run
 
 
 # -- bandwidth, memory ------------------------------------------------------------------
@@ -318,33 +304,18 @@ def copy_bandwidth(backend_name: str, nbytes: int | None = None, repeats: int = 
     return out
 
 
-def array_bytes(*owners, device_only: bool = False) -> int:
-    """Bytes of the distinct arrays held as attributes of ``owners`` (and of a backend's
-    sorter): the memory a system keeps on its backend (``device_only``: cupy arrays only)."""
+def array_bytes(model, device_only: bool = False) -> int:
+    """Bytes of the distinct arrays a model holds on its backend (its grid's and its sort's
+    included): the memory a system keeps (``device_only``: cupy arrays only)."""
     seen: set[int] = set()
     total = 0
-    stack = list(owners)
-    visited: set[int] = set()
-    while stack:
-        obj = stack.pop()
-        if obj is None or id(obj) in visited:
+    for value in model.device_arrays():
+        if device_only and not type(value).__module__.startswith("cupy"):
             continue
-        visited.add(id(obj))
-        for value in list(vars(obj).values()) if hasattr(obj, "__dict__") else []:
-            if isinstance(value, type):  # a dtype such as SPHSystem.real, not an array
-                continue
-            if hasattr(value, "nbytes") and hasattr(value, "shape") and hasattr(value, "dtype"):
-                if device_only and not type(value).__module__.startswith("cupy"):
-                    continue
-                key = _address(value)
-                if key not in seen:
-                    seen.add(key)
-                    total += int(value.nbytes)
-            elif type(value).__name__ in ("RadixSorter", "CupySorter", "_ScratchAllocator"):
-                stack.append(value)
-        backend = getattr(obj, "_backend", None)
-        if backend is not None:
-            stack.append(getattr(backend, "sorter", None))
+        key = _address(value)
+        if key not in seen:
+            seen.add(key)
+            total += int(value.nbytes)
     return total
 
 
@@ -357,12 +328,9 @@ def _address(array) -> int:
     return int(ptr)
 
 
-def occupied_cells(system) -> int:
+def occupied_cells(model) -> int:
     """Non-empty cells after the last step (one small read-back)."""
-    start = getattr(system, "_cell_start", None)
-    if start is None:
-        start = system.cell_start
-    return int((start != EMPTY_CELL).sum())
+    return model.grid.occupied_cells()
 
 
 # -- one DEM configuration, as ``particles bench --kernels`` prints it -----------------------
@@ -371,10 +339,10 @@ def dem_kernel_report(system, step_ms: float, steps: int = 20, bandwidth: dict |
     """Per-kernel times of ``steps`` instrumented steps, the bytes model and the floor."""
     clock = clock or Clock(system.backend_name)
     bandwidth = bandwidth or copy_bandwidth(system.backend_name)
-    kernels, done = time_kernels(system, dem_instrumented_step(system), clock, steps)
-    sort = getattr(system, "sort", "radix") if system.backend_name == "cuda" else "radix"
+    kernels, done = time_kernels(system, clock, steps)
+    sort = system.grid.sort if system.backend_name == "cuda" else "radix"
     model = dem_bytes(system.num_particles, system.num_cells, system.key_bits,
-                      occupied_cells(system), getattr(system, "fuse_integrate_hash", False), sort)
+                      occupied_cells(system), system.fuse_integrate_hash, sort)
     return {"kernels_ms": kernels, "kernel_steps": done, "bytes": model, "step_ms": step_ms,
             "bandwidth": bandwidth, "num_particles": system.num_particles,
             "array_bytes": array_bytes(system, device_only=system.backend_name == "cuda"),

@@ -83,22 +83,40 @@ class Progress:
         return (f"step {step}{total}  t = {sim_time:.6g}{end_t}  [{bar}] {100 * frac:5.1f}%  "
                 f"{rate / 1e6:.3g} M particles/s  left {_clock(left)}")
 
-    def update(self, step: int, sim_time: float, force: bool = False) -> None:
+    def steps_until_due(self, step: int) -> int:
+        """Steps the run may take before the next call of update() (about a tenth of a
+        second's worth at the rate so far, at least one)."""
+        elapsed = time.perf_counter() - self.t0
+        done = step - self.start_step
+        due = 1 if done <= 0 or elapsed <= 0 else max(1, int(0.1 * done / elapsed))
+        if not self.tty and self.end_step is not None:  # a log line at every tenth
+            span = self.end_step - self.start_step
+            tenth = self.start_step + math.ceil((self.last_fraction + 0.1) * span - 1e-9)
+            due = min(due, max(1, tenth - step))
+        return due
+
+    def update(self, step: int, sim_time, force: bool = False) -> None:
+        """``sim_time``: the simulated time, or a function giving it (called only when the
+        line is drawn, or its fraction needs it)."""
         now = time.perf_counter()
-        frac = self.fraction(step, sim_time)
         if step == self.last_step and not self.tty:
             return
+        if self.tty and not force and now - self.last_draw < 0.1:
+            return
+        read = sim_time if callable(sim_time) else (lambda: sim_time)
+        sim_time = None if self.end_step is not None and not self.tty else read()
+        frac = self.fraction(step, sim_time)
+        if not self.tty and not force and frac - self.last_fraction < 0.1 \
+                and now - self.last_draw < 5.0:
+            return
+        sim_time = read() if sim_time is None else sim_time
+        line = self.text(step, sim_time)
         if self.tty:
-            if not force and now - self.last_draw < 0.1:
-                return
-            line = self.text(step, sim_time)
             pad = max(0, len(self.line) - len(line))
             self.stream.write("\r" + line + " " * pad)
             self.line = line
         else:
-            if not force and frac - self.last_fraction < 0.1 and now - self.last_draw < 5.0:
-                return
-            self.stream.write(self.text(step, sim_time) + "\n")
+            self.stream.write(line + "\n")
             self.last_fraction = frac
         self.stream.flush()
         self.last_draw = now
@@ -149,7 +167,7 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
               out: str | Path | None = None, every: int | None = None, backend: str = "auto",
               restart: str | Path | None = None, verbose: bool = False,
               checkpoint_every: int | None = None, log: TextIO | None = None,
-              cuda_graph: bool = False) -> RunResult:
+              cuda_graph: bool = True) -> RunResult:
     """Run ``scene`` to step ``steps`` or time ``end_time`` (absolute; defaults from the scene)."""
     if steps is not None and end_time is not None:
         raise ValueError("give --steps or --time, not both")
@@ -167,12 +185,12 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     if isinstance(every, bool) or every < 1:
         raise ValueError(f"--every must be an integer >= 1, got {every!r}")
     checkpoint_every = scene.checkpoint_every if checkpoint_every is None else checkpoint_every
-    if end_time is not None and scene.model == "dem":
-        steps = int(math.ceil(end_time / scene.timestep - 1e-9))  # fixed step: a step count
-        end_time = None
     out = Path(out) if out is not None else Path("out") / scene.name
 
     sim = Simulation(scene, backend, cuda_graph=cuda_graph)
+    if end_time is not None and sim.model.timestep is not None:  # a fixed step: a step count
+        steps = int(math.ceil(end_time / sim.model.timestep - 1e-9))
+        end_time = None
     if restart is not None:
         sim.load_checkpoint(restart)
     out.mkdir(parents=True, exist_ok=True)
@@ -182,7 +200,7 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     if restart is not None:
         frames.resume(sim.time)
     print(f"scene {scene.name!r} ({scene.source}): {sim.num_particles} particles, "
-          f"{scene.model.upper()}; {sim.backend_note}", file=log)
+          f"{sim.model.kind.upper()}; {sim.backend_note}", file=log)
     if verbose:
         print(f"model flags: {' '.join(f'-D{k}={v}' for k, v in sorted(scene.model_flags().items()))}",
               file=log)
@@ -192,10 +210,13 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
         print(f"output: {out} (every {every} steps"
               f"{f', checkpoint every {checkpoint_every}' if checkpoint_every else ''})", file=log)
 
-    def finished() -> bool:
+    def steps_to_go() -> int:
+        """Steps that surely do not pass the end (0: the run is over); a run to a time
+        reads the clock only here, when the steps taken may have reached it."""
         if steps is not None:
-            return sim.steps >= steps
-        return sim.time >= end_time - 1e-12
+            return max(0, steps - sim.steps)
+        left = end_time - sim.time
+        return 0 if left <= 1e-12 else sim.safe_steps(left)
 
     def write_output() -> None:
         points, data = sim.fields()
@@ -213,21 +234,25 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
                 last_output = sim.steps
             else:
                 last_output = sim.steps  # the checkpoint's frame was written by the first run
-            while not finished():
-                sim.step()
+            while (todo := steps_to_go()) > 0:
+                # as far as the next frame, checkpoint or progress line, in one go
+                todo = min(todo, every - sim.steps % every, progress.steps_until_due(sim.steps))
+                if checkpoint_every:
+                    todo = min(todo, checkpoint_every - sim.steps % checkpoint_every)
+                sim.advance(todo)
                 if sim.steps % every == 0:
                     write_output()
                     last_output = sim.steps
                 if checkpoint_every and sim.steps % checkpoint_every == 0:
                     checkpoint = sim.save_checkpoint(out / f"checkpoint_{sim.steps:08d}.npz")
-                progress.update(sim.steps, sim.time)
+                progress.update(sim.steps, lambda: sim.time)
                 if stop.requested:
                     status = 130
                     break
             if last_output != sim.steps:
                 write_output()
             checkpoint = sim.save_checkpoint(out / f"checkpoint_{sim.steps:08d}.npz")
-            progress.update(sim.steps, sim.time, force=True)
+            progress.update(sim.steps, lambda: sim.time, force=True)
     finally:
         progress.close()
         diag.close()

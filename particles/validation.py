@@ -23,7 +23,8 @@ import math
 
 import numpy as np
 
-from . import sph
+from .models import sph
+from .scene import cases
 
 # Table 3-4 of the thesis: depth (m), P (Pa), rho (kg/m^3), m (kg); the level at
 # Z = 1.000 m is missing from the thesis's table and is filled in from (3.3)-(3.6).
@@ -57,7 +58,7 @@ def second_digitisation() -> list[tuple[float, float]]:
 
 # -- thesis ----------------------------------------------------------------------------
 def validate_thesis(backend: str = "auto") -> dict:
-    scene = sph.thesis_tank()
+    scene = cases.thesis_tank()
     system = sph.SPHSystem(scene, backend=backend)
     b = system.backend
     system.neighbours(system.pos, system.vel, system.rho)
@@ -194,7 +195,7 @@ def validate_hydrostatic(resolution: int = 20, backend: str = "auto", t_end: flo
                          progress=None, fixed_dt: float | None = None,
                          changes: dict | None = None) -> dict:
     """The settled tank's layer pressures; ``changes``: SPHScene fields (e.g. integrator)."""
-    scene = sph.hydrostatic(resolution).replace(fixed_dt=fixed_dt, **(changes or {}))
+    scene = cases.hydrostatic(resolution).replace(fixed_dt=fixed_dt, **(changes or {}))
     if t_end is not None:
         scene = scene.replace(t_end=t_end)
     system = sph.SPHSystem(scene, backend=backend)
@@ -330,9 +331,9 @@ def validate_dambreak(resolution: int = 20, backend: str = "auto", progress=None
                       changes: dict | None = None, snapshots=(), slab: bool = False) -> dict:
     """The front against Koshizuka & Oka; ``length`` (m) and ``changes`` (SPHScene fields)
     vary the scene; ``snapshots``: times T at which the fluid state is kept (``snapshots``);
-    ``slab``: the quasi-2D scene, a 3D slab periodic in z (``sph.dambreak(slab=True)``)."""
-    scene = sph.dambreak(resolution, length=sph.DAMBREAK_LENGTH if length is None else length,
-                         slab=slab).replace(fixed_dt=fixed_dt, **(changes or {}))
+    ``slab``: the quasi-2D scene, a 3D slab periodic in z (``cases.dambreak(slab=True)``)."""
+    scene = cases.dambreak(resolution, length=length, slab=slab).replace(
+        fixed_dt=fixed_dt, **(changes or {}))
     system = sph.SPHSystem(scene, backend=backend)
     snaps, want = [], sorted(snapshots)
     L, g = scene.fluid_size[0], scene.gravity

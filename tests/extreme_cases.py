@@ -7,7 +7,9 @@ import math
 
 import numpy as np
 
-from particles import sph
+from particles.models import sph
+
+from particles.scene import cases
 from particles.backends.reference import ReferenceBackend
 
 
@@ -19,7 +21,7 @@ def run_at_dt_multiple(backend: str, multiple: float, steps: int, resolution: in
     its scene swapped for the faster one: what a run there does, not what a user can ask.
     After every step that did not stop, the whole state must be finite (no silent NaN).
     """
-    scene = sph.hydrostatic(resolution).replace(settle_time=0.0)
+    scene = cases.hydrostatic(resolution).replace(settle_time=0.0)
     limit = scene.stable_dt()
     system = sph.SPHSystem(scene.replace(fixed_dt=min(multiple, 1.0) * limit), backend)
     system.scene = scene.replace(fixed_dt=multiple * limit)
@@ -40,7 +42,7 @@ def run_at_dt_multiple(backend: str, multiple: float, steps: int, resolution: in
 def run_with_state(backend: str, change, steps: int = 50, resolution: int = 6):
     """A settled-start tank whose state ``change(system)`` edits first; stepped until it
     stops (returns the SPHDivergence) or for ``steps`` (returns None), finite throughout."""
-    system = sph.SPHSystem(sph.hydrostatic(resolution), backend)
+    system = sph.SPHSystem(cases.hydrostatic(resolution), backend)
     change(system)
     b = system.backend
     for _ in range(steps):
@@ -66,7 +68,7 @@ def lattice_state(kind: str = "faces", offset: float = 0.0, n_side: int = 12, di
     cell; "random": at random. ``offset`` moves everything (large float32 coordinates).
     """
     rng = np.random.default_rng(seed)
-    scene = sph.SPHScene(name=kind, kind="random", dim=dim, dx=0.05, kernel=kernel,
+    scene = sph.SPHScene(name=kind, dim=dim, dx=0.05, kernel=kernel,
                          h_factor=1.3, eos="tait", sound_speed=30.0, visc_alpha=0.05,
                          delta_sph=0.1, wall_layers=0, tank_size=(0.0, 0.0, 0.0))
     cell = scene.support
@@ -128,7 +130,7 @@ def settled_tank(backend: str, resolution: int, steps: int, samples: int = 50) -
     the scene's settle time, then free). Returns the conservation numbers: total fluid mass
     before/after, the mean fluid density at the end of settling and at the end, the
     mechanical energy sum m (v^2 / 2 + g y) sampled along the run, particles outside."""
-    scene = sph.hydrostatic(resolution)
+    scene = cases.hydrostatic(resolution)
     scene = scene.replace(fixed_dt=scene.stable_dt())
     system = sph.SPHSystem(scene, backend, check_every=max(1, steps // samples))
     b = system.backend

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from particles import sph
+from particles.models import sph
 from particles.backends.reference import ReferenceBackend
 
 
@@ -23,7 +23,7 @@ def random_state(kernel: str = "wendland", dim: int = 3, eos: str = "tait", n: i
     ``real``: the state's dtype; np.float64 draws it in float64 (not float32 values) and
     gives ``ref`` the flag PARTICLES_SPH_FLOAT64."""
     rng = np.random.default_rng(seed)
-    scene = sph.SPHScene(name="random", kind="random", dim=3 if periodic else dim, dx=0.05,
+    scene = sph.SPHScene(name="random", dim=3 if periodic else dim, dx=0.05,
                          kernel=kernel, h_factor=1.3 if kernel != "lucy" else 2.0, eos=eos,
                          sound_speed=30.0, visc_alpha=viscosity, delta_sph=delta,
                          wall_layers=0, tank_size=(0.0, 0.0, 0.0), periodic_z=periodic)

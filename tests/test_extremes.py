@@ -71,7 +71,8 @@ def test_grid_sides_that_are_not_powers_of_two_are_refused(side):
 
 # -- refusals: the type, and a message naming the argument, the value and what is allowed --
 def _refusals():
-    from particles import sph
+    from particles.models import sph
+    from particles.scene import cases
     from particles.backends import make_backend
     ps = lambda **kw: ParticleSystem(**{"num_particles": 8, "grid_size": 64,  # noqa: E731
                                         "backend": "numpy", **kw})
@@ -98,17 +99,17 @@ def _refusals():
                             TypeError, ["set_array('position')", "complex64", "real numbers"]),
         "set_array name": (lambda: small.set_array("colour", np.zeros((1, 4), F)), ValueError,
                            ["array name", "'colour'", "'position', 'velocity'"]),
-        "resolution": (lambda: sph.hydrostatic(3), ValueError, ["resolution", "3", "[4, 2000]"]),
-        "resolution type": (lambda: sph.dambreak(20.0), TypeError,
+        "resolution": (lambda: cases.hydrostatic(3), ValueError, ["resolution", "3", "[4, 2000]"]),
+        "resolution type": (lambda: cases.dambreak(20.0), TypeError,
                             ["resolution", "20.0", "integer"]),
-        "SPH kernel": (lambda: sph.check_scene(sph.hydrostatic(6).replace(kernel="gauss")),
+        "SPH kernel": (lambda: sph.check_scene(cases.hydrostatic(6).replace(kernel="gauss")),
                        ValueError, ["kernel", "'gauss'", "'lucy', 'cubic', 'wendland'"]),
-        "SPH precision": (lambda: sph.check_scene(sph.hydrostatic(6).replace(
+        "SPH precision": (lambda: sph.check_scene(cases.hydrostatic(6).replace(
             precision="float16")), ValueError, ["precision", "'float16'",
                                                 "'float32', 'mixed', 'float64'"]),
-        "quality": (lambda: sph.apply_quality(sph.hydrostatic(6), "best"), ValueError,
+        "quality": (lambda: sph.apply_quality(cases.hydrostatic(6), "best"), ValueError,
                     ["quality", "'best'", "'fast', 'balanced', 'accurate'"]),
-        "cfl": (lambda: sph.check_scene(sph.hydrostatic(6).replace(cfl=0.9)), ValueError,
+        "cfl": (lambda: sph.check_scene(cases.hydrostatic(6).replace(cfl=0.9)), ValueError,
                 ["cfl", "0.9", "(0, 0.5]"]),
         "model flag": (lambda: make_backend("numpy", {"PARTICLES_SPH_ACCUM64": 2}), ValueError,
                        ["PARTICLES_SPH_ACCUM64", "2", "(0, 1)"]),

@@ -7,7 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from particles import sph
+from particles.models import sph
+
+from particles.scene import cases
 from extreme_cases import (brute_density, fluid_index, lattice_state, run_at_dt_multiple,
                            run_with_state, settled_tank)
 
@@ -29,7 +31,7 @@ def test_above_the_stable_step_a_run_stops_clearly_or_stays_finite(multiple):
 
 
 def test_a_fixed_step_above_the_limit_is_refused_up_front():
-    scene = sph.hydrostatic(6)
+    scene = cases.hydrostatic(6)
     with pytest.raises(ValueError, match="above the stable limit"):
         sph.SPHSystem(scene.replace(fixed_dt=2 * scene.stable_dt()), "numpy")
 
@@ -106,7 +108,7 @@ def test_large_float32_coordinates(offset, rtol):
 
 
 def test_grid_sides_and_cells_smaller_than_the_support_are_refused():
-    scene = sph.hydrostatic(6)
+    scene = cases.hydrostatic(6)
     with pytest.raises(ValueError, match=r"cell size must be at least the kernel support "
                                          r"0\.5 m .*got 0\.25"):
         sph.sim_params(scene, 10, (0.0, 0.0, 0.0), 0.5 * scene.support, (16, 16, 1))

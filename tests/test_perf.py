@@ -101,8 +101,7 @@ def test_kernel_recorder_times_every_step_function_and_restores_the_backend():
     ps.reset("grid")
     ps.update(0.5)
     backend = ps.backend
-    kernels, done = perf.time_kernels(ps, perf.dem_instrumented_step(ps), perf.Clock("numpy"),
-                                      steps=3)
+    kernels, done = perf.time_kernels(ps, perf.Clock("numpy"), steps=3)
     assert ps.backend is backend and done == 3
     assert set(kernels) == {"integrateD", "calcHashD", "sort", "reorderDataAndFindCellStartD",
                             "collideD"}
@@ -161,7 +160,7 @@ def test_sort_option_is_checked():
 
 
 def test_the_defaults_are_the_measured_fastest_options():
-    from particles.system import CUPY_SORT_FROM
+    from particles.grid import CUPY_SORT_FROM
     small = ParticleSystem(16384, 64, backend="numpy")
     assert small.fuse_integrate_hash and small.sort == "radix"
     assert CUPY_SORT_FROM == 2 ** 20

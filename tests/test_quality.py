@@ -7,7 +7,9 @@ import re
 import numpy as np
 import pytest
 
-from particles import sph
+from particles.models import sph
+
+from particles.scene import cases
 from particles.backends.reference import ReferenceBackend
 from particles.cli import main
 from particles.scene import SceneError, load_scene
@@ -26,7 +28,7 @@ def test_every_preset_names_every_choice_in_one_place():
 
 @pytest.mark.parametrize("quality", sph.QUALITIES)
 def test_a_preset_applies_to_a_scene(quality):
-    base = sph.hydrostatic(20)
+    base = cases.hydrostatic(20)
     preset = sph.QUALITY_PRESETS[quality]
     scene = sph.apply_quality(base, quality)
     assert scene.dx == pytest.approx(base.dx / preset["resolution_factor"])
@@ -38,7 +40,7 @@ def test_a_preset_applies_to_a_scene(quality):
 
 
 def test_explicit_choices_win_over_the_preset():
-    scene = sph.apply_quality(sph.hydrostatic(20).replace(kernel="wendland", cfl=0.1,
+    scene = sph.apply_quality(cases.hydrostatic(20).replace(kernel="wendland", cfl=0.1,
                                                           precision="mixed"),
                               "accurate", keep=("kernel", "cfl"))
     assert scene.kernel == "wendland" and scene.cfl == 0.1 and scene.precision == "float32"
@@ -47,9 +49,9 @@ def test_explicit_choices_win_over_the_preset():
 def test_unknown_or_mistyped_presets_are_refused():
     with pytest.raises(ValueError, match=r"quality must be one of \('fast', 'balanced', "
                                          r"'accurate'\), got 'best'"):
-        sph.apply_quality(sph.hydrostatic(10), "best")
+        sph.apply_quality(cases.hydrostatic(10), "best")
     with pytest.raises(TypeError, match="quality must be a string"):
-        sph.apply_quality(sph.hydrostatic(10), 2)
+        sph.apply_quality(cases.hydrostatic(10), 2)
 
 
 def test_a_scene_file_names_a_preset(tmp_path):
@@ -62,7 +64,7 @@ def test_a_scene_file_names_a_preset(tmp_path):
     assert fast.sph.cfl == 0.15                              # [time] cfl given in the file
     assert fast.sph.precision == "float32"                   # the preset's
     assert fast.num_particles < plain.num_particles
-    fast.create_system("numpy").step()
+    fast.create_model("numpy").step()
     # keys the preset supplies may be left out of the file
     lean = "\n".join(line for line in SPH.splitlines()
                      if not line.strip().startswith(("kernel", "density =")))
@@ -94,8 +96,8 @@ def test_bad_preset_or_precision_in_a_file_is_one_line_and_status_2(tmp_path, ca
 def test_precision_is_validated_by_the_scene_and_the_flags():
     with pytest.raises(ValueError, match=r"precision must be one of \('float32', 'mixed', "
                                          r"'float64'\), got 'float16'"):
-        sph.check_scene(sph.hydrostatic(10).replace(precision="float16"))
-    mixed = sph.hydrostatic(10).replace(precision="mixed")
+        sph.check_scene(cases.hydrostatic(10).replace(precision="float16"))
+    mixed = cases.hydrostatic(10).replace(precision="mixed")
     with pytest.raises(ValueError, match="PARTICLES_SPH_ACCUM64=0 but the scene's precision"):
         sph.check_flags(mixed, {"PARTICLES_SPH_ACCUM64": 0})
     assert sph.SPHSystem(mixed, "numpy").flags["PARTICLES_SPH_ACCUM64"] == 1
@@ -123,7 +125,7 @@ def test_the_mixed_and_float64_kernels_compile_without_warnings(nvcc, tmp_path, 
     import subprocess
 
     from particles.backends.cuda_source import BASE_OPTIONS, KERNEL_DIR, MAIN_SOURCE
-    flags = sph.model_flags(sph.dambreak(8).replace(precision=precision))
+    flags = sph.model_flags(cases.dambreak(8).replace(precision=precision))
     out = tmp_path / f"{precision}.ptx"
     result = subprocess.run(
         [nvcc, "-ptx", f"-arch={arch}", *BASE_OPTIONS, "-Xcudafe", "--display_error_number",

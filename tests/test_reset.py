@@ -8,7 +8,7 @@ import pytest
 
 from particles import rng
 from particles.rng import CRand
-from particles.system import ParticleSystem, grid_cube_side, grid_positions
+from particles.models.dem import ParticleSystem, grid_cube_side, grid_positions
 
 F = np.float32
 

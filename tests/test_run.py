@@ -46,7 +46,7 @@ def test_every_builtin_scene_runs_10_steps_and_its_frames_read_back(tmp_path, na
         assert np.isfinite(mesh.points).all()
     if scene.model == "dem":  # DEM has no density or pressure: zero arrays
         assert not series[-1][1].point_data["density"].any()
-        np.testing.assert_allclose(series[0][1].points, scene.create_system("numpy")
+        np.testing.assert_allclose(series[0][1].points, scene.create_model("numpy")
                                    .get_array("position")[:, :3])
     rows = list(csv.DictReader((tmp_path / "diagnostics.csv").open()))
     assert [int(r["step"]) for r in rows] == [0, 5, 10]
@@ -74,7 +74,7 @@ def test_restart_continues_bit_for_bit(tmp_path, name):
         (("density",) if scene.model == "sph" else ())
     for key in keys:
         np.testing.assert_array_equal(a[key].view(np.uint8), b[key].view(np.uint8), err_msg=key)
-    assert int(a["step"]) == int(b["step"]) == 20 and float(a["time"]) == float(b["time"])
+    assert int(a["steps"]) == int(b["steps"]) == 20 and float(a["time"]) == float(b["time"])
     # the restarted folder holds one series 0..20, as the straight run's
     ta = [t for t, _ in read_series(tmp_path / "a", scene.name)]
     tb = [t for t, m in read_series(tmp_path / "b", scene.name)]
@@ -141,7 +141,7 @@ def test_ctrl_c_stops_cleanly_and_keeps_readable_files(tmp_path):
     assert len(rows) == len(series)
     checkpoints = sorted(out.glob("checkpoint_*.npz"))
     assert len(checkpoints) == 1 and not list(out.glob("*.tmp*"))
-    stopped = int(_state(checkpoints[0])["step"])
+    stopped = int(_state(checkpoints[0])["steps"])
     assert stopped == int(rows[-1]["step"]) and stopped < 100000
     assert series[-1][0] == float(rows[-1]["time"])
     # and it continues from there

@@ -1,4 +1,5 @@
 """Scene files: built-ins load, bad files give one clear line naming the key and exit 2."""
+import math
 import subprocess
 import sys
 import textwrap
@@ -29,10 +30,11 @@ spacing = 0.0625
 
 def more_than_memory(sph: bool = False) -> int:
     """A particle count this machine's free host memory cannot hold (skip where it could)."""
-    from particles.scene import HOST_BYTES_PER_PARTICLE, MAX_PARTICLES, \
-        SPH_HOST_BYTES_PER_PARTICLE, _available_host_memory
+    from particles.backends import host_memory
+    from particles.scene.tables import HOST_BYTES_PER_PARTICLE, MAX_PARTICLES, \
+        SPH_HOST_BYTES_PER_PARTICLE
     per = SPH_HOST_BYTES_PER_PARTICLE if sph else HOST_BYTES_PER_PARTICLE
-    count = _available_host_memory() // per + 1_000_000
+    count = host_memory() // per + 1_000_000
     if count > MAX_PARTICLES:
         pytest.skip("this machine's memory holds the largest particle count indices allow")
     return int(count)
@@ -57,7 +59,7 @@ def test_the_default_scene_is_the_samples_start():
     scene = load_scene("default")
     assert (scene.num_particles, scene.grid_size, scene.timestep) == (16384, (64, 64, 64), 0.5)
     assert scene.model_flags() == {"PARTICLES_COLLIDER": 1, "PARTICLES_SPH": 0}
-    ours = scene.create_system("numpy")
+    ours = scene.create_model("numpy")
     sample = ParticleSystem(16384, 64, backend="numpy")
     sample.reset("grid")
     np.testing.assert_array_equal(ours.get_array("position"), sample.get_array("position"))
@@ -67,14 +69,14 @@ def test_the_default_scene_is_the_samples_start():
 def test_a_scene_without_collider_leaves_its_term_out():
     scene = load_scene("sphere-drop")
     assert scene.model_flags() == {"PARTICLES_COLLIDER": 0, "PARTICLES_SPH": 0}
-    system = scene.create_system("numpy")
+    system = scene.create_model("numpy")
     assert "-DPARTICLES_COLLIDER=0" in system.model_options
 
 
 def test_a_box_block_from_a_file(tmp_path):
     scene = load_scene(write(tmp_path, GOOD))
     assert scene.num_particles == 16 ** 3
-    pos = scene.create_system("numpy").get_array("position")
+    pos = scene.create_model("numpy").get_array("position")
     assert pos[:, :3].min() > -0.5 and pos[:, :3].max() < 0.5
 
 
@@ -210,22 +212,108 @@ def test_bad_sph_scene_files(tmp_path, capsys, case):
         assert word in err, (word, err)
 
 
-def test_the_sph_builtins_are_the_sph_modules_scenes():
-    import dataclasses
-
-    from particles import sph
-    for name, built in (("thesis-tank", sph.thesis_tank()), ("hydrostatic", sph.hydrostatic(20)),
-                        ("dambreak", sph.dambreak(20)),
-                        ("dambreak-slab", sph.dambreak(20, slab=True))):
+def test_the_case_functions_at_the_files_resolution_are_the_files():
+    from particles.models import sph
+    from particles.scene import cases
+    for name, built in (("thesis-tank", cases.thesis_tank()), ("hydrostatic", cases.hydrostatic(20)),
+                        ("dambreak", cases.dambreak(20)),
+                        ("dambreak-slab", cases.dambreak(20, slab=True))):
         scene = load_scene(name)
-        assert dataclasses.replace(scene.sph, kind=built.kind) == built, name
+        assert scene.sph == built, name
         assert scene.num_particles == sph.build_particles(built).n
+
+
+def _factory(case, resolution=20, size=None, slab=False):
+    """The oracle: the case functions' formulas as they were before the scene files became
+    their source, frozen here."""
+    from particles.models.sph import SPHScene
+    if case == "thesis-tank":
+        dx = 2.0 / (10 - 1)
+        return SPHScene(name="thesis-tank", dim=3, dx=dx, fluid_size=(10 * dx,) * 3,
+                        tank_size=(0.0,) * 3, wall_layers=0, kernel="lucy", h_factor=2.0,
+                        eos="linear", density_mode="summation", rest_density=1000.0,
+                        sound_speed=100.0, gravity=9.8, specific_weight=9800.0, visc_alpha=0.0,
+                        delta_sph=0.0, centre=(0.0,) * 3, t_end=0.0, static=True)
+    if case == "hydrostatic":
+        H = 1.0 if size is None else size
+        s = SPHScene(name="hydrostatic", dim=2, dx=H / resolution, h_factor=1.5,
+                     fluid_size=(H, H, 0.0), tank_size=(H, 1.2 * H, 0.0), visc_alpha=0.05,
+                     t_end=3.0 * math.sqrt(H / 9.8))
+        return s.replace(settle_time=2.0 * math.sqrt(H / 9.8), settle_tau=H / s.c0)
+    L = 0.146 if size is None else size
+    return SPHScene(name="dambreak-slab" if slab else "dambreak", dim=3 if slab else 2,
+                    periodic_z=slab, dx=L / resolution, fluid_size=(L, 2.0 * L, 0.0),
+                    tank_size=(4.0 * L, 2.5 * L, 0.0), coef_sound=10.0 * math.sqrt(2.0),
+                    visc_alpha=0.1, laminar_nu=1.0e-6, wall_no_slip=True,
+                    t_end=2.6 / math.sqrt(2.0 * 9.8 / L))
+
+
+# the resolutions the repository uses (tests, scripts, validation, studies) and more
+RESOLUTIONS = (4, 5, 6, 7, 8, 10, 12, 16, 20, 25, 30, 40, 60, 80, 100, 160, 707, 1000, 2000)
+
+
+@pytest.mark.parametrize("resolution", RESOLUTIONS)
+def test_the_case_functions_build_the_factories_scenes(resolution):
+    """Built from the scene files, every field is what the former factories computed, to
+    the bit (floats compared with ==), for the heights and lengths in use (the defaults,
+    the dam break study's L = 1 m) and others."""
+    from particles.scene import cases
+    assert cases.thesis_tank() == _factory("thesis-tank")
+    for height in (None, 1.0, 0.5, 2.0):
+        args = () if height is None else (height,)
+        assert cases.hydrostatic(resolution, *args) == \
+            _factory("hydrostatic", resolution, height), height
+    for length in (None, 0.146, 1.0, 0.5):
+        for slab in (False, True):
+            assert cases.dambreak(resolution, length, slab) == \
+                _factory("dambreak", resolution, length, slab), (length, slab)
+        assert cases.dambreak_slab(resolution, length) == \
+            _factory("dambreak", resolution, length, slab=True)
+    assert (cases.hydrostatic(), cases.dambreak(), cases.dambreak_slab()) == \
+        (_factory("hydrostatic"), _factory("dambreak"), _factory("dambreak", slab=True))
+
+
+def test_the_scene_files_derived_numbers_follow_their_formulas():
+    """The numbers a file gives as the result of the formula in its comment, to the bit."""
+    for name in ("dambreak", "dambreak-slab"):
+        s = load_scene(name).sph
+        L, g = s.fluid_size[0], s.gravity
+        assert s.t_end == 2.6 / math.sqrt(2 * g / L), name          # end_time
+        assert s.dx == L / 20, name                                  # spacing
+        assert s.h_factor == math.sqrt(2), name
+        assert s.coef_sound == 10 * math.sqrt(2), name              # c0 = 10 sqrt(2 g H)
+        assert (s.fluid_size[1], s.tank_size[:2]) == (2 * L, (4 * L, 2.5 * L)), name
+    s = load_scene("hydrostatic").sph
+    H, g = s.fluid_height, s.gravity
+    assert s.t_end == 3 * math.sqrt(H / g)
+    assert s.settle_time == 2 * math.sqrt(H / g)
+    assert s.settle_tau == H / s.c0
+    s = load_scene("thesis-tank").sph
+    assert s.dx == 2 / (10 - 1)                                      # eq. 3.1
+    assert s.fluid_size == (10 * s.dx,) * 3
+
+
+def test_the_scene_files_choices_are_the_models():
+    """A file's SPH choices allow the model's tables, in their order (the viscosity and
+    the walls are spellings of the file alone)."""
+    from particles.models import sph
+    for line, choices in (('kernel = "wendland"', sph.KERNELS),
+                          ('density = "continuity"', sph.DENSITY_MODES),
+                          ('eos = "tait"', sph.EOSES)):
+        key = line.split(" = ")[0]
+        with pytest.raises(SceneError) as info:
+            parse_scene(SPH.replace(line, f'{key} = "x"'), "x.toml")
+        assert str(info.value).endswith("allowed: " + ", ".join(repr(c) for c in choices))
+    for key, choices in (("integrator", sph.INTEGRATORS), ("precision", sph.PRECISIONS)):
+        with pytest.raises(SceneError) as info:
+            parse_scene(SPH + f'{key} = "x"\n', "x.toml")
+        assert "allowed: " + ", ".join(repr(c) for c in choices) in str(info.value)
 
 
 def test_an_sph_file_runs(tmp_path):
     scene = load_scene(write(tmp_path, SPH))
     assert scene.model_flags()["PARTICLES_SPH_WALLS"] == 1
-    system = scene.create_system("numpy")
+    system = scene.create_model("numpy")
     assert system.n == scene.num_particles
     system.step()
 
@@ -235,5 +323,5 @@ def test_the_random_scene_is_the_samples_key_2_at_the_start():
     sample = ParticleSystem(16384, 64, backend="numpy")
     sample.reset("grid")    # the program's start
     sample.reset("random")  # key 2
-    ours = load_scene("random").create_system("numpy")
+    ours = load_scene("random").create_model("numpy")
     np.testing.assert_array_equal(ours.get_array("position"), sample.get_array("position"))

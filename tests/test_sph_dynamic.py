@@ -7,7 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from particles import sph, validation
+from particles import validation
+
+from particles.models import sph
+
+from particles.scene import cases
 
 
 def test_hydrostatic_small():
@@ -27,7 +31,7 @@ def test_dambreak_small():
 
 
 def test_fixed_dt_above_the_limit_is_refused():
-    scene = sph.hydrostatic(10)
+    scene = cases.hydrostatic(10)
     limit = scene.stable_dt()
     with pytest.raises(ValueError, match=r"above the stable limit") as info:
         sph.SPHSystem(scene.replace(fixed_dt=2 * limit), backend="numpy")
@@ -37,7 +41,7 @@ def test_fixed_dt_above_the_limit_is_refused():
 
 
 def test_variable_dt_respects_the_limits():
-    s = sph.SPHSystem(sph.hydrostatic(10), backend="numpy")
+    s = sph.SPHSystem(cases.hydrostatic(10), backend="numpy")
     dt = s.step()
     sc = s.scene
     assert 0 < dt <= sc.cfl * sc.h / sc.c0 * (1 + 1e-9)
@@ -45,7 +49,7 @@ def test_variable_dt_respects_the_limits():
 
 
 def test_density_out_of_range_stops_the_run():
-    s = sph.SPHSystem(sph.hydrostatic(10), backend="numpy")
+    s = sph.SPHSystem(cases.hydrostatic(10), backend="numpy")
     s.rho[7] = 1600.0
     with pytest.raises(sph.SPHDivergence, match=r"step 1 .*particle 7 has density") as info:
         s.step()
@@ -54,7 +58,7 @@ def test_density_out_of_range_stops_the_run():
 
 
 def test_non_finite_state_stops_the_run():
-    s = sph.SPHSystem(sph.hydrostatic(10), backend="numpy")
+    s = sph.SPHSystem(cases.hydrostatic(10), backend="numpy")
     s.step()
     s.vel[12, 0] = np.nan
     with pytest.raises(sph.SPHDivergence) as info:
@@ -64,7 +68,7 @@ def test_non_finite_state_stops_the_run():
 
 
 def test_summation_density_mode_runs():
-    scene = sph.hydrostatic(10).replace(density_mode="summation", kernel="cubic")
+    scene = cases.hydrostatic(10).replace(density_mode="summation", kernel="cubic")
     s = sph.SPHSystem(scene, backend="numpy")
     for _ in range(20):
         s.step()
@@ -75,15 +79,15 @@ def test_summation_density_mode_runs():
 
 def test_scene_refusals():
     with pytest.raises(ValueError, match="kernel"):
-        sph.SPHSystem(sph.hydrostatic(10).replace(kernel="gauss"), backend="numpy")
+        sph.SPHSystem(cases.hydrostatic(10).replace(kernel="gauss"), backend="numpy")
     with pytest.raises(ValueError, match="wall_layers"):
-        sph.SPHSystem(sph.hydrostatic(10).replace(wall_layers=1), backend="numpy")
+        sph.SPHSystem(cases.hydrostatic(10).replace(wall_layers=1), backend="numpy")
     with pytest.raises(ValueError, match="resolution"):
-        sph.hydrostatic(2)
+        cases.hydrostatic(2)
 
 
 def test_hydrostatic_masses_follow_eq_3_6():
-    s = sph.thesis_tank()
+    s = cases.thesis_tank()
     depth = np.array([0.778 - 0.0002222])
     assert sph.hydrostatic_mass(depth, s)[0] == pytest.approx((2 / 9) ** 3 * 1000.762, abs=2e-3)
 
@@ -94,15 +98,15 @@ def test_cli_refuses_a_fixed_dt_above_the_limit(capsys):
                    "--dt", "0.01"])
     err = capsys.readouterr().err
     assert rc == 2
-    limit = sph.hydrostatic(10).stable_dt()
+    limit = cases.hydrostatic(10).stable_dt()
     assert "above the stable limit" in err and f"{limit:.4g}" in err
 
 
 def test_memory_that_would_not_fit_is_refused(monkeypatch):
-    import particles.system as system
-    monkeypatch.setattr(system, "_available_memory", lambda backend: (1000, "host memory"))
+    import particles.grid as system
+    monkeypatch.setattr(system, "available_memory", lambda backend: (1000, "host memory"))
     with pytest.raises(MemoryError, match="B per particle"):
-        sph.SPHSystem(sph.hydrostatic(10), backend="numpy")
+        sph.SPHSystem(cases.hydrostatic(10), backend="numpy")
 
 
 def _floor_row(xs) -> np.ndarray:

@@ -1,13 +1,15 @@
 """precision = "float64": a float64 SPH state (PARTICLES_SPH_FLOAT64) on the reference
 backend: the scene key, the flags, the arrays' dtype, runs against float32, checkpoints,
 outputs and the memory checks. The kernels' float64 build against this twin:
-tests/test_sph_emulated.py (host), tests/test_sph_gpu.py (device)."""
+tests/emulation/test_sph_emulated.py (host), tests/gpu/test_sph_gpu.py (device)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from particles import sph
+from particles.models import sph
+
+from particles.scene import cases
 from particles.scene import SceneError, builtin_text, parse_scene
 from sph_states import hydrostatic_text
 
@@ -25,8 +27,8 @@ def test_a_scene_file_takes_float64_and_its_flags_follow():
     assert scene.sph.precision == "float64"
     flags = scene.model_flags()
     assert flags["PARTICLES_SPH_FLOAT64"] == 1 and flags["PARTICLES_SPH_ACCUM64"] == 0
-    assert sph.model_flags(sph.hydrostatic(8))["PARTICLES_SPH_FLOAT64"] == 0
-    assert sph.SPHSystem(sph.hydrostatic(8).replace(precision="float64"),
+    assert sph.model_flags(cases.hydrostatic(8))["PARTICLES_SPH_FLOAT64"] == 0
+    assert sph.SPHSystem(cases.hydrostatic(8).replace(precision="float64"),
                          "numpy").flags["PARTICLES_SPH_FLOAT64"] == 1
 
 
@@ -36,7 +38,7 @@ def test_other_precisions_are_refused_with_the_allowed_list():
         parse_scene(hydrostatic_text('precision = "float16"'))
     with pytest.raises(ValueError, match=r"precision must be one of \('float32', 'mixed', "
                                          r"'float64'\), got 'double'"):
-        sph.check_scene(sph.hydrostatic(8).replace(precision="double"))
+        sph.check_scene(cases.hydrostatic(8).replace(precision="double"))
 
 
 def test_a_dem_scene_asking_for_float64_is_refused():
@@ -47,13 +49,13 @@ def test_a_dem_scene_asking_for_float64_is_refused():
 
 
 def test_flags_that_disagree_with_the_precision_are_refused():
-    f64 = sph.hydrostatic(8).replace(precision="float64")
+    f64 = cases.hydrostatic(8).replace(precision="float64")
     with pytest.raises(ValueError, match="PARTICLES_SPH_FLOAT64=0 but the scene's precision is "
                                          "'float64'"):
         sph.check_flags(f64, {"PARTICLES_SPH_FLOAT64": 0})
     with pytest.raises(ValueError, match="PARTICLES_SPH_FLOAT64=1 but the scene's precision is "
                                          "'float32'"):
-        sph.SPHSystem(sph.hydrostatic(8), "numpy", defines=FLOAT64)
+        sph.SPHSystem(cases.hydrostatic(8), "numpy", defines=FLOAT64)
 
 
 # -- the state --------------------------------------------------------------------------
@@ -66,7 +68,7 @@ def _arrays(s: sph.SPHSystem) -> dict:
 
 @pytest.mark.parametrize("integrator", sph.INTEGRATORS)
 def test_a_float64_dam_break_runs_with_every_state_array_in_float64(integrator):
-    s = sph.SPHSystem(sph.dambreak(8).replace(precision="float64", integrator=integrator),
+    s = sph.SPHSystem(cases.dambreak(8).replace(precision="float64", integrator=integrator),
                       "numpy")
     for _ in range(20):
         s.step()
@@ -78,7 +80,7 @@ def test_a_float64_dam_break_runs_with_every_state_array_in_float64(integrator):
 
 
 def test_the_float64_start_is_the_float64_lattice_and_masses_unrounded():
-    scene = sph.hydrostatic(10)
+    scene = cases.hydrostatic(10)
     p32, p64 = (sph.build_particles(scene.replace(precision=p)) for p in ("float32", "float64"))
     assert p64.pos.dtype == p64.mass.dtype == p64.rho.dtype == np.float64
     np.testing.assert_array_equal(p64.pos.astype(np.float32), p32.pos)
@@ -90,7 +92,7 @@ def test_float64_and_float32_runs_differ_by_float32_rounding_only():
     ~0.1 m, carried through the steps, and nothing larger."""
     out = {}
     for precision in ("float32", "float64"):
-        s = sph.SPHSystem(sph.dambreak(8).replace(precision=precision), "numpy")
+        s = sph.SPHSystem(cases.dambreak(8).replace(precision=precision), "numpy")
         for _ in range(30):
             s.step()
         out[precision] = s.host_state()
@@ -136,7 +138,7 @@ def test_a_float64_restart_continues_bit_for_bit(tmp_path, integrator):
     for key in keys:
         assert a[key].dtype == np.float64, key
         np.testing.assert_array_equal(a[key].view(np.uint8), b[key].view(np.uint8), err_msg=key)
-    assert int(a["step"]) == int(b["step"]) == 12
+    assert int(a["steps"]) == int(b["steps"]) == 12
 
 
 def test_a_float32_checkpoint_is_refused_by_a_float64_state(tmp_path):
@@ -168,27 +170,26 @@ def test_float64_frames_and_diagnostics_are_written_in_float64(tmp_path):
 
 def test_the_view_of_a_float64_scene_hands_float32_to_the_renderer():
     scene = parse_scene(hydrostatic_text('precision = "float64"'))
-    view = scene.create_view("numpy")
-    view.update()
-    for name in ("position", "velocity"):
-        assert view.get_array(name).dtype == np.float32
-    assert np.isfinite(view.field_values("pressure")[view.sph.particles.ptype == 0]).all()
+    model = scene.create_model("numpy")
+    model.step()
+    assert model.positions().dtype == np.float32 and model.velocities().dtype == np.float32
+    assert np.isfinite(model.field_values("pressure")[model.particles.ptype == 0]).all()
 
 
 # -- memory ---------------------------------------------------------------------------------
 def test_memory_checks_count_8_byte_reals(monkeypatch):
-    import particles.system as system
-    from particles.scene import SPH_HOST_BYTES_PER_PARTICLE, sph_host_bytes_per_particle
+    import particles.grid as system
+    from particles.scene.tables import SPH_HOST_BYTES_PER_PARTICLE, sph_host_bytes_per_particle
     assert sph.sph_bytes_per_particle(8) == 8 * 32 + 11 * 8 + 6 * 4 == 368
     assert sph.sph_bytes_per_particle(4) == sph.SPH_BYTES_PER_PARTICLE == 196
     assert sph_host_bytes_per_particle("float64") == SPH_HOST_BYTES_PER_PARTICLE + 2 * 172
     assert sph_host_bytes_per_particle("mixed") == SPH_HOST_BYTES_PER_PARTICLE
-    s32 = sph.SPHSystem(sph.hydrostatic(10), "numpy")
+    s32 = sph.SPHSystem(cases.hydrostatic(10), "numpy")
     n, cells = s32.n, s32.num_cells
     # room for the float32 state, not for the float64 one: refused before allocating
     room = n * 196 + cells * 8 + 1000
     assert room < n * 368 + cells * 8
-    monkeypatch.setattr(system, "_available_memory", lambda backend: (room, "host memory"))
-    sph.SPHSystem(sph.hydrostatic(10), "numpy")
-    with pytest.raises(MemoryError, match=r"\(368 B per particle\)"):
-        sph.SPHSystem(sph.hydrostatic(10).replace(precision="float64"), "numpy")
+    monkeypatch.setattr(system, "available_memory", lambda backend: (room, "host memory"))
+    sph.SPHSystem(cases.hydrostatic(10), "numpy")
+    with pytest.raises(MemoryError, match=r"\(368 B per particle,"):
+        sph.SPHSystem(cases.hydrostatic(10).replace(precision="float64"), "numpy")

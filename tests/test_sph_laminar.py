@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from particles import scene as scene_mod
-from particles import sph
+from particles.models import sph
+from particles.scene import cases
 from particles.backends.reference import ReferenceBackend
 from sph_states import hydrostatic_text
 
 
 def _pair_forces(nu: float, flag: int, r: float = 0.03):
-    scene = sph.SPHScene(name="pair", kind="pair", dim=2, dx=0.02, wall_layers=0,
+    scene = sph.SPHScene(name="pair", dim=2, dx=0.02, wall_layers=0,
                          tank_size=(0.0, 0.0, 0.0), sound_speed=20.0, visc_alpha=0.0,
                          delta_sph=0.0, gravity=0.0, laminar_nu=nu)
     pos = np.array([[0.0, 0.0, 0.0, 1.0], [r, 0.0, 0.0, 1.0]], dtype=np.float32)
@@ -69,8 +70,8 @@ def test_laminar_viscosity_is_a_scene_key_and_a_model_flag():
 
 
 def test_the_viscous_time_step_limit():
-    s = sph.hydrostatic(10).replace(laminar_nu=5.0)     # a syrup: 0.125 h^2 / nu rules
+    s = cases.hydrostatic(10).replace(laminar_nu=5.0)     # a syrup: 0.125 h^2 / nu rules
     assert s.stable_dt() == pytest.approx(0.125 * s.h ** 2 / 5.0)
     system = sph.SPHSystem(s, backend="numpy")
     assert system.step() <= 0.125 * s.h ** 2 / 5.0 * (1 + 1e-12)
-    assert sph.hydrostatic(10).viscous_dt() == math.inf
+    assert cases.hydrostatic(10).viscous_dt() == math.inf

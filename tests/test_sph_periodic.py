@@ -1,7 +1,7 @@
 """The periodic slab (SPHScene.periodic_z, PARTICLES_SPH_PERIODIC) on the reference: the
 minimum image and the z wrap, invariance under a shift along z, a pair across the seam,
 the slab dam break against the 2D scene, and the refusals. (The kernels against this
-twin: tests/test_sph_emulated.py without a GPU, tests/test_sph_gpu.py with one.)"""
+twin: tests/emulation/test_sph_emulated.py without a GPU, tests/gpu/test_sph_gpu.py with one.)"""
 from __future__ import annotations
 
 import math
@@ -9,7 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from particles import sph, validation
+from particles import validation
+
+from particles.models import sph
+
+from particles.scene import cases
 from particles.backends.reference import ReferenceBackend
 from particles.scene import SceneError, builtin_text, parse_scene
 from sph_states import random_state, sorted_state
@@ -91,7 +95,7 @@ def test_a_shift_along_z_changes_nothing(kernel):
 def _three_particles(z_of):
     """Two fluid particles and a wall particle within one support of each other (every
     coordinate a binary fraction, so every difference is exact), z = z_of(offsets)."""
-    scene = sph.SPHScene(name="pair", kind="random", dim=3, periodic_z=True, dx=0.0625,
+    scene = sph.SPHScene(name="pair", dim=3, periodic_z=True, dx=0.0625,
                          h_factor=1.5, sound_speed=30.0, visc_alpha=0.05, delta_sph=0.1,
                          laminar_nu=1e-3, wall_layers=0, tank_size=(0.0, 0.0, 0.0))
     assert scene.period_z == 0.75 and scene.support == 0.1875
@@ -130,8 +134,8 @@ def test_particles_across_the_seam_interact_exactly_as_in_the_middle():
 
 
 def test_the_slab_is_built_without_z_walls_on_a_grid_of_one_period():
-    scene = sph.dambreak(6, slab=True)
-    two_d = sph.build_particles(sph.dambreak(6))
+    scene = cases.dambreak(6, slab=True)
+    two_d = sph.build_particles(cases.dambreak(6))
     parts = sph.build_particles(scene)
     nz, period = scene.period_layers, scene.period_z
     assert nz == 12 and period == pytest.approx(12 * scene.dx)
@@ -154,12 +158,12 @@ def test_the_slab_is_built_without_z_walls_on_a_grid_of_one_period():
     assert s.params.sphPeriodZ == np.float32(period)
     assert s.params.sphKernelConst == pytest.approx(sph.kernel_constant("wendland", 3, scene.h))
     assert s.flags["PARTICLES_SPH_PERIODIC"] == 1
-    assert sph.model_flags(sph.dambreak(6))["PARTICLES_SPH_PERIODIC"] == 0
+    assert sph.model_flags(cases.dambreak(6))["PARTICLES_SPH_PERIODIC"] == 0
 
 
 def test_a_2d_run_is_unchanged_with_the_periodic_code_compiled_in():
     """sphPeriodZ = 0 outside a slab: the flag's code does nothing, to the bit."""
-    scene = sph.dambreak(8)
+    scene = cases.dambreak(8)
     runs = []
     for defines in (None, dict(sph.model_flags(scene), PARTICLES_SPH_PERIODIC=1)):
         s = sph.SPHSystem(scene, "numpy", defines=defines)
@@ -176,7 +180,7 @@ def test_the_slab_dam_break_front_follows_the_2d_one():
     largest speed (nothing breaks the symmetry along z but round-off)."""
     T_end, runs = 1.0, {}
     for slab in (False, True):
-        scene = sph.dambreak(6, slab=slab)
+        scene = cases.dambreak(6, slab=slab)
         tscale = math.sqrt(2.0 * scene.gravity / scene.fluid_size[0])
         runs[slab] = validation.validate_dambreak(
             6, backend="numpy", slab=slab, snapshots=(T_end,),
@@ -212,15 +216,15 @@ BAD_SCENES = {
 def test_bad_slab_scenes_are_refused(case):
     change, words = BAD_SCENES[case]
     with pytest.raises(ValueError) as info:
-        sph.SPHSystem(change(sph.dambreak(6, slab=True)), "numpy")
+        sph.SPHSystem(change(cases.dambreak(6, slab=True)), "numpy")
     for word in words:
         assert word in str(info.value), (word, str(info.value))
 
 
 def test_bad_slab_arguments_are_refused():
     with pytest.raises(TypeError, match="slab must be True or False"):
-        sph.dambreak(6, slab="yes")
-    scene = sph.dambreak(6, slab=True)
+        cases.dambreak(6, slab="yes")
+    scene = cases.dambreak(6, slab=True)
     parts = sph.build_particles(scene)
     origin, cell, sides = sph.grid_for(scene, parts.pos)
     with pytest.raises(ValueError, match=r"grid side z >= 4 .* got side z 2"):

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from particles import sph
+from particles.models import sph
 from particles.params import SimParams
 from sph_states import random_state
 

@@ -5,7 +5,11 @@ import json
 
 import pytest
 
-from particles import cli, sph, validation
+from particles import cli, validation
+
+from particles.models import sph
+
+from particles.scene import cases
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +47,7 @@ def test_every_particle_with_support_inside(result):
 
 
 def test_thesis_constants():
-    s = sph.thesis_tank()
+    s = cases.thesis_tank()
     assert s.dx == pytest.approx(2.0 / 9.0)
     assert s.h == pytest.approx(4.0 / 9.0)
     assert s.c0 == 100.0 and s.gamma_w == 9800.0 and s.rest_density == 1000.0

@@ -9,8 +9,11 @@ import numpy as np
 import pytest
 
 from particles import scene as scene_mod
-from particles import sph, validation
+from particles import validation
+from particles.models import sph
+from particles.scene import cases
 from particles.backends.reference import ReferenceBackend
+from particles.backends.sph_clock import CLOCK_DT, CLOCK_EULER, StepRecord
 from sph_states import hydrostatic_text
 
 
@@ -35,7 +38,9 @@ def test_a_verlet_step_against_the_hand_computed_update(euler):
     pos, vel, rho, vel_m1, rho_m1, acc, drho, ptype = _state()
     p0, v0, r0, vm0, rm0 = (a.astype(np.float64) for a in (pos, vel, rho, vel_m1, rho_m1))
     dt = 1e-3
-    ReferenceBackend().sph_verlet(pos, vel, rho, vel_m1, rho_m1, acc, drho, ptype, dt, euler, 3)
+    clock = StepRecord(np).clock
+    clock[CLOCK_DT], clock[CLOCK_EULER] = dt, float(euler)
+    ReferenceBackend().sph_verlet(pos, vel, rho, vel_m1, rho_m1, acc, drho, ptype, clock, 3)
     a, d = acc.astype(np.float64), drho.astype(np.float64)
     f = slice(0, 2)  # the fluid particles; the wall (index 2) is left alone
     np.testing.assert_allclose(pos[f, :3], p0[f, :3] + dt * v0[f, :3] + 0.5 * dt ** 2 * a[f, :3],
@@ -55,23 +60,22 @@ def test_a_verlet_step_against_the_hand_computed_update(euler):
 
 def test_the_integrator_names():
     assert sph.INTEGRATORS == ("symplectic", "verlet")
-    assert scene_mod.SPH_INTEGRATORS == sph.INTEGRATORS
-    assert sph.SPHScene(name="x", kind="x").integrator == "symplectic"  # the default
+    assert sph.SPHScene(name="x").integrator == "symplectic"  # the default
     with pytest.raises(ValueError, match="integrator must be one of"):
-        sph.SPHSystem(sph.hydrostatic(10).replace(integrator="euler"), backend="numpy")
+        sph.SPHSystem(cases.hydrostatic(10).replace(integrator="euler"), backend="numpy")
 
 
 @pytest.mark.parametrize("verlet_steps, every", [(None, 30), (40, 40), (7, 7)])
 def test_the_corrective_step_comes_first_and_every_n_s_steps(monkeypatch, verlet_steps, every):
     # the default N_s at delta 0.1, CFL 0.2 is 30: delta CFL N_s <= 0.6 (docs/SPH.md)
-    scene = sph.hydrostatic(8).replace(integrator="verlet", verlet_steps=verlet_steps)
+    scene = cases.hydrostatic(8).replace(integrator="verlet", verlet_steps=verlet_steps)
     assert scene.corrective_every == every
     s = sph.SPHSystem(scene, backend="numpy")
     seen = []
     real = s.backend.sph_verlet
 
     def spy(*args):
-        seen.append(args[9])
+        seen.append(bool(args[8][CLOCK_EULER]))  # the clock sphTimeStepD just set
         real(*args)
 
     monkeypatch.setattr(s.backend, "sph_verlet", spy)
@@ -81,7 +85,7 @@ def test_the_corrective_step_comes_first_and_every_n_s_steps(monkeypatch, verlet
 
 
 def test_the_default_n_s_follows_delta_and_cfl():
-    base = sph.dambreak(10).replace(integrator="verlet")
+    base = cases.dambreak(10).replace(integrator="verlet")
     assert base.corrective_every == 30
     assert base.replace(cfl=0.4).corrective_every == 15
     assert base.replace(delta_sph=0.05).corrective_every == 40      # capped at DualSPHysics's
@@ -95,7 +99,7 @@ def test_the_default_n_s_follows_delta_and_cfl():
 def test_verlet_runs_the_whole_dam_break_up_to_the_largest_cfl(cfl):
     """With the default N_s (20 at CFL 0.3, 12 at 0.5, the largest CFL allowed) the dam
     break runs to its end (T = 2.6)."""
-    scene = sph.dambreak(10).replace(integrator="verlet", cfl=cfl)
+    scene = cases.dambreak(10).replace(integrator="verlet", cfl=cfl)
     s = sph.SPHSystem(scene, backend="numpy")
     s.run(scene.t_end)
     assert s.time >= scene.t_end and scene.corrective_every == {0.3: 20, 0.5: 12}[cfl]
@@ -105,8 +109,8 @@ def test_verlet_at_cfl_0_25_runs_with_the_default_n_s_and_diverges_with_40():
     """Leapfrog grows the delta-SPH diffusion between corrective steps: at CFL 0.25 the
     dam break runs through with the default N_s (24) and stops, with the step and the
     particle, at N_s = 40 (delta CFL N_s = 1.0)."""
-    scene = sph.dambreak(10).replace(integrator="verlet", cfl=0.25)
-    t_run = 1.6 / math.sqrt(2 * 9.8 / sph.DAMBREAK_LENGTH)  # T = 1.6; N_s = 40 stops at T ~ 1.3
+    scene = cases.dambreak(10).replace(integrator="verlet", cfl=0.25)
+    t_run = 1.6 / math.sqrt(2 * 9.8 / scene.fluid_size[0])  # T = 1.6; N_s = 40 stops at T ~ 1.3
     assert scene.corrective_every == 24
     s = sph.SPHSystem(scene, backend="numpy")
     s.run(t_run)
@@ -123,7 +127,8 @@ def test_verlet_is_a_scene_key_and_a_model_flag():
     assert sc.sph.integrator == "verlet"
     assert sc.model_flags()["PARTICLES_SPH_VERLET"] == 1
     assert scene_mod.load_scene("hydrostatic").model_flags()["PARTICLES_SPH_VERLET"] == 0
-    with pytest.raises(scene_mod.SceneError, match="integrator"):
+    with pytest.raises(scene_mod.SceneError,
+                       match="integrator .* allowed: 'symplectic', 'verlet'"):
         scene_mod.parse_scene(text.replace('"verlet"', '"leapfrog"'), "bad.toml")
     with pytest.raises(ValueError, match="PARTICLES_SPH_VERLET=0 but the scene uses"):
         sph.SPHSystem(sc.sph, "numpy", defines=dict(sc.model_flags(), PARTICLES_SPH_VERLET=0))

@@ -5,6 +5,9 @@ otherwise "numpy"; cupy is imported only when the cuda backend is asked for.
 """
 from __future__ import annotations
 
+import os
+import sys
+
 BACKENDS = ("auto", "cuda", "numpy")
 
 
@@ -20,6 +23,14 @@ class OnBackend:
     @property
     def backend_name(self) -> str:
         return self._backend.name
+
+
+def host_memory() -> int:
+    """Bytes of host memory free now (sys.maxsize where the system cannot tell)."""
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
+        return sys.maxsize
 
 
 def cuda_status() -> tuple[bool, str]:

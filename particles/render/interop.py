@@ -104,7 +104,7 @@ def check_interop(choice: str) -> str:
 
 
 class PositionLink:
-    """Gets positions from a ParticleSystem into a ParticleRenderer's buffer, each frame.
+    """Gets a model's positions into a ParticleRenderer's buffer, each frame.
 
     ``mode`` is "interop" (cuda backend and an NVIDIA OpenGL context: the
     system steps inside the mapped buffer) or "copy" (glBufferSubData of a
@@ -113,15 +113,16 @@ class PositionLink:
     and draw outside it.
     """
 
-    def __init__(self, system, particle_renderer, interop: str = "auto"):
+    def __init__(self, system, particle_renderer, interop: str = "auto", fit=None):
         check_interop(interop)
         self.system = system
         self.renderer = particle_renderer
-        shareable = getattr(system, "supports_interop", True)
+        self.fit = fit
+        shareable = system.supports_interop and (fit is None or fit.identity)
         possible = shareable and system.backend_name == "cuda" and gl_is_nvidia()
         if interop == "on" and not possible:
-            why = ("the positions are drawn through a host copy (an SPH scene in view "
-                   "coordinates)" if not shareable
+            why = ("the positions are drawn through a host copy (a scene fitted into the "
+                   "view)" if not shareable
                    else "the backend is numpy" if system.backend_name != "cuda"
                    else "the OpenGL context is not on an NVIDIA GPU")
             raise RuntimeError(f"interop 'on' is not possible here: {why}")
@@ -132,7 +133,7 @@ class PositionLink:
                                         (system.num_particles, 4), np.float32)
             self._bound_array = None
         else:
-            particle_renderer.upload_positions(system.get_array("position"))
+            particle_renderer.upload_positions(self._positions())
 
     @contextmanager
     def simulation(self):
@@ -150,7 +151,11 @@ class PositionLink:
                 self._buffer.unmap()
         else:
             yield
-            self.renderer.upload_positions(self.system.get_array("position"))
+            self.renderer.upload_positions(self._positions())
+
+    def _positions(self) -> np.ndarray:
+        pos = self.system.positions()
+        return pos if self.fit is None else self.fit.apply(pos)
 
     def close(self) -> None:
         if self._buffer is not None:

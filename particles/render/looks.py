@@ -108,20 +108,37 @@ def field_colors(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
     return colors
 
 
-def color_fields(system) -> tuple[str, ...]:
-    """The colourings key c cycles through: SPH systems name theirs; DEM has index and speed."""
-    return tuple(getattr(system, "color_fields", ("index", "speed")))
+def color_fields(model) -> tuple[str, ...]:
+    """The colourings key c cycles through: the model's."""
+    return tuple(model.color_fields)
 
 
-def field_values(system, name: str) -> np.ndarray:
-    """One value per particle for colouring: speed, density or pressure."""
-    if hasattr(system, "field_values"):
-        return system.field_values(name)
-    if name == "speed":
-        vel = system.get_array("velocity")[:, :3].astype(np.float64)
-        return np.sqrt((vel * vel).sum(axis=1))
-    return np.zeros(system.num_particles)  # DEM particles have no density or pressure
+def field_values(model, name: str) -> np.ndarray:
+    """One value per particle for colouring: speed, density or pressure (NaN: grey)."""
+    return model.field_values(name)
 
 
-def field_unit(system, name: str) -> str:
-    return getattr(system, "field_units", {}).get(name, "")
+def field_unit(model, name: str) -> str:
+    return model.field_units.get(name, "")
+
+
+class ViewFit:
+    """World coordinates into the sample's view box [-1, 1]^3: the model's extent fitted
+    and centred (the identity for DEM, whose world is that box)."""
+
+    def __init__(self, model):
+        lo, hi = (np.asarray(v, dtype=np.float64) for v in model.extent())
+        self.centre = 0.5 * (lo + hi)
+        self.scale = 2.0 / max(float((hi - lo).max()), 1e-12)
+        self.identity = bool(np.all(self.centre == 0.0) and self.scale == 1.0)
+
+    def apply(self, positions: np.ndarray) -> np.ndarray:
+        """(N, 4) float32 positions in view coordinates."""
+        if self.identity:
+            return positions
+        out = np.ones((len(positions), 4), dtype=np.float32)
+        out[:, :3] = (positions[:, :3].astype(np.float64) - self.centre) * self.scale
+        return out
+
+    def length(self, value: float) -> float:
+        return float(value) * self.scale

@@ -99,6 +99,8 @@ class SliderPanel:
 
     def special(self, key: str) -> None:
         """'up', 'down', 'left', 'right', 'home' (back to the start value), 'end' (maximum)."""
+        if not self.sliders:  # a model with no settings to change
+            return
         current = self.sliders[self.selected]
         if key == "down":
             self.selected = (self.selected + 1) % len(self.sliders)

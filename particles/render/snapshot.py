@@ -45,7 +45,7 @@ def take_snapshot(scene, steps: int = 0, size: tuple[int, int] = (640, 480),
     colouring draws its legend in the bottom-left corner.
     """
     from .interop import check_interop
-    from .looks import check_color_field, check_mode, field_colors, get_look, value_range
+    from .looks import ViewFit, check_color_field, check_mode, field_colors, get_look, value_range
     if color != "auto":
         check_color_field(color)
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
@@ -55,19 +55,18 @@ def take_snapshot(scene, steps: int = 0, size: tuple[int, int] = (640, 480),
     check_interop(interop)
     width, height = size
     with OffscreenContext(width, height, platform) as context:
-        system = scene.create_view(backend) if hasattr(scene, "create_view") \
-            else scene.create_system(backend)
+        system = scene.create_model(backend)
+        fit = ViewFit(system)
         # the renderer imports OpenGL.GL, so only now that the platform is chosen
         from .camera import Camera
         from .interop import PositionLink
         from .renderer import SceneRenderer
-        renderer = SceneRenderer(system.num_particles, system.get_particle_radius(), look)
+        renderer = SceneRenderer(system.num_particles, fit.length(system.particle_radius), look)
         renderer.set_window_size(width, height)
-        link = PositionLink(system, renderer.particles, interop)
+        link = PositionLink(system, renderer.particles, interop, fit)
         try:
             with link.simulation():
-                for _ in range(int(steps)):
-                    system.update(scene.timestep)
+                system.advance(int(steps))
             from .looks import color_fields, field_unit, field_values
             field = color_fields(system)[0] if color == "auto" else color
             legend = None
@@ -79,9 +78,11 @@ def take_snapshot(scene, steps: int = 0, size: tuple[int, int] = (640, 480),
                 legend = ColorLegend()
                 legend.set(field, field_unit(system, field), low, high)
             camera = Camera()
+            collider = system.collider
             renderer.draw(camera.modelview(), Camera.projection(width, height),
-                          system.get_collider_pos(), system.get_collider_radius(), mode,
-                          show_collider=getattr(scene, "show_collider", True))
+                          collider.position if collider else np.zeros(3, np.float32),
+                          collider.radius if collider else 0.0, mode,
+                          show_collider=collider is not None)
             if legend is not None:
                 from .overlay import OverlayRenderer
                 overlay = OverlayRenderer()

@@ -16,7 +16,9 @@ if usable:
     import cupy as cp
     from particles.backends.cuda import CudaBackend
 
-from particles import ParticleSystem, sph  # noqa: E402
+from particles import ParticleSystem
+
+from particles.models import sph  # noqa: E402
 from extreme_cases import (brute_density, fluid_index, lattice_state,  # noqa: E402
                            run_at_dt_multiple, run_with_state, settled_tank)
 
@@ -178,7 +180,7 @@ def test_100k_steps_of_a_settled_tank_on_the_gpu():
 
 # -- precision -----------------------------------------------------------------------------
 # precision: its flags, the state's dtype and the largest difference allowed (float64: the same
-# double operations as the twin, tests/test_sph_gpu.py's TOL64)
+# double operations as the twin, tests/gpu/test_sph_gpu.py's TOL64)
 PRECISIONS = {"float32": ({}, F, 1e-6, 1e-5),
               "mixed": ({"PARTICLES_SPH_ACCUM64": 1}, F, 1e-6, 1e-5),
               "float64": ({"PARTICLES_SPH_FLOAT64": 1}, np.float64, 1e-12, 1e-12)}

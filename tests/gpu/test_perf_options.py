@@ -125,8 +125,8 @@ def test_each_speed_option_gives_the_same_bits_as_the_plain_step(options):
                                       fast.get_array(name).view(np.uint32))
     assert plain.dump_grid() == fast.dump_grid()
     if options is None or options.get("cuda_graph"):  # really captured and replayed
-        assert fast._graph is not None and fast._graph.failure is None
-        assert fast._graph.graph is not None
+        assert fast.grid.capture.active and fast.grid.capture.graph.failure is None
+        assert fast.grid.capture.graph.graph is not None
 
 
 def test_the_kernel_report_runs_on_the_gpu():

@@ -1,9 +1,9 @@
 """On the GPU: the CUDA-OpenGL interop path, and EGL against OSMesa.
 
 Each picture is made by ``particles snapshot`` in its own process, because a
-process binds PyOpenGL to one platform (EGL or OSMesa). Run on the device:
+process binds PyOpenGL to one platform (EGL or OSMesa). On a GPU machine:
 
-    python3 -m pytest -q -rs -m gpu tests/test_render_gpu.py
+    python3 -m pytest -q -rs -m gpu tests/gpu/test_render_gpu.py
 
 With PARTICLES_GPU_IMAGES=DIR the pictures are also copied to DIR to look at.
 """
@@ -86,6 +86,6 @@ def test_egl_snapshot_matches_osmesa_within_tolerance(tmp_path):
 def test_egl_default_scene_matches_the_golden_image(tmp_path):
     from particles.render.snapshot import load_png
     image, log = snapshot(tmp_path, "golden", "--backend", "numpy", "--gl", "egl")
-    golden = load_png(Path(__file__).parent / "golden" / "default_step0.png")
+    golden = load_png(Path(__file__).parents[1] / "golden" / "default_step0.png")
     difference = compare(image, golden)
     assert difference.within_tolerance, f"{log}: {difference}"

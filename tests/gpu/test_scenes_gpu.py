@@ -39,7 +39,7 @@ def test_the_collider_flag_on_the_gpu_matches_the_reference(collider):
 def test_the_default_scene_flags_build_todays_kernels_bit_for_bit():
     plain = ParticleSystem(16384, 64, backend="cuda")  # no flags: the module as before scenes
     plain.reset("grid")
-    scene = load_scene("default").create_system("cuda")
+    scene = load_scene("default").create_model("cuda")
     for s in (plain, scene):
         for _ in range(100):
             s.update(0.5)
@@ -76,7 +76,7 @@ def test_restart_on_the_gpu_is_bit_for_bit(tmp_path, name):
 # -- SPH model flags on the GPU ------------------------------------------------------------
 @pytest.mark.parametrize("name", ["thesis-tank", "dambreak"])
 def test_sph_scene_flags_on_the_gpu_are_the_runtime_choices_bit_for_bit(name):
-    from particles.sph import SPHSystem
+    from particles.models.sph import SPHSystem
     scene = load_scene(name)
     plain = SPHSystem(scene.sph, "cuda")                        # every choice at run time
     flagged = SPHSystem(scene.sph, "cuda", defines=scene.model_flags())
@@ -90,12 +90,12 @@ def test_sph_scene_flags_on_the_gpu_are_the_runtime_choices_bit_for_bit(name):
 
 @pytest.mark.parametrize("name", ["thesis-tank", "dambreak"])
 def test_sph_scene_flags_on_the_gpu_match_the_reference_with_the_same_flags(name):
-    from particles.sph import SPHSystem
+    from particles.models.sph import SPHSystem
     scene = load_scene(name)
     systems = [SPHSystem(scene.sph, b, defines=scene.model_flags()) for b in ("cuda", "numpy")]
     for s in systems:
         for _ in range(5):
             s.step()
-    gpu, ref = (s.host_state() for s in systems)  # tolerances of tests/test_sph_gpu.py
+    gpu, ref = (s.host_state() for s in systems)  # tolerances of tests/gpu/test_sph_gpu.py
     np.testing.assert_allclose(gpu["pos"], ref["pos"], atol=1e-4)
     np.testing.assert_allclose(gpu["rho"], ref["rho"], rtol=1e-4)

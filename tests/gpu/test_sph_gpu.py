@@ -16,6 +16,7 @@ if usable:
     import cupy as cp
     from particles.backends.cuda import CudaBackend
 
+from particles.backends.sph_clock import CLOCK_DT, CLOCK_EULER, StepRecord  # noqa: E402
 from sph_states import random_state as _random_state  # noqa: E402
 
 # fresh random states on every run; SPH_TEST_SEED=... repeats one (failures print it)
@@ -41,6 +42,13 @@ def _nan(shape, dtype=np.float32):
 
 def _up(a):
     return cp.asarray(np.ascontiguousarray(a))
+
+
+def _clock(dt: float, euler: bool = False) -> np.ndarray:
+    """A step's clock (backends/sph_clock.py) holding ``dt`` and the corrective flag."""
+    clock = StepRecord(np).clock.copy()
+    clock[CLOCK_DT], clock[CLOCK_EULER] = dt, float(euler)
+    return clock
 
 
 def _setup(gpu, st):
@@ -189,18 +197,18 @@ def test_predictor_corrector(gpu):
     drho = rng.normal(size=n).astype(np.float32)
     ph, vh, rh = _nan((n, 4)), _nan((n, 4)), _nan(n)
     gpu.sph_predictor(ph, vh, rh, d["pos"], d["vel"], d["rho"], _up(acc), _up(drho), d["ptype"],
-                      1e-3, n)
+                      _up(_clock(2e-3)), n)
     rph, rvh, rrh = (np.full((n, 4), np.nan, np.float32), np.full((n, 4), np.nan, np.float32),
                      np.full(n, np.nan, np.float32))
     ref.sph_predictor(rph, rvh, rrh, st["pos"], st["vel"], st["rho"], acc, drho, st["ptype"],
-                      1e-3, n)
+                      _clock(2e-3), n)
     np.testing.assert_allclose(cp.asnumpy(ph), rph, rtol=1e-6, atol=1e-7)
     np.testing.assert_allclose(cp.asnumpy(vh), rvh, rtol=1e-6, atol=1e-7)
     np.testing.assert_allclose(cp.asnumpy(rh), rrh, rtol=1e-6)
     pos, vel, rho = st["pos"].copy(), st["vel"].copy(), st["rho"].copy()
     gp, gv, gr = _up(pos), _up(vel), _up(rho)
-    gpu.sph_corrector(gp, gv, gr, rh, _up(acc), _up(drho), d["ptype"], 2e-3, n)
-    ref.sph_corrector(pos, vel, rho, rrh, acc, drho, st["ptype"], 2e-3, n)
+    gpu.sph_corrector(gp, gv, gr, rh, _up(acc), _up(drho), d["ptype"], _up(_clock(2e-3)), n)
+    ref.sph_corrector(pos, vel, rho, rrh, acc, drho, st["ptype"], _clock(2e-3), n)
     np.testing.assert_allclose(cp.asnumpy(gp), pos, rtol=1e-6, atol=1e-7)
     np.testing.assert_allclose(cp.asnumpy(gv), vel, rtol=1e-6, atol=1e-7)
     np.testing.assert_allclose(cp.asnumpy(gr), rho, rtol=1e-6)
@@ -225,8 +233,9 @@ def test_verlet(gpu_verlet, euler):
     host = [st["pos"].copy(), st["vel"].copy(), st["rho"].copy(), vel_m1.copy(), rho_m1.copy()]
     dev = [_up(a) for a in host]
     # in place: the fluid entries are overwritten; walls must stay as they were
-    gpu_verlet.sph_verlet(*dev, _up(acc), _up(drho), _up(st["ptype"]), 1.3e-3, euler, n)
-    ref.sph_verlet(*host, acc, drho, st["ptype"], 1.3e-3, euler, n)
+    gpu_verlet.sph_verlet(*dev, _up(acc), _up(drho), _up(st["ptype"]), _up(_clock(1.3e-3, euler)),
+                          n)
+    ref.sph_verlet(*host, acc, drho, st["ptype"], _clock(1.3e-3, euler), n)
     for g, h in zip(dev, host):
         g = cp.asnumpy(g)
         assert np.all(np.isfinite(g[fluid]))
@@ -235,7 +244,8 @@ def test_verlet(gpu_verlet, euler):
     poisoned = [_up(a) for a in (st["pos"], st["vel"], st["rho"], vel_m1, rho_m1)]
     poisoned[3][cp.asarray(fluid)] = np.nan  # v^{n-1} is read only by the two-step update
     poisoned[4][cp.asarray(fluid)] = np.nan
-    gpu_verlet.sph_verlet(*poisoned, _up(acc), _up(drho), _up(st["ptype"]), 1.3e-3, True, n)
+    gpu_verlet.sph_verlet(*poisoned, _up(acc), _up(drho), _up(st["ptype"]),
+                          _up(_clock(1.3e-3, True)), n)
     for k in (3, 4):  # after a corrective step they hold v^n, rho^n
         np.testing.assert_array_equal(cp.asnumpy(poisoned[k])[fluid],
                                       (st["vel"], st["rho"])[k - 3][fluid])
@@ -244,10 +254,11 @@ def test_verlet(gpu_verlet, euler):
 def test_verlet_short_runs_match_the_reference():
     """A few Verlet steps of the dam break on both backends stay close (the corrective
     step included)."""
-    from particles import sph
+    from particles.models import sph
+    from particles.scene import cases
     out = {}
     for b in ("numpy", "cuda"):
-        s = sph.SPHSystem(sph.dambreak(10).replace(integrator="verlet"), backend=b)
+        s = sph.SPHSystem(cases.dambreak(10).replace(integrator="verlet"), backend=b)
         for _ in range(45):
             s.step()
         out[b] = s.host_state()
@@ -320,11 +331,11 @@ def test_periodic_integrators_wrap_z(gpu_periodic):
     drho = rng.normal(size=n).astype(np.float32)
     ph, vh, rh = _nan((n, 4)), _nan((n, 4)), _nan(n)
     gpu_periodic.sph_predictor(ph, vh, rh, _up(st["pos"]), _up(st["vel"]), _up(st["rho"]),
-                               _up(acc), _up(drho), _up(st["ptype"]), 0.5 * dt, n)
+                               _up(acc), _up(drho), _up(st["ptype"]), _up(_clock(dt)), n)
     rph, rvh, rrh = (np.full((n, 4), np.nan, np.float32), np.full((n, 4), np.nan, np.float32),
                      np.full(n, np.nan, np.float32))
     ref.sph_predictor(rph, rvh, rrh, st["pos"], st["vel"], st["rho"], acc, drho, st["ptype"],
-                      0.5 * dt, n)
+                      _clock(dt), n)
     np.testing.assert_allclose(cp.asnumpy(ph), rph, rtol=1e-6, atol=1e-7)
     period = st["params"].sphPeriodZ
     fluid = st["ptype"] == 0
@@ -333,26 +344,29 @@ def test_periodic_integrators_wrap_z(gpu_periodic):
     assert np.all((rph[:, 2] >= 0) & (rph[:, 2] <= period))
     pos, vel, rho = st["pos"].copy(), st["vel"].copy(), st["rho"].copy()
     gp, gv, gr = _up(pos), _up(vel), _up(rho)
-    gpu_periodic.sph_corrector(gp, gv, gr, rh, _up(acc), _up(drho), _up(st["ptype"]), dt, n)
-    ref.sph_corrector(pos, vel, rho, rrh, acc, drho, st["ptype"], dt, n)
+    gpu_periodic.sph_corrector(gp, gv, gr, rh, _up(acc), _up(drho), _up(st["ptype"]),
+                               _up(_clock(dt)), n)
+    ref.sph_corrector(pos, vel, rho, rrh, acc, drho, st["ptype"], _clock(dt), n)
     np.testing.assert_allclose(cp.asnumpy(gp), pos, rtol=1e-6, atol=1e-7)
     vm1 = rng.normal(size=(n, 4)).astype(np.float32)
     rm1 = rng.uniform(950.0, 1050.0, n).astype(np.float32)
     for euler in (False, True):
         host = [st["pos"].copy(), st["vel"].copy(), st["rho"].copy(), vm1.copy(), rm1.copy()]
         dev = [_up(a) for a in host]
-        gpu_periodic.sph_verlet(*dev, _up(acc), _up(drho), _up(st["ptype"]), dt, euler, n)
-        ref.sph_verlet(*host, acc, drho, st["ptype"], dt, euler, n)
+        gpu_periodic.sph_verlet(*dev, _up(acc), _up(drho), _up(st["ptype"]),
+                                _up(_clock(dt, euler)), n)
+        ref.sph_verlet(*host, acc, drho, st["ptype"], _clock(dt, euler), n)
         for g, h in zip(dev, host):
             np.testing.assert_allclose(cp.asnumpy(g), h, rtol=1e-6, atol=1e-7)
 
 
 def test_periodic_slab_short_run_matches_the_reference():
     """A few steps of the slab dam break on both backends stay close."""
-    from particles import sph
+    from particles.models import sph
+    from particles.scene import cases
     out = {}
     for b in ("numpy", "cuda"):
-        s = sph.SPHSystem(sph.dambreak(6, slab=True), backend=b)
+        s = sph.SPHSystem(cases.dambreak(6, slab=True), backend=b)
         for _ in range(10):
             s.step()
         out[b] = s.host_state()
@@ -369,10 +383,11 @@ def test_thesis_on_the_gpu():
 
 def test_short_runs_match_the_reference():
     """A few steps of the dam break on both backends stay close (chaos grows later)."""
-    from particles import sph
+    from particles.models import sph
+    from particles.scene import cases
     out = {}
     for b in ("numpy", "cuda"):
-        s = sph.SPHSystem(sph.dambreak(10), backend=b)
+        s = sph.SPHSystem(cases.dambreak(10), backend=b)
         for _ in range(20):
             s.step()
         out[b] = s.host_state()
@@ -510,23 +525,23 @@ def test_float64_integrators(gpu64, periodic):
     vm1, rm1 = rng.normal(size=(n, 4)), rng.uniform(950.0, 1050.0, n)
     ph, vh, rh = _nan((n, 4), np.float64), _nan((n, 4), np.float64), _nan(n, np.float64)
     gpu64.sph_predictor(ph, vh, rh, _up(st["pos"]), _up(st["vel"]), _up(st["rho"]), _up(acc),
-                        _up(drho), _up(st["ptype"]), 0.5 * dt, n)
+                        _up(drho), _up(st["ptype"]), _up(_clock(dt)), n)
     rph, rvh, rrh = np.full((n, 4), np.nan), np.full((n, 4), np.nan), np.full(n, np.nan)
     ref.sph_predictor(rph, rvh, rrh, st["pos"], st["vel"], st["rho"], acc, drho, st["ptype"],
-                      0.5 * dt, n)
+                      _clock(dt), n)
     for g, h in ((ph, rph), (vh, rvh), (rh, rrh)):
         np.testing.assert_array_equal(cp.asnumpy(g), h)
     host = [st["pos"].copy(), st["vel"].copy(), st["rho"].copy()]
     dev = [_up(a) for a in host]
-    gpu64.sph_corrector(*dev, rh, _up(acc), _up(drho), _up(st["ptype"]), dt, n)
-    ref.sph_corrector(*host, rrh, acc, drho, st["ptype"], dt, n)
+    gpu64.sph_corrector(*dev, rh, _up(acc), _up(drho), _up(st["ptype"]), _up(_clock(dt)), n)
+    ref.sph_corrector(*host, rrh, acc, drho, st["ptype"], _clock(dt), n)
     for g, h in zip(dev, host):
         np.testing.assert_array_equal(cp.asnumpy(g), h)
     for euler in (False, True):
         host = [st["pos"].copy(), st["vel"].copy(), st["rho"].copy(), vm1.copy(), rm1.copy()]
         dev = [_up(a) for a in host]
-        gpu64.sph_verlet(*dev, _up(acc), _up(drho), _up(st["ptype"]), dt, euler, n)
-        ref.sph_verlet(*host, acc, drho, st["ptype"], dt, euler, n)
+        gpu64.sph_verlet(*dev, _up(acc), _up(drho), _up(st["ptype"]), _up(_clock(dt, euler)), n)
+        ref.sph_verlet(*host, acc, drho, st["ptype"], _clock(dt, euler), n)
         for g, h in zip(dev, host):
             np.testing.assert_array_equal(cp.asnumpy(g), h)
 
@@ -535,10 +550,11 @@ def test_float64_integrators(gpu64, periodic):
 def test_float64_short_runs_match_the_reference(integrator):
     """20 steps of a float64 dam break on both backends: the same double arithmetic but for
     pow's last bits, so 1e-11 m apart at most (float32 runs: 1e-4 m)."""
-    from particles import sph
+    from particles.models import sph
+    from particles.scene import cases
     out = {}
     for b in ("numpy", "cuda"):
-        s = sph.SPHSystem(sph.dambreak(10).replace(precision="float64", integrator=integrator),
+        s = sph.SPHSystem(cases.dambreak(10).replace(precision="float64", integrator=integrator),
                           backend=b)
         assert s.pos.dtype == s.sorted_pos.dtype == s.acc.dtype == np.float64
         for _ in range(20):
@@ -549,33 +565,156 @@ def test_float64_short_runs_match_the_reference(integrator):
     np.testing.assert_allclose(out["cuda"]["rho"], out["numpy"]["rho"], rtol=1e-12)
 
 
-@pytest.mark.parametrize("real", [np.float32, np.float64], ids=["float32", "float64"])
-@pytest.mark.parametrize("n", [1, 31, 1000, 1_000_003])
-def test_cfl_maxima_kernel_equals_the_twin(real, n):
-    """sphMaxAccelerationD against the reference's maxima on fresh random accelerations (the
-    maxima buffer poisoned first: the call must zero it), and a NaN reported as NaN."""
+
+def _bits_dtype(real):
+    return np.uint64 if real is np.float64 else np.uint32
+
+
+def _backends(real):
     from particles.backends.reference import ReferenceBackend
     flags = {"PARTICLES_SPH_FLOAT64": 1} if real is np.float64 else {}
-    gpu, ref = CudaBackend(flags), ReferenceBackend(flags)
+    return CudaBackend(flags), ReferenceBackend(flags)
+
+
+REALS = pytest.mark.parametrize("real", [np.float32, np.float64], ids=["float32", "float64"])
+
+
+@REALS
+@pytest.mark.parametrize("n", [1, 31, 1000, 1_000_003])
+def test_cfl_maxima_kernel_equals_the_twin(real, n):
+    """sphMaxAccelerationD against the reference's maxima on fresh random accelerations: the
+    same bit patterns; a NaN reported as NaN."""
+    from particles.backends.ordered_bits import from_ordered_bits
+    gpu, ref = _backends(real)
     rng = np.random.default_rng(SEED + n)
     acc = rng.normal(0.0, 50.0, (n, 4)).astype(real)
     acc[:, 3] = np.abs(acc[:, 3])
-    gpu._max_bits = cp.full(2, 0xDEADBEEF, np.uint64 if real is np.float64 else np.uint32)
-    assert gpu.sph_max_acceleration(_up(acc), n) == ref.sph_max_acceleration(acc, n)
-    acc[n // 2, 2] = np.nan
-    a2, w = gpu.sph_max_acceleration(_up(acc), n)
-    assert np.isnan(a2) and w == ref.sph_max_acceleration(acc, n)[1]
+    for poison_nan in (False, True):
+        if poison_nan:
+            acc[n // 2, 2] = np.nan
+        bits, host = cp.zeros(2, _bits_dtype(real)), np.zeros(2, _bits_dtype(real))
+        gpu.sph_max_acceleration(bits, _up(acc), n)
+        ref.sph_max_acceleration(host, acc, n)
+        np.testing.assert_array_equal(cp.asnumpy(bits), host)
+        a2, w = from_ordered_bits(host, real)
+        assert bool(np.isnan(a2)) == poison_nan and np.isfinite(w)
 
 
-def test_cfl_maxima_by_kernel_give_the_same_run():
-    """A dam break with its time step's maxima from sphMaxAccelerationD and from cupy's
-    array expressions: the same time steps and states, to the bit."""
-    from particles import sph
-    runs = [sph.SPHSystem(sph.dambreak(10), backend="cuda", cfl_maxima=m)
-            for m in sph.CFL_MAXIMA]
-    dts = [[s.step() for _ in range(30)] for s in runs]
+# (max |a|^2, max visc, fixed dt, time, settle time, steps done, N_s)
+TIME_STEP_CASES = [(4.0e4, 0.3, 0.0, 0.0, 0.0, 0, 40), (0.0, 0.0, 0.0, 0.5, 0.0, 7, 40),
+                   (1.0e9, 12.0, 0.0, 0.1, 0.2, 39, 40), (3.0, 0.01, 2.5e-5, 0.05, 0.1, 80, 40),
+                   (np.nan, 0.3, 0.0, 0.0, 0.0, 3, 30), (np.inf, 0.3, 0.0, 1.0, 0.0, 3, 30),
+                   (2.0, np.nan, 0.0, 1.0, 0.0, 5, 7)]
+
+
+@REALS
+@pytest.mark.parametrize("case", TIME_STEP_CASES)
+def test_time_step_kernel_equals_the_twin(real, case):
+    """sphTimeStepD against its twin: the clock (dt, time, steps, settling factor,
+    corrective flag) and what a non-finite maximum leaves in the record, to the bit."""
+    from particles.backends.ordered_bits import to_ordered_bits
+    a2, w, fixed, time, settle, done, every = case
+    gpu, ref = _backends(real)
+    args = (0.0103, 23.9, 0.2, 0.125 * 0.0103 ** 2 / 1e-6, fixed, settle, 0.03, every)
+    bits = to_ordered_bits([a2, w], real)
+    records = []
+    for backend, xp in ((gpu, cp), (ref, np)):
+        r = StepRecord(xp)
+        r.reset(time, done, 1.0)
+        backend.sph_time_step(r.clock, xp.asarray(bits), r.status, r.status_value, *args)
+        records.append(r)
+    np.testing.assert_array_equal(cp.asnumpy(records[0].buffer), records[1].buffer)
+
+
+@REALS
+def test_check_kernels_equal_the_twins(real):
+    """sphCheckD and sphCheckRecordD on states with bad densities, positions, velocities or
+    particles outside the grid, all at once, and none: the same record, to the bit."""
+    gpu, ref = _backends(real)
+    rng = np.random.default_rng(SEED + 7)
+    n = 20_000
+    pos = rng.uniform(0.0, 1.0, (n, 4)).astype(real)
+    vel = rng.normal(size=(n, 4)).astype(real)
+    rho = rng.uniform(900.0, 1100.0, n).astype(real)
+    ptype = (rng.uniform(size=n) < 0.2).astype(np.uint32)
+    lo, hi = (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)
+    for bad in range(6):
+        p, v, r = pos.copy(), vel.copy(), rho.copy()
+        if bad == 1:
+            r[rng.integers(0, n, 5)] = 2000.0
+        elif bad == 2:
+            p[rng.integers(0, n, 3), 1] = np.inf
+        elif bad == 3:
+            v[rng.integers(0, n, 3), 2] = np.nan
+        elif bad == 4:
+            p[rng.integers(0, n, 4), 0] = 1.5
+        elif bad == 5:  # all at once: the density is reported first
+            r[n - 1], p[n - 2, 0], v[n - 3, 0] = 10.0, np.nan, np.nan
+        records = []
+        for backend, xp in ((gpu, cp), (ref, np)):
+            rec = StepRecord(xp)
+            rec.reset(0.25, 12, 1e-3)
+            args = [xp.asarray(a) for a in (p, v, r, ptype)]
+            backend.sph_check(rec.status, rec.clock, *args, 500.0, 1500.0, lo, hi, 2, n)
+            backend.sph_check_record(rec.status, rec.status_value, rec.clock, *args[:3])
+            records.append(rec)
+        np.testing.assert_array_equal(cp.asnumpy(records[0].buffer), records[1].buffer,
+                                      err_msg=f"case {bad}")
+
+
+def test_settle_and_summation_kernels_equal_the_twins():
+    """sphSettleD (in and out of a settling phase) and sphSummationD on random states: the
+    twins' bits (walls keep their densities)."""
+    gpu, ref = _backends(np.float32)
+    rng = np.random.default_rng(SEED + 8)
+    n = 30_001
+    vel = rng.normal(size=(n, 4)).astype(np.float32)
+    for factor in (1.0, 0.987):
+        clock = _clock(1e-4)
+        clock[3] = factor  # CLOCK_SETTLE
+        g, h = _up(vel), vel.copy()
+        gpu.sph_settle(g, _up(clock), n)
+        ref.sph_settle(h, clock, n)
+        np.testing.assert_array_equal(cp.asnumpy(g), h)
+    rho = rng.uniform(990.0, 1010.0, n).astype(np.float32)
+    dens = rng.uniform(990.0, 1010.0, n).astype(np.float32)
+    ptype = (rng.uniform(size=n) < 0.3).astype(np.uint32)
+    g, h = _up(rho), rho.copy()
+    gpu.sph_summation(g, _up(dens), _up(ptype), n)
+    ref.sph_summation(h, dens, ptype, n)
+    np.testing.assert_array_equal(cp.asnumpy(g), h)
+
+
+@pytest.mark.parametrize("integrator", ["symplectic", "verlet"])
+def test_a_captured_step_gives_the_bits_of_launches(integrator):
+    """The SPH step as one CUDA graph and launched kernel by kernel: the same states, dts
+    and clock to the bit after 45 steps."""
+    from particles.models import sph
+    from particles.scene import cases
+    scene = cases.dambreak(12).replace(integrator=integrator)
+    runs = [sph.SPHSystem(scene, backend="cuda", cuda_graph=g) for g in (True, False)]
+    assert runs[0].grid.capture.active and not runs[1].grid.capture.active
+    dts = []
+    for s in runs:
+        s.advance(40)
+        dts.append([s.step() for _ in range(5)])
     assert dts[0] == dts[1]
     for name in ("pos", "vel", "rho"):
         a, b = (cp.asnumpy(getattr(s, name)) for s in runs)
-        np.testing.assert_array_equal(a.view(np.uint32 if a.dtype == np.float32 else np.uint64),
-                                      b.view(np.uint32 if b.dtype == np.float32 else np.uint64))
+        np.testing.assert_array_equal(a.view(np.uint8), b.view(np.uint8), err_msg=name)
+    assert runs[0].time == runs[1].time and runs[0].steps == 45
+
+
+def test_a_diverging_captured_run_names_the_step_particle_and_value():
+    """A NaN velocity put into a graph-replayed run: SPHDivergence at the step it was found,
+    with the particle and the value, at the next read of the record."""
+    from particles.models import sph
+    from particles.scene import cases
+    s = sph.SPHSystem(cases.hydrostatic(10), backend="cuda")
+    s.advance(20)
+    s.vel[12, 0] = np.nan
+    with pytest.raises(sph.SPHDivergence) as info:
+        s.advance(20)
+    assert info.value.step == 21 and info.value.index == 12
+    assert info.value.quantity == "velocity"
+    assert "particle 12 has velocity (nan, " in str(info.value)

@@ -1,220 +1,22 @@
-"""The NumPy reference backend: the oracle every GPU kernel is tested against.
-
-Each function mirrors one kernel of kernels/particles_kernel_impl.cuh with the
-same conventions: the hash wraps each grid coordinate with ``& (side - 1)``,
-the sort is stable, an empty cell has ``cellStart = 0xffffffff``, and collide
-writes each particle's new velocity to its original (unsorted) slot with w = 0.
-The arithmetic is float32, one operation at a time in the kernels' order, so
-that with the module compiled ``--fmad=false`` the GPU and this backend agree
-to the bit; with PARTICLES_SPH_FLOAT64 the SPH functions (and the hash of their
-positions) do the same operations in float64 (``self.real``).
-"""
+"""The SPH twins of the kernels in kernels/sph_kernel_impl.cuh."""
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
-from ..params import SimParams
-from .cuda_source import BASE_OPTIONS
-from .flags import options as flag_options
-from .flags import real_dtype, resolve
+from ..ordered_bits import from_ordered_bits, to_ordered_bits
+from ..sph_clock import (CHECKED, CLOCK_DT, CLOCK_EULER, CLOCK_SETTLE, CLOCK_STEP, CLOCK_TIME,
+                         NO_PARTICLE, Q_ACCELERATION, Q_DENSITY, Q_OUTSIDE, Q_POSITION,
+                         Q_VELOCITY, STATUS_COUNT, STATUS_FIRST, STATUS_PARTICLE,
+                         STATUS_PENDING, STATUS_QUANTITY, STATUS_STEP, VALUE_TIME)
+from .grid import find_cell_ranges
 
-EMPTY_CELL = np.uint32(0xFFFFFFFF)
 _F = np.float32
 
 
-def from_ordered_bits(bits: np.ndarray, real) -> np.ndarray:
-    """The numbers of sphOrderedBits' patterns (kernels/sph_kernel_impl.cuh: negatives
-    flipped, positives with the sign bit set, NaN all ones), as ``real``."""
-    bits = np.asarray(bits, dtype=np.uint64 if real is np.float64 else np.uint32)
-    sign = bits.dtype.type(1) << bits.dtype.type(8 * bits.dtype.itemsize - 1)
-    return np.where(bits & sign, bits ^ sign, ~bits).astype(bits.dtype).view(real)
-
-
-def _xyz(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    return a[..., 0], a[..., 1], a[..., 2]
-
-
-class ReferenceBackend:
-    """Step functions on host arrays; the kernels' constant memory is ``self.params``."""
-
-    name = "numpy"
-    xp = np
-
-    def __init__(self, defines: dict[str, object] | None = None) -> None:
-        self.params = SimParams()
-        self.defines = dict(defines or {})
-        self.options = BASE_OPTIONS + flag_options(self.defines)  # as the cuda module's
-        self.flags = resolve(self.defines)
-        # the SPH state's dtype: the kernels' real (float64 with PARTICLES_SPH_FLOAT64)
-        self.real = real_dtype(self.flags)
-
-    # -- memory ---------------------------------------------------------------
-    def empty(self, shape, dtype) -> np.ndarray:
-        return np.empty(shape, dtype=dtype)
-
-    def to_host(self, array) -> np.ndarray:
-        return np.array(array, copy=True)
-
-    def copy_from_host(self, dst: np.ndarray, src: np.ndarray, start: int = 0) -> None:
-        dst[start:start + len(src)] = src
-
-    def synchronize(self) -> None:
-        pass
-
-    def describe(self) -> str:
-        return "numpy (CPU reference)"
-
-    # -- the sample's C wrappers ---------------------------------------------
-    def set_parameters(self, params: SimParams) -> None:
-        self.params = params.copy()
-
-    def integrate_system(self, pos: np.ndarray, vel: np.ndarray, delta_time: float,
-                         num_particles: int) -> None:
-        p = self.params
-        dt = _F(delta_time)
-        n = num_particles
-        px, py, pz = (pos[:n, k].copy() for k in range(3))
-        vx, vy, vz = (vel[:n, k].copy() for k in range(3))
-        g = p.gravity.as_array()
-        damping = _F(p.globalDamping)
-
-        vx = vx + g[0] * dt
-        vy = vy + g[1] * dt
-        vz = vz + g[2] * dt
-        vx, vy, vz = vx * damping, vy * damping, vz * damping
-        px = px + vx * dt
-        py = py + vy * dt
-        pz = pz + vz * dt
-
-        r = _F(p.particleRadius)
-        hi, lo = _F(1.0) - r, _F(-1.0) + r
-        bounce = _F(p.boundaryDamping)
-        # the kernel's order: x high, x low, y high, z high, z low, y low
-        for coord, velc, bound, above in ((px, vx, hi, True), (px, vx, lo, False),
-                                          (py, vy, hi, True), (pz, vz, hi, True),
-                                          (pz, vz, lo, False), (py, vy, lo, False)):
-            hit = coord > bound if above else coord < bound
-            coord[hit] = bound
-            velc[hit] = velc[hit] * bounce
-        pos[:n, 0], pos[:n, 1], pos[:n, 2] = px, py, pz
-        vel[:n, 0], vel[:n, 1], vel[:n, 2] = vx, vy, vz
-
-    def integrate_and_hash(self, pos: np.ndarray, vel: np.ndarray, grid_particle_hash: np.ndarray,
-                           grid_particle_index: np.ndarray, delta_time: float,
-                           num_particles: int) -> None:
-        """integrateAndHashD's twin: integrate_system, then calc_hash of the new positions."""
-        self.integrate_system(pos, vel, delta_time, num_particles)
-        self.calc_hash(grid_particle_hash, grid_particle_index, pos, num_particles)
-
-    def calc_grid_pos(self, p: np.ndarray) -> np.ndarray:
-        """floorf((p - worldOrigin) / cellSize) as int32, saturating like CUDA's cvt; in
-        float64 with PARTICLES_SPH_FLOAT64 (the kernels' calcGridPos(double3))."""
-        params = self.params
-        origin = params.worldOrigin.as_array().astype(self.real)
-        cell = params.cellSize.as_array().astype(self.real)
-        g = np.floor((p[..., :3].astype(self.real) - origin) / cell).astype(np.float64)
-        g = np.nan_to_num(g, nan=0.0, posinf=2147483647.0, neginf=-2147483648.0)
-        return np.clip(g, -2147483648.0, 2147483647.0).astype(np.int64).astype(np.int32)
-
-    def calc_grid_hash(self, grid_pos: np.ndarray) -> np.ndarray:
-        size = self.params.gridSize.as_array().astype(np.int64)
-        gp = grid_pos.astype(np.int64)
-        x = gp[..., 0] & (size[0] - 1)
-        y = gp[..., 1] & (size[1] - 1)
-        z = gp[..., 2] & (size[2] - 1)
-        return ((z * size[1] * size[0] + y * size[0] + x) & 0xFFFFFFFF).astype(np.uint32)
-
-    def calc_hash(self, grid_particle_hash: np.ndarray, grid_particle_index: np.ndarray,
-                  pos: np.ndarray, num_particles: int) -> None:
-        n = num_particles
-        grid_particle_hash[:n] = self.calc_grid_hash(self.calc_grid_pos(pos[:n]))
-        grid_particle_index[:n] = np.arange(n, dtype=np.uint32)
-
-    def sort_particles(self, grid_particle_hash: np.ndarray, grid_particle_index: np.ndarray,
-                       num_particles: int) -> tuple[np.ndarray, np.ndarray]:
-        """Stable sort of (hash, index) by hash; returns the arrays holding the result."""
-        n = num_particles
-        order = np.argsort(grid_particle_hash[:n], kind="stable")
-        grid_particle_hash[:n] = grid_particle_hash[:n][order]
-        grid_particle_index[:n] = grid_particle_index[:n][order]
-        return grid_particle_hash, grid_particle_index
-
-    def reorder_data_and_find_cell_start(self, cell_start, cell_end, sorted_pos, sorted_vel,
-                                         grid_particle_hash, grid_particle_index, old_pos,
-                                         old_vel, num_particles: int, num_cells: int) -> None:
-        n = num_particles
-        hashes = grid_particle_hash[:n]
-        cell_start[:num_cells] = EMPTY_CELL
-        first = np.ones(n, dtype=bool)
-        first[1:] = hashes[1:] != hashes[:-1]
-        starts = np.nonzero(first)[0]
-        cell_start[hashes[starts]] = starts.astype(np.uint32)
-        ends = np.append(starts[1:], n)
-        cell_end[hashes[starts]] = ends.astype(np.uint32)
-        index = grid_particle_index[:n]
-        sorted_pos[:n] = old_pos[index]
-        sorted_vel[:n] = old_vel[index]
-
-    def collide_spheres(self, pos_a, pos_b, vel_a, vel_b, radius_a, radius_b, attraction):
-        """The DEM pair force, vectorised over the leading axes (float32, kernel order)."""
-        p = self.params
-        ax, ay, az = _xyz(pos_a)
-        bx, by, bz = _xyz(pos_b)
-        rx, ry, rz = bx - ax, by - ay, bz - az
-        dist = np.sqrt(rx * rx + ry * ry + rz * rz)
-        collide_dist = _F(radius_a) + _F(radius_b)
-        touching = (dist < collide_dist) & (dist > 0)
-        safe = np.where(touching, dist, _F(1.0))
-        nx, ny, nz = rx / safe, ry / safe, rz / safe
-        uax, uay, uaz = _xyz(vel_a)
-        ubx, uby, ubz = _xyz(vel_b)
-        wx, wy, wz = ubx - uax, uby - uay, ubz - uaz
-        normal_speed = wx * nx + wy * ny + wz * nz
-        tx, ty, tz = wx - normal_speed * nx, wy - normal_speed * ny, wz - normal_speed * nz
-        spring = -_F(p.spring) * (collide_dist - dist)
-        damping, shear, attr = _F(p.damping), _F(p.shear), _F(attraction)
-        fx = spring * nx + damping * wx + shear * tx + attr * rx
-        fy = spring * ny + damping * wy + shear * ty + attr * ry
-        fz = spring * nz + damping * wz + shear * tz + attr * rz
-        zero = _F(0.0)
-        return np.stack([np.where(touching, fx, zero), np.where(touching, fy, zero),
-                         np.where(touching, fz, zero)], axis=-1)
-
-    def collide(self, new_vel, sorted_pos, sorted_vel, grid_particle_index, cell_start, cell_end,
-                num_particles: int, num_cells: int) -> None:
-        p = self.params
-        n = num_particles
-        pos = sorted_pos[:n, :3].astype(_F)
-        vel = sorted_vel[:n, :3].astype(_F)
-        grid_pos = self.calc_grid_pos(pos)
-        radius, attraction = _F(p.particleRadius), _F(p.attraction)
-        me = np.arange(n)
-        force = np.zeros((n, 3), dtype=_F)
-        for dz in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                for dx in (-1, 0, 1):
-                    neighbour = grid_pos.astype(np.int64) + np.array([dx, dy, dz])
-                    h = self.calc_grid_hash(neighbour)
-                    start = cell_start[h]
-                    occupied = start != EMPTY_CELL
-                    start = np.where(occupied, start, 0).astype(np.int64)
-                    count = np.where(occupied, cell_end[h].astype(np.int64) - start, 0)
-                    cell_force = np.zeros((n, 3), dtype=_F)
-                    for k in range(int(count.max(initial=0))):
-                        j = start + k
-                        use = (k < count) & (j != me)
-                        jj = np.where(use, j, 0)
-                        f = self.collide_spheres(pos, sorted_pos[jj, :3], vel, sorted_vel[jj, :3],
-                                                 radius, radius, attraction)
-                        cell_force = np.where(use[:, None], cell_force + f, cell_force)
-                    force = force + cell_force
-        if self.flags["PARTICLES_COLLIDER"]:
-            collider = np.broadcast_to(p.colliderPos.as_array(), pos.shape)
-            force = force + self.collide_spheres(pos, collider, vel, np.zeros_like(vel), radius,
-                                                 _F(p.colliderRadius), _F(0.0))
-        out = np.zeros((n, 4), dtype=_F)
-        out[:, :3] = vel + force
-        new_vel[grid_particle_index[:n]] = out
+class SPHReference:
+    """SPH step functions on host arrays, in the kernels' precision (``self.real``)."""
 
     # -- SPH (twins of kernels/sph_kernel_impl.cuh) ----------------------------
     # Same formulas and conventions as the kernels: inputs in sorted order,
@@ -265,42 +67,33 @@ class ReferenceBackend:
     def sph_pairs(self, sorted_pos, cell_start, cell_end, num_particles: int,
                   include_self: bool = True, rows=None, cols=None):
         """(i, j, d, r2) of every pair closer than the support found through the
-        neighbour cells; i, j sorted indices, d = pos_i - pos_j (``real``; in a periodic
-        slab its z is the minimum image). ``rows`` / ``cols`` (boolean masks over the
-        sorted particles): only the pairs whose i / j they hold, in the same order."""
+        neighbour cells (``neighbour_cells``, the kernels' forEachNeighbour: cells z, y, x,
+        then the particles of a cell); i, j sorted indices, d = pos_i - pos_j (``real``; in
+        a periodic slab its z is the minimum image). ``rows`` / ``cols`` (boolean masks over
+        the sorted particles): only the pairs whose i / j they hold, in the same order."""
         real = self.real
         p = self.params
         n = num_particles
         pos = sorted_pos[:n, :3].astype(real)
-        zrange = (-1, 0, 1) if p.sphDim == 3 else (0,)
         me = np.arange(n, dtype=np.int64) if rows is None else np.nonzero(rows[:n])[0]
-        gp = self.calc_grid_pos(pos[me]).astype(np.int64)
-        # each cell's list cut down to the wanted j: the sorted particles are in hash order,
-        # so a cell's wanted j are one run of ``wanted``, found by their hashes
+        gp = self.calc_grid_pos(pos[me])
         if cols is not None:
+            # the wanted j's own cell lists: the sorted particles are in hash order, so a
+            # cell's wanted j are one run of ``wanted``, in the cell's order
             wanted = np.nonzero(cols[:n])[0]
-            wanted_hash = self.calc_grid_hash(self.calc_grid_pos(pos[wanted]))
+            cell_start, cell_end = np.empty_like(cell_start), np.empty_like(cell_end)
+            find_cell_ranges(cell_start, cell_end,
+                             self.calc_grid_hash(self.calc_grid_pos(pos[wanted])))
         ii, jj = [], []
-        for dz in zrange:
-            for dy in (-1, 0, 1):
-                for dx in (-1, 0, 1):
-                    h = self.calc_grid_hash(gp + np.array([dx, dy, dz]))
-                    if cols is None:
-                        start = cell_start[h]
-                        occupied = start != EMPTY_CELL
-                        s = np.where(occupied, start, 0).astype(np.int64)
-                        c = np.where(occupied, cell_end[h].astype(np.int64) - s, 0)
-                    else:
-                        s = np.searchsorted(wanted_hash, h, "left")
-                        c = np.searchsorted(wanted_hash, h, "right") - s
-                    total = int(c.sum())
-                    if total == 0:
-                        continue
-                    first = np.cumsum(c) - c
-                    i = np.repeat(me, c)
-                    j = np.repeat(s, c) + (np.arange(total, dtype=np.int64) - np.repeat(first, c))
-                    ii.append(i)
-                    jj.append(j if cols is None else wanted[j])
+        for s, c in self.neighbour_cells(gp, cell_start, cell_end, 1 if p.sphDim == 3 else 0):
+            total = int(c.sum())
+            if total == 0:
+                continue
+            first = np.cumsum(c) - c
+            i = np.repeat(me, c)
+            j = np.repeat(s, c) + (np.arange(total, dtype=np.int64) - np.repeat(first, c))
+            ii.append(i)
+            jj.append(j if cols is None else wanted[j])
         if not ii:
             e = np.zeros(0, dtype=np.int64)
             return e, e, np.zeros((0, 3), real), np.zeros(0, real)
@@ -405,12 +198,14 @@ class ReferenceBackend:
         densidad[out] = dens.astype(real)
         kernel_sum[out] = ksum.astype(real)
 
-    def sph_max_acceleration(self, acc, num_particles: int) -> tuple[float, float]:
-        """sphMaxAccelerationD's twin: (max |a|^2, max acc.w) over the particles, each product
-        and sum rounded on its own in the state's dtype; a NaN anywhere gives NaN."""
+    def sph_max_acceleration(self, max_bits, acc, num_particles: int) -> None:
+        """sphMaxAccelerationD's twin: max |a|^2 and max acc.w over the particles (each
+        product and sum rounded on its own in the state's dtype; a NaN anywhere gives NaN)
+        into max_bits as ordered bit patterns (max_bits zero beforehand, as the kernel's)."""
         a = acc[:num_particles]
         a2 = a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1] + a[:, 2] * a[:, 2]
-        return float(np.max(a2)), float(np.max(a[:, 3]))
+        found = to_ordered_bits([np.max(a2), np.max(a[:, 3])], self.real)
+        max_bits[:2] = np.maximum(max_bits[:2], found)
 
     def sph_eos(self, press, rho, num_particles: int) -> None:
         press[:num_particles] = self.sph_pressure(rho[:num_particles])
@@ -527,11 +322,15 @@ class ReferenceBackend:
         acc[slot] = out.astype(real)
         drho[slot] = dr.astype(real)
 
-    def sph_predictor(self, pos_h, vel_h, rho_h, pos, vel, rho, acc, drho, ptype, half_dt: float,
+    def sph_predictor(self, pos_h, vel_h, rho_h, pos, vel, rho, acc, drho, ptype, clock,
                       num_particles: int) -> None:
+        """sphPredictorD: the half state from state n, half the clock's dt ahead."""
         real = self.real
         n = num_particles
-        hdt = real(half_dt)
+        hdt = real(0.5 * float(clock[CLOCK_DT]))
+        if hdt == 0:  # a failed step (sphTimeStepD): the half state is state n as it is
+            pos_h[:n], vel_h[:n], rho_h[:n] = pos[:n], vel[:n], rho[:n]
+            return
         fluid = ptype[:n] == 0
         pos_h[:n] = pos[:n]
         vel_h[:n] = vel[:n]
@@ -541,11 +340,14 @@ class ReferenceBackend:
         vel_h[:n, :3][fluid] = vel[:n, :3][fluid] + hdt * acc[:n, :3][fluid]
         rho_h[:n][fluid] = rho[:n][fluid] + hdt * drho[:n][fluid]
 
-    def sph_corrector(self, pos, vel, rho, rho_h, acc_h, drho_h, ptype, dt: float,
+    def sph_corrector(self, pos, vel, rho, rho_h, acc_h, drho_h, ptype, clock,
                       num_particles: int) -> None:
+        """sphCorrectorD: state n+1 from state n and the half state's derivatives."""
         real = self.real
         n = num_particles
-        dt = real(dt)
+        dt = real(clock[CLOCK_DT])
+        if dt == 0:  # a failed step (sphTimeStepD): the state stays as it is
+            return
         f = ptype[:n] == 0
         v = vel[:n, :3][f]
         vn = v + dt * acc_h[:n, :3][f]
@@ -555,13 +357,16 @@ class ReferenceBackend:
         eps = -drho_h[:n][f] / rho_h[:n][f] * dt
         rho[:n][f] = rho[:n][f] * (real(2.0) - eps) / (real(2.0) + eps)
 
-    def sph_verlet(self, pos, vel, rho, vel_m1, rho_m1, acc, drho, ptype, dt: float, euler: bool,
+    def sph_verlet(self, pos, vel, rho, vel_m1, rho_m1, acc, drho, ptype, clock,
                    num_particles: int) -> None:
         """sphVerletD: r += dt v + dt^2/2 a; v = v^{n-1} + 2 dt a, rho = rho^{n-1} + 2 dt drho
-        (or, ``euler``, v + dt a and rho + dt drho); vel_m1, rho_m1 <- v^n, rho^n. In place."""
+        (or, on the clock's corrective step, v + dt a and rho + dt drho); vel_m1, rho_m1 <- v^n, rho^n. In place."""
         real = self.real
         n = num_particles
-        dt = real(dt)
+        dt = real(clock[CLOCK_DT])
+        if dt == 0:  # a failed step (sphTimeStepD): the state stays as it is
+            return
+        euler = bool(clock[CLOCK_EULER])
         half_dt2 = real(0.5) * dt * dt
         two_dt = real(2.0) * dt
         f = ptype[:n] == 0
@@ -577,3 +382,96 @@ class ReferenceBackend:
         rho_m1[:n][f] = r
         vel[:n, :3][f] = vn
         rho[:n][f] = rn
+
+    # -- the step's clock and checks (kernels/sph_step.cuh) --------------------------------
+    def sph_time_step(self, clock, max_bits, status, status_value, h: float, c0: float,
+                      cfl: float, viscous_dt: float, fixed_dt: float, settle_time: float,
+                      settle_tau: float, corrective_every: int) -> None:
+        """sphTimeStepD: the step's dt (fixed_dt > 0, else CFL * min(sqrt(h / max|a|),
+        h / (c0 + max visc)), at most viscous_dt), in double as the host would; non-finite
+        maxima give dt = 0 (the integrators then leave the state as it is) and mark the
+        step as failed, for sphCheckRecordD to say on what. Then the settling
+        factor exp(-dt / settle_tau) while the time is below settle_time, Verlet's
+        corrective flag every corrective_every steps, and the clock moved on."""
+        done = float(clock[CLOCK_STEP])
+        time = float(clock[CLOCK_TIME])
+        if fixed_dt > 0:
+            dt = float(fixed_dt)
+        else:
+            a2, w = (float(v) for v in from_ordered_bits(max_bits[:2], self.real))
+            if math.isfinite(a2) and math.isfinite(w):
+                dt_f = math.sqrt(h / math.sqrt(a2)) if a2 > 0 else math.inf
+                dt_cv = h / (c0 + w)
+                dt = min(cfl * min(dt_f, dt_cv), viscous_dt)
+            else:  # the step leaves the state as it is; sphCheckRecordD says why
+                dt = 0.0
+                if status[STATUS_STEP] == 0:
+                    status[STATUS_PENDING] = 1
+                    status_value[:3] = (a2, w, 0.0)
+        clock[CLOCK_DT] = dt
+        clock[CLOCK_SETTLE] = math.exp(-dt / settle_tau) if time < settle_time else 1.0
+        clock[CLOCK_EULER] = 1.0 if int(done) % int(corrective_every) == 0 else 0.0
+        clock[CLOCK_TIME] = time + dt
+        clock[CLOCK_STEP] = done + 1
+
+    def sph_settle(self, vel, clock, num_particles: int) -> None:
+        """sphSettleD: v *= the clock's settling factor (all particles; walls are at rest)."""
+        factor = float(clock[CLOCK_SETTLE])
+        if factor != 1.0:
+            vel[:num_particles, :3] *= self.real(factor)
+
+    def sph_summation(self, rho, densidad, ptype, num_particles: int) -> None:
+        """sphSummationD: rho = sum_j m_j W_ij for the fluid; walls keep theirs."""
+        n = num_particles
+        fluid = ptype[:n] == 0
+        rho[:n][fluid] = densidad[:n][fluid]
+
+    def sph_check(self, status, clock, pos, vel, rho, ptype, rho_lo: float, rho_hi: float,
+                  lo, hi, axes: int, num_particles: int) -> None:
+        """sphCheckD: per checked quantity, the smallest index of a particle out of range and
+        how many are (fluid density outside [rho_lo, rho_hi], a position or velocity not
+        finite, a fluid particle outside [lo, hi) on the first ``axes`` axes); nothing once
+        a failure is recorded."""
+        if status[STATUS_STEP] != 0:
+            return
+        n = num_particles
+        real = self.real
+        fluid = ptype[:n] == 0
+        r = rho[:n]
+        p = pos[:n, :3]
+        lo = np.asarray(lo, dtype=real)[:axes]
+        hi = np.asarray(hi, dtype=real)[:axes]
+        bad = {Q_DENSITY: fluid & ~((r >= real(rho_lo)) & (r <= real(rho_hi))),
+               Q_POSITION: ~np.isfinite(p).all(axis=1),
+               Q_VELOCITY: ~np.isfinite(vel[:n, :3]).all(axis=1),
+               Q_OUTSIDE: fluid & ((p[:, :axes] < lo) | (p[:, :axes] >= hi)).any(axis=1)}
+        for q, mask in bad.items():
+            count = int(mask.sum())
+            if count:
+                first = int(np.argmax(mask))
+                status[STATUS_FIRST + q] = min(int(status[STATUS_FIRST + q]), first)
+                status[STATUS_COUNT + q] += count
+
+    def sph_check_record(self, status, status_value, clock, pos, vel, rho) -> None:
+        """sphCheckRecordD: the first quantity sphCheckD found out of range, its particle and
+        value, and the step and its time; else, if the step's CFL maxima were not finite,
+        the acceleration; nothing if a failure is recorded already."""
+        if status[STATUS_STEP] != 0:
+            return
+        for q in range(CHECKED):
+            if status[STATUS_COUNT + q] == 0:
+                continue
+            i = int(status[STATUS_FIRST + q])
+            status[STATUS_STEP] = int(clock[CLOCK_STEP])
+            status[STATUS_QUANTITY] = q
+            status[STATUS_PARTICLE] = i
+            value = [rho[i], 0.0, 0.0] if q == Q_DENSITY else \
+                list(vel[i, :3]) if q == Q_VELOCITY else list(pos[i, :3])
+            status_value[:3] = value
+            status_value[VALUE_TIME] = clock[CLOCK_TIME]
+            return
+        if status[STATUS_PENDING]:  # the maxima alone: values stashed by sphTimeStepD
+            status[STATUS_STEP] = int(clock[CLOCK_STEP])
+            status[STATUS_QUANTITY] = Q_ACCELERATION
+            status[STATUS_PARTICLE] = NO_PARTICLE
+            status_value[VALUE_TIME] = clock[CLOCK_TIME]

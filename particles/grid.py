@@ -1,0 +1,200 @@
+"""The neighbour-search core both models stand on: the uniform grid of the CUDA sample.
+
+Cell keys (calcHash), the sort and its policy, the reorder into cell order with each
+cell's start and end, the memory budget, and the capture of a step as a CUDA graph.
+"""
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+from .checks import require_int
+
+# auto: by N; ours over the key bits in use; ours in one block for at most 16384 keys
+# (opt-in until timed on a GPU); cupy's Thrust
+SORTS = ("auto", "radix", "radix-block", "cupy")
+# "auto" takes cupy's sort from this many particles up: the faster from there as measured
+# (docs/PERFORMANCE.md)
+CUPY_SORT_FROM = 2 ** 20
+EMPTY_CELL = 0xFFFFFFFF
+# the grid's device bytes per particle: hash and index and the sort's second copies
+# (uint32 each), and the sorted positions and velocities (two real4)
+GRID_INDEX_BYTES = 4 * 4
+BYTES_PER_CELL = 2 * 4  # cellStart, cellEnd
+# cupy's sort holds more than ours' second key/value buffers: the 64-bit permutation and
+# Thrust's scratch (measured: 104.2 against 88.3 B per particle held, docs/PERFORMANCE.md)
+CUPY_SORT_EXTRA_BYTES = 16
+MAX_PARTICLES = 2 ** 31 - 1  # indices are uint32 and kernels index with int
+MAX_GRID_CELLS = 2 ** 24  # calcGridHash multiplies with __umul24
+
+
+def grid_bytes_per_particle(real=np.float32) -> int:
+    """Device bytes per particle the grid holds: indices and the sorted pos and vel."""
+    return GRID_INDEX_BYTES + 2 * 4 * np.dtype(real).itemsize
+
+
+# the DEM system's device bytes per particle: its pos and vel (float4) and the grid's
+BYTES_PER_PARTICLE = 2 * 16 + grid_bytes_per_particle(np.float32)
+
+
+def sort_extra_bytes(backend_name: str, sort: str) -> int:
+    """Device bytes per particle a sort holds beyond the grid's second buffers."""
+    return CUPY_SORT_EXTRA_BYTES if sort == "cupy" and backend_name == "cuda" else 0
+
+
+def resolve_sort(sort: str, num_particles: int) -> str:
+    """The sort that runs: the policy "auto" names the faster for N as measured."""
+    if not isinstance(sort, str) or sort not in SORTS:
+        raise ValueError(f"sort must be one of {SORTS}; got {sort!r}")
+    if sort != "auto":
+        return sort
+    return "cupy" if num_particles >= CUPY_SORT_FROM else "radix"
+
+
+def check_grid_size(grid_size) -> tuple[int, int, int]:
+    """Grid sides: one int or three, each a power of two (the hash wraps with a mask)."""
+    sides = (grid_size,) * 3 if isinstance(grid_size, numbers.Integral) else tuple(grid_size)
+    if len(sides) != 3:
+        raise ValueError(f"grid_size must be one side or three, got {grid_size!r}")
+    out = []
+    for axis, side in zip("xyz", sides):
+        side = require_int(f"grid_size.{axis}", side, 1)
+        if side & (side - 1):
+            raise ValueError(f"grid_size.{axis} must be a power of two (the hash wraps with "
+                             f"& (side - 1)), got {side}")
+        out.append(side)
+    cells = out[0] * out[1] * out[2]
+    if cells > MAX_GRID_CELLS:
+        raise ValueError(f"grid_size {tuple(out)} has {cells} cells; at most {MAX_GRID_CELLS} "
+                         f"(2^24, the limit of the hash's 24-bit multiplies) are allowed")
+    return tuple(out)
+
+
+def available_memory(backend) -> tuple[int, str]:
+    """(bytes free, where) on the backend's memory: the GPU's, or the host's."""
+    return backend.available_memory()
+
+
+def check_memory(num_particles: int, bytes_per_particle: int, num_cells: int, where: str,
+                 backend, what: str = "", hint: str = "") -> None:
+    """Refuse arrays that would not fit: MemoryError naming the need and what is free."""
+    need = num_particles * bytes_per_particle + num_cells * BYTES_PER_CELL
+    have, memory = available_memory(backend)
+    if need > have:
+        raise MemoryError(
+            f"{what}{num_particles} particles on a {where} grid need {need / 2**30:.2f} GiB of "
+            f"{memory} ({bytes_per_particle} B per particle, {BYTES_PER_CELL} B per cell); only "
+            f"{have / 2**30:.2f} GiB are free{hint}")
+
+
+class NeighbourGrid:
+    """The uniform grid of one system, shared by both models.
+
+    It holds the cell key and index of every particle (``hash``, ``index``), each cell's
+    range in sorted order (``cell_start``, ``cell_end``: EMPTY_CELL for an empty cell),
+    the positions and velocities in that order (``sorted_pos``, ``sorted_vel``), the sort
+    (``sort``: the policy resolved for N) and, on the GPU, the capture of a step as one
+    CUDA graph (``capture``). A model's step calls ``hash`` (or fills hash and index
+    itself, as DEM's fused integrateAndHashD) and ``sort_and_reorder``; its pair kernels
+    then read the cell ranges. Everything is allocated here, once: the step allocates
+    nothing.
+
+    ``model_bytes``: the model's own device bytes per particle, so that the memory
+    budget is checked once for the system as a whole, before anything is allocated.
+    """
+
+    def __init__(self, backend, num_particles: int, sides, real=np.float32, sort: str = "auto",
+                 model_bytes: int = 0, what: str = "", hint: str = "", graph: bool = True):
+        n = require_int("num_particles", num_particles, 1, MAX_PARTICLES)
+        self.backend = backend
+        self.num_particles = n
+        self.sides = check_grid_size(sides)
+        self.num_cells = self.sides[0] * self.sides[1] * self.sides[2]
+        self.key_bits = max(1, (self.num_cells - 1).bit_length())
+        self.sort = resolve_sort(sort, n)
+        self.real = real
+        self.bytes_per_particle = (model_bytes + grid_bytes_per_particle(real)
+                                   + sort_extra_bytes(backend.name, self.sort))
+        check_memory(n, self.bytes_per_particle, self.num_cells, str(self.sides), backend, what,
+                     hint)
+        b, xp = backend, backend.xp
+        self.hash = b.empty(n, np.uint32)
+        self.index = b.empty(n, np.uint32)
+        self.sorted_index = self.index  # the array the last sort left the indices in
+        self.cell_start = xp.full(self.num_cells, EMPTY_CELL, dtype=np.uint32)
+        self.cell_end = xp.zeros(self.num_cells, dtype=np.uint32)
+        self.sorted_pos = b.empty((n, 4), real)
+        self.sorted_vel = b.empty((n, 4), real)
+        b.prepare_sort(n, self.key_bits, self.sort)
+        self.capture, self.note = StepCapture.for_backend(backend, graph)
+
+    # -- one step's neighbour search ------------------------------------------------
+    def hash_particles(self, pos) -> None:
+        """calcHashD: each particle's cell key and its index."""
+        self.backend.calc_hash(self.hash, self.index, pos, self.num_particles)
+
+    def sort_and_reorder(self, pos, vel):
+        """Sort by cell key, then reorderDataAndFindCellStartD: the cell ranges and pos,
+        vel in cell order. Returns the sorted particle indices."""
+        b, n = self.backend, self.num_particles
+        hashes, index = b.sort_particles(self.hash, self.index, n)
+        b.reorder_data_and_find_cell_start(self.cell_start, self.cell_end, self.sorted_pos,
+                                           self.sorted_vel, hashes, index, pos, vel, n,
+                                           self.num_cells)
+        self.sorted_index = index
+        return index
+
+    def update(self, pos, vel):
+        """hash_particles then sort_and_reorder."""
+        self.hash_particles(pos)
+        return self.sort_and_reorder(pos, vel)
+
+    # -- what the last search found ---------------------------------------------------
+    def cell_counts(self) -> np.ndarray:
+        """Particles in each occupied cell after the last search (a host read)."""
+        start = self.backend.to_host(self.cell_start)
+        end = self.backend.to_host(self.cell_end)
+        used = start != EMPTY_CELL
+        return end[used].astype(np.int64) - start[used]
+
+    def max_cell_occupancy(self) -> int:
+        """The most particles in one cell (the sample's dumpGrid)."""
+        counts = self.cell_counts()
+        return int(counts.max()) if counts.size else 0
+
+    def occupied_cells(self) -> int:
+        return int(self.cell_counts().size)
+
+    def arrays(self) -> list:
+        """The arrays the grid holds on the backend, and its sort's scratch."""
+        return [self.hash, self.index, self.cell_start, self.cell_end, self.sorted_pos,
+                self.sorted_vel] + self.backend.sort_arrays()
+
+
+class StepCapture:
+    """Runs a model's step, on the GPU as one captured CUDA graph where it can be.
+
+    ``run(key, record)``: ``record()`` launches one step; the graph is captured from it
+    and replayed while ``key`` (what the launches bake in: scalars, buffer addresses)
+    stays the same. Without a graph (the numpy backend, a sort that allocates, graphs
+    turned off) ``record()`` simply runs.
+    """
+
+    def __init__(self, graph=None):
+        self.graph = graph
+
+    @classmethod
+    def for_backend(cls, backend, wanted: bool) -> tuple["StepCapture", str]:
+        graph, note = backend.new_step_graph() if wanted else (None, "")
+        return cls(graph), note
+
+    @property
+    def active(self) -> bool:
+        return self.graph is not None
+
+    def run(self, key, record) -> None:
+        if self.graph is None:
+            record()
+        else:
+            self.graph.run(key, record)

@@ -1,0 +1,160 @@
+"""The protocol every model offers: what Simulation, the runner, the views and the
+benchmarks talk to, so that none of them needs to know which model it holds.
+
+A model stands on one NeighbourGrid (``grid``) and a backend, and gives:
+
+- ``advance(count)`` steps without reading anything back; ``step()`` one step, returning
+  the dt it took; ``steps``, ``time``, ``last_dt``; ``max_dt()`` bounds every dt it takes;
+- ``fields()``: a frame on the host, points (N, 3) and the point arrays ``velocity``,
+  ``density``, ``pressure`` (and ``type`` where particles have one);
+  ``diagnostics()``: one row of the run's diagnostics;
+- ``state()`` / ``load(state)``: host arrays from which a run continues bit for bit;
+- ``params`` (SimParams), ``parameters()``: the settings a user may change while it runs;
+- for the views: ``positions()``, ``extent()``, ``particle_radius``, ``color_fields``,
+  ``field_units``, ``field_values(name)``, ``supports_interop``, the collider (``None``
+  where there is none), ``reset(config)``, ``add_sphere(...)``, ``dump_grid()``,
+  ``dump_particles()``.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from contextlib import contextmanager
+
+import numpy as np
+
+from ..backends import OnBackend
+from ..checks import require_int
+
+
+class ModelStateError(ValueError):
+    """A saved state that does not fit this model (a key missing, a shape or dtype off)."""
+
+
+class Model(OnBackend):
+    """Shared parts of the models (see the module docstring)."""
+
+    kind = "model"
+    color_fields: tuple[str, ...] = ("speed",)
+    field_units: dict[str, str] = {}
+    supports_interop = False
+    takes_spheres = False  # add_sphere (keys 3 and 4)
+    collider = None
+    grid = None
+
+    # -- description ------------------------------------------------------------------------
+    @property
+    def model_options(self) -> tuple[str, ...]:
+        """The compiler options of the kernels this model runs (base options and -D flags)."""
+        return tuple(self._backend.options)
+
+    def synchronize(self) -> None:
+        """Wait for the queued steps (only timing code needs this)."""
+        self._backend.synchronize()
+
+    def device_arrays(self) -> list:
+        """Every array this model and its grid hold on the backend (the sort's scratch too)."""
+        raise NotImplementedError
+
+    @contextmanager
+    def backend_swapped(self, backend):
+        """Run with ``backend`` in place of this model's (and its grid's): a stand-in that
+        times each launch (perf.KernelRecorder)."""
+        old = self._backend
+        self._backend = self.grid.backend = backend
+        try:
+            yield
+        finally:
+            self._backend = self.grid.backend = old
+
+    def step_launches(self) -> None:
+        """One step launched kernel by kernel, never as a captured graph (kernel timing)."""
+        raise NotImplementedError
+
+    # -- stepping -------------------------------------------------------------------------
+    def advance(self, count: int = 1) -> None:
+        for _ in range(int(count)):
+            self.step()
+
+    def safe_steps(self, time_left: float) -> int:
+        """How many steps surely end before ``time_left`` more seconds (at least 1): the
+        runner steps that far between reads of the clock."""
+        bound = self.max_dt()
+        if not (bound > 0 and math.isfinite(bound)):
+            return 1
+        return max(1, int(time_left / bound * (1.0 - 1e-9)) - 1)
+
+    # -- diagnostics ------------------------------------------------------------------------
+    def diagnostic_masses(self, data) -> tuple[np.ndarray, np.ndarray]:
+        """(mass per particle, which particles count) for the diagnostics."""
+        n = len(data["velocity"])
+        return np.ones(n), np.ones(n, dtype=bool)
+
+    def diagnostics(self, points=None, data=None) -> dict:
+        """One CSV row: step, time, dt, kinetic energy, largest speed, density min/mean/max,
+        particles lost (outside the domain or not finite)."""
+        if points is None:
+            points, data = self.fields()
+        vel = data["velocity"].astype(np.float64)
+        speed2 = (vel * vel).sum(axis=1)
+        mass, use = self.diagnostic_masses(data)
+        rho = data["density"][use].astype(np.float64)
+        return {
+            "step": self.steps, "time": self.time, "dt": float(self.last_dt),
+            "kinetic_energy": float(0.5 * (mass[use] * speed2[use]).sum()),
+            "max_speed": float(math.sqrt(speed2[use].max(initial=0.0))),
+            "density_min": float(rho.min()) if rho.size else 0.0,
+            "density_mean": float(rho.mean()) if rho.size else 0.0,
+            "density_max": float(rho.max()) if rho.size else 0.0,
+            "particles_lost": self.lost(points),
+        }
+
+    # -- views --------------------------------------------------------------------------
+    def field_values(self, name: str) -> np.ndarray:
+        """A colouring's value per particle (float64); NaN draws grey."""
+        if name not in self.color_fields or name == "index":
+            raise ValueError(f"colour field must be one of {self.color_fields}; got {name!r}")
+        if name == "speed":
+            v = self.fields()[1]["velocity"].astype(np.float64)
+            return np.sqrt((v * v).sum(axis=1))
+        return np.asarray(self.fields()[1][name], dtype=np.float64)
+
+    def dump_grid(self) -> int:
+        """The largest number of particles in one cell (after the last step)."""
+        return self.grid.max_cell_occupancy()
+
+    def dump_particles(self, start: int = 0, count: int | None = None, file=sys.stdout):
+        """Print particles start .. start + count - 1 as the sample does; return (pos, vel)."""
+        n = self.num_particles
+        start = require_int("start", start, 0, n - 1)
+        count = n - start if count is None else require_int("count", count, 0, n - start)
+        pos = self.positions()[start:start + count]
+        vel = self.velocities()[start:start + count]
+        if file is not None:
+            for p, v in zip(pos, vel):
+                print("pos: (%.4f, %.4f, %.4f, %.4f)" % tuple(p), file=file)
+                print("vel: (%.4f, %.4f, %.4f, %.4f)" % tuple(v), file=file)
+        return pos, vel
+
+    def add_sphere(self, *_args, **_kw) -> int:
+        print(f"a {self.kind.upper()} scene takes no balls (keys 3 and 4 are DEM's)",
+              file=sys.stderr)
+        return 0
+
+    def parameters(self) -> dict:
+        """name -> (value, low, high, step, setter) of the settings a user may change."""
+        return {}
+
+
+def require_state(state: dict, key: str, like, what: str = "state") -> np.ndarray:
+    """``state[key]`` as a host array of ``like``'s shape and dtype, or ModelStateError."""
+    if key not in state:
+        raise ModelStateError(f"{what} has no {key!r} array")
+    value = np.asarray(state[key])
+    shape, dtype = tuple(like.shape), np.dtype(like.dtype)
+    if value.dtype != dtype:
+        raise ModelStateError(f"{key} is {value.dtype}, this run's state is {dtype}")
+    if tuple(value.shape) != shape:
+        raise ModelStateError(f"{key} has shape {tuple(value.shape)}, this run's state has "
+                              f"{shape}")
+    return value

@@ -1,0 +1,475 @@
+"""ParticleSystem: the sample's particleSystem.cpp in Python.
+
+A thin class: it owns the particle arrays (on the GPU with the cuda backend,
+in host memory with the numpy one), keeps SimParams, and runs one step as
+the sample's sequence of kernels::
+
+    set_parameters (only when changed) -> integrate_system -> calc_hash ->
+    sort_particles -> reorder_data_and_find_cell_start -> collide
+
+The DEM model is the sample's and dimensionless: box [-1, 1]^3, gravity
+0.0003, the collision force used directly as a change of velocity.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+from .. import rng
+from ..backends import make_backend
+from ..checks import require_float, require_int, require_vector
+from ..grid import MAX_PARTICLES, NeighbourGrid, check_grid_size
+from ..params import Float3, SimParams, params_bytes, params_from_bytes
+from .base import Model, require_state
+
+ARRAYS = ("position", "velocity")
+CONFIGS = ("grid", "random")
+MODEL_BYTES_PER_PARTICLE = 2 * 16  # pos, vel (float4); the grid adds its own
+
+
+class Collider:
+    """The sample's collider sphere, moved with the mouse in the desktop program."""
+
+    def __init__(self, system: "ParticleSystem"):
+        self._system = system
+
+    @property
+    def position(self) -> np.ndarray:
+        return self._system.get_collider_pos()
+
+    @position.setter
+    def position(self, pos) -> None:
+        self._system.set_collider_pos(pos)
+
+    @property
+    def radius(self) -> float:
+        return self._system.get_collider_radius()
+
+
+class ParticleSystem(Model):
+    """The sample's ParticleSystem: ``reset``, ``add_sphere``, ``update``, arrays, dumps.
+
+    Parameters
+    ----------
+    num_particles : int >= 1
+    grid_size : int or three ints, powers of two (the sample's 64)
+    backend : "auto" (cuda where a GPU is usable, else numpy), "cuda" or "numpy"
+    particle_radius : the sample's 1/64; the cell size stays one diameter
+    cuda_graph : on the GPU, replay each step as one captured CUDA graph
+        (fewer launches from Python; 1.7x faster at 16384 particles, the same
+        within 1 % from 262144 up, docs/PERFORMANCE.md); ignored by the numpy backend
+    defines : model flags (backends/flags.py), e.g. {"PARTICLES_COLLIDER": 0}
+        for a scene without the collider; None builds today's kernels
+    fuse_integrate_hash : integrate and hash in one kernel (integrateAndHashD),
+        bit-identical to the two; the numpy backend runs its twin
+    sort : "radix" (ours, over the key bits in use), "cupy" (cupy's Thrust
+        sort) or "auto" (radix below CUPY_SORT_FROM particles, cupy from there,
+        the faster of the two as measured); "radix-block" (ours in one block of
+        1024 threads for at most 16384 particles, "radix" above: opt-in until it
+        is timed on a GPU); all stable, so the results are the
+        same; the numpy backend always sorts with NumPy. ``self.sort`` says
+        which sort runs.
+    The defaults (graph, fused, auto sort) are the measured fastest choices;
+    ``cuda_graph=False, fuse_integrate_hash=False, sort="radix"`` runs the
+    sample's kernel sequence launch by launch, with the same bits.
+    """
+
+    kind = "dem"
+    color_fields = ("index", "speed")
+    supports_interop = True
+    takes_spheres = True
+
+    def __init__(self, num_particles: int = 16384, grid_size=64, backend: str = "auto",
+                 particle_radius: float = 1.0 / 64.0, cuda_graph: bool = True,
+                 defines: dict[str, object] | None = None, fuse_integrate_hash: bool = True,
+                 sort: str = "auto"):
+        n = require_int("num_particles", num_particles, 1, MAX_PARTICLES)
+        sides = check_grid_size(grid_size)
+        radius = require_float("particle_radius", particle_radius, 0.0, 1.0, low_open=True)
+        self.fuse_integrate_hash = bool(fuse_integrate_hash)
+        self._backend, self.backend_note = make_backend(backend, defines)
+        self._num_particles = n
+        self.params = SimParams.defaults(n, sides, radius)
+        self.grid = NeighbourGrid(self._backend, n, sides, np.float32, sort,
+                                  model_bytes=MODEL_BYTES_PER_PARTICLE, graph=cuda_graph)
+        if self.grid.note:
+            self.backend_note += "; " + self.grid.note
+        self.sort = self.grid.sort
+        self._iterations = 1
+        self.timestep = 0.5  # the sample's; step() takes it, update(dt) any other
+        self.steps = 0
+        self._clock_base = (0, 0.0)  # (steps, time) where the present timestep began
+        xp = self._backend.xp
+        self._pos = xp.zeros((n, 4), dtype=np.float32)
+        self._vel = xp.zeros((n, 4), dtype=np.float32)
+        self._params_dirty = True
+        self.collider = Collider(self)
+
+    # -- description -----------------------------------------------------------------------
+    @property
+    def num_particles(self) -> int:
+        return self._num_particles
+
+    @property
+    def grid_size(self) -> tuple[int, int, int]:
+        return self.grid.sides
+
+    @property
+    def num_cells(self) -> int:
+        return self.grid.num_cells
+
+    @property
+    def key_bits(self) -> int:
+        """Bits of the cell hash that the sort looks at (18 for 64^3)."""
+        return self.grid.key_bits
+
+    # -- the step ------------------------------------------------------------------
+    def update(self, delta_time: float) -> None:
+        """Advance ``iterations`` steps of ``delta_time / iterations`` (one step by default).
+
+        On the GPU every kernel is queued on the current stream: nothing is
+        allocated and nothing waits for the device.
+        """
+        dt = require_float("delta_time", delta_time, 0.0)
+        if self._params_dirty:
+            self._backend.set_parameters(self.params)
+            self._params_dirty = False
+        sub_dt = dt / self._iterations
+        key = (sub_dt, self._iterations, self._pos.data.ptr if self._backend.name == "cuda"
+               else 0)
+        self.grid.capture.run(key, lambda: self._step(sub_dt))
+
+    def _step(self, sub_dt: float) -> None:
+        """The sample's kernel sequence, ``iterations`` times."""
+        b, n, grid = self._backend, self._num_particles, self.grid
+        for _ in range(self._iterations):
+            if self.fuse_integrate_hash:
+                b.integrate_and_hash(self._pos, self._vel, grid.hash, grid.index, sub_dt, n)
+            else:
+                b.integrate_system(self._pos, self._vel, sub_dt, n)
+                grid.hash_particles(self._pos)
+            index = grid.sort_and_reorder(self._pos, self._vel)
+            b.collide(self._vel, grid.sorted_pos, grid.sorted_vel, index, grid.cell_start,
+                      grid.cell_end, n, grid.num_cells)
+
+    # -- the model protocol (models/base.py) ---------------------------------------------
+    def step_launches(self) -> None:
+        """One step(), kernel by kernel (never a graph), parameters uploaded first."""
+        if self._params_dirty:
+            self._backend.set_parameters(self.params)
+            self._params_dirty = False
+        self._step(self.timestep / self._iterations)
+        self.steps += 1
+
+    def device_arrays(self) -> list:
+        return [self._pos, self._vel] + self.grid.arrays()
+
+    def step(self) -> float:
+        """One update(timestep); returns the timestep."""
+        self.update(self.timestep)
+        self.steps += 1
+        return self.timestep
+
+    def set_timestep(self, dt: float) -> None:
+        """The step that step() takes from now on (the sample's time step slider)."""
+        dt = require_float("timestep", dt, 0.0)
+        self._clock_base = (self.steps, self.time)
+        self.timestep = dt
+
+    @property
+    def time(self) -> float:
+        steps, time = self._clock_base
+        return time + (self.steps - steps) * self.timestep
+
+    @property
+    def last_dt(self) -> float:
+        return self.timestep
+
+    def max_dt(self) -> float:
+        return self.timestep
+
+    def fields(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(points (N, 3), {velocity, density, pressure}) on the host; a DEM particle has
+        no density or pressure: zero arrays, so that every frame holds the same arrays."""
+        pos = self.get_array("position")
+        vel = self.get_array("velocity")
+        zero = np.zeros(len(pos), dtype=np.float32)
+        return pos[:, :3].copy(), {"velocity": vel[:, :3].copy(), "density": zero,
+                                   "pressure": zero.copy()}
+
+    def lost(self, points: np.ndarray) -> int:
+        """Particles outside the box [-1, 1]^3 or whose position is not finite."""
+        finite = np.isfinite(points).all(axis=1)
+        inside = (np.abs(points) <= 1.0 + 1e-6).all(axis=1)
+        return int((~(finite & inside)).sum())
+
+    def state(self) -> dict[str, np.ndarray]:
+        return {"position": self.get_array("position"), "velocity": self.get_array("velocity"),
+                "iterations": np.array(self._iterations, dtype=np.int64),
+                "steps": np.array(self.steps, dtype=np.int64),
+                "timestep": np.array(self.timestep, dtype=np.float64),
+                "params": params_bytes(self.params)}
+
+    def load(self, state: dict) -> None:
+        like = np.empty((self._num_particles, 4), np.float32)
+        pos = require_state(state, "position", like, "checkpoint")
+        vel = require_state(state, "velocity", like, "checkpoint")
+        self.set_array("position", pos)
+        self.set_array("velocity", vel)
+        self.set_iterations(int(state["iterations"]))
+        self.params = params_from_bytes(state["params"])
+        self._params_dirty = True
+        self.steps = int(state["steps"])
+        if "timestep" in state:
+            self.timestep = float(state["timestep"])
+        self._clock_base = (0, 0.0)
+
+    def positions(self) -> np.ndarray:
+        return self.get_array("position")
+
+    def velocities(self) -> np.ndarray:
+        return self.get_array("velocity")
+
+    def extent(self) -> tuple[np.ndarray, np.ndarray]:
+        """The box the views fit: the sample's [-1, 1]^3."""
+        return -np.ones(3), np.ones(3)
+
+    @property
+    def particle_radius(self) -> float:
+        return float(self.params.particleRadius)
+
+    def parameters(self) -> dict:
+        """The sample's sliders (initParams): name -> (value, low, high, step, setter)."""
+        p = self.params
+
+        def short(v):  # a float32 as its shortest decimal: 0.0003, not 0.00030000001
+            return float(np.format_float_positional(np.float32(v), unique=True))
+        return {
+            "time step": (self.timestep, 0.0, 1.0, 0.01, self.set_timestep),
+            "damping": (short(p.globalDamping), 0.0, 1.0, 0.001, self.set_damping),
+            "gravity": (-short(p.gravity.y), 0.0, 0.001, 0.0001,
+                        lambda g: self.set_gravity(-g)),
+            "collide spring": (short(p.spring), 0.0, 1.0, 0.001, self.set_collide_spring),
+            "collide damping": (short(p.damping), 0.0, 0.1, 0.001, self.set_collide_damping),
+            "collide shear": (short(p.shear), 0.0, 0.1, 0.001, self.set_collide_shear),
+            "collide attract": (short(p.attraction), 0.0, 0.1, 0.001,
+                                self.set_collide_attraction),
+        }
+
+    # -- arrays ------------------------------------------------------------------
+    def _array(self, name: str):
+        if not isinstance(name, str):
+            raise TypeError(f"array name must be a string, one of {ARRAYS}; got {name!r}")
+        if name not in ARRAYS:
+            raise ValueError(f"array name must be one of {ARRAYS}; got {name!r}")
+        return self._pos if name == "position" else self._vel
+
+    def get_array(self, name: str) -> np.ndarray:
+        """A host float32 copy of shape (N, 4): "position" (x, y, z, w) or "velocity"."""
+        return self._backend.to_host(self._array(name))
+
+    def set_array(self, name: str, data, start: int = 0) -> None:
+        """Write rows ``start, start + 1, ...`` of "position" or "velocity" from (k, 4) data."""
+        target = self._array(name)
+        start = require_int("start", start, 0, self._num_particles - 1)
+        values = np.asarray(data)
+        if not (np.issubdtype(values.dtype, np.floating) or np.issubdtype(values.dtype, np.integer)):
+            raise TypeError(f"set_array({name!r}) data must be real numbers (float32 preferred), "
+                            f"got dtype {values.dtype}")
+        if values.ndim == 1 and values.size % 4 == 0:
+            values = values.reshape(-1, 4)
+        if values.ndim != 2 or values.shape[1] != 4:
+            raise ValueError(f"set_array({name!r}) data must have shape (k, 4), "
+                             f"got {np.shape(data)}")
+        count = values.shape[0]
+        if start + count > self._num_particles:
+            raise ValueError(f"set_array({name!r}) rows {start}..{start + count - 1} exceed the "
+                             f"{self._num_particles} particles")
+        values = values.astype(np.float32)
+        bad = ~np.isfinite(values)
+        if bad.any():
+            row, col = np.argwhere(bad)[0]
+            raise ValueError(f"set_array({name!r}) data must be finite; row {row} component "
+                             f"{'xyzw'[col]} is {values[row, col]} ({int(bad.any(axis=1).sum())} "
+                             f"rows are not finite)")
+        self._backend.copy_from_host(target, np.ascontiguousarray(values), start)
+
+    @property
+    def position_buffer(self):
+        """The backend's own (N, 4) position array (device memory on the GPU)."""
+        return self._pos
+
+    def bind_position_buffer(self, buffer, copy: bool = True) -> None:
+        """Use ``buffer`` (same backend, (N, 4) float32) as the position array from now on.
+
+        The current positions are copied into it, unless ``copy`` is False:
+        then ``buffer`` is taken as it is (the same storage seen at a new
+        address, e.g. an OpenGL buffer mapped again, already holds them).
+        Drawing code uses this to step in place in an OpenGL buffer mapped
+        into CUDA.
+        """
+        if tuple(buffer.shape) != (self._num_particles, 4) or buffer.dtype != np.float32:
+            raise ValueError(f"position buffer must be float32 of shape ({self._num_particles}, 4),"
+                             f" got {buffer.dtype} {tuple(buffer.shape)}")
+        if buffer is not self._pos:
+            if copy:
+                buffer[...] = self._pos
+            self._pos = buffer
+
+    # -- initial states ------------------------------------------------------------
+    def reset(self, config: str = "grid") -> None:
+        """The sample's CONFIG_GRID ("grid", key 1) or CONFIG_RANDOM ("random", key 2).
+
+        "grid" seeds the C library stream with srand(1973) and fills a cube of
+        side s = ceil(cbrt(N)) particles spaced one diameter from the corner
+        (-1, -1, -1), each jittered by 1 % of the radius: the same floats as
+        the C++ sample on Linux. For very large N the cube does not fit the
+        box (s * diameter > 2) and the particles beyond it are pushed onto the
+        walls by the first step, as in the sample. "random" draws three
+        frand() per particle from the same stream, without reseeding.
+        """
+        if not isinstance(config, str) or config not in CONFIGS:
+            raise ValueError(f"reset config must be one of {CONFIGS}; got {config!r}")
+        n = self._num_particles
+        pos = grid_positions(n, self.params.particleRadius) if config == "grid" \
+            else random_positions(n)
+        self.set_array("position", pos)
+        self.set_array("velocity", np.zeros((n, 4), dtype=np.float32))
+
+    def add_sphere(self, start: int, pos, vel, r: int, spacing: float) -> int:
+        """The sample's addSphere: a jittered lattice ball written from particle ``start`` on.
+
+        ``pos`` and ``vel`` are 4 numbers (pos[3] becomes w). Returns how many
+        particles were written (the ball is cut at the last particle).
+        """
+        start = require_int("start", start, 0, self._num_particles - 1)
+        centre = require_vector("pos", pos, 4)
+        velocity = require_vector("vel", vel, 4)
+        r = require_int("r", r, 0)
+        spacing = np.float32(require_float("spacing", spacing, 0.0, low_open=True))
+        f = np.float32
+        particle_radius = f(self.params.particleRadius)
+        jitter = particle_radius * f(0.01)
+        d = sphere_offsets(r, float(spacing), float(particle_radius))[:self._num_particles - start]
+        count = len(d)
+        if count:
+            u = rng.frand_array(3 * count).reshape(count, 3)
+            rows = np.empty((count, 4), dtype=f)
+            rows[:, :3] = centre[:3] + d + (u * f(2.0) - f(1.0)) * jitter
+            rows[:, 3] = centre[3]
+            self.set_array("position", rows, start)
+            self.set_array("velocity", np.tile(velocity, (count, 1)), start)
+        return count
+
+    # -- parameters (the sample's setters) ---------------------------------------
+    def _set(self, field: str, value) -> None:
+        setattr(self.params, field, value)
+        self._params_dirty = True
+
+    def set_iterations(self, iterations: int) -> None:
+        """Sub-steps per update(); each advances delta_time / iterations."""
+        self._iterations = require_int("iterations", iterations, 1, 1000)
+
+    def get_iterations(self) -> int:
+        return self._iterations
+
+    def set_damping(self, damping: float) -> None:
+        """Global velocity damping per step (1 = none)."""
+        self._set("globalDamping", require_float("damping", damping, 0.0, 1.0))
+
+    def set_gravity(self, gravity) -> None:
+        """A number g gives gravity (0, g, 0) as the sample's setGravity; or three components."""
+        if isinstance(gravity, numbers.Real) and not isinstance(gravity, bool):
+            vec = np.array([0.0, require_float("gravity", gravity), 0.0], dtype=np.float32)
+        else:
+            vec = require_vector("gravity", gravity, 3)
+        self._set("gravity", Float3(*vec))
+
+    def set_collide_spring(self, value: float) -> None:
+        self._set("spring", require_float("collide spring", value, 0.0))
+
+    def set_collide_damping(self, value: float) -> None:
+        self._set("damping", require_float("collide damping", value, 0.0))
+
+    def set_collide_shear(self, value: float) -> None:
+        self._set("shear", require_float("collide shear", value, 0.0))
+
+    def set_collide_attraction(self, value: float) -> None:
+        self._set("attraction", require_float("collide attraction", value, 0.0))
+
+    def set_boundary_damping(self, value: float) -> None:
+        """Velocity factor on hitting a wall (the sample's -0.5)."""
+        self._set("boundaryDamping", require_float("boundary damping", value, -1.0, 0.0))
+
+    def set_collider_pos(self, pos) -> None:
+        self._set("colliderPos", Float3(*require_vector("collider position", pos, 3)))
+
+    def get_collider_pos(self) -> np.ndarray:
+        return self.params.colliderPos.as_array()
+
+    def set_collider_radius(self, radius: float) -> None:
+        self._set("colliderRadius", require_float("collider radius", radius, 0.0))
+
+    def get_collider_radius(self) -> float:
+        return float(self.params.colliderRadius)
+
+    def get_particle_radius(self) -> float:
+        return float(self.params.particleRadius)
+
+
+def sphere_offsets(r: int, spacing: float, particle_radius: float) -> np.ndarray:
+    """addSphere's lattice: offsets (k, 3) float32 of the ball of ``r`` diameters, z outer."""
+    f = np.float32
+    spacing, particle_radius = f(spacing), f(particle_radius)
+    steps = np.arange(-r, r + 1)
+    zz, yy, xx = np.meshgrid(steps, steps, steps, indexing="ij")  # z outer, x inner
+    d = np.stack([xx.ravel(), yy.ravel(), zz.ravel()], axis=1).astype(f) * spacing
+    length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+    return d[length <= particle_radius * f(2.0) * f(r)]
+
+
+def grid_cube_side(num_particles: int) -> int:
+    """The sample's (int) ceilf(powf((float) N, 1.0f / 3.0f)), with the C library's powf."""
+    return int(math.ceil(_powf(float(np.float32(num_particles)), float(np.float32(1.0 / 3.0)))))
+
+
+def _powf(x: float, y: float) -> float:
+    try:
+        import ctypes
+        import ctypes.util
+        libm = ctypes.CDLL(ctypes.util.find_library("m") or "libm.so.6")
+        libm.powf.restype = ctypes.c_float
+        libm.powf.argtypes = (ctypes.c_float, ctypes.c_float)
+        return float(libm.powf(x, y))
+    except (OSError, AttributeError):  # no C math library: correctly rounded float32 instead
+        return float(np.float32(float(x) ** float(y)))
+
+
+def grid_positions(num_particles: int, particle_radius: float) -> np.ndarray:
+    """The sample's initGrid, vectorised, in the same float32 operations."""
+    f = np.float32
+    n = num_particles
+    radius = f(particle_radius)
+    spacing = radius * f(2.0)
+    jitter = radius * f(0.01)
+    s = grid_cube_side(n)
+    i = np.arange(n, dtype=np.int64)
+    lattice = np.stack([i % s, (i // s) % s, i // (s * s)], axis=1).astype(f)
+    rng.srand(1973)
+    u = rng.frand_array(3 * n).reshape(n, 3)  # x, y, z in that order, particle by particle
+    pos = np.empty((n, 4), dtype=f)
+    pos[:, :3] = (spacing * lattice + radius - f(1.0)) + (u * f(2.0) - f(1.0)) * jitter
+    pos[:, 3] = f(1.0)
+    return pos
+
+
+def random_positions(num_particles: int) -> np.ndarray:
+    """The sample's CONFIG_RANDOM: 2 * (frand() - 0.5) per axis, stream not reseeded."""
+    f = np.float32
+    u = rng.frand_array(3 * num_particles).reshape(num_particles, 3)
+    pos = np.empty((num_particles, 4), dtype=f)
+    pos[:, :3] = f(2.0) * (u - f(0.5))
+    pos[:, 3] = f(1.0)
+    return pos

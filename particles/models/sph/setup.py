@@ -1,0 +1,205 @@
+"""From an SPHScene to arrays and parameters: the thesis's hydrostatic initial state
+(eqs. 3.3-3.6), the particle lattice and walls, the grid, and SimParams."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...grid import MAX_GRID_CELLS
+from ...params import Float3, SimParams, Uint3
+from .scene import EOSES, KERNELS, PERIODIC_CELLS_Z, WALL, SPHScene, kernel_constant, state_dtype
+
+# -- the thesis's hydrostatic initial state (eqs. 3.3-3.6) ---------------------------
+def hydrostatic_depth(y: np.ndarray, y_top: float, dx: float) -> np.ndarray:
+    """dZ = y_top + dx/2 - y: the free surface lies half a spacing above the top layer."""
+    return y_top + 0.5 * dx - np.asarray(y, dtype=np.float64)
+
+
+def hydrostatic_pressure(depth, gamma_w: float) -> np.ndarray:
+    """(3.3) P = gamma dZ."""
+    return gamma_w * np.asarray(depth, dtype=np.float64)
+
+
+def hydrostatic_density(depth, scene: SPHScene) -> np.ndarray:
+    """(3.4-3.5) the density whose EOS pressure is gamma dZ: linear (rho = (gamma dZ +
+    Cs^2 rho_0) / Cs^2) or Tait's inverse."""
+    p = hydrostatic_pressure(depth, scene.gamma_w)
+    if scene.eos == "linear":
+        return (p + scene.c0 ** 2 * scene.rest_density) / scene.c0 ** 2
+    b = scene.c0 ** 2 * scene.rest_density / scene.tait_gamma
+    return scene.rest_density * (p / b + 1.0) ** (1.0 / scene.tait_gamma)
+
+
+def hydrostatic_mass(depth, scene: SPHScene) -> np.ndarray:
+    """(3.6) m = dx^d rho."""
+    return scene.dx ** scene.dim * hydrostatic_density(depth, scene)
+
+
+# -- particles -----------------------------------------------------------------
+@dataclass
+class Particles:
+    pos: np.ndarray      # (N, 4) state_dtype: float32, float64 for precision "float64"
+    vel: np.ndarray      # (N, 4) state_dtype
+    rho: np.ndarray      # (N,) state_dtype
+    mass: np.ndarray     # (N,) state_dtype
+    ptype: np.ndarray    # (N,) uint32: 0 fluid, 1 wall
+    layer: np.ndarray    # (N,) int32: fluid row from the top (0 = top), -1 for walls
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return len(self.rho)
+
+
+def _lattice(counts, dx, origin, dim):
+    axes = [origin[k] + (np.arange(counts[k]) + 0.5) * dx for k in range(dim)]
+    mesh = np.meshgrid(*axes, indexing="ij")
+    pts = np.stack([m.ravel() for m in mesh], axis=1)
+    if dim == 2:
+        pts = np.concatenate([pts, np.zeros((len(pts), 1))], axis=1)
+    return pts
+
+
+def _extrude_z(points: np.ndarray, layers: int, dx: float) -> np.ndarray:
+    """x-y points (z = 0) repeated on ``layers`` layers z = (k + 1/2) dx, z fastest."""
+    out = np.repeat(points, layers, axis=0)
+    out[:, 2] = np.tile((np.arange(layers) + 0.5) * dx, len(points))
+    return out
+
+
+def build_particles(scene: SPHScene) -> Particles:
+    """Fluid block at the tank's left end (or centred, for the thesis) and wall layers.
+    A periodic slab: the x-y lattices repeated on ``period_layers`` layers in z (the fluid
+    fills the period), walls around x and y only."""
+    d, dx = scene.dim, scene.dx
+    # the axes that have a size and walls: x, y in a periodic slab
+    dw = 2 if scene.periodic_z else d
+    counts = [int(round(scene.fluid_size[k] / dx)) for k in range(dw)]
+    if scene.periodic_z:
+        counts.append(scene.period_layers)
+    origin = [0.0] * 3
+    if scene.centre is not None:
+        origin = [scene.centre[k] - 0.5 * counts[k] * dx for k in range(3)]
+    fluid = _lattice(counts, dx, origin, d)
+    y_top = origin[1] + (counts[1] - 0.5) * dx
+    depth = hydrostatic_depth(fluid[:, 1], y_top, dx)
+    rho_f = hydrostatic_density(depth, scene)
+    mass_f = hydrostatic_mass(depth, scene)
+    layer_f = np.rint((y_top - fluid[:, 1]) / dx).astype(np.int32)
+    walls = np.zeros((0, 3))
+    if scene.wall_layers > 0 and scene.tank_size[0] > 0:
+        nl = scene.wall_layers
+        tc = [int(round(scene.tank_size[k] / dx)) for k in range(dw)]
+        outer = _lattice([c + 2 * nl for c in tc] + [1] * (3 - dw), dx,
+                         [-nl * dx] * dw + [0.0] * (3 - dw), dw)
+        inside = np.ones(len(outer), dtype=bool)
+        for k in range(dw):
+            inside &= outer[:, k] > 0.0
+            if k != 1:  # open top
+                inside &= outer[:, k] < tc[k] * dx
+        walls = outer[~inside]
+        if scene.periodic_z:
+            walls = _extrude_z(walls, scene.period_layers, dx)
+    n_f, n_w = len(fluid), len(walls)
+    real = state_dtype(scene)  # a float64 state starts from the float64 lattice, unrounded
+    pos = np.zeros((n_f + n_w, 4), dtype=real)
+    pos[:n_f, :3] = fluid
+    pos[n_f:, :3] = walls
+    pos[:, 3] = 1.0
+    rho = np.empty(n_f + n_w, dtype=real)
+    rho[:n_f] = rho_f
+    rho[n_f:] = scene.rest_density
+    mass = np.empty(n_f + n_w, dtype=real)
+    mass[:n_f] = mass_f
+    mass[n_f:] = scene.rest_density * dx ** d
+    ptype = np.zeros(n_f + n_w, dtype=np.uint32)
+    ptype[n_f:] = WALL
+    layer = np.full(n_f + n_w, -1, dtype=np.int32)
+    layer[:n_f] = layer_f
+    info = {"num_fluid": n_f, "num_wall": n_w, "counts": counts, "y_top": y_top,
+            "origin": origin, "period_z": scene.period_z}
+    return Particles(pos, np.zeros_like(pos), rho, mass, ptype, layer, info)
+
+
+def _pow2(k: int) -> int:
+    return 1 << max(0, int(k - 1).bit_length())
+
+
+def grid_for(scene: SPHScene, pos: np.ndarray):
+    """(worldOrigin, cellSize, gridSize): cells of the kernel support, power-of-two sides
+    covering the particles with room to move (a cell of margin, and the tank's height).
+    A periodic slab [0, P) in z: PERIODIC_CELLS_Z cells of P / 4 span it, so that the
+    hash's wrap in z is the periodic image."""
+    cell = scene.support
+    if scene.periodic_z:
+        # one cell size serves every axis (SPHSystem, the checks): P / 4 on all three,
+        # which is >= the support by the choice of nz, so one cell around still suffices
+        cell = scene.period_z / PERIODIC_CELLS_Z
+    lo = pos[:, :3].min(axis=0).astype(np.float64)
+    hi = pos[:, :3].max(axis=0).astype(np.float64)
+    if scene.tank_size[0] > 0:
+        hi[1] = max(hi[1], scene.tank_size[1] + scene.wall_layers * scene.dx)
+    origin = lo - cell
+    sides = []
+    for k in range(3):
+        if k == 2 and scene.dim == 2:
+            sides.append(1)
+            origin[2] = -0.5 * cell
+            continue
+        if k == 2 and scene.periodic_z:
+            sides.append(PERIODIC_CELLS_Z)
+            origin[2] = 0.0  # the lattices' layers lie at (k + 1/2) dx in [0, P)
+            continue
+        need = int(math.ceil((hi[k] + cell - origin[k]) / cell)) + 1
+        sides.append(max(4, _pow2(need)))
+    cells = sides[0] * sides[1] * sides[2]
+    if cells > MAX_GRID_CELLS:
+        raise ValueError(f"scene {scene.name!r} needs a grid of {sides} = {cells} cells; at most "
+                         f"{MAX_GRID_CELLS} are allowed: lower the resolution")
+    return origin, cell, tuple(sides)
+
+
+def sim_params(scene: SPHScene, n: int, origin, cell: float, sides) -> SimParams:
+    if not (isinstance(cell, (int, float)) and math.isfinite(cell)) or \
+            cell < scene.support * (1 - 1e-6):
+        raise ValueError(f"cell size must be at least the kernel support {scene.support:.6g} m "
+                         f"(the neighbour search looks one cell around), got {cell!r}")
+    for axis, side in zip("xyz", sides):
+        if isinstance(side, bool) or not isinstance(side, (int, np.integer)) or side < 1 or \
+                side & (side - 1):
+            raise ValueError(f"grid side {axis} must be a power of two >= 1 (the hash wraps "
+                             f"with & (side - 1)), got {side!r}")
+    p = SimParams.defaults(n, sides)
+    p.worldOrigin = Float3(*[float(v) for v in origin])
+    p.cellSize = Float3(cell, cell, cell)
+    p.gridSize = Uint3(*sides)
+    p.numCells = sides[0] * sides[1] * sides[2]
+    p.gravity = Float3(0.0, -scene.gravity, 0.0)
+    p.colliderRadius = 0.0
+    p.sphDim = scene.dim
+    p.sphKernel = KERNELS[scene.kernel]
+    p.sphEos = EOSES[scene.eos]
+    p.sphH = scene.h
+    p.sphSupport = scene.support
+    p.sphKernelConst = kernel_constant(scene.kernel, scene.dim, scene.h)
+    p.restDensity = scene.rest_density
+    p.soundSpeed = scene.c0
+    p.taitGamma = scene.tait_gamma
+    p.taitB = scene.c0 ** 2 * scene.rest_density / scene.tait_gamma
+    p.viscAlpha = scene.visc_alpha
+    p.deltaSPH = scene.delta_sph if scene.density_mode == "continuity" else 0.0
+    p.sphEta2 = 0.01 * scene.h ** 2
+    p.sphWallNoSlip = 1 if scene.wall_no_slip else 0
+    p.sphLaminarNu = scene.laminar_nu
+    if scene.periodic_z:
+        period = scene.period_z
+        # the kernels find the cells across the seam through the hash's wrap: the grid must
+        # span exactly one period in z, in at least 4 cells (-1, 0, +1 distinct)
+        if sides[2] < PERIODIC_CELLS_Z or abs(sides[2] * cell - period) > 1e-6 * period:
+            raise ValueError(f"a periodic slab needs grid side z >= {PERIODIC_CELLS_Z} with "
+                             f"side z x cell = the period {period:.6g} m; got side z "
+                             f"{sides[2]}, cell {cell:.6g} m")
+        p.sphPeriodZ = period
+    return p

@@ -1,0 +1,452 @@
+"""SPHSystem: one SPH scene's particles on a backend, stepped by its integrator."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ...backends import make_backend
+from ...backends.sph_clock import (CLOCK_DT, CLOCK_TIME, NO_PARTICLE, QUANTITIES,
+                                   Q_ACCELERATION, Q_DENSITY, STATUS_COUNT, STATUS_PARTICLE,
+                                   STATUS_QUANTITY, STATUS_STEP, VALUE_TIME, StepRecord, split)
+from ...grid import NeighbourGrid
+from ...params import SimParams, params_bytes, params_from_bytes
+from ..base import Model, ModelStateError, require_state
+from .flags import check_flags, model_flags
+from .scene import FLUID, OPT_IN_FLAGS, SPHScene, check_scene, state_dtype
+from .setup import build_particles, grid_for, sim_params
+
+# the host reads the step's record (clock and divergence checks) every this many steps:
+# a run that goes wrong stops at most CHECK_EVERY - 1 steps later, naming the step, the
+# particle and the value at which it went wrong
+CHECK_EVERY = 20
+
+
+def sph_model_bytes(real_bytes: int = 4) -> int:
+    """Device bytes per particle SPHSystem holds beside the grid's: 6 real4 (pos, vel, their
+    half-step copies, acc, acc_h), 11 reals (rho, mass, rho_h, drho, drho_h, the sorted
+    rho, mass and pressure, the two density sums, the static case's initial rho) and 2
+    uint32 (the type and its sorted copy)."""
+    return 6 * 4 * real_bytes + 11 * real_bytes + 2 * 4
+
+
+def sph_bytes_per_particle(real_bytes: int = 4) -> int:
+    """Device bytes per particle of SPHSystem and its grid with ``real_bytes``-byte reals (4,
+    or 8 for precision "float64"): 8 real4, 11 real and 6 uint32 arrays."""
+    return sph_model_bytes(real_bytes) + 2 * 4 * real_bytes + 4 * 4
+
+
+SPH_BYTES_PER_PARTICLE = sph_bytes_per_particle(4)  # float32 and mixed
+
+
+class SPHDivergence(RuntimeError):
+    """A run stopped because a particle's state left the allowed range."""
+
+    def __init__(self, step: int, index: int, quantity: str, value, message: str):
+        super().__init__(message)
+        self.step, self.index, self.quantity, self.value = step, index, quantity, value
+
+
+class SPHSystem(Model):
+    """Particles of one scene on a backend, stepped with the symplectic scheme or Verlet.
+
+    One symplectic step: evaluate [hash, sort, reorder, (density), EOS, wall pressures,
+    forces] at state n -> the time step -> predictor (half state) -> evaluate at the half
+    state -> corrector. One Verlet step: evaluate at state n -> the time step ->
+    sphVerletD (one evaluation per step instead of two). The time step is computed and
+    applied on the device (sphTimeStepD, the clock of ``record``), so a step reads
+    nothing back and, on the GPU, is replayed as one captured CUDA graph.
+
+    Each step also checks the state on the device (fluid densities in [0.5, 1.5] rho_0,
+    positions and velocities finite, fluid inside the grid; the CFL maxima finite) and
+    records the first failure; the host reads that record every ``check_every`` steps and
+    raises SPHDivergence with the step, the particle and the value that went wrong.
+    The state arrays are of dtype ``real``: float32, or float64 for precision "float64"
+    (PARTICLES_SPH_FLOAT64); host_state and checkpoints keep it.
+    """
+
+    kind = "sph"
+    color_fields = ("speed", "density", "pressure")
+    field_units = {"speed": "m/s", "density": "kg/m^3", "pressure": "Pa"}
+
+    def __init__(self, scene: SPHScene, backend: str = "auto", check_every: int = CHECK_EVERY,
+                 defines: dict | None = None, cuda_graph: bool = True):
+        check_scene(scene)
+        if defines is None:  # terms compiled only when a scene asks for them, the sums' type
+            defines = {k: v for k, v in model_flags(scene).items() if k in OPT_IN_FLAGS and v} \
+                or None
+        self.flags = check_flags(scene, defines)
+        self.scene = scene
+        self.real = state_dtype(scene)  # the flags agree (check_flags)
+        self.particles = build_particles(scene)
+        parts = self.particles
+        self.n = n = parts.n
+        self.origin, self.cell, self.sides = grid_for(scene, parts.pos)
+        self._backend, self.backend_note = make_backend(backend, defines)
+        real = self.real
+        self.grid = NeighbourGrid(self._backend, n, self.sides, real,
+                                  model_bytes=sph_model_bytes(np.dtype(real).itemsize),
+                                  what=f"scene {scene.name!r}: ", hint=": lower the resolution",
+                                  graph=cuda_graph and not scene.static)
+        if self.grid.note:
+            self.backend_note += "; " + self.grid.note
+        self.num_cells = self.grid.num_cells
+        self.sort = self.grid.sort if self._backend.name == "cuda" else "numpy"
+        b, xp = self._backend, self._backend.xp
+        self.params = sim_params(scene, n, self.origin, self.cell, self.sides)
+        b.set_parameters(self.params)
+        up = lambda a: xp.asarray(np.ascontiguousarray(a))  # noqa: E731
+        self.pos, self.vel = up(parts.pos), up(parts.vel)
+        self.rho, self.mass, self.ptype = up(parts.rho), up(parts.mass), up(parts.ptype)
+        self.pos_h, self.vel_h = xp.zeros_like(self.pos), xp.zeros_like(self.vel)
+        self.rho_h = xp.zeros_like(self.rho)
+        # the static case's volumes V_j = m_j / rho_j stay those of the initial state
+        self.rho_initial = self.rho.copy() if scene.static else None
+        self.acc, self.acc_h = xp.zeros_like(self.pos), xp.zeros_like(self.pos)
+        self.drho, self.drho_h = xp.zeros_like(self.rho), xp.zeros_like(self.rho)
+        self.sorted_rho, self.sorted_mass = b.empty(n, real), b.empty(n, real)
+        self.sorted_press = b.empty(n, real)
+        self.sorted_type = b.empty(n, np.uint32)
+        self.densidad, self.kernel_sum = b.empty(n, real), b.empty(n, real)
+        self._fluid = xp.asarray(parts.ptype == FLUID)
+        self.max_bits = xp.zeros(2, dtype=np.uint64 if real is np.float64 else np.uint32)
+        self.record = StepRecord(xp)
+        self.steps = 0
+        self._known = (0, 0.0, 0.0)  # (steps, time, last dt) as last read from the record
+        self.check_every = int(check_every)
+        # the grid's bounds for the check (a periodic z cannot leave: wrapped each step)
+        hi = np.array(self.origin) + np.array(self.sides) * self.cell
+        self._check_axes = 2 if scene.periodic_z else 3
+        self._grid_lo = tuple(np.asarray(self.origin, dtype=real).tolist())
+        self._grid_hi = tuple(hi.astype(real).tolist())
+    # -- description --------------------------------------------------------------------
+    @property
+    def num_particles(self) -> int:
+        return self.n
+
+    def device_arrays(self) -> list:
+        own = [self.pos, self.vel, self.rho, self.mass, self.ptype, self.pos_h, self.vel_h,
+               self.rho_h, self.acc, self.acc_h, self.drho, self.drho_h, self.sorted_rho,
+               self.sorted_mass, self.sorted_press, self.sorted_type, self.densidad,
+               self.kernel_sum, self._fluid, self.max_bits, self.record.buffer]
+        return own + ([self.rho_initial] if self.rho_initial is not None else []) + \
+            self.grid.arrays()
+
+    @property
+    def cell_start(self):
+        return self.grid.cell_start
+
+    @property
+    def cell_end(self):
+        return self.grid.cell_end
+
+    @property
+    def sorted_pos(self):
+        return self.grid.sorted_pos
+
+    @property
+    def sorted_vel(self):
+        return self.grid.sorted_vel
+
+    @property
+    def bytes_per_particle(self) -> int:
+        """Device bytes per particle of this system's arrays (8-byte reals for float64)."""
+        return sph_bytes_per_particle(np.dtype(self.real).itemsize)
+
+    # -- pieces ------------------------------------------------------------------
+    def neighbours(self, pos, vel, rho) -> None:
+        """The grid's search (hash, sort, reorder pos and vel), then rho, masses and types
+        reordered with them."""
+        index = self.grid.update(pos, vel)
+        self._backend.sph_reorder(self.sorted_rho, self.sorted_mass, self.sorted_type, index,
+                                  rho, self.mass, self.ptype, self.n)
+
+    def density_summation(self):
+        """Densidad_updateD on the current neighbour lists: (sum m W, sum V W), unsorted."""
+        g = self.grid
+        self._backend.sph_density(self.densidad, self.kernel_sum, g.sorted_pos,
+                                  self.sorted_mass, self.sorted_rho, g.sorted_index,
+                                  g.cell_start, g.cell_end, self.n)
+        return self.densidad, self.kernel_sum
+
+    def evaluate(self, pos, vel, rho, acc, drho) -> None:
+        """Derivatives (acc, drho) of the state (pos, vel, rho)."""
+        b, n, g = self._backend, self.n, self.grid
+        self.neighbours(pos, vel, rho)
+        if self.scene.density_mode == "summation":
+            # plain summation rho_i = sum_j m_j W_ij: it answers compression. (The Shepard
+            # ratio sum m W / sum (m/rho) W that the static thesis case prints is a
+            # weighted mean of the current densities, a fixed point that never changes.)
+            dens, _ = self.density_summation()
+            b.sph_summation(rho, dens, self.ptype, n)
+            b.sph_reorder(self.sorted_rho, self.sorted_mass, self.sorted_type, g.sorted_index,
+                          rho, self.mass, self.ptype, n)
+        b.sph_eos(self.sorted_press, self.sorted_rho, n)
+        if self.flags["PARTICLES_SPH_WALLS"]:
+            b.sph_wall_pressure(self.sorted_press, self.sorted_rho, g.sorted_vel, g.sorted_pos,
+                                self.sorted_type, g.cell_start, g.cell_end, n)
+        b.sph_forces(acc, drho, g.sorted_pos, g.sorted_vel, self.sorted_rho, self.sorted_press,
+                     self.sorted_mass, self.sorted_type, g.sorted_index, g.cell_start,
+                     g.cell_end, n)
+
+    def _time_step_args(self) -> tuple:
+        """sphTimeStepD's scalars: h, c0, CFL, the laminar limit, the fixed step (0: CFL),
+        the settling phase's length and time constant, Verlet's N_s."""
+        s = self.scene
+        fixed = s.fixed_dt if s.fixed_dt is not None else (s.stable_dt() if s.static else 0.0)
+        return (s.h, s.c0, s.cfl, s.viscous_dt(), fixed, s.settle_time,
+                s.settle_tau if s.settle_tau > 0 else 1.0, s.corrective_every)
+
+    def _time_step(self, acc, args: tuple) -> None:
+        """sphMaxAccelerationD (unless the step is fixed), then sphTimeStepD: dt on the
+        device, the clock moved on."""
+        b, r = self._backend, self.record
+        if not args[4] > 0:
+            self.max_bits.fill(0)
+            b.sph_max_acceleration(self.max_bits, acc, self.n)
+        b.sph_time_step(r.clock, self.max_bits, r.status, r.status_value, *args)
+
+    def _check_state(self) -> None:
+        """sphCheckD and sphCheckRecordD on the state after the step."""
+        b, r, rho0 = self._backend, self.record, self.scene.rest_density
+        b.sph_check(r.status, r.clock, self.pos, self.vel, self.rho, self.ptype, 0.5 * rho0,
+                    1.5 * rho0, self._grid_lo, self._grid_hi, self._check_axes, self.n)
+        b.sph_check_record(r.status, r.status_value, r.clock, self.pos, self.vel, self.rho)
+
+    def _launch_step(self, args: tuple) -> None:
+        """One step of the scene's integrator, every launch queued, nothing read back."""
+        b, n, clock = self._backend, self.n, self.record.clock
+        self.evaluate(self.pos, self.vel, self.rho, self.acc, self.drho)
+        self._time_step(self.acc, args)
+        if self.scene.integrator == "verlet":
+            # vel_h, rho_h hold v^{n-1}, rho^{n-1}; the first step and every N_s-th are the
+            # first-order corrective step (so no v^{-1} is needed)
+            b.sph_verlet(self.pos, self.vel, self.rho, self.vel_h, self.rho_h, self.acc,
+                         self.drho, self.ptype, clock, n)
+        else:
+            b.sph_predictor(self.pos_h, self.vel_h, self.rho_h, self.pos, self.vel, self.rho,
+                            self.acc, self.drho, self.ptype, clock, n)
+            self.evaluate(self.pos_h, self.vel_h, self.rho_h, self.acc_h, self.drho_h)
+            b.sph_corrector(self.pos, self.vel, self.rho, self.rho_h, self.acc_h, self.drho_h,
+                            self.ptype, clock, n)
+        if self.scene.settle_time > 0:  # relaxation: damp the velocities (walls are 0)
+            b.sph_settle(self.vel, clock, n)
+        self._check_state()
+
+    def _launch_static_step(self, args: tuple) -> None:
+        """The thesis's static evaluation: Densidad_updateD on the unmoved particles,
+        Shepard-normalised with the initial volumes (as ``particles validate thesis``);
+        the clock advances by the scene's step."""
+        xp = self._backend.xp
+        self.neighbours(self.pos, self.vel, self.rho_initial)
+        dens, ksum = self.density_summation()
+        self.rho[...] = xp.where(self._fluid, dens / ksum, self.rho_initial)
+        self._time_step(self.acc, args)
+
+    # -- the model protocol (models/base.py) -----------------------------------------------
+    def advance(self, count: int = 1) -> None:
+        """``count`` steps queued on the backend; the record is read every check_every
+        steps (and SPHDivergence raised for a step that went wrong)."""
+        launch = self._launch_static_step if self.scene.static else self._launch_step
+        args = self._time_step_args()  # what a captured step bakes in: its key
+        for _ in range(int(count)):
+            self.grid.capture.run(args, lambda: launch(args))
+            self.steps += 1
+            if self.check_every and self.steps % self.check_every == 0:
+                self.check()
+
+    def step_launches(self) -> None:
+        """One step kernel by kernel (never a graph; kernel timing), the record unread."""
+        (self._launch_static_step if self.scene.static else self._launch_step)(
+            self._time_step_args())
+        self.steps += 1
+
+    def step(self) -> float:
+        """One step; returns its dt (a read of the record: use ``advance`` for speed)."""
+        self.advance(1)
+        return self.last_dt
+
+    def check(self) -> None:
+        """Read the step's record: the clock, and SPHDivergence if a step went wrong."""
+        host = self._backend.to_host(self.record.buffer)
+        clock, value, status = split(host)
+        self._known = (self.steps, float(clock[CLOCK_TIME]), float(clock[CLOCK_DT]))
+        failed_at = int(status[STATUS_STEP])
+        if failed_at:
+            raise self._divergence(failed_at, status, value)
+
+    def _divergence(self, step: int, status, value) -> SPHDivergence:
+        q = int(status[STATUS_QUANTITY])
+        name = QUANTITIES[q]
+        if q == Q_ACCELERATION:
+            return SPHDivergence(step, -1, name, float(value[0]),
+                                 f"SPH run diverged at step {step}: non-finite acceleration "
+                                 f"(max |a|^2 = {float(value[0])})")
+        i = int(status[STATUS_PARTICLE])
+        count = int(status[STATUS_COUNT + q])
+        lo, hi = 0.5 * self.scene.rest_density, 1.5 * self.scene.rest_density
+        if q == Q_DENSITY:
+            shown = f"{float(value[0]):.6g} kg/m^3 (allowed [{lo:g}, {hi:g}])"
+            found = self.real(value[0])
+        else:
+            shown = "(" + ", ".join(f"{float(c):.6g}" for c in value[:3]) + ")"
+            found = np.asarray(value[:3], dtype=self.real)
+        return SPHDivergence(step, i if i != NO_PARTICLE else -1, name, found,
+                             f"SPH run diverged at step {step} (t = {float(value[VALUE_TIME]):.6g}"
+                             f" s): particle {i} has {name} {shown}; {count} particles out of "
+                             f"range")
+
+    def _clock(self) -> tuple[int, float, float]:
+        if self._known[0] != self.steps:
+            self.check()
+        return self._known
+
+    @property
+    def time(self) -> float:
+        """Simulated time (s) after the steps done (a read of the record when it moved)."""
+        return self._clock()[1]
+
+    @property
+    def last_dt(self) -> float:
+        return self._clock()[2]
+
+    def max_dt(self) -> float:
+        """No step is longer: CFL h / c0 (the sound-speed limit at rest), the laminar limit,
+        or the scene's fixed step."""
+        s = self.scene
+        if s.fixed_dt is not None:
+            return float(s.fixed_dt)
+        if s.static:
+            return s.stable_dt()
+        return min(s.cfl * (s.h / s.c0), s.viscous_dt())
+
+    def run(self, t_end: float, callback=None, every: float | None = None,
+            max_steps: int = 10_000_000) -> None:
+        """Step until time t_end; ``callback(self)`` at t = 0 and every ``every`` seconds.
+        Between callbacks it advances as far as surely ends before the next one, reading
+        the clock only then."""
+        next_t = 0.0
+        if callback is not None:
+            callback(self)
+            next_t = every if every else math.inf
+        time = self.time
+        while time < t_end - 1e-12 and self.steps < max_steps:
+            target = min(t_end, next_t) if callback is not None else t_end
+            self.advance(min(self.safe_steps(target - time), max_steps - self.steps))
+            time = self.time
+            if callback is not None and time >= next_t - 1e-12:
+                callback(self)
+                next_t += every
+
+    def fields(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(points (N, 3), {velocity, density, pressure, type}) on the host, in the state's
+        dtype (float64 for precision "float64")."""
+        st = self.host_state()
+        return st["pos"][:, :3].copy(), {
+            "velocity": st["vel"][:, :3].copy(), "density": st["rho"].copy(),
+            "pressure": np.asarray(st["press"], dtype=st["rho"].dtype),
+            "type": np.asarray(st["type"], dtype=np.int32)}
+
+    def diagnostic_masses(self, data):
+        return np.asarray(self.particles.mass, dtype=np.float64), data["type"] == FLUID
+
+    def lost(self, points: np.ndarray) -> int:
+        """Fluid particles outside the grid or whose position is not finite."""
+        finite = np.isfinite(points).all(axis=1)
+        lo = np.asarray(self.origin, dtype=np.float64)
+        hi = lo + np.asarray(self.sides, dtype=np.float64) * self.cell
+        fluid = np.asarray(self.particles.ptype) == FLUID
+        inside = ((points >= lo) & (points <= hi)).all(axis=1)
+        return int((fluid & ~(finite & inside)).sum())
+
+    def state(self) -> dict[str, np.ndarray]:
+        b = self._backend
+        out = {"position": b.to_host(self.pos), "velocity": b.to_host(self.vel),
+               "density": b.to_host(self.rho), "mass": b.to_host(self.mass),
+               "ptype": b.to_host(self.ptype), "params": params_bytes(self.params),
+               "steps": np.array(self.steps, dtype=np.int64),
+               "time": np.array(self.time, dtype=np.float64),
+               "last_dt": np.array(self.last_dt, dtype=np.float64)}
+        if self.scene.integrator == "verlet":  # v^{n-1}, rho^{n-1} of the two-step update
+            out.update(velocity_prev=b.to_host(self.vel_h), density_prev=b.to_host(self.rho_h))
+        return out
+
+    def load(self, state: dict) -> None:
+        xp = self._backend.xp
+        arrays = [("pos", "position"), ("vel", "velocity"), ("rho", "density"),
+                  ("mass", "mass"), ("ptype", "ptype")]
+        if self.scene.integrator == "verlet":
+            arrays += [("vel_h", "velocity_prev"), ("rho_h", "density_prev")]
+        values = {name: require_state(state, key, getattr(self, name), "checkpoint")
+                  for name, key in arrays}  # all checked before any is written
+        for name, value in values.items():  # stored bits, restored as they are
+            getattr(self, name)[...] = xp.asarray(value)
+        try:
+            self.params = params_from_bytes(state["params"])
+        except KeyError:
+            raise ModelStateError("checkpoint has no 'params' array") from None
+        self._backend.set_parameters(self.params)
+        self.steps = int(state["steps"])
+        time, dt = float(state["time"]), float(state["last_dt"])
+        self.record.reset(time, self.steps, dt)
+        self._known = (self.steps, time, dt)
+
+    # -- host views -------------------------------------------------------------
+    def xp_array(self, a) -> object:
+        """An array of the backend in the state's dtype (device memory on the GPU)."""
+        return self._backend.xp.asarray(np.ascontiguousarray(a, dtype=self.real))
+
+    def host_state(self) -> dict:
+        """Host copies of the state in its own dtype (float64 for precision "float64"):
+        pos, vel, rho, press (the EOS of rho, in the same precision), type, layer."""
+        b = self._backend
+        rho = b.to_host(self.rho)
+        press = _host_pressure(self.params, rho)
+        return {"pos": b.to_host(self.pos), "vel": b.to_host(self.vel), "rho": rho,
+                "press": press, "type": self.particles.ptype, "layer": self.particles.layer}
+
+    def positions(self) -> np.ndarray:
+        """(N, 4) float32 positions in metres, w = 1 (what OpenGL draws)."""
+        pos = self._backend.to_host(self.pos)
+        out = np.ones((len(pos), 4), dtype=np.float32)
+        out[:, :3] = pos[:, :3]
+        return out
+
+    def velocities(self) -> np.ndarray:
+        return self._backend.to_host(self.vel).astype(np.float32)
+
+    def extent(self) -> tuple[np.ndarray, np.ndarray]:
+        """The box the views fit: the particles' initial bounds (fluid and walls), widened
+        by a tenth so that the scene fills nine tenths of the view."""
+        pos = self.particles.pos[:, :3].astype(np.float64)
+        lo, hi = pos.min(axis=0), pos.max(axis=0)
+        centre, half = 0.5 * (lo + hi), 0.5 * float((hi - lo).max()) / 0.9
+        return centre - half, centre + half
+
+    @property
+    def particle_radius(self) -> float:
+        return 0.5 * self.scene.dx
+
+    def field_values(self, name: str) -> np.ndarray:
+        """Speed, density or pressure per particle; NaN for walls (drawn grey)."""
+        values = super().field_values(name)
+        return np.where(np.asarray(self.particles.ptype) == FLUID, values, np.nan)
+
+    def reset(self, _config: str = "grid") -> None:
+        """Keys 1 and 2: the scene's initial state again."""
+        xp = self._backend.xp
+        parts = self.particles
+        for name in ("pos", "vel", "rho"):
+            getattr(self, name)[...] = xp.asarray(getattr(parts, name))
+        for name in ("pos_h", "vel_h", "rho_h", "acc", "acc_h", "drho", "drho_h"):
+            getattr(self, name)[...] = 0
+        self.steps = 0
+        self.record.reset()
+        self._known = (0, 0.0, 0.0)
+
+
+def _host_pressure(params: SimParams, rho: np.ndarray) -> np.ndarray:
+    from ...backends.reference import ReferenceBackend
+    ref = ReferenceBackend({"PARTICLES_SPH_FLOAT64": int(rho.dtype == np.float64)})
+    ref.set_parameters(params)
+    return ref.sph_pressure(rho)

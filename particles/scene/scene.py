@@ -1,0 +1,193 @@
+"""Scene: a validated scene file, what to build, how to step it, what to write; and how it
+becomes its model (``create_model``), the DEM blocks written in order."""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import rng
+from ..models.dem import CONFIGS, ParticleSystem, grid_positions, random_positions
+from ..models.sph import SPHScene, SPHSystem, model_flags
+from .tables import SceneError, check_count, check_grid
+
+
+# -- what a scene holds ----------------------------------------------------------------
+@dataclass(frozen=True)
+class Block:
+    """One particle block. ``start`` is its first particle slot; ``count`` how many."""
+    type: str
+    start: int
+    count: int
+    velocity: tuple = (0.0, 0.0, 0.0)
+    # box: lo, hi, spacing, jitter; sphere: centre, r (diameters), spacing
+    lo: tuple = ()
+    hi: tuple = ()
+    centre: tuple = ()
+    r: int = 0
+    spacing: float = 0.0
+    jitter: float = 0.01
+
+
+@dataclass(frozen=True)
+class DEMPhysics:
+    """The sample's constants (SimParams) and which terms exist."""
+    spring: float = 0.5
+    damping: float = 0.02
+    shear: float = 0.1
+    attraction: float = 0.0
+    global_damping: float = 1.0
+    gravity: tuple = (0.0, -0.0003, 0.0)
+    boundary_damping: float = -0.5
+    collider: bool = True
+    collider_pos: tuple = (-1.2, -0.8, 0.8)
+    collider_radius: float = 0.2
+    integrator: str = "euler"
+    precision: str = "float32"
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene: what to build, how to step it, what to write."""
+    name: str
+    description: str
+    model: str                       # one of MODELS: "dem" or "sph"
+    source: str                      # the file it came from ("built-in default.toml", a path)
+    text: str                        # the file's text (checkpoints carry its hash)
+    num_particles: int
+    timestep: float                  # DEM: the step; SPH: the fixed step, or 0 for CFL
+    steps: int                       # default run length (steps), 0: use t_end
+    t_end: float                     # default run length (simulated time), 0: use steps
+    output_every: int
+    checkpoint_every: int
+    grid_size: tuple = (64, 64, 64)
+    particle_radius: float = 1.0 / 64.0
+    iterations: int = 1
+    blocks: tuple = ()
+    dem: DEMPhysics | None = None
+    sph: SPHScene | None = None
+    overrides: tuple = ()            # (key, value) pairs applied after loading (-n, --grid)
+    seed: int = 1973                 # srand(seed) before the blocks are written
+
+    @property
+    def fingerprint(self) -> str:
+        """The scene's identity for checkpoints: hash of its text and overrides."""
+        h = hashlib.sha256(self.text.encode())
+        h.update(repr(self.overrides).encode())
+        return h.hexdigest()[:16]
+
+    def model_flags(self) -> dict[str, int]:
+        """The -D options this scene's kernels are built with (backends/flags.py)."""
+        if self.model == "dem":
+            return {"PARTICLES_COLLIDER": int(self.dem.collider), "PARTICLES_SPH": 0}
+        return model_flags(self.sph)
+
+    def with_overrides(self, num_particles: int | None = None, grid_size=None) -> Scene:
+        """The sample's -n and -grid on a scene of one grid or random block."""
+        changes, overrides = {}, list(self.overrides)
+        if num_particles is not None:
+            whole = self.model == "dem" and all(
+                b.type in CONFIGS and b.start == 0 for b in self.blocks)
+            if not whole:
+                raise SceneError(f"{self.source}: -n applies to a DEM scene of one grid or "
+                                 f"random block (or such blocks over each other); scene "
+                                 f"{self.name!r} has other blocks")
+            count = check_count(num_particles, f"{self.source}: -n")
+            changes["blocks"] = tuple(dataclasses.replace(b, count=count) for b in self.blocks)
+            changes["num_particles"] = count
+            overrides.append(("num_particles", count))
+        if grid_size is not None:
+            if self.model != "dem":
+                raise SceneError(f"{self.source}: --grid applies to DEM scenes; an SPH scene's "
+                                 f"grid follows its kernel support")
+            changes["grid_size"] = check_grid(grid_size, f"{self.source}: --grid")
+            overrides.append(("grid_size", changes["grid_size"]))
+        if not changes:
+            return self
+        return dataclasses.replace(self, overrides=tuple(overrides), **changes)
+
+    def summary(self) -> str:
+        """One line for `particles scenes`."""
+        return f"{self.name:<13} {self.model.upper():<4} {self.num_particles:>8} particles  " \
+               f"{self.description}"
+
+    # -- building ---------------------------------------------------------------
+    def create_model(self, backend: str = "auto", cuda_graph: bool = True, **options):
+        """The scene's model in its initial state (models/base.py): a ParticleSystem for
+        DEM, an SPHSystem for SPH. ``options`` go to the model (e.g. DEM's sort)."""
+        return MODEL_BUILDERS[self.model](self, backend, cuda_graph, **options)
+
+    def initial_state(self, system) -> None:
+        """Write the blocks into a DEM system, in order (later blocks overwrite slots)."""
+        rng.srand(self.seed)  # a known stream for random and box blocks (grid reseeds itself)
+        for b in self.blocks:
+            if b.type == "sphere":
+                system.add_sphere(b.start, (*b.centre, 1.0), (*b.velocity, 0.0), b.r, b.spacing)
+                continue
+            if b.type == "grid":
+                pos = grid_positions(b.count, system.params.particleRadius)
+            elif b.type == "random":
+                pos = random_positions(b.count)
+            else:
+                pos = box_positions(b, system.params.particleRadius)
+            vel = np.zeros((b.count, 4), dtype=np.float32)
+            vel[:, :3] = b.velocity
+            system.set_array("position", pos, b.start)
+            system.set_array("velocity", vel, b.start)
+
+
+def box_lattice(lo, hi, spacing: float, radius: float) -> np.ndarray:
+    """Centres (k, 3) float32 of a lattice filling [lo, hi] (a radius from each face), x inner."""
+    f = np.float32
+    axes = []
+    for a, b in zip(lo, hi):
+        n = math.floor((b - a - 2.0 * radius) / spacing + 1e-6) + 1
+        axes.append(f(a) + f(radius) + f(spacing) * np.arange(max(n, 0), dtype=f))
+    zz, yy, xx = np.meshgrid(axes[2], axes[1], axes[0], indexing="ij")
+    return np.stack([xx.ravel(), yy.ravel(), zz.ravel()], axis=1).astype(f)
+
+
+def box_positions(block: Block, particle_radius: float) -> np.ndarray:
+    """A box block's rows (count, 4): the lattice, jittered with frand() as the sample's grid."""
+    f = np.float32
+    pts = box_lattice(block.lo, block.hi, block.spacing, particle_radius)[:block.count]
+    u = rng.frand_array(3 * len(pts)).reshape(len(pts), 3)
+    jitter = f(particle_radius) * f(block.jitter)
+    pos = np.empty((len(pts), 4), dtype=f)
+    pos[:, :3] = pts + (u * f(2.0) - f(1.0)) * jitter
+    pos[:, 3] = f(1.0)
+    return pos
+
+
+def _build_dem(scene: Scene, backend: str, cuda_graph: bool, **options) -> ParticleSystem:
+    d = scene.dem
+    system = ParticleSystem(scene.num_particles, scene.grid_size, backend=backend,
+                            particle_radius=scene.particle_radius, cuda_graph=cuda_graph,
+                            defines=scene.model_flags(), **options)
+    system.set_collide_spring(d.spring)
+    system.set_collide_damping(d.damping)
+    system.set_collide_shear(d.shear)
+    system.set_collide_attraction(d.attraction)
+    system.set_damping(d.global_damping)
+    system.set_gravity(d.gravity)
+    system.set_boundary_damping(d.boundary_damping)
+    system.set_collider_pos(d.collider_pos)
+    system.set_collider_radius(d.collider_radius if d.collider else 0.0)
+    if not d.collider:
+        system.collider = None
+    system.set_iterations(scene.iterations)
+    system.timestep = scene.timestep
+    scene.initial_state(system)
+    return system
+
+
+def _build_sph(scene: Scene, backend: str, cuda_graph: bool, **options) -> SPHSystem:
+    return SPHSystem(scene.sph, backend, defines=scene.model_flags(), cuda_graph=cuda_graph,
+                     **options)
+
+
+MODEL_BUILDERS = {"dem": _build_dem, "sph": _build_sph}
+MODELS = tuple(MODEL_BUILDERS)  # [scene] model
