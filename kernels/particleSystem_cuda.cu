@@ -1,20 +1,20 @@
-// The one translation unit that cupy.RawModule compiles (particles/backends/cuda.py).
-// The kernels keep the sample's names and are extern "C" so that the host finds
-// them unmangled: integrateD, calcHashD, reorderDataAndFindCellStartD, collideD,
-// integrateAndHashD (the first two fused), the radix sort's radixSortHistogramD,
-// radixSortScanD, radixSortScatterD, its one-block form radixSortBlockD, and
-// gatherSortedValuesD (cupy's sort path).
+// The one translation unit that cupy.RawModule compiles (particles/backends/cuda/modules.py;
+// particles/backends/cuda_source.py expands the includes). The kernels keep the sample's
+// names and are extern "C" so that the host finds them unmangled: integrateD, calcHashD,
+// reorderDataAndFindCellStartD, collideD, integrateAndHashD (the first two fused), the
+// radix sort's radixSortHistogramD, radixSortScanD, radixSortScatterD, its one-block form
+// radixSortBlockD, and gatherSortedValuesD (cupy's sort path); with PARTICLES_SPH the SPH
+// kernels of sph_kernels.cuh (one evaluation) and sph_step.cuh (the clock, the
+// integrators, the checks).
 //
-// Model flag PARTICLES_SPH: 1 (default) compiles the SPH kernels in; 0 (DEM
-// scenes) leaves sph_kernel_impl.cuh out, so the module holds the sample's code only.
-#ifndef PARTICLES_SPH
-#define PARTICLES_SPH 1
-#endif
+// The model flags and their defaults: model_flags.cuh, included first.
+#include "model_flags.cuh"
 #include "particles_kernel_impl.cuh"
 #include "radixsort.cuh"
 #include "radixsort_block.cuh"
 #if PARTICLES_SPH
-#include "sph_kernel_impl.cuh"
+#include "sph_kernels.cuh"
+#include "sph_step.cuh"
 #endif
 
 // sizeof(SimParams), then the byte offset of every field in declaration order:

@@ -33,7 +33,7 @@ struct SimParams {
     float attraction;
     float boundaryDamping;
 
-    // ---- SPH (SI units; used only by sph_kernel_impl.cuh) ----
+    // ---- SPH (SI units; used only by the SPH headers, sph_*.cuh) ----
     uint sphDim;           // 2 (x-y plane, z = 0) or 3
     uint sphKernel;        // 0 Lucy quartic (thesis), 1 cubic spline, 2 Wendland C2
     uint sphEos;           // 0 linear (thesis 2.8), 1 Tait

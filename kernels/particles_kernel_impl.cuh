@@ -1,41 +1,14 @@
 // Device code of the uniform-grid particle system (the CUDA Particles sample):
 // integrate, grid hashing, reorder/cell start, and DEM collisions; plus
-// integrateAndHashD, integrate and hash fused into one pass.
-//
-// Model flags (RawModule -D options chosen by the scene, particles/scene.py):
-//   PARTICLES_COLLIDER  1 (default): collideD adds the collider sphere's force;
-//                       0: the term is not compiled in.
-//   PARTICLES_SPH_FLOAT64  0 (default): real = float; 1 (SPH scenes of precision
-//                       "float64"): real = double, so calcHashD and
-//                       reorderDataAndFindCellStartD, which the SPH step launches, read and
-//                       write double positions (the DEM kernels stay float)
+// integrateAndHashD, integrate and hash fused into one pass. The model flags it reads
+// (PARTICLES_COLLIDER, PARTICLES_SPH_FLOAT64) and their defaults: model_flags.cuh.
 #ifndef PARTICLES_KERNEL_IMPL_CUH
 #define PARTICLES_KERNEL_IMPL_CUH
 
-#ifndef PARTICLES_COLLIDER
-#define PARTICLES_COLLIDER 1
-#endif
-#ifndef PARTICLES_SPH_FLOAT64
-#define PARTICLES_SPH_FLOAT64 0
-#endif
-
+#include "model_flags.cuh"
 #include "particles_kernel.cuh"
 #include "vector_math.cuh"
-
-// the SPH state's scalar and vectors (SimParams stays float: parameters are float constants)
-#if PARTICLES_SPH_FLOAT64
-typedef double real;
-typedef double3 real3;
-typedef dvec4 real4;
-#define make_real3 make_double3
-#define make_real4 make_dvec4
-#else
-typedef float real;
-typedef float3 real3;
-typedef float4 real4;
-#define make_real3 make_float3
-#define make_real4 make_float4
-#endif
+#include "real.cuh"
 
 // simulation parameters in constant memory (uploaded with RawModule.get_global)
 __constant__ SimParams cudaParams;
@@ -82,37 +55,8 @@ extern "C" __global__ void integrateD(float4 *pos, float4 *vel, float deltaTime,
     integrateStored(pos, vel, index, deltaTime);
 }
 
-// calculate position in uniform grid (float -> int saturates, NaN gives 0)
-__device__ int3 calcGridPos(float3 p)
-{
-    int3 gridPos;
-    gridPos.x = (int)floorf((p.x - cudaParams.worldOrigin.x) / cudaParams.cellSize.x);
-    gridPos.y = (int)floorf((p.y - cudaParams.worldOrigin.y) / cudaParams.cellSize.y);
-    gridPos.z = (int)floorf((p.z - cudaParams.worldOrigin.z) / cudaParams.cellSize.z);
-    return gridPos;
-}
-
-#if PARTICLES_SPH_FLOAT64
-// the same in double for a double state (origin and cell size converted exactly)
-__device__ int3 calcGridPos(double3 p)
-{
-    int3 gridPos;
-    gridPos.x = (int)floor((p.x - cudaParams.worldOrigin.x) / cudaParams.cellSize.x);
-    gridPos.y = (int)floor((p.y - cudaParams.worldOrigin.y) / cudaParams.cellSize.y);
-    gridPos.z = (int)floor((p.z - cudaParams.worldOrigin.z) / cudaParams.cellSize.z);
-    return gridPos;
-}
-#endif
-
-// calculate address in grid from position; wraps, so grid sides are powers of two
-__device__ uint calcGridHash(int3 gridPos)
-{
-    uint x = (uint)gridPos.x & (cudaParams.gridSize.x - 1);
-    uint y = (uint)gridPos.y & (cudaParams.gridSize.y - 1);
-    uint z = (uint)gridPos.z & (cudaParams.gridSize.z - 1);
-    return __umul24(__umul24(z, cudaParams.gridSize.y), cudaParams.gridSize.x) +
-           __umul24(y, cudaParams.gridSize.x) + x;
-}
+// calcGridPos, calcGridHash and the neighbour loop, which read cudaParams
+#include "neighbours.cuh"
 
 // calculate grid hash value for each particle
 extern "C" __global__ void calcHashD(uint *gridParticleHash,   // output
@@ -132,7 +76,7 @@ extern "C" __global__ void calcHashD(uint *gridParticleHash,   // output
 // integrateD then calcHashD in one pass (the same arithmetic, so the same bits):
 // the new position is hashed from registers instead of being read back, which
 // saves a read of pos and a launch. Its reference twin is integrate_system
-// followed by calc_hash (particles/backends/reference.py).
+// followed by calc_hash (particles/backends/reference/dem.py).
 extern "C" __global__ void integrateAndHashD(float4 *pos, float4 *vel,
                                              uint *gridParticleHash,   // output
                                              uint *gridParticleIndex,  // output
@@ -206,24 +150,17 @@ __device__ float3 collideSpheres(float3 posA, float3 posB, float3 velA, float3 v
     return force;
 }
 
-// collide a particle against all other particles in a given cell
-__device__ float3 collideCell(int3 gridPos, uint index, float3 pos, float3 vel,
-                              const float4 *oldPos, const float4 *oldVel,
-                              const uint *cellStart, const uint *cellEnd)
+// collide a particle against all other particles of one cell (sorted indices [start, end))
+__device__ float3 collideCell(uint start, uint end, uint index, float3 pos, float3 vel,
+                              const float4 *oldPos, const float4 *oldVel)
 {
-    uint gridHash = calcGridHash(gridPos);
-    uint startIndex = cellStart[gridHash];
-
     float3 force = make_float3(0.0f);
-    if (startIndex != 0xffffffff) {  // cell is not empty
-        uint endIndex = cellEnd[gridHash];
-        for (uint j = startIndex; j < endIndex; j++) {
-            if (j != index) {
-                float3 pos2 = make_float3(oldPos[j]);
-                float3 vel2 = make_float3(oldVel[j]);
-                force += collideSpheres(pos, pos2, vel, vel2, cudaParams.particleRadius,
-                                        cudaParams.particleRadius, cudaParams.attraction);
-            }
+    for (uint j = start; j < end; j++) {
+        if (j != index) {
+            float3 pos2 = make_float3(oldPos[j]);
+            float3 vel2 = make_float3(oldVel[j]);
+            force += collideSpheres(pos, pos2, vel, vel2, cudaParams.particleRadius,
+                                    cudaParams.particleRadius, cudaParams.attraction);
         }
     }
     return force;
@@ -242,15 +179,12 @@ extern "C" __global__ void collideD(float4 *newVel,                 // output: u
     float3 vel = make_float3(oldVel[index]);
     int3 gridPos = calcGridPos(pos);
 
+    // each of the 27 cells' forces summed on its own, then added to the total: the
+    // sample's order of additions, which the reference's collide repeats
     float3 force = make_float3(0.0f);
-    for (int z = -1; z <= 1; z++) {
-        for (int y = -1; y <= 1; y++) {
-            for (int x = -1; x <= 1; x++) {
-                int3 neighbourPos = gridPos + make_int3(x, y, z);
-                force += collideCell(neighbourPos, index, pos, vel, oldPos, oldVel, cellStart, cellEnd);
-            }
-        }
-    }
+    forEachNeighbourCell(gridPos, 1, cellStart, cellEnd, [&](uint start, uint end) {
+        force += collideCell(start, end, index, pos, vel, oldPos, oldVel);
+    });
 
 #if PARTICLES_COLLIDER
     // collide with the cursor sphere (at rest, no attraction)

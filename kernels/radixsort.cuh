@@ -5,7 +5,7 @@
 //   radixSortScanD       one block per digit: exclusive scan of its row over tiles
 //   radixSortScatterD    one block per tile: stable rank of each key, scatter
 // A tile is RADIX_THREADS * itemsPerThread keys. The host side
-// (particles/backends/cuda.py, RadixSorter) picks the digit width and the items per
+// (particles/backends/cuda/sorters.py, RadixSorter) picks the digit width and the items per
 // thread (few for few keys, so that small sorts still fill the GPU with tiles) and
 // ping-pongs between two buffers.
 #ifndef RADIXSORT_CUH
@@ -147,7 +147,7 @@ extern "C" __global__ void radixSortScatterD(uint *keysOut, uint *valuesOut,
     }
 }
 
-// The other sort path (particles/backends/cuda.py, CupySorter): cupy's Thrust
+// The other sort path (particles/backends/cuda/sorters.py, CupySorter): cupy's Thrust
 // stable sort leaves the keys sorted in place and the permutation `order`
 // (64-bit, as cupy's argsort writes it); this gathers the values into the
 // sorted order: valuesOut[i] = valuesIn[order[i]].

@@ -1,14 +1,14 @@
 // Stable LSD radix sort of (hash, index) pairs in one block, for small sorts
 // (at most RADIX_BLOCK_MAX_KEYS keys): one launch instead of radixsort.cuh's three per
-// digit, whose launches are most of a 16384-particle step. Thread t owns the keys
-// [t * items, (t + 1) * items); per 4-bit digit:
+// digit, for sorts so small that the launches, not the keys, take the time. Thread t owns
+// the keys [t * items, (t + 1) * items); per 4-bit digit:
 //   1. count its keys' digits into its own column of counts[digit][thread];
 //   2. exclusive scan of counts in (digit, thread) order: each key's slot, stable since
 //      a thread's keys are contiguous and in order;
 //   3. scatter its keys and values to the other buffer.
 // The two buffers ping-pong in global memory (L2 holds them at this size); the host
-// (RadixSorter in particles/backends/cuda.py) knows from the pass count which holds
-// the result. Only shuffles and barriers: scripts/emu_block.cpp runs it on the host.
+// (BlockRadixSorter in particles/backends/cuda/sorters.py) knows from the pass count which holds
+// the result. Only shuffles and barriers: tests/emulation/emu_block.cpp runs it on the host.
 #ifndef RADIXSORT_BLOCK_CUH
 #define RADIXSORT_BLOCK_CUH
 

@@ -1,6 +1,6 @@
 // Small float3/float4/int3 (and double3/dvec4) operators used by the kernels. Each operator does
 // exactly one IEEE operation per component, in the order written, so that the
-// NumPy reference (particles/backends/reference.py) can repeat the arithmetic
+// NumPy reference (particles/backends/reference/) can repeat the arithmetic
 // bit for bit (the module is compiled with --fmad=false).
 #ifndef VECTOR_MATH_CUH
 #define VECTOR_MATH_CUH

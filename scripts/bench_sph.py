@@ -1,9 +1,12 @@
-"""Time SPH steps of a scene: steps per second and particle-steps per second.
+"""Time SPH steps of a scene: ms per step, steps per second and particle-steps per second.
 
     python3 scripts/bench_sph.py --scene dambreak --resolution 100 --steps 200 --backend cuda
 
-Prints one line per resolution with the device, so that the resolution of a
-validation can be chosen to fit a time budget (steps of a full run: printed too).
+The steps run as a user's run does (``advance``: on the GPU one captured graph per step,
+the time step on the device, the record read every few steps), after 10 steps of warm-up,
+timed by the host clock with the device synchronised at both ends. Prints one line per
+resolution with the device, so that the resolution of a validation can be chosen to fit a
+time budget (steps of a full run: printed too).
 """
 from __future__ import annotations
 
@@ -41,23 +44,22 @@ def main(argv=None) -> int:
         except (MemoryError, ValueError) as exc:  # too big for this machine: say so, go on
             print(f"{args.scene} res {res}: skipped ({exc})", flush=True)
             continue
-        for _ in range(10):
-            s.step()
-        s.backend.synchronize()
+        s.advance(10)
+        t_sim0 = s.time  # a read of the clock: the device has caught up
         t0 = time.perf_counter()
-        t_sim0 = s.time
-        for _ in range(args.steps):
-            s.step()
+        s.advance(args.steps)
         s.backend.synchronize()
         wall = time.perf_counter() - t0
         dt = (s.time - t_sim0) / args.steps
         full = math.ceil(scene.t_end / dt)
-        print(f"{args.scene} res {res}: {s.n} particles, {args.steps / wall:.1f} steps/s, "
+        print(f"{args.scene} res {res}: {s.n} particles, {1e3 * wall / args.steps:.4f} ms per "
+              f"step, {args.steps / wall:.1f} steps/s, "
               f"{s.n * args.steps / wall / 1e6:.2f} Mparticle-steps/s, dt {dt:.3g} s, "
               f"full run ~{full} steps ~{full / (args.steps / wall):.0f} s  [{s.backend_note}]",
               flush=True)
         rows.append({"scene": args.scene, "resolution": res, "integrator": scene.integrator,
-                     "particles": s.n, "steps_per_s": args.steps / wall, "dt": dt,
+                     "particles": s.n, "ms_per_step": 1e3 * wall / args.steps,
+                     "steps_per_s": args.steps / wall, "dt": dt,
                      "full_steps": full, "full_run_s": full / (args.steps / wall),
                      "backend": s.backend_note})
         del s

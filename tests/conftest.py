@@ -43,3 +43,10 @@ def nvcc() -> str:
     if path is None:
         pytest.skip("nvcc (the CUDA compiler) is not installed")
     return path
+
+
+@pytest.fixture(params=["numpy", pytest.param("cuda", marks=pytest.mark.gpu)])
+def backend(request) -> str:
+    """A test written once for both backends: the NumPy reference everywhere, the GPU where
+    there is one (the cuda case is marked ``gpu`` and skips cleanly without it)."""
+    return request.param

@@ -1,7 +1,8 @@
-"""The SPH solver at the edges, on the NumPy reference at small sizes (issue 6; the GPU
-versions are tests/gpu/test_extremes_gpu.py): time steps around the stable limit, speeds
-far above the sound speed, positions outside the world, particles on cell faces and in one
-cell, large float32 coordinates, grids and cells that cannot work, a long settled run."""
+"""The SPH solver at the edges (on both backends where a test reads ``backend``; larger
+tanks on the GPU): time steps around the stable limit, speeds far above the sound speed,
+positions outside the world, particles on cell faces and in one cell, large float32
+coordinates, grids and cells that cannot work, a long settled run. The GPU's own cases
+(against the reference, a 100 000-step run) are in tests/gpu/test_extremes_gpu.py."""
 from __future__ import annotations
 
 import numpy as np
@@ -14,15 +15,21 @@ from extreme_cases import (brute_density, fluid_index, lattice_state, run_at_dt_
                            run_with_state, settled_tank)
 
 
+# (tank resolution, steps) per backend: the GPU runs a larger tank for longer
+SIZES = {"numpy": (6, 120), "cuda": (10, 400)}
+
+
 @pytest.mark.parametrize("multiple", [0.5, 1.0])
-def test_below_and_at_the_stable_step_the_tank_holds(multiple):
-    verdict, speed = run_at_dt_multiple("numpy", multiple, steps=120)
+def test_below_and_at_the_stable_step_the_tank_holds(backend, multiple):
+    resolution, steps = SIZES[backend]
+    verdict, speed = run_at_dt_multiple(backend, multiple, steps=steps, resolution=resolution)
     assert verdict == "stable" and speed < 0.1
 
 
 @pytest.mark.parametrize("multiple", [2.0, 10.0])
-def test_above_the_stable_step_a_run_stops_clearly_or_stays_finite(multiple):
-    verdict, what = run_at_dt_multiple("numpy", multiple, steps=120)
+def test_above_the_stable_step_a_run_stops_clearly_or_stays_finite(backend, multiple):
+    resolution, steps = SIZES[backend]
+    verdict, what = run_at_dt_multiple(backend, multiple, steps=steps, resolution=resolution)
     if multiple >= 10:
         assert verdict == "stopped"
     if verdict == "stopped":
@@ -37,7 +44,7 @@ def test_a_fixed_step_above_the_limit_is_refused_up_front():
 
 
 @pytest.mark.parametrize("how", ["one", "all"])
-def test_speeds_of_1000_sound_speeds_stop_clearly_or_stay_finite(how):
+def test_speeds_of_1000_sound_speeds_stop_clearly_or_stay_finite(backend, how):
     def change(system):
         c = 1000.0 * system.scene.c0
         fluid = system.particles.ptype == sph.FLUID
@@ -45,7 +52,7 @@ def test_speeds_of_1000_sound_speeds_stop_clearly_or_stay_finite(how):
         rows = system.backend.xp.asarray(np.asarray(rows, dtype=np.int64))
         system.vel[rows, 0] = c
         system.vel[rows, 1] = -c
-    stop = run_with_state("numpy", change, steps=40)
+    stop = run_with_state(backend, change, steps=40, resolution=SIZES[backend][0])
     if how == "all":
         assert stop is not None
     if stop is not None:
@@ -54,16 +61,17 @@ def test_speeds_of_1000_sound_speeds_stop_clearly_or_stay_finite(how):
         assert f"step {stop.step}" in str(stop)
 
 
-@pytest.mark.parametrize("where", [(1e30, 0.5, 0.0), (-1e30, -1e30, 0.0), (np.nan, 0.5, 0.0),
-                                   (np.inf, 0.5, 0.0), (50.0, 50.0, 0.0)])
-def test_a_particle_outside_the_world_stops_the_run_with_its_index(where):
+@pytest.mark.parametrize("where", [(1e30, 0.5, 0.0), (-1e30, -1e30, 0.0), (-3e38, -3e38, 0.0),
+                                   (np.nan, 0.5, 0.0), (np.inf, -np.inf, 0.0),
+                                   (50.0, 50.0, 0.0)])
+def test_a_particle_outside_the_world_stops_the_run_with_its_index(backend, where):
     k = []
 
     def change(system):
         i = fluid_index(system, 3)
         k.append(i)
         system.pos[i, :3] = system.backend.xp.asarray(np.array(where, dtype=np.float32))
-    stop = run_with_state("numpy", change, steps=3)
+    stop = run_with_state(backend, change, steps=3, resolution=SIZES[backend][0])
     assert stop is not None and stop.index == k[0] and stop.step == 1
     assert stop.quantity.startswith("position") or stop.quantity == "density"
 

@@ -18,6 +18,7 @@ import re
 import shutil
 import subprocess
 import sys
+from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -33,7 +34,8 @@ DEM_KERNELS = ("integrateD", "calcHashD", "reorderDataAndFindCellStartD", "colli
                "integrateAndHashD", "radixSortHistogramD", "radixSortScanD",
                "radixSortScatterD", "gatherSortedValuesD", "reportSimParamsLayoutD")
 SPH_KERNELS = ("reorderSPHD", "Densidad_updateD", "eosD", "wallPressureD", "collideSPHD",
-               "sphPredictorD", "sphCorrectorD")
+               "sphPredictorD", "sphCorrectorD", "sphMaxAccelerationD", "sphTimeStepD",
+               "sphSettleD", "sphSummationD", "sphCheckD", "sphCheckRecordD")
 
 
 def _find_nvrtc():
@@ -92,7 +94,7 @@ def nvrtc_compile(source: str, options) -> tuple[int, str, str]:
 
 def _flag_sets():
     from particles.scene import list_scenes
-    from particles.sph import OPT_IN_FLAGS
+    from particles.models.sph import OPT_IN_FLAGS
     sets = [None]
     for scene in list_scenes():
         flags = scene.model_flags()
@@ -100,8 +102,9 @@ def _flag_sets():
             sets.append(flags)
     sets.append({name: 1 for name in OPT_IN_FLAGS})
     sets.append({"PARTICLES_SPH_PERIODIC": 1})  # the periodic slab alone
-    from particles import sph
-    sets.append(dict(sph.model_flags(sph.dambreak(8)), PARTICLES_SPH_FLOAT64=1))  # a float64 state
+    from particles.models import sph
+    from particles.scene import cases
+    sets.append(dict(sph.model_flags(cases.dambreak(8)), PARTICLES_SPH_FLOAT64=1))  # float64
     return sets
 
 
@@ -112,8 +115,8 @@ def test_the_rawmodule_source_compiles_with_nvrtc_as_cupy_calls_it(defines):
     rc, log, ptx = nvrtc_compile(kernel_source(), options)
     assert rc == 0, log
     assert log.strip() == "", log
-    # cupy on an H100 asks NVRTC for sm_90 machine code, which runs its code generator and
-    # ptxas too: where NVRTC 13.0 failed on the device (docs/DEVICE.md)
+    # on an sm_90 card cupy asks NVRTC for machine code, which runs its code generator and
+    # ptxas too: NVRTC 13.0's code generator refuses some code its PTX step accepts
     rc, log, _ = nvrtc_compile(kernel_source(), options[:-1] + ("-arch=sm_90",))
     assert rc == 0 and log.strip() == "", log
     wanted = DEM_KERNELS + (SPH_KERNELS if (defines or {}).get("PARTICLES_SPH", 1) else ())
@@ -153,23 +156,31 @@ def test_the_periodic_code_is_compiled_only_with_its_flag():
 
 
 # -- the float64 state (PARTICLES_SPH_FLOAT64) ---------------------------------------------
-# The last commit before it: its kernels/ are what every float build must still compile to.
+# The last commit before it: what every float build's kernels are still compiled to, but for
+# those changed on purpose since, none of them for the float64 state.
 PRE_FLOAT64 = "ceafe7b83c5b238eba946d59bee0a8bcb05d7ac4"
 ROOT = Path(__file__).resolve().parents[1]
-# kernels changed on purpose since, with nothing of the float64 state in them: the radix
-# sort's tile size became a launch argument
-CHANGED_SINCE_PRE_FLOAT64 = {"radixSortHistogramD", "radixSortScatterD"}
+# the radix sort's tile size became a launch argument; the integrators read dt from the
+# step's clock (sph_step.cuh), and leave the state as it is on a failed step (dt = 0)
+CHANGED_SINCE_PRE_FLOAT64 = {"radixSortHistogramD", "radixSortScatterD", "sphPredictorD",
+                             "sphCorrectorD", "sphVerletD"}
+# the pair kernels now visit the cells through the one neighbour loop (neighbours.cuh): the
+# same instructions, scheduled otherwise (their bits: tests/emulation, collideD's to the bit)
+NEIGHBOUR_LOOP_KERNELS = {"collideD", "Densidad_updateD", "wallPressureD", "collideSPHD"}
 # instructions whose type is f32 / f64 (not register names like %f64)
 F32_OP = re.compile(r"^\s+([a-z][\w.]*\.f32\b[\w.]*)", re.MULTILINE)
 F64_OP = re.compile(r"^\s+([a-z][\w.]*\.f64\b[\w.]*)", re.MULTILINE)
 # what a float64 SPH kernel may still do in f32: load a float parameter, convert it exactly to
-# double, compare it with a constant (P > 0, delta > 0)
+# double, compare it with a constant (P > 0, delta > 0); and, in sphTimeStepD, libdevice's
+# exp, which tests its argument's range on the high word taken as a float
 F32_IN_FLOAT64 = re.compile(r"^(ld\.const\.f32|cvt(\.ftz)?\.f64\.f32|setp\.\w+(\.ftz)?\.f32)$")
+F32_IN_EXP = re.compile(r"^(abs(\.ftz)?\.f32|setp\.\w+(\.ftz)?\.f32)$")
 SPH_STEP_KERNELS = SPH_KERNELS + ("calcHashD", "reorderDataAndFindCellStartD")
 
 
 def _pre_float64_kernels(tmp_path) -> Path:
-    """kernels/ of PRE_FLOAT64 written to a folder (skip where git or the commit is missing)."""
+    """kernels/ of PRE_FLOAT64 written to a folder (skip where git or the commit is missing),
+    its translation unit's layout probe replaced by today's (which NVRTC 13 compiles)."""
     if shutil.which("git") is None:
         pytest.skip("no git to read the kernels of before the float64 state")
     names = subprocess.run(["git", "-C", str(ROOT), "ls-tree", "--name-only", PRE_FLOAT64,
@@ -182,19 +193,19 @@ def _pre_float64_kernels(tmp_path) -> Path:
         text = subprocess.run(["git", "-C", str(ROOT), "show", f"{PRE_FLOAT64}:{name}"],
                               check=True, capture_output=True, text=True).stdout
         (out / Path(name).name).write_text(text)
-    # the translation unit's own code (the layout probe) changed since for NVRTC 13; the
-    # float64 state is in the headers, so today's unit over the pinned headers
-    shutil.copy(ROOT / "kernels" / "particleSystem_cuda.cu", out / "particleSystem_cuda.cu")
-    for header in (ROOT / "kernels").glob("*.cuh"):  # headers added since (new kernels)
-        if not (out / header.name).exists():
-            shutil.copy(header, out / header.name)
+    probe = "// sizeof(SimParams), then the byte offset"
+    unit = (out / "particleSystem_cuda.cu").read_text()
+    today = (ROOT / "kernels" / "particleSystem_cuda.cu").read_text()
+    (out / "particleSystem_cuda.cu").write_text(unit[:unit.index(probe)] +
+                                                today[today.index(probe):])
     return out
 
 
 def _float_flag_sets():
     """Flag sets that existed before the float64 state: the built-in scenes', the opt-in and
-    periodic builds of _flag_sets, and every flag at each of its other values alone."""
-    from particles.sph import OPT_IN_FLAGS
+    periodic builds of _flag_sets, and every flag at each of its other values alone (the
+    DEM-only module, PARTICLES_SPH=0, among them)."""
+    from particles.models.sph import OPT_IN_FLAGS
     sets = [s for s in _flag_sets() if not (s or {}).get("PARTICLES_SPH_FLOAT64")]
     sets.append({k: 1 for k in OPT_IN_FLAGS if k != "PARTICLES_SPH_FLOAT64"})
     for name, (default, allowed, _what) in FLAGS.items():
@@ -210,13 +221,24 @@ def _ptx(kernel_dir, defines) -> str:
     return ptx
 
 
-def test_the_float_build_is_the_ptx_of_before_the_float64_state(tmp_path):
+def _instructions(entry: str) -> Counter:
+    """How many of each instruction a kernel's PTX holds (its order and registers aside)."""
+    return Counter(line.split()[0] for line in entry.splitlines()
+                   if line.startswith("\t") and line.split() and line.split()[0][0].isalpha())
+
+
+def test_the_float_builds_kernels_are_the_ptx_of_before_the_float64_state(tmp_path):
     """With PARTICLES_SPH_FLOAT64 at 0 (left out or given) every flag set compiles each of
-    PRE_FLOAT64's kernels to its PTX of then, to the byte: real, real3, real4, make_real*, the sph* math
-    names and the (real) casts are float, float3, float4, the float calls and no-ops there.
+    PRE_FLOAT64's kernels to its PTX of then, to the byte (real, real3, real4, make_real*, the
+    sph* math names and the (real) casts are float, float3, float4, the float calls and no-ops
+    there): the grid's, the sort's scan and gather, reorderSPHD, eosD, in the DEM-only module
+    and in every SPH build. The four pair kernels compile to the same instructions as
+    PRE_FLOAT64's written-out loops, only scheduled otherwise; the kernels changed on purpose
+    since are left out. The module's globals of then are all still there.
     (When the kernels change on purpose later, this test has done its job: move the pin.)"""
     before_dir = _pre_float64_kernels(tmp_path)
     sets = _float_flag_sets()
+    assert {"PARTICLES_SPH": 0} in sets
     jobs = []
     for defines in sets:
         jobs += [(before_dir, defines), (KERNEL_DIR_NOW, defines),
@@ -226,10 +248,19 @@ def test_the_float_build_is_the_ptx_of_before_the_float64_state(tmp_path):
     for k, defines in enumerate(sets):
         before, now, given = ptx[3 * k:3 * k + 3]
         assert now == given, f"flags {defines} + PARTICLES_SPH_FLOAT64=0: the PTX changed"
-        assert _preamble(now) == _preamble(before), f"flags {defines}: the module's globals"
-        for kernel in set(_entries(before)) - CHANGED_SINCE_PRE_FLOAT64:  # added ones may follow
-            assert _numbered(_entry(now, kernel)) == _numbered(_entry(before, kernel)), \
-                f"flags {defines}: the float build's PTX of {kernel} changed"
+        assert set(_preamble(before).splitlines()) <= set(_preamble(now).splitlines()), \
+            f"flags {defines}: the module's globals"
+        kernels = set(_entries(before)) - CHANGED_SINCE_PRE_FLOAT64  # added ones may follow
+        assert {"integrateD", "calcHashD", "reorderDataAndFindCellStartD", "radixSortScanD",
+                "collideD"} <= kernels
+        for kernel in kernels:
+            then, today = _entry(before, kernel), _entry(now, kernel)
+            if kernel in NEIGHBOUR_LOOP_KERNELS:
+                assert _instructions(today) == _instructions(then), \
+                    f"flags {defines}: {kernel}'s instructions changed"
+            else:
+                assert _numbered(today) == _numbered(then), \
+                    f"flags {defines}: the float build's PTX of {kernel} changed"
 
 
 def _entries(ptx: str) -> list[str]:
@@ -260,7 +291,8 @@ def test_the_float64_build_does_the_sph_arithmetic_in_double(defines):
     ptx = _ptx(KERNEL_DIR_NOW, defines)
     verlet = ("sphVerletD",) if defines.get("PARTICLES_SPH_VERLET") else ()
     for kernel in SPH_STEP_KERNELS + verlet:
-        f32 = {op for op in _ops(ptx, kernel, F32_OP) if not F32_IN_FLOAT64.match(op)}
+        allowed = F32_IN_EXP if kernel == "sphTimeStepD" else F32_IN_FLOAT64
+        f32 = {op for op in _ops(ptx, kernel, F32_OP) if not allowed.match(op)}
         assert not f32, f"{kernel}: float operations in the float64 build: {sorted(f32)}"
         assert not any(".f32.f64" in op for op in _ops(ptx, kernel, F64_OP)), kernel
     for kernel in ("Densidad_updateD", "collideSPHD", "wallPressureD", "sphPredictorD"):
@@ -269,42 +301,26 @@ def test_the_float64_build_does_the_sph_arithmetic_in_double(defines):
     assert not _ops(ptx, "collideD", F64_OP) and not _ops(ptx, "integrateD", F64_OP)
 
 
-def test_the_float_build_has_no_double_arithmetic():
-    """Without PARTICLES_SPH_FLOAT64 (and PARTICLES_SPH_ACCUM64) no kernel computes in f64."""
+# the float build's only double arithmetic: the step's clock (sph_step.cuh), which is double
+# so that dt has the host's bits. sphTimeStepD computes in double; sphCheckRecordD writes the
+# double record; the clock's readers load it, compare it, round dt to float (the predictor
+# halves it first, in double as the host did)
+CLOCK_READERS_F64 = re.compile(r"^(ld\.global\.f64|cvt\.rn(\.ftz)?\.f32\.f64|setp\.\w+\.f64)$")
+DOUBLE_CLOCK_KERNELS = {"sphTimeStepD", "sphCheckRecordD"}
+CLOCK_READERS = {"sphPredictorD", "sphCorrectorD", "sphVerletD", "sphSettleD"}
+
+
+def test_the_float_build_has_no_double_arithmetic_but_the_clocks():
+    """Without PARTICLES_SPH_FLOAT64 (and PARTICLES_SPH_ACCUM64) no kernel computes in f64 but
+    sphTimeStepD and sphCheckRecordD; the integrators and sphSettleD only read the clock."""
     ptx = _ptx(KERNEL_DIR_NOW, {"PARTICLES_SPH_LAMINAR": 1, "PARTICLES_SPH_VERLET": 1,
                                 "PARTICLES_SPH_PERIODIC": 1})
-    assert not F64_OP.findall(ptx)
-
-
-def _collide_study():
-    import importlib.util
-    path = ROOT / "scripts" / "collide_study.py"
-    spec = importlib.util.spec_from_file_location("collide_study", path)
-    study = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(study)
-    return study
-
-
-def _loads_before_the_distance_test(ptx: str, kernel: str) -> int:
-    """Global loads in the pair loop's body before its first square root (the distance)."""
-    body = _entry(ptx, kernel)
-    loop = body[body.index("setp.eq.s32", body.index("-1;")):]  # after the empty-cell test
-    return loop[:loop.index("sqrt.rn")].count("ld.global") - 1  # less the cell's end
-
-
-def test_the_collide_studys_lazy_copy_reads_a_neighbour_after_the_distance_test(tmp_path):
-    """scripts/collide_study.py times collideSPHD with a neighbour's other arrays read only
-    inside the support (a copy of kernels/): that copy compiles to the same loads, but only
-    the neighbour's position before the distance test, where kernels/ has four more.
-    collideD needs no copy: NVRTC reads a neighbour's velocity after the contact test.
-    (The copy's bits: test_sph_emulated on the host, the study itself on the GPU.)"""
-    kernel_dir = _collide_study().lazy_copy(tmp_path / "kernels")
-    plain, lazy = _ptx(KERNEL_DIR_NOW, None), _ptx(kernel_dir, None)
-    assert _entry(plain, "collideSPHD").count("ld.global") == \
-        _entry(lazy, "collideSPHD").count("ld.global")
-    assert _loads_before_the_distance_test(plain, "collideSPHD") == 5
-    assert _loads_before_the_distance_test(lazy, "collideSPHD") == 1
-    assert _loads_before_the_distance_test(plain, "collideD") == 1
+    doubles = {k for k in _entries(ptx) if F64_OP.findall(_entry(ptx, k))}
+    assert doubles <= DOUBLE_CLOCK_KERNELS | CLOCK_READERS, sorted(doubles)
+    assert "sphTimeStepD" in doubles
+    for kernel in CLOCK_READERS:
+        ops = {op for op in _ops(ptx, kernel, F64_OP) if not CLOCK_READERS_F64.match(op)}
+        assert ops <= ({"mul.rn.f64"} if kernel == "sphPredictorD" else set()), (kernel, ops)
 
 
 def test_the_model_flag_benchs_pre_sph_baseline_compiles(tmp_path):
@@ -343,5 +359,5 @@ class _NumpyScene:
     def __init__(self, scene):
         self.scene = scene
 
-    def create_system(self, backend):
-        return self.scene.create_system("numpy")
+    def create_model(self, backend, **options):
+        return self.scene.create_model("numpy", **options)

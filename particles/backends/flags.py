@@ -13,7 +13,7 @@ import numpy as np
 # name -> (default, allowed values, what it switches)
 FLAGS: dict[str, tuple[int, tuple[int, ...], str]] = {
     "PARTICLES_COLLIDER": (1, (0, 1), "collideD adds the collider sphere's force"),
-    "PARTICLES_SPH": (1, (0, 1), "the SPH kernels are in the module (sph_kernel_impl.cuh)"),
+    "PARTICLES_SPH": (1, (0, 1), "the SPH kernels are in the module (kernels/sph_*.cuh)"),
     "PARTICLES_SPH_KERNEL": (-1, (-1, 0, 1, 2),
                              "SPH kernel function: -1 cudaParams.sphKernel, 0 Lucy, 1 cubic "
                              "spline, 2 Wendland C2"),

@@ -9,7 +9,7 @@ import numpy as np
 
 
 def from_ordered_bits(bits: np.ndarray, real) -> np.ndarray:
-    """The numbers of sphOrderedBits' patterns (kernels/sph_kernel_impl.cuh: negatives
+    """The numbers of sphOrderedBits' patterns (kernels/sph_step.cuh: negatives
     flipped, positives with the sign bit set, NaN all ones), as ``real``."""
     bits = np.asarray(bits, dtype=np.uint64 if real is np.float64 else np.uint32)
     sign = bits.dtype.type(1) << bits.dtype.type(8 * bits.dtype.itemsize - 1)

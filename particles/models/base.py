@@ -40,6 +40,7 @@ class Model(OnBackend):
     supports_interop = False
     takes_spheres = False  # add_sphere (keys 3 and 4)
     collider = None
+    timestep = None  # a fixed step the model takes (DEM's), or None: it chooses each step
     grid = None
 
     # -- description ------------------------------------------------------------------------

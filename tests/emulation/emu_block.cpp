@@ -2,7 +2,7 @@
 // without a GPU: every CUDA thread of the block is a std::thread, __syncthreads a
 // std::barrier over the block, a warp shuffle an exchange through per-warp slots between
 // two barriers of the warp. Not a substitute for the GPU test; a check of the kernel's
-// logic (its barriers included). tests/test_radix_block_emulated.py drives it.
+// logic (its barriers included). tests/emulation/test_radix_block_emulated.py drives it.
 #include <algorithm>
 #include <barrier>
 #include <thread>

@@ -1,5 +1,5 @@
 """radixSortBlockD (kernels/radixsort_block.cuh) compiled for the host with every CUDA
-thread a std::thread and its barriers and shuffles real (scripts/emu_block.cpp), against
+thread a std::thread and its barriers and shuffles real (tests/emulation/emu_block.cpp), against
 NumPy's stable argsort: a check of the kernel's logic without a GPU (needs g++ with C++20).
 The GPU test is tests/gpu/test_cuda_backend.py's."""
 from __future__ import annotations
@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
 POISON = 0xDEADBEEF
 
 pytestmark = pytest.mark.skipif(shutil.which("g++") is None, reason="needs g++")
@@ -23,7 +24,7 @@ pytestmark = pytest.mark.skipif(shutil.which("g++") is None, reason="needs g++")
 def emu(tmp_path_factory):
     out = tmp_path_factory.mktemp("emu_block") / "emu_block.so"
     subprocess.run(["g++", "-std=c++20", "-O2", "-pthread", "-shared", "-fPIC", "-w",
-                    f"-I{ROOT}", str(ROOT / "scripts" / "emu_block.cpp"), "-o", str(out)],
+                    f"-I{ROOT}", str(HERE / "emu_block.cpp"), "-o", str(out)],
                    check=True)
     return ctypes.CDLL(str(out))
 

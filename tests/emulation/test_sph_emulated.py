@@ -1,5 +1,6 @@
-"""The SPH CUDA kernels compiled for the host (scripts/emu_sph.cpp) against their NumPy twins:
-a check of the device code's logic that runs without a GPU (needs g++)."""
+"""The SPH CUDA kernels and collideD compiled for the host (tests/emulation/emu_sph.cpp)
+against their NumPy twins: a check of the device code's logic that runs without a GPU
+(needs g++). The checks themselves live in emu_sph.py, which also runs them standalone."""
 from __future__ import annotations
 
 import importlib.util
@@ -13,15 +14,54 @@ pytestmark = pytest.mark.skipif(shutil.which("g++") is None, reason="needs g++")
 
 
 def _emu_sph():
-    path = Path(__file__).resolve().parents[1] / "scripts" / "emu_sph.py"
+    path = Path(__file__).resolve().parent / "emu_sph.py"
     spec = importlib.util.spec_from_file_location("emu_sph", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
 
 
-def test_emulated_kernels_match_the_twins(capsys):
-    assert _emu_sph().main() == 0, capsys.readouterr().out
+def test_emulated_pair_kernels_match_the_twins(capsys):
+    """Densidad_updateD, wallPressureD, collideSPHD (every kernel function, EOS, 2D and 3D,
+    the laminar term) to the GPU tests' tolerances; the integrators to the bit."""
+    assert _emu_sph().check_pair_kernels(), capsys.readouterr().out
+
+
+def test_emulated_collide_equals_the_twin_to_the_bit(capsys):
+    """collideD through the one neighbour loop, on fresh crowded DEM states, with and without
+    the collider term: the reference's per-cell partial sums, bit for bit."""
+    assert _emu_sph().check_collide(), capsys.readouterr().out
+
+
+@pytest.mark.parametrize("flags", [{"PARTICLES_SPH_LAMINAR": 1, "PARTICLES_SPH_VERLET": 1},
+                                   {"PARTICLES_SPH_FLOAT64": 1}], ids=["float32", "float64"])
+def test_emulated_step_kernels_equal_the_twins(flags, capsys):
+    """sphTimeStepD (CFL limits, non-finite maxima, a fixed dt, settling, corrective steps),
+    sphSettleD, sphSummationD, sphCheckD and sphCheckRecordD on fresh random inputs, every
+    output poisoned first: each equal to its twin to the bit."""
+    mod = _emu_sph()
+    found = mod.check_step_kernels(mod.EmuBackend(flags))
+    assert not any(found.values()), capsys.readouterr().out
+
+
+def test_emulated_runs_match_the_reference(capsys):
+    """10 steps of SPHSystem with every launch emulated (the dam break with each integrator,
+    by summation and with a fixed dt; a settling tank) against the reference: positions
+    within 1e-4 m, the clocks at 10 steps; dam breaks that go wrong (a NaN velocity, a
+    density out of range, a NaN mass) stop at the same step with the same report."""
+    runs = _emu_sph().emulated_runs()
+    assert max(runs.values()) < 1e-4, capsys.readouterr().out
+
+
+def test_the_step_layout_is_sph_clocks():
+    """kernels/sph_step.cuh's clock and status numbers, as compiled, are sph_clock.py's."""
+    from particles.backends import sph_clock as c
+    emu = _emu_sph().EmuBackend()
+    assert emu.step_layout() == [
+        c.CLOCK_TIME, c.CLOCK_DT, c.CLOCK_STEP, c.CLOCK_SETTLE, c.CLOCK_EULER, c.CLOCK_SIZE,
+        c.Q_DENSITY, c.Q_POSITION, c.Q_VELOCITY, c.Q_OUTSIDE, c.Q_ACCELERATION, c.CHECKED,
+        c.STATUS_STEP, c.STATUS_FIRST, c.STATUS_COUNT, c.STATUS_QUANTITY, c.STATUS_PARTICLE,
+        c.STATUS_PENDING, c.STATUS_SIZE, c.NO_PARTICLE, c.VALUE_TIME, c.VALUE_SIZE]
 
 
 def test_emulated_kernels_with_float64_sums_match_the_twin():
@@ -48,50 +88,30 @@ def test_emulated_float64_kernels_match_the_float64_twin(capsys):
     assert worst["integrators"] == 0.0 and mod.FLOAT64_TOLERANCE == 1e-12
 
 
-
 @pytest.mark.parametrize("real", [np.float32, np.float64], ids=["float32", "float64"])
 def test_emulated_cfl_maxima_equal_the_twin(real):
     """sphMaxAccelerationD compiled for the host against the reference's maxima: random
     accelerations with negative components, the largest |a|^2 and acc.w found exactly, and a
     NaN anywhere reported as NaN (a diverged run must still stop)."""
+    from particles.backends.ordered_bits import from_ordered_bits
     from particles.backends.reference import ReferenceBackend
     flags = {"PARTICLES_SPH_FLOAT64": 1} if real is np.float64 else {}
     emu, ref = _emu_sph().EmuBackend(flags), ReferenceBackend(flags)
-    rng = np.random.default_rng(3)
+    bits_type = np.uint64 if real is np.float64 else np.uint32
+
+    def maxima(backend, acc):
+        bits = np.zeros(2, bits_type)  # zeroed by the host, as SPHSystem does
+        backend.sph_max_acceleration(bits, acc, len(acc))
+        return bits
+
+    rng = np.random.default_rng()
     acc = rng.normal(0.0, 50.0, (2000, 4)).astype(real)
     acc[:, 3] = np.abs(acc[:, 3])
-    assert emu.sph_max_acceleration(acc, 2000) == ref.sph_max_acceleration(acc, 2000)
+    np.testing.assert_array_equal(maxima(emu, acc), maxima(ref, acc))
+    a2, w = from_ordered_bits(maxima(ref, acc), real)
     a = acc.astype(np.float64)
-    assert ref.sph_max_acceleration(acc, 2000)[0] == pytest.approx(
-        float(np.max((a[:, :3] ** 2).sum(axis=1))), rel=1e-6)
+    assert a2 == pytest.approx(float(np.max((a[:, :3] ** 2).sum(axis=1))), rel=1e-6)
+    assert w == acc[:, 3].max()
     acc[777, 1] = np.nan
-    a2, w = emu.sph_max_acceleration(acc, 2000)
-    assert np.isnan(a2) and w == ref.sph_max_acceleration(acc, 2000)[1]
-
-
-def test_the_collide_studys_lazy_copy_gives_the_same_bits(tmp_path):
-    """scripts/collide_study.py's lazy collideSPHD (a neighbour's other arrays read only
-    inside the support) against kernels/', both compiled for the host, on random states
-    (2D and 3D, walls, the periodic slab), outputs poisoned: equal to the bit."""
-    import importlib.util
-    from sph_states import random_state
-    path = Path(__file__).resolve().parents[1] / "scripts" / "collide_study.py"
-    spec = importlib.util.spec_from_file_location("collide_study", path)
-    study = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(study)
-    kernel_dir = study.lazy_copy(tmp_path / "kernels")
-    emu = _emu_sph()
-    for flags, states in ((emu.EMU_FLAGS, [dict(kernel="wendland", dim=3, seed=3),
-                                           dict(kernel="cubic", dim=2, eos="linear", seed=4)]),
-                          (emu.PERIODIC_FLAGS, [dict(periodic=True, seed=5)])):
-        plain, lazy = emu.EmuBackend(flags), emu.EmuBackend(flags, kernel_dir)
-        for kw in states:
-            st = random_state(n=900, **kw)
-            st["params"].sphWallNoSlip = 1
-            st["params"].sphLaminarNu = 0.05
-            for backend in (plain, lazy):
-                backend.set_parameters(st["params"])
-            acc1, d1, acc2, d2 = emu.forces_on_both(plain, lazy, st)
-            assert np.isfinite(acc1).all() and np.isfinite(d1).all(), kw
-            assert (acc1.view(np.uint32) == acc2.view(np.uint32)).all(), kw
-            assert (d1.view(np.uint32) == d2.view(np.uint32)).all(), kw
+    a2, w = from_ordered_bits(maxima(emu, acc), real)
+    assert np.isnan(a2) and w == from_ordered_bits(maxima(ref, acc), real)[1]

@@ -1,7 +1,9 @@
-"""The edges on the GPU (issue 6): particle counts 1, 2, 17 and 2^24, one cell, cell faces
-and walls, positions outside the world (run under compute-sanitizer by
-scripts/sanitizer.sh), SPH steps around the stable limit, 1000 sound speeds, large
-coordinates, more particles than the card's memory, and 100 000 steps of a settled tank."""
+"""The edges on the GPU, against the reference: particle counts 1, 2, 17 and 2^24, one cell,
+cell faces and walls, positions outside the world (run under compute-sanitizer by
+scripts/sanitizer.sh), SPH neighbours on faces and large coordinates, more particles than
+the card's memory, and 100 000 steps of a settled tank. The cases written once for both
+backends (SPH steps around the stable limit, 1000 sound speeds, particles outside the
+world) are in tests/test_extremes.py and tests/test_extremes_sph.py."""
 from __future__ import annotations
 
 import numpy as np
@@ -18,9 +20,8 @@ if usable:
 
 from particles import ParticleSystem
 
-from particles.models import sph  # noqa: E402
-from extreme_cases import (brute_density, fluid_index, lattice_state,  # noqa: E402
-                           run_at_dt_multiple, run_with_state, settled_tank)
+from extreme_cases import (brute_density, lattice_state,  # noqa: E402
+                           settled_tank)
 
 F = np.float32
 
@@ -98,42 +99,6 @@ def test_more_particles_than_the_card_holds_is_refused_before_allocating():
 
 
 # -- SPH ------------------------------------------------------------------------------
-@pytest.mark.parametrize("multiple", [0.5, 1.0])
-def test_sph_below_and_at_the_stable_step_on_the_gpu(multiple):
-    verdict, speed = run_at_dt_multiple("cuda", multiple, steps=400, resolution=10)
-    assert verdict == "stable" and speed < 0.1
-
-
-@pytest.mark.parametrize("multiple", [2.0, 10.0])
-def test_sph_above_the_stable_step_on_the_gpu_stops_clearly(multiple):
-    verdict, what = run_at_dt_multiple("cuda", multiple, steps=400, resolution=10)
-    if multiple >= 10:
-        assert verdict == "stopped"
-    if verdict == "stopped":
-        assert f"step {what.step}" in str(what) and f"particle {what.index}" in str(what)
-
-
-def test_sph_1000_sound_speeds_on_the_gpu():
-    def change(system):
-        rows = cp.asarray(np.nonzero(system.particles.ptype == sph.FLUID)[0])
-        system.vel[rows, 0] = 1000.0 * system.scene.c0
-    stop = run_with_state("cuda", change, steps=40, resolution=10)
-    assert stop is not None and f"step {stop.step}" in str(stop)
-
-
-@pytest.mark.parametrize("where", [(1e30, 0.5, 0.0), (-3e38, -3e38, 0.0), (np.nan, 0.5, 0.0),
-                                   (np.inf, -np.inf, 0.0), (50.0, 50.0, 0.0)])
-def test_sph_particle_outside_the_world_on_the_gpu(where):
-    k = []
-
-    def change(system):
-        i = fluid_index(system, 3)
-        k.append(i)
-        system.pos[i, :3] = cp.asarray(np.array(where, F))
-    stop = run_with_state("cuda", change, steps=3, resolution=10)
-    assert stop is not None and stop.index == k[0] and stop.step == 1
-
-
 def _gpu_density(st):
     gpu = CudaBackend()
     gpu.set_parameters(st["params"])

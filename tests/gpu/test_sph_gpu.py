@@ -623,7 +623,20 @@ def test_time_step_kernel_equals_the_twin(real, case):
         r.reset(time, done, 1.0)
         backend.sph_time_step(r.clock, xp.asarray(bits), r.status, r.status_value, *args)
         records.append(r)
-    np.testing.assert_array_equal(cp.asnumpy(records[0].buffer), records[1].buffer)
+    _assert_records_equal(cp.asnumpy(records[0].buffer), records[1].buffer)
+
+
+def _assert_records_equal(device: np.ndarray, host: np.ndarray, msg: str = "") -> None:
+    """Two step records equal: the clock to the bit but for the settling factor (CUDA's
+    double exp is within an ulp of the host's), the status to the bit, the values with NaN
+    as NaN (its payload may differ)."""
+    from particles.backends.sph_clock import CLOCK_SETTLE, split
+    (gc, gv, gs), (hc, hv, hs) = split(device), split(host)
+    keep = np.arange(len(gc)) != CLOCK_SETTLE
+    np.testing.assert_array_equal(gc[keep].view(np.uint64), hc[keep].view(np.uint64), msg)
+    np.testing.assert_allclose(gc[CLOCK_SETTLE], hc[CLOCK_SETTLE], rtol=4e-16, err_msg=msg)
+    np.testing.assert_array_equal(gs, hs, msg)
+    np.testing.assert_array_equal(gv, hv, msg)
 
 
 @REALS
@@ -658,8 +671,7 @@ def test_check_kernels_equal_the_twins(real):
             backend.sph_check(rec.status, rec.clock, *args, 500.0, 1500.0, lo, hi, 2, n)
             backend.sph_check_record(rec.status, rec.status_value, rec.clock, *args[:3])
             records.append(rec)
-        np.testing.assert_array_equal(cp.asnumpy(records[0].buffer), records[1].buffer,
-                                      err_msg=f"case {bad}")
+        _assert_records_equal(cp.asnumpy(records[0].buffer), records[1].buffer, f"case {bad}")
 
 
 def test_settle_and_summation_kernels_equal_the_twins():

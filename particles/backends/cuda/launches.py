@@ -139,7 +139,7 @@ class CudaBackend:
         n_fields = len(SimParams._fields_)
         return [int(v) for v in cp.asnumpy(out[:1 + n_fields])]
 
-    # -- SPH (kernels/sph_kernel_impl.cuh) -------------------------------------
+    # -- SPH (kernels/sph_kernels.cuh, sph_step.cuh) ---------------------------
     SPH_BLOCK = 64
 
     def _kernel(self, name: str):
@@ -158,8 +158,10 @@ class CudaBackend:
                                 f"(PARTICLES_SPH_FLOAT64={int(self.real is np.float64)}), got "
                                 f"{a.dtype}")
 
-    def _launch(self, name: str, n: int, args, block: int = 256) -> None:
-        self._check_real(name, args)
+    def _launch(self, name: str, n: int, args, block: int = 256, clock=None) -> None:
+        """One thread per particle; ``clock``: the step's float64 clock among ``args``,
+        which is not of the state's dtype."""
+        self._check_real(name, [a for a in args if a is not clock])
         blocks, threads = blocks_for(n, block)
         self._kernel(name)((blocks,), (threads,), args)
 
@@ -207,19 +209,20 @@ class CudaBackend:
                       num_particles: int) -> None:
         self._launch("sphPredictorD", num_particles,
                      (pos_h, vel_h, rho_h, pos, vel, rho, acc, drho, ptype, clock,
-                      np.uint32(num_particles)))
+                      np.uint32(num_particles)), clock=clock)
 
     def sph_corrector(self, pos, vel, rho, rho_h, acc_h, drho_h, ptype, clock,
                       num_particles: int) -> None:
         self._launch("sphCorrectorD", num_particles,
-                     (pos, vel, rho, rho_h, acc_h, drho_h, ptype, clock, np.uint32(num_particles)))
+                     (pos, vel, rho, rho_h, acc_h, drho_h, ptype, clock, np.uint32(num_particles)),
+                     clock=clock)
 
     def sph_verlet(self, pos, vel, rho, vel_m1, rho_m1, acc, drho, ptype, clock,
                    num_particles: int) -> None:
         """sphVerletD (in the module only with the model flag PARTICLES_SPH_VERLET=1)."""
         self._launch("sphVerletD", num_particles,
                      (pos, vel, rho, vel_m1, rho_m1, acc, drho, ptype, clock,
-                      np.uint32(num_particles)))
+                      np.uint32(num_particles)), clock=clock)
 
     # -- the step's clock and checks (kernels/sph_step.cuh) --------------------------------
     def sph_time_step(self, clock, max_bits, status, status_value, h: float, c0: float,
@@ -231,7 +234,8 @@ class CudaBackend:
             f(fixed_dt), f(settle_time), f(settle_tau), np.uint32(corrective_every)))
 
     def sph_settle(self, vel, clock, num_particles: int) -> None:
-        self._launch("sphSettleD", num_particles, (vel, clock, np.uint32(num_particles)))
+        self._launch("sphSettleD", num_particles, (vel, clock, np.uint32(num_particles)),
+                     clock=clock)
 
     def sph_summation(self, rho, densidad, ptype, num_particles: int) -> None:
         self._launch("sphSummationD", num_particles,
@@ -243,7 +247,7 @@ class CudaBackend:
         self._launch("sphCheckD", num_particles,
                      (status, clock, pos, vel, rho, ptype, r(rho_lo), r(rho_hi),
                       r(lo[0]), r(lo[1]), r(lo[2]), r(hi[0]), r(hi[1]), r(hi[2]),
-                      np.uint32(axes), np.uint32(num_particles)))
+                      np.uint32(axes), np.uint32(num_particles)), clock=clock)
 
     def sph_check_record(self, status, status_value, clock, pos, vel, rho) -> None:
         self._check_real("sphCheckRecordD", (pos, vel, rho))

@@ -1,4 +1,4 @@
-"""The SPH twins of the kernels in kernels/sph_kernel_impl.cuh."""
+"""The SPH twins of the kernels in kernels/sph_physics.cuh, sph_kernels.cuh and sph_step.cuh."""
 from __future__ import annotations
 
 import math
@@ -18,7 +18,7 @@ _F = np.float32
 class SPHReference:
     """SPH step functions on host arrays, in the kernels' precision (``self.real``)."""
 
-    # -- SPH (twins of kernels/sph_kernel_impl.cuh) ----------------------------
+    # -- SPH (twins of kernels/sph_kernels.cuh) --------------------------------
     # Same formulas and conventions as the kernels: inputs in sorted order,
     # per-particle outputs to the unsorted slot, the same 27 (2D: 9) cells with
     # the same hash wrap. Pair terms are float32; the sums over neighbours are

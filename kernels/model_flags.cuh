@@ -1,0 +1,85 @@
+// Model flags: the RawModule -D options that decide which terms the kernels contain. A
+// scene chooses them (Scene.model_flags, particles/scene/scene.py); the table FLAGS in
+// particles/backends/flags.py holds the same names and defaults (a test compares the
+// two), and the NumPy reference reads that table, so both backends leave out the same
+// terms. Every default lives here and only here; with no -D option at all the module
+// keeps every choice to run time (cudaParams), as the sample's code does.
+#ifndef MODEL_FLAGS_CUH
+#define MODEL_FLAGS_CUH
+
+// PARTICLES_COLLIDER  1: collideD adds the collider sphere's force; 0: the term is not compiled in
+#ifndef PARTICLES_COLLIDER
+#define PARTICLES_COLLIDER 1
+#endif
+
+// PARTICLES_SPH  1: the SPH kernels are in the module (sph_kernels.cuh, sph_step.cuh);
+//                0 (DEM scenes): left out, so the module holds the sample's code only
+#ifndef PARTICLES_SPH
+#define PARTICLES_SPH 1
+#endif
+
+// PARTICLES_SPH_KERNEL  -1: cudaParams.sphKernel; 0 Lucy, 1 cubic spline, 2 Wendland C2 only
+#ifndef PARTICLES_SPH_KERNEL
+#define PARTICLES_SPH_KERNEL -1
+#endif
+
+// PARTICLES_SPH_EOS  -1: cudaParams.sphEos; 0 linear, 1 Tait only
+#ifndef PARTICLES_SPH_EOS
+#define PARTICLES_SPH_EOS -1
+#endif
+
+// PARTICLES_SPH_VISCOSITY  1: Monaghan's Pi_ij in collideSPH; 0: not compiled in
+#ifndef PARTICLES_SPH_VISCOSITY
+#define PARTICLES_SPH_VISCOSITY 1
+#endif
+
+// PARTICLES_SPH_DELTA  1: delta-SPH density diffusion in collideSPH; 0: not compiled in
+#ifndef PARTICLES_SPH_DELTA
+#define PARTICLES_SPH_DELTA 1
+#endif
+
+// PARTICLES_SPH_WALLS  1: wall particles (Adami pressures, wall mass and velocity);
+//                      0: fluid only (wallPressureD is empty and not launched)
+#ifndef PARTICLES_SPH_WALLS
+#define PARTICLES_SPH_WALLS 1
+#endif
+
+// PARTICLES_SPH_LAMINAR  0: no laminar term; 1: Lo & Shao's laminar viscosity with
+//                        nu_0 = cudaParams.sphLaminarNu (scenes with laminar_viscosity > 0)
+#ifndef PARTICLES_SPH_LAMINAR
+#define PARTICLES_SPH_LAMINAR 0
+#endif
+
+// PARTICLES_SPH_VERLET  0: the symplectic integrator only; 1: also sphVerletD (scenes
+//                       with integrator = "verlet")
+#ifndef PARTICLES_SPH_VERLET
+#define PARTICLES_SPH_VERLET 0
+#endif
+
+// PARTICLES_SPH_ACCUM64  0: the neighbour sums (density, kernel sum, acceleration,
+//                        drho/dt, wall sums) in float, one rounding per add; 1: the same
+//                        float pair terms summed in double (precision = "mixed"); the
+//                        stored state stays float
+#ifndef PARTICLES_SPH_ACCUM64
+#define PARTICLES_SPH_ACCUM64 0
+#endif
+
+// PARTICLES_SPH_FLOAT64  0: the SPH state and its arithmetic in float; 1 (precision =
+//                        "float64"): real = double (real.cuh): the state, every pair term
+//                        and sum in double, and calcHashD and reorderDataAndFindCellStartD,
+//                        which the SPH step launches, on double positions. cudaParams stays
+//                        float, each parameter converted exactly where it is used; the DEM
+//                        kernels stay float.
+#ifndef PARTICLES_SPH_FLOAT64
+#define PARTICLES_SPH_FLOAT64 0
+#endif
+
+// PARTICLES_SPH_PERIODIC  0: no periodic axis; 1: z is periodic with period
+//                         cudaParams.sphPeriodZ when it is > 0 (the minimum image in every
+//                         pair separation, the integrators wrap z into
+//                         [worldOrigin.z, worldOrigin.z + P)); scenes with periodic_z
+#ifndef PARTICLES_SPH_PERIODIC
+#define PARTICLES_SPH_PERIODIC 0
+#endif
+
+#endif  // MODEL_FLAGS_CUH

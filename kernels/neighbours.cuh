@@ -1,0 +1,81 @@
+// The uniform grid on the device: a position's cell (calcGridPos), a cell's hash
+// (calcGridHash), and the one neighbour loop that every pair kernel uses (collideD,
+// Densidad_updateD, wallPressureD, collideSPHD), so that they all visit the same cells in
+// the same order as their NumPy twins (particles/backends/reference/grid.py,
+// neighbour_cells). Reads cudaParams: particles_kernel_impl.cuh includes it after the
+// declaration.
+#ifndef NEIGHBOURS_CUH
+#define NEIGHBOURS_CUH
+
+#include "model_flags.cuh"
+#include "vector_math.cuh"
+
+// calculate position in uniform grid (float -> int saturates, NaN gives 0)
+__device__ int3 calcGridPos(float3 p)
+{
+    int3 gridPos;
+    gridPos.x = (int)floorf((p.x - cudaParams.worldOrigin.x) / cudaParams.cellSize.x);
+    gridPos.y = (int)floorf((p.y - cudaParams.worldOrigin.y) / cudaParams.cellSize.y);
+    gridPos.z = (int)floorf((p.z - cudaParams.worldOrigin.z) / cudaParams.cellSize.z);
+    return gridPos;
+}
+
+#if PARTICLES_SPH_FLOAT64
+// the same in double for a double state (origin and cell size converted exactly)
+__device__ int3 calcGridPos(double3 p)
+{
+    int3 gridPos;
+    gridPos.x = (int)floor((p.x - cudaParams.worldOrigin.x) / cudaParams.cellSize.x);
+    gridPos.y = (int)floor((p.y - cudaParams.worldOrigin.y) / cudaParams.cellSize.y);
+    gridPos.z = (int)floor((p.z - cudaParams.worldOrigin.z) / cudaParams.cellSize.z);
+    return gridPos;
+}
+#endif
+
+// calculate address in grid from position; wraps, so grid sides are powers of two
+__device__ uint calcGridHash(int3 gridPos)
+{
+    uint x = (uint)gridPos.x & (cudaParams.gridSize.x - 1);
+    uint y = (uint)gridPos.y & (cudaParams.gridSize.y - 1);
+    uint z = (uint)gridPos.z & (cudaParams.gridSize.z - 1);
+    return __umul24(__umul24(z, cudaParams.gridSize.y), cudaParams.gridSize.x) +
+           __umul24(y, cudaParams.gridSize.x) + x;
+}
+
+// The neighbour cells of the cell gridPos: gridPos + (x, y, z) with z outer from -zRange
+// to zRange, then y, then x, each from -1 to 1 (27 cells; 9 with zRange = 0, a 2D scene).
+// Each cell is found through calcGridHash's wrap, so a periodic z (gridSize.z cells of
+// one period) reaches the cells across the seam. Empty cells (cellStart = 0xffffffff) are
+// skipped; for each other one cell(start, end) is called with its sorted indices
+// [start, end). A caller that sums per cell (collideD) does it in `cell`; skipping an
+// empty cell drops only an addition of +0, which leaves a sum started at +0 unchanged.
+template <class Cell>
+__device__ __forceinline__ void forEachNeighbourCell(int3 gridPos, int zRange,
+                                                     const uint *cellStart, const uint *cellEnd,
+                                                     Cell cell)
+{
+    for (int z = -zRange; z <= zRange; z++) {
+        for (int y = -1; y <= 1; y++) {
+            for (int x = -1; x <= 1; x++) {
+                uint gridHash = calcGridHash(gridPos + make_int3(x, y, z));
+                uint startIndex = cellStart[gridHash];
+                if (startIndex == 0xffffffff) continue;  // cell is empty
+                cell(startIndex, cellEnd[gridHash]);
+            }
+        }
+    }
+}
+
+// pair(j) for every particle j of the neighbour cells, in the cells' order, then the
+// particles' within a cell; the particle itself is among them (callers that must, skip it).
+template <class Pair>
+__device__ __forceinline__ void forEachNeighbour(int3 gridPos, int zRange,
+                                                 const uint *cellStart, const uint *cellEnd,
+                                                 Pair pair)
+{
+    forEachNeighbourCell(gridPos, zRange, cellStart, cellEnd, [&](uint start, uint end) {
+        for (uint j = start; j < end; j++) pair(j);
+    });
+}
+
+#endif  // NEIGHBOURS_CUH

@@ -1,0 +1,87 @@
+// SPH configuration: what the model flags (model_flags.cuh) make of the SPH code: the
+// particle types and the choices of kernel function and equation of state, the type of a
+// neighbour sum (sph_acc), the math functions in the state's precision (real, real.cuh),
+// and the separation of two positions in a periodic slab (sphRelPos, sphWrapZ).
+// SI units; the grid's cellSize is the kernel support.
+#ifndef SPH_CONFIG_CUH
+#define SPH_CONFIG_CUH
+
+#include "particles_kernel_impl.cuh"
+
+// Particle type: 0 = fluid, 1 = wall (fixed boundary particle).
+#define SPH_FLUID 0u
+#define SPH_WALL 1u
+#define SPH_KERNEL_LUCY 0u
+#define SPH_KERNEL_CUBIC 1u
+#define SPH_KERNEL_WENDLAND 2u
+#define SPH_EOS_LINEAR 0u
+#define SPH_EOS_TAIT 1u
+
+// the type of a sum over neighbours (sph_acc) and its three components (sphAcc3)
+#if PARTICLES_SPH_ACCUM64 || PARTICLES_SPH_FLOAT64
+typedef double sph_acc;
+#else
+typedef float sph_acc;
+#endif
+struct sphAcc3 { sph_acc x, y, z; };
+__device__ __forceinline__ void sphAdd(sphAcc3 &s, real3 v)
+{
+    s.x += (sph_acc)v.x;
+    s.y += (sph_acc)v.y;
+    s.z += (sph_acc)v.z;
+}
+// a compile-time choice folds the branch away; -1 leaves it to cudaParams
+#define SPH_KERNEL_IS(k) (PARTICLES_SPH_KERNEL < 0 ? cudaParams.sphKernel == (k) \
+                                                   : PARTICLES_SPH_KERNEL == (int)(k))
+#define SPH_EOS_IS(e) (PARTICLES_SPH_EOS < 0 ? cudaParams.sphEos == (e) \
+                                             : PARTICLES_SPH_EOS == (int)(e))
+
+// math in the state's precision: the float calls, or their double versions; gravity (a
+// float3 parameter) as a real3
+#if PARTICLES_SPH_FLOAT64
+#define sphSqrt sqrt
+#define sphRint rint
+#define sphFloor floor
+#define sphPow pow
+#define sphFmax fmax
+#define sphFabs fabs
+#define SPH_GRAVITY make_double3(cudaParams.gravity)
+#else
+#define sphSqrt sqrtf
+#define sphRint rintf
+#define sphFloor floorf
+#define sphPow powf
+#define sphFmax fmaxf
+#define sphFabs fabsf
+#define SPH_GRAVITY cudaParams.gravity
+#endif
+
+__device__ __forceinline__ real3 sphSub(real3 a, real3 b) { return a - b; }
+
+// the separation a - b of two POSITIONS; in a periodic slab its z component is the
+// minimum image. The cells across the seam are found by calcGridHash's wrap, since
+// gridSize.z * cellSize.z = P (the host makes it so, with gridSize.z >= 4).
+__device__ __forceinline__ real3 sphRelPos(real3 a, real3 b)
+{
+    real3 d = a - b;
+#if PARTICLES_SPH_PERIODIC
+    const real P = cudaParams.sphPeriodZ;
+    if (P > 0.0f) d.z -= P * sphRint(d.z / P);
+#endif
+    return d;
+}
+
+// a fluid particle's new z taken back into the slab [worldOrigin.z, worldOrigin.z + P)
+__device__ __forceinline__ real sphWrapZ(real z)
+{
+#if PARTICLES_SPH_PERIODIC
+    const real P = cudaParams.sphPeriodZ;
+    if (P > 0.0f) z -= P * sphFloor((z - cudaParams.worldOrigin.z) / P);
+#endif
+    return z;
+}
+
+// the neighbour cells' z offsets: -1..1 in 3D, 0 alone in the x-y plane of a 2D scene
+__device__ __forceinline__ int sphZRange() { return cudaParams.sphDim == 3 ? 1 : 0; }
+
+#endif  // SPH_CONFIG_CUH
