@@ -56,6 +56,10 @@ __device__ __forceinline__ void sphAdd(sphAcc3 &s, real3 v)
 #define SPH_GRAVITY cudaParams.gravity
 #endif
 
+// max(a, b) where a NaN wins, as numpy's maximum (fmax would drop it): a step whose
+// neighbours hold a NaN velocity reports it through the time step's viscous maximum
+__device__ __forceinline__ real sphMaxNaN(real a, real b) { return (b > a || b != b) ? b : a; }
+
 __device__ __forceinline__ real3 sphSub(real3 a, real3 b) { return a - b; }
 
 // the separation a - b of two POSITIONS; in a periodic slab its z component is the

@@ -17,15 +17,18 @@
 
 // gather the SPH per-particle data into sorted order ("masses sorted with the positions")
 extern "C" __global__ void reorderSPHD(real *sortedRho, real *sortedMass, uint *sortedType,
-                                       const uint *gridParticleIndex, const real *rho,
-                                       const real *mass, const uint *type, uint numParticles)
+                                       real *sortedPress, const uint *gridParticleIndex,
+                                       const real *rho, const real *mass, const uint *type,
+                                       uint numParticles)
 {
     uint index = blockIdx.x * blockDim.x + threadIdx.x;
     if (index >= numParticles) return;
     uint s = gridParticleIndex[index];
-    sortedRho[index] = rho[s];
+    real r = rho[s];
+    sortedRho[index] = r;
     sortedMass[index] = mass[s];
     sortedType[index] = type[s];
+    sortedPress[index] = sphPressure(r);  // eosD's value, without a launch of its own
 }
 
 // Densidad_updateD: update density. Over the 27 (9 in 2D) neighbour cells, the particle

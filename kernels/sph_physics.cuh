@@ -159,7 +159,7 @@ __device__ void collideSPH(real3 posA, real3 posB, real3 velA, real3 velB,
         real psi = 2.0f * (rhoB - rhoA - rhoH) * (-F) * r2 / (r2 + cudaParams.sphEta2);
         drho += (sph_acc)(cudaParams.deltaSPH * h * c0 * psi * (massB / rhoB));
     }
-    viscDt = sphFmax(viscDt, sphFabs(mu));
+    viscDt = sphMaxNaN(viscDt, sphFabs(mu));
 }
 
 #endif  // SPH_PHYSICS_CUH

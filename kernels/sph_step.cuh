@@ -56,7 +56,8 @@
 // (sphOrderedBits), so that an integer atomicMax orders them as numbers; a NaN orders above
 // every number, so a diverged run still shows. |a|^2 = (x x + y y) + z z with each product and
 // sum rounded on its own (no fused multiply-add): the bits of the host-side expression
-// a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1] + a[:, 2] * a[:, 2]. maxBits must be zero beforehand.
+// a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1] + a[:, 2] * a[:, 2]. maxBits must be zero beforehand
+// (sphTimeStepD zeroes them after reading).
 // One read of acc, a warp reduction, one atomic per warp; blockDim a multiple of 32.
 #if PARTICLES_SPH_FLOAT64
 typedef unsigned long long realBits;
@@ -122,8 +123,8 @@ __device__ __forceinline__ double hostMin(double a, double b) { return b < a ? b
 // mark the step (STATUS_PENDING) with the values (max |a|^2, max w, 0) for sphCheckRecordD.
 // Then the settling factor exp(-dt / settleTau) while the time is below settleTime (1 after),
 // Verlet's corrective flag on every correctiveEvery-th step (the first included), and the
-// clock moved on by dt.
-extern "C" __global__ void sphTimeStepD(double *clock, const realBits *maxBits, uint *status,
+// clock moved on by dt. The maxima are zeroed once read (so no memset is launched).
+extern "C" __global__ void sphTimeStepD(double *clock, realBits *maxBits, uint *status,
                                         double *statusValue, double h, double c0, double cfl,
                                         double viscousDt, double fixedDt, double settleTime,
                                         double settleTau, uint correctiveEvery)
@@ -137,6 +138,7 @@ extern "C" __global__ void sphTimeStepD(double *clock, const realBits *maxBits, 
     } else {
         const double a2 = (double)sphFromOrderedBits(maxBits[0]);
         const double w = (double)sphFromOrderedBits(maxBits[1]);
+        maxBits[0] = maxBits[1] = 0;  // zero again for the next step's sphMaxAccelerationD
         if (isfinite(a2) && isfinite(w)) {
             const double inf = __longlong_as_double(0x7ff0000000000000ll);
             const double dtForce = a2 > 0.0 ? sqrt(h / sqrt(a2)) : inf;

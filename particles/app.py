@@ -28,8 +28,18 @@ import numpy as np
 from . import rng
 from .render.camera import Camera, eye_to_world_point, eye_to_world_vector
 from .render.context import WindowContext
-from .render.looks import DISPLAY_MODES, ViewFit, check_color_field, check_mode, color_fields, \
-    field_colors, field_unit, field_values, get_look, value_range
+from .render.looks import (
+    DISPLAY_MODES,
+    ViewFit,
+    check_color_field,
+    check_mode,
+    color_fields,
+    field_colors,
+    field_unit,
+    field_values,
+    get_look,
+    value_range,
+)
 from .render.overlay import MENU_ENTRIES, ColorLegend, MenuPanel, Slider, SliderPanel
 
 IDLE_DELAY = 2000          # frames without input before the demo mode

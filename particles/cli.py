@@ -1,4 +1,5 @@
-"""The ``particles`` command: ``scenes``, ``run``, ``bench`` (the sample's benchmark mode), ``gui``, ``snapshot``."""
+"""The ``particles`` command: ``scenes``, ``run``, ``bench`` (the sample's benchmark mode),
+``gui``, ``snapshot``."""
 from __future__ import annotations
 
 import argparse
@@ -46,7 +47,8 @@ def cmd_bench(args) -> int:
     system.reset("grid")
     print(f"Run {system.num_particles} particles simulation for {args.i} iterations...\n")
     seconds = time_updates(system, args.i, warmup=0 if system.backend_name == "numpy" else 10)
-    print(BENCH_LINE % (1.0e-3 * system.num_particles / seconds, seconds, system.num_particles, 1, 0))
+    print(BENCH_LINE % (1.0e-3 * system.num_particles / seconds, seconds, system.num_particles,
+                        1, 0))
     if args.kernels:
         from . import perf
         report = perf.dem_kernel_report(system, seconds * 1e3, steps=args.kernel_steps)
@@ -131,7 +133,8 @@ def _add_view_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-n", type=_positive_int, metavar="N",
                         help="number of particles instead of the scene's (the sample's -n)")
     parser.add_argument("--grid", type=_positive_int, metavar="G",
-                        help="grid side instead of the scene's, a power of two (the sample's -grid)")
+                        help="grid side instead of the scene's, a power of two "
+                             "(the sample's -grid)")
     parser.add_argument("--size", default="640x480", help="image or window size WxH (640x480)")
     parser.add_argument("--mode", choices=("spheres", "points"), default="spheres",
                         help="particle display mode (spheres)")

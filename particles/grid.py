@@ -185,7 +185,7 @@ class StepCapture:
         self.graph = graph
 
     @classmethod
-    def for_backend(cls, backend, wanted: bool) -> tuple["StepCapture", str]:
+    def for_backend(cls, backend, wanted: bool) -> tuple[StepCapture, str]:
         graph, note = backend.new_step_graph() if wanted else (None, "")
         return cls(graph), note
 

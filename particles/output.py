@@ -13,8 +13,8 @@ import base64
 import csv
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -137,7 +137,8 @@ class DiagnosticsWriter:
             self._writer.writeheader()
             for old in self._kept:
                 self._writer.writerow({k: old.get(k, "") for k in row})
-        self._writer.writerow({k: (f"{v:.9g}" if isinstance(v, float) else v) for k, v in row.items()})
+        self._writer.writerow({k: (f"{v:.9g}" if isinstance(v, float) else v)
+                               for k, v in row.items()})
         self._file.flush()
 
     def close(self) -> None:

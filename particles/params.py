@@ -72,7 +72,7 @@ class SimParams(ctypes.Structure):
 
     @classmethod
     def defaults(cls, num_particles: int, grid_size: tuple[int, int, int],
-                 particle_radius: float = 1.0 / 64.0) -> "SimParams":
+                 particle_radius: float = 1.0 / 64.0) -> SimParams:
         """The values the sample's ParticleSystem constructor sets."""
         p = cls()
         p.gridSize = Uint3(*grid_size)
@@ -93,7 +93,7 @@ class SimParams(ctypes.Structure):
         p.globalDamping = 1.0
         return p
 
-    def copy(self) -> "SimParams":
+    def copy(self) -> SimParams:
         other = SimParams()
         ctypes.memmove(ctypes.byref(other), ctypes.byref(self), ctypes.sizeof(self))
         return other

@@ -31,10 +31,10 @@ DEM (N particles, C cells, K occupied cells, P radix passes):
                            neighbours, cellEnd of the occupied     52 N + 4 min(C, 27 K) + 4 K
 SPH (N = Nf fluid + Nw wall particles; two evaluations per step, 9 cells in 2D):
   calcHashD, sort, reorder as above, each twice
-  reorderSPHD              index read; rho, mass, type gathered; written  28 N
+  reorderSPHD              index read; rho, mass, type gathered; written;
+                           the pressure of each gathered density written  32 N
   Densidad_updateD         (summation scenes) pos, mass, rho, index read;
                            two sums written                               36 N
-  eosD                     rho read, press written                         8 N
   wallPressureD            type of all; pos of the walls read; press, rho,
                            vel of the walls written                       4 N + 40 Nw
   collideSPHD              index, type, pos, vel, rho, press, mass read;
@@ -54,8 +54,13 @@ import time
 
 import numpy as np
 
-from .backends.radix_plan import (RADIX_BLOCK_MAX_KEYS, block_passes, digit_plan,
-                                  items_per_thread, num_tiles)
+from .backends.radix_plan import (
+    RADIX_BLOCK_MAX_KEYS,
+    block_passes,
+    digit_plan,
+    items_per_thread,
+    num_tiles,
+)
 
 EMPTY_CELL = 0xFFFFFFFF
 
@@ -138,11 +143,10 @@ def sph_bytes(n_fluid: int, n_wall: int, n_cells: int, key_bits: int, dim: int =
     neighbours = 27 if dim == 3 else 9
     evaluation = {"calcHashD": 24 * n, "sort": sort_bytes(n, key_bits, sort),
                   "reorderDataAndFindCellStartD": reorder_bytes(n, n_cells, k),
-                  "reorderSPHD": 28 * n}
+                  "reorderSPHD": 32 * n}
     if summation:
         evaluation["Densidad_updateD"] = 36 * n + _cell_reads(n_cells, k, neighbours)
-        evaluation["reorderSPHD"] += 28 * n  # reordered again with the new densities
-    evaluation["eosD"] = 8 * n
+        evaluation["reorderSPHD"] += 32 * n  # reordered again with the new densities
     if walls:
         evaluation["wallPressureD"] = 4 * n + 40 * n_wall + _cell_reads(n_cells, k, neighbours)
     evaluation["collideSPHD"] = 72 * n + _cell_reads(n_cells, k, neighbours)

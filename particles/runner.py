@@ -202,7 +202,8 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     print(f"scene {scene.name!r} ({scene.source}): {sim.num_particles} particles, "
           f"{sim.model.kind.upper()}; {sim.backend_note}", file=log)
     if verbose:
-        print(f"model flags: {' '.join(f'-D{k}={v}' for k, v in sorted(scene.model_flags().items()))}",
+        print("model flags: "
+              f"{' '.join(f'-D{k}={v}' for k, v in sorted(scene.model_flags().items()))}",
               file=log)
         print(f"compiler options: {' '.join(sim.model_options)}", file=log)
         if restart is not None:

@@ -104,8 +104,8 @@ def validate_thesis(backend: str = "auto") -> dict:
     err_p = np.abs(p_corr - p_th) / p_th
     l4 = levels[3]
     checks = {
-        "masses_match_table_3dp": all(round(l["mass_kg"], 3) == l["mass_table_kg"]
-                                      for l in levels),
+        "masses_match_table_3dp": all(round(lev["mass_kg"], 3) == lev["mass_table_kg"]
+                                      for lev in levels),
         "level4_density_within_0.02": abs(l4["density"] - 1000.762) <= 0.02,
         "level4_pressure_within_2pct": abs(l4["pressure"] - 7622.2) <= 0.02 * 7622.2,
         "interior_density_within_0.02": bool(np.all(err_rho[inside] <= 0.02)),
@@ -131,17 +131,20 @@ def thesis_table_text(result: dict) -> str:
             f"{'rho SPH':>10} {'rho plain':>10} {'p theory':>10} {'p SPH':>10} {'p plain':>10}"
             f" {'thesis rho':>10} {'thesis p':>9}  support")
     lines = [head]
-    for l in result["levels"]:
-        th_rho = f"{THESIS_PROGRAM_LEVEL4['density']:10.3f}" if l["level"] == 4 else f"{'':>10}"
-        th_p = f"{THESIS_PROGRAM_LEVEL4['pressure']:9.2f}" if l["level"] == 4 else f"{'':>9}"
+    for lev in result["levels"]:
+        th_rho = f"{THESIS_PROGRAM_LEVEL4['density']:10.3f}" if lev["level"] == 4 else f"{'':>10}"
+        th_p = f"{THESIS_PROGRAM_LEVEL4['pressure']:9.2f}" if lev["level"] == 4 else f"{'':>9}"
         lines.append(
-            f"{l['level']:3d} {l['depth_m']:6.3f} {l['mass_kg']:7.3f} {l['mass_table_kg']:7.3f} "
-            f"{l['density_theory']:10.3f} {l['density']:10.3f} {l['density_uncorrected']:10.3f} "
-            f"{l['pressure_theory']:10.1f} {l['pressure']:10.1f} "
-            f"{l['pressure_uncorrected']:10.1f} {th_rho} {th_p}  "
-            f"{'inside' if l['support_inside_fluid'] else 'leaves the fluid'}")
+            f"{lev['level']:3d} {lev['depth_m']:6.3f} {lev['mass_kg']:7.3f} "
+            f"{lev['mass_table_kg']:7.3f} "
+            f"{lev['density_theory']:10.3f} {lev['density']:10.3f} "
+            f"{lev['density_uncorrected']:10.3f} "
+            f"{lev['pressure_theory']:10.1f} {lev['pressure']:10.1f} "
+            f"{lev['pressure_uncorrected']:10.1f} {th_rho} {th_p}  "
+            f"{'inside' if lev['support_inside_fluid'] else 'leaves the fluid'}")
     lines.append(f"rho SPH: {result['correction']}; rho plain: sum_j m_j W_ij (uncorrected, "
-                 f"{result['interior_uncorrected_density_mean_excess_pct']:+.2f} % in the interior)")
+                 f"{result['interior_uncorrected_density_mean_excess_pct']:+.2f} % "
+                 "in the interior)")
     lines.append(f"{result['interior_particles']} particles with the support inside the fluid: "
                  f"max |rho - theory| = {result['interior_max_density_error']:.4f} kg/m^3, "
                  f"max |p - theory| / p = {100 * result['interior_max_pressure_rel_error']:.3f} %")
@@ -151,19 +154,19 @@ def thesis_table_text(result: dict) -> str:
 def plot_thesis(result: dict, path: str) -> None:
     plt = _pyplot()
     lv = result["levels"]
-    z = [l["depth_m"] for l in lv]
+    z = [lev["depth_m"] for lev in lv]
     fig, ax = plt.subplots(1, 2, figsize=(10, 4.5))
-    ax[0].plot([l["density_theory"] for l in lv], z, "k-", label="theory (3.4-3.5)")
-    ax[0].plot([l["density"] for l in lv], z, "o", label="SPH, Shepard-normalised")
-    ax[0].plot([l["density_uncorrected"] for l in lv], z, "x", label="SPH, plain summation")
+    ax[0].plot([lev["density_theory"] for lev in lv], z, "k-", label="theory (3.4-3.5)")
+    ax[0].plot([lev["density"] for lev in lv], z, "o", label="SPH, Shepard-normalised")
+    ax[0].plot([lev["density_uncorrected"] for lev in lv], z, "x", label="SPH, plain summation")
     ax[0].set_xlim(995, 1020)
     ax[0].set_xlabel("density (kg/m$^3$)")
     ax[0].set_ylabel("depth Z (m)")
     ax[0].invert_yaxis()
     ax[0].legend(fontsize=8)
     ax[0].set_title("thesis tank: density by level (thesis got 262.4 at level 4)", fontsize=9)
-    ax[1].plot([l["pressure_theory"] for l in lv], z, "k-", label="theory gamma Z")
-    ax[1].plot([l["pressure"] for l in lv], z, "o", label="SPH, Shepard-normalised")
+    ax[1].plot([lev["pressure_theory"] for lev in lv], z, "k-", label="theory gamma Z")
+    ax[1].plot([lev["pressure"] for lev in lv], z, "o", label="SPH, Shepard-normalised")
     ax[1].plot([result["thesis_program_level4"]["pressure"]], [lv[3]["depth_m"]], "rs",
                label="thesis program, level 4")
     ax[1].set_xlabel("pressure (Pa)")
@@ -272,7 +275,8 @@ def plot_hydrostatic(results: list[dict], path: str) -> None:
     fig, ax = plt.subplots(figsize=(5, 5))
     for r in results:
         z = [row["depth_m"] for row in r["layers"]]
-        ax.plot([row["pressure"] for row in r["layers"]], z, ".", label=f"SPH, {r['resolution']} deep")
+        ax.plot([row["pressure"] for row in r["layers"]], z, ".",
+                label=f"SPH, {r['resolution']} deep")
     rows = results[-1]["layers"]
     ax.plot([row["pressure_theory"] for row in rows], [row["depth_m"] for row in rows], "k-",
             label="rho0 g z")

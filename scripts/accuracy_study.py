@@ -21,7 +21,8 @@ the resolution --levels[1]) are always measured, and the script says whether eac
 on the measured Pareto front.
 
 Points run in priority order (baselines coarse to fine but the finest, the presets, the
-finest baseline, the variants at the middle resolutions, then at the coarsest and the finest); a point whose estimated
+finest baseline, the variants at the middle resolutions, then at the coarsest and the
+finest); a point whose estimated
 time does not fit what is left of --seconds is skipped and listed as such, and a running
 point that overruns is cut (its cost is still measured). Outputs (rewritten after each
 point, so a killed run leaves what it measured): OUT/ACCURACY.md, OUT/figures/
@@ -345,7 +346,8 @@ def doc_text(points, meta, stem, has_plot) -> str:
           "(rho_0 g H) after settling (relaxation for 2 sqrt(H/g), free to 2.5 sqrt(H/g)); "
           "**dambreak** = RMS over the Koshizuka & Oka points with 0 < T <= 2.5 of "
           "(Z_sph - Z_ko) / Z_ko. Cost = wall seconds of the run (device synchronised, first "
-          "three steps, with the compilation, excluded) per simulated second. Resolution: particles "
+          "three steps, with the compilation, excluded) per simulated second. "
+          "Resolution: particles "
           "over the depth H (hydrostatic) or across the column L (dambreak). One factor at a "
           "time around the baseline (Wendland C2, continuity + delta-SPH, "
           f"{meta['integrators'][0]}, CFL 0.2, float32); Lucy runs at twice h_factor (the same "
@@ -358,7 +360,8 @@ def doc_text(points, meta, stem, has_plot) -> str:
     if meta["backend"] == "numpy":
         L += [("**CPU run** (numpy reference): its costs are NumPy's, not the kernels' "
                "(float32 sums use the sequential np.add.at, slower than the float64 bincount "
-               "of `mixed`), and small levels; a run on the cuda backend measures the kernels."), ""]
+               "of `mixed`), and small levels; a run on the cuda backend measures the kernels."),
+              ""]
     if has_plot:
         L += [f"![error against cost](figures/{stem}.png)", ""]
     for case in CASES:
@@ -370,7 +373,8 @@ def doc_text(points, meta, stem, has_plot) -> str:
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         ran = [p for p in mine if p.status != "pending" and not p.status.startswith("skipped")]
         for p in sorted(ran, key=lambda p: (p.cost is None, p.cost or 0)):
-            L.append(f"| {', '.join(p.labels)} | {p.resolution} | {p.detail.get('num_particles', '')}"
+            L.append(f"| {', '.join(p.labels)} | {p.resolution} | "
+                     f"{p.detail.get('num_particles', '')}"
                      f" | {p.kernel} | {p.density} | {p.integrator} | {p.cfl:g} | {p.precision} | "
                      f"{p.detail.get('steps', '')} | {_fmt(p.cost)} | {_fmt(p.error, '.4f')} | "
                      f"{'**F**' if p in front else ''} | {p.status[:120]} |")

@@ -99,7 +99,7 @@ class Timer:
 
 
 def dem_system(scene, defines=None, kernel_dir=None, params_bytes=None):
-    system = scene.create_model("cuda")
+    system = scene.create_model("cuda", cuda_graph=False)  # each launch timed
     # the sample's five launches for every build: the pre-SPH kernels have no integrateAndHashD
     system.fuse_integrate_hash = False
     if defines is not None or kernel_dir is not None:  # the same state, another module
@@ -108,9 +108,9 @@ def dem_system(scene, defines=None, kernel_dir=None, params_bytes=None):
         if kernel_dir is None:
             backend.prepare_sort(system.num_particles, system.key_bits)
         else:  # an older kernels/: its radix kernels take other arguments; sort with today's
-            backend.sorter = RadixSorter(CudaBackend({}), system.num_particles, system.key_bits)
-        system._backend = backend
-        system._params_dirty = True
+            backend.sorter = RadixSorter(CudaBackend({}).kernel, system.num_particles,
+                                         system.key_bits)
+        system.replace_backend(backend)
     return system
 
 
@@ -150,7 +150,8 @@ def sph_measurement(steps: int, rounds: int, resolution: int = 300):
         return None, f"SPH not measured: {exc}"
 
     def make(defines):
-        return lambda: sph_module.SPHSystem(scene, "cuda", defines=defines, check_every=0)
+        return lambda: sph_module.SPHSystem(scene, "cuda", defines=defines, check_every=0,
+                                            cuda_graph=False)  # each launch timed
 
     def run(build):
         system = build()

@@ -17,7 +17,8 @@ from particles import perf
 SPH_SCHEMES = {"symplectic": "symplectic (the default: one graph, dt on the device)",
                "symplectic-launches": "symplectic, launch by launch",
                "verlet": "Verlet (one graph, dt on the device)",
-               "cfl-dt-kernel": "symplectic (dt read back each step)", "cfl-dt": "symplectic, array maxima",
+               "cfl-dt-kernel": "symplectic (dt read back each step)",
+               "cfl-dt": "symplectic, array maxima",
                "cfl-dt-array": "symplectic, array maxima", "verlet-cfl-dt": "Verlet"}
 # the native driver's wrappers -> the rows of the kernel tables (its sort is Thrust's, 32 bits)
 NATIVE_LABEL = {"setParameters": "setParameters (native: cudaMemcpyToSymbol)",

@@ -7,10 +7,9 @@ import math
 
 import numpy as np
 
-from particles.models import sph
-
-from particles.scene import cases
 from particles.backends.reference import ReferenceBackend
+from particles.models import sph
+from particles.scene import cases
 
 
 def run_at_dt_multiple(backend: str, multiple: float, steps: int, resolution: int = 6):
@@ -108,7 +107,8 @@ def lattice_state(kind: str = "faces", offset: float = 0.0, n_side: int = 12, di
     spos, svel = np.empty_like(pos), np.empty_like(vel)
     ref.reorder_data_and_find_cell_start(cs, ce, spos, svel, h, idx, pos, vel, n, num_cells)
     srho, smass, stype = np.empty_like(rho), np.empty_like(mass), np.empty_like(ptype)
-    ref.sph_reorder(srho, smass, stype, idx, rho, mass, ptype, n)
+    spress = np.empty_like(rho)
+    ref.sph_reorder(srho, smass, stype, spress, idx, rho, mass, ptype, n)
     return {"scene": scene, "params": params, "ref": ref, "n": n, "num_cells": num_cells,
             "pos": pos, "vel": vel, "rho": rho, "mass": mass, "ptype": ptype, "index": idx,
             "cell_start": cs, "cell_end": ce, "sorted_pos": spos, "sorted_vel": svel,

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from particles.models import sph
 from particles.backends.reference import ReferenceBackend
+from particles.models import sph
 
 
 def hydrostatic_text(*sph_lines: str) -> str:
@@ -65,8 +65,8 @@ def sorted_state(ref: ReferenceBackend, sides, pos, vel, rho, mass, ptype) -> di
     spos, svel = np.empty_like(pos), np.empty_like(vel)
     ref.reorder_data_and_find_cell_start(cs, ce, spos, svel, h, idx, pos, vel, n, num_cells)
     srho, smass, stype = np.empty_like(rho), np.empty_like(mass), np.empty_like(ptype)
-    ref.sph_reorder(srho, smass, stype, idx, rho, mass, ptype, n)
-    spress = ref.sph_pressure(srho)
+    spress = np.empty_like(rho)
+    ref.sph_reorder(srho, smass, stype, spress, idx, rho, mass, ptype, n)
     return {"n": n, "num_cells": num_cells, "sides": tuple(sides),
             "pos": pos, "vel": vel, "rho": rho, "mass": mass, "ptype": ptype,
             "index": idx, "cell_start": cs, "cell_end": ce, "sorted_pos": spos,

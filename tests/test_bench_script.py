@@ -211,7 +211,8 @@ def test_a_whole_run_on_the_numpy_backend(tmp_path, capsys, native_ok):
         assert "error" in dem["native"] and "native sample not measured" in page
     assert math.isfinite(data["bandwidth"]["bandwidth"])
     lines = report.summary_lines(data)
-    assert lines[0].startswith("== bench summary") and any(ln.startswith("dem-test") for ln in lines)
+    assert (lines[0].startswith("== bench summary")
+            and any(ln.startswith("dem-test") for ln in lines))
 
 
 def test_one_case_in_this_process_keeps_what_each_variant_measured(tmp_path):

@@ -73,9 +73,9 @@ def test_grid_sides_that_are_not_powers_of_two_are_refused(side):
 
 # -- refusals: the type, and a message naming the argument, the value and what is allowed --
 def _refusals():
+    from particles.backends import make_backend
     from particles.models import sph
     from particles.scene import cases
-    from particles.backends import make_backend
     ps = lambda **kw: ParticleSystem(**{"num_particles": 8, "grid_size": 64,  # noqa: E731
                                         "backend": "numpy", **kw})
     small = ParticleSystem(8, 64, backend="numpy")

@@ -7,13 +7,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from extreme_cases import (
+    brute_density,
+    fluid_index,
+    lattice_state,
+    run_at_dt_multiple,
+    run_with_state,
+    settled_tank,
+)
 
 from particles.models import sph
-
 from particles.scene import cases
-from extreme_cases import (brute_density, fluid_index, lattice_state, run_at_dt_multiple,
-                           run_with_state, settled_tank)
-
 
 # (tank resolution, steps) per backend: the GPU runs a larger tank for longer
 SIZES = {"numpy": (6, 120), "cuda": (10, 400)}

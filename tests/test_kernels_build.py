@@ -3,7 +3,6 @@ numbers (model flag defaults, the SPH step's clock and status layout) are the Py
 import ctypes
 import re
 import subprocess
-from pathlib import Path
 
 import pytest
 

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import pytest
 
-from particles.backends.cuda_source import BASE_OPTIONS, KERNEL_DIR as KERNEL_DIR_NOW, kernel_source
+from particles.backends.cuda_source import BASE_OPTIONS, kernel_source
+from particles.backends.cuda_source import KERNEL_DIR as KERNEL_DIR_NOW
 from particles.backends.flags import FLAGS
 from particles.backends.flags import options as flag_options
 from particles.params import SimParams
@@ -93,8 +94,8 @@ def nvrtc_compile(source: str, options) -> tuple[int, str, str]:
 
 
 def _flag_sets():
-    from particles.scene import list_scenes
     from particles.models.sph import OPT_IN_FLAGS
+    from particles.scene import list_scenes
     sets = [None]
     for scene in list_scenes():
         flags = scene.model_flags()
@@ -161,9 +162,11 @@ def test_the_periodic_code_is_compiled_only_with_its_flag():
 PRE_FLOAT64 = "ceafe7b83c5b238eba946d59bee0a8bcb05d7ac4"
 ROOT = Path(__file__).resolve().parents[1]
 # the radix sort's tile size became a launch argument; the integrators read dt from the
-# step's clock (sph_step.cuh), and leave the state as it is on a failed step (dt = 0)
+# step's clock (sph_step.cuh), and leave the state as it is on a failed step (dt = 0);
+# reorderSPHD writes the pressures too (eosD's, one launch fewer); collideSPHD's viscous
+# maximum keeps a NaN (as the twin's numpy maximum), so that a step reports it
 CHANGED_SINCE_PRE_FLOAT64 = {"radixSortHistogramD", "radixSortScatterD", "sphPredictorD",
-                             "sphCorrectorD", "sphVerletD"}
+                             "sphCorrectorD", "sphVerletD", "reorderSPHD", "collideSPHD"}
 # the pair kernels now visit the cells through the one neighbour loop (neighbours.cuh): the
 # same instructions, scheduled otherwise (their bits: tests/emulation, collideD's to the bit)
 NEIGHBOUR_LOOP_KERNELS = {"collideD", "Densidad_updateD", "wallPressureD", "collideSPHD"}
@@ -231,8 +234,8 @@ def test_the_float_builds_kernels_are_the_ptx_of_before_the_float64_state(tmp_pa
     """With PARTICLES_SPH_FLOAT64 at 0 (left out or given) every flag set compiles each of
     PRE_FLOAT64's kernels to its PTX of then, to the byte (real, real3, real4, make_real*, the
     sph* math names and the (real) casts are float, float3, float4, the float calls and no-ops
-    there): the grid's, the sort's scan and gather, reorderSPHD, eosD, in the DEM-only module
-    and in every SPH build. The four pair kernels compile to the same instructions as
+    there): the grid's, the sort's scan and gather, eosD, in the DEM-only module
+    and in every SPH build. The pair kernels compile to the same instructions as
     PRE_FLOAT64's written-out loops, only scheduled otherwise; the kernels changed on purpose
     since are left out. The module's globals of then are all still there.
     (When the kernels change on purpose later, this test has done its job: move the pin.)"""

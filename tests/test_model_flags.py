@@ -106,8 +106,8 @@ def test_sph_flags_leave_out_what_a_scene_does_not_use(nvcc, tmp_path):
 
 @pytest.mark.parametrize("name", ["thesis-tank", "dambreak"])
 def test_sph_scene_flags_give_the_runtime_choices_results_bit_for_bit(name):
-    from particles.scene import load_scene
     from particles.models.sph import SPHSystem
+    from particles.scene import load_scene
     scene = load_scene(name)
     plain = SPHSystem(scene.sph, "numpy")
     flagged = SPHSystem(scene.sph, "numpy", defines=scene.model_flags())
@@ -119,8 +119,8 @@ def test_sph_scene_flags_give_the_runtime_choices_results_bit_for_bit(name):
 
 
 def test_flags_that_would_drop_a_term_the_scene_uses_are_refused():
-    from particles.scene import load_scene
     from particles.models.sph import SPHSystem
+    from particles.scene import load_scene
     scene = load_scene("dambreak")
     with pytest.raises(ValueError, match="PARTICLES_SPH_VISCOSITY=0 but the scene uses"):
         SPHSystem(scene.sph, "numpy", defines=dict(scene.model_flags(),

@@ -42,7 +42,7 @@ def test_sph_bytes_model_has_two_evaluations_and_one_integration():
     model = perf.sph_bytes(nf, nw, cells, 12, dim=2, occupied=400)
     n = nf + nw
     assert model["calcHashD"] == 2 * 24 * n
-    assert model["eosD"] == 2 * 8 * n
+    assert model["reorderSPHD"] == 2 * 32 * n and "eosD" not in model  # the EOS fused in
     assert model["collideSPHD"] == 2 * (72 * n + 4 * 9 * 400 + 4 * 400)
     assert model["wallPressureD"] == 2 * (4 * n + 40 * nw + 4 * 9 * 400 + 4 * 400)
     assert model["sphPredictorD"] == 96 * nf + 76 * nw

@@ -6,15 +6,13 @@ import re
 
 import numpy as np
 import pytest
-
-from particles.models import sph
-
-from particles.scene import cases
-from particles.backends.reference import ReferenceBackend
-from particles.cli import main
-from particles.scene import SceneError, load_scene
 from sph_states import random_state
 from test_scene import SPH, write
+
+from particles.backends.reference import ReferenceBackend
+from particles.cli import main
+from particles.models import sph
+from particles.scene import SceneError, cases, load_scene
 
 
 def test_every_preset_names_every_choice_in_one_place():

@@ -71,7 +71,8 @@ def reorder(ref, hashes, num_cells=16):
     end = np.full(num_cells, 456, dtype=np.uint32)
     spos = np.full((n, 4), np.nan, dtype=F)
     svel = np.full((n, 4), np.nan, dtype=F)
-    ref.reorder_data_and_find_cell_start(start, end, spos, svel, hashes, index, pos, vel, n, num_cells)
+    ref.reorder_data_and_find_cell_start(start, end, spos, svel, hashes, index, pos, vel, n,
+                                         num_cells)
     np.testing.assert_array_equal(spos, pos[index])
     np.testing.assert_array_equal(svel, vel[index])
     return start, end
@@ -124,7 +125,8 @@ def test_integrate_in_free_flight_is_explicit_euler_with_gravity_and_damping(ref
     pos = np.array([[0.1, 0.2, 0.3, 1]], dtype=F)
     vel = np.array([[0.01, 0.0, -0.02, 0]], dtype=F)
     ref.integrate_system(pos, vel, 0.5, 1)
-    v = (np.array([0.01, 0.0, -0.02], dtype=F) + np.array([0, -0.0003, 0], dtype=F) * F(0.5)) * F(0.5)
+    v = ((np.array([0.01, 0.0, -0.02], dtype=F) + np.array([0, -0.0003, 0], dtype=F) * F(0.5))
+         * F(0.5))
     np.testing.assert_array_equal(vel[0, :3], v)
     np.testing.assert_array_equal(pos[0, :3], np.array([0.1, 0.2, 0.3], dtype=F) + v * F(0.5))
 

@@ -105,7 +105,8 @@ def test_sphere_is_brighter_toward_the_light(gl):
     assert abs(brightest_row + 0.5 - (cy - 0.577 * r)) <= 1.5
     assert red.max() >= 250
     # particle 0 of the colour ramp is red
-    assert image[brightest_row, brightest_col, 1] == 0 and image[brightest_row, brightest_col, 2] == 0
+    assert (image[brightest_row, brightest_col, 1] == 0
+            and image[brightest_row, brightest_col, 2] == 0)
 
 
 def test_background_is_exactly_the_clear_colour(gl):
@@ -128,7 +129,8 @@ def test_cube_edges_are_white(gl):
         patch = image[int(row) - 1:int(row) + 2, int(col) - 1:int(col) + 2].reshape(-1, 3)
         assert any(tuple(p) == (255, 255, 255) for p in patch), midpoint
     pixels = image.reshape(-1, 3)
-    assert np.all(pixels[:, 0] == pixels[:, 1]) and np.all(pixels[:, 1] == pixels[:, 2])  # no colour
+    # no colour
+    assert np.all(pixels[:, 0] == pixels[:, 1]) and np.all(pixels[:, 1] == pixels[:, 2])
 
 
 def test_points_mode_draws_one_pixel_and_differs_from_spheres(gl):
@@ -153,7 +155,8 @@ def test_thesis_look_cream_background_blue_particles(gl):
 
 def test_default_scene_step_0_matches_the_golden_image():
     """Regenerate (after a deliberate change) with:
-    particles snapshot default --steps 0 --backend numpy --gl osmesa --out tests/golden/default_step0.png
+    particles snapshot default --steps 0 --backend numpy --gl osmesa \
+--out tests/golden/default_step0.png
     """
     image, info = take_snapshot(load_scene("default"), steps=0, backend="numpy")
     golden = load_png(GOLDEN)

@@ -141,6 +141,7 @@ def test_offscreen_platform_choice(monkeypatch):
 def test_a_second_platform_in_one_process_is_refused():
     select_platform(choose_offscreen_platform())  # as the render tests do (a no-op after them)
     import OpenGL.GL  # noqa: F401  (binds this process to that platform)
+
     from particles.render.context import active_platform
     bound = active_platform()
     other = "glx" if bound != "glx" else "osmesa"

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from particles import rng
-from particles.rng import CRand
 from particles.models.dem import ParticleSystem, grid_cube_side, grid_positions
+from particles.rng import CRand
 
 F = np.float32
 
@@ -38,7 +38,8 @@ C_ORACLE = textwrap.dedent(r"""
                 }
         for (unsigned i = 0; i < 1000; i++) {  /* CONFIG_RANDOM continues the stream */
             float a = frand(), b = frand(), c = frand();
-            printf("%08x %08x %08x\n", bits(2 * (a - 0.5f)), bits(2 * (b - 0.5f)), bits(2 * (c - 0.5f)));
+            printf("%08x %08x %08x\n", bits(2 * (a - 0.5f)), bits(2 * (b - 0.5f)), """
+    r"""bits(2 * (c - 0.5f)));
         }
         return 0;
     }
@@ -107,7 +108,8 @@ def test_add_sphere_places_a_jittered_ball():
     ball = pos[10:10 + written]
     assert np.abs(ball[:, :3].mean(axis=0) - [0.1, 0.2, 0.3]).max() < 1e-3
     assert (ball[:, 3] == 0).all()
-    np.testing.assert_array_equal(vel[10:10 + written], np.tile([0, -0.01, 0, 0], (written, 1)).astype(F))
+    np.testing.assert_array_equal(vel[10:10 + written],
+                                  np.tile([0, -0.01, 0, 0], (written, 1)).astype(F))
     assert (vel[:10] == 0).all() and (vel[10 + written:] == 0).all()
 
 

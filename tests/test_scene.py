@@ -31,8 +31,11 @@ spacing = 0.0625
 def more_than_memory(sph: bool = False) -> int:
     """A particle count this machine's free host memory cannot hold (skip where it could)."""
     from particles.backends import host_memory
-    from particles.scene.tables import HOST_BYTES_PER_PARTICLE, MAX_PARTICLES, \
-        SPH_HOST_BYTES_PER_PARTICLE
+    from particles.scene.tables import (
+        HOST_BYTES_PER_PARTICLE,
+        MAX_PARTICLES,
+        SPH_HOST_BYTES_PER_PARTICLE,
+    )
     per = SPH_HOST_BYTES_PER_PARTICLE if sph else HOST_BYTES_PER_PARTICLE
     count = host_memory() // per + 1_000_000
     if count > MAX_PARTICLES:
@@ -215,7 +218,8 @@ def test_bad_sph_scene_files(tmp_path, capsys, case):
 def test_the_case_functions_at_the_files_resolution_are_the_files():
     from particles.models import sph
     from particles.scene import cases
-    for name, built in (("thesis-tank", cases.thesis_tank()), ("hydrostatic", cases.hydrostatic(20)),
+    for name, built in (("thesis-tank", cases.thesis_tank()),
+                        ("hydrostatic", cases.hydrostatic(20)),
                         ("dambreak", cases.dambreak(20)),
                         ("dambreak-slab", cases.dambreak(20, slab=True))):
         scene = load_scene(name)

@@ -8,9 +8,7 @@ import numpy as np
 import pytest
 
 from particles import validation
-
 from particles.models import sph
-
 from particles.scene import cases
 
 

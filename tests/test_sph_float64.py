@@ -6,12 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from sph_states import hydrostatic_text
 
 from particles.models import sph
-
-from particles.scene import cases
-from particles.scene import SceneError, builtin_text, parse_scene
-from sph_states import hydrostatic_text
+from particles.scene import SceneError, builtin_text, cases, parse_scene
 
 FLOAT64 = {"PARTICLES_SPH_FLOAT64": 1}
 
@@ -104,8 +102,9 @@ def test_float64_and_float32_runs_differ_by_float32_rounding_only():
 
 
 def test_float64_sums_on_a_random_state_match_float32_to_its_rounding():
-    from particles.backends.reference import ReferenceBackend
     from sph_states import random_state
+
+    from particles.backends.reference import ReferenceBackend
     out = {}
     for real in (np.float32, np.float64):
         st = random_state("wendland", 3, n=1500, seed=4, real=real)

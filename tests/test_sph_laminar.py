@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from sph_states import hydrostatic_text
 
 from particles import scene as scene_mod
+from particles.backends.reference import ReferenceBackend
 from particles.models import sph
 from particles.scene import cases
-from particles.backends.reference import ReferenceBackend
-from sph_states import hydrostatic_text
 
 
 def _pair_forces(nu: float, flag: int, r: float = 0.03):
@@ -34,9 +34,11 @@ def _pair_forces(nu: float, flag: int, r: float = 0.03):
     spos, svel = np.empty_like(pos), np.empty_like(vel)
     ref.reorder_data_and_find_cell_start(cs, ce, spos, svel, h, idx, pos, vel, 2, nc)
     srho, smass, stype = np.empty_like(rho), np.empty_like(mass), np.empty_like(ptype)
-    ref.sph_reorder(srho, smass, stype, idx, rho, mass, ptype, 2)
+    spress = np.empty_like(rho)
+    ref.sph_reorder(srho, smass, stype, spress, idx, rho, mass, ptype, 2)
     acc, drho = np.zeros((2, 4), np.float32), np.zeros(2, np.float32)
-    ref.sph_forces(acc, drho, spos, svel, srho, ref.sph_pressure(srho), smass, stype, idx, cs, ce, 2)
+    ref.sph_forces(acc, drho, spos, svel, srho, ref.sph_pressure(srho), smass, stype, idx, cs, ce,
+                   2)
     return scene, ref, acc
 
 
@@ -45,7 +47,8 @@ def test_a_pair_against_the_formula():
     scene, ref, acc = _pair_forces(nu, 1, r)
     F = float(ref.sph_f(np.array([r], np.float32))[0])   # W'(r) / r < 0
     eta2 = 0.01 * scene.h ** 2
-    lam = 4 * nu * F * r * r / (2000.0 * (r * r + eta2))   # 4 nu r.gradW / ((rho_i+rho_j)(r^2+eta^2))
+    # 4 nu r.gradW / ((rho_i+rho_j)(r^2+eta^2))
+    lam = 4 * nu * F * r * r / (2000.0 * (r * r + eta2))
     dv = 1.5                                             # v_0 - v_1 along y
     np.testing.assert_allclose(acc[0, :3], [0.0, 0.4 * lam * dv, 0.0], rtol=1e-5, atol=1e-9)
     np.testing.assert_allclose(acc[1, :3], [0.0, -0.4 * lam * dv, 0.0], rtol=1e-5, atol=1e-9)

@@ -8,15 +8,12 @@ import math
 
 import numpy as np
 import pytest
+from sph_states import random_state, sorted_state
 
 from particles import validation
-
-from particles.models import sph
-
-from particles.scene import cases
 from particles.backends.reference import ReferenceBackend
-from particles.scene import SceneError, builtin_text, parse_scene
-from sph_states import random_state, sorted_state
+from particles.models import sph
+from particles.scene import SceneError, builtin_text, cases, parse_scene
 
 PERIODIC = {"PARTICLES_SPH_PERIODIC": 1}
 

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sph_states import random_state
 
 from particles.models import sph
 from particles.params import SimParams
-from sph_states import random_state
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -120,7 +120,8 @@ def test_forces_against_brute_force():
     vij = v[:, None, :] - v[None, :, :]
     vr = (vij * d).sum(-1)
     mu = p.sphH * vr / (r ** 2 + p.sphEta2)
-    visc = np.where(vr < 0, -p.viscAlpha * p.soundSpeed * mu / (0.5 * (rho[:, None] + rho[None, :])),
+    visc = np.where(vr < 0,
+                    -p.viscAlpha * p.soundSpeed * mu / (0.5 * (rho[:, None] + rho[None, :])),
                     0.0)
     term = pr[:, None] / rho[:, None] ** 2 + pr[None, :] / rho[None, :] ** 2 + visc
     a = -(m[None, :, None] * term[:, :, None] * F[:, :, None] * d).sum(1)

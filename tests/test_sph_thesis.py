@@ -6,9 +6,7 @@ import json
 import pytest
 
 from particles import cli, validation
-
 from particles.models import sph
-
 from particles.scene import cases
 
 

@@ -7,14 +7,14 @@ import math
 
 import numpy as np
 import pytest
+from sph_states import hydrostatic_text
 
 from particles import scene as scene_mod
 from particles import validation
-from particles.models import sph
-from particles.scene import cases
 from particles.backends.reference import ReferenceBackend
 from particles.backends.sph_clock import CLOCK_DT, CLOCK_EULER, StepRecord
-from sph_states import hydrostatic_text
+from particles.models import sph
+from particles.scene import cases
 
 
 def _state():
@@ -133,7 +133,8 @@ def test_verlet_is_a_scene_key_and_a_model_flag():
     with pytest.raises(ValueError, match="PARTICLES_SPH_VERLET=0 but the scene uses"):
         sph.SPHSystem(sc.sph, "numpy", defines=dict(sc.model_flags(), PARTICLES_SPH_VERLET=0))
     steps = scene_mod.parse_scene(text.replace('integrator = "verlet"',
-                                               'integrator = "verlet"\nverlet_steps = 20'), "n.toml")
+                                               'integrator = "verlet"\nverlet_steps = 20'),
+                                  "n.toml")
     assert steps.sph.verlet_steps == 20 and steps.sph.corrective_every == 20
     with pytest.raises(scene_mod.SceneError, match="verlet_steps"):
         scene_mod.parse_scene(text.replace('integrator = "verlet"',

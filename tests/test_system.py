@@ -96,7 +96,8 @@ def test_dump_particles_prints_like_the_sample(small):
     out = io.StringIO()
     pos, vel = small.dump_particles(2, 2, file=out)
     lines = out.getvalue().splitlines()
-    assert len(lines) == 4 and lines[0].startswith("pos: (") and lines[1] == "vel: (0.0000, 0.0000, 0.0000, 0.0000)"
+    assert (len(lines) == 4 and lines[0].startswith("pos: (")
+            and lines[1] == "vel: (0.0000, 0.0000, 0.0000, 0.0000)")
     assert pos.shape == (2, 4)
 
 

@@ -63,7 +63,7 @@ class Xvfb:
         self.process = None
         self.display = None
 
-    def __enter__(self) -> "Xvfb":
+    def __enter__(self) -> Xvfb:
         for number in range(90, 190):
             if os.path.exists(f"/tmp/.X{number}-lock") or \
                     os.path.exists(f"/tmp/.X11-unix/X{number}"):

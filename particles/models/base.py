@@ -57,16 +57,21 @@ class Model(OnBackend):
         """Every array this model and its grid hold on the backend (the sort's scratch too)."""
         raise NotImplementedError
 
+    def replace_backend(self, backend) -> None:
+        """Run on ``backend`` from now on (this model's and its grid's): a module of other
+        flags or sources (scripts/bench_model_flags.py), or a stand-in that times each
+        launch (perf.KernelRecorder). The parameters are uploaded to it at the next step."""
+        self._backend = self.grid.backend = backend
+
     @contextmanager
     def backend_swapped(self, backend):
-        """Run with ``backend`` in place of this model's (and its grid's): a stand-in that
-        times each launch (perf.KernelRecorder)."""
+        """``replace_backend`` for the duration of a with block."""
         old = self._backend
-        self._backend = self.grid.backend = backend
+        self.replace_backend(backend)
         try:
             yield
         finally:
-            self._backend = self.grid.backend = old
+            self.replace_backend(old)
 
     def step_launches(self) -> None:
         """One step launched kernel by kernel, never as a captured graph (kernel timing)."""
@@ -133,8 +138,8 @@ class Model(OnBackend):
         vel = self.velocities()[start:start + count]
         if file is not None:
             for p, v in zip(pos, vel):
-                print("pos: (%.4f, %.4f, %.4f, %.4f)" % tuple(p), file=file)
-                print("vel: (%.4f, %.4f, %.4f, %.4f)" % tuple(v), file=file)
+                print("pos: ({:.4f}, {:.4f}, {:.4f}, {:.4f})".format(*p), file=file)
+                print("vel: ({:.4f}, {:.4f}, {:.4f}, {:.4f})".format(*v), file=file)
         return pos, vel
 
     def add_sphere(self, *_args, **_kw) -> int:

@@ -32,7 +32,7 @@ MODEL_BYTES_PER_PARTICLE = 2 * 16  # pos, vel (float4); the grid adds its own
 class Collider:
     """The sample's collider sphere, moved with the mouse in the desktop program."""
 
-    def __init__(self, system: "ParticleSystem"):
+    def __init__(self, system: ParticleSystem):
         self._system = system
 
     @property
@@ -166,6 +166,10 @@ class ParticleSystem(Model):
     def device_arrays(self) -> list:
         return [self._pos, self._vel] + self.grid.arrays()
 
+    def replace_backend(self, backend) -> None:
+        super().replace_backend(backend)
+        self._params_dirty = True
+
     def step(self) -> float:
         """One update(timestep); returns the timestep."""
         self.update(self.timestep)
@@ -275,7 +279,8 @@ class ParticleSystem(Model):
         target = self._array(name)
         start = require_int("start", start, 0, self._num_particles - 1)
         values = np.asarray(data)
-        if not (np.issubdtype(values.dtype, np.floating) or np.issubdtype(values.dtype, np.integer)):
+        if not (np.issubdtype(values.dtype, np.floating)
+                or np.issubdtype(values.dtype, np.integer)):
             raise TypeError(f"set_array({name!r}) data must be real numbers (float32 preferred), "
                             f"got dtype {values.dtype}")
         if values.ndim == 1 and values.size % 4 == 0:

@@ -95,13 +95,15 @@ def active_platform() -> str | None:
 
 
 def select_platform(platform: str) -> None:
-    """Make PyOpenGL use ``platform`` ('osmesa', 'egl' or 'glx'); call before importing OpenGL.GL."""
+    """Make PyOpenGL use ``platform`` ('osmesa', 'egl' or 'glx'); call before importing
+    OpenGL.GL."""
     current = active_platform()
     if current is not None:
         if current != platform:
             raise RuntimeError(
-                f"OpenGL is already bound to the {current!r} platform in this process; {platform!r} "
-                f"was asked for. Choose the platform before anything imports OpenGL.GL "
+                f"OpenGL is already bound to the {current!r} platform in this process; "
+                f"{platform!r} was asked for. "
+                f"Choose the platform before anything imports OpenGL.GL "
                 f"(set {PLATFORM_ENV} or PYOPENGL_PLATFORM, or draw in a separate process)")
         return
     os.environ["PYOPENGL_PLATFORM"] = platform
@@ -110,7 +112,8 @@ def select_platform(platform: str) -> None:
 def check_size(width, height) -> tuple[int, int]:
     for name, value in (("width", width), ("height", height)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-            raise TypeError(f"image {name} must be an integer, got {type(value).__name__} {value!r}")
+            raise TypeError(f"image {name} must be an integer, "
+                            f"got {type(value).__name__} {value!r}")
         if not 1 <= value <= MAX_SIZE:
             raise ValueError(f"image {name} must be in [1, {MAX_SIZE}], got {value}")
     return int(width), int(height)
@@ -194,7 +197,8 @@ class OffscreenContext:
         GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self._color_rb)
         GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_RGBA8, self.width, self.height)
         GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self._depth_rb)
-        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT24, self.width, self.height)
+        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT24, self.width,
+                                 self.height)
         self._fbo = GL.glGenFramebuffers(1)
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._fbo)
         GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0,
@@ -239,7 +243,7 @@ class OffscreenContext:
             lib.eglDestroyContext(self._egl_display, self._egl_context)
             lib.eglTerminate(self._egl_display)
 
-    def __enter__(self) -> "OffscreenContext":
+    def __enter__(self) -> OffscreenContext:
         return self
 
     def __exit__(self, *exc) -> None:

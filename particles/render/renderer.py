@@ -59,7 +59,8 @@ def _uniform_matrix(program: int, name: str, matrix: np.ndarray) -> None:
 
 
 def _enable_point_sprites() -> None:
-    """Programmable point size; in a compatibility context also GL_POINT_SPRITE for gl_PointCoord."""
+    """Programmable point size; in a compatibility context also GL_POINT_SPRITE for
+    gl_PointCoord."""
     GL.glEnable(GL.GL_PROGRAM_POINT_SIZE)
     try:
         GL.glEnable(GL.GL_POINT_SPRITE)

@@ -104,7 +104,8 @@ uniform vec2 viewport;
 out vec2 uv;
 void main()
 {
-    gl_Position = vec4(pixel.x / viewport.x * 2.0 - 1.0, 1.0 - pixel.y / viewport.y * 2.0, 0.0, 1.0);
+    gl_Position = vec4(pixel.x / viewport.x * 2.0 - 1.0, \
+1.0 - pixel.y / viewport.y * 2.0, 0.0, 1.0);
     uv = texCoord;
 }
 """

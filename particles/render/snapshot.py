@@ -30,7 +30,8 @@ def parse_size(text: str) -> tuple[int, int]:
         raise TypeError(f"size must be a string 'WxH', got {type(text).__name__} {text!r}")
     parts = text.lower().split("x")
     if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
-        raise ValueError(f"size must be 'WxH' with two positive integers, e.g. 640x480; got {text!r}")
+        raise ValueError(f"size must be 'WxH' with two positive integers, e.g. 640x480; "
+                         f"got {text!r}")
     return int(parts[0]), int(parts[1])
 
 

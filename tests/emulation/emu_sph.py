@@ -27,7 +27,13 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from particles.backends.reference import ReferenceBackend  # noqa: E402
 from particles.backends.sph_clock import (  # noqa: E402
-    CLOCK_DT, CLOCK_EULER, CLOCK_SETTLE, CLOCK_SIZE, CLOCK_STEP, StepRecord)
+    CLOCK_DT,
+    CLOCK_EULER,
+    CLOCK_SETTLE,
+    CLOCK_SIZE,
+    CLOCK_STEP,
+    StepRecord,
+)
 
 SOURCE = HERE / "emu_sph.cpp"
 
@@ -108,8 +114,8 @@ class EmuBackend(ReferenceBackend):
         self._run("collideD", n, new_vel, sorted_pos, sorted_vel, idx, cs, ce, ctypes.c_uint(n))
 
     # -- SPH: one evaluation (sph_kernels.cuh) -------------------------------------------
-    def sph_reorder(self, sr, sm, st, idx, rho, mass, ptype, n):
-        self._run("reorderSPHD", n, sr, sm, st, idx, rho, mass, ptype, ctypes.c_uint(n))
+    def sph_reorder(self, sr, sm, st, sp, idx, rho, mass, ptype, n):
+        self._run("reorderSPHD", n, sr, sm, st, sp, idx, rho, mass, ptype, ctypes.c_uint(n))
 
     def sph_density(self, dens, ksum, spos, smass, srho, idx, cs, ce, n):
         self._run("Densidad_updateD", n, dens, ksum, spos, smass, srho, idx, cs, ce,
@@ -401,11 +407,12 @@ def neighbours_equal(emu: EmuBackend, st: dict) -> bool:
     cs, ce = np.full(cells, 0xDEADBEEF, np.uint32), np.full(cells, 0xDEADBEEF, np.uint32)
     out = {"sorted_pos": np.full((n, 4), np.nan, real), "sorted_vel": np.full((n, 4), np.nan, real),
            "sorted_rho": np.full(n, np.nan, real), "sorted_mass": np.full(n, np.nan, real),
-           "sorted_type": np.full(n, 0xDEADBEEF, np.uint32)}
+           "sorted_type": np.full(n, 0xDEADBEEF, np.uint32),
+           "sorted_press": np.full(n, np.nan, real)}
     emu.reorder_data_and_find_cell_start(cs, ce, out["sorted_pos"], out["sorted_vel"], h, idx,
                                          st["pos"], st["vel"], n, cells)
-    emu.sph_reorder(out["sorted_rho"], out["sorted_mass"], out["sorted_type"], idx, st["rho"],
-                    st["mass"], st["ptype"], n)
+    emu.sph_reorder(out["sorted_rho"], out["sorted_mass"], out["sorted_type"],
+                    out["sorted_press"], idx, st["rho"], st["mass"], st["ptype"], n)
     used = st["cell_start"] != 0xFFFFFFFF
     return np.array_equal(idx, st["index"]) and np.array_equal(cs, st["cell_start"]) and \
         np.array_equal(ce[used], st["cell_end"][used]) and \
@@ -432,6 +439,7 @@ def check_float64() -> dict:
     "<scene> (<integrator>)": the largest position difference (m) after 10 steps of a
     float64 dam break through the emulated kernels."""
     from sph_states import random_state
+
     from particles.models import sph
     from particles.scene import cases as scenes
     emu = EmuBackend(FLOAT64_FLAGS)
@@ -581,8 +589,12 @@ def time_step_differences(emu: EmuBackend, ref: ReferenceBackend, rng) -> list[s
     """The time_step_cases where sphTimeStepD emulated and its twin differ in any bit of the
     clock, the status, the values or the maxima (every output slot poisoned first)."""
     from particles.backends.ordered_bits import to_ordered_bits
-    from particles.backends.sph_clock import (STATUS_PARTICLE, STATUS_QUANTITY, STATUS_SIZE,
-                                              STATUS_STEP)
+    from particles.backends.sph_clock import (
+        STATUS_PARTICLE,
+        STATUS_QUANTITY,
+        STATUS_SIZE,
+        STATUS_STEP,
+    )
     real = emu.real
     bad = []
     for name, c in time_step_cases(rng):

@@ -55,6 +55,7 @@ def test_the_block_sort_equals_numpy_stable_argsort(emu, n, key_bits):
 def test_the_host_constants_are_the_headers(emu):
     """particles/backends/radix_plan.py plans what radixsort_block.cuh does."""
     import re
+
     from particles.backends import radix_plan
     text = (ROOT / "kernels" / "radixsort_block.cuh").read_text()
     threads = int(re.search(r"#define RADIX_BLOCK_THREADS (\d+)", text).group(1))

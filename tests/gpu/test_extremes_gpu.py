@@ -16,12 +16,12 @@ pytestmark = [pytest.mark.gpu, pytest.mark.skipif(not usable, reason=f"no GPU: {
 
 if usable:
     import cupy as cp
+
     from particles.backends.cuda import CudaBackend
 
-from particles import ParticleSystem
+from extreme_cases import brute_density, lattice_state, settled_tank  # noqa: E402
 
-from extreme_cases import (brute_density, lattice_state,  # noqa: E402
-                           settled_tank)
+from particles import ParticleSystem
 
 F = np.float32
 
@@ -157,6 +157,7 @@ def test_sph_sums_match_the_reference_with_the_same_precision_flag(precision):
     twin with the same flags (float32 sums in the kernels' order / float64 sums / a float64
     state), outputs poisoned."""
     from sph_states import random_state
+
     from particles.backends.reference import ReferenceBackend
     flags, real, dens_tol, acc_tol = PRECISIONS[precision]
     st = random_state("wendland", 3, n=4000, seed=21, real=real)

@@ -71,7 +71,7 @@ def test_cupy_sort_equals_numpy_stable_argsort(rng, n, key_bits):
     if n > 1000:  # long runs of equal keys, as sorted particles make
         keys[: n // 3] = rng.integers(0, 64, n // 3, dtype=np.uint32)
     values = rng.permutation(n).astype(np.uint32)
-    sorter = CupySorter(gpu, n, key_bits)
+    sorter = CupySorter(gpu.kernel, n, key_bits)
     sorter.alt_values.fill(POISON_U32)
     sorter.order.fill(POISON_U32)
     out_k, out_v = sorter.sort(cp.asarray(keys), cp.asarray(values), n)
@@ -82,7 +82,7 @@ def test_cupy_sort_equals_numpy_stable_argsort(rng, n, key_bits):
 
 def test_cupy_sort_allocates_nothing_after_it_is_prepared(rng):
     n = 300_000
-    sorter = CupySorter(CudaBackend(), n, 18)
+    sorter = CupySorter(CudaBackend().kernel, n, 18)
     if not sorter.graph_safe:
         pytest.skip(f"cupy.cuda.thrust is not usable here: {sorter.path}")
     keys = cp.asarray(rng.integers(0, 2 ** 18, n, dtype=np.uint32))

@@ -16,7 +16,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from imagediff import compare
 
 pytestmark = pytest.mark.gpu

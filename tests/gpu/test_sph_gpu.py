@@ -14,10 +14,12 @@ pytestmark = [pytest.mark.gpu, pytest.mark.skipif(not usable, reason=f"no GPU: {
 
 if usable:
     import cupy as cp
+
     from particles.backends.cuda import CudaBackend
 
-from particles.backends.sph_clock import CLOCK_DT, CLOCK_EULER, StepRecord  # noqa: E402
 from sph_states import random_state as _random_state  # noqa: E402
+
+from particles.backends.sph_clock import CLOCK_DT, CLOCK_EULER, StepRecord  # noqa: E402
 
 # fresh random states on every run; SPH_TEST_SEED=... repeats one (failures print it)
 SEED = int(os.environ.get("SPH_TEST_SEED", np.random.SeedSequence().entropy % 2 ** 31))
@@ -64,13 +66,17 @@ def test_simparams_layout_on_the_device(gpu):
 
 
 def _assert_reorder_sph(gpu, st, d):
-    """reorderSPHD on poisoned outputs (the state's dtype): the twin's sorted copies."""
+    """reorderSPHD on poisoned outputs (the state's dtype): the twin's sorted copies and the
+    pressures of the sorted densities (as test_eos: pow's last bits differ on the device)."""
     n, real = st["n"], st["rho"].dtype
     r, m, t = _nan(n, real), _nan(n, real), cp.full(n, 0xDEADBEEF, dtype=cp.uint32)
-    gpu.sph_reorder(r, m, t, d["index"], d["rho"], d["mass"], d["ptype"], n)
+    p = _nan(n, real)
+    gpu.sph_reorder(r, m, t, p, d["index"], d["rho"], d["mass"], d["ptype"], n)
     np.testing.assert_array_equal(cp.asnumpy(r), st["sorted_rho"])
     np.testing.assert_array_equal(cp.asnumpy(m), st["sorted_mass"])
     np.testing.assert_array_equal(cp.asnumpy(t), st["sorted_type"])
+    np.testing.assert_allclose(cp.asnumpy(p), st["sorted_press"], rtol=1e-5,
+                               atol=1e-5 * float(np.abs(st["sorted_press"]).max()))
 
 
 @pytest.mark.parametrize("seed", [11, 12])

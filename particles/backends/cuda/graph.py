@@ -5,6 +5,7 @@ import warnings
 
 import cupy as cp
 
+
 class StepGraph:
     """A step captured once as a CUDA graph and replayed while its key stays the same.
 

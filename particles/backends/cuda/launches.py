@@ -82,7 +82,7 @@ class CudaBackend:
         "radix-block" (the same in one block for small sorts) or "cupy"."""
         if kind not in SORTERS:
             raise ValueError(f"sort must be one of {tuple(SORTERS)}, got {kind!r}")
-        self.sorter = SORTERS[kind](self, capacity, key_bits)
+        self.sorter = SORTERS[kind](self.kernel, capacity, key_bits)
 
     # -- the sample's C wrappers ---------------------------------------------
     def set_parameters(self, params: SimParams) -> None:
@@ -102,7 +102,7 @@ class CudaBackend:
                            delta_time: float, num_particles: int) -> None:
         """integrate_system then calc_hash in one kernel (integrateAndHashD), the same bits."""
         blocks, threads = blocks_for(num_particles, INTEGRATE_BLOCK)
-        self._kernel("integrateAndHashD")((blocks,), (threads,),
+        self.kernel("integrateAndHashD")((blocks,), (threads,),
                                           (pos, vel, grid_particle_hash, grid_particle_index,
                                            np.float32(delta_time), np.uint32(num_particles)))
 
@@ -142,7 +142,7 @@ class CudaBackend:
     # -- SPH (kernels/sph_kernels.cuh, sph_step.cuh) ---------------------------
     SPH_BLOCK = 64
 
-    def _kernel(self, name: str):
+    def kernel(self, name: str):
         """A kernel of the module, looked up on first use (an older kernels/ may lack it)."""
         f = self._f.get(name)
         if f is None:
@@ -163,7 +163,7 @@ class CudaBackend:
         which is not of the state's dtype."""
         self._check_real(name, [a for a in args if a is not clock])
         blocks, threads = blocks_for(n, block)
-        self._kernel(name)((blocks,), (threads,), args)
+        self.kernel(name)((blocks,), (threads,), args)
 
     def sph_max_acceleration(self, max_bits, acc, num_particles: int) -> None:
         """sphMaxAccelerationD: max |a|^2 and max acc.w into max_bits (ordered bit patterns,
@@ -171,14 +171,14 @@ class CudaBackend:
         self._check_real("sphMaxAccelerationD", (acc,))
         threads = 256  # a few blocks per multiprocessor, each thread striding over the rest
         blocks = max(1, min(-(-num_particles // threads), 4 * self._multiprocessors))
-        self._kernel("sphMaxAccelerationD")((blocks,), (threads,),
+        self.kernel("sphMaxAccelerationD")((blocks,), (threads,),
                                             (max_bits, acc, np.uint32(num_particles)))
 
-    def sph_reorder(self, sorted_rho, sorted_mass, sorted_type, grid_particle_index, rho, mass,
-                    ptype, num_particles: int) -> None:
-        self._launch("reorderSPHD", num_particles, (sorted_rho, sorted_mass, sorted_type,
-                                                    grid_particle_index, rho, mass, ptype,
-                                                    np.uint32(num_particles)))
+    def sph_reorder(self, sorted_rho, sorted_mass, sorted_type, sorted_press,
+                    grid_particle_index, rho, mass, ptype, num_particles: int) -> None:
+        self._launch("reorderSPHD", num_particles,
+                     (sorted_rho, sorted_mass, sorted_type, sorted_press, grid_particle_index,
+                      rho, mass, ptype, np.uint32(num_particles)))
 
     def sph_density(self, densidad, kernel_sum, sorted_pos, sorted_mass, sorted_rho,
                     grid_particle_index, cell_start, cell_end, num_particles: int) -> None:
@@ -229,7 +229,7 @@ class CudaBackend:
                       cfl: float, viscous_dt: float, fixed_dt: float, settle_time: float,
                       settle_tau: float, corrective_every: int) -> None:
         f = np.float64
-        self._kernel("sphTimeStepD")((1,), (1,), (
+        self.kernel("sphTimeStepD")((1,), (1,), (
             clock, max_bits, status, status_value, f(h), f(c0), f(cfl), f(viscous_dt),
             f(fixed_dt), f(settle_time), f(settle_tau), np.uint32(corrective_every)))
 
@@ -251,4 +251,4 @@ class CudaBackend:
 
     def sph_check_record(self, status, status_value, clock, pos, vel, rho) -> None:
         self._check_real("sphCheckRecordD", (pos, vel, rho))
-        self._kernel("sphCheckRecordD")((1,), (1,), (status, status_value, clock, pos, vel, rho))
+        self.kernel("sphCheckRecordD")((1,), (1,), (status, status_value, clock, pos, vel, rho))

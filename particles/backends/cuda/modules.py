@@ -8,10 +8,10 @@ import cupy as cp
 from ..cuda_source import BASE_OPTIONS, kernel_source
 from ..flags import options as flag_options
 
-_modules: dict[tuple, "cp.RawModule"] = {}
+_modules: dict[tuple, cp.RawModule] = {}
 
 
-def load_module(defines: dict[str, object] | None = None, kernel_dir=None) -> "cp.RawModule":
+def load_module(defines: dict[str, object] | None = None, kernel_dir=None) -> cp.RawModule:
     """One compiled module per option set, cached for the process (and on disk by cupy).
 
     ``kernel_dir``: compile the sources of another folder (benchmarks compare

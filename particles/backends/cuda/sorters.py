@@ -6,17 +6,22 @@ that ``sort`` allocates nothing and can be captured in a graph.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Callable
 
 import cupy as cp
 import numpy as np
 
-from ..radix_plan import (RADIX_BLOCK_MAX_KEYS, RADIX_BLOCK_THREADS, RADIX_THREADS, block_passes,
-                          digit_plan, items_per_thread, num_tiles)
+from ..radix_plan import (
+    RADIX_BLOCK_MAX_KEYS,
+    RADIX_BLOCK_THREADS,
+    RADIX_THREADS,
+    block_passes,
+    digit_plan,
+    items_per_thread,
+    num_tiles,
+)
 from .modules import blocks_for
 
-if TYPE_CHECKING:
-    from .launches import CudaBackend
 
 class RadixSorter:
     """Stable LSD radix sort of (uint32 key, uint32 value) pairs over ``key_bits`` bits.
@@ -28,8 +33,8 @@ class RadixSorter:
     graph_safe = True
     path = "radix"
 
-    def __init__(self, backend: "CudaBackend", capacity: int, key_bits: int):
-        self.backend = backend
+    def __init__(self, kernel: Callable[[str], object], capacity: int, key_bits: int):
+        self.kernel = kernel  # the module's kernel of a name
         self.capacity = int(capacity)
         self.key_bits = int(key_bits)
         self.plan = digit_plan(key_bits)
@@ -51,9 +56,8 @@ class RadixSorter:
             raise ValueError(f"sort of {n} keys exceeds the sorter's capacity {self.capacity}")
         if n <= 1:
             return keys, values
-        m = self.backend.module
-        hist, scan, scatter = (m.get_function("radixSortHistogramD"), m.get_function("radixSortScanD"),
-                               m.get_function("radixSortScatterD"))
+        hist, scan, scatter = (self.kernel("radixSortHistogramD"), self.kernel("radixSortScanD"),
+                               self.kernel("radixSortScatterD"))
         tiles, items = num_tiles(n, self.items), np.uint32(self.items)
         src = (keys, values)
         dst = (self.alt_keys, self.alt_values)
@@ -126,8 +130,8 @@ class CupySorter:
     system falls back to launching each kernel.
     """
 
-    def __init__(self, backend: "CudaBackend", capacity: int, key_bits: int):
-        self.backend = backend
+    def __init__(self, kernel: Callable[[str], object], capacity: int, key_bits: int):
+        self.kernel = kernel  # the module's kernel of a name
         self.capacity = int(capacity)
         self.key_bits = int(key_bits)
         self.alt_values = cp.empty(self.capacity, dtype=cp.uint32)
@@ -175,7 +179,7 @@ class CupySorter:
             order = cp.argsort(keys[:n])
             keys[:n] = keys[:n][order]
         blocks, threads = blocks_for(n, 256)
-        self.backend._kernel("gatherSortedValuesD")(
+        self.kernel("gatherSortedValuesD")(
             (blocks,), (threads,), (self.alt_values, values, order, np.uint32(n)))
         return keys, self.alt_values
 
@@ -188,7 +192,7 @@ class BlockRadixSorter(RadixSorter):
     def sort(self, keys, values, n: int):
         if not 1 < n <= min(self.capacity, RADIX_BLOCK_MAX_KEYS):  # the tiled sort's cases
             return super().sort(keys, values, n)
-        self.backend.module.get_function("radixSortBlockD")(
+        self.kernel("radixSortBlockD")(
             (1,), (RADIX_BLOCK_THREADS,), (keys, values, self.alt_keys, self.alt_values,
                                            np.uint32(n), np.uint32(self.key_bits)))
         odd = block_passes(self.key_bits) % 2

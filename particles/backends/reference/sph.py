@@ -6,10 +6,27 @@ import math
 import numpy as np
 
 from ..ordered_bits import from_ordered_bits, to_ordered_bits
-from ..sph_clock import (CHECKED, CLOCK_DT, CLOCK_EULER, CLOCK_SETTLE, CLOCK_STEP, CLOCK_TIME,
-                         NO_PARTICLE, Q_ACCELERATION, Q_DENSITY, Q_OUTSIDE, Q_POSITION,
-                         Q_VELOCITY, STATUS_COUNT, STATUS_FIRST, STATUS_PARTICLE,
-                         STATUS_PENDING, STATUS_QUANTITY, STATUS_STEP, VALUE_TIME)
+from ..sph_clock import (
+    CHECKED,
+    CLOCK_DT,
+    CLOCK_EULER,
+    CLOCK_SETTLE,
+    CLOCK_STEP,
+    CLOCK_TIME,
+    NO_PARTICLE,
+    Q_ACCELERATION,
+    Q_DENSITY,
+    Q_OUTSIDE,
+    Q_POSITION,
+    Q_VELOCITY,
+    STATUS_COUNT,
+    STATUS_FIRST,
+    STATUS_PARTICLE,
+    STATUS_PENDING,
+    STATUS_QUANTITY,
+    STATUS_STEP,
+    VALUE_TIME,
+)
 from .grid import find_cell_ranges
 
 _F = np.float32
@@ -176,12 +193,15 @@ class SPHReference:
         c = real(p.soundSpeed)
         return (real(p.restDensity) + press / (c * c)).astype(real)
 
-    def sph_reorder(self, sorted_rho, sorted_mass, sorted_type, grid_particle_index, rho, mass,
-                    ptype, num_particles: int) -> None:
+    def sph_reorder(self, sorted_rho, sorted_mass, sorted_type, sorted_press,
+                    grid_particle_index, rho, mass, ptype, num_particles: int) -> None:
+        """reorderSPHD: rho, mass and type gathered into sorted order, and the pressure of
+        the gathered density (eosD's values)."""
         idx = grid_particle_index[:num_particles]
         sorted_rho[:num_particles] = rho[idx]
         sorted_mass[:num_particles] = mass[idx]
         sorted_type[:num_particles] = ptype[idx]
+        sorted_press[:num_particles] = self.sph_pressure(sorted_rho[:num_particles])
 
     def sph_density(self, densidad, kernel_sum, sorted_pos, sorted_mass, sorted_rho,
                     grid_particle_index, cell_start, cell_end, num_particles: int) -> None:
@@ -360,7 +380,8 @@ class SPHReference:
     def sph_verlet(self, pos, vel, rho, vel_m1, rho_m1, acc, drho, ptype, clock,
                    num_particles: int) -> None:
         """sphVerletD: r += dt v + dt^2/2 a; v = v^{n-1} + 2 dt a, rho = rho^{n-1} + 2 dt drho
-        (or, on the clock's corrective step, v + dt a and rho + dt drho); vel_m1, rho_m1 <- v^n, rho^n. In place."""
+        (or, on the clock's corrective step, v + dt a and rho + dt drho); vel_m1, rho_m1 <- v^n,
+        rho^n. In place."""
         real = self.real
         n = num_particles
         dt = real(clock[CLOCK_DT])
@@ -388,7 +409,8 @@ class SPHReference:
                       cfl: float, viscous_dt: float, fixed_dt: float, settle_time: float,
                       settle_tau: float, corrective_every: int) -> None:
         """sphTimeStepD: the step's dt (fixed_dt > 0, else CFL * min(sqrt(h / max|a|),
-        h / (c0 + max visc)), at most viscous_dt), in double as the host would; non-finite
+        h / (c0 + max visc)), at most viscous_dt), in double as the host would (the maxima
+        zeroed once read, for the next step); non-finite
         maxima give dt = 0 (the integrators then leave the state as it is) and mark the
         step as failed, for sphCheckRecordD to say on what. Then the settling
         factor exp(-dt / settle_tau) while the time is below settle_time, Verlet's
@@ -399,6 +421,7 @@ class SPHReference:
             dt = float(fixed_dt)
         else:
             a2, w = (float(v) for v in from_ordered_bits(max_bits[:2], self.real))
+            max_bits[:2] = 0  # zero again for the next step's sphMaxAccelerationD
             if math.isfinite(a2) and math.isfinite(w):
                 dt_f = math.sqrt(h / math.sqrt(a2)) if a2 > 0 else math.inf
                 dt_cv = h / (c0 + w)

@@ -18,13 +18,43 @@ the quasi-2D limit of a thin slab without side walls.
 from __future__ import annotations
 
 from .flags import check_flags, model_flags
-from .scene import (DENSITY_MODES, EOSES, FLUID, INTEGRATORS, KERNELS, OPT_IN_FLAGS,
-                    PERIODIC_CELLS_Z, PRECISIONS, QUALITIES, QUALITY_KEYS, QUALITY_PRESETS,
-                    VERLET_CORRECTIVE_EVERY, VERLET_DIFFUSION_BUDGET, WALL, SPHScene,
-                    apply_quality, check_scene, kernel_constant, state_dtype)
-from .setup import (Particles, build_particles, grid_for, hydrostatic_density, hydrostatic_depth,
-                    hydrostatic_mass, hydrostatic_pressure, sim_params)
-from .system import (CHECK_EVERY, SPH_BYTES_PER_PARTICLE, SPHDivergence, SPHSystem,
-                     sph_bytes_per_particle)
+from .scene import (
+                    DENSITY_MODES,
+                    EOSES,
+                    FLUID,
+                    INTEGRATORS,
+                    KERNELS,
+                    OPT_IN_FLAGS,
+                    PERIODIC_CELLS_Z,
+                    PRECISIONS,
+                    QUALITIES,
+                    QUALITY_KEYS,
+                    QUALITY_PRESETS,
+                    VERLET_CORRECTIVE_EVERY,
+                    VERLET_DIFFUSION_BUDGET,
+                    WALL,
+                    SPHScene,
+                    apply_quality,
+                    check_scene,
+                    kernel_constant,
+                    state_dtype,
+)
+from .setup import (
+                    Particles,
+                    build_particles,
+                    grid_for,
+                    hydrostatic_density,
+                    hydrostatic_depth,
+                    hydrostatic_mass,
+                    hydrostatic_pressure,
+                    sim_params,
+)
+from .system import (
+                    CHECK_EVERY,
+                    SPH_BYTES_PER_PARTICLE,
+                    SPHDivergence,
+                    SPHSystem,
+                    sph_bytes_per_particle,
+)
 
 __all__ = [name for name in dir() if not name.startswith("_") and name != "annotations"]

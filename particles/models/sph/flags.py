@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from .scene import EOSES, KERNELS, SPHScene
 
+
 def model_flags(scene: SPHScene) -> dict[str, int]:
     """The -D options of a scene's kernels: its kernel function and EOS fixed at compile
     time, and the viscosity, delta-SPH and wall terms only where the scene uses them."""

@@ -76,7 +76,7 @@ class SPHScene:
     periodic_z: bool = False       # a slab periodic in z (dim 3, walls around x and y only)
     verlet_steps: int | None = None  # Verlet's N_s; None: corrective_every's measured default
 
-    def replace(self, **changes) -> "SPHScene":
+    def replace(self, **changes) -> SPHScene:
         return dataclasses.replace(self, **changes)
 
     # derived quantities ------------------------------------------------------

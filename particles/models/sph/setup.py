@@ -11,6 +11,7 @@ from ...grid import MAX_GRID_CELLS
 from ...params import Float3, SimParams, Uint3
 from .scene import EOSES, KERNELS, PERIODIC_CELLS_Z, WALL, SPHScene, kernel_constant, state_dtype
 
+
 # -- the thesis's hydrostatic initial state (eqs. 3.3-3.6) ---------------------------
 def hydrostatic_depth(y: np.ndarray, y_top: float, dx: float) -> np.ndarray:
     """dZ = y_top + dx/2 - y: the free surface lies half a spacing above the top layer."""

@@ -6,9 +6,21 @@ import math
 import numpy as np
 
 from ...backends import make_backend
-from ...backends.sph_clock import (CLOCK_DT, CLOCK_TIME, NO_PARTICLE, QUANTITIES,
-                                   Q_ACCELERATION, Q_DENSITY, STATUS_COUNT, STATUS_PARTICLE,
-                                   STATUS_QUANTITY, STATUS_STEP, VALUE_TIME, StepRecord, split)
+from ...backends.sph_clock import (
+    CLOCK_DT,
+    CLOCK_TIME,
+    NO_PARTICLE,
+    Q_ACCELERATION,
+    Q_DENSITY,
+    QUANTITIES,
+    STATUS_COUNT,
+    STATUS_PARTICLE,
+    STATUS_QUANTITY,
+    STATUS_STEP,
+    VALUE_TIME,
+    StepRecord,
+    split,
+)
 from ...grid import NeighbourGrid
 from ...params import SimParams, params_bytes, params_from_bytes
 from ..base import Model, ModelStateError, require_state
@@ -156,10 +168,10 @@ class SPHSystem(Model):
     # -- pieces ------------------------------------------------------------------
     def neighbours(self, pos, vel, rho) -> None:
         """The grid's search (hash, sort, reorder pos and vel), then rho, masses and types
-        reordered with them."""
+        reordered with them, and the pressures of those densities (the EOS)."""
         index = self.grid.update(pos, vel)
-        self._backend.sph_reorder(self.sorted_rho, self.sorted_mass, self.sorted_type, index,
-                                  rho, self.mass, self.ptype, self.n)
+        self._backend.sph_reorder(self.sorted_rho, self.sorted_mass, self.sorted_type,
+                                  self.sorted_press, index, rho, self.mass, self.ptype, self.n)
 
     def density_summation(self):
         """Densidad_updateD on the current neighbour lists: (sum m W, sum V W), unsorted."""
@@ -179,9 +191,8 @@ class SPHSystem(Model):
             # weighted mean of the current densities, a fixed point that never changes.)
             dens, _ = self.density_summation()
             b.sph_summation(rho, dens, self.ptype, n)
-            b.sph_reorder(self.sorted_rho, self.sorted_mass, self.sorted_type, g.sorted_index,
-                          rho, self.mass, self.ptype, n)
-        b.sph_eos(self.sorted_press, self.sorted_rho, n)
+            b.sph_reorder(self.sorted_rho, self.sorted_mass, self.sorted_type,
+                          self.sorted_press, g.sorted_index, rho, self.mass, self.ptype, n)
         if self.flags["PARTICLES_SPH_WALLS"]:
             b.sph_wall_pressure(self.sorted_press, self.sorted_rho, g.sorted_vel, g.sorted_pos,
                                 self.sorted_type, g.cell_start, g.cell_end, n)
@@ -201,8 +212,7 @@ class SPHSystem(Model):
         """sphMaxAccelerationD (unless the step is fixed), then sphTimeStepD: dt on the
         device, the clock moved on."""
         b, r = self._backend, self.record
-        if not args[4] > 0:
-            self.max_bits.fill(0)
+        if not args[4] > 0:  # sphTimeStepD zeroes the maxima it reads
             b.sph_max_acceleration(self.max_bits, acc, self.n)
         b.sph_time_step(r.clock, self.max_bits, r.status, r.status_value, *args)
 
@@ -254,6 +264,10 @@ class SPHSystem(Model):
             self.steps += 1
             if self.check_every and self.steps % self.check_every == 0:
                 self.check()
+
+    def replace_backend(self, backend) -> None:
+        super().replace_backend(backend)
+        backend.set_parameters(self.params)
 
     def step_launches(self) -> None:
         """One step kernel by kernel (never a graph; kernel timing), the record unread."""
@@ -442,6 +456,7 @@ class SPHSystem(Model):
             getattr(self, name)[...] = 0
         self.steps = 0
         self.record.reset()
+        self.max_bits[...] = 0
         self._known = (0, 0.0, 0.0)
 
 
