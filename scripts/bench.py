@@ -51,6 +51,7 @@ from bench_report import (
     error_text,
     render_markdown,
     sort_label,
+    sph_steps_section,
     summary_lines,
 )
 
@@ -491,9 +492,15 @@ def run_child(args) -> int:
 
 
 def write_outputs(out: Path, data: dict) -> Path:
-    """The page at ``out`` and the JSON beside it (its path returned)."""
+    """The page at ``out`` and the JSON beside it (its path returned); the SPH steps at
+    small N (figures/sph_steps_cuda.json beside the page, from scripts/bench_sph.py) follow
+    as a section of their own."""
     json_path = out.with_suffix(".json")
-    out.write_text(render_markdown(data))
+    page = render_markdown(data)
+    steps = out.parent / "figures" / "sph_steps_cuda.json"
+    if steps.exists():
+        page = page.rstrip() + "\n\n" + "\n".join(sph_steps_section(json.loads(steps.read_text())))
+    out.write_text(page)
     json_path.write_text(json.dumps(data, indent=1))
     return json_path
 

@@ -8,6 +8,7 @@ script there runs).
 from __future__ import annotations
 
 import math
+import statistics
 import traceback
 
 from particles import perf
@@ -375,3 +376,25 @@ def _summary_lines(data: dict) -> list[str]:
     for row in sph_rows(data):
         lines.append(f"{row[0]} {row[2]}: {row[3]} ms/step, SPH/DEM per particle {row[7]}")
     return lines
+
+
+def sph_steps_section(steps: dict) -> list[str]:
+    """docs/figures/sph_steps_cuda.json as a section: the SPH dam break's ms per step at
+    small N before and after a change, measured in one run on one card
+    (scripts/bench_sph.py of each version; its ``commands`` say which)."""
+    rows, by = [], {}
+    for r in steps["rows"]:
+        by.setdefault((r["resolution"], r["particles"]), {}).setdefault(r["label"], []).append(
+            r["ms_per_step"])
+    labels = steps["labels"]
+    for (res, n), runs in sorted(by.items()):
+        ms = [statistics.median(runs[lab]) if lab in runs else float("nan") for lab in labels]
+        rows.append([f"{n:,}".replace(",", " "), str(res)] + [_f(v, 4) for v in ms] +
+                    [_f(ms[0] / ms[-1], 2) + "x" if ms[-1] > 0 else "-"])
+    out = ["## SPH steps at small N", "", steps["text"], "",
+           markdown_table(["N", "resolution"] + [f"ms per step, {lab}" for lab in labels] +
+                          [f"{labels[0]} / {labels[-1]}"], rows), ""]
+    out += [f"- {lab}: `{cmd}`" for lab, cmd in steps["commands"].items()]
+    out += [f"- {steps['card']}, {steps['date']}; the median of {steps['repeats']} runs of "
+            f"{steps['steps']} steps each", ""]
+    return out

@@ -228,3 +228,18 @@ def test_one_case_in_this_process_keeps_what_each_variant_measured(tmp_path):
     assert bench.run_child(args) == 0  # a failure is the parent's to report
     failed = json.loads((tmp_path / "r.json").read_text())
     assert failed["name"] == "no-such-case" and failed["error"].startswith("KeyError")
+
+
+def test_the_sph_steps_section_sets_each_version_beside_the_other():
+    from bench_report import sph_steps_section
+    steps = {"labels": ["before", "after"], "text": "The dam break.", "card": "card",
+             "date": "today", "repeats": 2, "steps": 300,
+             "commands": {"before": "python3 scripts/bench_sph.py ...", "after": "..."},
+             "rows": [{"label": "before", "resolution": 100, "particles": 22736,
+                       "ms_per_step": v} for v in (0.70, 0.72)] +
+                     [{"label": "after", "resolution": 100, "particles": 22736,
+                       "ms_per_step": v} for v in (0.20, 0.22)]}
+    text = "\n".join(sph_steps_section(steps))
+    assert "## SPH steps at small N" in text and "The dam break." in text
+    assert "| 22 736 | 100 | 0.7100 | 0.2100 | 3.38x |" in text
+    assert "- before: `python3 scripts/bench_sph.py ...`" in text
