@@ -19,7 +19,7 @@ import pytest
 pytest.importorskip("glfw")
 pytest.importorskip("OpenGL")
 
-from xvfb import Xvfb, stop_process, tools_missing  # noqa: E402
+from helpers.xvfb import Xvfb, stop_process, tools_missing  # noqa: E402
 
 if tools_missing():
     pytest.skip(f"needs {' and '.join(tools_missing())} (apt-get install xvfb xdotool)",

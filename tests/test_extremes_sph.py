@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from extreme_cases import (
+from helpers.extreme_cases import (
     brute_density,
     fluid_index,
     lattice_state,

@@ -6,7 +6,7 @@ import re
 
 import numpy as np
 import pytest
-from sph_states import random_state
+from helpers.sph_states import random_state
 from test_scene import SPH, write
 
 from particles.backends.reference import ReferenceBackend

@@ -15,7 +15,7 @@ import pytest
 pytest.importorskip("OpenGL")
 pytest.importorskip("PIL")
 
-from imagediff import compare  # noqa: E402
+from helpers.imagediff import compare  # noqa: E402
 
 from particles import cli  # noqa: E402
 from particles.render.context import OffscreenContext  # noqa: E402

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sph_states import hydrostatic_text
+from helpers.sph_states import hydrostatic_text
 
 from particles.models import sph
 from particles.scene import SceneError, builtin_text, cases, parse_scene
@@ -102,7 +102,7 @@ def test_float64_and_float32_runs_differ_by_float32_rounding_only():
 
 
 def test_float64_sums_on_a_random_state_match_float32_to_its_rounding():
-    from sph_states import random_state
+    from helpers.sph_states import random_state
 
     from particles.backends.reference import ReferenceBackend
     out = {}

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from sph_states import hydrostatic_text
+from helpers.sph_states import hydrostatic_text
 
 from particles import scene as scene_mod
 from particles.backends.reference import ReferenceBackend

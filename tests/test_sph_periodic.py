@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from sph_states import random_state, sorted_state
+from helpers.sph_states import random_state, sorted_state
 
 from particles import validation
 from particles.backends.reference import ReferenceBackend

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sph_states import random_state
+from helpers.sph_states import random_state
 
 from particles.models import sph
 from particles.params import SimParams

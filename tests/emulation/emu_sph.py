@@ -201,7 +201,7 @@ def forces_on_both(a, b, st):
 def verlet_equal(a: ReferenceBackend, b: ReferenceBackend) -> bool:
     """sphVerletD (both branches), sphPredictorD and sphCorrectorD of ``a`` and ``b`` on a
     random state: the same float32 operations, so equal to the bit."""
-    from sph_states import random_state
+    from helpers.sph_states import random_state
     return integrators_equal(a, b, random_state(n=700, seed=9), 1.3e-3, seed=10)[0]
 
 
@@ -210,7 +210,7 @@ def check_accum64() -> float:
     (and the laminar term and Verlet kernel) against the reference with the same flags
     (densities, accelerations with and without a laminar viscosity, drho/dt; Verlet to
     the bit, else 1)."""
-    from sph_states import random_state
+    from helpers.sph_states import random_state
     flags = {"PARTICLES_SPH_ACCUM64": 1, **EMU_FLAGS}
     emu = EmuBackend(flags)
     worst = 0.0
@@ -346,7 +346,7 @@ def check_periodic() -> dict:
     (about half the neighbours across the seam), outputs poisoned: worst relative
     differences ("integrators": 0 when equal to the bit and some particle crossed, else 1;
     "slab dam break": the largest position difference after 10 steps, m)."""
-    from sph_states import random_state
+    from helpers.sph_states import random_state
     emu = EmuBackend(PERIODIC_FLAGS)
     ref = ReferenceBackend(PERIODIC_FLAGS)
     worst = {}
@@ -438,7 +438,7 @@ def check_float64() -> dict:
     (sphPredictorD, sphCorrectorD, sphVerletD): 0 when equal to the bit, else 1;
     "<scene> (<integrator>)": the largest position difference (m) after 10 steps of a
     float64 dam break through the emulated kernels."""
-    from sph_states import random_state
+    from helpers.sph_states import random_state
 
     from particles.models import sph
     from particles.scene import cases as scenes
@@ -800,7 +800,7 @@ def check_pair_kernels() -> bool:
     """Densidad_updateD, wallPressureD and collideSPHD (each kernel function, EOS, 3D and
     2D, free-slip and no-slip walls, the laminar term) against the twins on random states,
     to the GPU tests' tolerances, and the integrators to the bit."""
-    from sph_states import random_state
+    from helpers.sph_states import random_state
     emu = EmuBackend(EMU_FLAGS)
     worst = {}
     for kernel, dim, eos in [("lucy", 3, "linear"), ("cubic", 3, "tait"), ("wendland", 3, "tait"),

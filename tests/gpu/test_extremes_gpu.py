@@ -19,7 +19,7 @@ if usable:
 
     from particles.backends.cuda import CudaBackend
 
-from extreme_cases import brute_density, lattice_state, settled_tank  # noqa: E402
+from helpers.extreme_cases import brute_density, lattice_state, settled_tank  # noqa: E402
 
 from particles import ParticleSystem
 
@@ -156,7 +156,7 @@ def test_sph_sums_match_the_reference_with_the_same_precision_flag(precision):
     """Densities and accelerations of the kernels built for each scene precision against the
     twin with the same flags (float32 sums in the kernels' order / float64 sums / a float64
     state), outputs poisoned."""
-    from sph_states import random_state
+    from helpers.sph_states import random_state
 
     from particles.backends.reference import ReferenceBackend
     flags, real, dens_tol, acc_tol = PRECISIONS[precision]

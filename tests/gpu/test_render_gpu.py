@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from imagediff import compare
+from helpers.imagediff import compare
 
 pytestmark = pytest.mark.gpu
 

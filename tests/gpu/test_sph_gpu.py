@@ -17,7 +17,7 @@ if usable:
 
     from particles.backends.cuda import CudaBackend
 
-from sph_states import random_state as _random_state  # noqa: E402
+from helpers.sph_states import random_state as _random_state  # noqa: E402
 
 from particles.backends.sph_clock import CLOCK_DT, CLOCK_EULER, StepRecord  # noqa: E402
 
