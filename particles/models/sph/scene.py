@@ -158,23 +158,22 @@ def kernel_constant(kernel: str, dim: int, h: float) -> float:
 # -- quality presets: the one place they are defined ---------------------------------
 # Each is a set of choices applied to a scene (``apply_quality``, or ``[sph] quality`` in a
 # scene file). resolution_factor divides the scene's spacing dx (the scene's own spacing is
-# "balanced"). Provisional, from judgement: scripts/accuracy_study.py measures them next to
-# its sweep and says whether each lies on the measured speed/accuracy front
-# (docs/ACCURACY.md); move them there after a device run.
+# "balanced"). scripts/accuracy_study.py measures them next to its sweep and says whether
+# each lies on the measured speed/accuracy front (docs/ACCURACY.md).
 QUALITY_PRESETS: dict[str, dict] = {
     # half the resolution, twice the step: a quick look (front and profile shape); on the
     # CPU study (levels 4, 8) CFL 0.4 had the errors of CFL 0.2 on both cases at half the cost
     "fast": {"resolution_factor": 0.5, "kernel": "wendland", "density_mode": "continuity",
              "integrator": "symplectic", "cfl": 0.4, "precision": "float32"},
-    # the validated scheme (issue 4) at CFL 0.2 with Verlet: one force evaluation a step
+    # the validated scheme (docs/SPH.md) at CFL 0.2 with Verlet: one force evaluation a step
     # instead of two; on the CPU study (levels 4, 8) it had symplectic's errors on both
     # cases at about half the cost (docs/ACCURACY.md), so symplectic was off the front
     "balanced": {"resolution_factor": 1.0, "kernel": "wendland", "density_mode": "continuity",
                  "integrator": "verlet", "cfl": 0.2, "precision": "float32"},
-    # the cubic spline at the base resolution: on the H100 study (docs/ACCURACY.md,
-    # 2026-12-15) the lowest hydrostatic error measured (0.0033, against 0.0037 for Wendland
-    # at 4x the resolution and 0.0040 for the earlier preset, Wendland at 2x with float64
-    # sums, which was off the front), and below balanced's error on the dam break as well
+    # the cubic spline at the base resolution: the lowest hydrostatic error the GPU study
+    # measured (docs/ACCURACY.md), below that of Wendland at 4x the resolution and of
+    # Wendland at 2x with float64 sums (off the front), and below balanced's error on the
+    # dam break as well
     "accurate": {"resolution_factor": 1.0, "kernel": "cubic", "density_mode": "continuity",
                  "integrator": "symplectic", "cfl": 0.2, "precision": "float32"},
 }
