@@ -57,8 +57,8 @@ class RunningProgram:
     def report(self) -> dict:
         return json.loads(self.report_path.read_text())
 
-    def wait_for(self, condition, what: str) -> dict:
-        deadline = time.monotonic() + TIMEOUT
+    def wait_for(self, condition, what: str, timeout: float = TIMEOUT) -> dict:
+        deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.process.poll() is not None:
                 raise AssertionError(f"the program exited ({self.process.returncode}) waiting "
@@ -251,7 +251,8 @@ def test_demo_mode_after_2000_idle_frames(xserver, tmp_path):
     running = RunningProgram(xserver, tmp_path,
                              extra=("--max-fps", "0", "-n", "64", "--size", "160x120"))
     try:
-        report = running.wait_for(lambda r: r["demo_mode"], "the demo mode")
+        # 2000 frames: at the 80 frames per second of a slow CPU machine's software GL, 25 s
+        report = running.wait_for(lambda r: r["demo_mode"], "the demo mode", timeout=90.0)
         assert report["frame"] >= 2000
         turned = running.frames_later(10)["camera_rotation"][1]
         assert turned > 0.0  # 0.1 degree per frame about y
