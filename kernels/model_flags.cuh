@@ -74,12 +74,20 @@
 #define PARTICLES_SPH_FLOAT64 0
 #endif
 
-// PARTICLES_SPH_PERIODIC  0: no periodic axis; 1: z is periodic with period
-//                         cudaParams.sphPeriodZ when it is > 0 (the minimum image in every
-//                         pair separation, the integrators wrap z into
-//                         [worldOrigin.z, worldOrigin.z + P)); scenes with periodic_z
+// PARTICLES_SPH_PERIODIC  0: no periodic axis; 1: each axis whose period
+//                         cudaParams.sphPeriodX/Y/Z is > 0 is periodic (the minimum image in
+//                         every pair separation, the integrators wrap it into
+//                         [worldOrigin, worldOrigin + P)); scenes with periodic axes
 #ifndef PARTICLES_SPH_PERIODIC
 #define PARTICLES_SPH_PERIODIC 0
+#endif
+
+// PARTICLES_SPH_MOVING_WALLS  0: walls at rest; 1: a wall particle's velocity (in its vel,
+//                             which the integrators leave as it is) is its own tangential
+//                             velocity, and the no-slip mirror is 2 v_w - v~ (scenes with a
+//                             moving wall: Couette flow)
+#ifndef PARTICLES_SPH_MOVING_WALLS
+#define PARTICLES_SPH_MOVING_WALLS 0
 #endif
 
 #endif  // MODEL_FLAGS_CUH

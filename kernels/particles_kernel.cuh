@@ -50,6 +50,8 @@ struct SimParams {
     uint sphWallNoSlip;    // 1: walls mirror the fluid velocity in the viscous term (no-slip)
     float sphLaminarNu;    // kinematic viscosity nu_0 of the laminar term (m^2/s), 0: none
     float sphPeriodZ;      // period of z (m) for a periodic slab, 0: not periodic
+    float sphPeriodX;      // period of x (m), 0: not periodic (PARTICLES_SPH_PERIODIC)
+    float sphPeriodY;      // period of y (m), 0: not periodic
 };
 
 // Every field in declaration order, for the layout probes (the host program in
@@ -86,6 +88,8 @@ struct SimParams {
     FIELD(sphEta2)              \
     FIELD(sphWallNoSlip)        \
     FIELD(sphLaminarNu)         \
-    FIELD(sphPeriodZ)
+    FIELD(sphPeriodZ)           \
+    FIELD(sphPeriodX)           \
+    FIELD(sphPeriodY)
 
 #endif  // PARTICLES_KERNEL_CUH

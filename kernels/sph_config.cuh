@@ -1,7 +1,7 @@
 // SPH configuration: what the model flags (model_flags.cuh) make of the SPH code: the
 // particle types and the choices of kernel function and equation of state, the type of a
 // neighbour sum (sph_acc), the math functions in the state's precision (real, real.cuh),
-// and the separation of two positions in a periodic slab (sphRelPos, sphWrapZ).
+// and the separation of two positions on periodic axes (sphRelPos, sphWrapX/Y/Z).
 // SI units; the grid's cellSize is the kernel support.
 #ifndef SPH_CONFIG_CUH
 #define SPH_CONFIG_CUH
@@ -62,28 +62,41 @@ __device__ __forceinline__ real sphMaxNaN(real a, real b) { return (b > a || b !
 
 __device__ __forceinline__ real3 sphSub(real3 a, real3 b) { return a - b; }
 
-// the separation a - b of two POSITIONS; in a periodic slab its z component is the
-// minimum image. The cells across the seam are found by calcGridHash's wrap, since
-// gridSize.z * cellSize.z = P (the host makes it so, with gridSize.z >= 4).
+// the separation a - b of two POSITIONS; on each periodic axis (period sphPeriodX/Y/Z > 0)
+// its component is the minimum image. The cells across a seam are found by calcGridHash's
+// wrap, since gridSize * cellSize = P on that axis (the host makes it so, with a side >= 4).
+__device__ __forceinline__ real sphMinImage(real d, real P)
+{
+    return P > 0.0f ? d - P * sphRint(d / P) : d;
+}
+
 __device__ __forceinline__ real3 sphRelPos(real3 a, real3 b)
 {
     real3 d = a - b;
 #if PARTICLES_SPH_PERIODIC
-    const real P = cudaParams.sphPeriodZ;
-    if (P > 0.0f) d.z -= P * sphRint(d.z / P);
+    d.x = sphMinImage(d.x, cudaParams.sphPeriodX);
+    d.y = sphMinImage(d.y, cudaParams.sphPeriodY);
+    d.z = sphMinImage(d.z, cudaParams.sphPeriodZ);
 #endif
     return d;
 }
 
-// a fluid particle's new z taken back into the slab [worldOrigin.z, worldOrigin.z + P)
-__device__ __forceinline__ real sphWrapZ(real z)
-{
+// a fluid particle's new coordinate v taken back into [origin, origin + P) of a periodic
+// axis (period P > 0); without the flag nothing is read
 #if PARTICLES_SPH_PERIODIC
-    const real P = cudaParams.sphPeriodZ;
-    if (P > 0.0f) z -= P * sphFloor((z - cudaParams.worldOrigin.z) / P);
-#endif
-    return z;
+__device__ __forceinline__ real sphWrap(real v, real P, real origin)
+{
+    if (P > 0.0f) v -= P * sphFloor((v - origin) / P);
+    return v;
 }
+#define sphWrapX(v) sphWrap((v), cudaParams.sphPeriodX, cudaParams.worldOrigin.x)
+#define sphWrapY(v) sphWrap((v), cudaParams.sphPeriodY, cudaParams.worldOrigin.y)
+#define sphWrapZ(v) sphWrap((v), cudaParams.sphPeriodZ, cudaParams.worldOrigin.z)
+#else
+#define sphWrapX(v) (v)
+#define sphWrapY(v) (v)
+#define sphWrapZ(v) (v)
+#endif
 
 // the neighbour cells' z offsets: -1..1 in 3D, 0 alone in the x-y plane of a 2D scene
 __device__ __forceinline__ int sphZRange() { return cudaParams.sphDim == 3 ? 1 : 0; }

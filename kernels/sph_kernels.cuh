@@ -71,8 +71,9 @@ extern "C" __global__ void eosD(real *press, const real *rho, uint numParticles)
 // Adami, Hu & Adams (2012) pressure of the wall particles:
 // p_w = (sum_f p_f W_wf + g . sum_f rho_f (r_w - r_f) W_wf) / sum_f W_wf (walls at
 // rest), clamped at 0 (no suction); rho_w from the inverse EOS. With sphWallNoSlip
-// the wall's velocity for the viscous term is -sum_f v_f W_wf / sum_f W_wf (Adami's
-// no-slip mirror), else 0. In place on the sorted arrays, for wall particles only
+// the wall's velocity for the viscous term is 2 v_w - sum_f v_f W_wf / sum_f W_wf (Adami's
+// no-slip mirror; v_w the wall's own tangential velocity with PARTICLES_SPH_MOVING_WALLS,
+// else 0), else 0. In place on the sorted arrays, for wall particles only
 // (walls read only fluid entries).
 extern "C" __global__ void wallPressureD(real *sortedPress, real *sortedRho,
                                          real4 *sortedVel, const real4 *sortedPos,
@@ -99,10 +100,19 @@ extern "C" __global__ void wallPressureD(real *sortedPress, real *sortedRho,
     });
     real p = 0.0f;
     real3 v = make_real3(0.0f);
+#if PARTICLES_SPH_MOVING_WALLS
+    // the wall's own (prescribed, tangential) velocity: its vel, which the integrators
+    // never change; read before this kernel overwrites the sorted copy
+    const real3 vWall = make_real3(sortedVel[index]);
+#endif
     if (s.w > 0.0f) {
         p = sphFmax((real)((s.p + s.g) / s.w), (real)0.0f);
-        if (cudaParams.sphWallNoSlip)
+        if (cudaParams.sphWallNoSlip) {
             v = make_real3((real)(s.v.x / -s.w), (real)(s.v.y / -s.w), (real)(s.v.z / -s.w));
+#if PARTICLES_SPH_MOVING_WALLS
+            v = vWall * 2.0f + v;  // mirrored about the wall's velocity: 2 v_w - v~ (Adami)
+#endif
+        }
     }
     sortedPress[index] = p;
     sortedRho[index] = sphDensityOf(p);

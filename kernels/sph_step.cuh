@@ -181,7 +181,7 @@ extern "C" __global__ void sphPredictorD(real4 *posH, real4 *velH, real *rhoH,
         return;
     }
     real4 a = acc[index];
-    posH[index] = make_real4(p.x + halfDt * v.x, p.y + halfDt * v.y,
+    posH[index] = make_real4(sphWrapX(p.x + halfDt * v.x), sphWrapY(p.y + halfDt * v.y),
                              sphWrapZ(p.z + halfDt * v.z), p.w);
     velH[index] = make_real4(v.x + halfDt * a.x, v.y + halfDt * a.y, v.z + halfDt * a.z, v.w);
     rhoH[index] = rho[index] + halfDt * drho[index];
@@ -201,7 +201,8 @@ extern "C" __global__ void sphCorrectorD(real4 *pos, real4 *vel, real *rho, cons
     real4 p = pos[index], v = vel[index], a = accH[index];
     real3 vn = make_real3(v.x + dt * a.x, v.y + dt * a.y, v.z + dt * a.z);
     real hdt = 0.5f * dt;
-    pos[index] = make_real4(p.x + hdt * (v.x + vn.x), p.y + hdt * (v.y + vn.y),
+    pos[index] = make_real4(sphWrapX(p.x + hdt * (v.x + vn.x)),
+                            sphWrapY(p.y + hdt * (v.y + vn.y)),
                             sphWrapZ(p.z + hdt * (v.z + vn.z)), p.w);
     vel[index] = make_real4(vn, v.w);
     real eps = -drhoH[index] / rhoH[index] * dt;
@@ -232,7 +233,8 @@ extern "C" __global__ void sphVerletD(real4 *pos, real4 *vel, real *rho, real4 *
     real r = rho[index], rm = rhoM1[index], dr = drho[index];
     real halfDt2 = 0.5f * dt * dt;
     real twoDt = 2.0f * dt;
-    pos[index] = make_real4(p.x + dt * v.x + halfDt2 * a.x, p.y + dt * v.y + halfDt2 * a.y,
+    pos[index] = make_real4(sphWrapX(p.x + dt * v.x + halfDt2 * a.x),
+                            sphWrapY(p.y + dt * v.y + halfDt2 * a.y),
                             sphWrapZ(p.z + dt * v.z + halfDt2 * a.z), p.w);
     real3 vn;
     real rn;
@@ -277,8 +279,9 @@ extern "C" __global__ void sphSummationD(real *rho, const real *densidad, const 
 // ---- the divergence checks -----------------------------------------------------------------
 // sphCheckD: per checked quantity, the smallest index of a particle out of range and how
 // many are: a fluid density outside [rhoLo, rhoHi] (NaN included), a position or a velocity
-// not finite, a fluid particle outside [lo, hi) on the first `axes` axes (a periodic z is
-// wrapped, not checked). Nothing once a failure is recorded.
+// not finite, a fluid particle outside [lo, hi) on the first `axes` axes (a periodic axis is
+// wrapped, not checked: the host leaves z out, or gives the axis (-inf, inf)). Nothing once a
+// failure is recorded.
 extern "C" __global__ void sphCheckD(uint *status, const double *clock, const real4 *pos,
                                      const real4 *vel, const real *rho, const uint *type,
                                      real rhoLo, real rhoHi, real loX, real loY, real loZ,

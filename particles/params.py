@@ -68,6 +68,8 @@ class SimParams(ctypes.Structure):
         ("sphWallNoSlip", ctypes.c_uint32),
         ("sphLaminarNu", ctypes.c_float),
         ("sphPeriodZ", ctypes.c_float),
+        ("sphPeriodX", ctypes.c_float),
+        ("sphPeriodY", ctypes.c_float),
     ]
 
     @classmethod
@@ -123,10 +125,11 @@ def params_bytes(params: SimParams) -> np.ndarray:
 def params_from_bytes(data: np.ndarray) -> SimParams:
     p = SimParams()  # zeros: a field added since the checkpoint reads 0, its "off" value
     raw = np.ascontiguousarray(data, dtype=np.uint8).tobytes()
-    older = ctypes.sizeof(SimParams) - SimParams.sphPeriodZ.size  # before sphPeriodZ
-    if len(raw) not in (ctypes.sizeof(SimParams), older):
+    # checkpoints written before the periods (sphPeriodZ, then sphPeriodX and sphPeriodY)
+    sizes = (ctypes.sizeof(SimParams), SimParams.sphPeriodX.offset, SimParams.sphPeriodZ.offset)
+    if len(raw) not in sizes:
         raise ValueError(f"checkpoint SimParams has {len(raw)} bytes; this build reads "
-                              f"{ctypes.sizeof(SimParams)} (or {older}, written before "
-                              f"sphPeriodZ)")
+                         f"{sizes[0]} (or {sizes[1]}, written before sphPeriodX, or "
+                         f"{sizes[2]}, before sphPeriodZ)")
     ctypes.memmove(ctypes.addressof(p), raw, len(raw))
     return p

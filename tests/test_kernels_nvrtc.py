@@ -166,6 +166,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # reorderSPHD writes the pressures too (eosD's, one launch fewer); collideSPHD's viscous
 # maximum keeps a NaN (as the twin's numpy maximum), so that a step reports it
 CHANGED_SINCE_PRE_FLOAT64 = {"radixSortHistogramD", "radixSortScatterD", "sphPredictorD",
+                             "reportSimParamsLayoutD",  # SimParams grew (the periods)
                              "sphCorrectorD", "sphVerletD", "reorderSPHD", "collideSPHD"}
 # the pair kernels now visit the cells through the one neighbour loop (neighbours.cuh): the
 # same instructions, scheduled otherwise (their bits: tests/emulation, collideD's to the bit)
@@ -209,10 +210,13 @@ def _float_flag_sets():
     periodic builds of _flag_sets, and every flag at each of its other values alone (the
     DEM-only module, PARTICLES_SPH=0, among them)."""
     from particles.models.sph import OPT_IN_FLAGS
-    sets = [s for s in _flag_sets() if not (s or {}).get("PARTICLES_SPH_FLOAT64")]
-    sets.append({k: 1 for k in OPT_IN_FLAGS if k != "PARTICLES_SPH_FLOAT64"})
+    # changed on purpose since: the periodic build's minimum image and wrap on x and y too,
+    # and the moving walls' flag is new
+    since = ("PARTICLES_SPH_FLOAT64", "PARTICLES_SPH_PERIODIC", "PARTICLES_SPH_MOVING_WALLS")
+    sets = [s for s in _flag_sets() if not any((s or {}).get(k) for k in since)]
+    sets.append({k: 1 for k in OPT_IN_FLAGS if k not in since})
     for name, (default, allowed, _what) in FLAGS.items():
-        if name != "PARTICLES_SPH_FLOAT64":
+        if name not in since:
             sets += [{name: v} for v in allowed if v != default and {name: v} not in sets]
     return sets
 
@@ -251,8 +255,8 @@ def test_the_float_builds_kernels_are_the_ptx_of_before_the_float64_state(tmp_pa
     for k, defines in enumerate(sets):
         before, now, given = ptx[3 * k:3 * k + 3]
         assert now == given, f"flags {defines} + PARTICLES_SPH_FLOAT64=0: the PTX changed"
-        assert set(_preamble(before).splitlines()) <= set(_preamble(now).splitlines()), \
-            f"flags {defines}: the module's globals"
+        # cudaParams has grown since (new SimParams fields at its end): its size aside
+        assert set(_globals(before)) <= set(_globals(now)), f"flags {defines}: the module's globals"
         kernels = set(_entries(before)) - CHANGED_SINCE_PRE_FLOAT64  # added ones may follow
         assert {"integrateD", "calcHashD", "reorderDataAndFindCellStartD", "radixSortScanD",
                 "collideD"} <= kernels
@@ -264,6 +268,12 @@ def test_the_float_builds_kernels_are_the_ptx_of_before_the_float64_state(tmp_pa
             else:
                 assert _numbered(today) == _numbered(then), \
                     f"flags {defines}: the float build's PTX of {kernel} changed"
+
+
+def _globals(ptx: str) -> list[str]:
+    """The module's global declarations, cudaParams's size left out."""
+    return [re.sub(r"cudaParams\[\d+\]", "cudaParams[]", line)
+            for line in _preamble(ptx).splitlines()]
 
 
 def _entries(ptx: str) -> list[str]:

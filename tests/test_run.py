@@ -87,15 +87,17 @@ def test_restart_continues_bit_for_bit(tmp_path, name):
 
 
 def test_a_checkpoint_from_before_sph_period_z_restarts(tmp_path):
-    """Checkpoints hold SimParams' bytes; those written before sphPeriodZ (4 bytes
-    shorter) restart as if written now, with the period 0; other sizes are refused."""
+    """Checkpoints hold SimParams' bytes; those written before sphPeriodZ (the periods'
+    bytes missing) restart as if written now, with the periods 0; other sizes are refused."""
+    from particles.params import SimParams
+    before = SimParams.sphPeriodZ.offset
     scene = load_scene("dambreak")
     first = run_scene(scene, steps=5, out=tmp_path / "now", backend="numpy", every=5)
     with np.load(first.checkpoint) as z:
         data = {k: z[k] for k in z.files}
-    assert data["params"][-4:].view(np.float32)[0] == 0.0  # not periodic
+    assert not data["params"][before:].view(np.float32).any()  # not periodic
     old = tmp_path / "old.npz"
-    np.savez(old, **{**data, "params": data["params"][:-4]})
+    np.savez(old, **{**data, "params": data["params"][:before]})
     again = run_scene(scene, steps=10, out=tmp_path / "a", backend="numpy", every=5,
                       restart=first.checkpoint)
     from_old = run_scene(scene, steps=10, out=tmp_path / "b", backend="numpy", every=5,
@@ -104,8 +106,8 @@ def test_a_checkpoint_from_before_sph_period_z_restarts(tmp_path):
     for key in ("position", "velocity", "density", "params"):
         np.testing.assert_array_equal(a[key].view(np.uint8), b[key].view(np.uint8), err_msg=key)
     bad = tmp_path / "bad.npz"
-    np.savez(bad, **{**data, "params": data["params"][:-8]})
-    with pytest.raises(Exception, match="SimParams has 160 bytes"):
+    np.savez(bad, **{**data, "params": data["params"][:before - 4]})
+    with pytest.raises(Exception, match=f"SimParams has {before - 4} bytes"):
         run_scene(scene, steps=10, out=tmp_path / "c", backend="numpy", restart=bad)
 
 

@@ -18,6 +18,14 @@ from particles.scene import SceneError, builtin_text, cases, parse_scene
 PERIODIC = {"PARTICLES_SPH_PERIODIC": 1}
 
 
+def _wrap_z(ref: ReferenceBackend, z: np.ndarray) -> np.ndarray:
+    """z through the twin's wrap (sph_wrap on positions whose x and y are 0)."""
+    pos = np.zeros((len(z), 3), z.dtype)
+    pos[:, 2] = z
+    ref.sph_wrap(pos)
+    return pos[:, 2]
+
+
 def _evaluate(ref: ReferenceBackend, st: dict) -> dict:
     """One evaluation as SPHSystem does it (density sums, wall pressures, then forces),
     on poisoned outputs; every result in the particles' unsorted slots."""
@@ -51,12 +59,12 @@ def test_the_reference_takes_z_to_its_minimum_image_and_wraps_it():
     np.testing.assert_allclose(ref.sph_rel_pos(d.copy())[:, 2], [-0.05, 0.25, 0.2], atol=1e-7)
     np.testing.assert_array_equal(ref.sph_rel_pos(d.copy())[:, :2], d[:, :2])
     z = np.array([1.1, 0.1, 0.25, 0.999, 1.0], np.float32)
-    np.testing.assert_allclose(ref.sph_wrap_z(z), [0.35, 0.85, 0.25, 0.999, 0.25], atol=1e-6)
+    np.testing.assert_allclose(_wrap_z(ref, z), [0.35, 0.85, 0.25, 0.999, 0.25], atol=1e-6)
     # without the flag the kernels have no periodic code: sphPeriodZ is not read
     plain = ReferenceBackend()
     plain.params.sphPeriodZ = 0.75
     np.testing.assert_array_equal(plain.sph_rel_pos(d.copy()), d)
-    np.testing.assert_array_equal(plain.sph_wrap_z(z), z)
+    np.testing.assert_array_equal(_wrap_z(plain, z), z)
 
 
 @pytest.mark.parametrize("kernel", ["wendland", "cubic", "lucy"])
@@ -73,7 +81,7 @@ def test_a_shift_along_z_changes_nothing(kernel):
     base = _evaluate(ref, st)
     for fraction in (0.37, 0.81):
         pos = st["pos"].copy()
-        pos[:, 2] = ref.sph_wrap_z(pos[:, 2] + np.float32(fraction) * period)
+        pos[:, 2] = _wrap_z(ref, pos[:, 2] + np.float32(fraction) * period)
         assert np.all((pos[:, 2] >= 0) & (pos[:, 2] <= period))
         moved = _evaluate(ref, sorted_state(ref, st["sides"], pos, st["vel"], st["rho"],
                                             st["mass"], st["ptype"]))

@@ -30,9 +30,13 @@ FLAGS: dict[str, tuple[int, tuple[int, ...], str]] = {
                                          "'mixed'); 0: in float"),
     "PARTICLES_SPH_FLOAT64": (0, (0, 1), "the SPH state and all its arithmetic in double "
                                          "(precision 'float64'; SimParams stays float); 0: float"),
-    "PARTICLES_SPH_PERIODIC": (0, (0, 1), "z periodic with period sphPeriodZ: the minimum image "
-                                          "in pair separations, the integrators wrap z "
-                                          "(scenes with periodic_z = true)"),
+    "PARTICLES_SPH_PERIODIC": (0, (0, 1), "the axes with a period sphPeriodX/Y/Z > 0 are "
+                                          "periodic: the minimum image in pair separations, "
+                                          "the integrators wrap them (scenes with periodic "
+                                          "axes)"),
+    "PARTICLES_SPH_MOVING_WALLS": (0, (0, 1), "a wall's vel is its own tangential velocity: "
+                                              "the no-slip mirror 2 v_w - v~ (scenes with a "
+                                              "moving wall)"),
 }
 
 

@@ -72,3 +72,47 @@ def sorted_state(ref: ReferenceBackend, sides, pos, vel, rho, mass, ptype) -> di
             "index": idx, "cell_start": cs, "cell_end": ce, "sorted_pos": spos,
             "sorted_vel": svel, "sorted_rho": srho, "sorted_mass": smass,
             "sorted_type": stype, "sorted_press": spress}
+
+
+def periodic_xy_state(kernel: str = "wendland", dim: int = 2, eos: str = "tait",
+                      n: int = 1500, seed: int = 0, wall_fraction: float = 0.2,
+                      moving_walls: bool = False, nu: float = 0.05):
+    """Particles at random in a box periodic in x and y (period P = 4 kernel supports, so
+    about half the neighbours lie across a seam; z, in 3D, not periodic), the grid and
+    SimParams the scene code gives such a case, no-slip walls and the laminar term on;
+    ``moving_walls``: the wall particles' velocities are their own (the flag
+    PARTICLES_SPH_MOVING_WALLS), else 0. ``ref`` has the same flags."""
+    rng = np.random.default_rng(seed)
+    h_factor = 1.3 if kernel != "lucy" else 2.0
+    dx = 0.05
+    support = h_factor * dx * (1.0 if kernel == "lucy" else 2.0)
+    period = round(4 * support / dx + 0.5) * dx
+    scene = sph.SPHScene(name="random-periodic", dim=dim, dx=dx, kernel=kernel,
+                         h_factor=h_factor, eos=eos, sound_speed=30.0, visc_alpha=0.05,
+                         delta_sph=0.1, wall_layers=0, tank_size=(0.0, 0.0, 0.0),
+                         fluid_size=(period, period, 0.0), case="taylor-green",
+                         periodic=("x", "y"), laminar_nu=nu, wall_no_slip=True,
+                         body_force=(0.3, -9.8, 0.1 if dim == 3 else 0.0))
+    pos = np.zeros((n, 4), dtype=np.float32)
+    pos[:, :2] = rng.uniform(0.0, period, size=(n, 2))
+    if dim == 3:
+        pos[:, 2] = rng.uniform(0.0, 3 * support, size=n)
+    pos[:4, :2] = [[0.0, 0.0], [np.nextafter(np.float32(period), np.float32(0)), 0.0],
+                   [0.0, np.nextafter(np.float32(period), np.float32(0))], [1e-7, 1e-7]]
+    pos[:, 3] = 1.0
+    vel = np.zeros((n, 4), dtype=np.float32)
+    vel[:, :dim] = rng.normal(0.0, 1.0, size=(n, dim))
+    rho = rng.uniform(950.0, 1050.0, n).astype(np.float32)
+    mass = (rng.uniform(0.9, 1.1, n) * 1000.0 * dx ** dim).astype(np.float32)
+    ptype = (rng.uniform(size=n) < wall_fraction).astype(np.uint32)
+    if not moving_walls:
+        vel[ptype == 1] = 0.0
+    origin, cell, sides = sph.grid_for(scene, pos)
+    params = sph.sim_params(scene, n, origin, cell, sides)
+    params.sphWallNoSlip = 1
+    flags = {"PARTICLES_SPH_PERIODIC": 1, "PARTICLES_SPH_LAMINAR": 1,
+             "PARTICLES_SPH_MOVING_WALLS": int(moving_walls)}
+    ref = ReferenceBackend(flags)
+    ref.set_parameters(params)
+    return {"scene": scene, "params": params, "ref": ref, "flags": flags, "period": period,
+            **sorted_state(ref, sides, pos, vel, rho, mass, ptype)}

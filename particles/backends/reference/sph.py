@@ -55,31 +55,37 @@ class SPHReference:
         np.add.at(out, i, np.asarray(terms, dtype=_F))
         return out
 
-    def _period_z(self):
-        """P of a periodic slab (in ``real``), or None: the kernels' PARTICLES_SPH_PERIODIC
-        with sphPeriodZ > 0."""
+    def _periods(self) -> list:
+        """(axis, P) of each periodic axis (P in ``real``): the kernels' PARTICLES_SPH_PERIODIC
+        with sphPeriodX/Y/Z > 0."""
+        if not self.flags["PARTICLES_SPH_PERIODIC"]:
+            return []
         real = self.real
-        period = real(self.params.sphPeriodZ)
-        return period if self.flags["PARTICLES_SPH_PERIODIC"] and period > 0 else None
+        p = self.params
+        out = []
+        for axis, name in enumerate(("sphPeriodX", "sphPeriodY", "sphPeriodZ")):
+            period = real(getattr(p, name))
+            if period > 0:
+                out.append((axis, period))
+        return out
 
     def sph_rel_pos(self, d: np.ndarray) -> np.ndarray:
-        """sphRelPos's twin on separations d = a - b (in place): in a periodic slab the
-        z component becomes the minimum image, dz - P rint(dz / P)."""
-        period = self._period_z()
-        if period is not None:
+        """sphRelPos's twin on separations d = a - b (in place): on each periodic axis the
+        component becomes the minimum image, d - P rint(d / P)."""
+        for axis, period in self._periods():
             with np.errstate(over="ignore", invalid="ignore"):
-                d[..., 2] = d[..., 2] - period * np.rint(d[..., 2] / period)
+                d[..., axis] = d[..., axis] - period * np.rint(d[..., axis] / period)
         return d
 
-    def sph_wrap_z(self, z: np.ndarray) -> np.ndarray:
-        """sphWrapZ's twin: z taken back into [worldOrigin.z, worldOrigin.z + P)."""
+    def sph_wrap(self, pos: np.ndarray) -> None:
+        """sphWrapX/Y/Z's twin on fluid positions (m, >= 3), in place: each periodic axis
+        taken back into [worldOrigin, worldOrigin + P)."""
         real = self.real
-        period = self._period_z()
-        if period is None:
-            return z
-        origin = real(self.params.worldOrigin.z)
-        with np.errstate(over="ignore", invalid="ignore"):
-            return z - period * np.floor((z - origin) / period)
+        origin = self.params.worldOrigin.as_array()
+        for axis, period in self._periods():
+            o = real(origin[axis])
+            with np.errstate(over="ignore", invalid="ignore"):
+                pos[:, axis] = pos[:, axis] - period * np.floor((pos[:, axis] - o) / period)
 
     def sph_pairs(self, sorted_pos, cell_start, cell_end, num_particles: int,
                   include_self: bool = True, rows=None, cols=None):
@@ -259,6 +265,12 @@ class SPHReference:
                 sv = self._sum(i, sorted_vel[j, k] * w, n)
                 with np.errstate(divide="ignore", invalid="ignore"):
                     vw[:, k] = np.where(sum_w > 0, sv / -sum_w, 0.0)
+            vw = vw.astype(real)
+            if self.flags["PARTICLES_SPH_MOVING_WALLS"]:
+                # a wall's own velocity (the sorted copy's) mirrors: 2 v_w - v~ (Adami)
+                own = sorted_vel[:n, :3].astype(real)
+                seen = sum_w > 0
+                vw[seen, :3] = own[seen] * real(2.0) + vw[seen, :3]
         sorted_vel[:n][walls] = vw[walls].astype(real)
 
     def sph_forces(self, acc, drho, sorted_pos, sorted_vel, sorted_rho, sorted_press, sorted_mass,
@@ -355,8 +367,9 @@ class SPHReference:
         pos_h[:n] = pos[:n]
         vel_h[:n] = vel[:n]
         rho_h[:n] = rho[:n]
-        pos_h[:n, :3][fluid] = pos[:n, :3][fluid] + hdt * vel[:n, :3][fluid]
-        pos_h[:n, 2][fluid] = self.sph_wrap_z(pos_h[:n, 2][fluid])
+        moved = pos[:n, :3][fluid] + hdt * vel[:n, :3][fluid]
+        self.sph_wrap(moved)
+        pos_h[:n, :3][fluid] = moved
         vel_h[:n, :3][fluid] = vel[:n, :3][fluid] + hdt * acc[:n, :3][fluid]
         rho_h[:n][fluid] = rho[:n][fluid] + hdt * drho[:n][fluid]
 
@@ -371,8 +384,9 @@ class SPHReference:
         f = ptype[:n] == 0
         v = vel[:n, :3][f]
         vn = v + dt * acc_h[:n, :3][f]
-        pos[:n, :3][f] = pos[:n, :3][f] + (real(0.5) * dt) * (v + vn)
-        pos[:n, 2][f] = self.sph_wrap_z(pos[:n, 2][f])
+        moved = pos[:n, :3][f] + (real(0.5) * dt) * (v + vn)
+        self.sph_wrap(moved)
+        pos[:n, :3][f] = moved
         vel[:n, :3][f] = vn
         eps = -drho_h[:n][f] / rho_h[:n][f] * dt
         rho[:n][f] = rho[:n][f] * (real(2.0) - eps) / (real(2.0) + eps)
@@ -393,8 +407,9 @@ class SPHReference:
         f = ptype[:n] == 0
         p, v, vm, a = pos[:n, :3][f], vel[:n, :3][f], vel_m1[:n, :3][f], acc[:n, :3][f]
         r, rm, dr = rho[:n][f], rho_m1[:n][f], drho[:n][f]
-        pos[:n, :3][f] = p + dt * v + half_dt2 * a
-        pos[:n, 2][f] = self.sph_wrap_z(pos[:n, 2][f])
+        moved = p + dt * v + half_dt2 * a
+        self.sph_wrap(moved)
+        pos[:n, :3][f] = moved
         if euler:
             vn, rn = v + dt * a, r + dt * dr
         else:

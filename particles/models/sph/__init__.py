@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from .flags import check_flags, model_flags
 from .scene import (
+                    CASES,
                     DENSITY_MODES,
                     EOSES,
                     FLUID,

@@ -37,6 +37,10 @@ OPT_IN_FLAGS = tuple(name for name, (default, _, _) in FLAGS.items()
                      if name.startswith("PARTICLES_SPH_") and default == 0)
 # a periodic slab spans this many grid cells in z: -1, 0, +1 must be three distinct cells
 PERIODIC_CELLS_Z = 4
+# the initial states: "tank" (the fluid block in a tank: hydrostatic, dam break, the thesis)
+# and the cases with exact solutions (particles/exact.py, built by models/sph/cases.py)
+CASES = ("tank", "taylor-green", "poiseuille", "couette", "drop")
+AXES = ("x", "y", "z")
 
 
 # -- scenes --------------------------------------------------------------------
@@ -75,6 +79,12 @@ class SPHScene:
     static: bool = False           # evaluate rho and p each step, never move (the thesis case)
     periodic_z: bool = False       # a slab periodic in z (dim 3, walls around x and y only)
     verlet_steps: int | None = None  # Verlet's N_s; None: corrective_every's measured default
+    case: str = "tank"             # CASES: the initial state
+    periodic: tuple = ()           # periodic axes of a case ("x", "y"): the fluid block's side
+    body_force: tuple | None = None  # (m/s^2) the body force; None: gravity's (0, -g, 0)
+    wall_speed: float = 0.0        # couette: the upper wall's speed along x (m/s)
+    flow_speed: float = 0.0        # taylor-green: the vortex's amplitude U (m/s)
+    strain_rate: float = 0.0       # drop: A0 (1/s), the initial velocity (-A0 x, A0 y)
 
     def replace(self, **changes) -> SPHScene:
         return dataclasses.replace(self, **changes)
@@ -116,6 +126,23 @@ class SPHScene:
         return self.period_layers * self.dx if self.periodic_z else 0.0
 
     @property
+    def periods(self) -> tuple:
+        """(Px, Py, Pz) in m, 0 on an axis that is not periodic: a case's periodic axes
+        span its fluid block's side; a slab's z its period_z."""
+        out = [0.0, 0.0, self.period_z]
+        for axis in self.periodic:
+            k = AXES.index(axis)
+            out[k] = float(self.fluid_size[k])
+        return tuple(out)
+
+    @property
+    def acceleration(self) -> tuple:
+        """The body acceleration (m/s^2) on the fluid: body_force, else (0, -g, 0)."""
+        if self.body_force is not None:
+            return tuple(float(v) for v in self.body_force) + (0.0,) * (3 - len(self.body_force))
+        return (0.0, -float(self.gravity), 0.0)
+
+    @property
     def corrective_every(self) -> int:
         """N_s: Verlet takes its first-order corrective step every N_s steps; the scene's
         verlet_steps, else 40 capped where delta-SPH would grow (VERLET_DIFFUSION_BUDGET)."""
@@ -130,8 +157,13 @@ class SPHScene:
     def stable_dt(self) -> float:
         """The largest stable step at rest: CFL * min(h / c0, sqrt(h / g)), and with a
         laminar viscosity also the diffusion limit 0.125 h^2 / nu_0 (Morris et al. 1997)."""
-        dt = self.cfl * min(self.h / self.c0, math.sqrt(self.h / self.gravity))
+        dt = self.cfl * min(self.h / self.c0, self.force_dt())
         return min(dt, self.viscous_dt()) if self.laminar_nu > 0 else dt
+
+    def force_dt(self) -> float:
+        """sqrt(h / |g|) of the body acceleration (inf without one)."""
+        g = math.sqrt(sum(v * v for v in self.acceleration))
+        return math.sqrt(self.h / g) if g > 0 else math.inf
 
     def viscous_dt(self) -> float:
         """0.125 h^2 / nu_0: the explicit limit of the laminar term (inf without one)."""
@@ -232,6 +264,7 @@ def check_scene(scene: SPHScene) -> None:
         raise ValueError(f"wall_layers = {scene.wall_layers} do not cover the kernel support "
                          f"{scene.support:.4g} m (dx = {scene.dx:.4g} m)")
     _check_periodic(scene)
+    _check_case(scene)
     if scene.settle_time > 0 and not scene.settle_tau > 0:
         raise ValueError(f"settle_tau must be > 0 when settle_time > 0, got {scene.settle_tau}")
     if not 0 < scene.cfl <= 0.5:
@@ -244,9 +277,55 @@ def check_scene(scene: SPHScene) -> None:
             raise ValueError(
                 f"fixed_dt = {scene.fixed_dt:.4g} s is above the stable limit {limit:.4g} s "
                 f"(CFL {scene.cfl} x min(h / c0 = {scene.h / scene.c0:.4g} s, "
-                f"sqrt(h / g) = {math.sqrt(scene.h / scene.gravity):.4g} s)"
+                f"sqrt(h / g) = {scene.force_dt():.4g} s)"
                 + (f", laminar 0.125 h^2 / nu = {scene.viscous_dt():.4g} s"
                    if scene.laminar_nu > 0 else "") + ")")
+
+
+def _check_case(scene: SPHScene) -> None:
+    """A case's choice, its periodic axes (each spanning >= 4 kernel supports, in whole
+    spacings) and its parameters."""
+    if scene.case not in CASES:
+        raise ValueError(f"case must be one of {CASES}, got {scene.case!r}")
+    if not isinstance(scene.periodic, tuple) or len(set(scene.periodic)) != len(scene.periodic) \
+            or any(a not in AXES[:scene.dim] for a in scene.periodic):
+        raise ValueError(f"periodic must name distinct axes of {AXES[:scene.dim]}, got "
+                         f"{scene.periodic!r}")
+    if scene.periodic and scene.case == "tank":
+        raise ValueError("periodic axes belong to the exact cases (case = 'taylor-green', "
+                         "'poiseuille', 'couette'); a tank's slab uses periodic_z")
+    if scene.periodic and scene.periodic_z:
+        raise ValueError("periodic and periodic_z together; allowed: one of them")
+    for axis in scene.periodic:
+        side = float(scene.fluid_size[AXES.index(axis)])
+        cells = side / scene.support
+        if cells < PERIODIC_CELLS_Z:
+            raise ValueError(f"periodic {axis}: the period {side:.4g} m spans {cells:.3g} kernel "
+                             f"supports; allowed: at least {PERIODIC_CELLS_Z} (a coarser kernel "
+                             f"or a finer spacing)")
+        if abs(side / scene.dx - round(side / scene.dx)) > 1e-6 * side / scene.dx:
+            raise ValueError(f"periodic {axis}: the period {side:.6g} m is not a whole number of "
+                             f"spacings dx = {scene.dx:.6g} m")
+    needs = {"taylor-green": ("x", "y"), "poiseuille": ("x",), "couette": ("x",)}
+    if scene.case in needs and tuple(sorted(scene.periodic)) != needs[scene.case]:
+        raise ValueError(f"case {scene.case!r} is periodic in {needs[scene.case]}, got "
+                         f"periodic = {scene.periodic!r}")
+    if scene.case == "drop" and scene.periodic:
+        raise ValueError("case 'drop' is a free drop: no periodic axes")
+    if scene.case in ("poiseuille", "couette") and not (scene.wall_layers > 0 and
+                                                         scene.wall_no_slip):
+        raise ValueError(f"case {scene.case!r} needs no-slip walls (wall_layers > 0, "
+                         f"wall_no_slip)")
+    if scene.case in ("taylor-green", "drop") and scene.wall_layers > 0 and \
+            scene.tank_size[0] > 0:
+        raise ValueError(f"case {scene.case!r} has no walls; allowed: [walls] type = 'none'")
+    if scene.body_force is not None and not all(math.isfinite(v) for v in scene.body_force):
+        raise ValueError(f"body_force must be finite numbers (m/s^2), got {scene.body_force!r}")
+    for name in ("wall_speed", "flow_speed", "strain_rate"):
+        if not math.isfinite(getattr(scene, name)):
+            raise ValueError(f"{name} must be a finite number, got {getattr(scene, name)!r}")
+    if scene.wall_speed != 0 and scene.case != "couette":
+        raise ValueError("wall_speed moves the upper wall of case 'couette' only")
 
 
 def _check_periodic(scene: SPHScene) -> None:

@@ -9,7 +9,11 @@ import numpy as np
 
 from ...grid import MAX_GRID_CELLS
 from ...params import Float3, SimParams, Uint3
+from .cases import build_case
 from .scene import EOSES, KERNELS, PERIODIC_CELLS_Z, WALL, SPHScene, kernel_constant, state_dtype
+
+# the drop stretches along y to about 1.95 R by t = 0.0076 s (A0 = 100 1/s): room for 2.5 R
+DROP_ROOM = 2.5
 
 
 # -- the thesis's hydrostatic initial state (eqs. 3.3-3.6) ---------------------------
@@ -73,7 +77,9 @@ def _extrude_z(points: np.ndarray, layers: int, dx: float) -> np.ndarray:
 def build_particles(scene: SPHScene) -> Particles:
     """Fluid block at the tank's left end (or centred, for the thesis) and wall layers.
     A periodic slab: the x-y lattices repeated on ``period_layers`` layers in z (the fluid
-    fills the period), walls around x and y only."""
+    fills the period), walls around x and y only. The exact cases: models/sph/cases.py."""
+    if scene.case != "tank":
+        return build_case(scene)
     d, dx = scene.dim, scene.dx
     # the axes that have a size and walls: x, y in a periodic slab
     dw = 2 if scene.periodic_z else d
@@ -128,20 +134,52 @@ def _pow2(k: int) -> int:
     return 1 << max(0, int(k - 1).bit_length())
 
 
+def periodic_cell(periods, support: float, what: str = "") -> tuple[float, dict]:
+    """The one cell size of a grid with periodic axes, and each such axis's side: the
+    largest cell >= the support that divides every period into a power of two of cells
+    (>= PERIODIC_CELLS_Z), so that the hash's wrap is the periodic image on each."""
+    axes = {k: float(p) for k, p in enumerate(periods) if p > 0}
+    cell = None
+    for p in axes.values():
+        side = 1 << max(0, int(math.floor(math.log2(p / support) + 1e-9)))
+        c = p / side
+        cell = c if cell is None else min(cell, c)
+    sides = {}
+    for k, p in axes.items():
+        side = p / cell
+        whole = int(round(side))
+        if abs(side - whole) > 1e-6 * side or whole & (whole - 1) or whole < PERIODIC_CELLS_Z:
+            raise ValueError(f"{what}periods {[axes[a] for a in sorted(axes)]} m cannot share "
+                             f"one cell >= the support {support:.6g} m in a power of two >= "
+                             f"{PERIODIC_CELLS_Z} of cells each; allowed: periods in a ratio "
+                             f"of a power of two, each >= {PERIODIC_CELLS_Z} supports")
+        sides[k] = whole
+    return cell, sides
+
+
 def grid_for(scene: SPHScene, pos: np.ndarray):
     """(worldOrigin, cellSize, gridSize): cells of the kernel support, power-of-two sides
     covering the particles with room to move (a cell of margin, and the tank's height).
     A periodic slab [0, P) in z: PERIODIC_CELLS_Z cells of P / 4 span it, so that the
-    hash's wrap in z is the periodic image."""
+    hash's wrap in z is the periodic image. A case's periodic axes [0, P): cells of one
+    size (periodic_cell) spanning each period."""
     cell = scene.support
+    periodic_sides = {}
     if scene.periodic_z:
         # one cell size serves every axis (SPHSystem, the checks): P / 4 on all three,
         # which is >= the support by the choice of nz, so one cell around still suffices
         cell = scene.period_z / PERIODIC_CELLS_Z
+        periodic_sides = {2: PERIODIC_CELLS_Z}
+    elif scene.periodic:
+        cell, periodic_sides = periodic_cell(scene.periods, scene.support,
+                                             f"scene {scene.name!r}: ")
     lo = pos[:, :3].min(axis=0).astype(np.float64)
     hi = pos[:, :3].max(axis=0).astype(np.float64)
-    if scene.tank_size[0] > 0:
+    if scene.tank_size[0] > 0 and scene.case == "tank":
         hi[1] = max(hi[1], scene.tank_size[1] + scene.wall_layers * scene.dx)
+    if scene.case == "drop":
+        reach = DROP_ROOM * 0.5 * scene.fluid_size[0]
+        lo[1], hi[1] = min(lo[1], -reach), max(hi[1], reach)
     origin = lo - cell
     sides = []
     for k in range(3):
@@ -149,9 +187,9 @@ def grid_for(scene: SPHScene, pos: np.ndarray):
             sides.append(1)
             origin[2] = -0.5 * cell
             continue
-        if k == 2 and scene.periodic_z:
-            sides.append(PERIODIC_CELLS_Z)
-            origin[2] = 0.0  # the lattices' layers lie at (k + 1/2) dx in [0, P)
+        if k in periodic_sides:
+            sides.append(periodic_sides[k])
+            origin[k] = 0.0  # the lattices' layers lie at (k + 1/2) dx in [0, P)
             continue
         need = int(math.ceil((hi[k] + cell - origin[k]) / cell)) + 1
         sides.append(max(4, _pow2(need)))
@@ -177,7 +215,7 @@ def sim_params(scene: SPHScene, n: int, origin, cell: float, sides) -> SimParams
     p.cellSize = Float3(cell, cell, cell)
     p.gridSize = Uint3(*sides)
     p.numCells = sides[0] * sides[1] * sides[2]
-    p.gravity = Float3(0.0, -scene.gravity, 0.0)
+    p.gravity = Float3(*scene.acceleration)
     p.colliderRadius = 0.0
     p.sphDim = scene.dim
     p.sphKernel = KERNELS[scene.kernel]
@@ -194,13 +232,15 @@ def sim_params(scene: SPHScene, n: int, origin, cell: float, sides) -> SimParams
     p.sphEta2 = 0.01 * scene.h ** 2
     p.sphWallNoSlip = 1 if scene.wall_no_slip else 0
     p.sphLaminarNu = scene.laminar_nu
-    if scene.periodic_z:
-        period = scene.period_z
+    periods = scene.periods
+    for k, period in enumerate(periods):
+        if period <= 0:
+            continue
         # the kernels find the cells across the seam through the hash's wrap: the grid must
-        # span exactly one period in z, in at least 4 cells (-1, 0, +1 distinct)
-        if sides[2] < PERIODIC_CELLS_Z or abs(sides[2] * cell - period) > 1e-6 * period:
-            raise ValueError(f"a periodic slab needs grid side z >= {PERIODIC_CELLS_Z} with "
-                             f"side z x cell = the period {period:.6g} m; got side z "
-                             f"{sides[2]}, cell {cell:.6g} m")
-        p.sphPeriodZ = period
+        # span exactly one period on the axis, in at least 4 cells (-1, 0, +1 distinct)
+        if sides[k] < PERIODIC_CELLS_Z or abs(sides[k] * cell - period) > 1e-6 * period:
+            raise ValueError(f"a periodic {'xyz'[k]} needs grid side {'xyz'[k]} >= "
+                             f"{PERIODIC_CELLS_Z} with side x cell = the period {period:.6g} m; "
+                             f"got side {sides[k]}, cell {cell:.6g} m")
+    p.sphPeriodX, p.sphPeriodY, p.sphPeriodZ = periods
     return p

@@ -126,10 +126,15 @@ class SPHSystem(Model):
         self.steps = 0
         self._known = (0, 0.0, 0.0)  # (steps, time, last dt) as last read from the record
         self.check_every = int(check_every)
-        # the grid's bounds for the check (a periodic z cannot leave: wrapped each step)
-        hi = np.array(self.origin) + np.array(self.sides) * self.cell
+        # the grid's bounds for the check (a periodic axis cannot leave: wrapped each step;
+        # a slab's z is left out, a case's periodic axes get (-inf, inf))
+        lo = np.array(self.origin, dtype=np.float64)
+        hi = lo + np.array(self.sides) * self.cell
+        for k, period in enumerate(scene.periods if scene.periodic else ()):
+            if period > 0:
+                lo[k], hi[k] = -np.inf, np.inf
         self._check_axes = 2 if scene.periodic_z else 3
-        self._grid_lo = tuple(np.asarray(self.origin, dtype=real).tolist())
+        self._grid_lo = tuple(lo.astype(real).tolist())
         self._grid_hi = tuple(hi.astype(real).tolist())
     # -- description --------------------------------------------------------------------
     @property

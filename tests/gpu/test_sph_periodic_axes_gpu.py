@@ -1,0 +1,139 @@
+"""Periodic x and y and moving walls on the GPU against the NumPy twins (fresh random
+states, every output poisoned first): densities, wall pressures and mirrored velocities,
+forces, the integrators' wrap on x and y, and a short Taylor-Green run on both backends."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from particles.backends import cuda_status
+
+usable, reason = cuda_status()
+pytestmark = [pytest.mark.gpu, pytest.mark.skipif(not usable, reason=f"no GPU: {reason}")]
+
+if usable:
+    import cupy as cp
+
+    from particles.backends.cuda import CudaBackend
+
+from helpers.sph_states import periodic_xy_state  # noqa: E402
+
+from particles.backends.sph_clock import CLOCK_DT, CLOCK_EULER, StepRecord  # noqa: E402
+
+SEED = int(os.environ.get("SPH_TEST_SEED", np.random.SeedSequence().entropy % 2 ** 31))
+
+
+def _state(kernel, dim, moving, offset):
+    print(f"random periodic state: SPH_TEST_SEED={SEED} (offset {offset})")
+    st = periodic_xy_state(kernel, dim, n=1500 if dim == 2 else 5000, seed=SEED + offset,
+                           moving_walls=moving)
+    return st, CudaBackend(st["flags"])
+
+
+def _up(a):
+    return cp.asarray(np.ascontiguousarray(a))
+
+
+def _nan(shape):
+    return cp.full(shape, np.nan, dtype=np.float32)
+
+
+def _clock(dt, euler=False):
+    clock = StepRecord(np).clock.copy()
+    clock[CLOCK_DT], clock[CLOCK_EULER] = dt, float(euler)
+    return clock
+
+
+KEYS = ("index", "cell_start", "cell_end", "sorted_pos", "sorted_vel", "sorted_rho",
+        "sorted_mass", "sorted_type", "sorted_press")
+
+
+@pytest.mark.parametrize("kernel,dim", [("wendland", 2), ("cubic", 3), ("lucy", 2)])
+@pytest.mark.parametrize("moving", [False, True])
+def test_periodic_xy_kernels_match_the_twin(kernel, dim, moving):
+    st, gpu = _state(kernel, dim, moving, 3 * dim + int(moving))
+    ref, n = st["ref"], st["n"]
+    gpu.set_parameters(st["params"])
+    d = {k: _up(st[k]) for k in KEYS}
+    dens, ksum = _nan(n), _nan(n)
+    gpu.sph_density(dens, ksum, d["sorted_pos"], d["sorted_mass"], d["sorted_rho"], d["index"],
+                    d["cell_start"], d["cell_end"], n)
+    rd, rk = np.full(n, np.nan, np.float32), np.full(n, np.nan, np.float32)
+    ref.sph_density(rd, rk, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"], st["index"],
+                    st["cell_start"], st["cell_end"], n)
+    np.testing.assert_allclose(cp.asnumpy(dens), rd, rtol=1e-5)
+    np.testing.assert_allclose(cp.asnumpy(ksum), rk, rtol=1e-5)
+    # walls: pressure and density are outputs (poisoned); sorted_vel is the wall's own
+    # velocity in, its mirrored velocity out
+    wall = cp.asarray(st["sorted_type"] == 1)
+    d["sorted_press"][wall] = np.nan
+    d["sorted_rho"][wall] = np.nan
+    gpu.sph_wall_pressure(d["sorted_press"], d["sorted_rho"], d["sorted_vel"], d["sorted_pos"],
+                          d["sorted_type"], d["cell_start"], d["cell_end"], n)
+    p, r, v = st["sorted_press"].copy(), st["sorted_rho"].copy(), st["sorted_vel"].copy()
+    p[st["sorted_type"] == 1] = np.nan
+    r[st["sorted_type"] == 1] = np.nan
+    ref.sph_wall_pressure(p, r, v, st["sorted_pos"], st["sorted_type"], st["cell_start"],
+                          st["cell_end"], n)
+    np.testing.assert_allclose(cp.asnumpy(d["sorted_press"]), p, rtol=1e-4,
+                               atol=1e-5 * np.abs(p).max())
+    np.testing.assert_allclose(cp.asnumpy(d["sorted_rho"]), r, rtol=1e-5)
+    np.testing.assert_allclose(cp.asnumpy(d["sorted_vel"]), v, rtol=1e-4,
+                               atol=1e-5 * np.abs(v).max())
+    acc, drho = cp.full((n, 4), np.nan, np.float32), _nan(n)
+    gpu.sph_forces(acc, drho, d["sorted_pos"], d["sorted_vel"], d["sorted_rho"],
+                   d["sorted_press"], d["sorted_mass"], d["sorted_type"], d["index"],
+                   d["cell_start"], d["cell_end"], n)
+    ra, rdr = np.full((n, 4), np.nan, np.float32), np.full(n, np.nan, np.float32)
+    ref.sph_forces(ra, rdr, st["sorted_pos"], v, r, p, st["sorted_mass"], st["sorted_type"],
+                   st["index"], st["cell_start"], st["cell_end"], n)
+    ga, gd = cp.asnumpy(acc), cp.asnumpy(drho)
+    assert np.all(np.isfinite(ga)) and np.all(np.isfinite(gd))
+    amag = np.linalg.norm(ra[:, :3], axis=1)
+    err = np.linalg.norm(ga[:, :3] - ra[:, :3], axis=1)
+    assert np.all(err <= 1e-4 * np.maximum(amag, 1e-2 * amag.max())), err.max()
+    np.testing.assert_allclose(gd, rdr, rtol=1e-4, atol=1e-4 * np.abs(rdr).max())
+
+
+def test_the_integrators_wrap_x_and_y():
+    st, gpu = _state("wendland", 2, False, 40)
+    ref, n, dt = st["ref"], st["n"], 0.05
+    gpu.set_parameters(st["params"])
+    rng = np.random.default_rng(SEED + 41)
+    acc = rng.normal(size=(n, 4)).astype(np.float32)
+    drho = rng.normal(size=n).astype(np.float32)
+    ph, vh, rh = cp.full((n, 4), np.nan, np.float32), cp.full((n, 4), np.nan, np.float32), _nan(n)
+    gpu.sph_predictor(ph, vh, rh, _up(st["pos"]), _up(st["vel"]), _up(st["rho"]), _up(acc),
+                      _up(drho), _up(st["ptype"]), _up(_clock(dt)), n)
+    rph = np.full((n, 4), np.nan, np.float32)
+    rvh, rrh = rph.copy(), np.full(n, np.nan, np.float32)
+    ref.sph_predictor(rph, rvh, rrh, st["pos"], st["vel"], st["rho"], acc, drho, st["ptype"],
+                      _clock(dt), n)
+    np.testing.assert_allclose(cp.asnumpy(ph), rph, rtol=1e-6, atol=1e-7)
+    fluid = st["ptype"] == 0
+    unwrapped = st["pos"][fluid, :2] + np.float32(0.5 * dt) * st["vel"][fluid, :2]
+    period = np.float32(st["period"])
+    assert (((unwrapped < 0) | (unwrapped >= period)).sum(axis=0) > 0).all()  # both seams
+    assert np.all((rph[:, :2] >= 0) & (rph[:, :2] <= period))
+    pos, vel, rho = st["pos"].copy(), st["vel"].copy(), st["rho"].copy()
+    gp, gv, gr = _up(pos), _up(vel), _up(rho)
+    gpu.sph_corrector(gp, gv, gr, rh, _up(acc), _up(drho), _up(st["ptype"]), _up(_clock(dt)),
+                      n)
+    ref.sph_corrector(pos, vel, rho, rrh, acc, drho, st["ptype"], _clock(dt), n)
+    np.testing.assert_allclose(cp.asnumpy(gp), pos, rtol=1e-6, atol=1e-7)
+
+
+def test_taylor_green_short_run_matches_the_reference():
+    """Twenty steps of the Taylor-Green scene on both backends stay close."""
+    from particles.models import sph
+    from particles.scene import cases
+    out = {}
+    for b in ("numpy", "cuda"):
+        s = sph.SPHSystem(cases.taylor_green(16), backend=b)
+        for _ in range(20):
+            s.step()
+        out[b] = s.host_state()
+    np.testing.assert_allclose(out["cuda"]["pos"], out["numpy"]["pos"], atol=1e-5)
+    np.testing.assert_allclose(out["cuda"]["vel"], out["numpy"]["vel"], atol=1e-4)
