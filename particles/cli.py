@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 
@@ -153,7 +154,8 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
-VALIDATIONS = ("thesis", "hydrostatic", "dambreak")
+VALIDATIONS = ("thesis", "hydrostatic", "dambreak", "taylor-green", "poiseuille", "couette",
+               "drop")
 
 
 def _resolutions(text: str) -> list[int]:
@@ -173,7 +175,7 @@ def _replot(args, v) -> int:
         raise ValueError(f"{args.from_json} holds case {data.get('case')!r}, not {args.case!r}")
     results = data["runs"] if "runs" in data else [data]
     text = {"thesis": v.thesis_table_text, "hydrostatic": v.hydrostatic_text,
-            "dambreak": v.dambreak_text}[args.case]
+            "dambreak": v.dambreak_text}.get(args.case, v.exact_text)
     for r in results:
         print(r["backend"])
         print(text(r))
@@ -181,8 +183,8 @@ def _replot(args, v) -> int:
         if args.case == "thesis":
             v.plot_thesis(results[0], args.plot)
         else:
-            {"hydrostatic": v.plot_hydrostatic, "dambreak": v.plot_dambreak}[args.case](
-                results, args.plot)
+            {"hydrostatic": v.plot_hydrostatic, "dambreak": v.plot_dambreak}.get(
+                args.case, v.plot_exact)(results, args.plot)
     passed = all(r["passed"] for r in results)
     print("validation", args.case, "PASSED" if passed else "FAILED", f"(from {args.from_json})")
     return 0 if passed else 1
@@ -217,7 +219,10 @@ def cmd_validate(args) -> int:
         run, text, plot = {"hydrostatic": (v.validate_hydrostatic, v.hydrostatic_text,
                                            v.plot_hydrostatic),
                            "dambreak": (v.validate_dambreak, v.dambreak_text,
-                                        v.plot_dambreak)}[args.case]
+                                        v.plot_dambreak)}.get(args.case, (None, None, None))
+        if run is None:  # a case with an exact solution (particles/exact.py)
+            run = functools.partial(v.validate_exact, args.case)
+            text, plot = v.exact_text, v.plot_exact
         results = []
         for r in resolutions:
             t0 = time.perf_counter()
@@ -228,15 +233,20 @@ def cmd_validate(args) -> int:
             print(text(result))
             print(f"({result['wall_seconds']:.1f} s)")
             results.append(result)
+    passed = all(r["passed"] for r in results)
+    summary = None
+    if args.case in v.EXACT_CASES:
+        summary = v.exact_summary(results)
+        print(v.exact_summary_text(summary))
+        passed = max(results, key=lambda r: r["resolution"])["passed"]  # the finest's line
     if args.json:
         v.write_json(results[0] if len(results) == 1 else {"case": args.case,
                                                            "runs": results,
-                                                           "passed": all(r["passed"] for r in
-                                                                         results)},
+                                                           "summary": summary,
+                                                           "passed": passed},
                      args.json)
     if args.plot:
         plot(results, args.plot)
-    passed = all(r["passed"] for r in results)
     print("validation", args.case, "PASSED" if passed else "FAILED")
     return 0 if passed else 1
 
@@ -318,12 +328,15 @@ def build_parser() -> argparse.ArgumentParser:
     snap.set_defaults(func=cmd_snapshot)
 
     validate = sub.add_parser("validate", help="SPH validations: the thesis's table, a "
-                              "hydrostatic tank, the dam break against Koshizuka & Oka")
+                              "hydrostatic tank, the dam break against Koshizuka & Oka, and "
+                              "cases with exact solutions")
     validate.add_argument("case", choices=VALIDATIONS)
     validate.add_argument("--backend", choices=BACKENDS, default="auto")
     validate.add_argument("--resolution", type=_resolutions, action="append", default=None,
-                          help="particles over the depth (hydrostatic) or across L (dambreak); "
-                               "several as 20,40,80 or by repeating the option (default 20)")
+                          help="particles over the depth (hydrostatic), across L (dambreak), "
+                               "per side (taylor-green), across the channel (poiseuille, "
+                               "couette) or the radius (drop); several as 20,40,80 or by "
+                               "repeating the option (default 20)")
     validate.add_argument("--dt", type=float, default=None,
                           help="fixed time step in s (default: variable, CFL 0.2); a step above "
                                "the stable limit is refused")

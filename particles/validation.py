@@ -6,6 +6,8 @@
 ``validate_hydrostatic`` an open tank settles under gravity; the pressure of each
                          layer against rho_0 g z.
 ``validate_dambreak``    the surge front Z = x / L against T = t sqrt(2 g / L).
+``validate_exact``       Taylor-Green, Poiseuille, Couette, the elliptical drop against
+                         their exact solutions (particles/exact.py).
 
 Each returns a JSON-ready dict with ``passed`` and the numbers, and can plot.
 
@@ -23,6 +25,7 @@ import math
 
 import numpy as np
 
+from . import exact
 from .models import sph
 from .scene import cases
 
@@ -448,3 +451,217 @@ def _pyplot():
 def write_json(result, path: str) -> None:
     with open(path, "w") as fh:
         json.dump(result, fh, indent=2, default=float)
+
+
+# -- the cases with exact solutions (particles/exact.py) -----------------------------------
+EXACT_CASES = ("taylor-green", "poiseuille", "couette", "drop")
+# the issue's lines at the finest resolution: Taylor-Green's largest speed within 2 % of
+# e^{bt} at t = 1 and its L2 velocity error below 5 %; the channels' steady L2 error below
+# 1 %; the drop's semi-major axis within 1 % at t = 0.0076 s
+EXACT_LINES = {"taylor-green": {"max_speed_decay": 0.02, "l2_velocity": 0.05},
+               "poiseuille": {"l2_steady": 0.01}, "couette": {"l2_steady": 0.01},
+               "drop": {"semi_major": 0.01}}
+# the error each case's observed order is taken on
+ORDER_OF = {"taylor-green": "l2_velocity", "poiseuille": "l2_steady", "couette": "l2_steady",
+            "drop": "semi_major"}
+
+
+def exact_scene(case: str, resolution: int, changes: dict | None = None) -> sph.SPHScene:
+    """The scene of an exact case at ``resolution`` (cases.taylor_green, ...), with SPHScene
+    fields ``changes`` (kernel, density_mode, integrator, precision, fixed_dt, t_end, ...)."""
+    if case not in EXACT_CASES:
+        raise ValueError(f"case must be one of {EXACT_CASES}, got {case!r}")
+    changes = dict(changes or {})
+    reynolds = changes.pop("reynolds", None)
+    if case == "taylor-green":
+        scene = cases.taylor_green(resolution, reynolds=reynolds)
+    elif reynolds is not None:
+        raise ValueError("reynolds applies to taylor-green only")
+    else:
+        scene = cases.SCENES[case](resolution)
+    return scene.replace(**changes) if changes else scene
+
+
+def _exact_state(system) -> dict:
+    """host_state with the masses (constant in a run)."""
+    return dict(system.host_state(), mass=system.particles.mass)
+
+
+def _fluid(state: dict):
+    f = state["type"] == sph.FLUID
+    return state["pos"][f].astype(np.float64), state["vel"][f].astype(np.float64), f
+
+
+def _measure(case: str, scene: sph.SPHScene, state: dict, t: float) -> dict:
+    """The case's errors against its exact solution at time t."""
+    pos, vel, f = _fluid(state)
+    x, y = pos[:, 0], pos[:, 1]
+    if case == "taylor-green":
+        u, v = exact.taylor_green_velocity(x, y, t, scene.flow_speed, scene.laminar_nu,
+                                           scene.fluid_size[0])
+        decay = math.exp(exact.taylor_green_rate(scene.laminar_nu, scene.fluid_size[0]) * t)
+        speed = np.hypot(vel[:, 0], vel[:, 1])
+        # the lattice's largest exact speed at t = 0 (the grid's points miss the field's
+        # maximum by O(dx^2)): the decay is measured against it
+        vmax = float(speed.max())
+        ke = float(np.sum(state["mass"][f] * speed ** 2) * 0.5)
+        return {"t": t, "max_speed": vmax, "max_speed_exact": scene.flow_speed * decay,
+                "kinetic_energy": ke, "decay_exact": decay,
+                "l2_velocity": exact.l2_relative(vel[:, :2], np.stack([u, v], axis=1))}
+    if case in ("poiseuille", "couette"):
+        width = scene.fluid_size[1]
+        if case == "poiseuille":
+            ue = exact.poiseuille_velocity(y, t, scene.acceleration[0], scene.laminar_nu, width)
+        else:
+            ue = exact.couette_velocity(y, t, scene.wall_speed, scene.laminar_nu, width)
+        order = np.argsort(y)
+        return {"t": t, "l2": exact.l2_relative(vel[:, 0], ue),
+                "max_abs_error": float(np.max(np.abs(vel[:, 0] - ue))),
+                "u_max": float(vel[:, 0].max()), "u_max_exact": float(ue.max()),
+                "profile": {"y": y[order][::max(1, len(y) // 400)].tolist(),
+                            "u": vel[order, 0][::max(1, len(y) // 400)].tolist()}}
+    volume = (state["mass"][f] / state["rho"][f]).astype(np.float64)
+    # a uniform ellipse has <x^2> = a^2 / 4, <y^2> = b^2 / 4 (area-weighted means)
+    a = 2.0 * math.sqrt(float(np.sum(volume * x * x) / volume.sum()))
+    b = 2.0 * math.sqrt(float(np.sum(volume * y * y) / volume.sum()))
+    radius = 0.5 * scene.fluid_size[0]
+    ae, be, _ = exact.elliptical_drop(t, scene.strain_rate, radius)
+    return {"t": t, "a": a, "b": b, "a_exact": ae, "b_exact": be}
+
+
+def validate_exact(case: str, resolution: int, backend: str = "auto", progress=None,
+                   fixed_dt: float | None = None, changes: dict | None = None,
+                   samples: int = 10) -> dict:
+    """Run an exact case at ``resolution`` and measure its errors at ``samples`` times up to
+    its end (and at t = 0); ``passed`` is the case's line (EXACT_LINES) at this resolution."""
+    changes = dict(changes or {})
+    if fixed_dt is not None:
+        changes["fixed_dt"] = fixed_dt
+    scene = exact_scene(case, resolution, changes)
+    system = sph.SPHSystem(scene, backend=backend)
+    history = [_measure(case, scene, _exact_state(system), 0.0)]
+    lattice_vmax = history[0].get("max_speed")
+
+    def record(s):
+        if s.time == 0.0:
+            return  # the run's first call: t = 0, measured above
+        row = _measure(case, scene, _exact_state(s), s.time)
+        row["steps"] = s.steps
+        history.append(row)
+        if progress:
+            progress(f"{case} {resolution}: t = {s.time:.4g} s  steps = {s.steps}  " +
+                     "  ".join(f"{k} = {v:.4g}" for k, v in row.items()
+                               if isinstance(v, float) and k != "t"))
+
+    import time as _time
+    t0 = _time.perf_counter()
+    system.run(scene.t_end, record, every=scene.t_end / samples)
+    wall = _time.perf_counter() - t0
+    last = history[-1]
+    errors = {}
+    if case == "taylor-green":
+        # the largest speed against e^{bt} times the lattice's own largest speed at t = 0
+        errors["max_speed_decay"] = abs(last["max_speed"] / lattice_vmax - last["decay_exact"]) \
+            / last["decay_exact"]
+        errors["kinetic_energy_decay"] = abs(last["kinetic_energy"] / history[0]["kinetic_energy"]
+                                             - last["decay_exact"] ** 2) / last["decay_exact"] ** 2
+        errors["l2_velocity"] = last["l2_velocity"]
+    elif case in ("poiseuille", "couette"):
+        errors["l2_steady"] = last["l2"]
+        errors["l2_transient_max"] = max(r["l2"] for r in history[1:])
+    else:
+        # the semi-axes relative to the lattice disc's own at t = 0 (its moments miss R by
+        # O(dx^2)), times R
+        radius = 0.5 * scene.fluid_size[0]
+        for row in history:
+            row["a"] *= radius / history[0]["a"] if row is not history[0] else 1.0
+            row["b"] *= radius / history[0]["b"] if row is not history[0] else 1.0
+        history[0]["a"] = history[0]["b"] = radius
+        errors["semi_major"] = abs(last["b"] - last["b_exact"]) / last["b_exact"]
+        errors["semi_minor"] = abs(last["a"] - last["a_exact"]) / last["a_exact"]
+    checks = {f"{k}_below_{v:g}": errors[k] < v for k, v in EXACT_LINES[case].items()}
+    return {"case": case, "backend": system.backend_note, "resolution": resolution,
+            "num_particles": system.n, "dx_m": scene.dx, "h_m": scene.h,
+            "kernel": scene.kernel, "density_mode": scene.density_mode,
+            "integrator": scene.integrator, "precision": scene.precision, "cfl": scene.cfl,
+            "fixed_dt": scene.fixed_dt, "laminar_nu": scene.laminar_nu,
+            "t_end": system.time, "steps": system.steps, "run_seconds": wall,
+            "errors": errors, "history": history, "checks": checks,
+            "passed": all(checks.values())}
+
+
+def exact_summary(results: list[dict]) -> dict:
+    """The errors per resolution and the observed orders between successive ones."""
+    results = sorted(results, key=lambda r: r["resolution"])
+    res = [r["resolution"] for r in results]
+    out = {"resolutions": res, "errors": {}, "orders": {}}
+    for key in results[0]["errors"]:
+        errs = [r["errors"][key] for r in results]
+        out["errors"][key] = errs
+        out["orders"][key] = exact.observed_orders(res, errs)
+    out["order_of"] = ORDER_OF[results[0]["case"]]
+    return out
+
+
+def exact_text(r: dict) -> str:
+    lines = [f"{r['case']}, resolution {r['resolution']} ({r['num_particles']} particles, "
+             f"{r['kernel']}, {r['density_mode']}, {r['integrator']}, {r['precision']}), "
+             f"t = {r['t_end']:.4g} s in {r['steps']} steps"]
+    for k, v in r["errors"].items():
+        lines.append(f"  {k:22s} {v:.4g}")
+    lines += _check_lines(r)
+    return "\n".join(lines)
+
+
+def exact_summary_text(summary: dict) -> str:
+    lines = ["resolution  " + "  ".join(f"{k:>22s}" for k in summary["errors"])]
+    for i, res in enumerate(summary["resolutions"]):
+        lines.append(f"{res:10d}  " + "  ".join(f"{summary['errors'][k][i]:22.4g}"
+                                                for k in summary["errors"]))
+    for k, orders in summary["orders"].items():
+        shown = ", ".join("n/a" if o is None else f"{o:.2f}" for o in orders)
+        lines.append(f"observed order of {k}: {shown}")
+    return "\n".join(lines)
+
+
+def plot_exact(results: list[dict], path: str) -> None:
+    """Left: the case's quantity against its exact solution at the finest resolution;
+    right: the errors against the resolution (log-log)."""
+    plt = _pyplot()
+    results = sorted(results, key=lambda r: r["resolution"])
+    fine = results[-1]
+    case = fine["case"]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.5))
+    h = fine["history"]
+    t = [row["t"] for row in h]
+    if case == "taylor-green":
+        left.plot(t, [row["max_speed"] / h[0]["max_speed"] for row in h], "o", label="SPH")
+        left.plot(t, [row["decay_exact"] for row in h], "-", label="exact e^{bt}")
+        left.set(xlabel="t (s)", ylabel="largest speed / its value at t = 0")
+    elif case in ("poiseuille", "couette"):
+        for row in h[1::max(1, len(h) // 4)] + [h[-1]]:
+            p = row["profile"]
+            left.plot(np.asarray(p["u"]) * 1e6, np.asarray(p["y"]) * 1e3, ".", ms=2)
+            yy = np.linspace(0, 1e-3, 200)
+            scene = exact_scene(case, fine["resolution"])
+            ue = exact.poiseuille_velocity(yy, row["t"], scene.acceleration[0],
+                                           scene.laminar_nu, 1e-3) if case == "poiseuille" \
+                else exact.couette_velocity(yy, row["t"], scene.wall_speed, scene.laminar_nu,
+                                            1e-3)
+            left.plot(ue * 1e6, yy * 1e3, "k-", lw=0.8)
+        left.set(xlabel="u (um/s)", ylabel="y (mm)", title="SPH (dots), exact (lines)")
+    else:
+        left.plot(t, [row["b"] for row in h], "o", label="SPH b")
+        left.plot(t, [row["b_exact"] for row in h], "-", label="exact b")
+        left.plot(t, [row["a"] for row in h], "s", label="SPH a")
+        left.plot(t, [row["a_exact"] for row in h], "--", label="exact a")
+        left.set(xlabel="t (s)", ylabel="semi-axis (m)")
+    left.legend() if case != "poiseuille" and case != "couette" else None
+    res = [r["resolution"] for r in results]
+    for key in results[0]["errors"]:
+        right.loglog(res, [max(r["errors"][key], 1e-12) for r in results], "o-", label=key)
+    right.set(xlabel="resolution", ylabel="relative error", title=f"{case}: errors")
+    right.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

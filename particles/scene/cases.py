@@ -71,8 +71,50 @@ def dambreak_slab(resolution: int = 20, length: float | None = None) -> SPHScene
     return dambreak(resolution, length, slab=True)
 
 
+def taylor_green(resolution: int = 32, reynolds: float | None = None) -> SPHScene:
+    """The Taylor-Green vortex (taylor-green.toml: the unit box periodic in x and y, U = 1,
+    Re = 100), ``resolution`` particles per side: dx = L / resolution. ``reynolds`` sets
+    nu = U L / Re."""
+    resolution = _check_resolution(resolution)
+    scene = load_scene("taylor-green").sph
+    side = scene.fluid_size[0]
+    scene = scene.replace(dx=side / resolution)
+    if reynolds is not None:
+        if not (isinstance(reynolds, (int, float)) and math.isfinite(reynolds) and reynolds > 0):
+            raise ValueError(f"reynolds must be a number > 0, got {reynolds!r}")
+        scene = scene.replace(laminar_nu=scene.flow_speed * side / reynolds)
+    return scene
+
+
+def poiseuille(resolution: int = 20) -> SPHScene:
+    """Poiseuille flow (poiseuille.toml: plates L = 1 mm apart, periodic in x over L, body
+    force 2e-4 m/s^2), ``resolution`` particles across L: dx = L / resolution."""
+    return _channel("poiseuille", resolution)
+
+
+def couette(resolution: int = 20) -> SPHScene:
+    """Couette flow (couette.toml: plates L = 1 mm apart, the upper one at 2.5e-5 m/s),
+    ``resolution`` particles across L: dx = L / resolution."""
+    return _channel("couette", resolution)
+
+
+def drop(resolution: int = 20) -> SPHScene:
+    """Monaghan's elliptical drop (drop.toml: R = 1 m, A0 = 100 1/s, to t = 0.0076 s),
+    ``resolution`` particles across R: dx = R / resolution."""
+    resolution = _check_resolution(resolution)
+    scene = load_scene("drop").sph
+    return scene.replace(dx=0.5 * scene.fluid_size[0] / resolution)
+
+
+def _channel(name: str, resolution: int) -> SPHScene:
+    resolution = _check_resolution(resolution)
+    scene = load_scene(name).sph
+    return scene.replace(dx=scene.fluid_size[1] / resolution)
+
+
 SCENES = {"thesis-tank": thesis_tank, "hydrostatic": hydrostatic, "dambreak": dambreak,
-          "dambreak-slab": dambreak_slab}
+          "dambreak-slab": dambreak_slab, "taylor-green": taylor_green,
+          "poiseuille": poiseuille, "couette": couette, "drop": drop}
 
 
 def _rescaled(scene: SPHScene, size: float, resolution: int, axis: int) -> SPHScene:

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..models.sph import (
+    CASES,
     DENSITY_MODES,
     EOSES,
     INTEGRATORS,
@@ -145,6 +146,7 @@ def parse_sph(root: Table, name, description, source, text) -> Scene:
                                "a float64 state)")
     ph.finish()
     every, checkpoint_every = parse_output(root)
+    case = _parse_case(root, dim)
 
     try:
         scene_sph = SPHScene(
@@ -156,11 +158,14 @@ def parse_sph(root: Table, name, description, source, text) -> Scene:
             integrator=integrator, laminar_nu=laminar, periodic_z=periodic,
             verlet_steps=verlet_steps, fixed_dt=dt if dt > 0 else None, t_end=t_end,
             centre=_xyz(centre) if centre is not None else None, precision=precision,
-            static=static)
+            static=static, **case)
         check_scene(scene_sph)
     except ValueError as exc:
         raise SceneError(f"{source}: {exc}; allowed: see particles/scenes/dambreak.toml") \
             from None
+    if scene_sph.case != "tank":
+        return _case_scene(scene_sph, name, description, source, text, dt, steps, t_end,
+                           every, checkpoint_every, dx, precision)
     # a periodic slab repeats the x-y lattices on nz layers
     repeat_z = scene_sph.period_layers if periodic else 1
     n_fluid = int(np.prod(counts)) * repeat_z
@@ -178,6 +183,50 @@ def parse_sph(root: Table, name, description, source, text) -> Scene:
     corner = [v + layers * dx for v in _xyz(tank if layers else size)]
     try:
         grid_for(scene_sph, np.array([[0.0, 0.0, 0.0, 1.0], [*corner, 1.0]]))
+    except ValueError as exc:
+        raise SceneError(f"{source}: [[block]] 1 spacing = {dx:g}: {exc}; allowed: a coarser "
+                         f"spacing") from None
+    return Scene(name=name, description=description, model="sph", source=source, text=text,
+                 num_particles=n, timestep=dt, steps=steps, t_end=t_end, output_every=every,
+                 checkpoint_every=checkpoint_every, grid_size=(0, 0, 0), particle_radius=dx / 2,
+                 sph=scene_sph)
+
+
+def _parse_case(root: Table, dim: int) -> dict:
+    """[case]: the initial state (CASES; 'tank' without the table) and its parameters, as
+    SPHScene fields."""
+    c = root.table("case", {})
+    case = c.choice("type", CASES, "tank", what="case")
+    raw = c.raw("periodic", [], "a list of axis names, e.g. ['x', 'y']")
+    axes = ("x", "y", "z")[:dim]
+    if not isinstance(raw, list) or any(a not in axes for a in raw) or len(set(raw)) != len(raw):
+        raise c.error("periodic", "must list distinct axes", f"a list of {list(axes)}")
+    out = {"case": case, "periodic": tuple(raw)}
+    if c.has("body_force"):
+        out["body_force"] = _xyz(c.vector("body_force", dim,
+                                          allowed=f"{dim} numbers in m/s^2 (replaces gravity)"))
+    out["flow_speed"] = c.number("speed", 0.0, allowed="a number in m/s (taylor-green's U)")
+    out["strain_rate"] = c.number("rate", 0.0, allowed="a number in 1/s (drop's A0)")
+    out["wall_speed"] = c.number("wall_speed", 0.0,
+                                 allowed="a number in m/s (couette's upper wall along x)")
+    c.finish()
+    if case == "tank" and any(out[k] for k in ("flow_speed", "strain_rate", "wall_speed")):
+        raise c.error("type", "speed, rate and wall_speed belong to a case",
+                      ", ".join(repr(k) for k in CASES[1:]))
+    return out
+
+
+def _case_scene(scene_sph, name, description, source, text, dt, steps, t_end, every,
+                checkpoint_every, dx, precision) -> Scene:
+    """The Scene of an exact case ([case] type), its counts and grid checked."""
+    from ..models.sph.cases import case_counts, case_extent
+    n_fluid, n_wall = case_counts(scene_sph)
+    n = n_fluid + n_wall
+    check_count(n, f"{source}: [case] {scene_sph.case} (fluid and wall particles)")
+    check_memory(n, f"{source}: [[block]] 1 spacing = {dx:g} ({n} particles)",
+                 sph_host_bytes_per_particle(precision))
+    try:
+        grid_for(scene_sph, case_extent(scene_sph))
     except ValueError as exc:
         raise SceneError(f"{source}: [[block]] 1 spacing = {dx:g}: {exc}; allowed: a coarser "
                          f"spacing") from None

@@ -1,0 +1,304 @@
+"""The exact cases measured: errors against the exact solutions and time to solution.
+
+    python3 scripts/exact_study.py --part cases      # the four cases, three resolutions each
+    python3 scripts/exact_study.py --part choices    # kernels, density, integrators, precision,
+                                                     # presets on Taylor-Green and Poiseuille
+    python3 scripts/exact_study.py --part extremes   # Re 10..10^4, 1 particle per cell, 2^24
+                                                     # particles, dt 0.5x..10x the stable limit
+    python3 scripts/exact_study.py --report          # docs/ACCURACY.md's section from the JSON
+
+Each part writes docs/figures/exact_<part>.json (with the date, the machine and the
+command) and prints a short summary last; --report rebuilds the section "Exact cases" of
+docs/ACCURACY.md and docs/figures/exact_front.png from whichever parts exist. Time to
+solution is the wall time of SPHSystem.run on a warm module (each flag set is compiled by a
+one-step run first). Sizes are chosen so that all three parts take a few minutes on one
+GPU; --scale 0.5 halves every resolution (a quick look on the CPU reference: --backend numpy).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import platform
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from particles import validation  # noqa: E402
+from particles.models import sph  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+FIGURES = ROOT / "docs" / "figures"
+PAGE = ROOT / "docs" / "ACCURACY.md"
+BEGIN, END = "<!-- exact cases: scripts/exact_study.py --report -->", "<!-- end of exact cases -->"
+
+# three resolutions, each twice as fine
+RESOLUTIONS = {"taylor-green": (64, 128, 256), "poiseuille": (20, 40, 80),
+               "couette": (20, 40, 80), "drop": (20, 40, 80)}
+# the choices on Taylor-Green (t = 0.5) and Poiseuille (to its end), one at a time from
+# the scene's own (Wendland, continuity, symplectic, float32)
+CHOICE_RESOLUTIONS = {"taylor-green": (32, 64, 128), "poiseuille": (20, 40, 80)}
+CHOICE_END = {"taylor-green": 0.5, "poiseuille": None}
+VARIANTS = {"default": {}, "lucy": {"kernel": "lucy", "h_factor": 2.6},
+            "cubic": {"kernel": "cubic"}, "summation": {"density_mode": "summation"},
+            "verlet": {"integrator": "verlet"}, "mixed": {"precision": "mixed"},
+            "float64": {"precision": "float64"}}
+
+
+def _machine(backend: str) -> str:
+    if backend == "cuda":
+        try:
+            import cupy as cp
+            return cp.cuda.runtime.getDeviceProperties(0)["name"].decode()
+        except Exception as exc:  # noqa: BLE001 - the name is for the record only
+            return f"cuda ({exc})"
+    return f"{platform.processor() or platform.machine()} (numpy reference)"
+
+
+def _run(case, resolution, backend, changes=None, samples=4):
+    """One validated run, its module compiled first by a one-step run of the same flags."""
+    changes = dict(changes or {})
+    warm = dict(changes, t_end=1e-9)
+    try:
+        validation.validate_exact(case, resolution, backend=backend, changes=warm, samples=1)
+        r = validation.validate_exact(case, resolution, backend=backend, changes=changes,
+                                      samples=samples)
+        r.pop("history", None)  # the errors are what the page shows
+        return r
+    except (ValueError, sph.SPHDivergence) as exc:  # refused, or stopped with its record
+        return {"case": case, "resolution": resolution, "changes": changes,
+                "stopped": f"{type(exc).__name__}: {exc}"}
+
+
+def _scaled(res, scale):
+    return [max(11, int(round(r * scale))) for r in res]
+
+
+def part_cases(backend, scale):
+    rows = []
+    for case, res in RESOLUTIONS.items():
+        runs = [_run(case, r, backend) for r in _scaled(res, scale)]
+        ok = [r for r in runs if "errors" in r]
+        rows.append({"case": case, "runs": runs,
+                     "summary": validation.exact_summary(ok) if len(ok) > 1 else None})
+        print(_line(case, "default", runs), flush=True)
+    return rows
+
+
+def part_choices(backend, scale):
+    rows = []
+    for case, res in CHOICE_RESOLUTIONS.items():
+        for name, changes in VARIANTS.items():
+            ch = dict(changes)
+            if CHOICE_END[case]:
+                ch["t_end"] = CHOICE_END[case]
+            runs = [_run(case, r, backend, ch) for r in _scaled(res, scale)]
+            ok = [r for r in runs if "errors" in r]
+            rows.append({"case": case, "variant": name, "runs": runs,
+                         "summary": validation.exact_summary(ok) if len(ok) > 1 else None})
+            print(_line(case, name, runs), flush=True)
+        base = {"t_end": CHOICE_END[case]} if CHOICE_END[case] else {}
+        for quality in sph.QUALITIES:
+            preset = sph.QUALITY_PRESETS[quality]
+            ch = dict(base, **{k: preset[k] for k in ("kernel", "density_mode", "integrator",
+                                                      "cfl", "precision")})
+            r = max(11, int(round(_scaled(res, scale)[1] * preset["resolution_factor"])))
+            runs = [_run(case, r, backend, ch)]
+            rows.append({"case": case, "variant": f"preset {quality}", "runs": runs,
+                         "summary": None})
+            print(_line(case, f"preset {quality}", runs), flush=True)
+    return rows
+
+
+def part_extremes(backend, scale):
+    rows = []
+    tg = _scaled((64,), scale)[0]
+    for re_ in (10.0, 1000.0, 10000.0):
+        runs = [_run("taylor-green", tg, backend, {"reynolds": re_, "t_end": 0.5})]
+        rows.append({"extreme": f"Re = {re_:g}", "runs": runs})
+        print(_line("taylor-green", f"Re {re_:g}", runs), flush=True)
+    # one particle per cell: Lucy's support h = dx (the cell), about 3 neighbours
+    runs = [_run("taylor-green", tg, backend, {"kernel": "lucy", "h_factor": 1.0,
+                                                "t_end": 0.5})]
+    rows.append({"extreme": "1 particle per cell (Lucy, h = dx)", "runs": runs})
+    print(_line("taylor-green", "1 per cell", runs), flush=True)
+    big = 4096 if backend == "cuda" and scale >= 1 else _scaled((256,), scale)[0]
+    runs = [_run("taylor-green", big, backend, {"t_end": 0.002}, samples=1)]
+    rows.append({"extreme": f"{big * big} particles (Taylor-Green {big}^2)", "runs": runs})
+    print(_line("taylor-green", f"{big}^2", runs), flush=True)
+    scene = validation.exact_scene("taylor-green", tg)
+    limit = scene.stable_dt()
+    for factor in (0.5, 1.0, 2.0, 10.0):
+        runs = [_run("taylor-green", tg, backend, {"fixed_dt": factor * limit, "t_end": 0.5})]
+        rows.append({"extreme": f"dt = {factor:g} x the stable limit {limit:.3g} s",
+                     "runs": runs})
+        print(_line("taylor-green", f"dt {factor:g}x", runs), flush=True)
+    return rows
+
+
+def _line(case, name, runs):
+    parts = []
+    for r in runs:
+        if "errors" in r:
+            key = validation.ORDER_OF[case]
+            parts.append(f"{r['resolution']}: {key} {r['errors'][key]:.3g} "
+                         f"({r['num_particles']} p, {r['run_seconds']:.2f} s)")
+        else:
+            parts.append(f"{r['resolution']}: {r['stopped'][:90]}")
+    return f"{case:12s} {name:16s} " + "; ".join(parts)
+
+
+PARTS = {"cases": part_cases, "choices": part_choices, "extremes": part_extremes}
+
+
+def report() -> str:
+    """docs/ACCURACY.md's section from docs/figures/exact_*.json (and the front's plot)."""
+    data = {p: json.loads((FIGURES / f"exact_{p}.json").read_text())
+            for p in PARTS if (FIGURES / f"exact_{p}.json").exists()}
+    lines = [BEGIN, "## Exact cases (Taylor-Green, Poiseuille, Couette, the elliptical drop)", ""]
+    if not data:
+        lines += ["Not measured yet: run `python3 scripts/exact_study.py --part cases` (and "
+                  "`choices`, `extremes`) on a GPU, then `--report`.", END]
+        return "\n".join(lines)
+    for part, d in data.items():
+        lines.append(f"`{d['command']}`: {d['machine']}, {d['date']}.")
+    lines.append("")
+    lines.append("Errors against the exact solutions (particles/exact.py) at three "
+                 "resolutions, each twice as fine, and the observed order between them "
+                 "(`particles validate CASE --resolution ...` gives the same numbers).")
+    lines.append("")
+    if "cases" in data:
+        lines += ["| case | error | resolutions | errors | observed orders | line | seconds |",
+                  "| --- | --- | --- | --- | --- | --- | --- |"]
+        for row in data["cases"]["rows"]:
+            lines.append(_row(row, validation.ORDER_OF[row["case"]], line=True))
+        lines.append("")
+    if "choices" in data:
+        lines += ["Each choice alone against the scene's own (Wendland, continuity, "
+                  "symplectic, float32); Taylor-Green to t = 0.5:", "",
+                  "| case | choice | resolutions | errors | observed orders | converges | "
+                  "seconds |", "| --- | --- | --- | --- | --- | --- | --- |"]
+        for row in data["choices"]["rows"]:
+            lines.append(_row(row, validation.ORDER_OF[row["case"]], variant=True))
+        lines.append("")
+    if "extremes" in data:
+        lines += ["Extremes on Taylor-Green:", "", "| run | result |", "| --- | --- |"]
+        for row in data["extremes"]["rows"]:
+            r = row["runs"][0]
+            if "errors" in r:
+                e = r["errors"]
+                text = (f"ran to t = {r['t_end']:.3g} s in {r['steps']} steps: L2 "
+                        f"{e['l2_velocity']:.3g}, largest-speed decay {e['max_speed_decay']:.3g}"
+                        f" ({r['num_particles']} particles, {r['run_seconds']:.2f} s)")
+            else:
+                text = "stopped: " + r["stopped"].replace("|", "/")
+            lines.append(f"| {row['extreme']} | {text} |")
+        lines.append("")
+    points = _front_points(data)
+    if points:
+        _plot_front(points)
+        lines += ["![errors against GPU time to solution](figures/exact_front.png)", ""]
+    lines.append(END)
+    return "\n".join(lines)
+
+
+def _row(row, key, line=False, variant=False):
+    runs = [r for r in row["runs"] if "errors" in r]
+    res = ", ".join(str(r["resolution"]) for r in row["runs"])
+    errs = ", ".join(f"{r['errors'][key]:.3g}" if "errors" in r else "stopped"
+                     for r in row["runs"])
+    orders = "n/a"
+    if row.get("summary"):
+        orders = ", ".join("n/a" if o is None else f"{o:.2f}"
+                           for o in row["summary"]["orders"][key])
+    secs = ", ".join(f"{r['run_seconds']:.2f}" for r in runs)
+    if line:
+        fine = runs[-1] if runs else None
+        verdict = ("met" if fine and fine["passed"] else "not met") if fine else "stopped"
+        return f"| {row['case']} | {key} | {res} | {errs} | {orders} | {verdict} | {secs} |"
+    falls = len(runs) == len(row["runs"]) and all(
+        b["errors"][key] < a["errors"][key] for a, b in zip(runs, runs[1:]))
+    conv = "yes" if falls and len(runs) > 1 else ("n/a" if len(row["runs"]) == 1 else "no")
+    return f"| {row['case']} | {row['variant']} | {res} | {errs} | {orders} | {conv} | {secs} |"
+
+
+def _front_points(data):
+    pts = []
+    for part in ("cases", "choices"):
+        for row in data.get(part, {}).get("rows", []):
+            for r in row["runs"]:
+                if "errors" in r:
+                    key = validation.ORDER_OF[r["case"]]
+                    pts.append((r["case"], row.get("variant", "default"), r["run_seconds"],
+                                r["errors"][key], r["num_particles"]))
+    return pts
+
+
+def _plot_front(points):
+    plt = validation._pyplot()
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for case in sorted({p[0] for p in points}):
+        sel = [p for p in points if p[0] == case]
+        ax.loglog([p[2] for p in sel], [max(p[3], 1e-9) for p in sel], "o", label=case)
+        for p in sel:
+            if p[1].startswith("preset"):
+                ax.annotate(p[1].split()[1], (p[2], max(p[3], 1e-9)), fontsize=7)
+    ax.set(xlabel="GPU time to solution (s)", ylabel="error against the exact solution",
+           title="exact cases: error against time to solution")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(FIGURES / "exact_front.png", dpi=110)
+    plt.close(fig)
+
+
+def write_report() -> None:
+    text = PAGE.read_text()
+    section = report()
+    if BEGIN in text:
+        head, rest = text.split(BEGIN, 1)
+        tail = rest.split(END, 1)[1] if END in rest else ""
+        text = head + section + tail
+    else:
+        text = text.rstrip("\n") + "\n\n" + section + "\n"
+    PAGE.write_text(text)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--part", choices=sorted(PARTS))
+    ap.add_argument("--backend", choices=("cuda", "numpy"), default="cuda")
+    ap.add_argument("--scale", type=float, default=1.0,
+                    help="multiplies every resolution (at least 11)")
+    ap.add_argument("--report", action="store_true", help="rebuild docs/ACCURACY.md's section")
+    ap.add_argument("--out", type=Path, default=None, help="JSON file (default docs/figures/)")
+    args = ap.parse_args(argv)
+    if not args.part and not args.report:
+        ap.error("give --part NAME and/or --report")
+    if not (math.isfinite(args.scale) and 0 < args.scale <= 4):
+        ap.error(f"--scale must be in (0, 4], got {args.scale}")
+    if args.part:
+        t0 = time.perf_counter()
+        rows = PARTS[args.part](args.backend, args.scale)
+        out = args.out or FIGURES / f"exact_{args.part}.json"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        record = {"command": "python3 scripts/exact_study.py " + " ".join(argv or sys.argv[1:]),
+                  "machine": _machine(args.backend),
+                  "date": datetime.datetime.now(datetime.timezone.utc).strftime(
+                      "%Y-%m-%d %H:%M UTC"), "rows": rows}
+        out.write_text(json.dumps(record, indent=1, default=float))
+        total = time.perf_counter() - t0
+        stopped = sum("stopped" in r for row in rows for r in row["runs"])
+        print(f"exact study part {args.part}: {len(rows)} rows, {stopped} runs stopped or "
+              f"refused, {total:.0f} s; wrote {out}")
+    if args.report:
+        write_report()
+        print(f"rebuilt the exact cases' section of {PAGE}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,169 @@
+"""The cases with exact solutions: the solutions themselves (particles/exact.py) against
+their equations, the scenes (particles scenes, the counts), and short runs on the
+reference backend against the exact answers (particles validate CASE); the error falls
+with resolution where that is cheap (Poiseuille). GPU runs: tests/gpu/test_exact_gpu.py."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from particles import exact, validation
+from particles.cli import main
+from particles.models import sph
+from particles.models.sph.cases import case_counts
+from particles.scene import builtin_names, cases, load_scene
+
+RNG = np.random.default_rng(5)
+
+
+def test_taylor_green_solves_the_navier_stokes_equations():
+    """u_t + (u . grad) u = -grad p / rho + nu lap u and div u = 0, by central
+    differences at random points and times."""
+    nu, U, rho, e = 0.01, 1.3, 1000.0, 1e-5
+    x, y = RNG.uniform(0, 1, 20), RNG.uniform(0, 1, 20)
+    t = 0.37
+
+    def vel(x, y, t):
+        return np.array(exact.taylor_green_velocity(x, y, t, U, nu))
+
+    def p(x, y):
+        return exact.taylor_green_pressure(x, y, t, U, nu, rho)
+
+    w = vel(x, y, t)
+    dt = (vel(x, y, t + e) - vel(x, y, t - e)) / (2 * e)
+    dx = (vel(x + e, y, t) - vel(x - e, y, t)) / (2 * e)
+    dy = (vel(x, y + e, t) - vel(x, y - e, t)) / (2 * e)
+    lap = (vel(x + e, y, t) + vel(x - e, y, t) + vel(x, y + e, t) + vel(x, y - e, t)
+           - 4 * w) / e ** 2
+    grad_p = np.array([(p(x + e, y) - p(x - e, y)) / (2 * e),
+                       (p(x, y + e) - p(x, y - e)) / (2 * e)])
+    residual = dt + w[0] * dx + w[1] * dy + grad_p / rho - nu * lap
+    assert np.abs(residual).max() < 1e-4 * U * U
+    assert np.abs(dx[0] + dy[1]).max() < 1e-6
+
+
+@pytest.mark.parametrize("case", ["poiseuille", "couette"])
+def test_the_channel_series_solve_the_diffusion_equation(case):
+    """u_t = nu u_yy + F, u = 0 at t = 0 inside, the walls' velocities at all times, and
+    the steady profile reached."""
+    nu, L, F, U = 1e-6, 1e-3, 2e-4, 2.5e-5
+
+    def u(y, t):
+        return exact.poiseuille_velocity(y, t, F, nu, L) if case == "poiseuille" else \
+            exact.couette_velocity(y, t, U, nu, L)
+
+    y, t, e, ey = RNG.uniform(0.1 * L, 0.9 * L, 15), 0.05, 1e-5, 1e-6
+    ut = (u(y, t + e) - u(y, t - e)) / (2 * e)
+    uyy = (u(y + ey, t) - 2 * u(y, t) + u(y - ey, t)) / ey ** 2
+    force = F if case == "poiseuille" else 0.0
+    scale = F * L ** 2 / nu if case == "poiseuille" else U
+    assert np.abs(ut - nu * uyy - force).max() < 1e-3 * scale * nu / L ** 2
+    assert np.abs(u(y, 0.0)).max() < 1e-3 * scale
+    walls = u(np.array([0.0, L]), 0.01)
+    np.testing.assert_allclose(walls, [0.0, 0.0 if case == "poiseuille" else U], atol=1e-9 * scale)
+    steady = F * y * (L - y) / (2 * nu) if case == "poiseuille" else U * y / L
+    np.testing.assert_allclose(u(y, exact.channel_steady_time(nu, L, 1e-9)), steady,
+                               rtol=1e-6, atol=1e-9 * scale)
+
+
+def test_the_elliptical_drop_keeps_its_area_and_follows_its_ode():
+    a, b, A = exact.elliptical_drop(0.0076, 100.0)
+    assert a * b == pytest.approx(1.0, rel=1e-12)
+    # the ODE's own invariant checks: A' = 0 at a = 1, so early on a ~ e^{-A0 t}
+    a0, _, A0 = exact.elliptical_drop(1e-5, 100.0)
+    assert a0 == pytest.approx(math.exp(-1e-3), rel=1e-8) and A0 == pytest.approx(100.0, rel=1e-6)
+    # RK4 converges: 10x the steps changes the answer by less than 1e-10
+    assert exact.elliptical_drop(0.0076, 100.0, steps=20000)[1] == pytest.approx(b, rel=1e-10)
+    assert 1.9 < b < 2.0 and A < 100.0
+
+
+def test_observed_orders():
+    assert exact.observed_orders([10, 20, 40], [0.4, 0.1, 0.025]) == pytest.approx([2.0, 2.0])
+    assert exact.observed_orders([10, 20], [0.1, 0.0]) == [None]
+
+
+def test_the_exact_cases_are_scenes_with_their_counts():
+    assert {"taylor-green", "poiseuille", "couette", "drop"} <= set(builtin_names())
+    for name in ("taylor-green", "poiseuille", "couette", "drop"):
+        scene = load_scene(name)
+        parts = sph.build_particles(scene.sph)
+        assert parts.n == scene.num_particles == sum(case_counts(scene.sph))
+        assert scene.sph.case == name
+    s = cases.taylor_green(16, reynolds=1000.0)
+    assert s.laminar_nu == pytest.approx(1e-3) and s.dx == 1.0 / 16
+
+
+def _run(case, resolution, t_end):
+    return validation.validate_exact(case, resolution, backend="numpy",
+                                     changes={"t_end": t_end}, samples=2)
+
+
+def test_taylor_green_follows_the_exact_decay_early_on():
+    r = _run("taylor-green", 12, 0.04)
+    assert r["steps"] > 10
+    assert r["errors"]["l2_velocity"] < 0.02
+    assert r["errors"]["max_speed_decay"] < 0.05  # one particle's speed: noisier than L2
+    assert r["errors"]["kinetic_energy_decay"] < 0.03
+
+
+def test_poiseuille_error_is_small_and_falls_with_resolution():
+    coarse, fine = _run("poiseuille", 12, 0.03), _run("poiseuille", 16, 0.03)
+    assert coarse["errors"]["l2_steady"] < 0.03
+    assert fine["errors"]["l2_steady"] < 0.8 * coarse["errors"]["l2_steady"]
+
+
+def test_couette_follows_its_moving_wall():
+    r = _run("couette", 12, 0.05)
+    assert r["errors"]["l2_steady"] < 0.03
+    # the layer next to the moving wall is dragged along, the one at the wall at rest not
+    prof = r["history"][-1]["profile"]
+    y, u = np.asarray(prof["y"]), np.asarray(prof["u"])
+    assert u[y > 0.9e-3].mean() > 0.5 * 2.5e-5 > 10 * abs(u[y < 0.1e-3].mean())
+
+
+def test_the_drop_stretches_as_the_ode_says():
+    r = _run("drop", 6, 0.0015)
+    assert r["history"][-1]["b"] > 1.1  # it did stretch
+    assert r["errors"]["semi_major"] < 0.01 and r["errors"]["semi_minor"] < 0.01
+
+
+def test_validate_cli_reports_errors_orders_and_json(tmp_path, capsys, monkeypatch):
+    drop = cases.SCENES["drop"]
+    monkeypatch.setitem(cases.SCENES, "drop", lambda r: drop(r).replace(t_end=0.001))
+    out = tmp_path / "drop.json"
+    code = main(["validate", "drop", "--resolution", "5,6", "--backend", "numpy", "--quiet",
+                 "--json", str(out)])
+    text = capsys.readouterr().out
+    assert "observed order of semi_major" in text and "validation drop" in text
+    data = json.loads(out.read_text())
+    assert data["summary"]["resolutions"] == [5, 6] and code in (0, 1)
+    assert code == (0 if data["runs"][-1]["passed"] else 1)
+
+
+def test_the_study_report_rebuilds_its_section_from_the_json(tmp_path, monkeypatch):
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "scripts" / "exact_study.py"
+    spec = importlib.util.spec_from_file_location("exact_study", path)
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    page = tmp_path / "ACCURACY.md"
+    page.write_text("# Speed against accuracy\n\nbefore\n")
+    monkeypatch.setattr(study, "FIGURES", tmp_path)
+    monkeypatch.setattr(study, "PAGE", page)
+    study.write_report()
+    assert "Not measured yet" in page.read_text() and "before" in page.read_text()
+    runs = [{"case": "drop", "resolution": r, "errors": {"semi_major": e, "semi_minor": e},
+             "num_particles": 10 * r, "run_seconds": 0.1 * r, "passed": e < 0.01}
+            for r, e in ((10, 0.04), (20, 0.01), (40, 0.0025))]
+    record = {"command": "c", "machine": "m", "date": "d",
+              "rows": [{"case": "drop", "runs": runs,
+                        "summary": validation.exact_summary(runs)}]}
+    (tmp_path / "exact_cases.json").write_text(json.dumps(record))
+    study.write_report()
+    text = page.read_text()
+    assert text.count(study.BEGIN) == 1 and "| drop | semi_major | 10, 20, 40 |" in text
+    assert "2.00, 2.00 | met |" in text and (tmp_path / "exact_front.png").exists()
