@@ -90,4 +90,12 @@
 #define PARTICLES_SPH_MOVING_WALLS 0
 #endif
 
+// PARTICLES_SPH_SHIFTING  0: no particle shifting; 1: sphShiftGradD and sphShiftD are in the
+//                        module: each step moves a fluid particle by -A h |v| dt grad C
+//                        (Lind et al. 2012, Skillen et al. 2013's coefficient), C the
+//                        particle concentration (scenes with shifting > 0: Taylor-Green)
+#ifndef PARTICLES_SPH_SHIFTING
+#define PARTICLES_SPH_SHIFTING 0
+#endif
+
 #endif  // MODEL_FLAGS_CUH

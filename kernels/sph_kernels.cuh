@@ -169,4 +169,36 @@ extern "C" __global__ void collideSPHD(real4 *acc, real *drho, const real4 *sort
     drho[originalIndex] = (real)d;
 }
 
+#if PARTICLES_SPH_SHIFTING
+// sphShiftGradD: the gradient of the particle concentration, grad C_i = sum_j V_j grad_i W_ij
+// (V_j = m_j / rho_j, every neighbour but the particle itself, walls included), summed pair by
+// pair in sph_acc, to the unsorted slot (w = 0); walls get zeros. Particle shifting (Lind et
+// al. 2012) moves particles down this gradient (sphShiftD).
+extern "C" __global__ void sphShiftGradD(real4 *gradC, const real4 *sortedPos,
+                                         const real *sortedMass, const real *sortedRho,
+                                         const uint *sortedType, const uint *gridParticleIndex,
+                                         const uint *cellStart, const uint *cellEnd,
+                                         uint numParticles)
+{
+    uint index = blockIdx.x * blockDim.x + threadIdx.x;
+    if (index >= numParticles) return;
+    uint originalIndex = gridParticleIndex[index];
+    if (sortedType[index] != SPH_FLUID) {
+        gradC[originalIndex] = make_real4(0.0f, 0.0f, 0.0f, 0.0f);
+        return;
+    }
+    real3 pos = make_real3(sortedPos[index]);
+    int3 gridPos = calcGridPos(pos);
+    sphAcc3 g = {0.0f, 0.0f, 0.0f};
+    forEachNeighbour(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
+        if (j == index) return;
+        real3 rAB = sphRelPos(pos, make_real3(sortedPos[j]));
+        real r = sphSqrt(dot(rAB, rAB));
+        if (!(r < cudaParams.sphSupport)) return;  // as the reference's pairs
+        sphAdd(g, rAB * (sphF(r) * (sortedMass[j] / sortedRho[j])));
+    });
+    gradC[originalIndex] = make_real4((real)g.x, (real)g.y, (real)g.z, 0.0f);
+}
+#endif  // PARTICLES_SPH_SHIFTING
+
 #endif  // SPH_KERNELS_CUH

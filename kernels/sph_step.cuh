@@ -252,6 +252,28 @@ extern "C" __global__ void sphVerletD(real4 *pos, real4 *vel, real *rho, real4 *
 }
 #endif  // PARTICLES_SPH_VERLET
 
+#if PARTICLES_SPH_SHIFTING
+// ---- particle shifting (Lind et al. 2012; the coefficient of Skillen et al. 2013) -----------
+// sphShiftD: every fluid particle moved by dr = -A h |v| dt grad C (gradC from sphShiftGradD,
+// coefH = A h), the periodic axes wrapped; velocities and densities stay as they are. With
+// dt = 0 (a failed step) nothing moves.
+extern "C" __global__ void sphShiftD(real4 *pos, const real4 *vel, const real4 *gradC,
+                                     const uint *type, const double *clock, real coefH,
+                                     uint numParticles)
+{
+    uint index = blockIdx.x * blockDim.x + threadIdx.x;
+    if (index >= numParticles) return;
+    if (type[index] != SPH_FLUID) return;
+    const real dt = (real)clock[CLOCK_DT];
+    if (dt == 0.0f) return;
+    real4 p = pos[index], v = vel[index], g = gradC[index];
+    real speed = sphSqrt(v.x * v.x + v.y * v.y + v.z * v.z);
+    real s = -(coefH * speed * dt);
+    pos[index] = make_real4(sphWrapX(p.x + s * g.x), sphWrapY(p.y + s * g.y),
+                            sphWrapZ(p.z + s * g.z), p.w);
+}
+#endif  // PARTICLES_SPH_SHIFTING
+
 // ---- the settling phase, density by summation -----------------------------------------------
 // sphSettleD: every particle's velocity times the clock's settling factor (nothing where it
 // is 1, outside the settling phase; w untouched; walls are at rest)

@@ -46,6 +46,9 @@ VARIANTS = {"default": {}, "lucy": {"kernel": "lucy", "h_factor": 2.6},
             "cubic": {"kernel": "cubic"}, "summation": {"density_mode": "summation"},
             "verlet": {"integrator": "verlet"}, "mixed": {"precision": "mixed"},
             "float64": {"precision": "float64"}}
+# Taylor-Green only: the remedies for its particle disorder, measured like the choices
+TG_VARIANTS = {"shifting A=2": {"shifting": 2.0}, "shifting A=10": {"shifting": 10.0},
+               "h = 2 dx": {"h_factor": 2.0}}
 
 
 def _machine(backend: str) -> str:
@@ -91,7 +94,8 @@ def part_cases(backend, scale):
 def part_choices(backend, scale):
     rows = []
     for case, res in CHOICE_RESOLUTIONS.items():
-        for name, changes in VARIANTS.items():
+        variants = dict(VARIANTS, **(TG_VARIANTS if case == "taylor-green" else {}))
+        for name, changes in variants.items():
             ch = dict(changes)
             if CHOICE_END[case]:
                 ch["t_end"] = CHOICE_END[case]

@@ -137,10 +137,15 @@ def test_uniform_flow_through_the_periodic_box_stays_uniform():
     vel = s.particles.vel.copy()
     vel[:, 0], vel[:, 1] = 3.0, -1.5
     s.vel[...] = vel
+    before = {k: v.copy() for k, v in s.host_state().items()}
     for _ in range(30):
         s.step()
     st = s.host_state()
     assert s.time * 3.0 > 2 * s.scene.dx  # particles crossed the seams
     np.testing.assert_array_equal(st["vel"][:, :2], vel[:, :2])
-    np.testing.assert_array_equal(st["rho"], s.particles.rho)
+    np.testing.assert_array_equal(st["rho"], before["rho"])
+    shift = np.array([3.0, -1.5]) * s.time
+    moved = np.mod(before["pos"][:, :2].astype(np.float64) + shift, 1.0)
+    gap = np.abs(st["pos"][:, :2] - moved)
+    assert np.minimum(gap, 1.0 - gap).max() < 1e-4  # carried across both seams
     assert np.all((st["pos"][:, :2] >= 0) & (st["pos"][:, :2] <= 1.0))

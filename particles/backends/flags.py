@@ -37,6 +37,9 @@ FLAGS: dict[str, tuple[int, tuple[int, ...], str]] = {
     "PARTICLES_SPH_MOVING_WALLS": (0, (0, 1), "a wall's vel is its own tangential velocity: "
                                               "the no-slip mirror 2 v_w - v~ (scenes with a "
                                               "moving wall)"),
+    "PARTICLES_SPH_SHIFTING": (0, (0, 1), "particle shifting (Lind et al. 2012): sphShiftGradD "
+                                          "and sphShiftD are in the module (scenes with "
+                                          "shifting > 0)"),
 }
 
 

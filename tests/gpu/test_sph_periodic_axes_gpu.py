@@ -137,3 +137,31 @@ def test_taylor_green_short_run_matches_the_reference():
         out[b] = s.host_state()
     np.testing.assert_allclose(out["cuda"]["pos"], out["numpy"]["pos"], atol=1e-5)
     np.testing.assert_allclose(out["cuda"]["vel"], out["numpy"]["vel"], atol=1e-4)
+
+
+@pytest.mark.parametrize("kernel,dim", [("wendland", 2), ("cubic", 3)])
+def test_particle_shifting_kernels_match_the_twin(kernel, dim):
+    """sphShiftGradD and sphShiftD (PARTICLES_SPH_SHIFTING) on poisoned outputs."""
+    from particles.backends.reference import ReferenceBackend
+    st, _ = _state(kernel, dim, False, 50 + dim)
+    flags = dict(st["flags"], PARTICLES_SPH_SHIFTING=1)
+    gpu, ref, n = CudaBackend(flags), ReferenceBackend(flags), st["n"]
+    gpu.set_parameters(st["params"])
+    ref.set_parameters(st["params"])
+    d = {k: _up(st[k]) for k in KEYS}
+    grad = cp.full((n, 4), np.nan, np.float32)
+    gpu.sph_shift_grad(grad, d["sorted_pos"], d["sorted_mass"], d["sorted_rho"],
+                       d["sorted_type"], d["index"], d["cell_start"], d["cell_end"], n)
+    rgrad = np.full((n, 4), np.nan, np.float32)
+    ref.sph_shift_grad(rgrad, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
+                       st["sorted_type"], st["index"], st["cell_start"], st["cell_end"], n)
+    g = cp.asnumpy(grad)
+    assert np.all(np.isfinite(g))
+    scale = np.abs(rgrad[:, :3]).max()
+    np.testing.assert_allclose(g, rgrad, rtol=1e-4, atol=1e-5 * scale)
+    pos = st["pos"].copy()
+    gp = _up(pos)
+    gpu.sph_shift(gp, _up(st["vel"]), _up(rgrad), _up(st["ptype"]), _up(_clock(0.01)), 0.05, n)
+    ref.sph_shift(pos, st["vel"], rgrad, st["ptype"], _clock(0.01), 0.05, n)
+    np.testing.assert_allclose(cp.asnumpy(gp), pos, rtol=1e-6, atol=1e-6)
+    assert np.abs(pos - st["pos"]).max() > 0  # something moved

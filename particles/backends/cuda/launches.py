@@ -225,6 +225,18 @@ class CudaBackend:
                       np.uint32(num_particles)), clock=clock)
 
     # -- the step's clock and checks (kernels/sph_step.cuh) --------------------------------
+    def sph_shift_grad(self, grad_c, sorted_pos, sorted_mass, sorted_rho, sorted_type,
+                       grid_particle_index, cell_start, cell_end, num_particles: int) -> None:
+        self._launch("sphShiftGradD", num_particles,
+                     (grad_c, sorted_pos, sorted_mass, sorted_rho, sorted_type,
+                      grid_particle_index, cell_start, cell_end, np.uint32(num_particles)))
+
+    def sph_shift(self, pos, vel, grad_c, ptype, clock, coef_h: float,
+                  num_particles: int) -> None:
+        self._launch("sphShiftD", num_particles,
+                     (pos, vel, grad_c, ptype, clock, self.real(coef_h),
+                      np.uint32(num_particles)), clock=clock)
+
     def sph_time_step(self, clock, max_bits, status, status_value, h: float, c0: float,
                       cfl: float, viscous_dt: float, fixed_dt: float, settle_time: float,
                       settle_tau: float, corrective_every: int) -> None:

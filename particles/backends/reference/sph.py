@@ -419,6 +419,40 @@ class SPHReference:
         vel[:n, :3][f] = vn
         rho[:n][f] = rn
 
+    def sph_shift_grad(self, grad_c, sorted_pos, sorted_mass, sorted_rho, sorted_type,
+                       grid_particle_index, cell_start, cell_end, num_particles: int) -> None:
+        """sphShiftGradD: grad C_i = sum_j (m_j / rho_j) F(r_ij) r_ij over the neighbours
+        (the particle itself left out, walls included), to the unsorted slot; walls 0."""
+        real = self.real
+        n = num_particles
+        ptype = sorted_type[:n]
+        i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n, include_self=False,
+                                     rows=ptype == 0)
+        vol = (sorted_mass[:n].astype(real) / sorted_rho[:n].astype(real)).astype(real)
+        w = (self.sph_f(np.sqrt(r2)) * vol[j]).astype(real)
+        out = np.zeros((n, 4), dtype=real)
+        for k in range(3):
+            out[:, k] = self._sum(i, (d[:, k] * w).astype(real), n)
+        out[ptype != 0] = 0.0
+        grad_c[grid_particle_index[:n]] = out
+
+    def sph_shift(self, pos, vel, grad_c, ptype, clock, coef_h: float,
+                  num_particles: int) -> None:
+        """sphShiftD: fluid positions moved by -(A h |v| dt) grad C, the periodic axes wrapped;
+        nothing with dt = 0."""
+        real = self.real
+        n = num_particles
+        dt = real(clock[CLOCK_DT])
+        if dt == 0:
+            return
+        f = ptype[:n] == 0
+        v = vel[:n, :3][f].astype(real)
+        speed = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2])
+        step = -(real(coef_h) * speed * dt)
+        moved = (pos[:n, :3][f] + step[:, None] * grad_c[:n, :3][f]).astype(real)
+        self.sph_wrap(moved)
+        pos[:n, :3][f] = moved
+
     # -- the step's clock and checks (kernels/sph_step.cuh) --------------------------------
     def sph_time_step(self, clock, max_bits, status, status_value, h: float, c0: float,
                       cfl: float, viscous_dt: float, fixed_dt: float, settle_time: float,

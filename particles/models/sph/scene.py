@@ -85,6 +85,8 @@ class SPHScene:
     wall_speed: float = 0.0        # couette: the upper wall's speed along x (m/s)
     flow_speed: float = 0.0        # taylor-green: the vortex's amplitude U (m/s)
     strain_rate: float = 0.0       # drop: A0 (1/s), the initial velocity (-A0 x, A0 y)
+    shifting: float = 0.0          # particle shifting's A (Lind et al. 2012; 2: Skillen et al.
+                                   # 2013), dr = -A h |v| dt grad C each step; 0: none
 
     def replace(self, **changes) -> SPHScene:
         return dataclasses.replace(self, **changes)
@@ -321,6 +323,9 @@ def _check_case(scene: SPHScene) -> None:
         raise ValueError(f"case {scene.case!r} has no walls; allowed: [walls] type = 'none'")
     if scene.body_force is not None and not all(math.isfinite(v) for v in scene.body_force):
         raise ValueError(f"body_force must be finite numbers (m/s^2), got {scene.body_force!r}")
+    if not (math.isfinite(scene.shifting) and 0 <= scene.shifting <= 10):
+        raise ValueError(f"shifting must be a number in [0, 10] (particle shifting's A; 2 is "
+                         f"Skillen et al.'s), got {scene.shifting!r}")
     for name in ("wall_speed", "flow_speed", "strain_rate"):
         if not math.isfinite(getattr(scene, name)):
             raise ValueError(f"{name} must be a finite number, got {getattr(scene, name)!r}")

@@ -116,6 +116,8 @@ class SPHSystem(Model):
         self.rho_initial = self.rho.copy() if scene.static else None
         self.acc, self.acc_h = xp.zeros_like(self.pos), xp.zeros_like(self.pos)
         self.drho, self.drho_h = xp.zeros_like(self.rho), xp.zeros_like(self.rho)
+        # particle shifting's concentration gradient (scenes with shifting > 0)
+        self.grad_c = xp.zeros_like(self.pos) if scene.shifting > 0 else None
         self.sorted_rho, self.sorted_mass = b.empty(n, real), b.empty(n, real)
         self.sorted_press = b.empty(n, real)
         self.sorted_type = b.empty(n, np.uint32)
@@ -147,7 +149,7 @@ class SPHSystem(Model):
                self.sorted_mass, self.sorted_press, self.sorted_type, self.densidad,
                self.kernel_sum, self._fluid, self.max_bits, self.record.buffer]
         return own + ([self.rho_initial] if self.rho_initial is not None else []) + \
-            self.grid.arrays()
+            ([self.grad_c] if self.grad_c is not None else []) + self.grid.arrays()
 
     @property
     def cell_start(self):
@@ -234,6 +236,7 @@ class SPHSystem(Model):
         self.evaluate(self.pos, self.vel, self.rho, self.acc, self.drho)
         self._time_step(self.acc, args)
         if self.scene.integrator == "verlet":
+            self._shift_gradient()  # on state n's neighbour lists
             # vel_h, rho_h hold v^{n-1}, rho^{n-1}; the first step and every N_s-th are the
             # first-order corrective step (so no v^{-1} is needed)
             b.sph_verlet(self.pos, self.vel, self.rho, self.vel_h, self.rho_h, self.acc,
@@ -242,11 +245,24 @@ class SPHSystem(Model):
             b.sph_predictor(self.pos_h, self.vel_h, self.rho_h, self.pos, self.vel, self.rho,
                             self.acc, self.drho, self.ptype, clock, n)
             self.evaluate(self.pos_h, self.vel_h, self.rho_h, self.acc_h, self.drho_h)
+            self._shift_gradient()  # on the half state's neighbour lists
             b.sph_corrector(self.pos, self.vel, self.rho, self.rho_h, self.acc_h, self.drho_h,
                             self.ptype, clock, n)
+        if self.grad_c is not None:
+            b.sph_shift(self.pos, self.vel, self.grad_c, self.ptype, clock,
+                        self.scene.shifting * self.scene.h, n)
         if self.scene.settle_time > 0:  # relaxation: damp the velocities (walls are 0)
             b.sph_settle(self.vel, clock, n)
         self._check_state()
+
+    def _shift_gradient(self) -> None:
+        """sphShiftGradD on the grid's current sorted state (particle shifting only)."""
+        if self.grad_c is None:
+            return
+        g = self.grid
+        self._backend.sph_shift_grad(self.grad_c, g.sorted_pos, self.sorted_mass,
+                                     self.sorted_rho, self.sorted_type, g.sorted_index,
+                                     g.cell_start, g.cell_end, self.n)
 
     def _launch_static_step(self, args: tuple) -> None:
         """The thesis's static evaluation: Densidad_updateD on the unmoved particles,

@@ -1,0 +1,74 @@
+"""The kernels built with periodic x and y, moving walls and particle shifting, compiled for
+the host (emu_sph.cpp's stand-ins, g++) against their NumPy twins on random periodic states,
+outputs poisoned: the device code's logic checked without a GPU."""
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.skipif(shutil.which("g++") is None, reason="needs g++")
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from helpers.sph_states import periodic_xy_state  # noqa: E402
+
+from particles.backends.sph_clock import CLOCK_DT, StepRecord  # noqa: E402
+
+
+def _emu_module():
+    path = Path(__file__).resolve().parent / "emu_sph.py"
+    spec = importlib.util.spec_from_file_location("emu_sph", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("kernel,dim", [("wendland", 2), ("cubic", 3)])
+def test_emulated_periodic_xy_moving_walls_and_shifting_equal_the_twin(kernel, dim):
+    emu_sph = _emu_module()
+    st = periodic_xy_state(kernel, dim, n=700 if dim == 2 else 1200, seed=5 + dim,
+                           moving_walls=True)
+    flags = dict(st["flags"], PARTICLES_SPH_SHIFTING=1)
+    emu = emu_sph.EmuBackend(flags)
+    emu.set_parameters(st["params"])
+    from particles.backends.reference import ReferenceBackend
+    ref = ReferenceBackend(flags)
+    ref.set_parameters(st["params"])
+    n, args = st["n"], (st["sorted_pos"], st["sorted_type"], st["cell_start"], st["cell_end"])
+    out = []
+    for b in (emu, ref):
+        p, r, v = st["sorted_press"].copy(), st["sorted_rho"].copy(), st["sorted_vel"].copy()
+        p[st["sorted_type"] == 1] = np.nan
+        r[st["sorted_type"] == 1] = np.nan
+        b.sph_wall_pressure(p, r, v, *args, n)
+        acc, drho = np.full((n, 4), np.nan, np.float32), np.full(n, np.nan, np.float32)
+        b.sph_forces(acc, drho, st["sorted_pos"], v, r, p, st["sorted_mass"], st["sorted_type"],
+                     st["index"], st["cell_start"], st["cell_end"], n)
+        grad = np.full((n, 4), np.nan, np.float32)
+        if b is emu:
+            emu._run("sphShiftGradD", n, grad, st["sorted_pos"], st["sorted_mass"],
+                     st["sorted_rho"], st["sorted_type"], st["index"], st["cell_start"],
+                     st["cell_end"], ctypes.c_uint(n))
+        else:
+            ref.sph_shift_grad(grad, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
+                               st["sorted_type"], st["index"], st["cell_start"],
+                               st["cell_end"], n)
+        clock = StepRecord(np).clock.copy()
+        clock[CLOCK_DT] = 0.01
+        pos = st["pos"].copy()
+        if b is emu:
+            emu._run("sphShiftD", n, pos, st["vel"], grad, st["ptype"], clock,
+                     ctypes.c_float(0.05), ctypes.c_uint(n))
+        else:
+            ref.sph_shift(pos, st["vel"], grad, st["ptype"], clock, 0.05, n)
+        out.append([p, r, v, acc, drho, grad, pos])
+    names = ("wall press", "wall rho", "wall vel", "acc", "drho", "grad C", "shifted pos")
+    for name, a, b in zip(names, *out):
+        assert np.all(np.isfinite(a)), name
+        scale = max(float(np.abs(b).max()), 1e-30)
+        assert float(np.abs(a - b).max()) <= 1e-5 * scale, name

@@ -1,0 +1,90 @@
+"""Particle shifting (SPHScene.shifting, PARTICLES_SPH_SHIFTING) on the reference: the
+concentration gradient against a direct sum over every pair, the shift and its wrap, a
+perfect lattice left in place, and the scene key. (The kernels against this twin:
+tests/gpu/test_sph_periodic_axes_gpu.py.)"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers.sph_states import periodic_xy_state
+
+from particles.backends.reference import ReferenceBackend
+from particles.backends.sph_clock import CLOCK_DT, StepRecord
+from particles.models import sph
+from particles.scene import SceneError, builtin_text, parse_scene
+
+
+def _shifting_ref(st):
+    ref = ReferenceBackend(dict(st["flags"], PARTICLES_SPH_SHIFTING=1))
+    ref.set_parameters(st["params"])
+    return ref
+
+
+def test_the_concentration_gradient_is_the_sum_over_every_pair():
+    st = periodic_xy_state("wendland", 2, n=600, seed=11)
+    ref, n = _shifting_ref(st), st["n"]
+    grad = np.full((n, 4), np.nan, np.float32)
+    ref.sph_shift_grad(grad, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
+                       st["sorted_type"], st["index"], st["cell_start"], st["cell_end"], n)
+    pos = st["pos"][:, :2].astype(np.float64)
+    d = pos[:, None, :] - pos[None, :, :]
+    d -= st["period"] * np.rint(d / st["period"])
+    r = np.hypot(d[..., 0], d[..., 1])
+    np.fill_diagonal(r, np.inf)
+    F = ref.sph_f(r.astype(np.float32).ravel()).reshape(r.shape).astype(np.float64)
+    vol = (st["mass"] / st["rho"]).astype(np.float64)
+    direct = np.einsum("ij,ijk->ik", F * vol[None, :], d)
+    fluid = st["ptype"] == 0
+    scale = np.abs(direct[fluid]).max()
+    np.testing.assert_allclose(grad[fluid, :2], direct[fluid], atol=2e-5 * scale)
+    assert not grad[~fluid].any()
+
+
+def test_the_shift_moves_fluid_down_the_gradient_and_wraps():
+    st = periodic_xy_state("wendland", 2, n=400, seed=12)
+    ref, n = _shifting_ref(st), st["n"]
+    rng = np.random.default_rng(13)
+    grad = np.zeros((n, 4), np.float32)
+    grad[:, :2] = rng.normal(size=(n, 2)) * 50.0
+    clock = StepRecord(np).clock.copy()
+    clock[CLOCK_DT] = 0.01
+    pos = st["pos"].copy()
+    ref.sph_shift(pos, st["vel"], grad, st["ptype"], clock, 0.02, n)
+    fluid = st["ptype"] == 0
+    speed = np.linalg.norm(st["vel"][:, :3].astype(np.float64), axis=1)
+    want = st["pos"][:, :2] - (0.02 * speed * 0.01)[:, None] * grad[:, :2]
+    want = np.mod(want, st["period"])
+    np.testing.assert_allclose(pos[fluid, :2], want[fluid], atol=1e-5)
+    np.testing.assert_array_equal(pos[~fluid], st["pos"][~fluid])
+    clock[CLOCK_DT] = 0.0
+    again = st["pos"].copy()
+    ref.sph_shift(again, st["vel"], grad, st["ptype"], clock, 0.02, n)
+    np.testing.assert_array_equal(again, st["pos"])  # a failed step moves nothing
+
+
+def test_a_perfect_lattice_in_uniform_flow_is_not_shifted():
+    scene = sph.SPHScene(name="box", dim=2, dx=1.0 / 16, fluid_size=(1.0, 1.0, 0.0),
+                         tank_size=(0.0, 0.0, 0.0), wall_layers=0, h_factor=1.3,
+                         sound_speed=10.0, visc_alpha=0.0, gravity=0.0, laminar_nu=0.01,
+                         case="taylor-green", periodic=("x", "y"), flow_speed=0.0,
+                         shifting=2.0)
+    s = sph.SPHSystem(scene, backend="numpy")
+    assert s.flags["PARTICLES_SPH_SHIFTING"] == 1
+    vel = s.particles.vel.copy()
+    vel[:, 0] = 2.0
+    s.vel[...] = vel
+    start = s.host_state()["pos"][:, 0].astype(np.float64)  # a copy (host_state's)
+    for _ in range(10):
+        s.step()
+    x = s.host_state()["pos"][:, 0].astype(np.float64)
+    moved = np.mod(start + 2.0 * s.time, 1.0)
+    gap = np.abs(x - moved)
+    assert np.minimum(gap, 1.0 - gap).max() < 1e-4
+
+
+def test_the_scene_key():
+    text = builtin_text("taylor-green").replace('kernel = "wendland"',
+                                                'kernel = "wendland"\nshifting = 2.0')
+    assert parse_scene(text).sph.shifting == 2.0
+    with pytest.raises(SceneError, match="shifting"):
+        parse_scene(text.replace("shifting = 2.0", "shifting = -1.0"))
