@@ -1,6 +1,7 @@
 """The exact cases measured: errors against the exact solutions and time to solution.
 
     python3 scripts/exact_study.py --part cases      # the four cases, three resolutions each
+                                                     # (--million: Taylor-Green to 1024^2 too)
     python3 scripts/exact_study.py --part choices    # kernels, density, integrators, precision,
                                                      # presets on Taylor-Green and Poiseuille
     python3 scripts/exact_study.py --part extremes   # Re 10..10^4, 1 particle per cell, 2^24
@@ -80,9 +81,11 @@ def _scaled(res, scale):
     return [max(11, int(round(r * scale))) for r in res]
 
 
-def part_cases(backend, scale):
+def part_cases(backend, scale, million=False):
     rows = []
     for case, res in RESOLUTIONS.items():
+        if million and case == "taylor-green":
+            res = tuple(res) + (512, 1024)  # 1024^2 = 1 048 576 particles: the front's finest
         runs = [_run(case, r, backend) for r in _scaled(res, scale)]
         ok = [r for r in runs if "errors" in r]
         rows.append({"case": case, "runs": runs,
@@ -277,6 +280,9 @@ def main(argv=None) -> int:
     ap.add_argument("--backend", choices=("cuda", "numpy"), default="cuda")
     ap.add_argument("--scale", type=float, default=1.0,
                     help="multiplies every resolution (at least 11)")
+    ap.add_argument("--million", action="store_true",
+                    help="cases: Taylor-Green also at 512^2 and 1024^2 (1M particles, about "
+                         "40 000 steps: minutes on one GPU)")
     ap.add_argument("--report", action="store_true", help="rebuild docs/ACCURACY.md's section")
     ap.add_argument("--out", type=Path, default=None, help="JSON file (default docs/figures/)")
     args = ap.parse_args(argv)
@@ -286,7 +292,8 @@ def main(argv=None) -> int:
         ap.error(f"--scale must be in (0, 4], got {args.scale}")
     if args.part:
         t0 = time.perf_counter()
-        rows = PARTS[args.part](args.backend, args.scale)
+        extra = {"million": True} if args.million and args.part == "cases" else {}
+        rows = PARTS[args.part](args.backend, args.scale, **extra)
         out = args.out or FIGURES / f"exact_{args.part}.json"
         out.parent.mkdir(parents=True, exist_ok=True)
         record = {"command": "python3 scripts/exact_study.py " + " ".join(argv or sys.argv[1:]),

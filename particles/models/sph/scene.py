@@ -303,7 +303,7 @@ def _check_case(scene: SPHScene) -> None:
         cells = side / scene.support
         if cells < PERIODIC_CELLS_Z:
             raise ValueError(f"periodic {axis}: the period {side:.4g} m spans {cells:.3g} kernel "
-                             f"supports; allowed: at least {PERIODIC_CELLS_Z} (a coarser kernel "
+                             f"supports; allowed: at least {PERIODIC_CELLS_Z} (a smaller h_factor "
                              f"or a finer spacing)")
         if abs(side / scene.dx - round(side / scene.dx)) > 1e-6 * side / scene.dx:
             raise ValueError(f"periodic {axis}: the period {side:.6g} m is not a whole number of "
