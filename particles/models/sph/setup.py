@@ -239,8 +239,9 @@ def sim_params(scene: SPHScene, n: int, origin, cell: float, sides) -> SimParams
         # the kernels find the cells across the seam through the hash's wrap: the grid must
         # span exactly one period on the axis, in at least 4 cells (-1, 0, +1 distinct)
         if sides[k] < PERIODIC_CELLS_Z or abs(sides[k] * cell - period) > 1e-6 * period:
-            raise ValueError(f"a periodic {'xyz'[k]} needs grid side {'xyz'[k]} >= "
-                             f"{PERIODIC_CELLS_Z} with side x cell = the period {period:.6g} m; "
-                             f"got side {sides[k]}, cell {cell:.6g} m")
+            axis = "xyz"[k]
+            raise ValueError(f"a periodic {axis} needs grid side {axis} >= {PERIODIC_CELLS_Z} "
+                             f"with side {axis} x cell = the period {period:.6g} m; got side "
+                             f"{axis} {sides[k]}, cell {cell:.6g} m")
     p.sphPeriodX, p.sphPeriodY, p.sphPeriodZ = periods
     return p
