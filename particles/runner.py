@@ -163,6 +163,17 @@ class _Stop:
         return False
 
 
+def _check_end_beyond(sim, restart, steps, end_time, asked: str) -> None:
+    """A restarted run's end (absolute, as a first run's) must lie beyond the checkpoint:
+    one that does not is refused rather than taken as a run of no steps."""
+    if steps is not None and steps > sim.steps or end_time is not None \
+            and end_time - sim.time > 1e-12:
+        return
+    raise ValueError(f"{asked} is not beyond the checkpoint {restart} (step {sim.steps}, "
+                     f"t = {sim.time:.6g}): --steps and --time give the run's end, not steps "
+                     f"to add; ask for more than step {sim.steps} or t = {sim.time:.6g}")
+
+
 def run_scene(scene, steps: int | None = None, end_time: float | None = None,
               out: str | Path | None = None, every: int | None = None, backend: str = "auto",
               restart: str | Path | None = None, verbose: bool = False,
@@ -171,11 +182,14 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     """Run ``scene`` to step ``steps`` or time ``end_time`` (absolute; defaults from the scene)."""
     if steps is not None and end_time is not None:
         raise ValueError("give --steps or --time, not both")
+    asked = f"--steps {steps}" if steps is not None else \
+        f"--time {end_time:.6g}" if end_time is not None else None
     if steps is None and end_time is None:
         if scene.steps:
             steps = scene.steps
         else:
             end_time = scene.t_end
+        asked = f"the scene's end ({f'step {steps}' if steps else f't = {end_time:.6g}'})"
     if steps is not None and (isinstance(steps, bool) or steps < 0):
         raise ValueError(f"--steps must be an integer >= 0, got {steps!r}")
     if end_time is not None and not (math.isfinite(end_time) and end_time >= 0):
@@ -193,6 +207,7 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
         end_time = None
     if restart is not None:
         sim.load_checkpoint(restart)
+        _check_end_beyond(sim, restart, steps, end_time, asked)
     out.mkdir(parents=True, exist_ok=True)
     frames = FrameWriter(out, scene.name)
     diag = DiagnosticsWriter(out / "diagnostics.csv",

@@ -16,6 +16,8 @@ model offers) and adds what a run needs around it, the same for every model:
 from __future__ import annotations
 
 import os
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -122,23 +124,62 @@ class Simulation:
         return path
 
     def load_checkpoint(self, path) -> None:
+        """Restore a checkpoint, or refuse it with one line (CheckpointError) when it is not
+        this program's archive, not whole, of another format, scene or particle count, or
+        short of an array; nothing is restored from a refused file."""
         path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except (OSError, ValueError, EOFError) as exc:
-            raise CheckpointError(f"checkpoint {path}: cannot be read ({exc})") from None
-        if int(data.get("format", -1)) != CHECKPOINT_FORMAT:
-            raise CheckpointError(f"checkpoint {path}: format {data.get('format')}, this "
-                                  f"program reads format {CHECKPOINT_FORMAT}")
+        data = read_checkpoint(path)
+        fmt = data.get("format")
+        if fmt is None or fmt.shape != () or not np.issubdtype(fmt.dtype, np.integer):
+            raise CheckpointError(f"checkpoint {path}: has no format number; it is not a "
+                                  f"checkpoint of this program (format {CHECKPOINT_FORMAT})")
+        if int(fmt) != CHECKPOINT_FORMAT:
+            raise CheckpointError(f"checkpoint {path}: format {int(fmt)}, this program reads "
+                                  f"format {CHECKPOINT_FORMAT}")
         if str(data.get("fingerprint")) != self.scene.fingerprint:
             raise CheckpointError(
                 f"checkpoint {path} was written by scene {str(data.get('scene_name'))!r} "
                 f"({str(data.get('fingerprint'))}), not by this scene {self.scene.name!r} "
                 f"({self.scene.fingerprint}); restart with the scene file it came from")
+        missing = [k for k in self.state_arrays() if k not in data]
+        if missing:
+            raise CheckpointError(f"checkpoint {path}: has no {', '.join(map(repr, missing))} "
+                                  f"array{'s' if len(missing) > 1 else ''}; it holds "
+                                  f"{', '.join(sorted(data))}")
+        count = int(data["num_particles"])
+        if count != self.num_particles:
+            raise CheckpointError(f"checkpoint {path}: holds {count} particles, this scene has "
+                                  f"{self.num_particles}")
         try:
             self.model.load(data)
         except (ModelStateError, ValueError, KeyError) as exc:
             raise CheckpointError(f"checkpoint {path}: {exc}") from None
-        if "rng_state" in data:
-            _set_rng_state(data["rng_state"])
+        _set_rng_state(data["rng_state"])
+
+
+ZIP_MAGIC = b"PK\x03\x04"  # what every .npz (a zip archive) starts with
+
+
+def read_checkpoint(path) -> dict[str, np.ndarray]:
+    """All arrays of a checkpoint file, or CheckpointError saying why it cannot be one."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(len(ZIP_MAGIC))
+    except OSError as exc:
+        raise CheckpointError(f"checkpoint {path}: cannot be read ({exc.strerror or exc})") \
+            from None
+    if head != ZIP_MAGIC:
+        raise CheckpointError(f"checkpoint {path}: not a checkpoint (an .npz archive written "
+                              f"by particles run); its first bytes are {head!r}")
+    if not zipfile.is_zipfile(path):  # the archive's directory, written last, is missing
+        raise CheckpointError(f"checkpoint {path}: truncated (the archive ends before its "
+                              f"directory, {path.stat().st_size} bytes); use an earlier "
+                              f"checkpoint")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+        raise CheckpointError(f"checkpoint {path}: damaged ({type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0] if str(exc) else 'no detail'})") \
+            from None
