@@ -15,11 +15,11 @@ import time
 
 import numpy as np
 import pytest
+from helpers.gl import window_missing
+from helpers.xvfb import Xvfb, stop_process, tools_missing
 
-pytest.importorskip("glfw")
-pytest.importorskip("OpenGL")
-
-from helpers.xvfb import Xvfb, stop_process, tools_missing  # noqa: E402
+if window_missing():  # one line: the library or package and what brings it
+    pytest.skip(window_missing(), allow_module_level=True)
 
 if tools_missing():
     pytest.skip(f"needs {' and '.join(tools_missing())} (apt-get install xvfb xdotool)",

@@ -11,9 +11,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.gl import offscreen_missing
 
-pytest.importorskip("OpenGL")
-pytest.importorskip("PIL")
+if offscreen_missing():  # one line: the library and the package that brings it
+    pytest.skip(offscreen_missing(), allow_module_level=True)
 
 from helpers.imagediff import compare  # noqa: E402
 
@@ -196,7 +197,7 @@ def test_snapshot_command_writes_a_png(tmp_path, capsys):
     (["snapshot", "--out", "x.png", "--size", "640"], "size must be 'WxH'"),
     (["snapshot", "--out", "x.png", "--size", "0x10"], "image width must be in [1, 16384], got 0"),
     (["snapshot", "--out", "x.png", "--mode", "lines"], "invalid choice: 'lines'"),
-    (["snapshot", "--out", "x.png", "--steps", "-1"], "must be >= 0"),
+    (["snapshot", "--out", "x.png", "--steps", "-1"], "--steps: '-1' is not a whole number >= 0"),
     (["snapshot", "--out", "x.png", "--backend", "numpy", "--interop", "on"],
      "interop 'on' is not possible here: the backend is numpy"),
 ])

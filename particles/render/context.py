@@ -21,6 +21,8 @@ import sys
 
 import numpy as np
 
+from ..deps import MissingDependency, missing_library_message, require_library, require_modules
+
 PLATFORM_ENV = "PARTICLES_GL"
 OFFSCREEN_PLATFORMS = ("auto", "osmesa", "egl")
 MAX_SIZE = 16384  # larger than any GL implementation here renders into
@@ -109,6 +111,24 @@ def select_platform(platform: str) -> None:
     os.environ["PYOPENGL_PLATFORM"] = platform
 
 
+def require_offscreen(platform: str) -> None:
+    """MissingDependency (one line: what to install) unless ``platform`` can draw here."""
+    require_modules("OpenGL")
+    if platform == "osmesa":
+        require_library("osmesa", "on an NVIDIA GPU, --gl egl")
+    else:
+        require_library("egl", "draw with Mesa: --gl osmesa")
+
+
+def require_window() -> None:
+    """MissingDependency unless glfw, PyOpenGL and (for GLX) libGL are here."""
+    require_modules("glfw", "OpenGL")
+    if window_platform() == "glx":
+        require_library("gl")
+    else:
+        require_library("egl")
+
+
 def check_size(width, height) -> tuple[int, int]:
     for name, value in (("width", width), ("height", height)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
@@ -129,6 +149,7 @@ class OffscreenContext:
     def __init__(self, width: int, height: int, platform: str | None = None):
         self.width, self.height = check_size(width, height)
         self.platform = choose_offscreen_platform(platform)
+        require_offscreen(self.platform)
         select_platform(self.platform)
         self._closed = False
         if self.platform == "osmesa":
@@ -147,7 +168,11 @@ class OffscreenContext:
             osmesa.OSMESA_CONTEXT_MAJOR_VERSION, 3,
             osmesa.OSMESA_CONTEXT_MINOR_VERSION, 3,
             0])
-        self._osmesa_context = osmesa.OSMesaCreateContextAttribs(attribs, None)
+        from OpenGL.error import NullFunctionError
+        try:
+            self._osmesa_context = osmesa.OSMesaCreateContextAttribs(attribs, None)
+        except NullFunctionError:  # PyOpenGL bound to a GL without OSMesa's entry points
+            raise MissingDependency(missing_library_message("osmesa")) from None
         if not self._osmesa_context:
             raise RuntimeError("OSMesa could not create an OpenGL 3.3 compatibility context "
                                "(is libosmesa6 installed, and Mesa 17 or later?)")
@@ -266,11 +291,7 @@ class _Egl:
     CUDA_DEVICE_NV = 0x323A
 
     def __init__(self):
-        try:
-            lib = ctypes.CDLL("libEGL.so.1")
-        except OSError as exc:
-            raise RuntimeError(f"EGL is not installed (libEGL.so.1: {exc}); apt-get install "
-                               f"libegl1, or draw with PARTICLES_GL=osmesa") from None
+        lib = ctypes.CDLL(require_library("egl", "draw with Mesa: --gl osmesa"))
         vp, i32 = ctypes.c_void_p, ctypes.c_int
         for name, restype, argtypes in (
                 ("eglGetProcAddress", vp, [ctypes.c_char_p]),
@@ -335,8 +356,15 @@ class WindowContext:
 
     def __init__(self, width: int, height: int, title: str):
         self.width, self.height = check_size(width, height)
+        require_window()
         select_platform(window_platform())
-        import glfw
+        try:
+            import glfw
+        except ImportError as exc:  # the package is there (require_window) but its library not
+            raise MissingDependency(f"glfw's library did not load ({exc}): reinstall the glfw "
+                                    f"wheel (python3 -m pip install --force-reinstall glfw), "
+                                    f"which bundles it, or sudo apt-get install libglfw3") \
+                from None
         self._glfw = glfw
         glfw.ERROR_REPORTING = "ignore"  # failures become our own one-line errors below
         if not glfw.init():
