@@ -33,6 +33,7 @@ from .render.looks import (
     ViewFit,
     check_color_field,
     check_mode,
+    check_model_color,
     color_fields,
     field_colors,
     field_unit,
@@ -253,7 +254,7 @@ class ParticlesApp:
 
     def set_color_field(self, name: str) -> None:
         """Colour the particles by ``name`` ("index": the sample's ramp) and show its legend."""
-        self.color_field = check_color_field(name)
+        self.color_field = check_model_color(self.system, name)
         if name == "index":
             self.renderer.set_look(self.renderer.look.name)
         else:
@@ -491,11 +492,19 @@ class ParticlesApp:
 
 def run_gui(scene, backend: str = "auto", size=(640, 480), look: str = "sample",
             interop: str = "auto", mode: str = "spheres", report_file=None,
-            max_frames: int | None = None, max_fps: float = 0.0) -> int:
+            max_frames: int | None = None, max_fps: float = 0.0, color: str = "auto") -> int:
     check_mode(mode)
+    if color != "auto":
+        check_color_field(color)
     app = ParticlesApp(scene, backend=backend, size=size, look=look, interop=interop,
                        report_file=report_file, max_frames=max_frames, max_fps=max_fps)
     app.display_mode = mode
+    if color != "auto":
+        try:
+            app.set_color_field(color)
+        except ValueError:
+            app.close()
+            raise
     return app.run()
 
 

@@ -76,6 +76,15 @@ def check_color_field(name: str) -> str:
     return name
 
 
+def check_model_color(model, name: str) -> str:
+    """``name`` if ``model`` can be coloured by it, else a ValueError naming those it can."""
+    check_color_field(name)
+    if name not in model.color_fields:
+        raise ValueError(f"this {model.kind.upper()} scene has no field {name!r} to colour by; "
+                         f"it has {', '.join(model.color_fields)}")
+    return name
+
+
 def value_range(values: np.ndarray) -> tuple[float, float]:
     """(low, high) of the finite values; a constant field gets a small symmetric span."""
     v = np.asarray(values, dtype=np.float64)

@@ -46,7 +46,15 @@ def take_snapshot(scene, steps: int = 0, size: tuple[int, int] = (640, 480),
     colouring draws its legend in the bottom-left corner.
     """
     from .interop import check_interop
-    from .looks import ViewFit, check_color_field, check_mode, field_colors, get_look, value_range
+    from .looks import (
+        ViewFit,
+        check_color_field,
+        check_mode,
+        check_model_color,
+        field_colors,
+        get_look,
+        value_range,
+    )
     if color != "auto":
         check_color_field(color)
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
@@ -57,6 +65,8 @@ def take_snapshot(scene, steps: int = 0, size: tuple[int, int] = (640, 480),
     width, height = size
     with OffscreenContext(width, height, platform) as context:
         system = scene.create_model(backend)
+        if color != "auto":  # before the steps: a field the model lacks is refused at once
+            check_model_color(system, color)
         fit = ViewFit(system)
         # the renderer imports OpenGL.GL, so only now that the platform is chosen
         from .camera import Camera

@@ -114,6 +114,17 @@ class Scene:
         return f"{self.name:<13} {self.model.upper():<4} {self.num_particles:>8} particles  " \
                f"{self.description}"
 
+    @property
+    def color_fields(self) -> tuple[str, ...]:
+        """The fields its particles can be coloured by (the model's)."""
+        return tuple(MODEL_CLASSES[self.model].color_fields)
+
+    def check_color_field(self, name: str) -> str:
+        if name not in self.color_fields:
+            raise SceneError(f"scene {self.name!r} ({self.model.upper()}) has no field {name!r} "
+                             f"to colour by; it has {', '.join(self.color_fields)}")
+        return name
+
     # -- building ---------------------------------------------------------------
     def create_model(self, backend: str = "auto", cuda_graph: bool = True, **options):
         """The scene's model in its initial state (models/base.py): a ParticleSystem for
@@ -190,4 +201,5 @@ def _build_sph(scene: Scene, backend: str, cuda_graph: bool, **options) -> SPHSy
 
 
 MODEL_BUILDERS = {"dem": _build_dem, "sph": _build_sph}
+MODEL_CLASSES = {"dem": ParticleSystem, "sph": SPHSystem}
 MODELS = tuple(MODEL_BUILDERS)  # [scene] model
