@@ -1,21 +1,25 @@
-"""The ``particles`` command: ``scenes``, ``run``, ``bench`` (the sample's benchmark mode),
-``gui``, ``snapshot``."""
+"""The particles command: scenes, run, bench, gui, snapshot, validate, doctor."""
 from __future__ import annotations
 
 import argparse
+import math
+import signal
 import sys
 import time
 
+from . import __version__
 from .backends import BACKENDS
-from .grid import SORTS
-from .models.dem import ParticleSystem
 
+DESCRIPTION = ("NVIDIA's CUDA Particles sample (DEM) and SPH fluids, on the GPU (cupy) or "
+               "with NumPy.")
+EPILOG = ("'particles COMMAND --help' tells more; 'particles run default' runs the sample's "
+          "scene; 'particles doctor' says what this machine can run.")
 SAMPLE_TIMESTEP = 0.5
 BENCH_LINE = ("particles, Throughput = %.4f KParticles/s, Time = %.5f s, Size = %u particles, "
               "NumDevsUsed = %u, Workgroup = %u")
 
 
-def time_updates(system: ParticleSystem, iterations: int, dt: float = SAMPLE_TIMESTEP,
+def time_updates(system, iterations: int, dt: float = SAMPLE_TIMESTEP,
                  warmup: int = 10) -> float:
     """Seconds per update(): CUDA events around the loop on the GPU, after a warm-up."""
     for _ in range(warmup):
@@ -38,6 +42,7 @@ def time_updates(system: ParticleSystem, iterations: int, dt: float = SAMPLE_TIM
 
 
 def cmd_bench(args) -> int:
+    from .models.dem import ParticleSystem
     system = ParticleSystem(args.n, args.grid, backend=args.backend, particle_radius=args.radius,
                             cuda_graph=args.graph, fuse_integrate_hash=args.fuse, sort=args.sort)
     print(system.backend_note, file=sys.stderr)
@@ -85,14 +90,20 @@ def cmd_gui(args) -> int:
     from .app import run_gui
     from .render.snapshot import parse_size
     scene = _view_scene(args)
+    if args.color != "auto":
+        scene.check_color_field(args.color)
     return run_gui(scene, backend=args.backend, size=parse_size(args.size), look=args.look,
                    interop=args.interop, mode=args.mode, report_file=args.report_file,
-                   max_frames=args.max_frames, max_fps=args.max_fps)
+                   max_frames=args.max_frames, max_fps=args.max_fps, color=args.color)
 
 
 def cmd_snapshot(args) -> int:
+    from .deps import require_modules
+    require_modules("OpenGL", "PIL")  # before the steps: the PNG is written with Pillow
     from .render.snapshot import parse_size, save_png, take_snapshot
     scene = _view_scene(args)
+    if args.color != "auto":
+        scene.check_color_field(args.color)
     if not args.out.lower().endswith(".png"):
         raise ValueError(f"--out must name a .png file, got {args.out!r}")
     image, info = take_snapshot(scene, steps=args.steps, size=parse_size(args.size),
@@ -105,26 +116,41 @@ def cmd_snapshot(args) -> int:
     return 0
 
 
+def _whole_number(text: str, low: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or value < low:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= {low}")
+    return value
+
+
 def _non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return _whole_number(text, 0)
+
+
+def _positive_int(text: str) -> int:
+    return _whole_number(text, 1)
+
+
+def _finite_number(text: str, positive: bool) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value < 0 or (positive and value == 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number "
+                                         f"{'> 0' if positive else '>= 0'}")
     return value
 
 
 def _non_negative_float(text: str) -> float:
-    import math
-    value = float(text)
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
-    return value
+    return _finite_number(text, positive=False)
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+def _positive_float(text: str) -> float:
+    return _finite_number(text, positive=True)
 
 
 def _add_view_options(parser: argparse.ArgumentParser) -> None:
@@ -140,6 +166,11 @@ def _add_view_options(parser: argparse.ArgumentParser) -> None:
                         help="particle display mode (spheres)")
     parser.add_argument("--look", choices=("sample", "thesis"), default="sample",
                         help="sample: grey background, colour ramp; thesis: cream, blue (sample)")
+    parser.add_argument("--color", choices=("auto", "index", "speed", "density", "pressure"),
+                        default="auto",
+                        help="colour the particles by a field the scene has, with a legend: "
+                             "DEM index (the sample's ramp) or speed; SPH speed, density or "
+                             "pressure (auto: the first)")
     parser.add_argument("--backend", choices=BACKENDS, default="auto")
     parser.add_argument("--interop", choices=("auto", "on", "off"), default="auto",
                         help="share the position buffer between CUDA and OpenGL: auto = when "
@@ -148,9 +179,12 @@ def _add_view_options(parser: argparse.ArgumentParser) -> None:
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line on stderr (and exit status 2)."""
+    """argparse, but a usage error is one line on stderr (and exit status 2), naming the
+    option first ("--steps: 'abc' is not a whole number >= 0")."""
 
     def error(self, message: str):
+        if message.startswith("argument "):
+            message = message[len("argument "):]
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 VALIDATIONS = ("thesis", "hydrostatic", "dambreak")
@@ -242,15 +276,19 @@ def cmd_validate(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="particles", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    from .grid import SORTS
+    parser = _Parser(prog="particles", description=DESCRIPTION, epilog=EPILOG)
+    parser.add_argument("--version", action="version", version=f"particles {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
 
     bench = sub.add_parser("bench", help="time update() as the sample's -benchmark mode")
-    bench.add_argument("-n", type=int, default=16384, help="number of particles (16384)")
-    bench.add_argument("--grid", type=int, default=64, help="grid side, a power of two (64)")
-    bench.add_argument("--radius", type=float, default=1.0 / 64.0,
+    bench.add_argument("-n", type=_positive_int, default=16384,
+                       help="number of particles (16384)")
+    bench.add_argument("--grid", type=_positive_int, default=64,
+                       help="grid side, a power of two (64)")
+    bench.add_argument("--radius", type=_positive_float, default=1.0 / 64.0,
                        help="particle radius (1/64); the cell size stays one diameter")
-    bench.add_argument("-i", type=int, default=300, help="timed iterations (300)")
+    bench.add_argument("-i", type=_positive_int, default=300, help="timed iterations (300)")
     bench.add_argument("--backend", choices=BACKENDS, default="auto")
     bench.add_argument("--graph", action=argparse.BooleanOptionalAction, default=True,
                        help="replay each step as a captured CUDA graph (GPU only; on)")
@@ -300,7 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "the positions back each frame)")
     gui.add_argument("--max-frames", type=_positive_int, metavar="N",
                      help="quit with status 0 after N frames")
-    gui.add_argument("--max-fps", type=float, default=0.0, metavar="F",
+    gui.add_argument("--max-fps", type=_non_negative_float, default=0.0, metavar="F",
                      help="at most F frames per second (0: as fast as possible, the sample's way)")
     gui.set_defaults(func=cmd_gui)
 
@@ -309,9 +347,6 @@ def build_parser() -> argparse.ArgumentParser:
     snap.add_argument("--out", required=True, metavar="FILE.png", help="PNG file to write")
     snap.add_argument("--steps", type=_non_negative_int, default=0,
                       help="updates before drawing (0)")
-    snap.add_argument("--color", choices=("auto", "index", "speed", "density", "pressure"),
-                      default="auto", help="colour the particles by a field, with a legend "
-                                           "(auto: the sample's ramp for DEM, speed for SPH)")
     snap.add_argument("--gl", choices=("auto", "osmesa", "egl"), default=None,
                       help="off-screen OpenGL: auto = EGL on an NVIDIA GPU, else OSMesa "
                            "(default: $PARTICLES_GL or auto)")
@@ -324,7 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
     validate.add_argument("--resolution", type=_resolutions, action="append", default=None,
                           help="particles over the depth (hydrostatic) or across L (dambreak); "
                                "several as 20,40,80 or by repeating the option (default 20)")
-    validate.add_argument("--dt", type=float, default=None,
+    validate.add_argument("--dt", type=_positive_float, default=None,
                           help="fixed time step in s (default: variable, CFL 0.2); a step above "
                                "the stable limit is refused")
     validate.add_argument("--slab", action="store_true",
@@ -340,14 +375,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    command = "particles"
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.command is None:  # bare `particles`: the commands, as a usage error
+            parser.print_help(sys.stderr)
+            return 2
+        command = f"particles {args.command}"
         return args.func(args)
     except (ValueError, TypeError, MemoryError, RuntimeError, OSError) as exc:
-        print(f"particles {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ImportError as exc:  # an optional package missing: which, and how to add it
+        from .deps import import_error_message
+        print(f"{command}: error: {import_error_message(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"particles {args.command}: interrupted", file=sys.stderr)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C: no traceback now
+        print(f"{command}: interrupted", file=sys.stderr)
         return 130
 
 

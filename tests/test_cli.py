@@ -26,7 +26,8 @@ def test_bad_arguments_are_one_line_and_status_2():
     result = subprocess.run([sys.executable, "-m", "particles", "bench", "-n", "0", "--backend",
                              "numpy"], capture_output=True, text=True)
     assert result.returncode == 2
-    assert result.stderr.strip().count("\n") == 0 and "num_particles" in result.stderr
+    assert result.stderr.strip().count("\n") == 0 and "-n: '0' is not a whole number >= 1" \
+        in result.stderr
 
 
 def test_run_default_scene(capsys, tmp_path):
