@@ -126,6 +126,12 @@ def _whole_number(text: str, low: int) -> int:
     return value
 
 
+def cmd_doctor(args) -> int:
+    from .doctor import format_report, report
+    print(format_report(*report()))
+    return 0
+
+
 def _non_negative_int(text: str) -> int:
     return _whole_number(text, 0)
 
@@ -371,6 +377,11 @@ def build_parser() -> argparse.ArgumentParser:
     validate.add_argument("--from-json", metavar="FILE",
                           help="no run: print and plot the results saved by --json")
     validate.set_defaults(func=cmd_validate)
+
+    doctor = sub.add_parser("doctor", help="what this machine can run (Python, numpy, cupy, "
+                            "CUDA, the GPU, OpenGL paths) and the command that adds each "
+                            "missing piece")
+    doctor.set_defaults(func=cmd_doctor)
     return parser
 
 
