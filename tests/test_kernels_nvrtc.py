@@ -67,7 +67,9 @@ def _find_nvrtc():
 
 
 NVRTC = _find_nvrtc()
-pytestmark = pytest.mark.skipif(NVRTC is None, reason="no libnvrtc here (PARTICLES_NVRTC=...)")
+pytestmark = pytest.mark.skipif(
+    NVRTC is None, reason="no libnvrtc here: python3 -m pip install -e '.[nvrtc]' (or "
+    "PARTICLES_NVRTC=/path/to/libnvrtc.so.N)")
 
 
 def nvrtc_compile(source: str, options) -> tuple[int, str, str]:
