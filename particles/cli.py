@@ -403,9 +403,21 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{command}: error: {import_error_message(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C: no traceback now
-        print(f"{command}: interrupted", file=sys.stderr)
+        _quietly(lambda: print(f"{command}: interrupted", file=sys.stderr))
         return 130
+
+
+def _quietly(say) -> None:
+    """``say()`` with SIGINT ignored meanwhile: a second Ctrl-C gives no traceback."""
+    try:
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread: signals are not ours to set
+        say()
+        return
+    try:
+        say()
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 if __name__ == "__main__":

@@ -2,8 +2,14 @@
 import re
 import subprocess
 import sys
+from pathlib import Path
 
+import pytest
+
+import particles
 from particles.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
 
 BENCH = re.compile(r"^particles, Throughput = \d+\.\d{4} KParticles/s, Time = \d+\.\d{5} s, "
                    r"Size = (\d+) particles, NumDevsUsed = 1, Workgroup = 0$", re.MULTILINE)
@@ -37,3 +43,94 @@ def test_run_default_scene(capsys, tmp_path):
     assert "step 4/4" in err and "M particles/s" in err
     assert "model flags: -DPARTICLES_COLLIDER=1" in err
     assert "compiler options: --std=c++17 --fmad=false -DPARTICLES_COLLIDER=1" in err
+
+
+def test_top_level_help_is_plain_text_and_lists_every_command(capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["--help"])
+    assert stop.value.code == 0
+    out = capsys.readouterr().out
+    assert "``" not in out and "`" not in out
+    for command in ("scenes", "run", "bench", "gui", "snapshot", "validate", "doctor"):
+        assert re.search(rf"^\s+{command}\s+\S", out, re.MULTILINE), (command, out)
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["--version"])
+    assert stop.value.code == 0
+    assert capsys.readouterr().out.strip() == f"particles {particles.__version__}"
+
+
+def test_bare_particles_prints_the_commands_and_exits_2(capsys):
+    assert main([]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage: particles") and "validate" in err and "doctor" in err
+    assert "error" not in err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "default", "--steps", "abc"], "particles run: error: --steps: 'abc' is not a "
+                                           "whole number >= 0"),
+    (["run", "default", "--steps", "-3"], "--steps: '-3' is not a whole number >= 0"),
+    (["run", "default", "--every", "0"], "--every: '0' is not a whole number >= 1"),
+    (["run", "default", "--time", "soon"], "--time: 'soon' is not a finite number >= 0"),
+    (["bench", "-n", "many"], "particles bench: error: -n: 'many' is not a whole number >= 1"),
+    (["bench", "--radius", "nan"], "--radius: 'nan' is not a finite number > 0"),
+    (["validate", "thesis", "--dt", "-1"], "--dt: '-1' is not a finite number > 0"),
+])
+def test_a_bad_number_names_the_option_and_what_is_allowed(argv, message, capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "invalid" not in err, err
+
+
+def test_ctrl_c_while_the_command_loads_is_one_line(monkeypatch, capsys):
+    from particles import cli
+
+    def interrupted():
+        raise KeyboardInterrupt
+    monkeypatch.setattr(cli, "build_parser", interrupted)
+    assert main(["run", "default"]) == 130
+    assert capsys.readouterr().err == "particles: interrupted\n"
+
+
+@pytest.mark.parametrize("argv, ready", [
+    (["validate", "dambreak", "--backend", "numpy"], "T = "),
+    (["snapshot", "default", "--steps", "1000000", "--backend", "numpy", "--out", "x.png"], None),
+])
+def test_ctrl_c_on_validate_and_snapshot_says_interrupted_once(argv, ready, tmp_path):
+    """As a terminal's Ctrl-C: SIGINT to the whole process group, once the command runs."""
+    import os
+    import signal
+    import time
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-m", "particles", *argv], cwd=tmp_path,
+                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
+                            start_new_session=True)
+    if ready:
+        assert ready in proc.stderr.readline()
+    else:
+        time.sleep(4)  # the steps are under way (a million take hours)
+    assert proc.poll() is None
+    os.killpg(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.count("interrupted") == 1 and "Traceback" not in err, err
+    assert err.strip().splitlines()[-1] == f"particles {argv[0]}: interrupted"
+
+
+def test_the_cpu_install_does_not_pull_nvrtc():
+    """pip install -e ".[dev,gl]" (the README's) brings no NVIDIA wheel; CI installs the
+    nvrtc extra itself for the NVRTC tests."""
+    tomllib = pytest.importorskip("tomllib")
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"]
+    for extra in ("dev", "gl"):
+        assert not [r for r in extras[extra] if r.lower().startswith("nvidia")], extras[extra]
+    assert any(r.startswith("nvidia-cuda-nvrtc") for r in extras["nvrtc"])
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert '-e ".[nvrtc]"' in ci and '-e ".[dev,gl]"' in ci
+    assert 'pip install -e ".[dev,gl]"' in (ROOT / "README.md").read_text()
