@@ -330,7 +330,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a checkpoint every C steps (default: the scene's; always one at "
                           "the end and on Ctrl-C)")
     run.add_argument("--backend", choices=BACKENDS, default="auto")
-    run.add_argument("--restart", metavar="FILE.npz", help="continue from a checkpoint")
+    run.add_argument("--restart", metavar="FILE.npz",
+                     help="continue from a checkpoint of this scene; --steps and --time stay "
+                          "the run's end and must lie beyond the checkpoint's step or time")
     run.add_argument("--graph", action=argparse.BooleanOptionalAction, default=True,
                      help="replay each step as one captured CUDA graph (GPU only; on)")
     run.add_argument("--verbose", "-v", action="store_true",

@@ -440,8 +440,9 @@ def _pyplot():
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-    except ImportError as exc:
-        raise RuntimeError("plots need matplotlib: pip install 'particles[dev]'") from exc
+    except ImportError:
+        from .deps import MissingDependency, missing_module_message
+        raise MissingDependency(missing_module_message("matplotlib")) from None
     return plt
 
 

@@ -10,8 +10,6 @@ from pathlib import Path
 
 import pytest
 
-from particles import deps
-
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = ROOT / "tests"
 
@@ -87,6 +85,7 @@ def test_the_drawing_tests_skip_with_the_line_when_osmesa_is_missing():
 
 
 def test_the_library_check_finds_what_is_installed_and_not_what_is_hidden(monkeypatch):
+    from particles import deps
     def load(soname):
         if "OSMesa" in soname:
             raise OSError(soname)
@@ -99,9 +98,18 @@ def test_the_library_check_finds_what_is_installed_and_not_what_is_hidden(monkey
 
 
 def test_the_apt_line_holds_every_librarys_package():
+    from particles import deps
     for lib in deps.LIBRARIES.values():
         assert lib.apt in deps.APT_PACKAGES
     readme = (ROOT / "README.md").read_text()
     assert deps.APT_LINE in readme
     ci = (ROOT / ".ci" / "run").read_text()
     assert all(pkg in ci for pkg in deps.APT_PACKAGES)
+
+
+def test_validate_plot_without_matplotlib():
+    line = one_line(command(["validate", "thesis", "--backend", "numpy", "--plot", "x.png"],
+                            modules="matplotlib"))
+    assert line == ("particles validate: error: the Python package matplotlib (validation "
+                    "plots) is not installed: python3 -m pip install 'matplotlib>=3.5' (or the "
+                    "extra: pip install -e '.[dev]')")
