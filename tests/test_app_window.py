@@ -178,6 +178,16 @@ def test_an_sph_scene_cycles_speed_density_pressure(xserver, tmp_path):
         running.stop()
 
 
+def test_color_option_starts_with_that_field_and_its_legend(xserver, tmp_path):
+    running = RunningProgram(xserver, tmp_path, extra=("--color", "speed"))
+    try:
+        report = running.frames_later()
+        assert report["color_field"] == "speed" and report["legend"][0] == "speed"
+        assert running.key("c", "c")["color_field"] == "index"  # c goes on from there
+    finally:
+        running.stop()
+
+
 def test_h_shows_the_sliders(program):
     program.key("space", " ")
     without = program.screen()
