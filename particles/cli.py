@@ -126,12 +126,6 @@ def _whole_number(text: str, low: int) -> int:
     return value
 
 
-def cmd_doctor(args) -> int:
-    from .doctor import format_report, report
-    print(format_report(*report()))
-    return 0
-
-
 def _non_negative_int(text: str) -> int:
     return _whole_number(text, 0)
 
@@ -279,6 +273,12 @@ def cmd_validate(args) -> int:
     passed = all(r["passed"] for r in results)
     print("validation", args.case, "PASSED" if passed else "FAILED")
     return 0 if passed else 1
+
+
+def cmd_doctor(args) -> int:
+    from .doctor import format_report, report
+    print(format_report(*report()))
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -9,7 +9,6 @@ skip lines read the same tables.
 from __future__ import annotations
 
 import ctypes
-import importlib
 import importlib.util
 from dataclasses import dataclass
 

@@ -113,3 +113,13 @@ def test_validate_plot_without_matplotlib():
     assert line == ("particles validate: error: the Python package matplotlib (validation "
                     "plots) is not installed: python3 -m pip install 'matplotlib>=3.5' (or the "
                     "extra: pip install -e '.[dev]')")
+
+
+def test_the_pip_lines_are_pyprojects():
+    """Each optional package's install line carries the bound its pyproject.toml extra has."""
+    tomllib = pytest.importorskip("tomllib")
+    from particles import deps
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"]
+    for package in deps.PACKAGES.values():
+        assert package.pip in extras[package.extra], (package, extras[package.extra])
