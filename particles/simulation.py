@@ -126,7 +126,8 @@ class Simulation:
     def load_checkpoint(self, path) -> None:
         """Restore a checkpoint, or refuse it with one line (CheckpointError) when it is not
         this program's archive, not whole, of another format, scene or particle count, or
-        short of an array; nothing is restored from a refused file."""
+        short of an array (all checked before the model reads it), or when the model finds
+        an array of another shape or dtype."""
         path = Path(path)
         data = read_checkpoint(path)
         fmt = data.get("format")
