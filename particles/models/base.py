@@ -9,7 +9,9 @@ A model stands on one NeighbourGrid (``grid``) and a backend, and gives:
   ``density``, ``pressure`` (and ``type`` where particles have one);
   ``diagnostics()``: one row of the run's diagnostics;
 - ``state()`` / ``load(state)``: host arrays from which a run continues bit for bit;
-- ``params`` (SimParams), ``parameters()``: the settings a user may change while it runs;
+- ``params`` (SimParams), ``parameters()``: the settings a user may change while it runs
+  (``parameter_format``, ``parameter_units``: how they are shown); ``field_range(name)``: the
+  span a colour scale of a field may be fixed in;
 - for the views: ``positions()``, ``extent()``, ``particle_radius``, ``color_fields``,
   ``field_units``, ``field_values(name)``, ``supports_interop``, the collider (``None``
   where there is none), ``reset(config)``, ``add_sphere(...)``, ``dump_grid()``,
@@ -147,9 +149,22 @@ class Model(OnBackend):
               file=sys.stderr)
         return 0
 
+    # how the desktop program shows the values of parameters(), and their units
+    parameter_format = ".4f"
+    parameter_units: dict[str, str] = {}
+
     def parameters(self) -> dict:
-        """name -> (value, low, high, step, setter) of the settings a user may change."""
+        """name -> (value, low, high, step, setter) of the settings a user may change.
+
+        A setter returns None when it took the value as given, or a note (str) when it
+        changed it or another setting (a step clamped to its stable limit): the caller then
+        reads parameters() again. It raises ValueError for a value it refuses."""
         return {}
+
+    def field_range(self, name: str) -> tuple[float, float] | None:
+        """The span a colour scale of field ``name`` may be fixed in (the desktop program's
+        colour range sliders), or None where the model offers none."""
+        return None
 
 
 def require_state(state: dict, key: str, like, what: str = "state") -> np.ndarray:

@@ -89,6 +89,7 @@ class SPHSystem(Model):
                 or None
         self.flags = check_flags(scene, defines)
         self.scene = scene
+        self.first_scene = scene  # retune changes ``scene``; the sliders' ranges follow this
         self.real = state_dtype(scene)  # the flags agree (check_flags)
         self.particles = build_particles(scene)
         parts = self.particles
@@ -404,6 +405,80 @@ class SPHSystem(Model):
         time, dt = float(state["time"]), float(state["last_dt"])
         self.record.reset(time, self.steps, dt)
         self._known = (self.steps, time, dt)
+
+    # -- settings changed while it runs (the desktop program's sliders) ---------------------
+    parameter_format = ".4g"
+    parameter_units = {"fixed dt": "s", "gravity": "m/s^2", "sound speed": "m/s"}
+
+    def parameters(self) -> dict:
+        """name -> (value, low, high, step, setter): the time step (CFL number, or a fixed
+        dt, 0 for CFL), Monaghan's alpha, delta-SPH (continuity density only), gravity and
+        the sound speed (its coefficient where the scene gives c0 = coef sqrt(g H)). The
+        ranges follow the scene as it started; each setter is ``retune``."""
+        s, s0 = self.scene, self.first_scene
+        dt_top = 0.5 * min(s0.h / s0.c0, math.sqrt(s0.h / s0.gravity))  # CFL 0.5's limit
+        out = {
+            "CFL number": (s.cfl, 0.02, 0.5, 0.01, lambda v: self.retune(cfl=v)),
+            "fixed dt": (s.fixed_dt or 0.0, 0.0, dt_top, dt_top / 50,
+                         lambda v: self.retune(fixed_dt=v if v > 0 else None)),
+            "viscosity alpha": (s.visc_alpha, 0.0, max(0.5, 2.0 * s0.visc_alpha), 0.005,
+                                lambda v: self.retune(visc_alpha=v)),
+        }
+        if s.density_mode == "continuity":
+            out["delta-SPH"] = (s.delta_sph, 0.0, max(0.5, 2.0 * s0.delta_sph), 0.01,
+                                lambda v: self.retune(delta_sph=v))
+        out["gravity"] = (s.gravity, 0.1 * s0.gravity, 2.0 * s0.gravity, 0.02 * s0.gravity,
+                          lambda v: self.retune(gravity=v))
+        if s0.sound_speed is None:  # c0 = coef sqrt(g H): follows the gravity, as in DualSPHysics
+            out["sound-speed coef"] = (s.coef_sound, 0.25 * s0.coef_sound, 2.0 * s0.coef_sound,
+                                       0.025 * s0.coef_sound,
+                                       lambda v: self.retune(coef_sound=v))
+        else:
+            out["sound speed"] = (s.c0, 0.25 * s0.c0, 2.0 * s0.c0, 0.025 * s0.c0,
+                                  lambda v: self.retune(sound_speed=v))
+        return out
+
+    def field_range(self, name: str) -> tuple[float, float]:
+        """The span a colour scale of ``name`` may be set in, from the scene as it started:
+        speed up to twice sqrt(2 g H), density within 5 % of rho_0, pressure from -1 to 3
+        times gamma H (H: the fluid's height, gamma = rho_0 g its specific weight)."""
+        if name not in self.color_fields:
+            raise ValueError(f"colour field must be one of {self.color_fields}; got {name!r}")
+        s = self.first_scene
+        if name == "speed":
+            return 0.0, 2.0 * math.sqrt(2.0 * s.gravity * s.fluid_height)
+        if name == "density":
+            return 0.95 * s.rest_density, 1.05 * s.rest_density
+        weight = s.gamma_w * s.fluid_height
+        return -weight, 3.0 * weight
+
+    def retune(self, **changes) -> str | None:
+        """Change settings of the scene (SPHScene fields: cfl, fixed_dt, visc_alpha,
+        delta_sph, gravity, coef_sound, sound_speed) between steps. The new scene is checked
+        as a scene file is, SimParams rebuilt from it and uploaded (the EOS constants follow
+        c0); the time step's scalars key the captured step, so the next step recaptures it.
+        A fixed dt above the stable limit is clamped to it: the returned note says so (None
+        when everything was taken as given). ValueError for a term the kernels were built
+        without (they are compiled for the scene's terms only) or a value a scene refuses."""
+        scene = self.scene.replace(**changes)
+        need = model_flags(scene)
+        for flag, key in (("PARTICLES_SPH_VISCOSITY", "visc_alpha"),
+                          ("PARTICLES_SPH_DELTA", "delta_sph")):
+            if need[flag] and not self.flags[flag]:
+                raise ValueError(f"{key} must stay 0: this scene's kernels were built without "
+                                 f"that term ({key} = 0 in the scene); set {key} in the scene "
+                                 f"file to use it")
+        note = None
+        if scene.fixed_dt is not None and scene.fixed_dt > scene.stable_dt():
+            limit = scene.stable_dt()
+            note = (f"fixed dt {scene.fixed_dt:.4g} s is above the stable limit {limit:.4g} s "
+                    f"(CFL {scene.cfl:g} x min(h / c0, sqrt(h / g))): clamped to {limit:.4g} s")
+            scene = scene.replace(fixed_dt=limit)
+        check_scene(scene)
+        self.scene = scene
+        self.params = sim_params(scene, self.n, self.origin, self.cell, self.sides)
+        self._backend.set_parameters(self.params)
+        return note
 
     # -- host views -------------------------------------------------------------
     def xp_array(self, a) -> object:
