@@ -5,7 +5,9 @@ mode; p points/spheres; c colour by index/speed (SPH: speed, density,
 pressure) with a colour legend; d largest cell; u dump particles; r draw particles
 on/off; 1 reset block; 2 reset random; 3 add sphere; 4 shoot sphere;
 w wireframe collider; h sliders (arrow keys: up/down select, left/right
-change). Mouse in view mode: left rotates, middle (or shift) pans,
+change; the model's settings: the sample's for DEM, the time step, viscosity,
+delta-SPH, gravity and sound speed for SPH, and an SPH scene's colour range,
+auto until moved). Mouse in view mode: left rotates, middle (or shift) pans,
 left+middle (or ctrl) zooms; in move mode the left button moves the collider
 in the view plane and the middle button along the view axis. The right button
 shows the menu panel. After 2000 frames without input the demo mode turns the
@@ -56,6 +58,7 @@ VIEW, MOVE = "view", "move"
 
 
 BALL_RADIUS = "ball radius"  # keys 3 and 4: the sample's ball radius slider, in diameters
+COLOR_MIN, COLOR_MAX = "colour min", "colour max"  # a fixed colour scale (auto until moved)
 
 
 def sample_sliders(timestep: float, params=None) -> SliderPanel:
@@ -74,10 +77,23 @@ def model_sliders(model, timestep: float | None = None) -> SliderPanel:
     for name, (value, low, high, step, _setter) in model.parameters().items():
         if name == "time step" and timestep is not None:
             value = timestep
-        sliders.append(Slider(name, value, low, high, step))
+        sliders.append(Slider(name, value, low, high, step, fmt=model.parameter_format,
+                              unit=model.parameter_units.get(name, "")))
         if name == "gravity" and model.takes_spheres:
             sliders.append(Slider(BALL_RADIUS, 10, 1, 20, 1, integer=True))
     return SliderPanel(sliders)
+
+
+def color_sliders(model, field: str) -> list[Slider]:
+    """The colour range sliders of ``field`` in its unit, over the model's span for it
+    (none where the model offers none: DEM)."""
+    span = model.field_range(field) if field != "index" else None
+    if span is None:
+        return []
+    low, high = span
+    unit = model.field_units.get(field, "")
+    return [Slider(name, value, low, high, (high - low) / 100, fmt=".4g", unit=unit)
+            for name, value in ((COLOR_MIN, low), (COLOR_MAX, high))]
 
 
 class ParticlesApp:
@@ -103,6 +119,7 @@ class ParticlesApp:
         self.display_mode = "spheres"
         self.color_field = "index"   # key c cycles through color_fields(system)
         self.legend = ColorLegend()
+        self.color_range = None  # (low, high) once a colour slider moved; None: each frame's
         self.mode = VIEW
         self.display_enabled = True
         self.paused = False
@@ -127,14 +144,16 @@ class ParticlesApp:
             self.fit = ViewFit(self.system)
             print(self.system.backend_note, file=self.out)
             self.sliders = model_sliders(self.system)
-            self._applied = {sl.name: sl.value for sl in self.sliders.sliders}
             self.color_field = color_fields(self.system)[0]
+            self.sliders.sliders += color_sliders(self.system, self.color_field)
+            self._applied = {sl.name: sl.value for sl in self.sliders.sliders}
             # these import OpenGL.GL: only after the window has chosen the platform
             from .render.interop import PositionLink
             from .render.overlay import OverlayRenderer
             from .render.renderer import SceneRenderer
             self.renderer = SceneRenderer(self.system.num_particles,
-                                          self.fit.length(self.system.particle_radius), look)
+                                          self.fit.length(self.system.particle_radius), look,
+                                          box=self.fit.box)
             self.overlay = OverlayRenderer()
             self.link = PositionLink(self.system, self.renderer.particles, interop, self.fit)
             print(f"positions: {self.link.mode}", file=self.out)
@@ -254,6 +273,10 @@ class ParticlesApp:
     def set_color_field(self, name: str) -> None:
         """Colour the particles by ``name`` ("index": the sample's ramp) and show its legend."""
         self.color_field = check_color_field(name)
+        self.color_range = None  # a new field's scale starts automatic
+        for slider in color_sliders(self.system, name):
+            self.sliders.replace(slider)
+            self._applied[slider.name] = slider.value
         if name == "index":
             self.renderer.set_look(self.renderer.look.name)
         else:
@@ -263,9 +286,26 @@ class ParticlesApp:
         if self.color_field == "index":
             return
         values = field_values(self.system, self.color_field)
-        low, high = value_range(values)
+        if self.color_range is None:
+            low, high = value_range(values)
+            self._follow_color_sliders(low, high)
+        else:
+            low, high = self.color_range
         self.renderer.particles.set_colors(field_colors(values, low, high))
         self.legend.set(self.color_field, field_unit(self.system, self.color_field), low, high)
+
+    def _follow_color_sliders(self, low: float, high: float) -> None:
+        """An automatic scale shows its ends on the colour sliders (redrawn only when their
+        text changes)."""
+        names = [sl.name for sl in self.sliders.sliders]
+        for name, value in ((COLOR_MIN, low), (COLOR_MAX, high)):
+            if name in names:
+                slider = self.sliders[name]
+                text = slider.text()
+                slider.set(value)
+                self._applied[name] = slider.value
+                if slider.text() != text:
+                    self.sliders.version += 1
 
     def special(self, key: str) -> None:
         """Arrow, Home and End keys: the sliders, when they are shown."""
@@ -377,13 +417,55 @@ class ParticlesApp:
 
         Only a slider that moved is applied, so a scene's own values (a gravity
         with x or z parts, a damping outside a slider's range) stay until the
-        user changes them.
+        user changes them. A value the model refused or changed (a fixed step
+        clamped to its stable limit) puts the model's values back on the sliders
+        and its reason under them; the colour sliders fix the colour scale.
         """
+        notes, applied = [], False
         for name, (_value, _low, _high, _step, setter) in self.system.parameters().items():
             value = self.sliders[name].value
             if self._applied.get(name) != value:
-                setter(value)
+                try:
+                    note = setter(value)
+                except ValueError as exc:
+                    note = str(exc)
                 self._applied[name] = value
+                applied = True
+                if note:
+                    notes.append(note)
+        if notes:
+            for name, (value, *_rest) in self.system.parameters().items():
+                if value != self.sliders[name].value:
+                    self.sliders.set_value(name, value)
+                    self._applied[name] = self.sliders[name].value
+        applied |= self._apply_color_range(notes)
+        if notes:
+            for note in notes:
+                print(note, file=self.out)
+            self.sliders.set_message("; ".join(notes))
+        elif applied:
+            self.sliders.set_message("")
+
+    def _apply_color_range(self, notes: list[str]) -> bool:
+        """A moved colour slider fixes the scale at the two sliders' values; True if one
+        moved."""
+        names = [sl.name for sl in self.sliders.sliders]
+        if COLOR_MIN not in names or all(
+                self._applied.get(n) == self.sliders[n].value for n in (COLOR_MIN, COLOR_MAX)):
+            return False
+        low, high = self.sliders[COLOR_MIN], self.sliders[COLOR_MAX]
+        if low.value >= high.value:
+            moved = low if self._applied.get(COLOR_MIN) != low.value else high
+            other = high if moved is low else low
+            notes.append(f"{moved.name} must stay {'below' if moved is low else 'above'} "
+                         f"{other.name} {other.value:.4g}")
+            moved.set(other.value - low.step if moved is low else other.value + low.step)
+            self.sliders.version += 1
+        if low.value < high.value:
+            self.color_range = (low.value, high.value)
+        for slider in (low, high):
+            self._applied[slider.name] = slider.value
+        return True
 
     # -- one frame ---------------------------------------------------------------
     def step_frame(self) -> None:
@@ -391,8 +473,8 @@ class ParticlesApp:
         with self.link.simulation():  # positions belong to the system in here
             glfw.poll_events()
             self.idle()
+            self.apply_parameters()  # every frame, as the sample's display(): paused too
             if not self.paused:
-                self.apply_parameters()
                 self.system.step()
                 self.steps += 1
             if self.report_path is not None:
@@ -416,7 +498,7 @@ class ParticlesApp:
         viewport = (self.width, self.height)
         if self.display_sliders:
             self.overlay.draw("sliders", self.sliders.version, self.sliders.image,
-                              10, 10, viewport, invert=True)
+                              *self.sliders.place(), viewport)
         if self.color_field != "index":
             self.overlay.draw("legend", self.legend.version, self.legend.image,
                               10, self.height - self.legend.HEIGHT - 10, viewport)
@@ -449,11 +531,18 @@ class ParticlesApp:
             "slider_selected": (self.sliders.sliders[self.sliders.selected].name
                                 if self.sliders.sliders else None),
             "slider_values": {sl.name: sl.value for sl in self.sliders.sliders},
+            "model_parameters": {name: entry[0]
+                                 for name, entry in self.system.parameters().items()},
+            "slider_message": self.sliders.message,
+            "color_range": list(self.color_range) if self.color_range else None,
             "num_particles": self.system.num_particles,
             "position_sum": float(positions[:, :3].astype(np.float64).sum()),
             "collider": [float(c) for c in collider.position] if collider else [],
             "camera_translation": [float(c) for c in self.camera.translation],
             "camera_rotation": [float(c) for c in self.camera.rotation],
+            # what the last frame drew (the view follows its target with inertia)
+            "camera_drawn": [float(c) for c in (*self.camera.translation_lag,
+                                                 *self.camera.rotation_lag)],
             "window": [self.width, self.height],
             "point_scale": self.renderer.particles.point_scale,
             "positions": self.link.mode, "fps": self.fps,

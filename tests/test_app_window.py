@@ -19,6 +19,7 @@ import pytest
 pytest.importorskip("glfw")
 pytest.importorskip("OpenGL")
 
+from helpers.imagediff import compare  # noqa: E402
 from helpers.xvfb import Xvfb, stop_process, tools_missing  # noqa: E402
 
 if tools_missing():
@@ -318,3 +319,192 @@ def test_middle_drag_pans_and_ctrl_drag_zooms(program):
     # t.z += dy / 100 * 0.5 * |t.z|
     assert zoomed["camera_translation"][2] == pytest.approx(-3.0 + 20 / 100.0 * 0.5 * 3.0)
     assert zoomed["camera_rotation"] == [0.0, 0.0, 0.0]
+
+
+# -- the scene behind the panels, the scene's box, the mouse: screens compared -----------
+def expected_frame(scene_args, drawn, collider, size=WINDOW) -> np.ndarray:
+    """The frame the program should show with its particles hidden (key r): the scene's
+    box and collider drawn off screen with the camera of ``drawn`` (the report's
+    camera_drawn: translation, then rotation)."""
+    from particles.render.camera import Camera
+    from particles.render.context import OffscreenContext
+    from particles.render.looks import ViewFit
+    from particles.scene import load_scene
+    scene = load_scene(scene_args[0] if scene_args and not scene_args[0].startswith("-")
+                       else "default")
+    model = scene.create_model("numpy")
+    fit = ViewFit(model)
+    with OffscreenContext(*size) as context:
+        from particles.render.renderer import SceneRenderer
+        renderer = SceneRenderer(1, 0.01, box=fit.box)
+        try:
+            renderer.set_window_size(*size)
+            camera = Camera(drawn[:3], drawn[3:])
+            radius = model.collider.radius if model.collider else 0.0
+            renderer.draw(camera.modelview(), Camera.projection(*size),
+                          np.asarray(collider or (0, 0, 0), np.float32), radius,
+                          show_particles=False, show_collider=model.collider is not None)
+            return context.read_pixels()
+        finally:
+            renderer.delete()
+
+
+def settled(program, what: str, moved=lambda r: True) -> dict:
+    """The report once the view has ``moved`` and what is drawn has caught up with it
+    (the sample's inertia: 10 % of the way each frame)."""
+    def caught_up(r):
+        # what is left moves the frame by a tenth of a pixel at most
+        gaps = np.abs(np.subtract(r["camera_translation"] + r["camera_rotation"][:2],
+                                  r["camera_drawn"][:5]))
+        return moved(r) and bool(np.all(gaps < (0.001, 0.001, 0.002, 0.02, 0.02)))
+    program.wait_for(caught_up, what, timeout=60.0)
+    return program.frames_later(3)
+
+
+def assert_shows(program, report, scene=("default",)) -> np.ndarray:
+    screen = program.screen()
+    expected = expected_frame(scene, report["camera_drawn"], report["collider"])
+    if report["color_field"] != "index":  # the legend's corner (test_c_colours_...)
+        expected[-70:, :250] = screen[-70:, :250]
+    difference = compare(screen, expected)
+    assert difference.within_tolerance, str(difference)
+    return screen
+
+
+def test_mouse_rotate_pan_zoom_and_collider_drag_show_the_expected_frames(program):
+    program.key("space", " ")
+    program.key("r", "r")  # particles hidden: the frame is the box and the collider
+    start = settled(program, "the first view")
+    before = assert_shows(program, start)
+    program.drag("1", (300, 200), (360, 230))  # rotate
+    rotated = settled(program, "the rotation", lambda r: r["camera_rotation"][1] > 11.0)
+    assert rotated["camera_rotation"][:2] == pytest.approx([30 / 5.0, 60 / 5.0])
+    screen = assert_shows(program, rotated)
+    assert compare(screen, before).different_fraction > 0.002  # it did move
+    program.drag("2", (300, 200), (260, 240))  # pan
+    panned = settled(program, "the pan", lambda r: r["camera_translation"][1] < -0.3)
+    assert panned["camera_translation"][:2] == pytest.approx([-40 / 100.0, -40 / 100.0])
+    screen = assert_shows(program, panned)
+    program.x.xdotool("keydown", "ctrl", "mousedown", "1")  # zoom
+    program.x.xdotool("mousemove", "--window", program.window, "260", "200")
+    program.x.xdotool("mouseup", "1", "keyup", "ctrl")
+    zoomed = settled(program, "the zoom", lambda r: r["camera_translation"][2] < -3.5)
+    assert zoomed["camera_translation"][2] == pytest.approx(-3.0 - 40 / 100.0 * 0.5 * 3.0)
+    screen = assert_shows(program, zoomed)
+    program.key("m", "m")  # move mode: the left button drags the collider in the view plane
+    program.drag("1", (300, 200), (380, 200))
+    moved = program.wait_for(lambda r: r["collider"] != zoomed["collider"], "the collider")
+    moved = program.frames_later(3)
+    assert moved["camera_translation"] == zoomed["camera_translation"]  # the view stayed
+    assert moved["camera_rotation"] == zoomed["camera_rotation"]
+    shift = np.subtract(moved["collider"], zoomed["collider"])
+    assert np.linalg.norm(shift) == pytest.approx(80 * 0.003, rel=1e-4)
+    after = assert_shows(program, moved)
+    assert compare(after, screen).different_fraction > 0.002
+
+
+def test_the_slider_panel_hides_the_scene_behind_it(program):
+    from particles.app import sample_sliders
+    program.key("space", " ")
+    program.key("h", "h")
+    panel = sample_sliders(0.5)
+    x, y = panel.place()
+    height, width = panel.image().shape[:2]
+    first = program.screen()
+    program.drag("1", (400, 300), (520, 380))  # the box's lines move behind the panel
+    settled(program, "the rotation", lambda r: r["camera_rotation"][1] > 23.0)
+    second = program.screen()
+    outside = np.any(first[300:, 360:] != second[300:, 360:], axis=2).sum()
+    assert outside > 200  # the scene turned
+    inside = (slice(y, y + height), slice(x, x + width))
+    assert np.array_equal(first[inside], second[inside])
+    difference = compare(second[inside], panel.image()[:, :, :3])
+    assert difference.within_tolerance, str(difference)  # the panel's own picture
+
+
+def test_the_box_drawn_is_the_sph_scenes_tank(xserver, tmp_path):
+    running = RunningProgram(xserver, tmp_path, scene=("dambreak",))
+    try:
+        running.key("space", " ")
+        report = running.key("r", "r")
+        screen = assert_shows(running, report, scene=("dambreak",))
+        # white lines only on the tank, none of the unit cube around it (the legend aside)
+        white = np.all(screen == 255, axis=2)
+        white[-70:, :250] = False
+        rows, cols = np.nonzero(white)
+        from particles.render.looks import ViewFit
+        from particles.scene import load_scene
+        box = ViewFit(load_scene("dambreak").create_model("numpy")).box
+        f = 1.0 / np.tan(np.radians(30.0))
+        to_col = lambda v: (f / (WINDOW[0] / WINDOW[1]) * v / 3.0 + 1) / 2 * WINDOW[0]  # noqa
+        to_row = lambda v: (1 - f * v / 3.0) / 2 * WINDOW[1]  # noqa: E731
+        assert rows.size > 500
+        assert cols.min() >= to_col(box[0][0]) - 2 and cols.max() <= to_col(box[1][0]) + 2
+        assert rows.min() >= to_row(box[1][1]) - 2 and rows.max() <= to_row(box[0][1]) + 2
+    finally:
+        running.stop()
+
+
+def test_the_sph_panel_drives_the_running_scene(xserver, tmp_path):
+    from particles.app import color_sliders, model_sliders
+    from particles.models.sph import SPHSystem
+    from particles.scene import load_scene
+    scene = load_scene("dambreak")
+    running = RunningProgram(xserver, tmp_path, scene=("dambreak",))
+    try:
+        running.key("space", " ")
+        report = running.key("h", "h")
+        values = report["slider_values"]
+        names = ["CFL number", "fixed dt", "viscosity alpha", "delta-SPH", "gravity",
+                 "sound-speed coef", "colour min", "colour max"]
+        assert list(values) == names
+        assert [values[n] for n in names[:6]] == pytest.approx([0.2, 0.0, 0.1, 0.1, 9.8,
+                                                                10 * 2 ** 0.5])
+        # the panel on screen is the panel's own picture (the colour sliders show the
+        # automatic scale's ends)
+        model = SPHSystem(scene.sph, backend="numpy")
+        panel = model_sliders(model)
+        panel.sliders += color_sliders(model, "speed")
+        for slider in panel.sliders:
+            slider.set(values[slider.name])
+
+        def shows(panel):
+            x, y = panel.place()
+            image = panel.image()[:, :, :3]
+            height, width = image.shape[:2]
+            difference = compare(running.screen()[y:y + height, x:x + width], image)
+            assert difference.within_tolerance, str(difference)
+        shows(panel)
+        # a click on the gravity bar (row 4) at three quarters: the paused model changes
+        running.x.xdotool("mousemove", "--window", running.window, "160", str(10 + 4 * 30 + 20),
+                          "click", "1")
+        low, high = panel["gravity"].minimum, panel["gravity"].maximum
+        gravity = low + 0.75 * (high - low)
+        report = running.wait_for(lambda r: r["model_parameters"]["gravity"] != 9.8, "gravity")
+        assert report["model_parameters"]["gravity"] == pytest.approx(gravity)
+        assert report["slider_values"]["gravity"] == pytest.approx(gravity)
+        # keys: up to "fixed dt", End: above the stable limit, clamped with a message
+        running.x.xdotool("key", "Up", "Up", "Up", "End")
+        report = running.wait_for(lambda r: r["slider_message"], "the message")
+        limit = scene.sph.replace(gravity=gravity).stable_dt()
+        assert "above the stable limit" in report["slider_message"]
+        assert report["model_parameters"]["fixed dt"] == pytest.approx(limit)
+        assert report["slider_values"]["fixed dt"] == pytest.approx(limit)
+        report = running.frames_later(3)
+        panel["gravity"].set(gravity)
+        panel["fixed dt"].set(limit)
+        panel.selected = 1
+        panel.set_message(report["slider_message"])
+        shows(panel)
+        assert "stable limit" in running.log_path.read_text()
+        # the colour scale: colour max lowered fixes it, and the legend follows
+        running.x.xdotool("key", *["Down"] * 6, "Left")
+        running.wait_for(lambda r: r["color_range"] is not None, "a fixed scale")
+        report = running.frames_later(2)
+        assert report["legend"][2] == pytest.approx(report["color_range"][1])
+        assert report["slider_message"] == ""
+        # running again: the steps take the fixed dt
+        steps = running.key("space", " ")["steps"]
+        assert running.frames_later(3)["steps"] > steps
+    finally:
+        running.stop()

@@ -248,3 +248,63 @@ def test_field_colours_run_from_blue_to_red_and_ranges_are_never_empty():
     lo, hi = value_range(np.full(5, 1000.0))
     assert lo < 1000.0 < hi
     assert value_range(np.array([np.nan])) == (0.0, 1.0)
+
+
+def test_an_sph_scene_gets_its_own_panel_in_its_units():
+    from particles.app import color_sliders, model_sliders
+    from particles.scene import load_scene
+    model = load_scene("dambreak").create_model("numpy")
+    panel = model_sliders(model)
+    texts = [s.text() for s in panel.sliders]
+    assert texts == ["CFL number: 0.2", "fixed dt: 0 s", "viscosity alpha: 0.1",
+                     "delta-SPH: 0.1", "gravity: 9.8 m/s^2", "sound-speed coef: 14.14"]
+    assert panel["gravity"].value == 9.8  # not clamped to the DEM slider's 0.001
+    low, high = color_sliders(model, "density")
+    assert (low.name, high.name, low.unit) == ("colour min", "colour max", "kg/m^3")
+    assert low.minimum < 1000.0 < low.maximum
+    assert color_sliders(ParticleSystem(8, 4, backend="numpy"), "speed") == []  # DEM: none
+    assert [s.text() for s in sample_sliders(0.5).sliders][:3] == [
+        "time step: 0.5000", "damping: 1.0000", "gravity: 0.0003"]  # the sample's %.4f
+
+
+def test_the_slider_panel_is_an_opaque_box_with_its_message_under_the_rows():
+    from particles.render.overlay import (
+        PANEL_BACKGROUND,
+        PANEL_PADDING,
+        SLIDER_ORIGIN,
+        SLIDER_ROW_HEIGHT,
+    )
+    panel = sample_sliders(0.5)
+    image = panel.image()
+    assert (image[:, :, 3] == 255).all()  # nothing of the scene shows through
+    assert tuple(image[1, -2]) == PANEL_BACKGROUND
+    assert panel.place() == (SLIDER_ORIGIN[0] - PANEL_PADDING, SLIDER_ORIGIN[1] - PANEL_PADDING)
+    height = image.shape[0]
+    version = panel.version
+    panel.set_message("fixed dt 0.01 s is above the stable limit 0.001 s: clamped to 0.001 s "
+                      "and this sentence is long enough to wrap")
+    assert panel.version == version + 1 and len(panel.message_lines()) >= 2
+    taller = panel.image()
+    assert taller.shape[0] > height
+    rows = taller[2 * PANEL_PADDING + 8 * SLIDER_ROW_HEIGHT - PANEL_PADDING:]
+    assert np.any(np.all(rows[:, :, :3] == (255, 160, 60), axis=2))  # the message's colour
+
+
+def test_the_box_drawn_is_the_scenes_domain_or_tank():
+    from particles.render.looks import ViewFit
+    from particles.render.renderer import wire_box_lines, wire_cube_lines
+    from particles.scene import load_scene
+    dem = ViewFit(load_scene("default").create_model("numpy"))
+    assert dem.box == ((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0))  # the sample's cube
+    np.testing.assert_array_equal(wire_box_lines(*dem.box), wire_cube_lines(2.0))
+    model = load_scene("dambreak").create_model("numpy")
+    lo, hi = model.box()
+    np.testing.assert_allclose(lo, 0.0)
+    np.testing.assert_allclose(hi, (0.584, 0.365, 0.0), atol=1e-9)  # the tank's inside
+    walls = model.positions()[model.particles.ptype == 1, :3]
+    inside = np.all((walls[:, :2] > lo[:2]) & (walls[:, :2] < hi[:2]), axis=1)
+    assert not inside.any()  # every wall particle lies outside the box
+    view = ViewFit(model).box
+    assert max(abs(c) for corner in view for c in corner) < 1.0  # inside the view
+    slab = load_scene("dambreak-slab").create_model("numpy")
+    assert slab.box()[1][2] == pytest.approx(slab.scene.period_z)

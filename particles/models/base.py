@@ -12,7 +12,7 @@ A model stands on one NeighbourGrid (``grid``) and a backend, and gives:
 - ``params`` (SimParams), ``parameters()``: the settings a user may change while it runs
   (``parameter_format``, ``parameter_units``: how they are shown); ``field_range(name)``: the
   span a colour scale of a field may be fixed in;
-- for the views: ``positions()``, ``extent()``, ``particle_radius``, ``color_fields``,
+- for the views: ``positions()``, ``extent()``, ``box()``, ``particle_radius``, ``color_fields``,
   ``field_units``, ``field_values(name)``, ``supports_interop``, the collider (``None``
   where there is none), ``reset(config)``, ``add_sphere(...)``, ``dump_grid()``,
   ``dump_particles()``.
@@ -160,6 +160,11 @@ class Model(OnBackend):
         changed it or another setting (a step clamped to its stable limit): the caller then
         reads parameters() again. It raises ValueError for a value it refuses."""
         return {}
+
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) world corners of the box the views draw: the model's domain (its
+        extent, unless a model knows better: an SPH tank)."""
+        return self.extent()
 
     def field_range(self, name: str) -> tuple[float, float] | None:
         """The span a colour scale of field ``name`` may be fixed in (the desktop program's

@@ -124,13 +124,19 @@ def field_unit(model, name: str) -> str:
 
 class ViewFit:
     """World coordinates into the sample's view box [-1, 1]^3: the model's extent fitted
-    and centred (the identity for DEM, whose world is that box)."""
+    and centred (the identity for DEM, whose world is that box). ``box``: the model's
+    box (its domain or tank, drawn as the wire box) in view coordinates."""
 
     def __init__(self, model):
         lo, hi = (np.asarray(v, dtype=np.float64) for v in model.extent())
         self.centre = 0.5 * (lo + hi)
         self.scale = 2.0 / max(float((hi - lo).max()), 1e-12)
         self.identity = bool(np.all(self.centre == 0.0) and self.scale == 1.0)
+        self.box = tuple(tuple(float(c) for c in self.point(corner)) for corner in model.box())
+
+    def point(self, xyz) -> np.ndarray:
+        """One world point (3,) in view coordinates."""
+        return (np.asarray(xyz, dtype=np.float64)[:3] - self.centre) * self.scale
 
     def apply(self, positions: np.ndarray) -> np.ndarray:
         """(N, 4) float32 positions in view coordinates."""

@@ -2,9 +2,10 @@
 
 The panels are small models (which slider is selected, what a click hits)
 drawn into RGBA images with Pillow and shown as textured quads in window
-pixels. As in the sample, the sliders are drawn with an inverting blend so
-they read on any background; the menu panel is an opaque box, because glfw
-has no pop-up menu to stand in for GLUT's.
+pixels, each on an opaque box so that nothing of the scene (the wire box,
+particles) shows through the text: the sample drew its sliders with an
+inverting blend straight over the scene, where lines crossing them cut the
+letters. The menu panel stands in for GLUT's pop-up menu, which glfw lacks.
 """
 from __future__ import annotations
 
@@ -19,6 +20,12 @@ SLIDER_ROW_HEIGHT = 30
 SLIDER_BAR_WIDTH = 200
 SLIDER_BAR_HEIGHT = 8
 SLIDER_BAR_OFFSET = 16          # from the top of a row to the top of its bar
+SLIDER_TEXT_WIDTH = 140         # beyond the bar: the longest value text
+PANEL_PADDING = 5               # the panel's box around its rows
+PANEL_BACKGROUND = (30, 30, 40, 255)
+MESSAGE_COLOR = (255, 160, 60, 255)
+MESSAGE_ROW_HEIGHT = 16
+MESSAGE_WIDTH = SLIDER_BAR_WIDTH + SLIDER_TEXT_WIDTH  # pixels: the message wrapped to it
 MENU_ROW_HEIGHT = 18
 MENU_PADDING = 6
 
@@ -46,6 +53,8 @@ class Slider:
     maximum: float
     step: float
     integer: bool = False
+    fmt: str = ".4f"   # the value as text (the sample's %.4f; SPH's small steps need .4g)
+    unit: str = ""
     default: float = field(init=False)
 
     def __post_init__(self):
@@ -74,8 +83,9 @@ class Slider:
         self.set(self.minimum + min(max(fraction, 0.0), 1.0) * (self.maximum - self.minimum))
 
     def text(self) -> str:
-        return f"{self.name}: {int(self.value)}" if self.integer else \
-            f"{self.name}: {self.value:.4f}"
+        if self.integer:
+            return f"{self.name}: {int(self.value)}"
+        return f"{self.name}: {self.value:{self.fmt}}" + (f" {self.unit}" if self.unit else "")
 
 
 class SliderPanel:
@@ -85,6 +95,7 @@ class SliderPanel:
         self.sliders = list(sliders)
         self.selected = 0
         self.dragging: int | None = None
+        self.message = ""  # a line under the sliders: a value refused or clamped
         self.version = 0  # bumped on every change, so the image is redrawn only then
 
     def __getitem__(self, name: str) -> Slider:
@@ -96,6 +107,29 @@ class SliderPanel:
     def set_value(self, name: str, value: float) -> None:
         self[name].set(value)
         self.version += 1
+
+    def replace(self, slider: Slider) -> None:
+        """Put ``slider`` in the place of the one of its name (a colour scale's new field)."""
+        at = [s.name for s in self.sliders].index(slider.name)
+        self.sliders[at] = slider
+        self.version += 1
+
+    def set_message(self, text: str) -> None:
+        if text != self.message:
+            self.message = text
+            self.version += 1
+
+    def message_lines(self) -> list[str]:
+        """The message wrapped at words to the width of the rows."""
+        from PIL import Image, ImageDraw
+        measure = ImageDraw.Draw(Image.new("RGBA", (1, 1))).textlength
+        lines: list[str] = []
+        for word in self.message.split():
+            if lines and measure(f"{lines[-1]} {word}", font=_font()) <= MESSAGE_WIDTH:
+                lines[-1] += f" {word}"
+            else:
+                lines.append(word)
+        return lines
 
     def special(self, key: str) -> None:
         """'up', 'down', 'left', 'right', 'home' (back to the start value), 'end' (maximum)."""
@@ -143,25 +177,38 @@ class SliderPanel:
         self.dragging = None
 
     def size(self) -> tuple[int, int]:
-        return SLIDER_BAR_WIDTH + 140, SLIDER_ROW_HEIGHT * len(self.sliders)
+        """The panel's box: the rows (and message lines) with PANEL_PADDING around them."""
+        rows = SLIDER_ROW_HEIGHT * len(self.sliders) + \
+            MESSAGE_ROW_HEIGHT * len(self.message_lines())
+        return SLIDER_BAR_WIDTH + SLIDER_TEXT_WIDTH + 2 * PANEL_PADDING, rows + 2 * PANEL_PADDING
+
+    def place(self) -> tuple[int, int]:
+        """Top-left corner of the box, so that the rows start at SLIDER_ORIGIN."""
+        return SLIDER_ORIGIN[0] - PANEL_PADDING, SLIDER_ORIGIN[1] - PANEL_PADDING
 
     def image(self) -> np.ndarray:
-        """RGBA uint8: text and bars opaque, everything else transparent."""
+        """RGBA uint8, opaque: the text and bars of each slider, the message under them."""
         from PIL import Image, ImageDraw
         width, height = self.size()
-        image = Image.new("RGBA", (width, height), (0, 0, 0, 0))
+        image = Image.new("RGBA", (width, height), PANEL_BACKGROUND)
         draw = ImageDraw.Draw(image)
         font = _font()
+        x0 = y0 = PANEL_PADDING
         for row, slider in enumerate(self.sliders):
-            top = row * SLIDER_ROW_HEIGHT
+            top = y0 + row * SLIDER_ROW_HEIGHT
             color = (255, 255, 0, 255) if row == self.selected else (255, 255, 255, 255)
-            draw.text((0, top), slider.text(), fill=color, font=font)
+            draw.text((x0, top), slider.text(), fill=color, font=font)
             bar_top = top + SLIDER_BAR_OFFSET
-            draw.rectangle((0, bar_top, SLIDER_BAR_WIDTH - 1, bar_top + SLIDER_BAR_HEIGHT),
-                           outline=color)
+            draw.rectangle((x0, bar_top, x0 + SLIDER_BAR_WIDTH - 1,
+                            bar_top + SLIDER_BAR_HEIGHT), outline=color)
             filled = int(round(slider.fraction * (SLIDER_BAR_WIDTH - 1)))
             if filled > 0:
-                draw.rectangle((0, bar_top, filled, bar_top + SLIDER_BAR_HEIGHT), fill=color)
+                draw.rectangle((x0, bar_top, x0 + filled, bar_top + SLIDER_BAR_HEIGHT),
+                               fill=color)
+        top = y0 + SLIDER_ROW_HEIGHT * len(self.sliders)
+        for line in self.message_lines():
+            draw.text((x0, top), line, fill=MESSAGE_COLOR, font=font)
+            top += MESSAGE_ROW_HEIGHT
         return np.asarray(image)
 
 
@@ -311,17 +358,14 @@ class OverlayRenderer:
             self._textures[name] = (texture, version, width, height)
         return texture, width, height
 
-    def draw(self, name: str, version, make_image, x: int, y: int, viewport: tuple[int, int],
-             invert: bool = False) -> None:
+    def draw(self, name: str, version, make_image, x: int, y: int,
+             viewport: tuple[int, int]) -> None:
         """Draw the image ``make_image()`` (rebuilt when ``version`` changes) at (x, y)."""
         GL = self._gl
         texture, width, height = self._texture(name, version, make_image)
         quad = np.array([(x, y, 0, 0), (x + width, y, 1, 0),
                          (x, y + height, 0, 1), (x + width, y + height, 1, 1)], dtype=np.float32)
         GL.glDisable(GL.GL_DEPTH_TEST)
-        if invert:  # the sample's glBlendFunc(GL_ONE_MINUS_DST_COLOR, GL_ZERO)
-            GL.glEnable(GL.GL_BLEND)
-            GL.glBlendFunc(GL.GL_ONE_MINUS_DST_COLOR, GL.GL_ZERO)
         GL.glUseProgram(self._program)
         GL.glUniform2f(GL.glGetUniformLocation(self._program, "viewport"), *viewport)
         GL.glUniform1i(GL.glGetUniformLocation(self._program, "panel"), 0)
@@ -335,5 +379,4 @@ class OverlayRenderer:
         GL.glBindVertexArray(0)
         GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
         GL.glUseProgram(0)
-        GL.glDisable(GL.GL_BLEND)
         GL.glEnable(GL.GL_DEPTH_TEST)

@@ -3,9 +3,10 @@
 ``ParticleRenderer`` owns the two vertex buffers the sample's ParticleSystem
 creates, positions and colours (float4 each), and draws them as one-pixel
 points or as point sprites shaded like spheres. ``SceneRenderer`` draws a whole
-frame: clear, the white wire cube of side 2, the red collider sphere, then
-the particles. The position buffer is what the CUDA interop shares
-(``position_vbo``); the NumPy backend fills it with ``upload_positions``.
+frame: clear, the white wire cube of side 2 (or the scene's own box: an SPH
+tank), the red collider sphere, then the particles. The position buffer is what
+the CUDA interop shares (``position_vbo``); the NumPy backend fills it with
+``upload_positions``.
 
 Import this module only after choosing a platform (``context``): it imports
 OpenGL.GL.
@@ -30,8 +31,14 @@ SPHERE_SLICES, SPHERE_STACKS = 20, 10  # glutSolidSphere(r, 20, 10)
 def wire_cube_lines(side: float = 2.0) -> np.ndarray:
     """glutWireCube(side): the 12 edges as 24 line vertices, (24, 3) float32."""
     h = side / 2.0
-    corners = np.array([(x, y, z) for x in (-h, h) for y in (-h, h) for z in (-h, h)],
-                       dtype=np.float32)
+    return wire_box_lines((-h, -h, -h), (h, h, h))
+
+
+def wire_box_lines(lo, hi) -> np.ndarray:
+    """The 12 edges of the box [lo, hi] as 24 line vertices, (24, 3) float32 (a flat box,
+    lo = hi on one axis, draws its rectangle twice)."""
+    corners = np.array([(x, y, z) for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])], dtype=np.float32)
     edges = [(a, b) for a in range(8) for b in range(a + 1, 8)
              if bin(a ^ b).count("1") == 1]  # corners that differ in one coordinate
     return corners[np.array(edges).reshape(-1)]
@@ -191,13 +198,18 @@ class _Mesh:
 
 
 class SceneRenderer:
-    """One frame as the sample's display(): clear, wire cube, collider, particles."""
+    """One frame as the sample's display(): clear, wire cube, collider, particles.
 
-    def __init__(self, num_particles: int, particle_radius: float, look: str = "sample"):
+    ``box``: (lo, hi) corners of the wire box in view coordinates (``ViewFit.box``: the
+    scene's domain or tank); None is the sample's cube of side 2."""
+
+    def __init__(self, num_particles: int, particle_radius: float, look: str = "sample",
+                 box=None):
         self.look = get_look(look)
         self.particles = ParticleRenderer(num_particles, particle_radius, self.look)
         self._flat = shaders.compile_program(shaders.FLAT_VERTEX, shaders.FLAT_FRAGMENT, "flat")
-        self._cube = _Mesh(wire_cube_lines(2.0), GL.GL_LINES)
+        self._cube = _Mesh(wire_cube_lines(2.0) if box is None else wire_box_lines(*box),
+                           GL.GL_LINES)
         self._sphere = _Mesh(solid_sphere_triangles(), GL.GL_TRIANGLES)
         self.width, self.height = 640, 480
 

@@ -94,8 +94,8 @@ void main()
 }
 """
 
-# Panels drawn in window pixels from a texture; transparent texels are not drawn,
-# so the sample's inverting blend touches only the text and the bars.
+# Panels drawn in window pixels from a texture (opaque boxes; a texel of alpha < 0.5 would
+# let the scene show through, and is not drawn).
 OVERLAY_VERTEX = """
 #version 330
 layout(location = 0) in vec2 pixel;      // window pixels, origin top left

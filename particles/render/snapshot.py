@@ -62,7 +62,8 @@ def take_snapshot(scene, steps: int = 0, size: tuple[int, int] = (640, 480),
         from .camera import Camera
         from .interop import PositionLink
         from .renderer import SceneRenderer
-        renderer = SceneRenderer(system.num_particles, fit.length(system.particle_radius), look)
+        renderer = SceneRenderer(system.num_particles, fit.length(system.particle_radius), look,
+                                 box=fit.box)
         renderer.set_window_size(width, height)
         link = PositionLink(system, renderer.particles, interop, fit)
         try:

@@ -512,6 +512,23 @@ class SPHSystem(Model):
         centre, half = 0.5 * (lo + hi), 0.5 * float((hi - lo).max()) / 0.9
         return centre - half, centre + half
 
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The box the views draw: the tank's inside (its walls' inner faces; a slab's z the
+        period), or without a tank the fluid block's cells; flat in z for a 2D scene."""
+        s, info = self.scene, self.particles.info
+        if s.wall_layers > 0 and s.tank_size[0] > 0:  # the lattice's tank, as build_particles
+            lo = np.zeros(3)
+            hi = np.array([round(s.tank_size[k] / s.dx) * s.dx for k in range(3)])
+            if s.periodic_z:
+                hi[2] = s.period_z
+        else:
+            lo = np.asarray(info["origin"], dtype=np.float64)
+            counts = list(info["counts"]) + [0] * (3 - len(info["counts"]))
+            hi = lo + np.asarray(counts, dtype=np.float64) * s.dx
+        if s.dim == 2:
+            lo[2] = hi[2] = 0.0
+        return lo, hi
+
     @property
     def particle_radius(self) -> float:
         return 0.5 * self.scene.dx
