@@ -334,7 +334,11 @@ def expected_frame(scene_args, drawn, collider, size=WINDOW) -> np.ndarray:
                        else "default")
     model = scene.create_model("numpy")
     fit = ViewFit(model)
-    with OffscreenContext(*size) as context:
+    try:
+        context = OffscreenContext(*size)
+    except Exception as exc:  # noqa: BLE001 - any missing GL library: nothing to compare with
+        pytest.skip(f"needs off-screen drawing to compare the window with: {exc}")
+    with context:
         from particles.render.renderer import SceneRenderer
         renderer = SceneRenderer(1, 0.01, box=fit.box)
         try:

@@ -6,9 +6,11 @@
 - ``camera``: the sample's viewer (translate, then rotate; 10 % inertia).
 - ``shaders``: GLSL sources, the sample's sphere shading among them.
 - ``renderer``: ``ParticleRenderer`` (points or shaded point-sprite spheres)
-  and ``SceneRenderer`` (clear colour, wire cube, collider, particles).
+  and ``SceneRenderer`` (clear colour, wire cube or the scene's box, collider,
+  particles).
 - ``interop``: the position buffer shared between OpenGL and CUDA.
-- ``overlay``: the slider panel and the menu panel (text drawn with Pillow).
+- ``overlay``: the slider panel, the menu panel and the colour legend (text drawn
+  with Pillow, each an opaque box over the scene).
 - ``snapshot``: one frame off screen, written as PNG.
 
 This package's ``__init__`` imports none of them, so that importing
