@@ -11,7 +11,8 @@ auto until moved). Mouse in view mode: left rotates, middle (or shift) pans,
 left+middle (or ctrl) zooms; in move mode the left button moves the collider
 in the view plane and the middle button along the view axis. The right button
 shows the menu panel. After 2000 frames without input the demo mode turns the
-view and drops spheres.
+view and drops spheres. A run that goes wrong (an SPH state out of range)
+pauses, its reason under the sliders, instead of closing the window.
 
 Each frame: events, demo, ``update(timestep)`` unless paused, all inside the
 position buffer's mapping (interop) or followed by an upload (copy); then the
@@ -28,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from . import rng
+from .models.base import ModelDivergence
 from .render.camera import Camera, eye_to_world_point, eye_to_world_vector
 from .render.context import WindowContext
 from .render.looks import (
@@ -235,8 +237,7 @@ class ParticlesApp:
             self.paused = not self.paused
         elif key == "\r":
             self.apply_parameters()
-            s.step()
-            self.steps += 1
+            self.step_model()
         elif key in ("\x1b", "q"):
             self.request_quit()
         elif key == "v":
@@ -467,6 +468,18 @@ class ParticlesApp:
             self._applied[slider.name] = slider.value
         return True
 
+    def step_model(self) -> None:
+        """One step; a run that went wrong (settings pushed too far) pauses with the reason
+        under the sliders rather than closing the window."""
+        try:
+            self.system.step()
+        except ModelDivergence as exc:
+            self.paused = self.display_sliders = True
+            message = f"{exc}: paused (change the settings, 1 resets the scene)"
+            print(message, file=self.out)
+            self.sliders.set_message(message)
+        self.steps += 1
+
     # -- one frame ---------------------------------------------------------------
     def step_frame(self) -> None:
         import glfw
@@ -475,8 +488,7 @@ class ParticlesApp:
             self.idle()
             self.apply_parameters()  # every frame, as the sample's display(): paused too
             if not self.paused:
-                self.system.step()
-                self.steps += 1
+                self.step_model()
             if self.report_path is not None:
                 self.write_report()
         self.update_colors()

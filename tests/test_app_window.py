@@ -512,3 +512,21 @@ def test_the_sph_panel_drives_the_running_scene(xserver, tmp_path):
         assert running.frames_later(3)["steps"] > steps
     finally:
         running.stop()
+
+
+def test_a_run_that_goes_wrong_pauses_with_its_reason(xserver, tmp_path):
+    from particles.scene import builtin_text
+    # a sound speed of 1 m/s: the column's hydrostatic densities start above 1.5 rho_0
+    text = builtin_text("dambreak").replace('sound_speed = "auto"', "sound_speed = 1.0")
+    path = tmp_path / "too-soft.toml"
+    path.write_text(text)
+    running = RunningProgram(xserver, tmp_path, scene=(str(path),))
+    try:
+        report = running.wait_for(lambda r: r["paused"], "the pause")
+        assert "SPH run diverged at step" in report["slider_message"]
+        assert report["sliders_visible"]
+        steps = report["steps"]
+        assert running.frames_later(5)["steps"] == steps  # the window stays, paused
+        assert "diverged" in running.log_path.read_text()
+    finally:
+        running.stop()

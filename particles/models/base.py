@@ -29,6 +29,11 @@ from ..backends import OnBackend
 from ..checks import require_int
 
 
+class ModelDivergence(RuntimeError):
+    """A run stopped because the state left the allowed range; the message names the step,
+    the particle and the value (SPH's SPHDivergence)."""
+
+
 class ModelStateError(ValueError):
     """A saved state that does not fit this model (a key missing, a shape or dtype off)."""
 

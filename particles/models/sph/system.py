@@ -23,7 +23,7 @@ from ...backends.sph_clock import (
 )
 from ...grid import NeighbourGrid
 from ...params import SimParams, params_bytes, params_from_bytes
-from ..base import Model, ModelStateError, require_state
+from ..base import Model, ModelDivergence, ModelStateError, require_state
 from .flags import check_flags, model_flags
 from .scene import FLUID, OPT_IN_FLAGS, SPHScene, check_scene, state_dtype
 from .setup import build_particles, grid_for, sim_params
@@ -51,7 +51,7 @@ def sph_bytes_per_particle(real_bytes: int = 4) -> int:
 SPH_BYTES_PER_PARTICLE = sph_bytes_per_particle(4)  # float32 and mixed
 
 
-class SPHDivergence(RuntimeError):
+class SPHDivergence(ModelDivergence):
     """A run stopped because a particle's state left the allowed range."""
 
     def __init__(self, step: int, index: int, quantity: str, value, message: str):
