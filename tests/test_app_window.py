@@ -15,12 +15,13 @@ import time
 
 import numpy as np
 import pytest
+from helpers.gl import window_missing
+from helpers.xvfb import Xvfb, stop_process, tools_missing
 
-pytest.importorskip("glfw")
-pytest.importorskip("OpenGL")
+if window_missing():  # one line: the library or package and what brings it
+    pytest.skip(window_missing(), allow_module_level=True)
 
 from helpers.imagediff import compare  # noqa: E402
-from helpers.xvfb import Xvfb, stop_process, tools_missing  # noqa: E402
 
 if tools_missing():
     pytest.skip(f"needs {' and '.join(tools_missing())} (apt-get install xvfb xdotool)",
@@ -175,6 +176,16 @@ def test_an_sph_scene_cycles_speed_density_pressure(xserver, tmp_path):
         assert fields == ["density", "pressure", "speed"]
         report = running.key("c", "c")
         assert report["legend"][0] == "density" and 990 < report["legend"][1] < 1010
+    finally:
+        running.stop()
+
+
+def test_color_option_starts_with_that_field_and_its_legend(xserver, tmp_path):
+    running = RunningProgram(xserver, tmp_path, extra=("--color", "speed"))
+    try:
+        report = running.frames_later()
+        assert report["color_field"] == "speed" and report["legend"][0] == "speed"
+        assert running.key("c", "c")["color_field"] == "index"  # c goes on from there
     finally:
         running.stop()
 
