@@ -71,8 +71,9 @@ extern "C" __global__ void eosD(real *press, const real *rho, uint numParticles)
 // Adami, Hu & Adams (2012) pressure of the wall particles:
 // p_w = (sum_f p_f W_wf + g . sum_f rho_f (r_w - r_f) W_wf) / sum_f W_wf (walls at
 // rest), clamped at 0 (no suction); rho_w from the inverse EOS. With sphWallNoSlip
-// the wall's velocity for the viscous term is -sum_f v_f W_wf / sum_f W_wf (Adami's
-// no-slip mirror), else 0. In place on the sorted arrays, for wall particles only
+// the wall's velocity for the viscous term is 2 v_w - sum_f v_f W_wf / sum_f W_wf (Adami's
+// no-slip mirror; v_w the wall's own tangential velocity with PARTICLES_SPH_MOVING_WALLS,
+// else 0), else 0. In place on the sorted arrays, for wall particles only
 // (walls read only fluid entries).
 extern "C" __global__ void wallPressureD(real *sortedPress, real *sortedRho,
                                          real4 *sortedVel, const real4 *sortedPos,
@@ -99,10 +100,19 @@ extern "C" __global__ void wallPressureD(real *sortedPress, real *sortedRho,
     });
     real p = 0.0f;
     real3 v = make_real3(0.0f);
+#if PARTICLES_SPH_MOVING_WALLS
+    // the wall's own (prescribed, tangential) velocity: its vel, which the integrators
+    // never change; read before this kernel overwrites the sorted copy
+    const real3 vWall = make_real3(sortedVel[index]);
+#endif
     if (s.w > 0.0f) {
         p = sphFmax((real)((s.p + s.g) / s.w), (real)0.0f);
-        if (cudaParams.sphWallNoSlip)
+        if (cudaParams.sphWallNoSlip) {
             v = make_real3((real)(s.v.x / -s.w), (real)(s.v.y / -s.w), (real)(s.v.z / -s.w));
+#if PARTICLES_SPH_MOVING_WALLS
+            v = vWall * 2.0f + v;  // mirrored about the wall's velocity: 2 v_w - v~ (Adami)
+#endif
+        }
     }
     sortedPress[index] = p;
     sortedRho[index] = sphDensityOf(p);
@@ -158,5 +168,37 @@ extern "C" __global__ void collideSPHD(real4 *acc, real *drho, const real4 *sort
     acc[originalIndex] = make_real4((real)a.x + g.x, (real)a.y + g.y, (real)a.z + g.z, viscDt);
     drho[originalIndex] = (real)d;
 }
+
+#if PARTICLES_SPH_SHIFTING
+// sphShiftGradD: the gradient of the particle concentration, grad C_i = sum_j V_j grad_i W_ij
+// (V_j = m_j / rho_j, every neighbour but the particle itself, walls included), summed pair by
+// pair in sph_acc, to the unsorted slot (w = 0); walls get zeros. Particle shifting (Lind et
+// al. 2012) moves particles down this gradient (sphShiftD).
+extern "C" __global__ void sphShiftGradD(real4 *gradC, const real4 *sortedPos,
+                                         const real *sortedMass, const real *sortedRho,
+                                         const uint *sortedType, const uint *gridParticleIndex,
+                                         const uint *cellStart, const uint *cellEnd,
+                                         uint numParticles)
+{
+    uint index = blockIdx.x * blockDim.x + threadIdx.x;
+    if (index >= numParticles) return;
+    uint originalIndex = gridParticleIndex[index];
+    if (sortedType[index] != SPH_FLUID) {
+        gradC[originalIndex] = make_real4(0.0f, 0.0f, 0.0f, 0.0f);
+        return;
+    }
+    real3 pos = make_real3(sortedPos[index]);
+    int3 gridPos = calcGridPos(pos);
+    sphAcc3 g = {0.0f, 0.0f, 0.0f};
+    forEachNeighbour(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
+        if (j == index) return;
+        real3 rAB = sphRelPos(pos, make_real3(sortedPos[j]));
+        real r = sphSqrt(dot(rAB, rAB));
+        if (!(r < cudaParams.sphSupport)) return;  // as the reference's pairs
+        sphAdd(g, rAB * (sphF(r) * (sortedMass[j] / sortedRho[j])));
+    });
+    gradC[originalIndex] = make_real4((real)g.x, (real)g.y, (real)g.z, 0.0f);
+}
+#endif  // PARTICLES_SPH_SHIFTING
 
 #endif  // SPH_KERNELS_CUH
