@@ -70,7 +70,7 @@ def cmd_run(args) -> int:
     result = run_scene(scene, steps=args.steps, end_time=args.time, out=args.out,
                        every=args.every, backend=args.backend, restart=args.restart,
                        verbose=args.verbose, checkpoint_every=args.checkpoint_every,
-                       cuda_graph=args.graph)
+                       cuda_graph=args.graph, every_time=args.every_time)
     return result.status
 
 
@@ -117,6 +117,17 @@ def _non_negative_float(text: str) -> float:
     value = float(text)
     if not (math.isfinite(value) and value >= 0):
         raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    import math
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
     return value
 
 
@@ -280,8 +291,12 @@ def build_parser() -> argparse.ArgumentParser:
     length.add_argument("--time", type=_non_negative_float, metavar="T",
                         help="run until simulated time T (absolute)")
     run.add_argument("--out", metavar="DIR", help="output folder (default: out/<scene>)")
-    run.add_argument("--every", type=_positive_int, metavar="K",
-                     help="a frame and a diagnostics row every K steps (default: the scene's)")
+    frames = run.add_mutually_exclusive_group()
+    frames.add_argument("--every", type=_positive_int, metavar="K",
+                        help="a frame and a diagnostics row every K steps (default: the scene's)")
+    frames.add_argument("--every-time", type=_positive_float, metavar="T",
+                        help="a frame and a diagnostics row every T of simulated time (at the "
+                             "first step reaching each multiple of T)")
     run.add_argument("--checkpoint-every", type=_non_negative_int, metavar="C",
                      help="a checkpoint every C steps (default: the scene's; always one at "
                           "the end and on Ctrl-C)")

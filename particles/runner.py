@@ -3,9 +3,12 @@
 Outputs in the run's folder (``--out``, default ``out/<scene>``):
 
 - ``frame_00000.vtu`` ... and ``<scene>.pvd``: VTK XML frames (ParaView,
-  meshio) at step 0, every ``every`` steps and at the end; points carry
-  ``velocity``, ``density`` and ``pressure`` (zeros in a DEM scene, which
-  has neither) and, in SPH scenes, ``type`` (0 fluid, 1 wall);
+  pyvista) at the start, then every ``every`` steps or, with ``every_time``, at the
+  first step that reaches each multiple of that simulated time (DualSPHysics's
+  TimeOut), and at the end unless the last frame is less than half an interval
+  before it; points carry ``velocity`` and ``id``, DEM ``radius``, SPH ``density``,
+  ``pressure``, ``type``, ``mass`` and ``smoothing_length``; the field data the
+  time (``TimeValue``), the model, the scene, the units and the ``type`` labels;
 - ``diagnostics.csv``: one row per frame (step, time, dt, kinetic energy,
   largest speed, density min/mean/max, particles lost);
 - ``checkpoint_<step>.npz``: every ``checkpoint_every`` steps, at the end
@@ -167,10 +170,16 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
               out: str | Path | None = None, every: int | None = None, backend: str = "auto",
               restart: str | Path | None = None, verbose: bool = False,
               checkpoint_every: int | None = None, log: TextIO | None = None,
-              cuda_graph: bool = True) -> RunResult:
-    """Run ``scene`` to step ``steps`` or time ``end_time`` (absolute; defaults from the scene)."""
+              cuda_graph: bool = True, every_time: float | None = None) -> RunResult:
+    """Run ``scene`` to step ``steps`` or time ``end_time`` (absolute; defaults from the scene);
+    a frame every ``every`` steps or every ``every_time`` of simulated time."""
     if steps is not None and end_time is not None:
         raise ValueError("give --steps or --time, not both")
+    if every is not None and every_time is not None:
+        raise ValueError("give --every or --every-time, not both")
+    if every_time is not None and (isinstance(every_time, bool) or
+                                   not (math.isfinite(every_time) and every_time > 0)):
+        raise ValueError(f"--every-time must be a finite number > 0, got {every_time!r}")
     if steps is None and end_time is None:
         if scene.steps:
             steps = scene.steps
@@ -194,7 +203,7 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     if restart is not None:
         sim.load_checkpoint(restart)
     out.mkdir(parents=True, exist_ok=True)
-    frames = FrameWriter(out, scene.name)
+    frames = FrameWriter(out, scene.name, sim.frame_metadata())
     diag = DiagnosticsWriter(out / "diagnostics.csv",
                              resume_after_step=sim.steps if restart is not None else None)
     if restart is not None:
@@ -208,7 +217,8 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
         print(f"compiler options: {' '.join(sim.model_options)}", file=log)
         if restart is not None:
             print(f"restarted from {restart} at step {sim.steps}, t = {sim.time:.6g}", file=log)
-        print(f"output: {out} (every {every} steps"
+        print(f"output: {out} (every "
+              f"{f'{every_time:.6g} of time' if every_time is not None else f'{every} steps'}"
               f"{f', checkpoint every {checkpoint_every}' if checkpoint_every else ''})", file=log)
 
     def steps_to_go() -> int:
@@ -219,38 +229,64 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
         left = end_time - sim.time
         return 0 if left <= 1e-12 else sim.safe_steps(left)
 
+    # frames by time: frame k is due at the first step whose time reaches k * every_time
+    next_frame = [0]
+
+    def schedule_after(t: float) -> None:
+        next_frame[0] = int(math.floor(t / every_time * (1 + 1e-12) + 1e-9)) + 1
+
+    def frame_due() -> bool:
+        if every_time is None:
+            return sim.steps % every == 0
+        return sim.time >= next_frame[0] * every_time * (1 - 1e-12)
+
+    def steps_to_frame() -> int:
+        if every_time is None:
+            return every - sim.steps % every
+        return sim.safe_steps(max(next_frame[0] * every_time - sim.time, 0.0))
+
+    def far_enough(step: int, t: float) -> bool:
+        """The end is worth a frame of its own: at least half an interval after the last."""
+        if every_time is None:
+            return 2 * (sim.steps - step) >= every
+        return 2 * (sim.time - t) >= every_time
+
+    last_output = (sim.steps, sim.time)
+
     def write_output() -> None:
+        nonlocal last_output
         points, data = sim.fields()
         frames.write(sim.time, points, data)
         diag.write(sim.diagnostics(points, data))
+        last_output = (sim.steps, sim.time)
+        if every_time is not None:
+            schedule_after(sim.time)
 
-    last_output = None
     checkpoint = None
     progress = Progress(log, sim.num_particles, steps, end_time, sim.steps, sim.time)
     status = 0
     try:
         with _Stop() as stop:
+            if every_time is not None:
+                schedule_after(sim.time)
             if restart is None or len(frames.frames) == 0:
                 write_output()
-                last_output = sim.steps
-            else:
-                last_output = sim.steps  # the checkpoint's frame was written by the first run
+            # else: the checkpoint's frame, if any, was written by the first run
             while (todo := steps_to_go()) > 0:
                 # as far as the next frame, checkpoint or progress line, in one go
-                todo = min(todo, every - sim.steps % every, progress.steps_until_due(sim.steps))
+                todo = min(todo, steps_to_frame(), progress.steps_until_due(sim.steps))
                 if checkpoint_every:
                     todo = min(todo, checkpoint_every - sim.steps % checkpoint_every)
                 sim.advance(todo)
-                if sim.steps % every == 0:
+                if frame_due():
                     write_output()
-                    last_output = sim.steps
                 if checkpoint_every and sim.steps % checkpoint_every == 0:
                     checkpoint = sim.save_checkpoint(out / f"checkpoint_{sim.steps:08d}.npz")
                 progress.update(sim.steps, lambda: sim.time)
                 if stop.requested:
                     status = 130
                     break
-            if last_output != sim.steps:
+            if last_output[0] != sim.steps and (status == 130 or far_enough(*last_output)):
                 write_output()
             checkpoint = sim.save_checkpoint(out / f"checkpoint_{sim.steps:08d}.npz")
             progress.update(sim.steps, lambda: sim.time, force=True)

@@ -4,9 +4,10 @@
 model offers) and adds what a run needs around it, the same for every model:
 
 - ``advance(count)`` / ``step()``, ``steps``, ``time``, ``last_dt``;
-- ``fields()``: what a frame holds, points (N, 3) and the point arrays ``velocity``
-  (N, 3), ``density`` and ``pressure`` (N,) (zeros where a model has none, so that every
-  frame has the same arrays), in the state's dtype;
+- ``fields()``: what a frame holds, points (N, 3) and the point arrays the model has
+  (``velocity``, ``id``; DEM ``radius``; SPH ``density``, ``pressure``, ``type``, ``mass``,
+  ``smoothing_length``), in the state's dtype; ``frame_metadata()``: the frame's field
+  data (model, scene, units, labels);
 - ``diagnostics()``: one CSV row: time, dt, kinetic energy, largest speed, density
   min/mean/max, particles lost (outside the domain or not finite);
 - ``save_checkpoint`` / ``load_checkpoint``: an .npz with everything the state needs
@@ -91,6 +92,9 @@ class Simulation:
     # -- outputs ----------------------------------------------------------------------
     def fields(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         return self.model.fields()
+
+    def frame_metadata(self) -> dict:
+        return {**self.model.frame_metadata(), "scene": self.scene.name}
 
     def lost(self, points: np.ndarray) -> int:
         return self.model.lost(points)

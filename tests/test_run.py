@@ -1,28 +1,32 @@
-"""`particles run`: every built-in scene, frames read back with meshio, restart, Ctrl-C."""
+"""`particles run`: every built-in scene, frames read back, restart, Ctrl-C, frames by time."""
 import csv
 import os
 import signal
 import subprocess
 import sys
 import time
-import xml.etree.ElementTree as ET
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from particles.cli import main
+from particles.output import read_pvd, read_vtu
 from particles.runner import run_scene
 from particles.scene import builtin_names, load_scene
 
-meshio = pytest.importorskip("meshio")
 ROOT = Path(__file__).resolve().parents[1]
-FIELDS = ("velocity", "density", "pressure")
+FIELDS = {"dem": ("velocity", "radius", "id"),
+          "sph": ("velocity", "density", "pressure", "type", "mass", "smoothing_length", "id")}
 
 
 def read_series(out: Path, name: str):
-    sets = ET.parse(out / f"{name}.pvd").getroot().findall("./Collection/DataSet")
-    return [(float(s.get("timestep")), meshio.read(out / s.get("file"))) for s in sets]
+    """(time, frame) of each frame of the run's .pvd; a frame has .points, .point_data and
+    .field_data."""
+    return [(t, SimpleNamespace(**dict(zip(("points", "point_data", "field_data"),
+                                           read_vtu(path)))))
+            for t, path in read_pvd(out / f"{name}.pvd")]
 
 
 @pytest.mark.parametrize("name", builtin_names())
@@ -36,23 +40,28 @@ def test_every_builtin_scene_runs_10_steps_and_its_frames_read_back(tmp_path, na
     assert len(series) == 3
     times = [t for t, _ in series]
     assert times[0] == 0.0 and times == sorted(times)
-    for _t, mesh in series:
+    for t, mesh in series:
         assert mesh.points.shape == (scene.num_particles, 3)
-        assert len(mesh.cells[0].data) == scene.num_particles
-        for f in FIELDS:
-            assert f in mesh.point_data
+        assert sorted(mesh.point_data) == sorted(FIELDS[scene.model])
         assert mesh.point_data["velocity"].shape == (scene.num_particles, 3)
-        assert mesh.point_data["density"].size == scene.num_particles
+        np.testing.assert_array_equal(mesh.point_data["id"], np.arange(scene.num_particles))
         assert np.isfinite(mesh.points).all()
-    if scene.model == "dem":  # DEM has no density or pressure: zero arrays
-        assert not series[-1][1].point_data["density"].any()
+        assert mesh.field_data["TimeValue"].tolist() == [t]
+        assert mesh.field_data["model"] == [scene.model.upper()]
+        assert mesh.field_data["scene"] == [scene.name] and mesh.field_data["units"]
+    if scene.model == "dem":
         np.testing.assert_allclose(series[0][1].points, scene.create_model("numpy")
                                    .get_array("position")[:, :3])
+        assert (series[0][1].point_data["radius"] == np.float32(1 / 64)).all()
+    else:
+        data = series[0][1].point_data
+        assert series[0][1].field_data["type_labels"] == ["fluid", "wall"]
+        assert (data["mass"] > 0).all() and (data["smoothing_length"] > 0).all()
     rows = list(csv.DictReader((tmp_path / "diagnostics.csv").open()))
     assert [int(r["step"]) for r in rows] == [0, 5, 10]
-    for key in ("time", "dt", "kinetic_energy", "max_speed", "density_min", "density_mean",
-                "density_max", "particles_lost"):
-        assert key in rows[0]
+    density = ("density_min", "density_mean", "density_max") if scene.model == "sph" else ()
+    assert list(rows[0]) == ["step", "time", "dt", "kinetic_energy", "max_speed", *density,
+                             "particles_lost"]
     assert int(rows[-1]["particles_lost"]) == 0
     assert (tmp_path / "checkpoint_00000010.npz").exists()
 
@@ -148,3 +157,64 @@ def test_ctrl_c_stops_cleanly_and_keeps_readable_files(tmp_path):
     more = run_scene(load_scene("default"), steps=stopped + 2, out=out, backend="numpy",
                      restart=checkpoints[0])
     assert more.steps == stopped + 2
+
+
+@pytest.mark.parametrize("name", ["dambreak", "default"])
+def test_frames_by_simulated_time_come_at_the_first_step_reaching_each_multiple(tmp_path,
+                                                                              name):
+    scene = load_scene(name)
+    every_time = 0.002 if scene.model == "sph" else 1.5  # DEM: 0.5 per step
+    end = 0.0075 if scene.model == "sph" else 7.0
+    result = run_scene(scene, end_time=end, every_time=every_time, out=tmp_path,
+                       backend="numpy")
+    series = read_series(tmp_path, scene.name)
+    rows = list(csv.DictReader((tmp_path / "diagnostics.csv").open()))
+    times = [t for t, _ in series]
+    assert times[0] == 0.0 and len(times) == len(rows)
+    for k, (t, row) in enumerate(zip(times[1:-1], rows[1:-1]), start=1):
+        target = k * every_time
+        assert t >= target * (1 - 1e-12), (k, t)
+        assert t - float(row["dt"]) < target, (k, t)  # the step before had not reached it
+        assert float(row["time"]) == pytest.approx(t, rel=1e-8)
+    # the end, 3/4 (SPH) or 2/3 (DEM) of an interval after the last multiple, is a frame
+    assert len(times) == int(end / every_time) + 2 and times[-1] == result.time
+
+
+def test_every_time_on_the_command_line(tmp_path, capsys):
+    assert main(["run", "default", "--steps", "6", "--every-time", "1.0", "--backend",
+                 "numpy", "--out", str(tmp_path)]) == 0
+    assert [t for t, _ in read_series(tmp_path, "default")] == [0.0, 1.0, 2.0, 3.0]
+    for bad, says in ((["--every-time", "0"], "must be a finite number > 0, got 0"),
+                      (["--every-time", "abc"], "must be a number > 0, got 'abc'"),
+                      (["--every-time", "1", "--every", "2"], "not allowed with argument")):
+        with pytest.raises(SystemExit) as stop:
+            main(["run", "default", "--steps", "2", *bad])
+        assert stop.value.code == 2
+        assert says in capsys.readouterr().err
+    with pytest.raises(ValueError, match="--every or --every-time, not both"):
+        run_scene(load_scene("default"), steps=2, every=1, every_time=1.0, out=tmp_path)
+
+
+@pytest.mark.parametrize("steps, frames", [(10, [0, 5, 10]), (11, [0, 5, 10]),
+                                           (12, [0, 5, 10]), (13, [0, 5, 10, 13])])
+def test_the_end_gets_a_frame_only_when_it_is_not_a_near_duplicate(tmp_path, steps, frames):
+    """A frame at the end of a run only when at least half an interval after the last one."""
+    run_scene(load_scene("default"), steps=steps, every=5, out=tmp_path, backend="numpy")
+    assert [t / 0.5 for t, _ in read_series(tmp_path, "default")] == frames
+    rows = list(csv.DictReader((tmp_path / "diagnostics.csv").open()))
+    assert [int(r["step"]) for r in rows] == frames
+
+
+def test_a_restart_by_time_continues_the_series_of_the_straight_run(tmp_path):
+    scene = load_scene("dambreak")
+    straight = run_scene(scene, end_time=0.012, every_time=0.004, out=tmp_path / "a",
+                         backend="numpy")
+    first = run_scene(scene, end_time=0.006, every_time=0.004, out=tmp_path / "b",
+                      backend="numpy")
+    run_scene(scene, end_time=0.012, every_time=0.004, out=tmp_path / "b", backend="numpy",
+              restart=first.checkpoint)
+    ta = [t for t, _ in read_series(tmp_path / "a", scene.name)]
+    tb = [t for t, _ in read_series(tmp_path / "b", scene.name)]
+    assert ta[-1] == straight.time
+    # the first run's end (0.006, half an interval past 0.004) is a frame of its own
+    assert tb == sorted(ta + [first.time])

@@ -152,16 +152,16 @@ def test_a_float32_checkpoint_is_refused_by_a_float64_state(tmp_path):
 
 
 def test_float64_frames_and_diagnostics_are_written_in_float64(tmp_path):
-    meshio = pytest.importorskip("meshio")
     import csv
 
+    from particles.output import read_vtu
     from particles.runner import run_scene
     scene = parse_scene(hydrostatic_text('precision = "float64"'))
     run_scene(scene, steps=4, out=tmp_path, backend="numpy", every=2)
-    mesh = meshio.read(tmp_path / "frame_00002.vtu")
-    assert mesh.points.dtype == np.float64
-    assert mesh.point_data["density"].dtype == np.float64
-    assert np.isfinite(mesh.points).all() and mesh.point_data["pressure"].any()
+    points, data, _ = read_vtu(tmp_path / "frame_00002.vtu")
+    assert points.dtype == np.float64
+    assert data["density"].dtype == np.float64 and data["mass"].dtype == np.float64
+    assert np.isfinite(points).all() and data["pressure"].any()
     rows = list(csv.DictReader((tmp_path / "diagnostics.csv").open()))
     assert [int(r["step"]) for r in rows] == [0, 2, 4]
     assert 900 < float(rows[-1]["density_mean"]) < 1100

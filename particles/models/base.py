@@ -5,9 +5,10 @@ A model stands on one NeighbourGrid (``grid``) and a backend, and gives:
 
 - ``advance(count)`` steps without reading anything back; ``step()`` one step, returning
   the dt it took; ``steps``, ``time``, ``last_dt``; ``max_dt()`` bounds every dt it takes;
-- ``fields()``: a frame on the host, points (N, 3) and the point arrays ``velocity``,
-  ``density``, ``pressure`` (and ``type`` where particles have one);
-  ``diagnostics()``: one row of the run's diagnostics;
+- ``fields()``: a frame on the host, points (N, 3) and the point arrays the model has
+  (``velocity`` and ``id`` always; DEM ``radius``; SPH ``density``, ``pressure``, ``type``,
+  ``mass``, ``smoothing_length``); ``frame_metadata()``: the frame's field data (model,
+  units, labels); ``diagnostics()``: one row of the run's diagnostics;
 - ``state()`` / ``load(state)``: host arrays from which a run continues bit for bit;
 - ``params`` (SimParams), ``parameters()``: the settings a user may change while it runs;
 - for the views: ``positions()``, ``extent()``, ``particle_radius``, ``color_fields``,
@@ -104,16 +105,21 @@ class Model(OnBackend):
         vel = data["velocity"].astype(np.float64)
         speed2 = (vel * vel).sum(axis=1)
         mass, use = self.diagnostic_masses(data)
-        rho = data["density"][use].astype(np.float64)
-        return {
-            "step": self.steps, "time": self.time, "dt": float(self.last_dt),
-            "kinetic_energy": float(0.5 * (mass[use] * speed2[use]).sum()),
-            "max_speed": float(math.sqrt(speed2[use].max(initial=0.0))),
-            "density_min": float(rho.min()) if rho.size else 0.0,
-            "density_mean": float(rho.mean()) if rho.size else 0.0,
-            "density_max": float(rho.max()) if rho.size else 0.0,
-            "particles_lost": self.lost(points),
-        }
+        row = {"step": self.steps, "time": self.time, "dt": float(self.last_dt),
+               "kinetic_energy": float(0.5 * (mass[use] * speed2[use]).sum()),
+               "max_speed": float(math.sqrt(speed2[use].max(initial=0.0)))}
+        if "density" in data:  # a model without density (DEM) gets no density columns
+            rho = data["density"][use].astype(np.float64)
+            row.update(density_min=float(rho.min()) if rho.size else 0.0,
+                       density_mean=float(rho.mean()) if rho.size else 0.0,
+                       density_max=float(rho.max()) if rho.size else 0.0)
+        row["particles_lost"] = self.lost(points)
+        return row
+
+    def frame_metadata(self) -> dict:
+        """What every frame carries as field data besides its time: the model, the units
+        (and, where particles have a ``type``, the names of its values)."""
+        return {"model": self.kind.upper()}
 
     # -- views --------------------------------------------------------------------------
     def field_values(self, name: str) -> np.ndarray:

@@ -195,13 +195,21 @@ class ParticleSystem(Model):
         return self.timestep
 
     def fields(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """(points (N, 3), {velocity, density, pressure}) on the host; a DEM particle has
-        no density or pressure: zero arrays, so that every frame holds the same arrays."""
+        """(points (N, 3), {velocity, radius, id}) on the host; a DEM particle has no
+        density or pressure, so a frame holds none."""
         pos = self.get_array("position")
         vel = self.get_array("velocity")
-        zero = np.zeros(len(pos), dtype=np.float32)
-        return pos[:, :3].copy(), {"velocity": vel[:, :3].copy(), "density": zero,
-                                   "pressure": zero.copy()}
+        n = len(pos)
+        return pos[:, :3].copy(), {"velocity": vel[:, :3].copy(),
+                                   "radius": np.full(n, self.params.particleRadius, np.float32),
+                                   "id": np.arange(n, dtype=np.int32)}
+
+    def frame_metadata(self) -> dict:
+        """A frame's field data: the sample's units are those of its box [-1, 1]^3."""
+        return {"model": "DEM",
+                "units": ["length: the sample's box [-1, 1] (dimensionless)",
+                          "time: the sample's steps times the time step (dimensionless)",
+                          "velocity: length per time", "radius: length"]}
 
     def lost(self, points: np.ndarray) -> int:
         """Particles outside the box [-1, 1]^3 or whose position is not finite."""

@@ -10,6 +10,7 @@ cp = pytest.importorskip("cupy")
 
 from particles import ParticleSystem  # noqa: E402
 from particles.backends.cuda import CudaBackend, load_module  # noqa: E402
+from particles.output import read_vtu  # noqa: E402
 from particles.runner import run_scene  # noqa: E402
 from particles.scene import builtin_names, load_scene  # noqa: E402
 
@@ -50,12 +51,11 @@ def test_the_default_scene_flags_build_todays_kernels_bit_for_bit():
 
 @pytest.mark.parametrize("name", builtin_names())
 def test_every_builtin_scene_runs_on_the_gpu(tmp_path, name):
-    meshio = pytest.importorskip("meshio")
     scene = load_scene(name)
     result = run_scene(scene, steps=10, every=5, out=tmp_path, backend="cuda")
     assert result.status == 0 and result.frames == 3
-    mesh = meshio.read(sorted(tmp_path.glob("frame_*.vtu"))[-1])
-    assert mesh.points.shape == (scene.num_particles, 3) and np.isfinite(mesh.points).all()
+    points, _, _ = read_vtu(sorted(tmp_path.glob("frame_*.vtu"))[-1])
+    assert points.shape == (scene.num_particles, 3) and np.isfinite(points).all()
     rows = list(csv.DictReader((tmp_path / "diagnostics.csv").open()))
     assert int(rows[-1]["particles_lost"]) == 0
 

@@ -14,6 +14,7 @@ import numpy as np
 from ...backends.flags import FLAGS
 
 FLUID, WALL = 0, 1
+TYPE_LABELS = {FLUID: "fluid", WALL: "wall"}  # a frame's type_labels
 KERNELS = {"lucy": 0, "cubic": 1, "wendland": 2}
 EOSES = {"linear": 0, "tait": 1}
 DENSITY_MODES = ("summation", "continuity")

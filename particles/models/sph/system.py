@@ -25,7 +25,7 @@ from ...grid import NeighbourGrid
 from ...params import SimParams, params_bytes, params_from_bytes
 from ..base import Model, ModelStateError, require_state
 from .flags import check_flags, model_flags
-from .scene import FLUID, OPT_IN_FLAGS, SPHScene, check_scene, state_dtype
+from .scene import FLUID, OPT_IN_FLAGS, TYPE_LABELS, SPHScene, check_scene, state_dtype
 from .setup import build_particles, grid_for, sim_params
 
 # the host reads the step's record (clock and divergence checks) every this many steps:
@@ -356,10 +356,23 @@ class SPHSystem(Model):
         """(points (N, 3), {velocity, density, pressure, type}) on the host, in the state's
         dtype (float64 for precision "float64")."""
         st = self.host_state()
+        real = st["rho"].dtype
+        n = len(st["rho"])
         return st["pos"][:, :3].copy(), {
             "velocity": st["vel"][:, :3].copy(), "density": st["rho"].copy(),
-            "pressure": np.asarray(st["press"], dtype=st["rho"].dtype),
-            "type": np.asarray(st["type"], dtype=np.int32)}
+            "pressure": np.asarray(st["press"], dtype=real),
+            "type": np.asarray(st["type"], dtype=np.int32),
+            "mass": np.asarray(self._backend.to_host(self.mass), dtype=real),
+            "smoothing_length": np.full(n, self.scene.h, dtype=real),
+            "id": np.arange(n, dtype=np.int32)}
+
+    def frame_metadata(self) -> dict:
+        """A frame's field data: SI units, the names of the ``type`` values, the spacing."""
+        return {"model": "SPH",
+                "units": ["length: m", "time: s", "velocity: m/s", "density: kg/m^3",
+                          "pressure: Pa", "mass: kg", "smoothing_length: m"],
+                "type_labels": [label for _, label in sorted(TYPE_LABELS.items())],
+                "particle_spacing": np.float64(self.scene.dx)}
 
     def diagnostic_masses(self, data):
         return np.asarray(self.particles.mass, dtype=np.float64), data["type"] == FLUID
