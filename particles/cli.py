@@ -1,5 +1,5 @@
 """The ``particles`` command: ``scenes``, ``run``, ``bench`` (the sample's benchmark mode),
-``gui``, ``snapshot``."""
+``gui``, ``snapshot``, ``movie``."""
 from __future__ import annotations
 
 import argparse
@@ -102,6 +102,18 @@ def cmd_snapshot(args) -> int:
     print(f"{path}: {image.shape[1]}x{image.shape[0]}, scene {scene.name!r}, {info.steps} steps, "
           f"{args.mode}, look {args.look}; {info.backend}; positions by {info.positions}; "
           f"{info.gl}")
+    return 0
+
+
+def cmd_movie(args) -> int:
+    from .render.movie import check_movie_path, make_movie
+    from .render.snapshot import parse_size
+    check_movie_path(args.out)
+    made = make_movie(args.run, args.out, size=parse_size(args.size), fps=args.fps,
+                      mode=args.mode, look=args.look, color=args.color, stride=args.stride,
+                      platform=args.gl)
+    print(f"{made['path']}: {made['frames']} frames, t = {made['first_time']:.6g} .. "
+          f"{made['last_time']:.6g}, {made['kind'].upper()}, colour {made['color']}")
     return 0
 
 
@@ -331,6 +343,27 @@ def build_parser() -> argparse.ArgumentParser:
                       help="off-screen OpenGL: auto = EGL on an NVIDIA GPU, else OSMesa "
                            "(default: $PARTICLES_GL or auto)")
     snap.set_defaults(func=cmd_snapshot)
+
+    movie = sub.add_parser("movie", help="draw a run's frames off screen into a GIF or MP4")
+    movie.add_argument("run", metavar="RUN_DIR",
+                       help="the folder `particles run` wrote (its --out), or its .pvd file")
+    movie.add_argument("--out", required=True, metavar="FILE.gif|FILE.mp4",
+                       help="the video to write: .gif (Pillow) or .mp4 (imageio-ffmpeg)")
+    movie.add_argument("--size", default="480x360", help="image size WxH (480x360)")
+    movie.add_argument("--fps", type=_positive_float, default=10.0,
+                       help="frames per second of the video (10)")
+    movie.add_argument("--stride", type=_positive_int, default=1, metavar="K",
+                       help="draw every K-th frame of the run (1)")
+    movie.add_argument("--mode", choices=("spheres", "points"), default="spheres",
+                       help="particle display mode (spheres)")
+    movie.add_argument("--look", choices=("sample", "thesis"), default="sample",
+                       help="sample: grey background, colour ramp; thesis: cream, blue (sample)")
+    movie.add_argument("--color", choices=("auto", "index", "speed", "density", "pressure"),
+                       default="auto", help="colour by a field, one range for the whole movie "
+                                            "(auto: the sample's ramp for DEM, speed for SPH)")
+    movie.add_argument("--gl", choices=("auto", "osmesa", "egl"), default=None,
+                       help="off-screen OpenGL, as for snapshot")
+    movie.set_defaults(func=cmd_movie)
 
     validate = sub.add_parser("validate", help="SPH validations: the thesis's table, a "
                               "hydrostatic tank, the dam break against Koshizuka & Oka")

@@ -269,12 +269,15 @@ class FrameWriter:
         write_pvd(self.pvd_path, self.frames)
         return len(kept)
 
-    def write(self, time: float, points: np.ndarray, point_data: Mapping[str, np.ndarray]) -> Path:
+    def write(self, time: float, points: np.ndarray, point_data: Mapping[str, np.ndarray],
+              field_data: Mapping[str, object] | None = None) -> Path:
+        """One frame; ``field_data``: this frame's own, besides the writer's."""
         if not math.isfinite(time):
             raise ValueError(f"frame time must be finite, got {time}")
         fname = f"frame_{len(self.frames):05d}.vtu"
         path = write_vtu(self.directory / fname, points, point_data,
-                         {"TimeValue": np.float64(time), **self.field_data}, self.encoding)
+                         {"TimeValue": np.float64(time), **self.field_data,
+                          **(field_data or {})}, self.encoding)
         self.frames.append((float(time), fname))
         write_pvd(self.pvd_path, self.frames)  # each time: an interrupted run stays readable
         return path

@@ -203,7 +203,7 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     if restart is not None:
         sim.load_checkpoint(restart)
     out.mkdir(parents=True, exist_ok=True)
-    frames = FrameWriter(out, scene.name, sim.frame_metadata())
+    frames = FrameWriter(out, scene.name)
     diag = DiagnosticsWriter(out / "diagnostics.csv",
                              resume_after_step=sim.steps if restart is not None else None)
     if restart is not None:
@@ -256,7 +256,7 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     def write_output() -> None:
         nonlocal last_output
         points, data = sim.fields()
-        frames.write(sim.time, points, data)
+        frames.write(sim.time, points, data, sim.frame_metadata())
         diag.write(sim.diagnostics(points, data))
         last_output = (sim.steps, sim.time)
         if every_time is not None:

@@ -206,10 +206,14 @@ class ParticleSystem(Model):
 
     def frame_metadata(self) -> dict:
         """A frame's field data: the sample's units are those of its box [-1, 1]^3."""
-        return {"model": "DEM",
-                "units": ["length: the sample's box [-1, 1] (dimensionless)",
-                          "time: the sample's steps times the time step (dimensionless)",
-                          "velocity: length per time", "radius: length"]}
+        out = {"model": "DEM",
+               "units": ["length: the sample's box [-1, 1] (dimensionless)",
+                         "time: the sample's steps times the time step (dimensionless)",
+                         "velocity: length per time", "radius: length"]}
+        if self.collider is not None:  # the sample's sphere, drawn by `particles movie`
+            out.update(collider_position=self.get_collider_pos().astype(np.float64),
+                       collider_radius=np.float64(self.get_collider_radius()))
+        return out
 
     def lost(self, points: np.ndarray) -> int:
         """Particles outside the box [-1, 1]^3 or whose position is not finite."""
