@@ -106,7 +106,8 @@ class Progress:
             return
         if self.tty and not force and now - self.last_draw < 0.1:
             return
-        read = sim_time if callable(sim_time) else (lambda: sim_time)
+        given = sim_time  # a number, or the function giving it
+        read = given if callable(given) else (lambda: given)
         sim_time = None if self.end_step is not None and not self.tty else read()
         frac = self.fraction(step, sim_time)
         if not self.tty and not force and frac - self.last_fraction < 0.1 \

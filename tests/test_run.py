@@ -218,3 +218,14 @@ def test_a_restart_by_time_continues_the_series_of_the_straight_run(tmp_path):
     assert ta[-1] == straight.time
     # the first run's end (0.006, half an interval past 0.004) is a frame of its own
     assert tb == sorted(ta + [first.time])
+
+
+def test_the_progress_line_takes_the_time_as_a_number_or_a_function():
+    import io
+
+    from particles.runner import Progress
+    for given in (lambda: 2.5, 2.5):
+        log = io.StringIO()
+        p = Progress(log, 100, 10, None, 0, 0.0)
+        p.update(5, given, force=True)
+        assert "step 5/10  t = 2.5  [" in log.getvalue()
