@@ -70,7 +70,8 @@ def cmd_run(args) -> int:
     result = run_scene(scene, steps=args.steps, end_time=args.time, out=args.out,
                        every=args.every, backend=args.backend, restart=args.restart,
                        verbose=args.verbose, checkpoint_every=args.checkpoint_every,
-                       cuda_graph=args.graph, every_time=args.every_time)
+                       cuda_graph=args.graph, every_time=args.every_time,
+                       frame_encoding=args.frame_encoding)
     return result.status
 
 
@@ -309,6 +310,11 @@ def build_parser() -> argparse.ArgumentParser:
     frames.add_argument("--every-time", type=_positive_float, metavar="T",
                         help="a frame and a diagnostics row every T of simulated time (at the "
                              "first step reaching each multiple of T)")
+    run.add_argument("--frame-encoding", choices=("zlib", "lz4", "raw", "base64"),
+                     default="zlib",
+                     help="how frames store their arrays: appended binary with zlib (the "
+                          "smallest), lz4 (faster, larger; needs the lz4 package), raw, or "
+                          "inline base64 (zlib; docs/FRAMES.md)")
     run.add_argument("--checkpoint-every", type=_non_negative_int, metavar="C",
                      help="a checkpoint every C steps (default: the scene's; always one at "
                           "the end and on Ctrl-C)")

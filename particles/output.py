@@ -134,8 +134,9 @@ def write_vtu(path: str | Path, points: np.ndarray, point_data: Mapping[str, np.
                      for name, value in (field_data or {}).items())
     arrays = "".join(doc.array(name, values) for name, values in point_data.items())
     coordinates = doc.array("Points", points)
-    cells = (doc.array("connectivity", np.arange(n, dtype=np.int64))
-             + doc.array("offsets", np.arange(1, n + 1, dtype=np.int64))
+    index = np.int32 if n < 2**31 - 1 else np.int64  # VTK widens them to vtkIdType itself
+    cells = (doc.array("connectivity", np.arange(n, dtype=index))
+             + doc.array("offsets", np.arange(1, n + 1, dtype=index))
              + doc.array("types", np.full(n, _VTK_VERTEX, dtype=np.uint8)))
     compressor = ENCODINGS[encoding][0]
     xml = ('<?xml version="1.0"?>\n'

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
-from .output import DiagnosticsWriter, FrameWriter
+from .output import DEFAULT_ENCODING, DiagnosticsWriter, FrameWriter, check_encoding
 from .simulation import Simulation
 
 
@@ -171,7 +171,8 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
               out: str | Path | None = None, every: int | None = None, backend: str = "auto",
               restart: str | Path | None = None, verbose: bool = False,
               checkpoint_every: int | None = None, log: TextIO | None = None,
-              cuda_graph: bool = True, every_time: float | None = None) -> RunResult:
+              cuda_graph: bool = True, every_time: float | None = None,
+              frame_encoding: str = DEFAULT_ENCODING) -> RunResult:
     """Run ``scene`` to step ``steps`` or time ``end_time`` (absolute; defaults from the scene);
     a frame every ``every`` steps or every ``every_time`` of simulated time."""
     if steps is not None and end_time is not None:
@@ -194,6 +195,7 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     every = scene.output_every if every is None else every
     if isinstance(every, bool) or every < 1:
         raise ValueError(f"--every must be an integer >= 1, got {every!r}")
+    check_encoding(frame_encoding)
     checkpoint_every = scene.checkpoint_every if checkpoint_every is None else checkpoint_every
     out = Path(out) if out is not None else Path("out") / scene.name
 
@@ -204,7 +206,7 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     if restart is not None:
         sim.load_checkpoint(restart)
     out.mkdir(parents=True, exist_ok=True)
-    frames = FrameWriter(out, scene.name)
+    frames = FrameWriter(out, scene.name, encoding=frame_encoding)
     diag = DiagnosticsWriter(out / "diagnostics.csv",
                              resume_after_step=sim.steps if restart is not None else None)
     if restart is not None:

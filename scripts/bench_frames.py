@@ -8,7 +8,7 @@ some SPH steps, NumPy backend) are written by: our writer in each of its encodin
 own vtkXMLUnstructuredGridWriter (appended raw, none / lz4 / zlib), meshio (inline base64,
 none / zlib) and pyevtk (appended raw). Each file is then read back with VTK's XML reader
 where VTK is installed, and its points compared. A writer that is not installed is listed
-as such. The medians of --repeat writes are reported; the page carries the date, the
+as such. The fastest of --repeat writes is reported; the page carries the date, the
 machine and the command.
 """
 from __future__ import annotations
@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import platform
-import statistics
 import sys
 import tempfile
 import time
@@ -124,7 +123,7 @@ def pyevtk_writer():
 
 
 CANDIDATES = [
-    ("ours, inline base64 (before)", ours("base64"), "output"),
+    ("ours, inline base64 (the encoding of earlier versions)", ours("base64"), "output"),
     ("ours, appended raw", ours("raw"), "output"),
     ("ours, appended raw + lz4", ours("lz4"), "lz4"),
     ("ours, appended raw + zlib level 1 (default)", ours("zlib", 1), "output"),
@@ -186,7 +185,7 @@ def measure(states, repeat: int):
                 written = path if path.exists() else next(Path(tmp).glob("frame*.vtu"))
                 size = written.stat().st_size
                 per_state.append((state_name, size / len(points),
-                                  statistics.median(times) * 1e3, vtk_reads(written, points)))
+                                  min(times) * 1e3, vtk_reads(written, points)))
             rows.append((label, per_state))
     return rows
 
@@ -197,7 +196,7 @@ def main(argv=None) -> int:
                     help="DEM steps before the frame (100)")
     ap.add_argument("--sph-steps", type=int, default=200,
                     help="SPH steps before the frame (200)")
-    ap.add_argument("--repeat", type=int, default=5, help="writes timed per candidate (5)")
+    ap.add_argument("--repeat", type=int, default=10, help="writes timed per candidate (10)")
     ap.add_argument("--out", metavar="FILE.md", help="write the page (default: print it)")
     args = ap.parse_args(argv)
     states = {f"default ({args.dem_steps} DEM steps)": frame_of("default", args.dem_steps),
@@ -214,8 +213,9 @@ def main(argv=None) -> int:
              "One frame of each state, the arrays a run writes:", ""]
     for k in names:
         lines.append(f"- {k}: {counts[k]} particles; {arrays[k]}")
-    lines += ["", "Write time is the median of "
-              f"{args.repeat} writes (ms); *VTK reads* says whether VTK's "
+    lines += ["", "Write time is the fastest of "
+              f"{args.repeat} writes (ms; on a shared machine the least disturbed); "
+              "*VTK reads* says whether VTK's "
               "vtkXMLUnstructuredGridReader reads the file with the same points.", "",
               "| writer, encoding | " + " | ".join(f"{k}: B/particle, ms" for k in names)
               + " | VTK reads |",
@@ -240,23 +240,29 @@ def main(argv=None) -> int:
 CONCLUSION = """\
 ## What the default is, and why
 
-- Appended raw binary compressed with zlib at level 1 is the default
-  (`particles/output.py`, `DEFAULT_ENCODING`, `ZLIB_LEVEL`): among the encodings VTK reads
-  without a plugin it is the smallest but for zlib level 6, which costs several times the
-  write time for a few per cent; lz4 writes faster but larger files and needs a package
-  that is not a dependency (`encoding="lz4"` where it is installed). zlib is in Python's
-  standard library and in every VTK build, ParaView's included.
-- Our writer stays rather than meshio or pyevtk: meshio writes inline base64 only (no
-  appended raw), so its files stay a third larger than appended raw for the same
-  compression, and it neither writes field data other than numbers nor string arrays;
-  pyevtk writes appended raw without compression and splits vectors into three scalars.
-  Neither writes the field data a ParaView user expects (`TimeValue`, model, units, the
-  `type` labels). VTK's own writer makes files of the same size as ours but needs the
-  `vtk` wheel (hundreds of MB) at run time.
-- meshio 5.3 reads our frames' numbers but not String arrays, so it cannot read a frame
-  with the field data of a run; VTK (ParaView, pyvista) reads every encoding here
-  (tests/test_output.py checks it where `vtk` is installed), and `particles.output.read_vtu`
-  reads what we write without any dependency.
+- **Appended raw binary compressed with zlib at level 1** is the default
+  (`particles/output.py`: `DEFAULT_ENCODING`, `ZLIB_LEVEL`). It is the smallest of the
+  encodings VTK reads without a plugin, less than half of the inline base64 of earlier
+  versions (which also wrote 64-bit cell arrays and, in DEM frames, zero density and
+  pressure: 65 B per DEM particle); level 6 saves under one per cent more at twice the
+  time or more. zlib is in Python's standard library and in every VTK build (ParaView's
+  included), and meshio reads it too, so the default needs no package.
+- It costs write time: several times the inline base64's, about 2 microseconds per
+  particle on this CPU. Where that matters more than disk (large GPU runs writing often),
+  `particles run --frame-encoding lz4` writes in a tenth of zlib's time or less, faster
+  than the inline base64, at 1.4 to 1.6 times zlib's size (it needs the lz4 package;
+  VTK and ParaView read it, meshio does not), and `raw` is the fastest, uncompressed.
+- Our writer stays rather than meshio or pyevtk: meshio writes inline base64 only, a third
+  larger than ours with the same zlib and slower, and reads no String arrays; pyevtk writes
+  no compression and splits vectors into three scalars; neither writes the field data a
+  ParaView user expects (`TimeValue`, model, units, the `type` labels). VTK's own writer
+  makes files of the same size in up to twice the time, and needs the `vtk` wheel (hundreds
+  of MB) at run time.
+- This machine's two cores are shared: repeated runs move the write times by up to a factor
+  of two, not the sizes nor the order of the candidates.
+- VTK (ParaView, pyvista) reads every encoding here (tests/test_output.py checks it where
+  `vtk` is installed); `particles.output.read_vtu` reads what we write without any
+  dependency.
 """
 
 if __name__ == "__main__":

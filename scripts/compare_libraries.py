@@ -460,10 +460,10 @@ smallest files that VTK reads without a plugin at the write time of the inline b
 had (docs/FRAMES.md), in about a hundred lines, and its messages name the array at fault."""
 
 VALIDATION_VERDICT = """\
-**Kept ours.** The libraries validate faster (compiled cores), but a scene is read once
-per run, in well under a millisecond either way. Their messages name the key path and the
-constraint but neither the file, nor the value in TOML's spelling with what is allowed in
-words, nor (for a misspelt key) the keys that are allowed; msgspec stops at the first
+**Kept ours.** Speed decides nothing: reading and checking a scene takes about a
+millisecond with each (mostly the TOML parse), once per run. Their messages name the key
+path and the constraint but neither the file, nor the value in TOML's spelling with what
+is allowed in words, nor (for a misspelt key) the keys that are allowed; msgspec stops at the first
 fault as we do, pydantic lists them all. A schema is shorter, but the checks that need
 several keys (a block inside the domain, the particles' memory, grid sides) would still be
 code of ours beside it, and the scene-error tests assert our wording (file, table, key,

@@ -21,7 +21,7 @@ def test_bench_frames_writes_a_row_per_candidate(tmp_path):
     rows = [ln for ln in text.splitlines() if ln.startswith("| ") and "---" not in ln][1:]
     assert len(rows) == len(bench_frames.CANDIDATES)
     default = next(r for r in rows if "(default)" in r)
-    before = next(r for r in rows if "(before)" in r)
+    before = next(r for r in rows if "earlier versions" in r)
     size = lambda row: float(row.split("|")[2].split(" B")[0])  # noqa: E731
     assert size(default) < size(before)  # compressed appended is smaller than inline base64
     if bench_frames._installed("vtkmodules"):

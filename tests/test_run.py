@@ -229,3 +229,19 @@ def test_the_progress_line_takes_the_time_as_a_number_or_a_function():
         p = Progress(log, 100, 10, None, 0, 0.0)
         p.update(5, given, force=True)
         assert "step 5/10  t = 2.5  [" in log.getvalue()
+
+
+def test_the_frame_encoding_is_chosen_on_the_command_line(tmp_path, capsys):
+    for encoding, marker in (("raw", b'<AppendedData encoding="raw">'),
+                             ("base64", b'format="binary"')):
+        out = tmp_path / encoding
+        assert main(["run", "default", "--steps", "1", "--backend", "numpy", "--out", str(out),
+                     "--frame-encoding", encoding]) == 0
+        frame = (out / "frame_00000.vtu").read_bytes()
+        assert marker in frame and b"compressor" not in frame[:400]
+        np.testing.assert_array_equal(read_vtu(out / "frame_00000.vtu")[0],
+                                      load_scene("default").create_model("numpy")
+                                      .get_array("position")[:, :3])
+    with pytest.raises(SystemExit):
+        main(["run", "default", "--frame-encoding", "gzip"])
+    assert "invalid choice: 'gzip'" in capsys.readouterr().err
