@@ -76,6 +76,21 @@ def test_an_sph_movie_colours_by_speed_over_one_range_walls_grey(sph_run):
     assert np.isfinite(speed[data["type"] == 0]).all() and np.nanmax(speed) > 0
     assert view.particle_radius == 0.5 * load_scene("dambreak").sph.dx
     assert not np.array_equal(images[0], images[-1])
+    np.testing.assert_array_equal(view.box(), load_scene("dambreak").create_model("numpy").box())
+
+
+def test_an_sph_movie_frame_is_the_snapshot_of_the_scene(sph_run):
+    """The tank's box, the fit and the colours as `particles snapshot --color speed` draws."""
+    images, _ = draw_frames(sph_run, size=SIZE)
+    shot, _ = take_snapshot(load_scene("dambreak"), steps=0, size=SIZE, backend="numpy")
+    # the snapshot's colour range is its own frame's, the movie's the whole run's: compare
+    # where neither draws a particle or the legend, the background and the box
+    legend_top = SIZE[1] - 60
+    movie, snap = images[0][LABEL_ROWS:legend_top], shot[LABEL_ROWS:legend_top]
+    box = (snap == 255).all(axis=2)  # the white wire box of the tank
+    assert box.sum() > 50
+    assert (movie[box] == 255).all(axis=1).mean() > 0.95
+    assert (movie == snap).all(axis=2).mean() > 0.9
     density, info = draw_frames(sph_run, size=SIZE, color="density")
     assert info["color"] == "density" and not np.array_equal(density[-1], images[-1])
 

@@ -184,8 +184,8 @@ def test_every_time_on_the_command_line(tmp_path, capsys):
     assert main(["run", "default", "--steps", "6", "--every-time", "1.0", "--backend",
                  "numpy", "--out", str(tmp_path)]) == 0
     assert [t for t, _ in read_series(tmp_path, "default")] == [0.0, 1.0, 2.0, 3.0]
-    for bad, says in ((["--every-time", "0"], "must be a finite number > 0, got 0"),
-                      (["--every-time", "abc"], "must be a number > 0, got 'abc'"),
+    for bad, says in ((["--every-time", "0"], "'0' is not a finite number > 0"),
+                      (["--every-time", "abc"], "'abc' is not a finite number > 0"),
                       (["--every-time", "1", "--every", "2"], "not allowed with argument")):
         with pytest.raises(SystemExit) as stop:
             main(["run", "default", "--steps", "2", *bad])

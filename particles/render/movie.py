@@ -47,6 +47,10 @@ class FrameView:
             lo, hi = pos.min(axis=0), pos.max(axis=0)
             centre, half = 0.5 * (lo + hi), 0.5 * float((hi - lo).max()) / 0.9
             self._extent = (centre - half, centre + half)
+        self._box = self._extent
+        if "box_min" in field_data and "box_max" in field_data:  # the tank, as SPHSystem.box
+            self._box = (np.asarray(field_data["box_min"], np.float64),
+                         np.asarray(field_data["box_max"], np.float64))
         self.color_fields = ("index", "speed") if self.kind == "dem" else \
             ("speed", "density", "pressure")
         self.field_units = {} if self.kind == "dem" else \
@@ -55,6 +59,9 @@ class FrameView:
 
     def extent(self):
         return self._extent
+
+    def box(self):
+        return self._box
 
     def show(self, points: np.ndarray, data: dict, field_data: dict | None = None) -> None:
         if len(points) != self.num_particles:
@@ -195,7 +202,8 @@ def draw_frames(run_dir, size: tuple[int, int] = (480, 360), mode: str = "sphere
         from .overlay import ColorLegend, OverlayRenderer
         from .renderer import SceneRenderer
         fit = ViewFit(view)
-        renderer = SceneRenderer(view.num_particles, fit.length(view.particle_radius), look)
+        renderer = SceneRenderer(view.num_particles, fit.length(view.particle_radius), look,
+                                 box=fit.box)
         renderer.set_window_size(width, height)
         overlay = OverlayRenderer() if low is not None else None
         legend = ColorLegend()

@@ -23,7 +23,7 @@ from ...backends.sph_clock import (
 )
 from ...grid import NeighbourGrid
 from ...params import SimParams, params_bytes, params_from_bytes
-from ..base import Model, ModelStateError, require_state
+from ..base import Model, ModelDivergence, ModelStateError, require_state
 from .flags import check_flags, model_flags
 from .scene import FLUID, OPT_IN_FLAGS, TYPE_LABELS, SPHScene, check_scene, state_dtype
 from .setup import build_particles, grid_for, sim_params
@@ -51,7 +51,7 @@ def sph_bytes_per_particle(real_bytes: int = 4) -> int:
 SPH_BYTES_PER_PARTICLE = sph_bytes_per_particle(4)  # float32 and mixed
 
 
-class SPHDivergence(RuntimeError):
+class SPHDivergence(ModelDivergence):
     """A run stopped because a particle's state left the allowed range."""
 
     def __init__(self, step: int, index: int, quantity: str, value, message: str):
@@ -89,6 +89,7 @@ class SPHSystem(Model):
                 or None
         self.flags = check_flags(scene, defines)
         self.scene = scene
+        self.first_scene = scene  # retune changes ``scene``; the sliders' ranges follow this
         self.real = state_dtype(scene)  # the flags agree (check_flags)
         self.particles = build_particles(scene)
         parts = self.particles
@@ -367,12 +368,15 @@ class SPHSystem(Model):
             "id": np.arange(n, dtype=np.int32)}
 
     def frame_metadata(self) -> dict:
-        """A frame's field data: SI units, the names of the ``type`` values, the spacing."""
+        """A frame's field data: SI units, the names of the ``type`` values, the spacing,
+        the box the views draw (the tank's inside)."""
+        lo, hi = self.box()
         return {"model": "SPH",
                 "units": ["length: m", "time: s", "velocity: m/s", "density: kg/m^3",
                           "pressure: Pa", "mass: kg", "smoothing_length: m"],
                 "type_labels": [label for _, label in sorted(TYPE_LABELS.items())],
-                "particle_spacing": np.float64(self.scene.dx)}
+                "particle_spacing": np.float64(self.scene.dx),
+                "box_min": np.asarray(lo, np.float64), "box_max": np.asarray(hi, np.float64)}
 
     def diagnostic_masses(self, data):
         return np.asarray(self.particles.mass, dtype=np.float64), data["type"] == FLUID
@@ -418,6 +422,80 @@ class SPHSystem(Model):
         self.record.reset(time, self.steps, dt)
         self._known = (self.steps, time, dt)
 
+    # -- settings changed while it runs (the desktop program's sliders) ---------------------
+    parameter_format = ".4g"
+    parameter_units = {"fixed dt": "s", "gravity": "m/s^2", "sound speed": "m/s"}
+
+    def parameters(self) -> dict:
+        """name -> (value, low, high, step, setter): the time step (CFL number, or a fixed
+        dt, 0 for CFL), Monaghan's alpha, delta-SPH (continuity density only), gravity and
+        the sound speed (its coefficient where the scene gives c0 = coef sqrt(g H)). The
+        ranges follow the scene as it started; each setter is ``retune``."""
+        s, s0 = self.scene, self.first_scene
+        dt_top = 0.5 * min(s0.h / s0.c0, math.sqrt(s0.h / s0.gravity))  # CFL 0.5's limit
+        out = {
+            "CFL number": (s.cfl, 0.02, 0.5, 0.01, lambda v: self.retune(cfl=v)),
+            "fixed dt": (s.fixed_dt or 0.0, 0.0, dt_top, dt_top / 50,
+                         lambda v: self.retune(fixed_dt=v if v > 0 else None)),
+            "viscosity alpha": (s.visc_alpha, 0.0, max(0.5, 2.0 * s0.visc_alpha), 0.005,
+                                lambda v: self.retune(visc_alpha=v)),
+        }
+        if s.density_mode == "continuity":
+            out["delta-SPH"] = (s.delta_sph, 0.0, max(0.5, 2.0 * s0.delta_sph), 0.01,
+                                lambda v: self.retune(delta_sph=v))
+        out["gravity"] = (s.gravity, 0.1 * s0.gravity, 2.0 * s0.gravity, 0.02 * s0.gravity,
+                          lambda v: self.retune(gravity=v))
+        if s0.sound_speed is None:  # c0 = coef sqrt(g H): follows the gravity, as in DualSPHysics
+            out["sound-speed coef"] = (s.coef_sound, 0.25 * s0.coef_sound, 2.0 * s0.coef_sound,
+                                       0.025 * s0.coef_sound,
+                                       lambda v: self.retune(coef_sound=v))
+        else:
+            out["sound speed"] = (s.c0, 0.25 * s0.c0, 2.0 * s0.c0, 0.025 * s0.c0,
+                                  lambda v: self.retune(sound_speed=v))
+        return out
+
+    def field_range(self, name: str) -> tuple[float, float]:
+        """The span a colour scale of ``name`` may be set in, from the scene as it started:
+        speed up to twice sqrt(2 g H), density within 5 % of rho_0, pressure from -1 to 3
+        times gamma H (H: the fluid's height, gamma = rho_0 g its specific weight)."""
+        if name not in self.color_fields:
+            raise ValueError(f"colour field must be one of {self.color_fields}; got {name!r}")
+        s = self.first_scene
+        if name == "speed":
+            return 0.0, 2.0 * math.sqrt(2.0 * s.gravity * s.fluid_height)
+        if name == "density":
+            return 0.95 * s.rest_density, 1.05 * s.rest_density
+        weight = s.gamma_w * s.fluid_height
+        return -weight, 3.0 * weight
+
+    def retune(self, **changes) -> str | None:
+        """Change settings of the scene (SPHScene fields: cfl, fixed_dt, visc_alpha,
+        delta_sph, gravity, coef_sound, sound_speed) between steps. The new scene is checked
+        as a scene file is, SimParams rebuilt from it and uploaded (the EOS constants follow
+        c0); the time step's scalars key the captured step, so the next step recaptures it.
+        A fixed dt above the stable limit is clamped to it: the returned note says so (None
+        when everything was taken as given). ValueError for a term the kernels were built
+        without (they are compiled for the scene's terms only) or a value a scene refuses."""
+        scene = self.scene.replace(**changes)
+        need = model_flags(scene)
+        for flag, key in (("PARTICLES_SPH_VISCOSITY", "visc_alpha"),
+                          ("PARTICLES_SPH_DELTA", "delta_sph")):
+            if need[flag] and not self.flags[flag]:
+                raise ValueError(f"{key} must stay 0: this scene's kernels were built without "
+                                 f"that term ({key} = 0 in the scene); set {key} in the scene "
+                                 f"file to use it")
+        note = None
+        if scene.fixed_dt is not None and scene.fixed_dt > scene.stable_dt():
+            limit = scene.stable_dt()
+            note = (f"fixed dt {scene.fixed_dt:.4g} s is above the stable limit {limit:.4g} s "
+                    f"(CFL {scene.cfl:g} x min(h / c0, sqrt(h / g))): clamped to {limit:.4g} s")
+            scene = scene.replace(fixed_dt=limit)
+        check_scene(scene)
+        self.scene = scene
+        self.params = sim_params(scene, self.n, self.origin, self.cell, self.sides)
+        self._backend.set_parameters(self.params)
+        return note
+
     # -- host views -------------------------------------------------------------
     def xp_array(self, a) -> object:
         """An array of the backend in the state's dtype (device memory on the GPU)."""
@@ -449,6 +527,23 @@ class SPHSystem(Model):
         lo, hi = pos.min(axis=0), pos.max(axis=0)
         centre, half = 0.5 * (lo + hi), 0.5 * float((hi - lo).max()) / 0.9
         return centre - half, centre + half
+
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The box the views draw: the tank's inside (its walls' inner faces; a slab's z the
+        period), or without a tank the fluid block's cells; flat in z for a 2D scene."""
+        s, info = self.scene, self.particles.info
+        if s.wall_layers > 0 and s.tank_size[0] > 0:  # the lattice's tank, as build_particles
+            lo = np.zeros(3)
+            hi = np.array([round(s.tank_size[k] / s.dx) * s.dx for k in range(3)])
+            if s.periodic_z:
+                hi[2] = s.period_z
+        else:
+            lo = np.asarray(info["origin"], dtype=np.float64)
+            counts = list(info["counts"]) + [0] * (3 - len(info["counts"]))
+            hi = lo + np.asarray(counts, dtype=np.float64) * s.dx
+        if s.dim == 2:
+            lo[2] = hi[2] = 0.0
+        return lo, hi
 
     @property
     def particle_radius(self) -> float:
