@@ -9,7 +9,7 @@ model offers) and adds what a run needs around it, the same for every model:
   ``smoothing_length``), in the state's dtype; ``frame_metadata()``: the frame's field
   data (model, scene, units, labels);
 - ``diagnostics()``: one CSV row: time, dt, kinetic energy, largest speed, density
-  min/mean/max, particles lost (outside the domain or not finite);
+  min/mean/max (a model with densities), particles lost (outside the domain or not finite);
 - ``save_checkpoint`` / ``load_checkpoint``: an .npz with everything the state needs
   (the model's arrays and SimParams bytes, the C rand() stream, the scene's identity)
   so that a restarted run continues bit for bit.
