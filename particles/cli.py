@@ -1,4 +1,4 @@
-"""The particles command: scenes, run, bench, gui, snapshot, validate, doctor."""
+"""The particles command: scenes, run, bench, gui, snapshot, movie, validate, doctor."""
 from __future__ import annotations
 
 import argparse
@@ -76,7 +76,8 @@ def cmd_run(args) -> int:
     result = run_scene(scene, steps=args.steps, end_time=args.time, out=args.out,
                        every=args.every, backend=args.backend, restart=args.restart,
                        verbose=args.verbose, checkpoint_every=args.checkpoint_every,
-                       cuda_graph=args.graph)
+                       cuda_graph=args.graph, every_time=args.every_time,
+                       frame_encoding=args.frame_encoding)
     return result.status
 
 
@@ -114,6 +115,18 @@ def cmd_snapshot(args) -> int:
     print(f"{path}: {image.shape[1]}x{image.shape[0]}, scene {scene.name!r}, {info.steps} steps, "
           f"{args.mode}, look {args.look}; {info.backend}; positions by {info.positions}; "
           f"{info.gl}")
+    return 0
+
+
+def cmd_movie(args) -> int:
+    from .render.movie import check_movie_path, make_movie
+    from .render.snapshot import parse_size
+    check_movie_path(args.out)
+    made = make_movie(args.run, args.out, size=parse_size(args.size), fps=args.fps,
+                      mode=args.mode, look=args.look, color=args.color, stride=args.stride,
+                      platform=args.gl)
+    print(f"{made['path']}: {made['frames']} frames, t = {made['first_time']:.6g} .. "
+          f"{made['last_time']:.6g}, {made['kind'].upper()}, colour {made['color']}")
     return 0
 
 
@@ -334,8 +347,17 @@ def build_parser() -> argparse.ArgumentParser:
     length.add_argument("--time", type=_non_negative_float, metavar="T",
                         help="run until simulated time T (absolute)")
     run.add_argument("--out", metavar="DIR", help="output folder (default: out/<scene>)")
-    run.add_argument("--every", type=_positive_int, metavar="K",
-                     help="a frame and a diagnostics row every K steps (default: the scene's)")
+    frames = run.add_mutually_exclusive_group()
+    frames.add_argument("--every", type=_positive_int, metavar="K",
+                        help="a frame and a diagnostics row every K steps (default: the scene's)")
+    frames.add_argument("--every-time", type=_positive_float, metavar="T",
+                        help="a frame and a diagnostics row every T of simulated time (at the "
+                             "first step reaching each multiple of T)")
+    run.add_argument("--frame-encoding", choices=("zlib", "lz4", "raw", "base64"),
+                     default="zlib",
+                     help="how frames store their arrays: appended binary with zlib (the "
+                          "smallest), lz4 (faster, larger; needs the lz4 package), raw, or "
+                          "inline base64 (zlib; docs/FRAMES.md)")
     run.add_argument("--checkpoint-every", type=_non_negative_int, metavar="C",
                      help="a checkpoint every C steps (default: the scene's; always one at "
                           "the end and on Ctrl-C)")
@@ -369,6 +391,27 @@ def build_parser() -> argparse.ArgumentParser:
                       help="off-screen OpenGL: auto = EGL on an NVIDIA GPU, else OSMesa "
                            "(default: $PARTICLES_GL or auto)")
     snap.set_defaults(func=cmd_snapshot)
+
+    movie = sub.add_parser("movie", help="draw a run's frames off screen into a GIF or MP4")
+    movie.add_argument("run", metavar="RUN_DIR",
+                       help="the folder that particles run wrote (its --out), or its .pvd file")
+    movie.add_argument("--out", required=True, metavar="FILE.gif|FILE.mp4",
+                       help="the video to write: .gif (Pillow) or .mp4 (imageio-ffmpeg)")
+    movie.add_argument("--size", default="480x360", help="image size WxH (480x360)")
+    movie.add_argument("--fps", type=_positive_float, default=10.0,
+                       help="frames per second of the video (10)")
+    movie.add_argument("--stride", type=_positive_int, default=1, metavar="K",
+                       help="draw every K-th frame of the run (1)")
+    movie.add_argument("--mode", choices=("spheres", "points"), default="spheres",
+                       help="particle display mode (spheres)")
+    movie.add_argument("--look", choices=("sample", "thesis"), default="sample",
+                       help="sample: grey background, colour ramp; thesis: cream, blue (sample)")
+    movie.add_argument("--color", choices=("auto", "index", "speed", "density", "pressure"),
+                       default="auto", help="colour by a field, one range for the whole movie "
+                                            "(auto: the sample's ramp for DEM, speed for SPH)")
+    movie.add_argument("--gl", choices=("auto", "osmesa", "egl"), default=None,
+                       help="off-screen OpenGL, as for snapshot")
+    movie.set_defaults(func=cmd_movie)
 
     validate = sub.add_parser("validate", help="SPH validations: the thesis's table, a "
                               "hydrostatic tank, the dam break against Koshizuka & Oka, and "
