@@ -22,6 +22,7 @@ import datetime
 import json
 import math
 import platform
+import signal
 import sys
 import time
 from pathlib import Path
@@ -81,8 +82,8 @@ def _scaled(res, scale):
     return [max(11, int(round(r * scale))) for r in res]
 
 
-def part_cases(backend, scale, million=False):
-    rows = []
+def part_cases(backend, scale, million=False, rows=None):
+    rows = [] if rows is None else rows  # filled as runs end: a stopped study keeps them
     for case, res in RESOLUTIONS.items():
         if million and case == "taylor-green":
             res = tuple(res) + (512, 1024)  # 1024^2 = 1 048 576 particles: the front's finest
@@ -94,8 +95,8 @@ def part_cases(backend, scale, million=False):
     return rows
 
 
-def part_choices(backend, scale):
-    rows = []
+def part_choices(backend, scale, rows=None):
+    rows = [] if rows is None else rows  # filled as runs end: a stopped study keeps them
     for case, res in CHOICE_RESOLUTIONS.items():
         variants = dict(VARIANTS, **(TG_VARIANTS if case == "taylor-green" else {}))
         for name, changes in variants.items():
@@ -120,8 +121,8 @@ def part_choices(backend, scale):
     return rows
 
 
-def part_extremes(backend, scale):
-    rows = []
+def part_extremes(backend, scale, rows=None):
+    rows = [] if rows is None else rows  # filled as runs end: a stopped study keeps them
     tg = _scaled((64,), scale)[0]
     for re_ in (10.0, 1000.0, 10000.0):
         runs = [_run("taylor-green", tg, backend, {"reynolds": re_, "t_end": 0.5})]
@@ -293,18 +294,25 @@ def main(argv=None) -> int:
     if args.part:
         t0 = time.perf_counter()
         extra = {"million": True} if args.million and args.part == "cases" else {}
-        rows = PARTS[args.part](args.backend, args.scale, **extra)
+        rows, partial = [], False
+        # a study stopped from outside (timeout's SIGTERM, Ctrl-C) still writes the runs done
+        signal.signal(signal.SIGTERM, signal.default_int_handler)
+        try:
+            PARTS[args.part](args.backend, args.scale, rows=rows, **extra)
+        except KeyboardInterrupt:
+            partial = True
         out = args.out or FIGURES / f"exact_{args.part}.json"
         out.parent.mkdir(parents=True, exist_ok=True)
         record = {"command": "python3 scripts/exact_study.py " + " ".join(argv or sys.argv[1:]),
                   "machine": _machine(args.backend),
                   "date": datetime.datetime.now(datetime.timezone.utc).strftime(
-                      "%Y-%m-%d %H:%M UTC"), "rows": rows}
+                      "%Y-%m-%d %H:%M UTC"), "partial": partial, "rows": rows}
         out.write_text(json.dumps(record, indent=1, default=float))
         total = time.perf_counter() - t0
         stopped = sum("stopped" in r for row in rows for r in row["runs"])
         print(f"exact study part {args.part}: {len(rows)} rows, {stopped} runs stopped or "
-              f"refused, {total:.0f} s; wrote {out}")
+              f"refused, {total:.0f} s{' (stopped before the end)' if partial else ''}; "
+              f"wrote {out}")
     if args.report:
         write_report()
         print(f"rebuilt the exact cases' section of {PAGE}")
