@@ -13,7 +13,12 @@ A model stands on one NeighbourGrid (``grid``) and a backend, and gives:
 - for the views: ``positions()``, ``extent()``, ``particle_radius``, ``color_fields``,
   ``field_units``, ``field_values(name)``, ``supports_interop``, the collider (``None``
   where there is none), ``reset(config)``, ``add_sphere(...)``, ``dump_grid()``,
-  ``dump_particles()``.
+  ``dump_particles()``;
+- for a run decomposed over processes (distributed.py): ``particle_arrays()`` /
+  ``set_particle_arrays(arrays)`` (the per-particle state, any count), ``halo_stages()``
+  (what one step reads of its neighbours), ``periodic_axes``, ``owned`` and
+  ``allreduce_max`` (global maxima over owned particles only), ``fields_of(arrays)``,
+  ``diagnostic_weights(arrays)`` and ``lost_of(points, arrays)``.
 """
 from __future__ import annotations
 
@@ -42,6 +47,12 @@ class Model(OnBackend):
     collider = None
     timestep = None  # a fixed step the model takes (DEM's), or None: it chooses each step
     grid = None
+    periodic_axes: tuple[bool, bool, bool] = (False, False, False)
+    # a decomposed run: a backend bool array, True for the particles this process owns
+    # (the others are a halo whose neighbourhoods are incomplete), and the reduction of a
+    # step's maxima over the processes (in place, on ordered bits); None: one process
+    owned = None
+    allreduce_max = None
 
     # -- description ------------------------------------------------------------------------
     @property
@@ -150,6 +161,43 @@ class Model(OnBackend):
     def parameters(self) -> dict:
         """name -> (value, low, high, step, setter) of the settings a user may change."""
         return {}
+
+    # -- a decomposed run (distributed.py) ------------------------------------------------
+    def particle_arrays(self) -> dict:
+        """name -> backend array of the per-particle state (first axis: the particle),
+        named as in ``state()``; everything else a step needs is rebuilt from these."""
+        raise NotImplementedError
+
+    def set_particle_arrays(self, arrays: dict) -> None:
+        """Hold these particles from now on (any count >= 1; the clock and the parameters
+        stay): what a process of a decomposed run steps, its own and its halo."""
+        raise NotImplementedError
+
+    def halo_stages(self) -> tuple[bool, ...]:
+        """One entry per stage of a step that reads neighbours' values, in order: True
+        where the positions it searches with may have moved since the step began. A
+        stage's results are right one stencil of cells less deep than its inputs', so
+        the halo is as deep as the stages together (distributed.halo_depth)."""
+        raise NotImplementedError
+
+    def grid_geometry(self) -> tuple[np.ndarray, np.ndarray, tuple[int, int, int]]:
+        """(worldOrigin, cellSize, gridSize) of the grid: what every process shares."""
+        p = self.params
+        return (p.worldOrigin.as_array().astype(np.float64),
+                p.cellSize.as_array().astype(np.float64), tuple(self.grid.sides))
+
+    def fields_of(self, arrays: dict) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """``fields()`` of host particle arrays (``particle_arrays()`` on the host)."""
+        raise NotImplementedError
+
+    def diagnostic_weights(self, arrays: dict) -> tuple[np.ndarray, np.ndarray]:
+        """``diagnostic_masses`` of host particle arrays."""
+        n = len(arrays["velocity"])
+        return np.ones(n), np.ones(n, dtype=bool)
+
+    def lost_of(self, points: np.ndarray, arrays: dict) -> int:
+        """``lost`` of these particles."""
+        return self.lost(points)
 
 
 def require_state(state: dict, key: str, like, what: str = "state") -> np.ndarray:

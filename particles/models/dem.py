@@ -92,6 +92,7 @@ class ParticleSystem(Model):
         self._backend, self.backend_note = make_backend(backend, defines)
         self._num_particles = n
         self.params = SimParams.defaults(n, sides, radius)
+        self._sort_policy, self._graph = sort, cuda_graph
         self.grid = NeighbourGrid(self._backend, n, sides, np.float32, sort,
                                   model_bytes=MODEL_BYTES_PER_PARTICLE, graph=cuda_graph)
         if self.grid.note:
@@ -197,8 +198,11 @@ class ParticleSystem(Model):
     def fields(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(points (N, 3), {velocity, density, pressure}) on the host; a DEM particle has
         no density or pressure: zero arrays, so that every frame holds the same arrays."""
-        pos = self.get_array("position")
-        vel = self.get_array("velocity")
+        return self.fields_of({"position": self.get_array("position"),
+                               "velocity": self.get_array("velocity")})
+
+    def fields_of(self, arrays: dict) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        pos, vel = arrays["position"], arrays["velocity"]
         zero = np.zeros(len(pos), dtype=np.float32)
         return pos[:, :3].copy(), {"velocity": vel[:, :3].copy(), "density": zero,
                                    "pressure": zero.copy()}
@@ -229,6 +233,28 @@ class ParticleSystem(Model):
         if "timestep" in state:
             self.timestep = float(state["timestep"])
         self._clock_base = (0, 0.0)
+
+    def particle_arrays(self) -> dict:
+        return {"position": self._pos, "velocity": self._vel}
+
+    def set_particle_arrays(self, arrays: dict) -> None:
+        pos, vel = arrays["position"], arrays["velocity"]
+        n = require_int("particle count", len(pos), 1, MAX_PARTICLES)
+        if tuple(vel.shape) != (n, 4) or tuple(pos.shape) != (n, 4):
+            raise ValueError(f"position and velocity must both be ({n}, 4), got "
+                             f"{tuple(pos.shape)} and {tuple(vel.shape)}")
+        xp = self._backend.xp
+        if n != self._num_particles:
+            self.grid = NeighbourGrid(self._backend, n, self.grid.sides, np.float32,
+                                      self._sort_policy, model_bytes=MODEL_BYTES_PER_PARTICLE,
+                                      graph=self._graph)
+            self._num_particles = n
+        self._pos = xp.array(pos, dtype=np.float32, order="C")  # copies: the step is in place
+        self._vel = xp.array(vel, dtype=np.float32, order="C")
+
+    def halo_stages(self) -> tuple[bool, ...]:
+        """collideD, on the positions integrateD has just moved."""
+        return (True,) * self._iterations
 
     def positions(self) -> np.ndarray:
         return self.get_array("position")

@@ -213,15 +213,27 @@ class SPHSystem(Model):
         device, the clock moved on."""
         b, r = self._backend, self.record
         if not args[4] > 0:  # sphTimeStepD zeroes the maxima it reads
-            b.sph_max_acceleration(self.max_bits, acc, self.n)
+            if self.owned is None:
+                b.sph_max_acceleration(self.max_bits, acc, self.n)
+            else:  # a decomposed run: the halo's accelerations are incomplete
+                mine = acc[self.owned]
+                if len(mine):
+                    b.sph_max_acceleration(self.max_bits, mine, len(mine))
+            if self.allreduce_max is not None:
+                self.allreduce_max(self.max_bits)
         b.sph_time_step(r.clock, self.max_bits, r.status, r.status_value, *args)
 
     def _check_state(self) -> None:
         """sphCheckD and sphCheckRecordD on the state after the step."""
         b, r, rho0 = self._backend, self.record, self.scene.rest_density
-        b.sph_check(r.status, r.clock, self.pos, self.vel, self.rho, self.ptype, 0.5 * rho0,
-                    1.5 * rho0, self._grid_lo, self._grid_hi, self._check_axes, self.n)
-        b.sph_check_record(r.status, r.status_value, r.clock, self.pos, self.vel, self.rho)
+        pos, vel, rho, ptype = self.pos, self.vel, self.rho, self.ptype
+        if self.owned is not None:  # the owned particles alone (the halo's may be off)
+            pos, vel, rho, ptype = pos[self.owned], vel[self.owned], rho[self.owned], \
+                ptype[self.owned]
+        if len(pos):
+            b.sph_check(r.status, r.clock, pos, vel, rho, ptype, 0.5 * rho0, 1.5 * rho0,
+                        self._grid_lo, self._grid_hi, self._check_axes, len(pos))
+            b.sph_check_record(r.status, r.status_value, r.clock, pos, vel, rho)
 
     def _launch_step(self, args: tuple) -> None:
         """One step of the scene's integrator, every launch queued, nothing read back."""
@@ -360,6 +372,76 @@ class SPHSystem(Model):
             "velocity": st["vel"][:, :3].copy(), "density": st["rho"].copy(),
             "pressure": np.asarray(st["press"], dtype=st["rho"].dtype),
             "type": np.asarray(st["type"], dtype=np.int32)}
+
+    def fields_of(self, arrays: dict) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        rho = np.asarray(arrays["density"])
+        return np.asarray(arrays["position"])[:, :3].copy(), {
+            "velocity": np.asarray(arrays["velocity"])[:, :3].copy(), "density": rho.copy(),
+            "pressure": np.asarray(_host_pressure(self.params, rho), dtype=rho.dtype),
+            "type": np.asarray(arrays["ptype"], dtype=np.int32)}
+
+    def diagnostic_weights(self, arrays: dict):
+        return np.asarray(arrays["mass"], dtype=np.float64), np.asarray(arrays["ptype"]) == FLUID
+
+    def lost_of(self, points: np.ndarray, arrays: dict) -> int:
+        finite = np.isfinite(points).all(axis=1)
+        lo = np.asarray(self.origin, dtype=np.float64)
+        hi = lo + np.asarray(self.sides, dtype=np.float64) * self.cell
+        inside = ((points >= lo) & (points <= hi)).all(axis=1)
+        return int(((np.asarray(arrays["ptype"]) == FLUID) & ~(finite & inside)).sum())
+
+    # -- a decomposed run (distributed.py) ----------------------------------------------
+    def _particle_names(self) -> list[tuple[str, str]]:
+        names = [("pos", "position"), ("vel", "velocity"), ("rho", "density"),
+                 ("mass", "mass"), ("ptype", "ptype")]
+        if self.scene.integrator == "verlet":  # v^{n-1}, rho^{n-1} go with the particle
+            names += [("vel_h", "velocity_prev"), ("rho_h", "density_prev")]
+        return names
+
+    def particle_arrays(self) -> dict:
+        return {key: getattr(self, name) for name, key in self._particle_names()}
+
+    def set_particle_arrays(self, arrays: dict) -> None:
+        if self.scene.static:
+            raise ValueError(f"scene {self.scene.name!r} is static (one evaluation of the "
+                             f"initial state); it runs on one process only")
+        n = len(arrays["position"])
+        if n < 1:
+            raise ValueError("a process needs at least one particle to step")
+        b, xp, real = self._backend, self._backend.xp, self.real
+        for name, key in self._particle_names():  # copies: the step works in place
+            setattr(self, name, xp.array(arrays[key], dtype=getattr(self, name).dtype,
+                                         order="C"))
+        if n != self.n:
+            self.n = n
+            self.grid = NeighbourGrid(b, n, self.sides, real,
+                                      model_bytes=sph_model_bytes(np.dtype(real).itemsize),
+                                      graph=False)
+            if self.scene.integrator != "verlet":
+                self.vel_h = xp.zeros_like(self.vel)
+                self.rho_h = xp.zeros_like(self.rho)
+            self.pos_h = xp.zeros_like(self.pos)
+            self.acc, self.acc_h = xp.zeros_like(self.pos), xp.zeros_like(self.pos)
+            self.drho, self.drho_h = xp.zeros_like(self.rho), xp.zeros_like(self.rho)
+            self.sorted_rho, self.sorted_mass = b.empty(n, real), b.empty(n, real)
+            self.sorted_press = b.empty(n, real)
+            self.sorted_type = b.empty(n, np.uint32)
+            self.densidad, self.kernel_sum = b.empty(n, real), b.empty(n, real)
+        self._fluid = self.ptype == FLUID
+
+    def halo_stages(self) -> tuple[bool, ...]:
+        """Per evaluation: the density sum (summation), the wall pressures (walls), the
+        forces; the symplectic scheme evaluates at state n and again at the half state,
+        whose positions have moved."""
+        s = self.scene
+        per = 1 + int(s.density_mode == "summation") + int(bool(self.flags["PARTICLES_SPH_WALLS"]))
+        if s.static or s.integrator == "verlet":
+            return (False,) * per
+        return (False,) * per + (True,) * per
+
+    @property
+    def periodic_axes(self) -> tuple[bool, bool, bool]:
+        return (False, False, bool(self.scene.periodic_z))
 
     def diagnostic_masses(self, data):
         return np.asarray(self.particles.mass, dtype=np.float64), data["type"] == FLUID

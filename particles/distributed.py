@@ -1,0 +1,289 @@
+"""A scene's model stepped by several MPI processes, with the bits of one process.
+
+``DistributedSimulation(scene, backend, transport)`` has Simulation's face (stepping,
+frames, diagnostics, checkpoints). Each process owns the particles of one slab of
+the global grid (decomposition.py) and holds them in global-id order. One step:
+
+1. swap rows (transport.py): to each process the particles it now owns (the ones that
+   left a slab migrate) and those within the halo depth of its slab;
+2. merge what arrived by global id, so that within a cell the model visits its
+   neighbours in the order a one-process run does (its sort is stable);
+3. the model's own step on owned + halo particles; its global maxima (SPH's dt) over
+   owned particles only, reduced with MPI_MAX (Model.owned, Model.allreduce_max);
+4. keep the owned particles; stop everywhere if one crossed more cells than the halo
+   allows, or if a check failed on any process.
+
+The halo is as deep as the step's chain of neighbour stages (Model.halo_stages), so
+every owned particle's result is the one-process result, bit for bit. The slab
+boundaries move to balance the particle counts when the imbalance passes a threshold;
+that changes who computes a particle, never what it gets.
+"""
+from __future__ import annotations
+
+import math
+import socket
+
+import numpy as np
+
+from .decomposition import CELLS_MOVED_PER_STEP, Slabs, halo_depth
+from .models.sph.system import SPHDivergence
+from .simulation import Simulation
+from .transport import Transport, pack, row_layout, row_width, unpack, world
+
+# the slabs are recut when the fullest holds this much more than the mean (checked every
+# BALANCE_EVERY steps)
+BALANCE_THRESHOLD = 1.2
+BALANCE_EVERY = 20
+
+
+def open_simulation(scene, backend: str = "auto", cuda_graph: bool = True):
+    """The scene's Simulation: a DistributedSimulation when started by an MPI launcher
+    with more than one process, else the one-process Simulation."""
+    comm = world()
+    if comm is None:
+        return Simulation(scene, backend, cuda_graph=cuda_graph)
+    return DistributedSimulation(scene, backend, Transport(comm))
+
+
+def select_device(transport: Transport, backend: str) -> None:
+    """Give each process of a host its own GPU (process i of a host: GPU i mod count)."""
+    if backend not in ("cuda", "auto"):
+        return
+    from .backends import cuda_status
+    usable, reason = cuda_status()
+    if not usable:
+        if backend == "cuda":
+            raise RuntimeError(f"process {transport.rank} on {socket.gethostname()} has no "
+                               f"usable GPU for --backend cuda ({reason}); allowed: a GPU per "
+                               f"host for its processes to share, or --backend numpy")
+        return
+    import cupy
+    local = transport.comm.Split_type(transport.MPI.COMM_TYPE_SHARED).Get_rank()
+    cupy.cuda.Device(local % cupy.cuda.runtime.getDeviceCount()).use()
+
+
+class DistributedSimulation(Simulation):
+    """One scene over ``transport.size`` processes (see the module docstring)."""
+
+    def __init__(self, scene, backend: str, transport: Transport,
+                 balance_threshold: float = BALANCE_THRESHOLD,
+                 balance_every: int = BALANCE_EVERY):
+        self.transport = t = transport
+        select_device(t, backend)
+        # no CUDA graph: the step talks to the other processes in its middle
+        super().__init__(scene, backend, cuda_graph=False)
+        model = self.model
+        names = t.allgather(model.backend_name)
+        if len(set(names)) > 1:
+            raise RuntimeError(f"the processes run on different backends ({names}); allowed: "
+                               f"one backend for all (name it with --backend)")
+        if getattr(getattr(model, "scene", None), "static", False):
+            raise ValueError(f"scene {scene.name!r} is static (one evaluation of the initial "
+                             f"state); it runs on one process")
+        origin, cell, sides = model.grid_geometry()
+        self.slabs = Slabs(origin, cell, sides, model.periodic_axes, t.size)
+        self.depth = halo_depth(model.halo_stages())
+        self.balance_threshold = float(balance_threshold)
+        self.balance_every = int(balance_every)
+        self._n = model.num_particles
+        model.allreduce_max = t.allreduce_max_inplace
+        self._check = getattr(model, "check", None)
+        if hasattr(model, "check_every"):  # checked here, every step, on every process
+            model.check_every = 0
+        self.backend_note = (f"{model.backend_note}; {t.size} MPI processes, slabs along "
+                             f"{'xyz'[self.slabs.axis]}, halo {self.depth} cells")
+        self._started = False
+        self._distribute()
+        self.halo_particles = 0  # of this process, at the last step
+        self.moved_rows = 0
+
+    # -- description -----------------------------------------------------------------
+    @property
+    def is_root(self) -> bool:
+        return self.transport.is_root
+
+    @property
+    def num_particles(self) -> int:
+        return self._n
+
+    @property
+    def backend_note(self) -> str:
+        return self._note
+
+    @backend_note.setter
+    def backend_note(self, value: str) -> None:
+        self._note = value
+
+    @property
+    def owned_count(self) -> int:
+        return int(len(self._owned["id"]))
+
+    # -- the particles -------------------------------------------------------------------
+    def _xp(self):
+        return self.model.backend.xp
+
+    def _distribute(self) -> None:
+        """Own this process's part of the model's whole set (the scene's initial state
+        or a checkpoint's), the slabs balanced for it."""
+        xp, model = self._xp(), self.model
+        arrays = dict(model.particle_arrays())
+        if len(arrays["position"]) != self._n:
+            raise RuntimeError("the particles are already spread over the processes")
+        arrays["id"] = xp.arange(self._n, dtype=np.int64)
+        self._layout = row_layout(arrays)
+        self._width = row_width(self._layout)
+        self._phantom = {k: v[:1].copy() for k, v in arrays.items()}
+        self._phantom["id"][...] = -1
+        cells = self.slabs.cell_of(xp, arrays["position"])
+        self.slabs.rebalance(self.slabs.counts(xp, cells))
+        mine = self.slabs.owner(xp, cells) == self.transport.rank
+        self._owned = {k: v[mine] for k, v in arrays.items()}
+
+    def _gather_whole(self) -> dict | None:
+        """Every particle, in global-id order, on process 0 (host arrays); None elsewhere."""
+        xp = self._xp()
+        rows = self.transport.gather_rows(xp, pack(xp, self._owned, self._layout), self._width)
+        if rows is None:
+            return None
+        whole = unpack(np, rows, self._layout)
+        order = np.argsort(whole["id"], kind="stable")
+        whole = {k: v[order] for k, v in whole.items()}
+        if not np.array_equal(whole["id"], np.arange(self._n)):
+            raise RuntimeError(f"the processes hold {len(whole['id'])} particles, not each of "
+                               f"the {self._n} once")
+        return whole
+
+    # -- stepping ------------------------------------------------------------------------
+    def step(self) -> float:
+        self.advance(1)
+        return self.last_dt
+
+    def advance(self, count: int = 1) -> None:
+        for _ in range(int(count)):
+            self._step_once()
+
+    def _step_once(self) -> None:
+        t, xp, slabs, model = self.transport, self._xp(), self.slabs, self.model
+        self._started = True
+        own = self._owned
+        cells = slabs.cell_of(xp, own["position"])
+        owner = slabs.owner(xp, cells)
+        rows = pack(xp, own, self._layout)
+        sends = [rows[(owner == r) | (slabs.distance(xp, cells, r) <= self.depth)]
+                 for r in range(t.size)]
+        local = unpack(xp, t.exchange(xp, sends, self._width), self._layout)
+        order = xp.argsort(local["id"])
+        local = {k: v[order] for k, v in local.items()}
+        if len(local["id"]) == 0:  # a stand-in particle, never owned: the step's
+            local = {k: xp.asarray(v) for k, v in self._phantom.items()}  # reductions
+        start_cells = slabs.cell_of(xp, local["position"])
+        mine = (slabs.owner(xp, start_cells) == t.rank) & (local["id"] >= 0)
+        self.halo_particles = int(len(local["id"]) - int(mine.sum()))
+        ids = local.pop("id")
+        model.owned = mine
+        model.set_particle_arrays(local)
+        failure = None
+        try:
+            model.advance(1)
+            if self._check is not None:
+                self._check()
+        except SPHDivergence as exc:
+            gid = int(_host(ids[mine])[exc.index]) if exc.index >= 0 else -1
+            failure = (exc.step, gid, exc.quantity, exc.value,
+                       str(exc).replace(f"particle {exc.index} ", f"particle {gid} ", 1))
+        after = model.particle_arrays()
+        kept = {k: v[mine] for k, v in after.items()}
+        kept["id"] = ids[mine]
+        moved = slabs.cells_moved(xp, start_cells[mine], slabs.cell_of(xp, kept["position"]))
+        most = int(_host(moved.max())) if len(moved) else 0
+        self._owned = kept
+        reports = t.allgather((most, failure))
+        failures = [f for _, f in reports if f is not None]
+        if failures:
+            step, gid, quantity, value, message = min(failures, key=lambda f: f[0])
+            raise SPHDivergence(step, gid, quantity, value, message)
+        most = max(m for m, _ in reports)
+        if most > CELLS_MOVED_PER_STEP:
+            raise RuntimeError(f"step {model.steps}: a particle crossed {most} cells along "
+                               f"{'xyz'[slabs.axis]} in one step; the halo of a decomposed "
+                               f"run allows at most {CELLS_MOVED_PER_STEP} (a smaller step, "
+                               f"or one process)")
+        if self.balance_every and model.steps % self.balance_every == 0:
+            self._balance()
+
+    def _balance(self) -> None:
+        xp = self._xp()
+        counts = self.transport.sum_int(
+            self.slabs.counts(xp, self.slabs.cell_of(xp, self._owned["position"])))
+        if self.slabs.imbalance(counts) > self.balance_threshold:
+            self.slabs.rebalance(counts)
+
+    # -- outputs ----------------------------------------------------------------------
+    def _owned_host(self) -> dict:
+        return {k: _host(v) for k, v in self._owned.items()}
+
+    def fields(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """This process's piece of the frame: its owned particles, with their ``id``."""
+        host = self._owned_host()
+        points, data = self.model.fields_of(host)
+        data["id"] = host["id"]
+        return points, data
+
+    def lost(self, points: np.ndarray) -> int:
+        return int(self.transport.sum_int(
+            np.array([self.model.lost_of(points, self._owned_host())]))[0])
+
+    def diagnostics(self, points=None, data=None) -> dict:
+        """The whole run's row (the same on every process), from each one's owned part."""
+        host = self._owned_host()
+        if points is None:
+            points, data = self.model.fields_of(host)
+        vel = data["velocity"].astype(np.float64)
+        speed2 = (vel * vel).sum(axis=1)
+        mass, use = self.model.diagnostic_weights(host)
+        rho = data["density"][use].astype(np.float64)
+        part = (float(0.5 * (mass[use] * speed2[use]).sum()),
+                float(speed2[use].max(initial=0.0)),
+                float(rho.min()) if rho.size else math.inf,
+                float(rho.max()) if rho.size else -math.inf,
+                float(rho.sum()), int(rho.size), self.model.lost_of(points, host))
+        parts = self.transport.allgather(part)
+        count = sum(p[5] for p in parts)
+        return {
+            "step": self.steps, "time": self.time, "dt": float(self.last_dt),
+            "kinetic_energy": float(sum(p[0] for p in parts)),
+            "max_speed": float(math.sqrt(max(p[1] for p in parts))),
+            "density_min": float(min(p[2] for p in parts)) if count else 0.0,
+            "density_mean": float(sum(p[4] for p in parts) / count) if count else 0.0,
+            "density_max": float(max(p[3] for p in parts)) if count else 0.0,
+            "particles_lost": int(sum(p[6] for p in parts)),
+        }
+
+    def whole_state(self) -> dict | None:
+        """Every particle's state arrays in global-id order on process 0 (the one-process
+        model's ``particle_arrays`` on the host); None elsewhere."""
+        whole = self._gather_whole()
+        if whole is not None:
+            whole.pop("id")
+        return whole
+
+    # -- checkpoints: the one-process format, so any count of processes restarts -------
+    def save_checkpoint(self, path):
+        whole = self._gather_whole()
+        saved = None
+        if whole is not None:
+            whole.pop("id")
+            self.model.set_particle_arrays(whole)  # the next step sets its own part again
+            saved = super().save_checkpoint(path)
+        self.transport.barrier()
+        return self.transport.bcast(saved)
+
+    def load_checkpoint(self, path) -> None:
+        if self._started:
+            raise RuntimeError("a decomposed run loads a checkpoint before its first step")
+        super().load_checkpoint(path)
+        self._distribute()
+
+
+def _host(a):
+    return a.get() if hasattr(a, "get") else np.asarray(a)

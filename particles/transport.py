@@ -1,0 +1,187 @@
+"""MPI for a decomposed run: finding the world, and moving particle rows between processes.
+
+``world()`` is the MPI world when this process was started by an MPI launcher with more
+than one process (None otherwise; mpi4py is imported only then). ``Transport`` packs
+each particle's state into one row of bytes and swaps rows with MPI_Alltoallv: NumPy
+arrays directly; CuPy arrays directly with a CUDA-aware MPI, else through pinned host
+buffers. Maxima reduce with MPI_MAX, which is exact in any order.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+
+import numpy as np
+
+# what launchers set in each process they start: MPICH's Hydra and Slurm (PMI), Open MPI,
+# PMIx
+_SIZE_VARIABLES = ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "PMIX_SIZE", "MPI_LOCALNRANKS")
+_RANK_VARIABLES = ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK")
+
+
+class MPIUnavailable(RuntimeError):
+    """Started by an MPI launcher, but mpi4py cannot be imported."""
+
+
+def launched_size() -> int:
+    """The processes the launcher says it started (1 when none says so)."""
+    for name in _SIZE_VARIABLES:
+        value = os.environ.get(name, "")
+        if value.isdigit():
+            return int(value)
+    return 1 if not any(os.environ.get(n) for n in _RANK_VARIABLES) else 2
+
+
+def world():
+    """The MPI world communicator of a run of several processes, or None."""
+    if launched_size() <= 1:
+        return None
+    try:
+        from mpi4py import MPI
+    except ImportError as exc:
+        raise MPIUnavailable(f"started by an MPI launcher but mpi4py is not usable ({exc}); "
+                             f"install it with pip install mpi4py mpich, or run without "
+                             f"mpiexec") from None
+    comm = MPI.COMM_WORLD
+    return comm if comm.Get_size() > 1 else None
+
+
+def cuda_aware() -> bool:
+    """Whether MPI takes device pointers: $PARTICLES_MPI_CUDA_AWARE (0 or 1) if set, else
+    MPIX_Query_cuda_support of the MPI library where it has one (MPICH, Open MPI)."""
+    forced = os.environ.get("PARTICLES_MPI_CUDA_AWARE")
+    if forced in ("0", "1"):
+        return forced == "1"
+    try:
+        query = ctypes.CDLL(None).MPIX_Query_cuda_support
+    except (OSError, AttributeError):
+        return False
+    query.restype = ctypes.c_int
+    return bool(query())
+
+
+def row_layout(arrays: dict) -> list[tuple[str, np.dtype, tuple[int, ...]]]:
+    """(name, dtype, shape of one particle's entry) per array, in name order."""
+    return [(k, np.dtype(arrays[k].dtype), tuple(arrays[k].shape[1:])) for k in sorted(arrays)]
+
+
+def pack(xp, arrays: dict, layout) -> object:
+    """(n, width) uint8 rows: each particle's entries of every array, bytes as they are."""
+    n = len(arrays[layout[0][0]])
+    parts = [xp.ascontiguousarray(arrays[k]).reshape(n, -1).view(np.uint8)
+             for k, _, _ in layout]
+    return xp.concatenate(parts, axis=1) if n else xp.zeros((0, row_width(layout)), np.uint8)
+
+
+def unpack(xp, rows, layout) -> dict:
+    out, at = {}, 0
+    n = rows.shape[0]
+    for name, dtype, shape in layout:
+        width = dtype.itemsize * int(np.prod(shape, dtype=np.int64))
+        piece = xp.ascontiguousarray(rows[:, at:at + width])
+        out[name] = piece.view(dtype).reshape((n,) + shape)
+        at += width
+    return out
+
+
+def row_width(layout) -> int:
+    return sum(d.itemsize * int(np.prod(s, dtype=np.int64)) for _, d, s in layout)
+
+
+class Transport:
+    """The collective operations a decomposed run needs, over ``comm`` (mpi4py)."""
+
+    def __init__(self, comm):
+        from mpi4py import MPI
+        self.MPI = MPI
+        self.comm = comm
+        self.rank = comm.Get_rank()
+        self.size = comm.Get_size()
+        self.cuda_aware = cuda_aware()
+        self._pinned: dict[str, np.ndarray] = {}
+        self.bytes_sent = 0  # this process's rows sent to others, for the measurements
+
+    @property
+    def is_root(self) -> bool:
+        return self.rank == 0
+
+    def _host_buffer(self, key: str, nbytes: int) -> np.ndarray:
+        """A pinned host buffer of at least ``nbytes``, kept for the next step."""
+        buf = self._pinned.get(key)
+        if buf is None or buf.nbytes < nbytes:
+            import cupyx
+            buf = cupyx.empty_pinned(max(nbytes, 1 << 20), dtype=np.uint8)
+            self._pinned[key] = buf
+        return buf[:nbytes]
+
+    def exchange(self, xp, rows_for: list, width: int):
+        """Send ``rows_for[r]`` ((k, width) uint8) to process r; returns the rows received,
+        from process 0 first, as one (m, width) array of ``xp``."""
+        counts = np.array([int(r.shape[0]) for r in rows_for], dtype=np.int64)
+        got = np.array(self.comm.alltoall(counts.tolist()), dtype=np.int64)
+        send = xp.concatenate(rows_for, axis=0) if len(rows_for) else xp.zeros((0, width),
+                                                                                np.uint8)
+        send = xp.ascontiguousarray(send)
+        sdispl = np.concatenate([[0], np.cumsum(counts)[:-1]]) * width
+        rdispl = np.concatenate([[0], np.cumsum(got)[:-1]]) * width
+        total = int(got.sum())
+        self.bytes_sent += int((counts.sum() - counts[self.rank]) * width)
+        device = xp is not np
+        if device and not self.cuda_aware:  # staged through pinned host memory
+            host_send = self._host_buffer("send", send.nbytes)
+            send.reshape(-1).get(out=host_send)
+            host_recv = self._host_buffer("recv", total * width)
+            self._alltoallv(host_send, counts * width, sdispl, host_recv, got * width, rdispl)
+            return xp.asarray(host_recv).reshape(total, width)
+        recv = xp.empty((total, width), dtype=np.uint8)
+        if device:
+            xp.cuda.get_current_stream().synchronize()
+        self._alltoallv(send, counts * width, sdispl, recv, got * width, rdispl)
+        return recv
+
+    def _alltoallv(self, send, scounts, sdispl, recv, rcounts, rdispl) -> None:
+        byte = self.MPI.BYTE
+        self.comm.Alltoallv([send, (scounts.tolist(), sdispl.tolist()), byte],
+                            [recv, (rcounts.tolist(), rdispl.tolist()), byte])
+
+    def allreduce_max_inplace(self, array) -> None:
+        """Element-wise maximum over the processes, written back into ``array`` (of
+        unsigned ordered bits: the maximum is the same in any order)."""
+        host = array.get() if hasattr(array, "get") else array
+        out = np.empty_like(host)
+        self.comm.Allreduce(np.ascontiguousarray(host), out, op=self.MPI.MAX)
+        array[...] = _to_backend(array, out)
+
+    def sum_int(self, values: np.ndarray) -> np.ndarray:
+        """Element-wise sum of int64 arrays (exact)."""
+        values = np.ascontiguousarray(values, dtype=np.int64)
+        out = np.empty_like(values)
+        self.comm.Allreduce(values, out, op=self.MPI.SUM)
+        return out
+
+    def allgather(self, value) -> list:
+        return self.comm.allgather(value)
+
+    def bcast(self, value):
+        return self.comm.bcast(value, root=0)
+
+    def barrier(self) -> None:
+        self.comm.Barrier()
+
+    def gather_rows(self, xp, rows, width: int):
+        """Every process's rows to process 0 (in process order); None elsewhere."""
+        host = rows.get() if hasattr(rows, "get") else np.ascontiguousarray(rows)
+        counts = np.array(self.comm.allgather(int(host.shape[0])), dtype=np.int64)
+        recv = np.empty((int(counts.sum()), width), dtype=np.uint8) if self.is_root else None
+        displ = np.concatenate([[0], np.cumsum(counts)[:-1]]) * width
+        self.comm.Gatherv(host, [recv, ((counts * width).tolist(), displ.tolist()),
+                                 self.MPI.BYTE] if self.is_root else None, root=0)
+        return recv
+
+
+def _to_backend(like, host: np.ndarray):
+    """``host`` as an array of ``like``'s module (NumPy, or CuPy on the device)."""
+    if isinstance(like, np.ndarray):
+        return host
+    import cupy
+    return cupy.asarray(host)
