@@ -38,6 +38,10 @@ def time_updates(system: ParticleSystem, iterations: int, dt: float = SAMPLE_TIM
 
 
 def cmd_bench(args) -> int:
+    from .transport import world
+    comm = world()
+    if comm is not None:
+        return _bench_decomposed(args, comm)
     system = ParticleSystem(args.n, args.grid, backend=args.backend, particle_radius=args.radius,
                             cuda_graph=args.graph, fuse_integrate_hash=args.fuse, sort=args.sort)
     print(system.backend_note, file=sys.stderr)
@@ -53,6 +57,29 @@ def cmd_bench(args) -> int:
         from . import perf
         report = perf.dem_kernel_report(system, seconds * 1e3, steps=args.kernel_steps)
         print(perf.format_kernel_report(report))
+    return 0
+
+
+def _bench_decomposed(args, comm) -> int:
+    """bench under an MPI launcher: the sample's scene of -n particles decomposed over the
+    processes (distributed.py), the benchmark line from process 0 with NumDevsUsed, and
+    the share of the step the exchange took."""
+    from .distributed import DistributedSimulation
+    from .scene import load_scene
+    from .transport import Transport
+    scene = load_scene("default").with_overrides(num_particles=args.n, grid_size=args.grid)
+    sim = DistributedSimulation(scene, args.backend, Transport(comm))
+    root = sim.is_root
+    if root:
+        print(sim.backend_note, file=sys.stderr)
+        print(f"Run {sim.num_particles} particles simulation for {args.i} iterations...\n")
+    sim.advance(2)  # the first steps build the modules and the buffers
+    seconds, exchange = sim.timed_advance(args.i)
+    if root:
+        print(BENCH_LINE % (1.0e-3 * sim.num_particles / seconds, seconds, sim.num_particles,
+                            sim.transport.size, 0))
+        print(f"exchange: {1e3 * exchange:.3f} ms of {1e3 * seconds:.3f} ms per step "
+              f"({100 * exchange / seconds:.1f} %), the slowest process's")
     return 0
 
 
@@ -191,6 +218,10 @@ def _replot(args, v) -> int:
 def cmd_validate(args) -> int:
     """``particles validate CASE``: prints the comparison; exit 0 when every check passes."""
     from . import validation as v
+    from .transport import launched_size
+    if launched_size() > 1:
+        raise ValueError("validate runs on one process (its cases are small); run it "
+                         "without mpiexec, or use `mpiexec -n N particles run SCENE`")
     if args.plot:
         v._pyplot()  # fail before a long run, not after it, when matplotlib is missing
     if args.from_json:
@@ -344,7 +375,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except (ValueError, TypeError, MemoryError, RuntimeError, OSError) as exc:
-        print(f"particles {args.command}: error: {exc}", file=sys.stderr)
+        from .transport import launched_rank
+        if launched_rank() == 0:  # under MPI every process meets the error: one line
+            print(f"particles {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"particles {args.command}: interrupted", file=sys.stderr)

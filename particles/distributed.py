@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import socket
+import time
 
 import numpy as np
 
@@ -46,16 +47,20 @@ def open_simulation(scene, backend: str = "auto", cuda_graph: bool = True):
 
 
 def select_device(transport: Transport, backend: str) -> None:
-    """Give each process of a host its own GPU (process i of a host: GPU i mod count)."""
+    """Give each process of a host its own GPU (process i of a host: GPU i mod count);
+    every process learns if one has none, so that all stop with the same line."""
     if backend not in ("cuda", "auto"):
         return
     from .backends import cuda_status
     usable, reason = cuda_status()
+    missing = [(r, host, why) for r, (ok, host, why) in
+               enumerate(transport.allgather((usable, socket.gethostname(), reason))) if not ok]
+    if backend == "cuda" and missing:
+        r, host, why = missing[0]
+        raise RuntimeError(f"process {r} on {host} has no usable GPU for --backend cuda ({why})"
+                           f"; allowed: a GPU on every host for its processes to share, or "
+                           f"--backend numpy")
     if not usable:
-        if backend == "cuda":
-            raise RuntimeError(f"process {transport.rank} on {socket.gethostname()} has no "
-                               f"usable GPU for --backend cuda ({reason}); allowed: a GPU per "
-                               f"host for its processes to share, or --backend numpy")
         return
     import cupy
     local = transport.comm.Split_type(transport.MPI.COMM_TYPE_SHARED).Get_rank()
@@ -95,7 +100,9 @@ class DistributedSimulation(Simulation):
         self._started = False
         self._distribute()
         self.halo_particles = 0  # of this process, at the last step
-        self.moved_rows = 0
+        self.migrated = 0  # particles that came to this process from another, in all
+        self._timing = False
+        self.exchange_seconds = 0.0  # in the exchange while timing (timed_advance)
 
     # -- description -----------------------------------------------------------------
     @property
@@ -165,6 +172,7 @@ class DistributedSimulation(Simulation):
     def _step_once(self) -> None:
         t, xp, slabs, model = self.transport, self._xp(), self.slabs, self.model
         self._started = True
+        t0 = time.perf_counter()
         own = self._owned
         cells = slabs.cell_of(xp, own["position"])
         owner = slabs.owner(xp, cells)
@@ -180,8 +188,12 @@ class DistributedSimulation(Simulation):
         mine = (slabs.owner(xp, start_cells) == t.rank) & (local["id"] >= 0)
         self.halo_particles = int(len(local["id"]) - int(mine.sum()))
         ids = local.pop("id")
+        self.migrated += int(xp.isin(ids[mine], own["id"], invert=True).sum())
         model.owned = mine
         model.set_particle_arrays(local)
+        if self._timing:
+            model.synchronize()
+            self.exchange_seconds += time.perf_counter() - t0
         failure = None
         try:
             model.advance(1)
@@ -210,6 +222,22 @@ class DistributedSimulation(Simulation):
                                f"or one process)")
         if self.balance_every and model.steps % self.balance_every == 0:
             self._balance()
+
+    def timed_advance(self, count: int) -> tuple[float, float]:
+        """``count`` steps timed: (seconds per step, seconds per step in the exchange of
+        the process that spent the most there)."""
+        self.transport.barrier()
+        self.exchange_seconds, self._timing = 0.0, True
+        t0 = time.perf_counter()
+        try:
+            self.advance(count)
+            self.model.synchronize()
+            self.transport.barrier()
+        finally:
+            self._timing = False
+        seconds = (time.perf_counter() - t0) / count
+        exchange = max(self.transport.allgather(self.exchange_seconds)) / count
+        return seconds, exchange
 
     def _balance(self) -> None:
         xp = self._xp()

@@ -20,6 +20,7 @@ and the exit status is 130.
 from __future__ import annotations
 
 import math
+import os
 import signal
 import sys
 import time
@@ -27,8 +28,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
+from .distributed import open_simulation
 from .output import DiagnosticsWriter, FrameWriter
-from .simulation import Simulation
 
 
 def _clock(seconds: float) -> str:
@@ -187,15 +188,25 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     checkpoint_every = scene.checkpoint_every if checkpoint_every is None else checkpoint_every
     out = Path(out) if out is not None else Path("out") / scene.name
 
-    sim = Simulation(scene, backend, cuda_graph=cuda_graph)
+    # under an MPI launcher with several processes: decomposed (distributed.py), the log,
+    # the progress and the diagnostics from process 0
+    sim = open_simulation(scene, backend, cuda_graph=cuda_graph)
+    parallel = getattr(sim, "transport", None)
+    if parallel is not None and not parallel.is_root:
+        log = open(os.devnull, "w")  # noqa: SIM115 - lives as long as the run
     if end_time is not None and sim.model.timestep is not None:  # a fixed step: a step count
         steps = int(math.ceil(end_time / sim.model.timestep - 1e-9))
         end_time = None
     if restart is not None:
         sim.load_checkpoint(restart)
     out.mkdir(parents=True, exist_ok=True)
-    frames = FrameWriter(out, scene.name)
-    diag = DiagnosticsWriter(out / "diagnostics.csv",
+    if parallel is None:
+        frames = FrameWriter(out, scene.name)
+    else:
+        from .parallel_output import ParallelFrameWriter
+        frames = ParallelFrameWriter(out, scene.name, parallel)
+    diag = DiagnosticsWriter(out / "diagnostics.csv" if parallel is None or parallel.is_root
+                             else os.devnull,
                              resume_after_step=sim.steps if restart is not None else None)
     if restart is not None:
         frames.resume(sim.time)

@@ -32,6 +32,15 @@ def launched_size() -> int:
     return 1 if not any(os.environ.get(n) for n in _RANK_VARIABLES) else 2
 
 
+def launched_rank() -> int:
+    """This process's rank as the launcher numbers it (0 without a launcher)."""
+    for name in _RANK_VARIABLES:
+        value = os.environ.get(name, "")
+        if value.isdigit():
+            return int(value)
+    return 0
+
+
 def world():
     """The MPI world communicator of a run of several processes, or None."""
     if launched_size() <= 1:

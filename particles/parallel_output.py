@@ -1,0 +1,82 @@
+"""Frames of a decomposed run: each process writes its piece, process 0 the whole.
+
+Per frame, process k writes ``frame_00000/piece_000k.vtu`` (output.write_vtu, its owned
+particles with their global ``id``); process 0 writes ``frame_00000.pvtu``, the parallel
+VTK file naming the pieces, and the ``<name>.pvd`` series over the .pvtu files, so
+ParaView opens the run as one time series. Collective: every process calls ``write``.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from .output import _VTK_TYPES, FrameWriter, write_vtu
+
+
+def _vtk_type(array: np.ndarray) -> str:
+    array = np.asarray(array)
+    if array.dtype not in _VTK_TYPES:  # write_vtu's own conversion
+        return "Float32" if array.dtype.kind == "f" else "Int64"
+    return _VTK_TYPES[array.dtype]
+
+
+def write_pvtu(path: Path, pieces: list[str], points: np.ndarray,
+               point_data: Mapping[str, np.ndarray]) -> Path:
+    """The .pvtu naming ``pieces`` (paths relative to it); arrays declared as in
+    ``points`` and ``point_data`` (one piece's, each piece has the same arrays)."""
+    def declare(name, array):
+        array = np.asarray(array)
+        components = 1 if array.ndim == 1 else array.shape[1]
+        return (f'<PDataArray type="{_vtk_type(array)}" Name={quoteattr(name)} '
+                f'NumberOfComponents="{components}"/>')
+    points = np.asarray(points)
+    point_type = "Float64" if points.dtype == np.float64 else "Float32"
+    xml = ('<?xml version="1.0"?>\n'
+           '<VTKFile type="PUnstructuredGrid" version="1.0" byte_order="LittleEndian" '
+           'header_type="UInt64">\n<PUnstructuredGrid GhostLevel="0">\n'
+           f'<PPointData>{"".join(declare(k, v) for k, v in point_data.items())}</PPointData>\n'
+           f'<PPoints><PDataArray type="{point_type}" Name="Points" '
+           f'NumberOfComponents="3"/></PPoints>\n'
+           + "".join(f"<Piece Source={quoteattr(p)}/>\n" for p in pieces)
+           + '</PUnstructuredGrid>\n</VTKFile>\n')
+    path.write_text(xml)
+    return path
+
+
+class ParallelFrameWriter(FrameWriter):
+    """FrameWriter's series, each frame a .pvtu over one .vtu piece per process."""
+
+    def __init__(self, directory, name: str, transport):
+        self.transport = transport
+        if transport.is_root:
+            super().__init__(directory, name)
+        transport.barrier()  # the folder exists before any process writes into it
+        if not transport.is_root:
+            super().__init__(directory, name)
+
+    def resume(self, until_time: float) -> int:
+        kept = super().resume(until_time) if self.transport.is_root else 0
+        self.frames = self.transport.bcast(self.frames)
+        return self.transport.bcast(kept)
+
+    def write(self, time: float, points: np.ndarray, point_data: Mapping[str, np.ndarray]):
+        if not math.isfinite(time):
+            raise ValueError(f"frame time must be finite, got {time}")
+        t = self.transport
+        stem = f"frame_{len(self.frames):05d}"
+        folder = self.directory / stem
+        folder.mkdir(exist_ok=True)
+        write_vtu(folder / f"piece_{t.rank:04d}.vtu", points, point_data)
+        t.barrier()  # every piece is complete before the .pvtu names it
+        fname = f"{stem}.pvtu"
+        if t.is_root:
+            pieces = [f"{stem}/piece_{r:04d}.vtu" for r in range(t.size)]
+            write_pvtu(self.directory / fname, pieces, points, point_data)
+        self.frames.append((float(time), fname))
+        if t.is_root:
+            self._write_collection()
+        return self.directory / fname
