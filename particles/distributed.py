@@ -101,6 +101,8 @@ class DistributedSimulation(Simulation):
         self._distribute()
         self.halo_particles = 0  # of this process, at the last step
         self.migrated = 0  # particles that came to this process from another, in all
+        self.rebalances = 0  # times the slab boundaries moved
+        self._halo_total = 0
         self._timing = False
         self.exchange_seconds = 0.0  # in the exchange while timing (timed_advance)
 
@@ -187,6 +189,7 @@ class DistributedSimulation(Simulation):
         start_cells = slabs.cell_of(xp, local["position"])
         mine = (slabs.owner(xp, start_cells) == t.rank) & (local["id"] >= 0)
         self.halo_particles = int(len(local["id"]) - int(mine.sum()))
+        self._halo_total += self.halo_particles
         ids = local.pop("id")
         self.migrated += int(xp.isin(ids[mine], own["id"], invert=True).sum())
         model.owned = mine
@@ -223,6 +226,16 @@ class DistributedSimulation(Simulation):
         if self.balance_every and model.steps % self.balance_every == 0:
             self._balance()
 
+    def summary(self) -> str:
+        """One line on the decomposition so far (collective: every process calls it)."""
+        steps = max(1, self.steps)
+        parts = self.transport.allgather((self.migrated, self._halo_total, self.owned_count))
+        halo = sum(p[1] for p in parts) / steps / len(parts)
+        return (f"decomposition: {sum(p[0] for p in parts)} particle moves between processes, "
+                f"{self.rebalances} rebalances of the slabs, halo {halo:.1f} "
+                f"particles per process and step; owned now "
+                f"{', '.join(str(p[2]) for p in parts)}; bounds {self.slabs.bounds.tolist()}")
+
     def timed_advance(self, count: int) -> tuple[float, float]:
         """``count`` steps timed: (seconds per step, seconds per step in the exchange of
         the process that spent the most there)."""
@@ -244,7 +257,7 @@ class DistributedSimulation(Simulation):
         counts = self.transport.sum_int(
             self.slabs.counts(xp, self.slabs.cell_of(xp, self._owned["position"])))
         if self.slabs.imbalance(counts) > self.balance_threshold:
-            self.slabs.rebalance(counts)
+            self.rebalances += int(self.slabs.rebalance(counts))
 
     # -- outputs ----------------------------------------------------------------------
     def _owned_host(self) -> dict:

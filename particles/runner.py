@@ -268,6 +268,8 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     finally:
         progress.close()
         diag.close()
+    if parallel is not None and verbose:
+        print(sim.summary(), file=log)
     if status == 130:
         print(f"stopped by Ctrl-C at step {sim.steps} (t = {sim.time:.6g}); frames, diagnostics "
               f"and {checkpoint} are written; continue with --restart {checkpoint}", file=log)

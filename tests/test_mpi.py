@@ -1,0 +1,199 @@
+"""A scene decomposed over MPI processes gives the one-process bits.
+
+``mpiexec -n 2, 3, 4 particles run`` of a small DEM scene and a small dam break for 200
+steps, against the same run on one process: the final checkpoints (every state array,
+the clock, the parameters) byte for byte, so particle count and masses too; the frames'
+pieces hold every particle once and particles move between processes on the way; a
+2-process checkpoint restarts on 3 processes with the same bits. Then the bad inputs:
+one line each, exit status 2. Skips when mpi4py or mpiexec is missing.
+"""
+from __future__ import annotations
+
+import re
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from particles.decomposition import Slabs, balanced_bounds, halo_depth
+from particles.scene import load_scene
+from tests.helpers.mpi import (
+    assert_same_bits,
+    checkpoint_arrays,
+    mpiexec_or_skip,
+    run_particles,
+    small_scene_files,
+)
+
+STEPS = 200
+
+
+@pytest.fixture(scope="module")
+def cases(tmp_path_factory):
+    """The small scenes and their one-process runs (frames and checkpoints every 100)."""
+    folder = tmp_path_factory.mktemp("mpi")
+    scenes = small_scene_files(folder)
+    one = {}
+    for kind, path in scenes.items():  # a process of its own, as the command runs
+        out = folder / f"{kind}_one"
+        done = run_particles(0, ["run", str(path), "--steps", str(STEPS), "--every", "100",
+                                 "--checkpoint-every", "100", "--backend", "numpy", "--out",
+                                 str(out)], folder)
+        assert done.returncode == 0, done.stderr
+        one[kind] = out
+    return folder, scenes, one
+
+
+def _pieces(pvtu: Path) -> list[dict]:
+    """Each piece of a .pvtu frame: its particle ids (read with meshio)."""
+    import meshio
+    root = ET.parse(pvtu).getroot()
+    assert root.get("type") == "PUnstructuredGrid"
+    names = [p.get("Source") for p in root.iter("Piece")]
+    declared = {a.get("Name") for a in root.find("./PUnstructuredGrid/PPointData")}
+    out = []
+    for name in names:
+        mesh = meshio.read(pvtu.parent / name)
+        assert set(mesh.point_data) == declared
+        out.append(np.asarray(mesh.point_data["id"]).reshape(-1))
+    return out
+
+
+@pytest.mark.parametrize("ranks", [2, 3, 4])
+@pytest.mark.parametrize("kind", ["dem", "sph"])
+def test_decomposed_run_has_the_one_process_bits(cases, kind, ranks):
+    folder, scenes, one = cases
+    out = folder / f"{kind}_{ranks}"
+    done = run_particles(ranks, ["run", str(scenes[kind]), "--steps", str(STEPS), "--every",
+                                 "100", "--backend", "numpy", "--out", str(out), "-v"],
+                        folder)
+    assert done.returncode == 0, done.stderr
+    assert f"{ranks} MPI processes" in done.stderr
+    assert done.stderr.count("done:") == 1  # the log comes from process 0 alone
+    name = f"checkpoint_{STEPS:08d}.npz"
+    single, multi = checkpoint_arrays(one[kind] / name), checkpoint_arrays(out / name)
+    assert_same_bits(single, multi, f"{kind} on {ranks} processes")
+    n = int(single["num_particles"])
+    assert len(multi["position"]) == n
+    # the frames: one piece per process, every particle in exactly one
+    first, last = _pieces(out / "frame_00000.pvtu"), _pieces(out / "frame_00002.pvtu")
+    assert len(first) == len(last) == ranks
+    for pieces in (first, last):
+        assert np.array_equal(np.sort(np.concatenate(pieces)), np.arange(n))
+    moves = re.search(r"decomposition: (\d+) particle moves", done.stderr)
+    assert moves and int(moves.group(1)) > 0, done.stderr  # migration did happen
+    assert (one[kind] / "diagnostics.csv").read_text() == (out / "diagnostics.csv").read_text()
+
+
+@pytest.mark.parametrize("kind", ["dem", "sph"])
+def test_a_two_process_checkpoint_restarts_on_three(cases, kind):
+    folder, scenes, one = cases
+    out = folder / f"{kind}_restart"
+    common = ["run", str(scenes[kind]), "--every", "100", "--backend", "numpy", "--out",
+              str(out)]
+    first = run_particles(2, common + ["--steps", "100"], folder)
+    assert first.returncode == 0, first.stderr
+    second = run_particles(3, common + ["--steps", str(STEPS), "--restart",
+                                        str(out / "checkpoint_00000100.npz")], folder)
+    assert second.returncode == 0, second.stderr
+    name = f"checkpoint_{STEPS:08d}.npz"
+    assert_same_bits(checkpoint_arrays(one[kind] / name), checkpoint_arrays(out / name),
+                     f"{kind}: 2 processes, then 3 from the checkpoint")
+    pvd = ET.parse(out / f"{load_scene(str(scenes[kind])).name}.pvd").getroot()
+    assert [d.get("file") for d in pvd.iter("DataSet")] == \
+        [f"frame_{k:05d}.pvtu" for k in range(3)]
+    assert len(_pieces(out / "frame_00002.pvtu")) == 3
+
+
+# -- bad input: one line, exit status 2 --------------------------------------------------
+
+def _tiny_scene(folder: Path) -> Path:
+    """A DEM scene on a grid of 2 cells per side (8 particles)."""
+    from particles.scene.loader import builtin_text
+    text = builtin_text("default")
+    for old, new in (("count = 16384", "count = 8"), ("grid_size = 64", "grid_size = 2"),
+                     ("particle_radius = 0.015625 ", "particle_radius = 0.5 ")):
+        text = text.replace(old, new)
+    path = folder / "tiny.toml"
+    path.write_text(text)
+    return path
+
+
+def _one_error_line(done, *words):
+    assert done.returncode == 2, (done.returncode, done.stderr)
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, done.stderr
+    for word in words:
+        assert word in lines[0], lines[0]
+
+
+def test_more_processes_than_cells_is_refused(tmp_path):
+    scene = _tiny_scene(tmp_path)
+    done = run_particles(3, ["run", str(scene), "--steps", "1", "--backend", "numpy",
+                             "--out", str(tmp_path / "o")], tmp_path)
+    _one_error_line(done, "3 processes for a grid of 2 cells", "at most 2")
+
+
+def test_a_process_without_a_gpu_is_refused(tmp_path):
+    from particles.backends import cuda_status
+    if cuda_status()[0]:
+        pytest.skip("this machine has a GPU: every process finds one")
+    scene = _tiny_scene(tmp_path)
+    done = run_particles(2, ["run", str(scene), "--steps", "1", "--backend", "cuda",
+                             "--out", str(tmp_path / "o")], tmp_path)
+    _one_error_line(done, "process 0", "no usable GPU for --backend cuda", "--backend numpy")
+
+
+def test_a_launcher_without_mpi4py_is_refused(tmp_path):
+    mpiexec_or_skip()
+    fake = tmp_path / "fake" / "mpi4py"
+    fake.mkdir(parents=True)
+    (fake / "__init__.py").write_text('raise ImportError("no MPI library found")\n')
+    scene = _tiny_scene(tmp_path)
+    done = run_particles(2, ["run", str(scene), "--steps", "1", "--backend", "numpy",
+                             "--out", str(tmp_path / "o")], tmp_path,
+                         extra_env={"PYTHONPATH": f"{fake.parent}:{Path.cwd()}"})
+    _one_error_line(done, "mpi4py is not usable", "no MPI library found")
+
+
+def test_validate_stays_on_one_process(tmp_path):
+    done = run_particles(2, ["validate", "thesis", "--backend", "numpy"], tmp_path)
+    _one_error_line(done, "validate runs on one process")
+
+
+# -- the geometry, without MPI ---------------------------------------------------------
+
+def test_halo_depth_follows_the_stages():
+    assert halo_depth((False,)) == 2  # one stencil, and a cell for rounding
+    assert halo_depth((True,)) == 4  # DEM: collide on the moved positions
+    assert halo_depth((False,) * 2 + (True,) * 2) == 2 + 6 + 1  # symplectic with walls
+    with pytest.raises(ValueError):
+        halo_depth(())
+
+
+def test_balanced_bounds_split_counts_and_keep_a_cell_each():
+    counts = np.array([0, 0, 10, 10, 10, 10, 0, 0])
+    assert balanced_bounds(counts, 2).tolist() == [0, 4, 8]
+    assert balanced_bounds(counts, 4).tolist() == [0, 3, 4, 5, 8]
+    assert balanced_bounds(np.zeros(4, int), 4).tolist() == [0, 1, 2, 3, 4]
+    lopsided = np.array([100, 0, 0, 0])
+    assert balanced_bounds(lopsided, 3).tolist() == [0, 1, 2, 4]
+
+
+def test_slabs_owner_and_distance_across_a_periodic_seam():
+    slabs = Slabs(np.zeros(3), np.ones(3), (4, 4, 16), (True, True, True), 4)
+    assert slabs.axis == 2 and slabs.bounds.tolist() == [0, 4, 8, 12, 16]
+    cells = np.arange(16)
+    assert slabs.owner(np, cells).tolist() == [0] * 4 + [1] * 4 + [2] * 4 + [3] * 4
+    # slab 0 holds cells 0..3: cell 15 is one cell away across the seam, cell 8 five
+    d = slabs.distance(np, cells, 0)
+    assert d[15] == 1 and d[8] == 5 and d[4] == 1 and d[:4].tolist() == [0] * 4
+    pos = np.array([[0.0, 0.0, -0.5, 1.0], [0.0, 0.0, 16.5, 1.0]])
+    assert slabs.cell_of(np, pos).tolist() == [15, 0]
+    flat = Slabs(np.zeros(3), np.ones(3), (8, 4, 4), (False, False, False), 2)
+    assert flat.axis == 0
+    assert flat.cell_of(np, np.array([[-3.0, 0, 0, 1], [99.0, 0, 0, 1]])).tolist() == [0, 7]
+    assert flat.distance(np, np.arange(8), 1).tolist() == [4, 3, 2, 1, 0, 0, 0, 0]
+    with pytest.raises(ValueError, match="at most 8"):
+        Slabs(np.zeros(3), np.ones(3), (8, 4, 4), (False,) * 3, 9)
