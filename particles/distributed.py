@@ -206,6 +206,9 @@ class DistributedSimulation(Simulation):
             gid = int(_host(ids[mine])[exc.index]) if exc.index >= 0 else -1
             failure = (exc.step, gid, exc.quantity, exc.value,
                        str(exc).replace(f"particle {exc.index} ", f"particle {gid} ", 1))
+        except Exception as exc:  # noqa: BLE001 - told to every process, raised by all
+            failure = (model.steps + 1, -1, None, None,
+                       f"process {t.rank}: {type(exc).__name__}: {exc}")
         after = model.particle_arrays()
         kept = {k: v[mine] for k, v in after.items()}
         kept["id"] = ids[mine]
@@ -216,6 +219,8 @@ class DistributedSimulation(Simulation):
         failures = [f for _, f in reports if f is not None]
         if failures:
             step, gid, quantity, value, message = min(failures, key=lambda f: f[0])
+            if quantity is None:
+                raise RuntimeError(message)
             raise SPHDivergence(step, gid, quantity, value, message)
         most = max(m for m, _ in reports)
         if most > CELLS_MOVED_PER_STEP:

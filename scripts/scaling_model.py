@@ -1,0 +1,308 @@
+"""The scaling model of a decomposed run, on paper: writes docs/SCALING.md.
+
+    python3 scripts/scaling_model.py [--out docs/SCALING.md]
+
+Inputs: the one-GPU step times measured by scripts/bench.py (docs/PERFORMANCE.json: the
+DEM sample's physics at 16 777 216 particles, the 2D dam break at about 8 M), the slab
+decomposition of particles/decomposition.py applied to those scenes' initial states
+(cells along the slab axis, the halo depth each model's step needs), the bytes per
+particle row that transport.py sends, and link bandwidths. Output: the predicted step
+time and efficiency for strong and weak scaling at 2, 4, 8 and 64 GPUs, and the step of
+a dam break of a billion particles. Nothing here runs on a GPU.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import platform
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from particles.decomposition import Slabs, halo_depth  # noqa: E402
+
+GPUS = (1, 2, 4, 8, 64)
+# link bandwidths, bytes per second in one direction
+NVLINK = 450e9      # H100 SXM: NVLink 4, 18 links, 900 GB/s both directions together
+INFINIBAND = 50e9   # NDR: 400 Gb/s per port
+HOST_STAGING = 25e9  # device -> pinned host -> device over PCIe 5 x16, each way (no CUDA-aware MPI)
+GPUS_PER_HOST = 8
+LATENCY = 10e-6     # per collective of a step (MPI over NVLink or InfiniBand, small messages)
+COLLECTIVES = 4     # counts (alltoall), rows (alltoallv), SPH's dt maxima, the step's checks
+# the exchange's own device work per local particle: the merge by id (a sort of 64-bit keys,
+# about cupy's sort per key at 16 M, docs/PERFORMANCE.md) and about six passes over the
+# rows (pack, select, unpack, the owned copy) at the device's copy bandwidth
+SORT_NS = 0.06
+PASSES = 6
+
+
+def rows_bytes(kind: str) -> int:
+    """Bytes of one particle's row: the model's particle arrays and the int64 id."""
+    if kind == "dem":
+        return 16 + 16 + 8  # position, velocity (float4), id
+    return 16 + 16 + 4 + 4 + 4 + 8  # position, velocity (float4), rho, mass, type, id
+
+
+def dem_layers(n: int, grid: int) -> np.ndarray:
+    """Particles per cell along x of the sample's block (reset "grid"): s^3 lattice of one
+    diameter (one cell) spacing from the corner; s = the grid side fills the box."""
+    s = math.ceil(round(n ** (1 / 3), 9))
+    counts = np.zeros(grid, dtype=np.int64)
+    full = n // (s * s)
+    counts[:min(full, grid)] = s * s
+    if full < grid and n % (s * s):
+        counts[full] = n % (s * s)
+    return counts
+
+
+def sph_layers(resolution: int):
+    """Particles per cell along the slab axis of the dam break's initial state (fluid and
+    walls) and the halo depth its step needs."""
+    from particles.models.sph.setup import build_particles, grid_for
+    from particles.models.sph.system import SPHSystem
+    from particles.scene import cases
+    scene = cases.dambreak(resolution)
+    parts = build_particles(scene)
+    origin, cell, sides = grid_for(scene, parts.pos)
+    slabs = Slabs(origin, np.full(3, cell), sides, (False, False, False), 1)
+    counts = slabs.counts(np, slabs.cell_of(np, parts.pos))
+    stages = SPHSystem(cases.dambreak(6), backend="numpy").halo_stages()
+    return counts, halo_depth(stages), slabs.axis, parts.n
+
+
+def refined(counts: np.ndarray, scale: float) -> np.ndarray:
+    """The layer counts of the same 2D scene ``scale`` times finer: ``scale`` times as
+    many cells along the axis, each ``scale`` times as full."""
+    cells = int(round(len(counts) * scale))
+    source = np.minimum((np.arange(cells) / scale).astype(np.int64), len(counts) - 1)
+    return np.rint(counts[source] * scale).astype(np.int64)
+
+
+def decompose(counts: np.ndarray, ranks: int, depth: int) -> tuple[int, int]:
+    """(owned, halo) particles of the fullest process: slabs balanced by count."""
+    from particles.decomposition import balanced_bounds
+    bounds = balanced_bounds(counts, ranks) if ranks > 1 else np.array([0, len(counts)])
+    cum = np.concatenate([[0], np.cumsum(counts)])
+    worst = (0, 0)
+    for k in range(ranks):
+        lo, hi = int(bounds[k]), int(bounds[k + 1])
+        owned = int(cum[hi] - cum[lo])
+        halo = int(cum[lo] - cum[max(0, lo - depth)] + cum[min(len(counts), hi + depth)]
+                   - cum[hi]) if ranks > 1 else 0
+        worst = max(worst, (owned + halo, owned), key=lambda w: w[0])
+    total, owned = worst
+    return owned, total - owned
+
+
+def link(ranks: int) -> float:
+    return NVLINK if ranks <= GPUS_PER_HOST else INFINIBAND
+
+
+def step_time(ns_per_particle: float, owned: int, halo: int, row: int, ranks: int,
+              copy_bw: float, staged: bool) -> tuple[float, float]:
+    """(step seconds, exchange seconds): the model's step on owned + halo particles, the
+    exchange's device work on them, the halo rows over the link (both faces at once), the
+    collectives' latency; with staging, the rows also cross PCIe twice."""
+    if ranks == 1:
+        return ns_per_particle * 1e-9 * owned, 0.0
+    local = owned + halo
+    device = local * (SORT_NS * 1e-9 + PASSES * row / copy_bw)
+    wire = halo * row / link(ranks) + (2 * halo * row / HOST_STAGING if staged else 0.0)
+    exchange = device + wire + COLLECTIVES * LATENCY
+    return ns_per_particle * 1e-9 * local + exchange, exchange
+
+
+def table(kind: str, ns: float, counts_for, depth: int, row: int, copy_bw: float,
+          staged: bool) -> list[dict]:
+    out = []
+    for ranks in GPUS:
+        counts = counts_for(ranks)
+        owned, halo = decompose(counts, ranks, depth)
+        t, x = step_time(ns, owned, halo, row, ranks, copy_bw, staged)
+        out.append({"gpus": ranks, "n": int(counts.sum()), "owned": owned, "halo": halo,
+                    "ms": 1e3 * t, "exchange_ms": 1e3 * x, "halo_mib": halo * row / 2**20})
+    base, weak = out[0]["ms"], out[-1]["n"] != out[0]["n"]
+    for r in out:  # strong: t_1 / (R t_R); weak (N per GPU fixed): t_1 / t_R
+        r["efficiency"] = base / r["ms"] if weak else base / (r["gpus"] * r["ms"])
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", default=str(ROOT / "docs" / "SCALING.md"))
+    parser.add_argument("--staged", action="store_true",
+                        help="the rows through pinned host buffers (MPI not CUDA-aware)")
+    args = parser.parse_args(argv)
+    perf = json.loads((ROOT / "docs" / "PERFORMANCE.json").read_text())
+    cases = {c["name"]: c for c in perf["cases"]}
+    copy_bw = float(perf["bandwidth"]["bandwidth"])
+    dem = cases["dem-16m"]
+    dem_ms = min(v["ms_median"] for v in dem["variants"])
+    dem_ns = dem_ms * 1e6 / dem["n"]
+    sph = cases["sph-8m"]
+    sph_ms = next(v["ms_median"] for v in sph["variants"] if v["variant"] == "cfl-dt-kernel")
+    sph_ns = sph_ms * 1e6 / sph["n"]
+    sph_counts, sph_depth, sph_axis, sph_n = sph_layers(int(sph["resolution"]))
+
+    # DEM: the box filled by the block (256^3 at 16 M); weak scaling stretches the box
+    # along x, R times the cells and the particles
+    dem_grid = int(dem["grid"])
+    dem_depth = halo_depth((True,))
+    dem_strong = table("dem", dem_ns, lambda r: dem_layers(dem["n"], dem_grid), dem_depth,
+                       rows_bytes("dem"), copy_bw, args.staged)
+    dem_weak = table("dem", dem_ns, lambda r: np.tile(dem_layers(dem["n"], dem_grid), r),
+                     dem_depth, rows_bytes("dem"), copy_bw, args.staged)
+    sph_strong = table("sph", sph_ns, lambda r: sph_counts, sph_depth, rows_bytes("sph"),
+                       copy_bw, args.staged)
+    # SPH weak scaling: the dam break sqrt(R) times finer on R GPUs
+    sph_weak = table("sph", sph_ns, lambda r: refined(sph_counts, math.sqrt(r)), sph_depth,
+                     rows_bytes("sph"), copy_bw, args.staged)
+
+    # a billion-particle dam break: the same 2D case at resolution r (N ~ r^2), its cell
+    # layers r / r0 times as full and r / r0 times as many
+    res0 = int(sph["resolution"])
+    scale = math.sqrt(1e9 / sph_n)
+    big_counts = refined(sph_counts, scale)
+    big = []
+    for ranks in (8, 64, 128):
+        owned, halo = decompose(big_counts, ranks, sph_depth)
+        t, x = step_time(sph_ns, owned, halo, rows_bytes("sph"), ranks, copy_bw, args.staged)
+        big.append({"gpus": ranks, "owned": owned, "halo": halo, "ms": 1e3 * t,
+                    "exchange_ms": 1e3 * x,
+                    "gib": (owned + halo) * 217.5 / 2**30})
+
+    def rows(data):
+        lines = ["| GPUs | N | owned (fullest) | halo | halo MiB | ms/step | exchange ms | "
+                 "efficiency |", "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+        for r in data:
+            lines.append(f"| {r['gpus']} | {r['n']:,} | {r['owned']:,} | {r['halo']:,} | "
+                         f"{r['halo_mib']:.1f} | {r['ms']:.3f} | {r['exchange_ms']:.3f} | "
+                         f"{100 * r['efficiency']:.0f} % |")
+        return "\n".join(lines)
+
+    staging = (f"rows staged through pinned host memory at {HOST_STAGING / 1e9:.0f} GB/s "
+               f"each way (PCIe 5 x16)" if args.staged
+               else "CUDA-aware MPI (rows straight from device memory)")
+    now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    cmd = "python3 scripts/scaling_model.py" + (" --staged" if args.staged else "")
+    text = f"""# Scaling over several GPUs: the model on paper
+
+Written by `scripts/scaling_model.py`: a prediction from one-GPU measurements, not a
+measurement of several GPUs.
+
+- date: {now}; machine: {platform.node()} (no GPU used); command: `{cmd}`
+- one-GPU steps (docs/PERFORMANCE.json, {perf['meta']['device']}, {perf['meta']['date']}):
+  DEM {dem['n']:,} particles {dem_ms:.3f} ms ({dem_ns:.3f} ns per particle-step, its fastest
+  variant); SPH dam break {sph['n']:,} particles (resolution {res0}, symplectic, CFL dt on
+  the device) {sph_ms:.3f} ms ({sph_ns:.3f} ns per particle-step)
+- device copy bandwidth {copy_bw / 1e9:.0f} GB/s (the same run)
+- links, one direction: NVLink 4 on one host (H100 SXM5: 18 links, 900 GB/s both
+  directions together, {NVLINK / 1e9:.0f} GB/s each way; NVIDIA H100 Tensor Core GPU
+  datasheet), up to {GPUS_PER_HOST} GPUs; InfiniBand NDR between hosts, 400 Gb/s =
+  {INFINIBAND / 1e9:.0f} GB/s per port (NVIDIA ConnectX-7 / Quantum-2 NDR);
+  {staging}
+
+## The decomposition it models (particles/decomposition.py, distributed.py)
+
+Slabs along the longest axis, balanced by particle count, each process owning one. Every
+step a process receives the particles within the halo depth of its slab and steps owned
+and halo together, so the halo costs compute as well as bytes. The depth is the step's
+chain of neighbour stages: one cell per stage, three for a stage on positions that moved
+in the step, one for rounding: DEM {dem_depth} cells (collideD after integrateD), the dam
+break {sph_depth} cells (per evaluation the wall pressures then the forces; the second
+evaluation on the half step's positions). A row is {rows_bytes('dem')} B per DEM particle
+and {rows_bytes('sph')} B per SPH particle (state and the 64-bit id).
+
+Per process and step:
+
+    t = t_p (N_own + N_halo) + t_x,
+    t_x = (N_own + N_halo) (t_sort + {PASSES} B_row / BW_copy) + N_halo B_row / BW_link
+          [+ 2 N_halo B_row / BW_PCIe staged] + {COLLECTIVES} x {LATENCY * 1e6:.0f} us
+
+t_p the one-GPU ns per particle-step, the fullest process sets the pace. Efficiency:
+strong, t_1 / (R t_R); weak, t_1 / t_R with N per GPU fixed (DEM: the box R times
+longer along the slab axis; SPH: the dam break sqrt(R) times finer).
+
+## DEM, the sample's physics: {dem['n']:,} particles, the box filled (grid {dem_grid}^3)
+
+Strong scaling ({dem['n']:,} particles in all):
+
+{rows(dem_strong)}
+
+Weak scaling ({dem['n']:,} particles per GPU):
+
+{rows(dem_weak)}
+
+## SPH dam break (2D), resolution {res0}: {sph_n:,} particles
+
+Slab axis {'xyz'[sph_axis]}, {len(sph_counts)} cells; the initial state (the column at the
+left end holds nearly all particles; the balance cuts it).
+
+Strong scaling:
+
+{rows(sph_strong)}
+
+Weak scaling (about {sph_n:,} particles per GPU: the dam break sqrt(R) times finer):
+
+{rows(sph_weak)}
+
+## A billion-particle dam break
+
+The same 2D case at resolution {res0 * scale:.0f} ({scale:.1f} times finer): layers
+{scale:.1f} times as full and as many. Memory: 217.5 B per particle held (docs/PERFORMANCE.md).
+
+| GPUs | owned (fullest) | halo | GiB per GPU | ms/step | exchange ms |
+| ---: | ---: | ---: | ---: | ---: | ---: |
+""" + "\n".join(f"| {r['gpus']} | {r['owned']:,} | {r['halo']:,} | {r['gib']:.1f} | "
+                f"{r['ms']:.1f} | {r['exchange_ms']:.2f} |" for r in big) + f"""
+
+In all {1e9 * 217.5 / 1e9:.0f} GB: at least 3 GPUs of 80 GB before the halo; at 8 the
+fullest process holds {big[0]['gib']:.0f} GiB.
+
+## What the model says, and what limits it
+
+- The exchange's own device work dominates t_x: every step packs, sends to itself and
+  re-sorts by id the whole local set, not only what crosses a face. Keeping the owned
+  particles in place and merging the incoming rows (already in id order) into them
+  would cut it to the halo's size; it is the first thing to change if the measured
+  exchange share (scripts/mpi_exchange.py) agrees with this model.
+- Slabs are cheap to cut and keep neighbour order trivially, but the halo per process
+  does not shrink as processes are added: from the point where the slab is as thin as
+  a few halo depths, every process steps about as many halo particles as its own, and
+  strong scaling stops (DEM at 64 GPUs: slabs of {dem_grid // 64} cells against a halo of
+  {dem_depth} on each side). Blocks (cuts along two or three axes) would shrink the
+  halo with the process count; they are the next step where measurements ask for it.
+- The halo is deep because the whole step runs on it (the model's own step,
+  unchanged, for bit identity): DEM's depth {dem_depth} could be 2 if the halo were
+  exchanged after integrateD, at the price of a second exchange per step.
+- Every process holds the global grid: 2^24 cells at most (the hash's 24-bit
+  multiplies). The 8 M dam break uses {int(np.prod(sph['sides']))} cells; the billion-particle one
+  would need about {int(np.prod(sph['sides']) * scale * scale):,}, beyond the limit, so
+  that run needs a per-process grid (its slab's cells alone, the same order within a
+  cell) first. Each process also builds the whole initial state before keeping its
+  slab, which caps a run at what one process can build (scene setup per slab is the
+  other prerequisite of the billion-particle run).
+- Not modelled: the loss of the CUDA graph in a decomposed step (a few launches' worth
+  at these sizes, docs/PERFORMANCE.md's small-N table), the per-step reallocation of
+  the local arrays (served by cupy's pool), imbalance as the flow moves between
+  rebalances.
+"""
+    Path(args.out).write_text(text)
+    print(text.split("## DEM")[0][-400:])
+    for name, data in (("DEM strong", dem_strong), ("DEM weak", dem_weak),
+                       ("SPH strong", sph_strong), ("SPH weak", sph_weak)):
+        print(name + ": " + ", ".join(f"{r['gpus']} GPUs {100 * r['efficiency']:.0f} %"
+                                      for r in data[1:]))
+    print("1e9 dam break: " + ", ".join(f"{r['gpus']} GPUs {r['ms']:.1f} ms/step" for r in big))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
