@@ -51,6 +51,14 @@ def select_device(transport: Transport, backend: str) -> None:
     every process learns if one has none, so that all stop with the same line."""
     if backend not in ("cuda", "auto"):
         return
+    try:  # the device chosen before anything makes a context (on GPU 0 by default)
+        import cupy
+        count = cupy.cuda.runtime.getDeviceCount()
+    except Exception:  # noqa: BLE001 - no cupy, no driver, no device: cuda_status says which
+        count = 0
+    if count:
+        local = transport.comm.Split_type(transport.MPI.COMM_TYPE_SHARED).Get_rank()
+        cupy.cuda.Device(local % count).use()
     from .backends import cuda_status
     usable, reason = cuda_status()
     missing = [(r, host, why) for r, (ok, host, why) in
@@ -60,11 +68,6 @@ def select_device(transport: Transport, backend: str) -> None:
         raise RuntimeError(f"process {r} on {host} has no usable GPU for --backend cuda ({why})"
                            f"; allowed: a GPU on every host for its processes to share, or "
                            f"--backend numpy")
-    if not usable:
-        return
-    import cupy
-    local = transport.comm.Split_type(transport.MPI.COMM_TYPE_SHARED).Get_rank()
-    cupy.cuda.Device(local % cupy.cuda.runtime.getDeviceCount()).use()
 
 
 class DistributedSimulation(Simulation):
