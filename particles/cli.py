@@ -65,9 +65,15 @@ def _bench_decomposed(args, comm) -> int:
     processes (distributed.py), the benchmark line from process 0 with NumDevsUsed, and
     the share of the step the exchange took."""
     from .distributed import DistributedSimulation
-    from .scene import load_scene
+    from .scene.loader import builtin_text, parse_scene
     from .transport import Transport
-    scene = load_scene("default").with_overrides(num_particles=args.n, grid_size=args.grid)
+    text = builtin_text("default")
+    radius = "particle_radius = 0.015625 "  # the scene's line, the sample's 1/64
+    if radius not in text:
+        raise RuntimeError("the default scene has no particle_radius line to set")
+    text = text.replace(radius, f"particle_radius = {args.radius!r} ")
+    scene = parse_scene(text, "built-in default.toml").with_overrides(
+        num_particles=args.n, grid_size=args.grid)
     sim = DistributedSimulation(scene, args.backend, Transport(comm))
     root = sim.is_root
     if root:

@@ -81,8 +81,11 @@ def test_decomposed_run_has_the_one_process_bits(cases, kind, ranks):
     assert len(first) == len(last) == ranks
     for pieces in (first, last):
         assert np.array_equal(np.sort(np.concatenate(pieces)), np.arange(n))
-    moves = re.search(r"decomposition: (\d+) particle moves", done.stderr)
+    moves = re.search(r"decomposition: (\d+) particle moves between processes, (\d+) "
+                      r"rebalances", done.stderr)
     assert moves and int(moves.group(1)) > 0, done.stderr  # migration did happen
+    if kind == "dem":  # the thrown block drags the balance along: the slabs moved
+        assert int(moves.group(2)) > 0, done.stderr
     assert (one[kind] / "diagnostics.csv").read_text() == (out / "diagnostics.csv").read_text()
 
 
@@ -197,3 +200,12 @@ def test_slabs_owner_and_distance_across_a_periodic_seam():
     assert flat.distance(np, np.arange(8), 1).tolist() == [4, 3, 2, 1, 0, 0, 0, 0]
     with pytest.raises(ValueError, match="at most 8"):
         Slabs(np.zeros(3), np.ones(3), (8, 4, 4), (False,) * 3, 9)
+
+
+def test_bench_decomposes_and_names_the_processes(tmp_path):
+    done = run_particles(2, ["bench", "-n", "512", "--grid", "16", "--radius", "0.0625", "-i",
+                             "3", "--backend", "numpy"], tmp_path)
+    assert done.returncode == 0, done.stderr
+    line = [x for x in done.stdout.splitlines() if x.startswith("particles, Throughput")]
+    assert len(line) == 1 and "Size = 512 particles, NumDevsUsed = 2" in line[0]
+    assert re.search(r"exchange: [\d.]+ ms of [\d.]+ ms per step", done.stdout)
