@@ -181,12 +181,19 @@ class DistributedSimulation(Simulation):
         own = self._owned
         cells = slabs.cell_of(xp, own["position"])
         owner = slabs.owner(xp, cells)
-        rows = pack(xp, own, self._layout)
-        sends = [rows[(owner == r) | (slabs.distance(xp, cells, r) <= self.depth)]
-                 for r in range(t.size)]
-        local = unpack(xp, t.exchange(xp, sends, self._width), self._layout)
-        order = xp.argsort(local["id"])
-        local = {k: v[order] for k, v in local.items()}
+        wanted = [(owner == r) | (slabs.distance(xp, cells, r) <= self.depth)
+                  for r in range(t.size)]
+        # only the rows another process wants are packed; this process's stay as they are
+        others = xp.zeros(len(cells), dtype=bool)
+        for r in range(t.size):
+            if r != t.rank:
+                others |= wanted[r]
+        leaving = xp.nonzero(others)[0]
+        rows = pack(xp, {k: v[leaving] for k, v in own.items()}, self._layout)
+        sends = [rows[:0] if r == t.rank else rows[wanted[r][leaving]] for r in range(t.size)]
+        came = unpack(xp, t.exchange(xp, sends, self._width), self._layout)
+        stay = {k: v[wanted[t.rank]] for k, v in own.items()}
+        local = _merge_by_id(xp, stay, came)
         if len(local["id"]) == 0:  # a stand-in particle, never owned: the step's
             local = {k: xp.asarray(v) for k, v in self._phantom.items()}  # reductions
         start_cells = slabs.cell_of(xp, local["position"])
@@ -194,7 +201,9 @@ class DistributedSimulation(Simulation):
         self.halo_particles = int(len(local["id"]) - int(mine.sum()))
         self._halo_total += self.halo_particles
         ids = local.pop("id")
-        self.migrated += int(xp.isin(ids[mine], own["id"], invert=True).sum())
+        if len(came["id"]):
+            arrived = slabs.owner(xp, slabs.cell_of(xp, came["position"])) == t.rank
+            self.migrated += int(arrived.sum())
         model.owned = mine
         model.set_particle_arrays(local)
         if self._timing:
@@ -332,6 +341,24 @@ class DistributedSimulation(Simulation):
             raise RuntimeError("a decomposed run loads a checkpoint before its first step")
         super().load_checkpoint(path)
         self._distribute()
+
+
+def _merge_by_id(xp, a: dict, b: dict) -> dict:
+    """The particles of ``a`` (in id order) and ``b`` (in any order) in one id order:
+    each row's place is its rank in its own set plus the rows of the other set with a
+    smaller id (ids are unique), a search instead of a sort of the whole."""
+    order = xp.argsort(b["id"])
+    b = {k: v[order] for k, v in b.items()}
+    ia, ib = a["id"], b["id"]
+    at_a = xp.arange(len(ia)) + xp.searchsorted(ib, ia)
+    at_b = xp.arange(len(ib)) + xp.searchsorted(ia, ib)
+    out = {}
+    for k in a:
+        merged = xp.empty((len(ia) + len(ib),) + tuple(a[k].shape[1:]), dtype=a[k].dtype)
+        merged[at_a] = a[k]
+        merged[at_b] = b[k]
+        out[k] = merged
+    return out
 
 
 def _host(a):

@@ -35,11 +35,14 @@ HOST_STAGING = 25e9  # device -> pinned host -> device over PCIe 5 x16, each way
 GPUS_PER_HOST = 8
 LATENCY = 10e-6     # per collective of a step (MPI over NVLink or InfiniBand, small messages)
 COLLECTIVES = 4     # counts (alltoall), rows (alltoallv), SPH's dt maxima, the step's checks
-# the exchange's own device work per local particle: the merge by id (a sort of 64-bit keys,
-# about cupy's sort per key at 16 M, docs/PERFORMANCE.md) and about six passes over the
-# rows (pack, select, unpack, the owned copy) at the device's copy bandwidth
+# the exchange's own device work (distributed.py): over every local particle about three
+# passes of its row at the device's copy bandwidth (the staying rows selected, the merge's
+# scatter, the owned kept after the step); over the halo rows a sort of their 64-bit ids
+# (about cupy's sort per key at 16 M, docs/PERFORMANCE.md) and three more passes (pack,
+# select per destination, unpack)
 SORT_NS = 0.06
-PASSES = 6
+PASSES = 3
+HALO_PASSES = 3
 
 
 def rows_bytes(kind: str) -> int:
@@ -112,7 +115,8 @@ def step_time(ns_per_particle: float, owned: int, halo: int, row: int, ranks: in
     if ranks == 1:
         return ns_per_particle * 1e-9 * owned, 0.0
     local = owned + halo
-    device = local * (SORT_NS * 1e-9 + PASSES * row / copy_bw)
+    device = local * PASSES * row / copy_bw + halo * (SORT_NS * 1e-9
+                                                      + HALO_PASSES * row / copy_bw)
     wire = halo * row / link(ranks) + (2 * halo * row / HOST_STAGING if staged else 0.0)
     exchange = device + wire + COLLECTIVES * LATENCY
     return ns_per_particle * 1e-9 * local + exchange, exchange
@@ -222,7 +226,8 @@ and {rows_bytes('sph')} B per SPH particle (state and the 64-bit id).
 Per process and step:
 
     t = t_p (N_own + N_halo) + t_x,
-    t_x = (N_own + N_halo) (t_sort + {PASSES} B_row / BW_copy) + N_halo B_row / BW_link
+    t_x = (N_own + N_halo) {PASSES} B_row / BW_copy
+          + N_halo (t_sort + {HALO_PASSES} B_row / BW_copy) + N_halo B_row / BW_link
           [+ 2 N_halo B_row / BW_PCIe staged] + {COLLECTIVES} x {LATENCY * 1e6:.0f} us
 
 t_p the one-GPU ns per particle-step, the fullest process sets the pace. Efficiency:
@@ -267,11 +272,11 @@ fullest process holds {big[0]['gib']:.0f} GiB.
 
 ## What the model says, and what limits it
 
-- The exchange's own device work dominates t_x: every step packs, sends to itself and
-  re-sorts by id the whole local set, not only what crosses a face. Keeping the owned
-  particles in place and merging the incoming rows (already in id order) into them
-  would cut it to the halo's size; it is the first thing to change if the measured
-  exchange share (scripts/mpi_exchange.py) agrees with this model.
+- The exchange's device work is mostly passes over the whole local set (selecting
+  what stays, the merge's scatter, keeping the owned after the step): only the rows that
+  cross a face are packed, sent and sorted. Stepping the model in place on persistent
+  arrays, with the halo appended, would remove most of those passes; the measured
+  exchange share (scripts/mpi_exchange.py) says whether it is worth it.
 - Slabs are cheap to cut and keep neighbour order trivially, but the halo per process
   does not shrink as processes are added: from the point where the slab is as thin as
   a few halo depths, every process steps about as many halo particles as its own, and
