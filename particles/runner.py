@@ -251,6 +251,8 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
                 todo = min(todo, every - sim.steps % every, progress.steps_until_due(sim.steps))
                 if checkpoint_every:
                     todo = min(todo, checkpoint_every - sim.steps % checkpoint_every)
+                if parallel is not None:  # process 0 paces the run: all step alike
+                    todo = parallel.bcast(todo)
                 sim.advance(todo)
                 if sim.steps % every == 0:
                     write_output()
@@ -258,7 +260,7 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
                 if checkpoint_every and sim.steps % checkpoint_every == 0:
                     checkpoint = sim.save_checkpoint(out / f"checkpoint_{sim.steps:08d}.npz")
                 progress.update(sim.steps, lambda: sim.time)
-                if stop.requested:
+                if stop.requested if parallel is None else parallel.bcast(stop.requested):
                     status = 130
                     break
             if last_output != sim.steps:
