@@ -48,9 +48,11 @@ def world():
     try:
         from mpi4py import MPI
     except ImportError as exc:
+        from .deps import PACKAGES
         raise MPIUnavailable(f"started by an MPI launcher but mpi4py is not usable ({exc}); "
-                             f"install it with pip install mpi4py mpich, or run without "
-                             f"mpiexec") from None
+                             f"install it with {PACKAGES['mpi4py'].install} (MPICH's wheel "
+                             f"too where the machine has no MPI), or run without mpiexec") \
+            from None
     comm = MPI.COMM_WORLD
     return comm if comm.Get_size() > 1 else None
 
