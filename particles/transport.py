@@ -79,9 +79,11 @@ def row_layout(arrays: dict) -> list[tuple[str, np.dtype, tuple[int, ...]]]:
 def pack(xp, arrays: dict, layout) -> object:
     """(n, width) uint8 rows: each particle's entries of every array, bytes as they are."""
     n = len(arrays[layout[0][0]])
+    if n == 0:
+        return xp.zeros((0, row_width(layout)), np.uint8)
     parts = [xp.ascontiguousarray(arrays[k]).reshape(n, -1).view(np.uint8)
              for k, _, _ in layout]
-    return xp.concatenate(parts, axis=1) if n else xp.zeros((0, row_width(layout)), np.uint8)
+    return xp.concatenate(parts, axis=1)
 
 
 def unpack(xp, rows, layout) -> dict:

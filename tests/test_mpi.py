@@ -209,3 +209,33 @@ def test_bench_decomposes_and_names_the_processes(tmp_path):
     line = [x for x in done.stdout.splitlines() if x.startswith("particles, Throughput")]
     assert len(line) == 1 and "Size = 512 particles, NumDevsUsed = 2" in line[0]
     assert re.search(r"exchange: [\d.]+ ms of [\d.]+ ms per step", done.stdout)
+
+
+def test_rows_pack_and_unpack_every_array_bit_for_bit():
+    from particles.transport import pack, row_layout, row_width, unpack
+    rng = np.random.default_rng(7)
+    arrays = {"position": rng.random((5, 4), dtype=np.float32),
+              "density": rng.random(5),  # float64
+              "ptype": np.array([0, 1, 0, 1, 1], dtype=np.uint32),
+              "id": np.array([9, 3, 4, 0, 7], dtype=np.int64)}
+    arrays["position"][2, 1] = np.nan  # a NaN's bits travel as they are
+    layout = row_layout(arrays)
+    rows = pack(np, arrays, layout)
+    assert rows.shape == (5, row_width(layout)) == (5, 16 + 8 + 4 + 8)
+    back = unpack(np, rows[[4, 0]], layout)
+    for k, v in arrays.items():
+        assert back[k].dtype == v.dtype and back[k].tobytes() == v[[4, 0]].tobytes()
+    empty = pack(np, {k: v[:0] for k, v in arrays.items()}, layout)
+    assert empty.shape == (0, rows.shape[1])
+    assert all(v.shape[0] == 0 for v in unpack(np, empty, layout).values())
+
+
+def test_merge_by_id_interleaves_two_sets_in_id_order():
+    from particles.distributed import _merge_by_id
+    a = {"id": np.array([1, 4, 6, 10]), "x": np.array([10.0, 40.0, 60.0, 100.0])}
+    b = {"id": np.array([7, 0, 5]), "x": np.array([70.0, 0.0, 50.0])}  # any order
+    merged = _merge_by_id(np, a, b)
+    assert merged["id"].tolist() == [0, 1, 4, 5, 6, 7, 10]
+    assert merged["x"].tolist() == [0.0, 10.0, 40.0, 50.0, 60.0, 70.0, 100.0]
+    empty = _merge_by_id(np, {k: v[:0] for k, v in a.items()}, b)
+    assert empty["id"].tolist() == [0, 5, 7]
