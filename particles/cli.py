@@ -43,6 +43,10 @@ def time_updates(system, iterations: int, dt: float = SAMPLE_TIMESTEP,
 
 
 def cmd_bench(args) -> int:
+    from .transport import world
+    comm = world()
+    if comm is not None:
+        return _bench_decomposed(args, comm)
     from .models.dem import ParticleSystem
     system = ParticleSystem(args.n, args.grid, backend=args.backend, particle_radius=args.radius,
                             cuda_graph=args.graph, fuse_integrate_hash=args.fuse, sort=args.sort)
@@ -59,6 +63,35 @@ def cmd_bench(args) -> int:
         from . import perf
         report = perf.dem_kernel_report(system, seconds * 1e3, steps=args.kernel_steps)
         print(perf.format_kernel_report(report))
+    return 0
+
+
+def _bench_decomposed(args, comm) -> int:
+    """bench under an MPI launcher: the sample's scene of -n particles decomposed over the
+    processes (distributed.py), the benchmark line from process 0 with NumDevsUsed, and
+    the share of the step the exchange took."""
+    from .distributed import DistributedSimulation
+    from .scene.loader import builtin_text, parse_scene
+    from .transport import Transport
+    text = builtin_text("default")
+    radius = "particle_radius = 0.015625 "  # the scene's line, the sample's 1/64
+    if radius not in text:
+        raise RuntimeError("the default scene has no particle_radius line to set")
+    text = text.replace(radius, f"particle_radius = {args.radius!r} ")
+    scene = parse_scene(text, "built-in default.toml").with_overrides(
+        num_particles=args.n, grid_size=args.grid)
+    sim = DistributedSimulation(scene, args.backend, Transport(comm))
+    root = sim.is_root
+    if root:
+        print(sim.backend_note, file=sys.stderr)
+        print(f"Run {sim.num_particles} particles simulation for {args.i} iterations...\n")
+    sim.advance(2)  # the first steps build the modules and the buffers
+    seconds, exchange = sim.timed_advance(args.i)
+    if root:
+        print(BENCH_LINE % (1.0e-3 * sim.num_particles / seconds, seconds, sim.num_particles,
+                            sim.transport.size, 0))
+        print(f"exchange: {1e3 * exchange:.3f} ms of {1e3 * seconds:.3f} ms per step "
+              f"({100 * exchange / seconds:.1f} %), the slowest process's")
     return 0
 
 
@@ -240,6 +273,10 @@ def _replot(args, v) -> int:
 def cmd_validate(args) -> int:
     """``particles validate CASE``: prints the comparison; exit 0 when every check passes."""
     from . import validation as v
+    from .transport import launched_size
+    if launched_size() > 1:
+        raise ValueError("validate runs on one process (its cases are small); run it "
+                         "without mpiexec, or use `mpiexec -n N particles run SCENE`")
     if args.plot:
         v._pyplot()  # fail before a long run, not after it, when matplotlib is missing
     if args.from_json:
@@ -454,7 +491,9 @@ def main(argv: list[str] | None = None) -> int:
         command = f"particles {args.command}"
         return args.func(args)
     except (ValueError, TypeError, MemoryError, RuntimeError, OSError) as exc:
-        print(f"{command}: error: {exc}", file=sys.stderr)
+        from .transport import launched_rank
+        if launched_rank() == 0:  # under MPI every process meets the error: one line
+            print(f"{command}: error: {exc}", file=sys.stderr)
         return 2
     except ImportError as exc:  # an optional package missing: which, and how to add it
         from .deps import import_error_message

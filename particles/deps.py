@@ -63,6 +63,7 @@ PACKAGES = {p.module: p for p in (
     Package("matplotlib", "matplotlib>=3.5", "dev", "validation plots"),
     Package("pytest", "pytest>=7", "dev", "the test suite"),
     Package("cupy", "cupy-cuda12x>=13", "cuda12", "the GPU backend"),
+    Package("mpi4py", "mpi4py>=4.0,<5", "mpi", "runs over several MPI processes"),
 )}
 
 # the system packages of everything above and the window tests (Xvfb, xdotool, Mesa's DRI

@@ -23,6 +23,7 @@ and the exit status is 130.
 from __future__ import annotations
 
 import math
+import os
 import signal
 import sys
 import time
@@ -30,8 +31,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
+from .distributed import open_simulation
 from .output import DEFAULT_ENCODING, DiagnosticsWriter, FrameWriter, check_encoding
-from .simulation import Simulation
 
 
 def _clock(seconds: float) -> str:
@@ -213,7 +214,12 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     checkpoint_every = scene.checkpoint_every if checkpoint_every is None else checkpoint_every
     out = Path(out) if out is not None else Path("out") / scene.name
 
-    sim = Simulation(scene, backend, cuda_graph=cuda_graph)
+    # under an MPI launcher with several processes: decomposed (distributed.py), the log,
+    # the progress and the diagnostics from process 0
+    sim = open_simulation(scene, backend, cuda_graph=cuda_graph)
+    parallel = getattr(sim, "transport", None)
+    if parallel is not None and not parallel.is_root:
+        log = open(os.devnull, "w")  # noqa: SIM115 - lives as long as the run
     if end_time is not None and sim.model.timestep is not None:  # a fixed step: a step count
         steps = int(math.ceil(end_time / sim.model.timestep - 1e-9))
         end_time = None
@@ -221,8 +227,13 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
         sim.load_checkpoint(restart)
         _check_end_beyond(sim, restart, steps, end_time, asked)
     out.mkdir(parents=True, exist_ok=True)
-    frames = FrameWriter(out, scene.name, encoding=frame_encoding)
-    diag = DiagnosticsWriter(out / "diagnostics.csv",
+    if parallel is None:
+        frames = FrameWriter(out, scene.name, encoding=frame_encoding)
+    else:
+        from .parallel_output import ParallelFrameWriter
+        frames = ParallelFrameWriter(out, scene.name, parallel, encoding=frame_encoding)
+    diag = DiagnosticsWriter(out / "diagnostics.csv" if parallel is None or parallel.is_root
+                             else os.devnull,
                              resume_after_step=sim.steps if restart is not None else None)
     if restart is not None:
         frames.resume(sim.time)
@@ -295,13 +306,15 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
                 todo = min(todo, steps_to_frame(), progress.steps_until_due(sim.steps))
                 if checkpoint_every:
                     todo = min(todo, checkpoint_every - sim.steps % checkpoint_every)
+                if parallel is not None:  # process 0 paces the run: all step alike
+                    todo = parallel.bcast(todo)
                 sim.advance(todo)
                 if frame_due():
                     write_output()
                 if checkpoint_every and sim.steps % checkpoint_every == 0:
                     checkpoint = sim.save_checkpoint(out / f"checkpoint_{sim.steps:08d}.npz")
                 progress.update(sim.steps, lambda: sim.time)
-                if stop.requested:
+                if stop.requested if parallel is None else parallel.bcast(stop.requested):
                     status = 130
                     break
             if last_output[0] != sim.steps and (status == 130 or far_enough(*last_output)):
@@ -311,6 +324,8 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     finally:
         progress.close()
         diag.close()
+    if parallel is not None and verbose:
+        print(sim.summary(), file=log)
     if status == 130:
         print(f"stopped by Ctrl-C at step {sim.steps} (t = {sim.time:.6g}); frames, diagnostics "
               f"and {checkpoint} are written; continue with --restart {checkpoint}", file=log)
