@@ -132,7 +132,7 @@ def test_every_refusal_names_the_argument_the_value_and_what_is_allowed(case):
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["bench", "-n", "0"], ["num_particles", "0"]),
+    (["bench", "-n", "0"], ["-n", "'0'", ">= 1"]),
     (["bench", "--grid", "48", "-i", "1"], ["grid_size.x", "48", "power of two"]),
     (["validate", "hydrostatic", "--resolution", "3"], ["--resolution", "3", "[4, 2000]"]),
     (["validate", "dambreak", "--dt", "10"], ["fixed_dt", "above the stable limit"]),
