@@ -184,15 +184,21 @@ def parse_sph(root: Table, name, description, source, text) -> Scene:
                  sph_host_bytes_per_particle(precision))
     # the extent the grid must hold: the walls' outside (or the block without walls)
     corner = [v + layers * dx for v in _xyz(tank if layers else size)]
+    return _scene_on_grid(scene_sph, np.array([[0.0, 0.0, 0.0, 1.0], [*corner, 1.0]]), n, dx,
+                          name=name, description=description, source=source, text=text,
+                          timestep=dt, steps=steps, t_end=t_end, output_every=every,
+                          checkpoint_every=checkpoint_every)
+
+
+def _scene_on_grid(scene_sph, extent, n: int, dx: float, source, **fields) -> Scene:
+    """The Scene, once the grid is known to hold ``extent`` (refused in one line if not)."""
     try:
-        grid_for(scene_sph, np.array([[0.0, 0.0, 0.0, 1.0], [*corner, 1.0]]))
+        grid_for(scene_sph, extent)
     except ValueError as exc:
         raise SceneError(f"{source}: [[block]] 1 spacing = {dx:g}: {exc}; allowed: a coarser "
                          f"spacing") from None
-    return Scene(name=name, description=description, model="sph", source=source, text=text,
-                 num_particles=n, timestep=dt, steps=steps, t_end=t_end, output_every=every,
-                 checkpoint_every=checkpoint_every, grid_size=(0, 0, 0), particle_radius=dx / 2,
-                 sph=scene_sph)
+    return Scene(model="sph", source=source, num_particles=n, grid_size=(0, 0, 0),
+                 particle_radius=dx / 2, sph=scene_sph, **fields)
 
 
 def _parse_case(root: Table, dim: int) -> dict:
@@ -228,15 +234,10 @@ def _case_scene(scene_sph, name, description, source, text, dt, steps, t_end, ev
     check_count(n, f"{source}: [case] {scene_sph.case} (fluid and wall particles)")
     check_memory(n, f"{source}: [[block]] 1 spacing = {dx:g} ({n} particles)",
                  sph_host_bytes_per_particle(precision))
-    try:
-        grid_for(scene_sph, case_extent(scene_sph))
-    except ValueError as exc:
-        raise SceneError(f"{source}: [[block]] 1 spacing = {dx:g}: {exc}; allowed: a coarser "
-                         f"spacing") from None
-    return Scene(name=name, description=description, model="sph", source=source, text=text,
-                 num_particles=n, timestep=dt, steps=steps, t_end=t_end, output_every=every,
-                 checkpoint_every=checkpoint_every, grid_size=(0, 0, 0), particle_radius=dx / 2,
-                 sph=scene_sph)
+    return _scene_on_grid(scene_sph, case_extent(scene_sph), n, dx, name=name,
+                          description=description, source=source, text=text, timestep=dt,
+                          steps=steps, t_end=t_end, output_every=every,
+                          checkpoint_every=checkpoint_every)
 
 
 def _xyz(v) -> tuple:
