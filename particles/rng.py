@@ -108,6 +108,25 @@ class CRand:
         self._state = [int(w) for w in words[-_DEGREE:]]
         return (words >> 1).astype(np.int64)
 
+    def skip(self, count: int) -> None:
+        """Move on ``count`` values without drawing them (the state times A^count), so
+        that a part of a long draw is made where it is needed: the same numbers after."""
+        count = int(count)
+        if count < 0:
+            raise ValueError(f"count must be >= 0, got {count}")
+        if count < _SCALAR_LIMIT:
+            for _ in range(count):
+                self.rand()
+            return
+        jump = _matrix_power_mod32(_transition_matrix(), count)
+        state = _matmul_mod32(jump, np.array(self._state, dtype=np.uint64)[:, None])
+        self._state = [int(w) for w in state[:, 0]]
+
+    def copy(self) -> CRand:
+        other = CRand.__new__(CRand)
+        other._state = list(self._state)
+        return other
+
     def frand_array(self, count: int) -> np.ndarray:
         return (self.rand_array(count).astype(np.float32) / np.float32(RAND_MAX)).astype(np.float32)
 
@@ -149,3 +168,8 @@ def frand_array(count: int) -> np.ndarray:
 
 def rand_array(count: int) -> np.ndarray:
     return _global_stream.rand_array(count)
+
+
+def stream() -> CRand:
+    """The global stream itself (a part of a draw starts from a copy of it)."""
+    return _global_stream

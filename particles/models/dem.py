@@ -393,19 +393,12 @@ class ParticleSystem(Model):
         velocity = require_vector("vel", vel, 4)
         r = require_int("r", r, 0)
         spacing = np.float32(require_float("spacing", spacing, 0.0, low_open=True))
-        f = np.float32
-        particle_radius = f(self.params.particleRadius)
-        jitter = particle_radius * f(0.01)
-        d = sphere_offsets(r, float(spacing), float(particle_radius))[:self._num_particles - start]
-        count = len(d)
-        if count:
-            u = rng.frand_array(3 * count).reshape(count, 3)
-            rows = np.empty((count, 4), dtype=f)
-            rows[:, :3] = centre[:3] + d + (u * f(2.0) - f(1.0)) * jitter
-            rows[:, 3] = centre[3]
+        rows, vels = sphere_rows(centre, velocity, r, float(spacing), self.params.particleRadius,
+                                 self._num_particles - start)
+        if len(rows):
             self.set_array("position", rows, start)
-            self.set_array("velocity", np.tile(velocity, (count, 1)), start)
-        return count
+            self.set_array("velocity", vels, start)
+        return len(rows)
 
     # -- parameters (the sample's setters) ---------------------------------------
     def _set(self, field: str, value) -> None:
@@ -474,6 +467,37 @@ def sphere_offsets(r: int, spacing: float, particle_radius: float) -> np.ndarray
     return d[length <= particle_radius * f(2.0) * f(r)]
 
 
+def sphere_rows(centre, velocity, r: int, spacing: float, particle_radius: float, limit: int,
+                stream=None) -> tuple[np.ndarray, np.ndarray]:
+    """addSphere's rows: positions and velocities (k, 4) float32 of the jittered ball, at
+    most ``limit``, drawing 3 frand() per particle from ``stream`` (the global one)."""
+    f = np.float32
+    centre, velocity = np.asarray(centre, f), np.asarray(velocity, f)
+    spacing, particle_radius = f(spacing), f(particle_radius)
+    jitter = particle_radius * f(0.01)
+    d = sphere_offsets(r, float(spacing), float(particle_radius))[:max(0, limit)]
+    count = len(d)
+    u = (stream or rng.stream()).frand_array(3 * count).reshape(count, 3)
+    rows = np.empty((count, 4), dtype=f)
+    rows[:, :3] = centre[:3] + d + (u * f(2.0) - f(1.0)) * jitter
+    rows[:, 3] = centre[3]
+    return rows, np.tile(velocity, (count, 1))
+
+
+def part_draw(stream, per: int, part, total: int) -> np.ndarray:
+    """frand() values ``per`` particle for the particles ``part`` = (lo, hi) of a draw of
+    ``total`` particles that starts where ``stream`` is: (hi - lo, per) float32; the stream
+    is left where the whole draw leaves it (jumped, not drawn, past the others)."""
+    lo, hi = part
+    if lo == 0 and hi == total:
+        return stream.frand_array(per * total).reshape(total, per)
+    ahead = stream.copy()
+    ahead.skip(per * lo)
+    u = ahead.frand_array(per * (hi - lo)).reshape(hi - lo, per)
+    stream.skip(per * total)
+    return u
+
+
 def grid_cube_side(num_particles: int) -> int:
     """The sample's (int) ceilf(powf((float) N, 1.0f / 3.0f)), with the C library's powf."""
     return int(math.ceil(_powf(float(np.float32(num_particles)), float(np.float32(1.0 / 3.0)))))
@@ -491,29 +515,35 @@ def _powf(x: float, y: float) -> float:
         return float(np.float32(float(x) ** float(y)))
 
 
-def grid_positions(num_particles: int, particle_radius: float) -> np.ndarray:
-    """The sample's initGrid, vectorised, in the same float32 operations."""
+def grid_positions(num_particles: int, particle_radius: float, part=None,
+                   stream=None) -> np.ndarray:
+    """The sample's initGrid, vectorised, in the same float32 operations; ``part`` (lo,
+    hi): the rows lo..hi-1 alone, the stream left as the whole leaves it."""
     f = np.float32
     n = num_particles
+    lo, hi = part or (0, n)
     radius = f(particle_radius)
     spacing = radius * f(2.0)
     jitter = radius * f(0.01)
     s = grid_cube_side(n)
-    i = np.arange(n, dtype=np.int64)
+    i = np.arange(lo, hi, dtype=np.int64)
     lattice = np.stack([i % s, (i // s) % s, i // (s * s)], axis=1).astype(f)
-    rng.srand(1973)
-    u = rng.frand_array(3 * n).reshape(n, 3)  # x, y, z in that order, particle by particle
-    pos = np.empty((n, 4), dtype=f)
+    stream = stream or rng.stream()
+    stream.srand(1973)
+    u = part_draw(stream, 3, (lo, hi), n)  # x, y, z in that order, particle by particle
+    pos = np.empty((hi - lo, 4), dtype=f)
     pos[:, :3] = (spacing * lattice + radius - f(1.0)) + (u * f(2.0) - f(1.0)) * jitter
     pos[:, 3] = f(1.0)
     return pos
 
 
-def random_positions(num_particles: int) -> np.ndarray:
-    """The sample's CONFIG_RANDOM: 2 * (frand() - 0.5) per axis, stream not reseeded."""
+def random_positions(num_particles: int, part=None, stream=None) -> np.ndarray:
+    """The sample's CONFIG_RANDOM: 2 * (frand() - 0.5) per axis, stream not reseeded;
+    ``part`` as grid_positions'."""
     f = np.float32
-    u = rng.frand_array(3 * num_particles).reshape(num_particles, 3)
-    pos = np.empty((num_particles, 4), dtype=f)
+    lo, hi = part or (0, num_particles)
+    u = part_draw(stream or rng.stream(), 3, (lo, hi), num_particles)
+    pos = np.empty((hi - lo, 4), dtype=f)
     pos[:, :3] = f(2.0) * (u - f(0.5))
     pos[:, 3] = f(1.0)
     return pos

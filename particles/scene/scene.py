@@ -10,7 +10,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import rng
-from ..models.dem import CONFIGS, ParticleSystem, grid_positions, random_positions
+from ..models.dem import (
+    CONFIGS,
+    ParticleSystem,
+    grid_positions,
+    part_draw,
+    random_positions,
+    sphere_rows,
+)
 from ..models.sph import SPHScene, SPHSystem, model_flags
 from .tables import SceneError, check_count, check_grid
 
@@ -126,10 +133,59 @@ class Scene:
         return name
 
     # -- building ---------------------------------------------------------------
-    def create_model(self, backend: str = "auto", cuda_graph: bool = True, **options):
+    def create_model(self, backend: str = "auto", cuda_graph: bool = True, part=None,
+                     **options):
         """The scene's model in its initial state (models/base.py): a ParticleSystem for
-        DEM, an SPHSystem for SPH. ``options`` go to the model (e.g. DEM's sort)."""
-        return MODEL_BUILDERS[self.model](self, backend, cuda_graph, **options)
+        DEM, an SPHSystem for SPH. ``part`` (lo, hi): the particles of global ids lo..hi-1
+        alone, the bits the whole scene gives them (a process of a decomposed run builds
+        its share and nothing more). ``options`` go to the model (e.g. DEM's sort)."""
+        if part is not None:
+            lo, hi = (int(v) for v in part)
+            if not 0 <= lo < hi <= self.num_particles:
+                raise ValueError(f"part must be ids lo..hi-1 within the scene's "
+                                 f"{self.num_particles} particles, got {part!r}")
+            part = None if (lo, hi) == (0, self.num_particles) else (lo, hi)
+        return MODEL_BUILDERS[self.model](self, backend, cuda_graph, part=part, **options)
+
+    def initial_rows(self, particle_radius: float, part) -> tuple[np.ndarray, np.ndarray]:
+        """Rows lo..hi-1 (``part``) of the positions and velocities ``initial_state`` writes,
+        computed for those rows alone: each block's draws are jumped to (rng's skip), so
+        the rows and the stream after them are those of the whole scene's writing."""
+        lo, hi = part
+        pos = np.zeros((hi - lo, 4), dtype=np.float32)
+        vel = np.zeros((hi - lo, 4), dtype=np.float32)
+        stream = rng.stream()
+        stream.srand(self.seed)
+        radius = particle_radius
+
+        def put(target, start, rows_of, count):
+            a, b = max(lo, start), min(hi, start + count)  # the block's slots in the part
+            if a < b:
+                target[a - lo:b - lo] = rows_of(a - start, b - start)
+
+        for b in self.blocks:
+            velocity = np.zeros(4, dtype=np.float32)
+            velocity[:3] = b.velocity
+            if b.type == "sphere":  # a ball is small: drawn whole, its part kept
+                rows, vels = sphere_rows((*b.centre, 1.0), velocity, b.r, b.spacing, radius,
+                                         self.num_particles - b.start, stream)
+                put(pos, b.start, lambda a, e, rows=rows: rows[a:e], len(rows))
+                put(vel, b.start, lambda a, e, vels=vels: vels[a:e], len(rows))
+                continue
+            a, e = max(lo, b.start) - b.start, min(hi, b.start + b.count) - b.start
+            inside = (a, e) if a < e else (0, 0)
+            if b.type == "grid":
+                rows = grid_positions(b.count, radius, inside, stream)
+            elif b.type == "random":
+                rows = random_positions(b.count, inside, stream)
+            else:
+                placed = min(b.count, box_lattice_count(b.lo, b.hi, b.spacing, radius))
+                inside = (min(a, placed), min(e, placed)) if a < e else (0, 0)
+                rows = box_positions(b, radius, inside, stream)
+            if len(rows):
+                pos[inside[0] + b.start - lo:inside[1] + b.start - lo] = rows
+            put(vel, b.start, lambda a, e, v=velocity: np.tile(v, (e - a, 1)), b.count)
+        return pos, vel
 
     def initial_state(self, system) -> None:
         """Write the blocks into a DEM system, in order (later blocks overwrite slots)."""
@@ -150,22 +206,38 @@ class Scene:
             system.set_array("velocity", vel, b.start)
 
 
-def box_lattice(lo, hi, spacing: float, radius: float) -> np.ndarray:
-    """Centres (k, 3) float32 of a lattice filling [lo, hi] (a radius from each face), x inner."""
+def _box_axes(lo, hi, spacing: float, radius: float) -> list[np.ndarray]:
     f = np.float32
     axes = []
     for a, b in zip(lo, hi):
         n = math.floor((b - a - 2.0 * radius) / spacing + 1e-6) + 1
         axes.append(f(a) + f(radius) + f(spacing) * np.arange(max(n, 0), dtype=f))
-    zz, yy, xx = np.meshgrid(axes[2], axes[1], axes[0], indexing="ij")
-    return np.stack([xx.ravel(), yy.ravel(), zz.ravel()], axis=1).astype(f)
+    return axes
 
 
-def box_positions(block: Block, particle_radius: float) -> np.ndarray:
-    """A box block's rows (count, 4): the lattice, jittered with frand() as the sample's grid."""
+def box_lattice_count(lo, hi, spacing: float, radius: float) -> int:
+    return int(np.prod([len(a) for a in _box_axes(lo, hi, spacing, radius)]))
+
+
+def box_lattice(lo, hi, spacing: float, radius: float, part=None) -> np.ndarray:
+    """Centres (k, 3) float32 of a lattice filling [lo, hi] (a radius from each face), x inner;
+    ``part`` (a, b): the centres a..b-1 alone."""
+    ax, ay, az = _box_axes(lo, hi, spacing, radius)
+    a, b = part or (0, len(ax) * len(ay) * len(az))
+    i = np.arange(a, b, dtype=np.int64)
+    nx, ny = max(len(ax), 1), max(len(ay), 1)
+    return np.stack([ax[i % nx], ay[(i // nx) % ny], az[i // (nx * ny)]], axis=1)
+
+
+def box_positions(block: Block, particle_radius: float, part=None, stream=None) -> np.ndarray:
+    """A box block's rows (count, 4): the lattice, jittered with frand() as the sample's grid;
+    ``part`` (a, b): the rows a..b-1 alone, the stream left as the whole leaves it."""
     f = np.float32
-    pts = box_lattice(block.lo, block.hi, block.spacing, particle_radius)[:block.count]
-    u = rng.frand_array(3 * len(pts)).reshape(len(pts), 3)
+    placed = min(block.count, box_lattice_count(block.lo, block.hi, block.spacing,
+                                                particle_radius))
+    part = part or (0, placed)
+    pts = box_lattice(block.lo, block.hi, block.spacing, particle_radius, part)
+    u = part_draw(stream or rng.stream(), 3, part, placed)
     jitter = f(particle_radius) * f(block.jitter)
     pos = np.empty((len(pts), 4), dtype=f)
     pos[:, :3] = pts + (u * f(2.0) - f(1.0)) * jitter
@@ -173,9 +245,11 @@ def box_positions(block: Block, particle_radius: float) -> np.ndarray:
     return pos
 
 
-def _build_dem(scene: Scene, backend: str, cuda_graph: bool, **options) -> ParticleSystem:
+def _build_dem(scene: Scene, backend: str, cuda_graph: bool, part=None,
+               **options) -> ParticleSystem:
     d = scene.dem
-    system = ParticleSystem(scene.num_particles, scene.grid_size, backend=backend,
+    n = scene.num_particles if part is None else part[1] - part[0]
+    system = ParticleSystem(n, scene.grid_size, backend=backend,
                             particle_radius=scene.particle_radius, cuda_graph=cuda_graph,
                             defines=scene.model_flags(), **options)
     system.set_collide_spring(d.spring)
@@ -191,13 +265,19 @@ def _build_dem(scene: Scene, backend: str, cuda_graph: bool, **options) -> Parti
         system.collider = None
     system.set_iterations(scene.iterations)
     system.timestep = scene.timestep
-    scene.initial_state(system)
+    if part is None:
+        scene.initial_state(system)
+    else:
+        pos, vel = scene.initial_rows(system.params.particleRadius, part)
+        system.set_array("position", pos)
+        system.set_array("velocity", vel)
     return system
 
 
-def _build_sph(scene: Scene, backend: str, cuda_graph: bool, **options) -> SPHSystem:
+def _build_sph(scene: Scene, backend: str, cuda_graph: bool, part=None,
+               **options) -> SPHSystem:
     return SPHSystem(scene.sph, backend, defines=scene.model_flags(), cuda_graph=cuda_graph,
-                     **options)
+                     part=part, **options)
 
 
 MODEL_BUILDERS = {"dem": _build_dem, "sph": _build_sph}
