@@ -74,12 +74,56 @@ def _extrude_z(points: np.ndarray, layers: int, dx: float) -> np.ndarray:
     return out
 
 
-def build_particles(scene: SPHScene) -> Particles:
+def _lattice_part(counts, dx, origin, dim, lo: int, hi: int) -> np.ndarray:
+    """Points lo..hi-1 of _lattice(counts, dx, origin, dim), computed alone (the same
+    floats: each coordinate is its axis's value)."""
+    i = np.arange(lo, hi, dtype=np.int64)
+    pts = np.zeros((hi - lo, 3))
+    stride = 1
+    for k in reversed(range(dim)):  # "ij" order: the last axis fastest
+        axis = origin[k] + (np.arange(counts[k]) + 0.5) * dx
+        pts[:, k] = axis[(i // stride) % counts[k]]
+        stride *= counts[k]
+    return pts
+
+
+# the outer lattice of the walls is filtered in pieces of this many points
+WALL_CHUNK = 1 << 22
+
+
+def _tank_walls(scene: SPHScene, dw: int) -> np.ndarray:
+    """The wall particles' centres (k, 3): the outer lattice of the tank and its layers less
+    the inside (open at the top), in lattice order, filtered piece by piece."""
+    nl, dx = scene.wall_layers, scene.dx
+    tc = [int(round(scene.tank_size[k] / dx)) for k in range(dw)]
+    counts = [c + 2 * nl for c in tc]
+    origin = [-nl * dx] * dw
+    total = int(np.prod(counts))
+    pieces = []
+    for a in range(0, total, WALL_CHUNK):
+        outer = _lattice_part(counts, dx, origin, dw, a, min(total, a + WALL_CHUNK))
+        inside = np.ones(len(outer), dtype=bool)
+        for k in range(dw):
+            inside &= outer[:, k] > 0.0
+            if k != 1:  # open top
+                inside &= outer[:, k] < tc[k] * dx
+        pieces.append(outer[~inside])
+    walls = np.concatenate(pieces) if pieces else np.zeros((0, 3))
+    if scene.periodic_z:
+        walls = _extrude_z(walls, scene.period_layers, dx)
+    return walls
+
+
+def build_particles(scene: SPHScene, part=None) -> Particles:
     """Fluid block at the tank's left end (or centred, for the thesis) and wall layers.
     A periodic slab: the x-y lattices repeated on ``period_layers`` layers in z (the fluid
-    fills the period), walls around x and y only. The exact cases: models/sph/cases.py."""
+    fills the period), walls around x and y only. The exact cases: models/sph/cases.py.
+    ``part`` (lo, hi): the particles lo..hi-1 alone (fluid first, then walls), the bits the
+    whole gives them; ``info["bounds"]`` holds the whole set's corners either way."""
     if scene.case != "tank":
-        return build_case(scene)
+        whole = build_case(scene)
+        whole.info["bounds"] = _bounds(whole.pos)
+        return whole if part is None else _rows(whole, *part)
     d, dx = scene.dim, scene.dx
     # the axes that have a size and walls: x, y in a periodic slab
     dw = 2 if scene.periodic_z else d
@@ -89,45 +133,61 @@ def build_particles(scene: SPHScene) -> Particles:
     origin = [0.0] * 3
     if scene.centre is not None:
         origin = [scene.centre[k] - 0.5 * counts[k] * dx for k in range(3)]
-    fluid = _lattice(counts, dx, origin, d)
+    n_f = int(np.prod(counts[:d]))
+    walls = np.zeros((0, 3))
+    if scene.wall_layers > 0 and scene.tank_size[0] > 0:
+        walls = _tank_walls(scene, dw)
+    n_w = len(walls)
+    lo, hi = part or (0, n_f + n_w)
+    fa, fb = min(lo, n_f), min(hi, n_f)  # the part's fluid and wall rows
+    fluid = _lattice_part(counts, dx, origin, d, fa, fb)
     y_top = origin[1] + (counts[1] - 0.5) * dx
     depth = hydrostatic_depth(fluid[:, 1], y_top, dx)
     rho_f = hydrostatic_density(depth, scene)
     mass_f = hydrostatic_mass(depth, scene)
     layer_f = np.rint((y_top - fluid[:, 1]) / dx).astype(np.int32)
-    walls = np.zeros((0, 3))
-    if scene.wall_layers > 0 and scene.tank_size[0] > 0:
-        nl = scene.wall_layers
-        tc = [int(round(scene.tank_size[k] / dx)) for k in range(dw)]
-        outer = _lattice([c + 2 * nl for c in tc] + [1] * (3 - dw), dx,
-                         [-nl * dx] * dw + [0.0] * (3 - dw), dw)
-        inside = np.ones(len(outer), dtype=bool)
-        for k in range(dw):
-            inside &= outer[:, k] > 0.0
-            if k != 1:  # open top
-                inside &= outer[:, k] < tc[k] * dx
-        walls = outer[~inside]
-        if scene.periodic_z:
-            walls = _extrude_z(walls, scene.period_layers, dx)
-    n_f, n_w = len(fluid), len(walls)
+    mine_w = walls[max(lo, n_f) - n_f:max(hi, n_f) - n_f]
+    k_f, k_w = len(fluid), len(mine_w)
     real = state_dtype(scene)  # a float64 state starts from the float64 lattice, unrounded
-    pos = np.zeros((n_f + n_w, 4), dtype=real)
-    pos[:n_f, :3] = fluid
-    pos[n_f:, :3] = walls
+    pos = np.zeros((k_f + k_w, 4), dtype=real)
+    pos[:k_f, :3] = fluid
+    pos[k_f:, :3] = mine_w
     pos[:, 3] = 1.0
-    rho = np.empty(n_f + n_w, dtype=real)
-    rho[:n_f] = rho_f
-    rho[n_f:] = scene.rest_density
-    mass = np.empty(n_f + n_w, dtype=real)
-    mass[:n_f] = mass_f
-    mass[n_f:] = scene.rest_density * dx ** d
-    ptype = np.zeros(n_f + n_w, dtype=np.uint32)
-    ptype[n_f:] = WALL
-    layer = np.full(n_f + n_w, -1, dtype=np.int32)
-    layer[:n_f] = layer_f
+    rho = np.empty(k_f + k_w, dtype=real)
+    rho[:k_f] = rho_f
+    rho[k_f:] = scene.rest_density
+    mass = np.empty(k_f + k_w, dtype=real)
+    mass[:k_f] = mass_f
+    mass[k_f:] = scene.rest_density * dx ** d
+    ptype = np.zeros(k_f + k_w, dtype=np.uint32)
+    ptype[k_f:] = WALL
+    layer = np.full(k_f + k_w, -1, dtype=np.int32)
+    layer[:k_f] = layer_f
+    # the whole set's corners, as pos[:, :3].min / max of the whole would give them
+    corners = [np.zeros((0, 3)) if not len(walls) else walls.astype(real)]
+    for k in range(3):
+        if n_f == 0:
+            break
+        axis = (origin[k] + (np.arange(counts[k]) + 0.5) * dx) if k < d else np.zeros(1)
+        ends = np.zeros((2, 3), dtype=real)
+        ends[:, k] = [axis.astype(real).min(), axis.astype(real).max()]
+        ends[:, [j for j in range(3) if j != k]] = np.nan
+        corners.append(ends)
+    both = np.concatenate(corners)
+    bounds = (np.nanmin(both, axis=0).astype(np.float64),
+              np.nanmax(both, axis=0).astype(np.float64))
     info = {"num_fluid": n_f, "num_wall": n_w, "counts": counts, "y_top": y_top,
-            "origin": origin, "period_z": scene.period_z}
+            "origin": origin, "period_z": scene.period_z, "bounds": bounds}
     return Particles(pos, np.zeros_like(pos), rho, mass, ptype, layer, info)
+
+
+def _bounds(pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return (pos[:, :3].min(axis=0).astype(np.float64), pos[:, :3].max(axis=0).astype(np.float64))
+
+
+def _rows(parts: Particles, lo: int, hi: int) -> Particles:
+    return Particles(parts.pos[lo:hi], parts.vel[lo:hi], parts.rho[lo:hi], parts.mass[lo:hi],
+                     parts.ptype[lo:hi], parts.layer[lo:hi], parts.info)
 
 
 def _pow2(k: int) -> int:
@@ -157,12 +217,13 @@ def periodic_cell(periods, support: float, what: str = "") -> tuple[float, dict]
     return cell, sides
 
 
-def grid_for(scene: SPHScene, pos: np.ndarray):
+def grid_for(scene: SPHScene, pos: np.ndarray, bounds=None):
     """(worldOrigin, cellSize, gridSize): cells of the kernel support, power-of-two sides
     covering the particles with room to move (a cell of margin, and the tank's height).
     A periodic slab [0, P) in z: PERIODIC_CELLS_Z cells of P / 4 span it, so that the
     hash's wrap in z is the periodic image. A case's periodic axes [0, P): cells of one
-    size (periodic_cell) spanning each period."""
+    size (periodic_cell) spanning each period. ``bounds`` (lo, hi): the particles'
+    corners, where ``pos`` is not the whole set."""
     cell = scene.support
     periodic_sides = {}
     if scene.periodic_z:
@@ -173,8 +234,7 @@ def grid_for(scene: SPHScene, pos: np.ndarray):
     elif scene.periodic:
         cell, periodic_sides = periodic_cell(scene.periods, scene.support,
                                              f"scene {scene.name!r}: ")
-    lo = pos[:, :3].min(axis=0).astype(np.float64)
-    hi = pos[:, :3].max(axis=0).astype(np.float64)
+    lo, hi = (np.array(b, dtype=np.float64) for b in (bounds or _bounds(pos)))
     if scene.tank_size[0] > 0 and scene.case == "tank":
         hi[1] = max(hi[1], scene.tank_size[1] + scene.wall_layers * scene.dx)
     if scene.case == "drop":

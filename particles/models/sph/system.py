@@ -82,7 +82,7 @@ class SPHSystem(Model):
     field_units = {"speed": "m/s", "density": "kg/m^3", "pressure": "Pa"}
 
     def __init__(self, scene: SPHScene, backend: str = "auto", check_every: int = CHECK_EVERY,
-                 defines: dict | None = None, cuda_graph: bool = True):
+                 defines: dict | None = None, cuda_graph: bool = True, part=None):
         check_scene(scene)
         if defines is None:  # terms compiled only when a scene asks for them, the sums' type
             defines = {k: v for k, v in model_flags(scene).items() if k in OPT_IN_FLAGS and v} \
@@ -91,10 +91,12 @@ class SPHSystem(Model):
         self.scene = scene
         self.first_scene = scene  # retune changes ``scene``; the sliders' ranges follow this
         self.real = state_dtype(scene)  # the flags agree (check_flags)
-        self.particles = build_particles(scene)
+        # ``part`` (lo, hi): the particles of those global ids alone (a decomposed run's
+        # share); the grid is the whole scene's either way
+        self.particles = build_particles(scene, part)
         parts = self.particles
         self.n = n = parts.n
-        self.origin, self.cell, self.sides = grid_for(scene, parts.pos)
+        self.origin, self.cell, self.sides = grid_for(scene, parts.pos, parts.info["bounds"])
         self._backend, self.backend_note = make_backend(backend, defines)
         real = self.real
         self.grid = NeighbourGrid(self._backend, n, self.sides, real,
