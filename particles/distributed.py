@@ -28,7 +28,8 @@ import numpy as np
 
 from .decomposition import CELLS_MOVED_PER_STEP, Slabs, halo_depth
 from .models.sph.system import SPHDivergence
-from .simulation import Simulation
+from .params import params_bytes
+from .simulation import CheckpointError, Simulation, read_checkpoint, write_checkpoint
 from .transport import Transport, pack, row_layout, row_width, unpack, world
 
 # the slabs are recut when the fullest holds this much more than the mean (checked every
@@ -78,9 +79,17 @@ class DistributedSimulation(Simulation):
                  balance_every: int = BALANCE_EVERY):
         self.transport = t = transport
         select_device(t, backend)
-        # no CUDA graph: the step talks to the other processes in its middle
-        super().__init__(scene, backend, cuda_graph=False)
-        model = self.model
+        self.scene = scene
+        self._n = n = int(scene.num_particles)
+        # this process builds its share of the ids alone (all of them where some share
+        # would be empty); no CUDA graph: the step talks to the other processes in its
+        # middle
+        self._share = share_of(n, t.size, t.rank)
+        self.model = model = t.agree(scene.create_model, backend, cuda_graph=False,
+                                     part=self._share if n >= t.size else None)
+        if model.num_particles == n:
+            self._share = (0, n)
+        model.params.numBodies = n  # the one-process parameters, but for the grid's window
         names = t.allgather(model.backend_name)
         if len(set(names)) > 1:
             raise RuntimeError(f"the processes run on different backends ({names}); allowed: "
@@ -89,11 +98,11 @@ class DistributedSimulation(Simulation):
             raise ValueError(f"scene {scene.name!r} is static (one evaluation of the initial "
                              f"state); it runs on one process")
         origin, cell, sides = model.grid_geometry()
+        self.global_sides = tuple(int(v) for v in sides)
         self.slabs = Slabs(origin, cell, sides, model.periodic_axes, t.size)
         self.depth = halo_depth(model.halo_stages())
         self.balance_threshold = float(balance_threshold)
         self.balance_every = int(balance_every)
-        self._n = model.num_particles
         model.allreduce_max = t.allreduce_max_inplace
         self._check = getattr(model, "check", None)
         if hasattr(model, "check_every"):  # checked here, every step, on every process
@@ -101,7 +110,7 @@ class DistributedSimulation(Simulation):
         self.backend_note = (f"{model.backend_note}; {t.size} MPI processes, slabs along "
                              f"{'xyz'[self.slabs.axis]}, halo {self.depth} cells")
         self._started = False
-        self._distribute()
+        self._distribute(dict(model.particle_arrays()), self._share)
         self.halo_particles = 0  # of this process, at the last step
         self.migrated = 0  # particles that came to this process from another, in all
         self.rebalances = 0  # times the slab boundaries moved
@@ -134,22 +143,60 @@ class DistributedSimulation(Simulation):
     def _xp(self):
         return self.model.backend.xp
 
-    def _distribute(self) -> None:
-        """Own this process's part of the model's whole set (the scene's initial state
-        or a checkpoint's), the slabs balanced for it."""
-        xp, model = self._xp(), self.model
-        arrays = dict(model.particle_arrays())
-        if len(arrays["position"]) != self._n:
-            raise RuntimeError("the particles are already spread over the processes")
-        arrays["id"] = xp.arange(self._n, dtype=np.int64)
+    def _distribute(self, arrays: dict, share: tuple[int, int]) -> None:
+        """Own this process's part of the whole set, from the ids ``share`` (lo, hi) this
+        process holds in ``arrays`` (of the scene's initial state or a checkpoint's; the
+        shares of all processes cover every id once): the slabs are balanced for the
+        whole set's cell counts (summed over the processes) and each row goes to its
+        owner in one exchange."""
+        xp, t, slabs = self._xp(), self.transport, self.slabs
+        lo, hi = share
+        if len(arrays["position"]) != hi - lo:
+            raise RuntimeError(f"process {t.rank} holds {len(arrays['position'])} particles "
+                               f"for the ids {lo}..{hi - 1}")
+        arrays = {k: xp.asarray(v) for k, v in arrays.items()}
+        arrays["id"] = xp.arange(lo, hi, dtype=np.int64)
         self._layout = row_layout(arrays)
         self._width = row_width(self._layout)
         self._phantom = {k: v[:1].copy() for k, v in arrays.items()}
         self._phantom["id"][...] = -1
-        cells = self.slabs.cell_of(xp, arrays["position"])
-        self.slabs.rebalance(self.slabs.counts(xp, cells))
-        mine = self.slabs.owner(xp, cells) == self.transport.rank
-        self._owned = {k: v[mine] for k, v in arrays.items()}
+        cells = slabs.cell_of(xp, arrays["position"])
+        whole = (lo, hi) == (0, self._n)  # every process holds every particle
+        counts = slabs.counts(xp, cells)
+        slabs.rebalance(counts if whole else t.sum_int(counts))
+        owner = slabs.owner(xp, cells)
+        if whole:
+            mine = owner == t.rank
+            self._owned = {k: v[mine] for k, v in arrays.items()}
+        else:
+            rows = pack(xp, arrays, self._layout)
+            came = unpack(xp, t.exchange(xp, [rows[owner == r] for r in range(t.size)],
+                                         self._width), self._layout)
+            order = xp.argsort(came["id"], kind="stable")
+            self._owned = {k: v[order] for k, v in came.items()}
+        self._fit_grid()
+
+    def _fit_grid(self) -> None:
+        """Hash into a window of the global grid: along the slab axis the cells of this
+        process's slab and halo, with two cells each side (a particle that steps out, and
+        its stencil) so that no two cells a step visits share a key; the global grid's
+        side where the window would be as wide (or on a periodic axis)."""
+        slabs, depth = self.slabs, self.depth
+        lo = max(0, int(slabs.bounds[self.transport.rank]) - depth)
+        hi = min(slabs.cells, int(slabs.bounds[self.transport.rank + 1]) + depth)
+        side = 1 << max(0, (hi - lo + 4 - 1).bit_length())
+        sides = list(self.global_sides)
+        if not slabs.periodic and side < sides[slabs.axis]:
+            sides[slabs.axis] = side
+        self.model.set_grid_sides(tuple(sides))
+
+    def whole_params(self):
+        """The model's SimParams as one process holds them: the global grid, N bodies."""
+        p = self.model.params.copy()
+        p.gridSize = type(p.gridSize)(*self.global_sides)
+        p.numCells = int(np.prod(self.global_sides))
+        p.numBodies = self._n
+        return p
 
     def _gather_whole(self) -> dict | None:
         """Every particle, in global-id order, on process 0 (host arrays); None elsewhere."""
@@ -274,7 +321,9 @@ class DistributedSimulation(Simulation):
         counts = self.transport.sum_int(
             self.slabs.counts(xp, self.slabs.cell_of(xp, self._owned["position"])))
         if self.slabs.imbalance(counts) > self.balance_threshold:
-            self.rebalances += int(self.slabs.rebalance(counts))
+            if self.slabs.rebalance(counts):
+                self.rebalances += 1
+                self._fit_grid()
 
     # -- outputs ----------------------------------------------------------------------
     def _owned_host(self) -> dict:
@@ -328,20 +377,46 @@ class DistributedSimulation(Simulation):
 
     # -- checkpoints: the one-process format, so any count of processes restarts -------
     def save_checkpoint(self, path):
+        """The one-process checkpoint: every particle gathered to process 0, with this
+        run's clock and the one-process parameters (collective)."""
         whole = self._gather_whole()
-        saved = None
-        if whole is not None:
+
+        def save():
+            if whole is None:
+                return None
             whole.pop("id")
-            self.model.set_particle_arrays(whole)  # the next step sets its own part again
-            saved = super().save_checkpoint(path)
-        self.transport.barrier()
-        return self.transport.bcast(saved)
+            arrays = self.state_arrays()
+            arrays.update(whole)
+            arrays["params"] = params_bytes(self.whole_params())
+            return write_checkpoint(path, arrays)
+        return self.transport.bcast(self.transport.agree(save))
 
     def load_checkpoint(self, path) -> None:
+        """Every process reads the checkpoint and keeps its share of the ids."""
         if self._started:
             raise RuntimeError("a decomposed run loads a checkpoint before its first step")
-        super().load_checkpoint(path)
-        self._distribute()
+        part = self.transport.agree(self._load_share, path)
+        self._distribute(part, self._share)
+
+    def _load_share(self, path) -> dict:
+        data = read_checkpoint(path)
+        self.check_checkpoint(path, data)
+        lo, hi = self._share
+        names = list(self.model.particle_arrays())
+        for k in names:
+            if k not in data or len(data[k]) != self._n:
+                raise CheckpointError(f"checkpoint {path}: its {k!r} array does not hold "
+                                      f"{self._n} particles")
+        part = {k: data[k][lo:hi] for k in names}
+        self.model.set_particle_arrays(part)  # the share's count, before the model checks it
+        self.load_checked(path, {**data, **part})
+        self.model.params.numBodies = self._n
+        return part
+
+
+def share_of(n: int, ranks: int, rank: int) -> tuple[int, int]:
+    """The ids (lo, hi) process ``rank`` builds or reads of ``n``: consecutive, even."""
+    return (rank * n) // ranks, ((rank + 1) * n) // ranks
 
 
 def _merge_by_id(xp, a: dict, b: dict) -> dict:

@@ -52,15 +52,16 @@ class ParallelFrameWriter(FrameWriter):
 
     def __init__(self, directory, name: str, transport, field_data=None,
                  encoding: str = DEFAULT_ENCODING):
-        self.transport = transport
-        if transport.is_root:
-            super().__init__(directory, name, field_data, encoding)
-        transport.barrier()  # the folder exists before any process writes into it
-        if not transport.is_root:
-            super().__init__(directory, name, field_data, encoding)
+        self.transport = t = transport
+        init = super().__init__
+        # the folder exists before any process writes into it; a failure on one process
+        # (here and below) stops all of them with its line (Transport.agree)
+        t.agree(lambda: init(directory, name, field_data, encoding) if t.is_root else None)
+        t.agree(lambda: None if t.is_root else init(directory, name, field_data, encoding))
 
     def resume(self, until_time: float) -> int:
-        kept = super().resume(until_time) if self.transport.is_root else 0
+        t = self.transport
+        kept = t.agree(lambda: FrameWriter.resume(self, until_time) if t.is_root else 0)
         self.frames = self.transport.bcast(self.frames)
         return self.transport.bcast(kept)
 
@@ -71,16 +72,21 @@ class ParallelFrameWriter(FrameWriter):
         t = self.transport
         stem = f"frame_{len(self.frames):05d}"
         folder = self.directory / stem
-        folder.mkdir(exist_ok=True)
-        write_vtu(folder / f"piece_{t.rank:04d}.vtu", points, point_data,
-                  {"TimeValue": np.float64(time), **self.field_data, **(field_data or {})},
-                  self.encoding)
-        t.barrier()  # every piece is complete before the .pvtu names it
         fname = f"{stem}.pvtu"
-        if t.is_root:
-            pieces = [f"{stem}/piece_{r:04d}.vtu" for r in range(t.size)]
-            write_pvtu(self.directory / fname, pieces, points, point_data)
+
+        def piece():
+            folder.mkdir(exist_ok=True)
+            write_vtu(folder / f"piece_{t.rank:04d}.vtu", points, point_data,
+                      {"TimeValue": np.float64(time), **self.field_data,
+                       **(field_data or {})}, self.encoding)
+
+        def whole():
+            if t.is_root:
+                pieces = [f"{stem}/piece_{r:04d}.vtu" for r in range(t.size)]
+                write_pvtu(self.directory / fname, pieces, points, point_data)
+                write_pvd(self.pvd_path, self.frames + [(float(time), fname)])
+
+        t.agree(piece)  # every piece is complete before the .pvtu names it
+        t.agree(whole)
         self.frames.append((float(time), fname))
-        if t.is_root:
-            write_pvd(self.pvd_path, self.frames)
         return self.directory / fname

@@ -226,15 +226,19 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     if restart is not None:
         sim.load_checkpoint(restart)
         _check_end_beyond(sim, restart, steps, end_time, asked)
-    out.mkdir(parents=True, exist_ok=True)
+    def shared(action, *args):
+        """``action(*args)``; under MPI a failure on one process stops every process."""
+        return action(*args) if parallel is None else parallel.agree(action, *args)
+
+    shared(lambda: out.mkdir(parents=True, exist_ok=True))
     if parallel is None:
         frames = FrameWriter(out, scene.name, encoding=frame_encoding)
     else:
         from .parallel_output import ParallelFrameWriter
         frames = ParallelFrameWriter(out, scene.name, parallel, encoding=frame_encoding)
-    diag = DiagnosticsWriter(out / "diagnostics.csv" if parallel is None or parallel.is_root
-                             else os.devnull,
-                             resume_after_step=sim.steps if restart is not None else None)
+    diag = shared(DiagnosticsWriter, out / "diagnostics.csv" if parallel is None or
+                  parallel.is_root else os.devnull,
+                  sim.steps if restart is not None else None)
     if restart is not None:
         frames.resume(sim.time)
     print(f"scene {scene.name!r} ({scene.source}): {sim.num_particles} particles, "
@@ -284,9 +288,9 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
 
     def write_output() -> None:
         nonlocal last_output
-        points, data = sim.fields()
+        points, data = shared(sim.fields)
         frames.write(sim.time, points, data, sim.frame_metadata())
-        diag.write(sim.diagnostics(points, data))
+        shared(diag.write, sim.diagnostics(points, data))
         last_output = (sim.steps, sim.time)
         if every_time is not None:
             schedule_after(sim.time)

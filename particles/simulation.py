@@ -119,21 +119,20 @@ class Simulation:
         return out
 
     def save_checkpoint(self, path) -> Path:
-        """Write atomically (a temporary file renamed), so a reader never sees half of it."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez(tmp, **self.state_arrays())
-        os.replace(tmp, path)
-        return path
+        return write_checkpoint(path, self.state_arrays())
 
     def load_checkpoint(self, path) -> None:
         """Restore a checkpoint, or refuse it with one line (CheckpointError) when it is not
         this program's archive, not whole, of another format, scene or particle count, or
         short of an array (all checked before the model reads it), or when the model finds
         an array of another shape or dtype."""
-        path = Path(path)
         data = read_checkpoint(path)
+        self.check_checkpoint(path, data)
+        self.load_checked(path, data)
+
+    def check_checkpoint(self, path, data: dict) -> None:
+        """Refuse ``data`` (read from ``path``) with one line unless this scene can load it."""
+        path = Path(path)
         fmt = data.get("format")
         if fmt is None or fmt.shape != () or not np.issubdtype(fmt.dtype, np.integer):
             raise CheckpointError(f"checkpoint {path}: has no format number; it is not a "
@@ -155,11 +154,24 @@ class Simulation:
         if count != self.num_particles:
             raise CheckpointError(f"checkpoint {path}: holds {count} particles, this scene has "
                                   f"{self.num_particles}")
+
+    def load_checked(self, path, data: dict) -> None:
+        """The model and the rand() stream from checked checkpoint ``data``."""
         try:
             self.model.load(data)
         except (ModelStateError, ValueError, KeyError) as exc:
             raise CheckpointError(f"checkpoint {path}: {exc}") from None
         _set_rng_state(data["rng_state"])
+
+
+def write_checkpoint(path, arrays: dict) -> Path:
+    """Write atomically (a temporary file renamed), so a reader never sees half of it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+    return path
 
 
 ZIP_MAGIC = b"PK\x03\x04"  # what every .npz (a zip archive) starts with

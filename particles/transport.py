@@ -23,6 +23,11 @@ class MPIUnavailable(RuntimeError):
     """Started by an MPI launcher, but mpi4py cannot be imported."""
 
 
+class SharedFailure(RuntimeError):
+    """An error one process met, raised on every process with the same line (so that
+    none waits for the others in a collective call that will never come)."""
+
+
 def launched_size() -> int:
     """The processes the launcher says it started (1 when none says so)."""
     for name in _SIZE_VARIABLES:
@@ -171,6 +176,22 @@ class Transport:
         out = np.empty_like(values)
         self.comm.Allreduce(values, out, op=self.MPI.SUM)
         return out
+
+    def agree(self, action, *args, **kwargs):
+        """``action(*args, **kwargs)`` here, then one collective call: if it raised on
+        any process, every process raises SharedFailure with the first one's line
+        (process and error); else its result. Wraps every local part of a run that
+        the processes meet again in a collective (files written, checkpoints read)."""
+        failure, result = None, None
+        try:
+            result = action(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - told to every process, raised by all
+            failure = str(exc) if isinstance(exc, SharedFailure) else \
+                f"process {self.rank}: {type(exc).__name__}: {exc}"
+        failures = [f for f in self.comm.allgather(failure) if f is not None]
+        if failures:
+            raise SharedFailure(failures[0])
+        return result
 
     def allgather(self, value) -> list:
         return self.comm.allgather(value)

@@ -265,3 +265,48 @@ def test_merge_by_id_interleaves_two_sets_in_id_order():
     assert merged["x"].tolist() == [0.0, 10.0, 40.0, 50.0, 60.0, 70.0, 100.0]
     empty = _merge_by_id(np, {k: v[:0] for k, v in a.items()}, b)
     assert empty["id"].tolist() == [0, 5, 7]
+
+
+def test_each_process_builds_and_holds_its_share_alone(tmp_path):
+    """4 processes, the sample's random start of 4096 particles on its 64^3 grid: each
+    builds the 1024 ids of its share and no model ever holds the whole set (about N/P
+    owned plus the halo), each hashes into a window of the global grid, and the bits
+    after 20 steps are the one-process ones."""
+    import json
+    import subprocess
+    import sys
+
+    from tests.helpers.mpi import ROOT, environment
+    n, ranks = 4096, 4
+    done = subprocess.run([mpiexec_or_skip(), "-n", str(ranks), sys.executable,
+                           str(ROOT / "tests" / "helpers" / "mpi_held.py"), "random", str(n),
+                           "20"], cwd=tmp_path, env=environment(), capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    reports = sorted((json.loads(line) for line in done.stdout.splitlines() if line.strip()),
+                     key=lambda r: r["rank"])
+    assert [r["rank"] for r in reports] == list(range(ranks))
+    for r in reports:
+        assert r["first_grid_particles"] == n // ranks, r  # its share, built alone
+        assert r["most_grid_particles"] <= 2 * n // ranks, r  # owned + halo, never all
+        assert r["grid_cells"] < r["global_cells"], r  # a window, not the global grid
+        assert r["device_bytes"] < 0.6 * reports[0]["one_process_bytes"], r
+    assert reports[0]["one_process_grid_cells"] == reports[0]["global_cells"]
+    assert reports[0]["same_bits"] is True
+
+
+def test_a_frame_one_process_cannot_write_stops_every_process(tmp_path):
+    """Process 1's piece of the second frame cannot be written (a folder stands in its
+    place): every process stops at that frame with process 1's line, exit status 2, no
+    process left waiting for the others."""
+    scene = small_scene_files(tmp_path)["dem"]
+    out = tmp_path / "o"
+    (out / "frame_00001" / "piece_0001.vtu").mkdir(parents=True)
+    done = run_particles(2, ["run", str(scene), "--steps", "40", "--every", "10",
+                             "--backend", "numpy", "--out", str(out)], tmp_path, timeout=120)
+    assert done.returncode == 2, done.stderr
+    errors = [line for line in done.stderr.splitlines() if "error" in line]
+    assert len(errors) == 1 and errors[0] == done.stderr.strip().splitlines()[-1], done.stderr
+    assert "process 1: IsADirectoryError" in errors[0] and "piece_0001.vtu" in errors[0]
+    assert (out / "frame_00000.pvtu").exists() and not (out / "frame_00001.pvtu").exists()
+    assert not list(out.glob("checkpoint_*.npz"))  # stopped there, not at the end

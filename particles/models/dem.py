@@ -21,7 +21,7 @@ from .. import rng
 from ..backends import make_backend
 from ..checks import require_float, require_int, require_vector
 from ..grid import MAX_PARTICLES, NeighbourGrid, check_grid_size
-from ..params import Float3, SimParams, params_bytes, params_from_bytes
+from ..params import Float3, SimParams, Uint3, params_bytes, params_from_bytes
 from .base import Model, require_state
 
 ARRAYS = ("position", "velocity")
@@ -264,6 +264,19 @@ class ParticleSystem(Model):
             self._num_particles = n
         self._pos = xp.array(pos, dtype=np.float32, order="C")  # copies: the step is in place
         self._vel = xp.array(vel, dtype=np.float32, order="C")
+
+    def set_grid_sides(self, sides) -> None:
+        """Hash into a grid of these sides from now on (the cells stay the global grid's
+        and the hash wraps each axis at its side: a decomposed run's process holds a
+        window of its slab and halo); the grid is reallocated only when they change."""
+        sides = check_grid_size(sides)
+        self.params.gridSize = Uint3(*sides)
+        self.params.numCells = sides[0] * sides[1] * sides[2]
+        self._params_dirty = True
+        if sides != self.grid.sides:
+            self.grid = NeighbourGrid(self._backend, self._num_particles, sides, np.float32,
+                                      self._sort_policy, model_bytes=MODEL_BYTES_PER_PARTICLE,
+                                      graph=self._graph)
 
     def halo_stages(self) -> tuple[bool, ...]:
         """collideD, on the positions integrateD has just moved."""

@@ -22,7 +22,7 @@ from ...backends.sph_clock import (
     split,
 )
 from ...grid import NeighbourGrid
-from ...params import SimParams, params_bytes, params_from_bytes
+from ...params import SimParams, Uint3, params_bytes, params_from_bytes
 from ..base import Model, ModelDivergence, ModelStateError, require_state
 from .flags import check_flags, model_flags
 from .scene import FLUID, OPT_IN_FLAGS, TYPE_LABELS, SPHScene, check_scene, state_dtype
@@ -458,7 +458,7 @@ class SPHSystem(Model):
                                          order="C"))
         if n != self.n:
             self.n = n
-            self.grid = NeighbourGrid(b, n, self.sides, real,
+            self.grid = NeighbourGrid(b, n, self.grid.sides, real,
                                       model_bytes=sph_model_bytes(np.dtype(real).itemsize),
                                       graph=False)
             if self.scene.integrator != "verlet":
@@ -472,6 +472,19 @@ class SPHSystem(Model):
             self.sorted_type = b.empty(n, np.uint32)
             self.densidad, self.kernel_sum = b.empty(n, real), b.empty(n, real)
         self._fluid = self.ptype == FLUID
+
+    def set_grid_sides(self, sides) -> None:
+        """Hash into a grid of these sides (the global cells, each axis wrapped at its
+        side: a decomposed run's window); ``sides`` (the domain's) stays for the checks."""
+        sides = tuple(int(v) for v in sides)
+        self.params.gridSize = Uint3(*sides)
+        self.params.numCells = sides[0] * sides[1] * sides[2]
+        self._backend.set_parameters(self.params)
+        if sides != self.grid.sides:
+            self.grid = NeighbourGrid(self._backend, self.n, sides, self.real,
+                                      model_bytes=sph_model_bytes(np.dtype(self.real).itemsize),
+                                      graph=False)
+            self.num_cells = self.grid.num_cells
 
     def halo_stages(self) -> tuple[bool, ...]:
         """Per evaluation: the density sum (summation), the wall pressures (walls), the

@@ -1,0 +1,58 @@
+"""Run under mpiexec: a decomposed run's memory per process, and its bits.
+
+``python tests/helpers/mpi_held.py SCENE N STEPS``: every grid any model of this process
+builds is recorded (its particles and cells) while the scene of N particles is built
+and stepped STEPS times; each process prints one JSON line with what it held, and
+process 0 also steps the scene on one process and says whether the bits agree.
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from particles import grid
+from particles.distributed import DistributedSimulation
+from particles.scene import load_scene
+from particles.transport import Transport, world
+
+held = []
+_init = grid.NeighbourGrid.__init__
+
+
+def _recording_init(self, backend, num_particles, sides, *args, **kwargs):
+    held.append((int(num_particles), int(np.prod(sides))))
+    _init(self, backend, num_particles, sides, *args, **kwargs)
+
+
+grid.NeighbourGrid.__init__ = _recording_init
+
+
+def main(name: str, n: int, steps: int) -> None:
+    scene = load_scene(name).with_overrides(num_particles=n)
+    sim = DistributedSimulation(scene, "numpy", Transport(world()))
+    built = list(held)
+    most = 0
+    for _ in range(steps):
+        sim.advance(1)
+        most = max(most, sim.model.num_particles)
+    report = {"rank": sim.transport.rank, "processes": sim.transport.size,
+              "first_grid_particles": built[0][0], "most_grid_particles": max(p for p, _ in held),
+              "most_stepped": most, "grid_cells": sim.model.grid.num_cells,
+              "global_cells": int(np.prod(sim.global_sides)),
+              "device_bytes": int(sum(a.nbytes for a in sim.model.device_arrays()))}
+    whole = sim.whole_state()
+    if whole is not None:
+        held.clear()
+        one = scene.create_model("numpy")
+        report["one_process_grid_cells"] = one.grid.num_cells
+        report["one_process_bytes"] = int(sum(a.nbytes for a in one.device_arrays()))
+        one.advance(steps)
+        report["same_bits"] = all(np.asarray(v).tobytes() == whole[k].tobytes()
+                                  for k, v in one.particle_arrays().items())
+    print(json.dumps(report), flush=True)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]))
