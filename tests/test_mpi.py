@@ -310,3 +310,46 @@ def test_a_frame_one_process_cannot_write_stops_every_process(tmp_path):
     assert "process 1: IsADirectoryError" in errors[0] and "piece_0001.vtu" in errors[0]
     assert (out / "frame_00000.pvtu").exists() and not (out / "frame_00001.pvtu").exists()
     assert not list(out.glob("checkpoint_*.npz"))  # stopped there, not at the end
+
+
+def _box_scene(folder: Path) -> Path:
+    """A DEM scene of overlapping blocks: random, a box by count, a box by spacing."""
+    path = folder / "boxes.toml"
+    path.write_text('[scene]\nname = "boxes"\nmodel = "dem"\n[domain]\nunits = "dimensionless"\n'
+                    'grid_size = 16\nparticle_radius = 0.0625\n[time]\ndt = 0.5\nsteps = 10\n'
+                    '[[block]]\ntype = "random"\ncount = 700\n'
+                    '[[block]]\ntype = "box"\nstart = 100\ncount = 300\n'
+                    'min = [-0.9, -0.9, -0.9]\nmax = [0.2, 0.5, 0.1]\n'
+                    'velocity = [0.01, 0.0, 0.0]\n'
+                    '[[block]]\ntype = "box"\nstart = 450\nspacing = 0.2\n'
+                    'min = [0.0, 0.0, 0.0]\nmax = [0.6, 0.6, 0.6]\n')
+    return path
+
+
+@pytest.mark.parametrize("name", ["sphere-drop", "boxes", "dambreak", "thesis-tank",
+                                  "taylor-green"])
+def test_a_part_of_the_ids_is_built_with_the_whole_scenes_bits(tmp_path, name):
+    """What a process of a decomposed run builds: any range of the ids alone, the rows
+    (and for DEM the rand() stream after them) those of the whole scene."""
+    from particles import rng
+    scene = load_scene(str(_box_scene(tmp_path)) if name == "boxes" else name)
+    whole = scene.create_model("numpy")
+    after = list(rng.stream()._state)
+    arrays = whole.particle_arrays()
+    n = scene.num_particles
+    assert len(arrays["position"]) == n
+    fluid = getattr(whole, "particles", None)
+    cut = fluid.info["num_fluid"] if fluid is not None else n // 2
+    for lo, hi in [(0, 1), (1, n // 3), (n // 3, min(cut + 1, n)), (max(cut - 1, 0), n)]:
+        if lo >= hi:
+            continue
+        rng.srand(5)  # whatever the stream held before, the part leaves the whole's
+        part = scene.create_model("numpy", part=(lo, hi))
+        assert part.num_particles == hi - lo
+        assert part.grid_geometry()[2] == whole.grid_geometry()[2]
+        for k, v in part.particle_arrays().items():
+            assert v.tobytes() == arrays[k][lo:hi].tobytes(), (name, k, lo, hi)
+        if scene.model == "dem":
+            assert list(rng.stream()._state) == after
+    with pytest.raises(ValueError, match="part must be ids"):
+        scene.create_model("numpy", part=(0, n + 1))

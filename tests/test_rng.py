@@ -55,3 +55,14 @@ def test_global_stream_is_shared():
 def test_negative_count_refused():
     with pytest.raises(ValueError, match="count"):
         CRand().rand_array(-1)
+
+
+def test_skip_jumps_to_the_values_the_draws_would_reach():
+    from particles.rng import CRand
+    for count in (0, 7, 4096, 250_001):
+        drawn, jumped = CRand(1973), CRand(1973)
+        drawn.rand_array(count)
+        jumped.skip(count)
+        assert drawn.rand_array(40).tolist() == jumped.rand_array(40).tolist(), count
+    copy = jumped.copy()
+    assert copy.rand_array(5).tolist() == jumped.rand_array(5).tolist()
