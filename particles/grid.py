@@ -71,6 +71,17 @@ def check_grid_size(grid_size) -> tuple[int, int, int]:
     return tuple(out)
 
 
+# a count beyond the capacity held grows it to this much more than the count, so that a
+# decomposed run's local count, which moves a little every step, soon stops allocating
+GROWTH = 0.25
+
+
+def grown_capacity(count: int, capacity: int) -> int:
+    """The capacity that holds ``count``: the present one if it does, else count plus
+    GROWTH of it (at most MAX_PARTICLES)."""
+    return capacity if count <= capacity else min(MAX_PARTICLES, count + int(count * GROWTH))
+
+
 def available_memory(backend) -> tuple[int, str]:
     """(bytes free, where) on the backend's memory: the GPU's, or the host's."""
     return backend.available_memory()
@@ -105,29 +116,37 @@ class NeighbourGrid:
     """
 
     def __init__(self, backend, num_particles: int, sides, real=np.float32, sort: str = "auto",
-                 model_bytes: int = 0, what: str = "", hint: str = "", graph: bool = True):
+                 model_bytes: int = 0, what: str = "", hint: str = "", graph: bool = True,
+                 capacity: int | None = None):
         n = require_int("num_particles", num_particles, 1, MAX_PARTICLES)
+        capacity = n if capacity is None else require_int("capacity", capacity, n, MAX_PARTICLES)
         self.backend = backend
-        self.num_particles = n
+        self.capacity = capacity
         self.sides = check_grid_size(sides)
         self.num_cells = self.sides[0] * self.sides[1] * self.sides[2]
         self.key_bits = max(1, (self.num_cells - 1).bit_length())
-        self.sort = resolve_sort(sort, n)
+        self.sort = resolve_sort(sort, capacity)
         self.real = real
         self.bytes_per_particle = (model_bytes + grid_bytes_per_particle(real)
                                    + sort_extra_bytes(backend.name, self.sort))
-        check_memory(n, self.bytes_per_particle, self.num_cells, str(self.sides), backend, what,
-                     hint)
+        check_memory(capacity, self.bytes_per_particle, self.num_cells, str(self.sides),
+                     backend, what, hint)
         b, xp = backend, backend.xp
-        self.hash = b.empty(n, np.uint32)
-        self.index = b.empty(n, np.uint32)
-        self.sorted_index = self.index  # the array the last sort left the indices in
+        self._store = (b.empty(capacity, np.uint32), b.empty(capacity, np.uint32),
+                       b.empty((capacity, 4), real), b.empty((capacity, 4), real))
         self.cell_start = xp.full(self.num_cells, EMPTY_CELL, dtype=np.uint32)
         self.cell_end = xp.zeros(self.num_cells, dtype=np.uint32)
-        self.sorted_pos = b.empty((n, 4), real)
-        self.sorted_vel = b.empty((n, 4), real)
-        b.prepare_sort(n, self.key_bits, self.sort)
+        b.prepare_sort(capacity, self.key_bits, self.sort)
+        self.resize(n)
         self.capture, self.note = StepCapture.for_backend(backend, graph)
+
+    def resize(self, num_particles: int) -> None:
+        """Hold ``num_particles`` (at most ``capacity``) from now on: the per-particle
+        arrays become the first rows of the ones allocated, nothing is allocated."""
+        n = require_int("num_particles", num_particles, 1, self.capacity)
+        self.num_particles = n
+        self.hash, self.index, self.sorted_pos, self.sorted_vel = (a[:n] for a in self._store)
+        self.sorted_index = self.index  # the array the last sort left the indices in
 
     # -- one step's neighbour search ------------------------------------------------
     def hash_particles(self, pos) -> None:
@@ -168,8 +187,7 @@ class NeighbourGrid:
 
     def arrays(self) -> list:
         """The arrays the grid holds on the backend, and its sort's scratch."""
-        return [self.hash, self.index, self.cell_start, self.cell_end, self.sorted_pos,
-                self.sorted_vel] + self.backend.sort_arrays()
+        return [*self._store, self.cell_start, self.cell_end] + self.backend.sort_arrays()
 
 
 class StepCapture:

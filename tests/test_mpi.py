@@ -270,8 +270,9 @@ def test_merge_by_id_interleaves_two_sets_in_id_order():
 def test_each_process_builds_and_holds_its_share_alone(tmp_path):
     """4 processes, the sample's random start of 4096 particles on its 64^3 grid: each
     builds the 1024 ids of its share and no model ever holds the whole set (about N/P
-    owned plus the halo), each hashes into a window of the global grid, and the bits
-    after 20 steps are the one-process ones."""
+    owned plus the halo, in buffers of a capacity that stop growing after the first
+    steps), each hashes into a window of the global grid, and the bits after 19 steps
+    (before the first rebalance) are the one-process ones."""
     import json
     import subprocess
     import sys
@@ -280,7 +281,7 @@ def test_each_process_builds_and_holds_its_share_alone(tmp_path):
     n, ranks = 4096, 4
     done = subprocess.run([mpiexec_or_skip(), "-n", str(ranks), sys.executable,
                            str(ROOT / "tests" / "helpers" / "mpi_held.py"), "random", str(n),
-                           "20"], cwd=tmp_path, env=environment(), capture_output=True,
+                           "19"], cwd=tmp_path, env=environment(), capture_output=True,
                           text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     reports = sorted((json.loads(line) for line in done.stdout.splitlines() if line.strip()),
@@ -289,6 +290,7 @@ def test_each_process_builds_and_holds_its_share_alone(tmp_path):
     for r in reports:
         assert r["first_grid_particles"] == n // ranks, r  # its share, built alone
         assert r["most_grid_particles"] <= 2 * n // ranks, r  # owned + halo, never all
+        assert r["grids_built_after_two_steps"] == 0, r  # the buffers are reused
         assert r["grid_cells"] < r["global_cells"], r  # a window, not the global grid
         assert r["device_bytes"] < 0.6 * reports[0]["one_process_bytes"], r
     assert reports[0]["one_process_grid_cells"] == reports[0]["global_cells"]

@@ -20,7 +20,7 @@ import numpy as np
 from .. import rng
 from ..backends import make_backend
 from ..checks import require_float, require_int, require_vector
-from ..grid import MAX_PARTICLES, NeighbourGrid, check_grid_size
+from ..grid import MAX_PARTICLES, NeighbourGrid, check_grid_size, grown_capacity
 from ..params import Float3, SimParams, Uint3, params_bytes, params_from_bytes
 from .base import Model, require_state
 
@@ -105,6 +105,7 @@ class ParticleSystem(Model):
         xp = self._backend.xp
         self._pos = xp.zeros((n, 4), dtype=np.float32)
         self._vel = xp.zeros((n, 4), dtype=np.float32)
+        self._store = None  # set_particle_arrays' buffers (a decomposed run's capacity)
         self._params_dirty = True
         self.collider = Collider(self)
 
@@ -165,7 +166,8 @@ class ParticleSystem(Model):
         self.steps += 1
 
     def device_arrays(self) -> list:
-        return [self._pos, self._vel] + self.grid.arrays()
+        own = list(self._store) if self._store is not None else [self._pos, self._vel]
+        return own + self.grid.arrays()
 
     def replace_backend(self, backend) -> None:
         super().replace_backend(backend)
@@ -257,13 +259,21 @@ class ParticleSystem(Model):
             raise ValueError(f"position and velocity must both be ({n}, 4), got "
                              f"{tuple(pos.shape)} and {tuple(vel.shape)}")
         xp = self._backend.xp
-        if n != self._num_particles:
-            self.grid = NeighbourGrid(self._backend, n, self.grid.sides, np.float32,
-                                      self._sort_policy, model_bytes=MODEL_BYTES_PER_PARTICLE,
-                                      graph=self._graph)
-            self._num_particles = n
-        self._pos = xp.array(pos, dtype=np.float32, order="C")  # copies: the step is in place
-        self._vel = xp.array(vel, dtype=np.float32, order="C")
+        grid = self.grid
+        if n > grid.capacity:  # a capacity with room, so that the next counts fit
+            self.grid = grid = NeighbourGrid(self._backend, n, grid.sides, np.float32,
+                                             self._sort_policy,
+                                             model_bytes=MODEL_BYTES_PER_PARTICLE,
+                                             graph=self._graph,
+                                             capacity=grown_capacity(n, grid.capacity))
+        grid.resize(n)
+        if self._store is None or len(self._store[0]) < grid.capacity:
+            self._store = (xp.empty((grid.capacity, 4), np.float32),
+                           xp.empty((grid.capacity, 4), np.float32))
+        self._num_particles = n
+        self._pos, self._vel = self._store[0][:n], self._store[1][:n]
+        self._pos[...] = xp.asarray(pos, dtype=np.float32)  # copies: the step is in place
+        self._vel[...] = xp.asarray(vel, dtype=np.float32)
 
     def set_grid_sides(self, sides) -> None:
         """Hash into a grid of these sides from now on (the cells stay the global grid's
@@ -276,7 +286,7 @@ class ParticleSystem(Model):
         if sides != self.grid.sides:
             self.grid = NeighbourGrid(self._backend, self._num_particles, sides, np.float32,
                                       self._sort_policy, model_bytes=MODEL_BYTES_PER_PARTICLE,
-                                      graph=self._graph)
+                                      graph=self._graph, capacity=self.grid.capacity)
 
     def halo_stages(self) -> tuple[bool, ...]:
         """collideD, on the positions integrateD has just moved."""

@@ -3,6 +3,7 @@
 ``python tests/helpers/mpi_held.py SCENE N STEPS``: every grid any model of this process
 builds is recorded (its particles and cells) while the scene of N particles is built
 and stepped STEPS times; each process prints one JSON line with what it held, and
+a count of the grids (re)allocated after the second step (none in a steady state), and
 process 0 also steps the scene on one process and says whether the bits agree.
 """
 from __future__ import annotations
@@ -22,7 +23,8 @@ _init = grid.NeighbourGrid.__init__
 
 
 def _recording_init(self, backend, num_particles, sides, *args, **kwargs):
-    held.append((int(num_particles), int(np.prod(sides))))
+    capacity = kwargs.get("capacity") or num_particles
+    held.append((int(max(num_particles, capacity)), int(np.prod(sides))))
     _init(self, backend, num_particles, sides, *args, **kwargs)
 
 
@@ -33,13 +35,16 @@ def main(name: str, n: int, steps: int) -> None:
     scene = load_scene(name).with_overrides(num_particles=n)
     sim = DistributedSimulation(scene, "numpy", Transport(world()))
     built = list(held)
-    most = 0
-    for _ in range(steps):
+    most, grids = 0, 0
+    for k in range(steps):
         sim.advance(1)
         most = max(most, sim.model.num_particles)
+        if k == 1:
+            grids = len(held)
     report = {"rank": sim.transport.rank, "processes": sim.transport.size,
               "first_grid_particles": built[0][0], "most_grid_particles": max(p for p, _ in held),
-              "most_stepped": most, "grid_cells": sim.model.grid.num_cells,
+              "most_stepped": most, "grids_built_after_two_steps": len(held) - grids,
+              "grid_cells": sim.model.grid.num_cells,
               "global_cells": int(np.prod(sim.global_sides)),
               "device_bytes": int(sum(a.nbytes for a in sim.model.device_arrays()))}
     whole = sim.whole_state()

@@ -21,7 +21,7 @@ from ...backends.sph_clock import (
     StepRecord,
     split,
 )
-from ...grid import NeighbourGrid
+from ...grid import NeighbourGrid, grown_capacity
 from ...params import SimParams, Uint3, params_bytes, params_from_bytes
 from ..base import Model, ModelDivergence, ModelStateError, require_state
 from .flags import check_flags, model_flags
@@ -57,6 +57,14 @@ class SPHDivergence(ModelDivergence):
     def __init__(self, step: int, index: int, quantity: str, value, message: str):
         super().__init__(message)
         self.step, self.index, self.quantity, self.value = step, index, quantity, value
+
+
+# the per-particle arrays of a step (set_particle_arrays keeps them in buffers of a
+# capacity), and those a new system starts at zero
+_PER_PARTICLE = ("pos", "vel", "rho", "mass", "ptype", "pos_h", "vel_h", "rho_h", "acc",
+                 "acc_h", "drho", "drho_h", "grad_c", "sorted_rho", "sorted_mass",
+                 "sorted_press", "sorted_type", "densidad", "kernel_sum")
+_ZEROED = ("pos_h", "vel_h", "rho_h", "acc", "acc_h", "drho", "drho_h")
 
 
 class SPHSystem(Model):
@@ -96,6 +104,7 @@ class SPHSystem(Model):
         self.particles = build_particles(scene, part)
         parts = self.particles
         self.n = n = parts.n
+        self._store = None  # set_particle_arrays' buffers (a decomposed run's capacity)
         self.origin, self.cell, self.sides = grid_for(scene, parts.pos, parts.info["bounds"])
         self._backend, self.backend_note = make_backend(backend, defines)
         real = self.real
@@ -147,6 +156,9 @@ class SPHSystem(Model):
         return self.n
 
     def device_arrays(self) -> list:
+        if self._store is not None:  # the buffers of a capacity, as allocated
+            return [a for k, a in self._store.items() if k != "capacity"] + \
+                [self._fluid, self.max_bits, self.record.buffer] + self.grid.arrays()
         own = [self.pos, self.vel, self.rho, self.mass, self.ptype, self.pos_h, self.vel_h,
                self.rho_h, self.acc, self.acc_h, self.drho, self.drho_h, self.sorted_rho,
                self.sorted_mass, self.sorted_press, self.sorted_type, self.densidad,
@@ -453,24 +465,29 @@ class SPHSystem(Model):
         if n < 1:
             raise ValueError("a process needs at least one particle to step")
         b, xp, real = self._backend, self._backend.xp, self.real
+        grid = self.grid
+        if n > grid.capacity:  # a capacity with room, so that the next counts fit
+            self.grid = grid = NeighbourGrid(
+                b, n, grid.sides, real, model_bytes=sph_model_bytes(np.dtype(real).itemsize),
+                graph=False, capacity=grown_capacity(n, grid.capacity))
+        grid.resize(n)
+        capacity = grid.capacity
+        store = self._store
+        if store is None or store["capacity"] < capacity:  # every per-particle array
+            like = {name: getattr(self, name) for name in _PER_PARTICLE}
+            store = self._store = {name: xp.empty((capacity,) + tuple(a.shape[1:]), a.dtype)
+                                   for name, a in like.items() if a is not None}
+            store["capacity"] = capacity
+        for name in _PER_PARTICLE:
+            if name in store:
+                setattr(self, name, store[name][:n])
         for name, key in self._particle_names():  # copies: the step works in place
-            setattr(self, name, xp.array(arrays[key], dtype=getattr(self, name).dtype,
-                                         order="C"))
-        if n != self.n:
-            self.n = n
-            self.grid = NeighbourGrid(b, n, self.grid.sides, real,
-                                      model_bytes=sph_model_bytes(np.dtype(real).itemsize),
-                                      graph=False)
-            if self.scene.integrator != "verlet":
-                self.vel_h = xp.zeros_like(self.vel)
-                self.rho_h = xp.zeros_like(self.rho)
-            self.pos_h = xp.zeros_like(self.pos)
-            self.acc, self.acc_h = xp.zeros_like(self.pos), xp.zeros_like(self.pos)
-            self.drho, self.drho_h = xp.zeros_like(self.rho), xp.zeros_like(self.rho)
-            self.sorted_rho, self.sorted_mass = b.empty(n, real), b.empty(n, real)
-            self.sorted_press = b.empty(n, real)
-            self.sorted_type = b.empty(n, np.uint32)
-            self.densidad, self.kernel_sum = b.empty(n, real), b.empty(n, real)
+            getattr(self, name)[...] = xp.asarray(arrays[key], dtype=getattr(self, name).dtype)
+        kept = {name for name, _ in self._particle_names()}
+        for name in _ZEROED:  # as a freshly built system holds them
+            if name not in kept:
+                getattr(self, name).fill(0)
+        self.n = n
         self._fluid = self.ptype == FLUID
 
     def set_grid_sides(self, sides) -> None:
@@ -483,7 +500,7 @@ class SPHSystem(Model):
         if sides != self.grid.sides:
             self.grid = NeighbourGrid(self._backend, self.n, sides, self.real,
                                       model_bytes=sph_model_bytes(np.dtype(self.real).itemsize),
-                                      graph=False)
+                                      graph=False, capacity=self.grid.capacity)
             self.num_cells = self.grid.num_cells
 
     def halo_stages(self) -> tuple[bool, ...]:
