@@ -36,6 +36,8 @@ from .transport import Transport, pack, row_layout, row_width, unpack, world
 # BALANCE_EVERY steps)
 BALANCE_THRESHOLD = 1.2
 BALANCE_EVERY = 20
+# the device's checks are read this often where the model names no period of its own
+CHECK_EVERY = 20
 
 
 def open_simulation(scene, backend: str = "auto", cuda_graph: bool = True):
@@ -105,8 +107,13 @@ class DistributedSimulation(Simulation):
         self.balance_every = int(balance_every)
         model.allreduce_max = t.allreduce_max_inplace
         self._check = getattr(model, "check", None)
-        if hasattr(model, "check_every"):  # checked here, every step, on every process
+        # the device's checks (SPH's record, the cells a particle crossed) are read every
+        # check_every steps as on one process, and after each advance(), by every process
+        # alike; a Python exception on a process is told to all after every step
+        self.check_every = int(getattr(model, "check_every", 0) or CHECK_EVERY)
+        if hasattr(model, "check_every"):
             model.check_every = 0
+        self._most_moved = None  # on the device: the most cells crossed since the last read
         self.backend_note = (f"{model.backend_note}; {t.size} MPI processes, slabs along "
                              f"{'xyz'[self.slabs.axis]}, halo {self.depth} cells")
         self._started = False
@@ -218,10 +225,11 @@ class DistributedSimulation(Simulation):
         return self.last_dt
 
     def advance(self, count: int = 1) -> None:
-        for _ in range(int(count)):
-            self._step_once()
+        count = int(count)
+        for k in range(count):
+            self._step_once(last=k == count - 1)
 
-    def _step_once(self) -> None:
+    def _step_once(self, last: bool = True) -> None:
         t, xp, slabs, model = self.transport, self._xp(), self.slabs, self.model
         self._started = True
         t0 = time.perf_counter()
@@ -257,14 +265,19 @@ class DistributedSimulation(Simulation):
             model.synchronize()
             self.exchange_seconds += time.perf_counter() - t0
         failure = None
+        read = last or (model.steps + 1) % self.check_every == 0
         try:
             model.advance(1)
-            if self._check is not None:
+            if self._check is not None and read:
                 self._check()
         except SPHDivergence as exc:
-            gid = int(_host(ids[mine])[exc.index]) if exc.index >= 0 else -1
+            # the record's index is into the owned set of the failing step: this step's
+            # ids name it only if it failed in this step (else the record was read later)
+            exact = exc.index >= 0 and exc.step == model.steps
+            gid = int(_host(ids[mine])[exc.index]) if exact else -1
+            name = f"particle {gid} " if exact else f"a particle of process {t.rank} "
             failure = (exc.step, gid, exc.quantity, exc.value,
-                       str(exc).replace(f"particle {exc.index} ", f"particle {gid} ", 1))
+                       str(exc).replace(f"particle {exc.index} ", name, 1))
         except Exception as exc:  # noqa: BLE001 - told to every process, raised by all
             failure = (model.steps + 1, -1, None, None,
                        f"process {t.rank}: {type(exc).__name__}: {exc}")
@@ -272,7 +285,13 @@ class DistributedSimulation(Simulation):
         kept = {k: v[mine] for k, v in after.items()}
         kept["id"] = ids[mine]
         moved = slabs.cells_moved(xp, start_cells[mine], slabs.cell_of(xp, kept["position"]))
-        most = int(_host(moved.max())) if len(moved) else 0
+        if len(moved):
+            most = moved.max()
+            self._most_moved = most if self._most_moved is None else \
+                xp.maximum(self._most_moved, most)
+        most = 0
+        if read and self._most_moved is not None:
+            most, self._most_moved = int(_host(self._most_moved)), None
         self._owned = kept
         reports = t.allgather((most, failure))
         failures = [f for _, f in reports if f is not None]
@@ -283,7 +302,7 @@ class DistributedSimulation(Simulation):
             raise SPHDivergence(step, gid, quantity, value, message)
         most = max(m for m, _ in reports)
         if most > CELLS_MOVED_PER_STEP:
-            raise RuntimeError(f"step {model.steps}: a particle crossed {most} cells along "
+            raise RuntimeError(f"by step {model.steps}: a particle crossed {most} cells along "
                                f"{'xyz'[slabs.axis]} in one step; the halo of a decomposed "
                                f"run allows at most {CELLS_MOVED_PER_STEP} (a smaller step, "
                                f"or one process)")

@@ -286,17 +286,29 @@ fullest process holds {big[0]['gib']:.0f} GiB.
 - The halo is deep because the whole step runs on it (the model's own step,
   unchanged, for bit identity): DEM's depth {dem_depth} could be 2 if the halo were
   exchanged after integrateD, at the price of a second exchange per step.
-- Every process holds the global grid: 2^24 cells at most (the hash's 24-bit
-  multiplies). The 8 M dam break uses {int(np.prod(sph['sides']))} cells; the billion-particle one
-  would need about {int(np.prod(sph['sides']) * scale * scale):,}, beyond the limit, so
-  that run needs a per-process grid (its slab's cells alone, the same order within a
-  cell) first. Each process also builds the whole initial state before keeping its
-  slab, which caps a run at what one process can build (scene setup per slab is the
-  other prerequisite of the billion-particle run).
+- Each process builds only its share of the particle ids (the scene's blocks, lattices
+  and rand() draws evaluated for those ids, with the bits the whole scene gives them),
+  sends them to their owners, and hashes into a window of the global grid: along the
+  slab axis its slab, the halo and two cells each side, the hash wrapping at the
+  window's power-of-two side (the same cells and within-cell order as one process). So
+  a process holds about its share plus its halo, and a grid of its slab's cells. The
+  billion-particle dam break needs {int(np.prod(sph['sides']) * scale * scale):,} cells
+  in all, beyond the 2^24 of the hash's 24-bit multiplies; a window is within it where
+  its slab and halo are narrow enough (a power of two of cells times the other sides;
+  the balance by counts leaves the slab over the empty end of the tank wide, so that
+  run wants slabs cut by cells there too). What else still stands in its way: the
+  scene loader's checks (host memory, the global grid's 2^24 cells) and the model's
+  first build (on the global grid, before the window is cut) are made for one process,
+  and checkpoints gather to process 0 (a restart reads the whole file on every
+  process).
+- A decomposed step reuses its buffers (the grid and the model's per-particle arrays,
+  held at a capacity that grows by a quarter when a count passes it) and reads the
+  device's checks (SPH's record, the cells a particle crossed) every 20 steps as one
+  process does; the exchange's own temporaries (the rows packed and merged) still come
+  from cupy's pool each step.
 - Not modelled: the loss of the CUDA graph in a decomposed step (a few launches' worth
-  at these sizes, docs/PERFORMANCE.md's small-N table), the per-step reallocation of
-  the local arrays (served by cupy's pool), imbalance as the flow moves between
-  rebalances.
+  at these sizes, docs/PERFORMANCE.md's small-N table), imbalance as the flow moves
+  between rebalances.
 """
     Path(args.out).write_text(text)
     print(text.split("## DEM")[0][-400:])
