@@ -40,3 +40,33 @@ def test_two_processes_on_one_gpu_have_the_one_process_bits(tmp_path, kind):
     name = f"checkpoint_{STEPS:08d}.npz"
     assert_same_bits(checkpoint_arrays(outs[0] / name), checkpoint_arrays(outs[2] / name),
                      f"{kind}: two processes on one GPU against one")
+
+
+def test_four_processes_on_one_gpu_build_their_share_and_hold_a_window(tmp_path):
+    """tests/test_mpi.py's memory test with --backend cuda: each of 4 processes (all on
+    the first GPU) builds its 1024 ids alone, holds about its share and halo in buffers
+    that stop growing, hashes into a window of the 64^3 grid, and after 19 steps the
+    bits are one process's on the GPU."""
+    import json
+    import subprocess
+    import sys
+
+    from tests.helpers.mpi import ROOT, environment
+    first_gpu = os.environ.get("CUDA_VISIBLE_DEVICES", "0").split(",")[0]
+    n, ranks = 4096, 4
+    done = subprocess.run([mpiexec_or_skip(), "-n", str(ranks), sys.executable,
+                           str(ROOT / "tests" / "helpers" / "mpi_held.py"), "random", str(n),
+                           "19", "cuda"], cwd=tmp_path,
+                          env=environment({"CUDA_VISIBLE_DEVICES": first_gpu}),
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    reports = sorted((json.loads(line) for line in done.stdout.splitlines() if line.strip()),
+                     key=lambda r: r["rank"])
+    assert [r["rank"] for r in reports] == list(range(ranks))
+    for r in reports:
+        assert r["backend"] == "cuda", r
+        assert r["first_grid_particles"] == n // ranks, r
+        assert r["most_grid_particles"] <= 2 * n // ranks, r
+        assert r["grids_built_after_two_steps"] == 0, r
+        assert r["grid_cells"] < r["global_cells"], r
+    assert reports[0]["same_bits"] is True

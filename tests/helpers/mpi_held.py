@@ -1,6 +1,6 @@
 """Run under mpiexec: a decomposed run's memory per process, and its bits.
 
-``python tests/helpers/mpi_held.py SCENE N STEPS``: every grid any model of this process
+``python tests/helpers/mpi_held.py SCENE N STEPS [BACKEND]``: every grid any model of this process
 builds is recorded (its particles and cells) while the scene of N particles is built
 and stepped STEPS times; each process prints one JSON line with what it held, and
 a count of the grids (re)allocated after the second step (none in a steady state), and
@@ -31,9 +31,9 @@ def _recording_init(self, backend, num_particles, sides, *args, **kwargs):
 grid.NeighbourGrid.__init__ = _recording_init
 
 
-def main(name: str, n: int, steps: int) -> None:
+def main(name: str, n: int, steps: int, backend: str = "numpy") -> None:
     scene = load_scene(name).with_overrides(num_particles=n)
-    sim = DistributedSimulation(scene, "numpy", Transport(world()))
+    sim = DistributedSimulation(scene, backend, Transport(world()))
     built = list(held)
     most, grids = 0, 0
     for k in range(steps):
@@ -46,18 +46,19 @@ def main(name: str, n: int, steps: int) -> None:
               "most_stepped": most, "grids_built_after_two_steps": len(held) - grids,
               "grid_cells": sim.model.grid.num_cells,
               "global_cells": int(np.prod(sim.global_sides)),
-              "device_bytes": int(sum(a.nbytes for a in sim.model.device_arrays()))}
+              "device_bytes": int(sum(a.nbytes for a in sim.model.device_arrays())),
+              "backend": sim.model.backend_name}
     whole = sim.whole_state()
     if whole is not None:
         held.clear()
-        one = scene.create_model("numpy")
+        one = scene.create_model(backend)
         report["one_process_grid_cells"] = one.grid.num_cells
         report["one_process_bytes"] = int(sum(a.nbytes for a in one.device_arrays()))
         one.advance(steps)
-        report["same_bits"] = all(np.asarray(v).tobytes() == whole[k].tobytes()
+        report["same_bits"] = all(one.backend.to_host(v).tobytes() == whole[k].tobytes()
                                   for k, v in one.particle_arrays().items())
     print(json.dumps(report), flush=True)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]))
+    main(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), *sys.argv[4:5])
