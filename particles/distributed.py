@@ -411,14 +411,15 @@ class DistributedSimulation(Simulation):
         return self.transport.bcast(self.transport.agree(save))
 
     def load_checkpoint(self, path) -> None:
-        """Every process reads the checkpoint and keeps its share of the ids."""
+        """Every process reads its share of the ids from the checkpoint (mapped: those
+        rows alone), then the rows go to their owners."""
         if self._started:
             raise RuntimeError("a decomposed run loads a checkpoint before its first step")
         part = self.transport.agree(self._load_share, path)
         self._distribute(part, self._share)
 
     def _load_share(self, path) -> dict:
-        data = read_checkpoint(path)
+        data = read_checkpoint(path, mapped=True)  # the share's rows are all it reads
         self.check_checkpoint(path, data)
         lo, hi = self._share
         names = list(self.model.particle_arrays())
@@ -426,7 +427,7 @@ class DistributedSimulation(Simulation):
             if k not in data or len(data[k]) != self._n:
                 raise CheckpointError(f"checkpoint {path}: its {k!r} array does not hold "
                                       f"{self._n} particles")
-        part = {k: data[k][lo:hi] for k in names}
+        part = {k: np.array(data[k][lo:hi]) for k in names}
         self.model.set_particle_arrays(part)  # the share's count, before the model checks it
         self.load_checked(path, {**data, **part})
         self.model.params.numBodies = self._n

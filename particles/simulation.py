@@ -174,11 +174,51 @@ def write_checkpoint(path, arrays: dict) -> Path:
     return path
 
 
+MAPPED_FROM = 1 << 16  # bytes: smaller members are read
+
+
+def _mapped_arrays(path: Path) -> dict[str, np.ndarray]:
+    """read_checkpoint(mapped=True)'s arrays: each stored .npy member mapped where its
+    bytes lie in the archive (after its local header), the others read."""
+    out = {}
+    with zipfile.ZipFile(path) as archive, open(path, "rb") as fh:
+        for info in archive.infolist():
+            name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+            if info.compress_type != zipfile.ZIP_STORED:
+                with archive.open(info) as member:
+                    out[name] = np.lib.format.read_array(member, allow_pickle=False)
+                continue
+            fh.seek(info.header_offset)
+            local = fh.read(30)
+            if local[:4] != b"PK\x03\x04":
+                raise zipfile.BadZipFile(f"member {info.filename}: no local header")
+            start = info.header_offset + 30 + int.from_bytes(local[26:28], "little") + \
+                int.from_bytes(local[28:30], "little")
+            fh.seek(start)
+            version = np.lib.format.read_magic(fh)
+            header = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
+                np.lib.format.read_array_header_2_0
+            shape, fortran, dtype = header(fh)
+            if dtype.hasobject:
+                raise ValueError(f"member {info.filename}: holds Python objects")
+            if int(np.prod(shape, dtype=np.int64)) == 0:
+                out[name] = np.zeros(shape, dtype=dtype)
+                continue
+            mapped = np.memmap(path, dtype=dtype, mode="r", offset=fh.tell(), shape=shape,
+                               order="F" if fortran else "C")
+            # the small ones (scalars, the scene's name) read as plain arrays
+            out[name] = mapped if mapped.nbytes >= MAPPED_FROM else np.array(mapped)
+    return out
+
+
 ZIP_MAGIC = b"PK\x03\x04"  # what every .npz (a zip archive) starts with
 
 
-def read_checkpoint(path) -> dict[str, np.ndarray]:
-    """All arrays of a checkpoint file, or CheckpointError saying why it cannot be one."""
+def read_checkpoint(path, mapped: bool = False) -> dict[str, np.ndarray]:
+    """All arrays of a checkpoint file, or CheckpointError saying why it cannot be one.
+    ``mapped``: the arrays stored uncompressed (np.savez's) as read-only memory maps of
+    the file, so that a reader of a few rows (a process of a decomposed run taking its
+    share) reads those pages alone."""
     path = Path(path)
     try:
         with open(path, "rb") as fh:
@@ -194,6 +234,8 @@ def read_checkpoint(path) -> dict[str, np.ndarray]:
                               f"directory, {path.stat().st_size} bytes); use an earlier "
                               f"checkpoint")
     try:
+        if mapped:
+            return _mapped_arrays(path)
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:

@@ -299,8 +299,8 @@ fullest process holds {big[0]['gib']:.0f} GiB.
   run wants slabs cut by cells there too). What else still stands in its way: the
   scene loader's checks (host memory, the global grid's 2^24 cells) and the model's
   first build (on the global grid, before the window is cut) are made for one process,
-  and checkpoints gather to process 0 (a restart reads the whole file on every
-  process).
+  and a checkpoint is gathered to process 0 to be written (a restart maps the file and
+  each process reads its share's rows alone).
 - A decomposed step reuses its buffers (the grid and the model's per-particle arrays,
   held at a capacity that grows by a quarter when a count passes it) and reads the
   device's checks (SPH's record, the cells a particle crossed) every 20 steps as one

@@ -355,3 +355,19 @@ def test_a_part_of_the_ids_is_built_with_the_whole_scenes_bits(tmp_path, name):
             assert list(rng.stream()._state) == after
     with pytest.raises(ValueError, match="part must be ids"):
         scene.create_model("numpy", part=(0, n + 1))
+
+
+def test_a_mapped_checkpoint_read_gives_the_arrays_a_plain_read_gives(tmp_path):
+    from particles.simulation import read_checkpoint, write_checkpoint
+    rng = np.random.default_rng(3)
+    arrays = {"position": rng.random((20000, 4), dtype=np.float32),  # mapped
+              "ptype": rng.integers(0, 2, 20000).astype(np.uint32), "steps": np.array(7),
+              "scene_name": np.array("dambreak"), "empty": np.zeros((0, 4))}
+    path = write_checkpoint(tmp_path / "c.npz", arrays)
+    plain, mapped = read_checkpoint(path), read_checkpoint(path, mapped=True)
+    assert isinstance(mapped["position"], np.memmap) and str(mapped["scene_name"]) == "dambreak"
+    for k, v in plain.items():
+        assert mapped[k].dtype == v.dtype and mapped[k].shape == v.shape, k
+        assert np.asarray(mapped[k]).tobytes() == v.tobytes(), k
+    rows = np.asarray(mapped["position"][100:200])
+    assert rows.tobytes() == arrays["position"][100:200].tobytes()
