@@ -265,3 +265,109 @@ def test_merge_by_id_interleaves_two_sets_in_id_order():
     assert merged["x"].tolist() == [0.0, 10.0, 40.0, 50.0, 60.0, 70.0, 100.0]
     empty = _merge_by_id(np, {k: v[:0] for k, v in a.items()}, b)
     assert empty["id"].tolist() == [0, 5, 7]
+
+
+def test_each_process_builds_and_holds_its_share_alone(tmp_path):
+    """4 processes, the sample's random start of 4096 particles on its 64^3 grid: each
+    builds the 1024 ids of its share and no model ever holds the whole set (about N/P
+    owned plus the halo, in buffers of a capacity that stop growing after the first
+    steps), each hashes into a window of the global grid, and the bits after 19 steps
+    (before the first rebalance) are the one-process ones."""
+    import json
+    import subprocess
+    import sys
+
+    from tests.helpers.mpi import ROOT, environment
+    n, ranks = 4096, 4
+    done = subprocess.run([mpiexec_or_skip(), "-n", str(ranks), sys.executable,
+                           str(ROOT / "tests" / "helpers" / "mpi_held.py"), "random", str(n),
+                           "19"], cwd=tmp_path, env=environment(), capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    reports = sorted((json.loads(line) for line in done.stdout.splitlines() if line.strip()),
+                     key=lambda r: r["rank"])
+    assert [r["rank"] for r in reports] == list(range(ranks))
+    for r in reports:
+        assert r["first_grid_particles"] == n // ranks, r  # its share, built alone
+        assert r["most_grid_particles"] <= 2 * n // ranks, r  # owned + halo, never all
+        assert r["grids_built_after_two_steps"] == 0, r  # the buffers are reused
+        assert r["grid_cells"] < r["global_cells"], r  # a window, not the global grid
+        assert r["device_bytes"] < 0.6 * reports[0]["one_process_bytes"], r
+    assert reports[0]["one_process_grid_cells"] == reports[0]["global_cells"]
+    assert reports[0]["same_bits"] is True
+
+
+def test_a_frame_one_process_cannot_write_stops_every_process(tmp_path):
+    """Process 1's piece of the second frame cannot be written (a folder stands in its
+    place): every process stops at that frame with process 1's line, exit status 2, no
+    process left waiting for the others."""
+    scene = small_scene_files(tmp_path)["dem"]
+    out = tmp_path / "o"
+    (out / "frame_00001" / "piece_0001.vtu").mkdir(parents=True)
+    done = run_particles(2, ["run", str(scene), "--steps", "40", "--every", "10",
+                             "--backend", "numpy", "--out", str(out)], tmp_path, timeout=120)
+    assert done.returncode == 2, done.stderr
+    errors = [line for line in done.stderr.splitlines() if "error" in line]
+    assert len(errors) == 1 and errors[0] == done.stderr.strip().splitlines()[-1], done.stderr
+    assert "process 1: IsADirectoryError" in errors[0] and "piece_0001.vtu" in errors[0]
+    assert (out / "frame_00000.pvtu").exists() and not (out / "frame_00001.pvtu").exists()
+    assert not list(out.glob("checkpoint_*.npz"))  # stopped there, not at the end
+
+
+def _box_scene(folder: Path) -> Path:
+    """A DEM scene of overlapping blocks: random, a box by count, a box by spacing."""
+    path = folder / "boxes.toml"
+    path.write_text('[scene]\nname = "boxes"\nmodel = "dem"\n[domain]\nunits = "dimensionless"\n'
+                    'grid_size = 16\nparticle_radius = 0.0625\n[time]\ndt = 0.5\nsteps = 10\n'
+                    '[[block]]\ntype = "random"\ncount = 700\n'
+                    '[[block]]\ntype = "box"\nstart = 100\ncount = 300\n'
+                    'min = [-0.9, -0.9, -0.9]\nmax = [0.2, 0.5, 0.1]\n'
+                    'velocity = [0.01, 0.0, 0.0]\n'
+                    '[[block]]\ntype = "box"\nstart = 450\nspacing = 0.2\n'
+                    'min = [0.0, 0.0, 0.0]\nmax = [0.6, 0.6, 0.6]\n')
+    return path
+
+
+@pytest.mark.parametrize("name", ["sphere-drop", "boxes", "dambreak", "thesis-tank",
+                                  "taylor-green"])
+def test_a_part_of_the_ids_is_built_with_the_whole_scenes_bits(tmp_path, name):
+    """What a process of a decomposed run builds: any range of the ids alone, the rows
+    (and for DEM the rand() stream after them) those of the whole scene."""
+    from particles import rng
+    scene = load_scene(str(_box_scene(tmp_path)) if name == "boxes" else name)
+    whole = scene.create_model("numpy")
+    after = list(rng.stream()._state)
+    arrays = whole.particle_arrays()
+    n = scene.num_particles
+    assert len(arrays["position"]) == n
+    fluid = getattr(whole, "particles", None)
+    cut = fluid.info["num_fluid"] if fluid is not None else n // 2
+    for lo, hi in [(0, 1), (1, n // 3), (n // 3, min(cut + 1, n)), (max(cut - 1, 0), n)]:
+        if lo >= hi:
+            continue
+        rng.srand(5)  # whatever the stream held before, the part leaves the whole's
+        part = scene.create_model("numpy", part=(lo, hi))
+        assert part.num_particles == hi - lo
+        assert part.grid_geometry()[2] == whole.grid_geometry()[2]
+        for k, v in part.particle_arrays().items():
+            assert v.tobytes() == arrays[k][lo:hi].tobytes(), (name, k, lo, hi)
+        if scene.model == "dem":
+            assert list(rng.stream()._state) == after
+    with pytest.raises(ValueError, match="part must be ids"):
+        scene.create_model("numpy", part=(0, n + 1))
+
+
+def test_a_mapped_checkpoint_read_gives_the_arrays_a_plain_read_gives(tmp_path):
+    from particles.simulation import read_checkpoint, write_checkpoint
+    rng = np.random.default_rng(3)
+    arrays = {"position": rng.random((20000, 4), dtype=np.float32),  # mapped
+              "ptype": rng.integers(0, 2, 20000).astype(np.uint32), "steps": np.array(7),
+              "scene_name": np.array("dambreak"), "empty": np.zeros((0, 4))}
+    path = write_checkpoint(tmp_path / "c.npz", arrays)
+    plain, mapped = read_checkpoint(path), read_checkpoint(path, mapped=True)
+    assert isinstance(mapped["position"], np.memmap) and str(mapped["scene_name"]) == "dambreak"
+    for k, v in plain.items():
+        assert mapped[k].dtype == v.dtype and mapped[k].shape == v.shape, k
+        assert np.asarray(mapped[k]).tobytes() == v.tobytes(), k
+    rows = np.asarray(mapped["position"][100:200])
+    assert rows.tobytes() == arrays["position"][100:200].tobytes()
