@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from ... import exact
+from .particles import Particles
 from .scene import WALL, SPHScene, state_dtype
 
 
@@ -28,7 +29,6 @@ def _grid(nx: int, ny: int, dx: float, x0: float = 0.0, y0: float = 0.0) -> np.n
 
 def build_case(scene: SPHScene):
     """Particles of ``scene.case`` (2D, the x-y plane)."""
-    from .setup import Particles
     dx, d = scene.dx, scene.dim
     if d != 2:
         raise ValueError(f"case {scene.case!r} is built in 2D (dim = 2), got dim = {d}")

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from ...grid import MAX_GRID_CELLS
 from ...params import Float3, SimParams, Uint3
 from .cases import build_case
+from .particles import Particles
 from .scene import EOSES, KERNELS, PERIODIC_CELLS_Z, WALL, SPHScene, kernel_constant, state_dtype
 
 # the drop stretches along y to about 1.95 R by t = 0.0076 s (A0 = 100 1/s): room for 2.5 R
@@ -42,22 +42,7 @@ def hydrostatic_mass(depth, scene: SPHScene) -> np.ndarray:
     return scene.dx ** scene.dim * hydrostatic_density(depth, scene)
 
 
-# -- particles -----------------------------------------------------------------
-@dataclass
-class Particles:
-    pos: np.ndarray      # (N, 4) state_dtype: float32, float64 for precision "float64"
-    vel: np.ndarray      # (N, 4) state_dtype
-    rho: np.ndarray      # (N,) state_dtype
-    mass: np.ndarray     # (N,) state_dtype
-    ptype: np.ndarray    # (N,) uint32: 0 fluid, 1 wall
-    layer: np.ndarray    # (N,) int32: fluid row from the top (0 = top), -1 for walls
-    info: dict = field(default_factory=dict)
-
-    @property
-    def n(self) -> int:
-        return len(self.rho)
-
-
+# -- particles: Particles (particles.py) ------------------------------------------
 def _lattice(counts, dx, origin, dim):
     axes = [origin[k] + (np.arange(counts[k]) + 0.5) * dx for k in range(dim)]
     mesh = np.meshgrid(*axes, indexing="ij")
