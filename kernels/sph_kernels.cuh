@@ -169,11 +169,13 @@ extern "C" __global__ void collideSPHD(real4 *acc, real *drho, const real4 *sort
     drho[originalIndex] = (real)d;
 }
 
-#if PARTICLES_SPH_SHIFTING
+#if PARTICLES_SPH_SHIFTING || PARTICLES_SPH_TRANSPORT
 // sphShiftGradD: the gradient of the particle concentration, grad C_i = sum_j V_j grad_i W_ij
 // (V_j = m_j / rho_j, every neighbour but the particle itself, walls included), summed pair by
 // pair in sph_acc, to the unsorted slot (w = 0); walls get zeros. Particle shifting (Lind et
-// al. 2012) moves particles down this gradient (sphShiftD).
+// al. 2012) moves particles down this gradient (sphShiftD). With PARTICLES_SPH_TRANSPORT the
+// sum is sum_j ((V_i^2 + V_j^2) / m_i) grad_i W_ij, the background-pressure term of Adami et
+// al. (2013) over p_b.
 extern "C" __global__ void sphShiftGradD(real4 *gradC, const real4 *sortedPos,
                                          const real *sortedMass, const real *sortedRho,
                                          const uint *sortedType, const uint *gridParticleIndex,
@@ -189,16 +191,25 @@ extern "C" __global__ void sphShiftGradD(real4 *gradC, const real4 *sortedPos,
     }
     real3 pos = make_real3(sortedPos[index]);
     int3 gridPos = calcGridPos(pos);
+#if PARTICLES_SPH_TRANSPORT
+    const real massA = sortedMass[index];
+    const real volA = massA / sortedRho[index];
+#endif
     sphAcc3 g = {0.0f, 0.0f, 0.0f};
     forEachNeighbour(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
         if (j == index) return;
         real3 rAB = sphRelPos(pos, make_real3(sortedPos[j]));
         real r = sphSqrt(dot(rAB, rAB));
         if (!(r < cudaParams.sphSupport)) return;  // as the reference's pairs
+#if PARTICLES_SPH_TRANSPORT
+        real volB = sortedMass[j] / sortedRho[j];
+        sphAdd(g, rAB * (sphF(r) * ((volA * volA + volB * volB) / massA)));
+#else
         sphAdd(g, rAB * (sphF(r) * (sortedMass[j] / sortedRho[j])));
+#endif
     });
     gradC[originalIndex] = make_real4((real)g.x, (real)g.y, (real)g.z, 0.0f);
 }
-#endif  // PARTICLES_SPH_SHIFTING
+#endif  // PARTICLES_SPH_SHIFTING || PARTICLES_SPH_TRANSPORT
 
 #endif  // SPH_KERNELS_CUH

@@ -252,10 +252,13 @@ extern "C" __global__ void sphVerletD(real4 *pos, real4 *vel, real *rho, real4 *
 }
 #endif  // PARTICLES_SPH_VERLET
 
-#if PARTICLES_SPH_SHIFTING
+#if PARTICLES_SPH_SHIFTING || PARTICLES_SPH_TRANSPORT
 // ---- particle shifting (Lind et al. 2012; the coefficient of Skillen et al. 2013) -----------
 // sphShiftD: every fluid particle moved by dr = -A h |v| dt grad C (gradC from sphShiftGradD,
 // coefH = A h), the periodic axes wrapped; velocities and densities stay as they are. With
+// PARTICLES_SPH_TRANSPORT, dr = -(p_b / 2) dt^2 gradC (coefH = p_b / 2): the transport
+// velocity's extra displacement dt^2 / 2 a_b (Adami et al. 2013), at any speed, so the
+// stagnation points, where the lattice is strained most, are regularised too. With
 // dt = 0 (a failed step) nothing moves.
 extern "C" __global__ void sphShiftD(real4 *pos, const real4 *vel, const real4 *gradC,
                                      const uint *type, const double *clock, real coefH,
@@ -267,12 +270,17 @@ extern "C" __global__ void sphShiftD(real4 *pos, const real4 *vel, const real4 *
     const real dt = (real)clock[CLOCK_DT];
     if (dt == 0.0f) return;
     real4 p = pos[index], v = vel[index], g = gradC[index];
+#if PARTICLES_SPH_TRANSPORT
+    (void)v;
+    real s = -(coefH * dt * dt);
+#else
     real speed = sphSqrt(v.x * v.x + v.y * v.y + v.z * v.z);
     real s = -(coefH * speed * dt);
+#endif
     pos[index] = make_real4(sphWrapX(p.x + s * g.x), sphWrapY(p.y + s * g.y),
                             sphWrapZ(p.z + s * g.z), p.w);
 }
-#endif  // PARTICLES_SPH_SHIFTING
+#endif  // PARTICLES_SPH_SHIFTING || PARTICLES_SPH_TRANSPORT
 
 // ---- the settling phase, density by summation -----------------------------------------------
 // sphSettleD: every particle's velocity times the clock's settling factor (nothing where it

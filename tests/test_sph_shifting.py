@@ -4,10 +4,13 @@ perfect lattice left in place, and the scene key. (The kernels against this twin
 tests/gpu/test_sph_periodic_axes_gpu.py.)"""
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from helpers.sph_states import periodic_xy_state
 
+from particles import validation
 from particles.backends.reference import ReferenceBackend
 from particles.backends.sph_clock import CLOCK_DT, StepRecord
 from particles.models import sph
@@ -83,8 +86,86 @@ def test_a_perfect_lattice_in_uniform_flow_is_not_shifted():
 
 
 def test_the_scene_key():
-    text = builtin_text("taylor-green").replace('kernel = "wendland"',
-                                                'kernel = "wendland"\nshifting = 2.0')
+    text = re.sub(r"(?m)^transport_pressure.*$", "", builtin_text("taylor-green"))
+    text = text.replace('kernel = "wendland"', 'kernel = "wendland"\nshifting = 2.0')
     assert parse_scene(text).sph.shifting == 2.0
     with pytest.raises(SceneError, match="shifting"):
         parse_scene(text.replace("shifting = 2.0", "shifting = -1.0"))
+
+
+def _transport_ref(st):
+    ref = ReferenceBackend(dict(st["flags"], PARTICLES_SPH_TRANSPORT=1))
+    ref.set_parameters(st["params"])
+    return ref
+
+
+def test_the_transport_gradient_is_adamis_sum_over_every_pair():
+    """PARTICLES_SPH_TRANSPORT: sum_j ((V_i^2 + V_j^2) / m_i) grad_i W_ij, by a direct sum."""
+    st = periodic_xy_state("wendland", 2, n=600, seed=21)
+    ref, n = _transport_ref(st), st["n"]
+    grad = np.full((n, 4), np.nan, np.float32)
+    ref.sph_shift_grad(grad, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
+                       st["sorted_type"], st["index"], st["cell_start"], st["cell_end"], n)
+    pos = st["pos"][:, :2].astype(np.float64)
+    d = pos[:, None, :] - pos[None, :, :]
+    d -= st["period"] * np.rint(d / st["period"])
+    r = np.hypot(d[..., 0], d[..., 1])
+    np.fill_diagonal(r, np.inf)
+    F = ref.sph_f(r.astype(np.float32).ravel()).reshape(r.shape).astype(np.float64)
+    m = st["mass"].astype(np.float64)
+    vol = m / st["rho"].astype(np.float64)
+    weight = (vol[:, None] ** 2 + vol[None, :] ** 2) / m[:, None]
+    direct = np.einsum("ij,ijk->ik", F * weight, d)
+    fluid = st["ptype"] == 0
+    scale = np.abs(direct[fluid]).max()
+    np.testing.assert_allclose(grad[fluid, :2], direct[fluid], atol=2e-5 * scale)
+    assert not grad[~fluid].any()
+
+
+def test_the_transport_shift_is_dt2_pb_over_2_at_any_speed():
+    st = periodic_xy_state("wendland", 2, n=400, seed=22)
+    ref, n = _transport_ref(st), st["n"]
+    rng = np.random.default_rng(23)
+    grad = np.zeros((n, 4), np.float32)
+    grad[:, :2] = rng.normal(size=(n, 2)) * 1e-6
+    clock = StepRecord(np).clock.copy()
+    clock[CLOCK_DT] = 0.01
+    vel = st["vel"].copy()
+    vel[::2] = 0.0  # particles at rest move as far: the shift does not read the speed
+    pos = st["pos"].copy()
+    ref.sph_shift(pos, vel, grad, st["ptype"], clock, 5e4, n)
+    fluid = st["ptype"] == 0
+    want = np.mod(st["pos"][:, :2] - 5e4 * 0.01 ** 2 * grad[:, :2], st["period"])
+    np.testing.assert_allclose(pos[fluid, :2], want[fluid], atol=1e-5)
+    assert np.abs(pos[fluid, :2] - st["pos"][fluid, :2]).max() > 1e-4
+    np.testing.assert_array_equal(pos[~fluid], st["pos"][~fluid])
+
+
+def test_the_transport_shift_keeps_taylor_green_near_its_solution():
+    """The plain scheme's error grows about e^{37 t} (docs/SPH.md); with the background-
+    pressure shift it stays bounded (16 per side, the plain run off without the shift)."""
+    plain = validation.validate_exact("taylor-green", 16, backend="numpy",
+                                      changes={"t_end": 0.15, "transport_pressure": 0.0},
+                                      samples=1)
+    shifted = validation.validate_exact("taylor-green", 16, backend="numpy",
+                                        changes={"t_end": 0.15, "transport_pressure": 2e6},
+                                        samples=1)
+    assert plain["errors"]["l2_velocity"] > 0.25
+    assert shifted["errors"]["l2_velocity"] < 0.12
+    assert shifted["errors"]["max_speed_decay"] < 0.05
+
+
+def test_the_transport_scene_key_and_its_flag():
+    text = re.sub(r"(?m)^transport_pressure.*$", "", builtin_text("taylor-green"))
+    key = "transport_pressure = 2.0e6"
+    scene = parse_scene(text.replace('kernel = "wendland"', f'kernel = "wendland"\n{key}'))
+    assert scene.sph.transport_pressure == 2e6
+    assert sph.model_flags(scene.sph)["PARTICLES_SPH_TRANSPORT"] == 1
+    assert sph.model_flags(scene.sph.replace(transport_pressure=0.0))[
+        "PARTICLES_SPH_TRANSPORT"] == 0
+    with pytest.raises(SceneError, match="transport_pressure"):
+        parse_scene(text.replace('kernel = "wendland"',
+                                 'kernel = "wendland"\ntransport_pressure = -1.0'))
+    with pytest.raises(SceneError, match="one of them"):
+        parse_scene(text.replace('kernel = "wendland"',
+                                 f'kernel = "wendland"\n{key}\nshifting = 2.0'))

@@ -40,6 +40,10 @@ FLAGS: dict[str, tuple[int, tuple[int, ...], str]] = {
     "PARTICLES_SPH_SHIFTING": (0, (0, 1), "particle shifting (Lind et al. 2012): sphShiftGradD "
                                           "and sphShiftD are in the module (scenes with "
                                           "shifting > 0)"),
+    "PARTICLES_SPH_TRANSPORT": (0, (0, 1), "the background-pressure shift of the transport-"
+                                           "velocity formulation (Adami et al. 2013): "
+                                           "sphShiftGradD and sphShiftD in that form (scenes "
+                                           "with transport_pressure > 0)"),
 }
 
 

@@ -144,6 +144,9 @@ def parse_sph(root: Table, name, description, source, text) -> Scene:
     shifting = ph.number("shifting", 0.0, low=0.0, high=10.0,
                          allowed="a number in [0, 10]: particle shifting's A (Lind et al. "
                                  "2012; 2 as Skillen et al. 2013), 0: none")
+    transport = ph.number("transport_pressure", 0.0, low=0.0,
+                          allowed="a pressure >= 0 in Pa: the transport velocity's background "
+                                  "pressure p_b (Adami et al. 2013), 0: none")
     precision = ph.choice("precision", PRECISIONS, preset.get("precision", "float32"),
                           what="precision ('mixed': float32 with float64 sums; 'float64': "
                                "a float64 state)")
@@ -161,7 +164,8 @@ def parse_sph(root: Table, name, description, source, text) -> Scene:
             integrator=integrator, laminar_nu=laminar, periodic_z=periodic,
             verlet_steps=verlet_steps, fixed_dt=dt if dt > 0 else None, t_end=t_end,
             centre=_xyz(centre) if centre is not None else None, precision=precision,
-            static=static, shifting=shifting, **case)
+            static=static, shifting=shifting,
+            transport_pressure=transport, **case)
         check_scene(scene_sph)
     except ValueError as exc:
         raise SceneError(f"{source}: {exc}; allowed: see particles/scenes/dambreak.toml") \

@@ -1,4 +1,5 @@
-"""The kernels built with periodic x and y, moving walls and particle shifting, compiled for
+"""The kernels built with periodic x and y, moving walls and particle shifting (Lind's and the
+transport velocity's background-pressure form), compiled for
 the host (emu_sph.cpp's stand-ins, g++) against their NumPy twins on random periodic states,
 outputs poisoned: the device code's logic checked without a GPU."""
 from __future__ import annotations
@@ -28,12 +29,13 @@ def _emu_module():
     return mod
 
 
+@pytest.mark.parametrize("shift", ["PARTICLES_SPH_SHIFTING", "PARTICLES_SPH_TRANSPORT"])
 @pytest.mark.parametrize("kernel,dim", [("wendland", 2), ("cubic", 3)])
-def test_emulated_periodic_xy_moving_walls_and_shifting_equal_the_twin(kernel, dim):
+def test_emulated_periodic_xy_moving_walls_and_shifting_equal_the_twin(kernel, dim, shift):
     emu_sph = _emu_module()
     st = periodic_xy_state(kernel, dim, n=700 if dim == 2 else 1200, seed=5 + dim,
                            moving_walls=True)
-    flags = dict(st["flags"], PARTICLES_SPH_SHIFTING=1)
+    flags = dict(st["flags"], **{shift: 1})
     emu = emu_sph.EmuBackend(flags)
     emu.set_parameters(st["params"])
     from particles.backends.reference import ReferenceBackend
@@ -60,13 +62,17 @@ def test_emulated_periodic_xy_moving_walls_and_shifting_equal_the_twin(kernel, d
                                st["cell_end"], n)
         clock = StepRecord(np).clock.copy()
         clock[CLOCK_DT] = 0.01
+        # the transport form's p_b / 2: a largest move of a tenth of h
+        coef = 0.05 if shift == "PARTICLES_SPH_SHIFTING" else float(np.float32(
+            0.1 * st["params"].sphH / (0.01 ** 2 * np.abs(grad[:, :3]).max())))
         pos = st["pos"].copy()
         if b is emu:
             emu._run("sphShiftD", n, pos, st["vel"], grad, st["ptype"], clock,
-                     ctypes.c_float(0.05), ctypes.c_uint(n))
+                     ctypes.c_float(coef), ctypes.c_uint(n))
         else:
-            ref.sph_shift(pos, st["vel"], grad, st["ptype"], clock, 0.05, n)
+            ref.sph_shift(pos, st["vel"], grad, st["ptype"], clock, coef, n)
         out.append([p, r, v, acc, drho, grad, pos])
+    assert np.abs(out[1][6] - st["pos"]).max() > 0  # the shift moved something
     names = ("wall press", "wall rho", "wall vel", "acc", "drho", "grad C", "shifted pos")
     for name, a, b in zip(names, *out):
         assert np.all(np.isfinite(a)), name

@@ -139,12 +139,14 @@ def test_taylor_green_short_run_matches_the_reference():
     np.testing.assert_allclose(out["cuda"]["vel"], out["numpy"]["vel"], atol=1e-4)
 
 
+@pytest.mark.parametrize("shift", ["PARTICLES_SPH_SHIFTING", "PARTICLES_SPH_TRANSPORT"])
 @pytest.mark.parametrize("kernel,dim", [("wendland", 2), ("cubic", 3)])
-def test_particle_shifting_kernels_match_the_twin(kernel, dim):
-    """sphShiftGradD and sphShiftD (PARTICLES_SPH_SHIFTING) on poisoned outputs."""
+def test_particle_shifting_kernels_match_the_twin(kernel, dim, shift):
+    """sphShiftGradD and sphShiftD (PARTICLES_SPH_SHIFTING, or the transport velocity's
+    background-pressure form, PARTICLES_SPH_TRANSPORT) on poisoned outputs."""
     from particles.backends.reference import ReferenceBackend
     st, _ = _state(kernel, dim, False, 50 + dim)
-    flags = dict(st["flags"], PARTICLES_SPH_SHIFTING=1)
+    flags = dict(st["flags"], **{shift: 1})
     gpu, ref, n = CudaBackend(flags), ReferenceBackend(flags), st["n"]
     gpu.set_parameters(st["params"])
     ref.set_parameters(st["params"])
@@ -159,9 +161,12 @@ def test_particle_shifting_kernels_match_the_twin(kernel, dim):
     assert np.all(np.isfinite(g))
     scale = np.abs(rgrad[:, :3]).max()
     np.testing.assert_allclose(g, rgrad, rtol=1e-4, atol=1e-5 * scale)
+    # the transport form's p_b / 2: a largest move of a tenth of h
+    coef = 0.05 if shift == "PARTICLES_SPH_SHIFTING" else float(np.float32(
+        0.1 * st["params"].sphH / (0.01 ** 2 * np.abs(rgrad[:, :3]).max())))
     pos = st["pos"].copy()
     gp = _up(pos)
-    gpu.sph_shift(gp, _up(st["vel"]), _up(rgrad), _up(st["ptype"]), _up(_clock(0.01)), 0.05, n)
-    ref.sph_shift(pos, st["vel"], rgrad, st["ptype"], _clock(0.01), 0.05, n)
+    gpu.sph_shift(gp, _up(st["vel"]), _up(rgrad), _up(st["ptype"]), _up(_clock(0.01)), coef, n)
+    ref.sph_shift(pos, st["vel"], rgrad, st["ptype"], _clock(0.01), coef, n)
     np.testing.assert_allclose(cp.asnumpy(gp), pos, rtol=1e-6, atol=1e-6)
     assert np.abs(pos - st["pos"]).max() > 0  # something moved

@@ -422,14 +422,20 @@ class SPHReference:
     def sph_shift_grad(self, grad_c, sorted_pos, sorted_mass, sorted_rho, sorted_type,
                        grid_particle_index, cell_start, cell_end, num_particles: int) -> None:
         """sphShiftGradD: grad C_i = sum_j (m_j / rho_j) F(r_ij) r_ij over the neighbours
-        (the particle itself left out, walls included), to the unsorted slot; walls 0."""
+        (the particle itself left out, walls included), to the unsorted slot; walls 0. With
+        PARTICLES_SPH_TRANSPORT the weight is (V_i^2 + V_j^2) / m_i instead of V_j."""
         real = self.real
         n = num_particles
         ptype = sorted_type[:n]
         i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n, include_self=False,
                                      rows=ptype == 0)
-        vol = (sorted_mass[:n].astype(real) / sorted_rho[:n].astype(real)).astype(real)
-        w = (self.sph_f(np.sqrt(r2)) * vol[j]).astype(real)
+        mass = sorted_mass[:n].astype(real)
+        vol = (mass / sorted_rho[:n].astype(real)).astype(real)
+        if self.flags["PARTICLES_SPH_TRANSPORT"]:
+            weight = ((vol[i] * vol[i] + vol[j] * vol[j]) / mass[i]).astype(real)
+        else:
+            weight = vol[j]
+        w = (self.sph_f(np.sqrt(r2)) * weight).astype(real)
         out = np.zeros((n, 4), dtype=real)
         for k in range(3):
             out[:, k] = self._sum(i, (d[:, k] * w).astype(real), n)
@@ -438,17 +444,21 @@ class SPHReference:
 
     def sph_shift(self, pos, vel, grad_c, ptype, clock, coef_h: float,
                   num_particles: int) -> None:
-        """sphShiftD: fluid positions moved by -(A h |v| dt) grad C, the periodic axes wrapped;
-        nothing with dt = 0."""
+        """sphShiftD: fluid positions moved by -(A h |v| dt) grad C (coef_h = A h), or with
+        PARTICLES_SPH_TRANSPORT by -(p_b / 2) dt^2 grad C (coef_h = p_b / 2), the periodic
+        axes wrapped; nothing with dt = 0."""
         real = self.real
         n = num_particles
         dt = real(clock[CLOCK_DT])
         if dt == 0:
             return
         f = ptype[:n] == 0
-        v = vel[:n, :3][f].astype(real)
-        speed = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2])
-        step = -(real(coef_h) * speed * dt)
+        if self.flags["PARTICLES_SPH_TRANSPORT"]:
+            step = np.full(int(f.sum()), -(real(coef_h) * dt * dt), dtype=real)
+        else:
+            v = vel[:n, :3][f].astype(real)
+            speed = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2])
+            step = -(real(coef_h) * speed * dt)
         moved = (pos[:n, :3][f] + step[:, None] * grad_c[:n, :3][f]).astype(real)
         self.sph_wrap(moved)
         pos[:n, :3][f] = moved

@@ -20,7 +20,8 @@ def model_flags(scene: SPHScene) -> dict[str, int]:
             "PARTICLES_SPH_FLOAT64": int(scene.precision == "float64"),
             "PARTICLES_SPH_PERIODIC": int(scene.periodic_z or bool(scene.periodic)),
             "PARTICLES_SPH_MOVING_WALLS": int(scene.wall_speed != 0),
-            "PARTICLES_SPH_SHIFTING": int(scene.shifting > 0)}
+            "PARTICLES_SPH_SHIFTING": int(scene.shifting > 0),
+            "PARTICLES_SPH_TRANSPORT": int(scene.transport_pressure > 0)}
 
 
 def check_flags(scene: SPHScene, defines: dict | None) -> dict[str, int]:
@@ -36,7 +37,8 @@ def check_flags(scene: SPHScene, defines: dict | None) -> dict[str, int]:
             problems.append(f"{name}={flags[name]} but the scene needs {need[name]}")
     for name in ("PARTICLES_SPH_VISCOSITY", "PARTICLES_SPH_DELTA", "PARTICLES_SPH_WALLS",
                  "PARTICLES_SPH_LAMINAR", "PARTICLES_SPH_VERLET", "PARTICLES_SPH_PERIODIC",
-                 "PARTICLES_SPH_MOVING_WALLS", "PARTICLES_SPH_SHIFTING"):
+                 "PARTICLES_SPH_MOVING_WALLS", "PARTICLES_SPH_SHIFTING",
+                 "PARTICLES_SPH_TRANSPORT"):
         if need[name] and not flags[name]:
             problems.append(f"{name}=0 but the scene uses that term")
     if need["PARTICLES_SPH_ACCUM64"] and not flags["PARTICLES_SPH_ACCUM64"]:

@@ -88,6 +88,8 @@ class SPHScene:
     strain_rate: float = 0.0       # drop: A0 (1/s), the initial velocity (-A0 x, A0 y)
     shifting: float = 0.0          # particle shifting's A (Lind et al. 2012; 2: Skillen et al.
                                    # 2013), dr = -A h |v| dt grad C each step; 0: none
+    transport_pressure: float = 0.0  # p_b (Pa) of the transport velocity's background-
+                                   # pressure shift (Adami et al. 2013); 0: none
 
     def replace(self, **changes) -> SPHScene:
         return dataclasses.replace(self, **changes)
@@ -327,6 +329,12 @@ def _check_case(scene: SPHScene) -> None:
     if not (math.isfinite(scene.shifting) and 0 <= scene.shifting <= 10):
         raise ValueError(f"shifting must be a number in [0, 10] (particle shifting's A; 2 is "
                          f"Skillen et al.'s), got {scene.shifting!r}")
+    if not (math.isfinite(scene.transport_pressure) and scene.transport_pressure >= 0):
+        raise ValueError(f"transport_pressure must be a number >= 0 in Pa (the transport "
+                         f"velocity's background pressure), got {scene.transport_pressure!r}")
+    if scene.transport_pressure > 0 and scene.shifting > 0:
+        raise ValueError("shifting and transport_pressure are two forms of one shift: set one "
+                         "of them, the other 0")
     for name in ("wall_speed", "flow_speed", "strain_rate"):
         if not math.isfinite(getattr(scene, name)):
             raise ValueError(f"{name} must be a finite number, got {getattr(scene, name)!r}")

@@ -117,8 +117,10 @@ class SPHSystem(Model):
         self.rho_initial = self.rho.copy() if scene.static else None
         self.acc, self.acc_h = xp.zeros_like(self.pos), xp.zeros_like(self.pos)
         self.drho, self.drho_h = xp.zeros_like(self.rho), xp.zeros_like(self.rho)
-        # particle shifting's concentration gradient (scenes with shifting > 0)
-        self.grad_c = xp.zeros_like(self.pos) if scene.shifting > 0 else None
+        # particle shifting's concentration gradient (scenes with shifting > 0 or with a
+        # transport velocity's background pressure)
+        self.grad_c = xp.zeros_like(self.pos) \
+            if scene.shifting > 0 or scene.transport_pressure > 0 else None
         self.sorted_rho, self.sorted_mass = b.empty(n, real), b.empty(n, real)
         self.sorted_press = b.empty(n, real)
         self.sorted_type = b.empty(n, np.uint32)
@@ -262,8 +264,9 @@ class SPHSystem(Model):
             b.sph_corrector(self.pos, self.vel, self.rho, self.rho_h, self.acc_h, self.drho_h,
                             self.ptype, clock, n)
         if self.grad_c is not None:
-            b.sph_shift(self.pos, self.vel, self.grad_c, self.ptype, clock,
-                        self.scene.shifting * self.scene.h, n)
+            coef = 0.5 * self.scene.transport_pressure if self.scene.transport_pressure > 0 \
+                else self.scene.shifting * self.scene.h
+            b.sph_shift(self.pos, self.vel, self.grad_c, self.ptype, clock, coef, n)
         if self.scene.settle_time > 0:  # relaxation: damp the velocities (walls are 0)
             b.sph_settle(self.vel, clock, n)
         self._check_state()
