@@ -212,4 +212,46 @@ extern "C" __global__ void sphShiftGradD(real4 *gradC, const real4 *sortedPos,
 }
 #endif  // PARTICLES_SPH_SHIFTING || PARTICLES_SPH_TRANSPORT
 
+#if PARTICLES_SPH_TRANSPORT
+// sphVelGradD: a fluid particle's velocity gradient G_i = sum_j V_j (v_j - v_i) (x) grad_i W_ij
+// over its fluid neighbours (walls left out), row k the gradient of v_k (gradVx, gradVy,
+// gradVz), summed pair by pair in sph_acc, to the unsorted slot (w = 0); walls get zeros.
+// sphShiftVelD carries the velocity to the shifted position with it (Lind et al. 2012).
+extern "C" __global__ void sphVelGradD(real4 *gradVx, real4 *gradVy, real4 *gradVz,
+                                       const real4 *sortedPos, const real4 *sortedVel,
+                                       const real *sortedMass, const real *sortedRho,
+                                       const uint *sortedType, const uint *gridParticleIndex,
+                                       const uint *cellStart, const uint *cellEnd,
+                                       uint numParticles)
+{
+    uint index = blockIdx.x * blockDim.x + threadIdx.x;
+    if (index >= numParticles) return;
+    uint originalIndex = gridParticleIndex[index];
+    if (sortedType[index] != SPH_FLUID) {
+        gradVx[originalIndex] = make_real4(0.0f, 0.0f, 0.0f, 0.0f);
+        gradVy[originalIndex] = make_real4(0.0f, 0.0f, 0.0f, 0.0f);
+        gradVz[originalIndex] = make_real4(0.0f, 0.0f, 0.0f, 0.0f);
+        return;
+    }
+    real3 pos = make_real3(sortedPos[index]);
+    real3 vel = make_real3(sortedVel[index]);
+    int3 gridPos = calcGridPos(pos);
+    sphAcc3 gx = {0.0f, 0.0f, 0.0f}, gy = {0.0f, 0.0f, 0.0f}, gz = {0.0f, 0.0f, 0.0f};
+    forEachNeighbour(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
+        if (j == index || sortedType[j] != SPH_FLUID) return;
+        real3 rAB = sphRelPos(pos, make_real3(sortedPos[j]));
+        real r = sphSqrt(dot(rAB, rAB));
+        if (!(r < cudaParams.sphSupport)) return;  // as the reference's pairs
+        real3 gw = rAB * (sphF(r) * (sortedMass[j] / sortedRho[j]));
+        real3 dv = sphSub(make_real3(sortedVel[j]), vel);
+        sphAdd(gx, gw * dv.x);
+        sphAdd(gy, gw * dv.y);
+        sphAdd(gz, gw * dv.z);
+    });
+    gradVx[originalIndex] = make_real4((real)gx.x, (real)gx.y, (real)gx.z, 0.0f);
+    gradVy[originalIndex] = make_real4((real)gy.x, (real)gy.y, (real)gy.z, 0.0f);
+    gradVz[originalIndex] = make_real4((real)gz.x, (real)gz.y, (real)gz.z, 0.0f);
+}
+#endif  // PARTICLES_SPH_TRANSPORT
+
 #endif  // SPH_KERNELS_CUH

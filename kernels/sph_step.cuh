@@ -282,6 +282,31 @@ extern "C" __global__ void sphShiftD(real4 *pos, const real4 *vel, const real4 *
 }
 #endif  // PARTICLES_SPH_SHIFTING || PARTICLES_SPH_TRANSPORT
 
+#if PARTICLES_SPH_TRANSPORT
+// sphShiftVelD: a fluid particle's velocity carried to where sphShiftD moves it, by the Taylor
+// series v + G dr (dr = -(coefH dt^2) gradC, as sphShiftD's; G from sphVelGradD; Lind et al.
+// 2012): a shift that left the velocity as it was would carry momentum across the streamlines,
+// an error that does not fall with resolution. Launched before sphShiftD; nothing with dt = 0.
+extern "C" __global__ void sphShiftVelD(real4 *vel, const real4 *gradVx, const real4 *gradVy,
+                                        const real4 *gradVz, const real4 *gradC,
+                                        const uint *type, const double *clock, real coefH,
+                                        uint numParticles)
+{
+    uint index = blockIdx.x * blockDim.x + threadIdx.x;
+    if (index >= numParticles) return;
+    if (type[index] != SPH_FLUID) return;
+    const real dt = (real)clock[CLOCK_DT];
+    if (dt == 0.0f) return;
+    real s = -(coefH * dt * dt);
+    real4 g = gradC[index], v = vel[index];
+    real3 dr = make_real3(s * g.x, s * g.y, s * g.z);
+    real4 a = gradVx[index], b = gradVy[index], c = gradVz[index];
+    vel[index] = make_real4(v.x + (a.x * dr.x + a.y * dr.y + a.z * dr.z),
+                            v.y + (b.x * dr.x + b.y * dr.y + b.z * dr.z),
+                            v.z + (c.x * dr.x + c.y * dr.y + c.z * dr.z), v.w);
+}
+#endif  // PARTICLES_SPH_TRANSPORT
+
 // ---- the settling phase, density by summation -----------------------------------------------
 // sphSettleD: every particle's velocity times the clock's settling factor (nothing where it
 // is 1, outside the settling phase; w untouched; walls are at rest)

@@ -141,6 +141,72 @@ def test_the_transport_shift_is_dt2_pb_over_2_at_any_speed():
     np.testing.assert_array_equal(pos[~fluid], st["pos"][~fluid])
 
 
+def test_the_velocity_gradient_is_the_sum_over_fluid_pairs_and_exact_for_linear_flow():
+    st = periodic_xy_state("wendland", 2, n=600, seed=24)
+    ref, n = _transport_ref(st), st["n"]
+    gv = np.full((3, n, 4), np.nan, np.float32)
+    ref.sph_vel_grad(gv, st["sorted_pos"], st["sorted_vel"], st["sorted_mass"],
+                     st["sorted_rho"], st["sorted_type"], st["index"], st["cell_start"],
+                     st["cell_end"], n)
+    pos = st["pos"][:, :2].astype(np.float64)
+    vel = st["vel"][:, :3].astype(np.float64)
+    d = pos[:, None, :] - pos[None, :, :]
+    d -= st["period"] * np.rint(d / st["period"])
+    r = np.hypot(d[..., 0], d[..., 1])
+    np.fill_diagonal(r, np.inf)
+    fluid = st["ptype"] == 0
+    F = ref.sph_f(r.astype(np.float32).ravel()).reshape(r.shape).astype(np.float64)
+    F[:, ~fluid] = 0.0  # walls are left out
+    vol = (st["mass"] / st["rho"]).astype(np.float64)
+    dv = vel[None, :, :] - vel[:, None, :]
+    direct = np.einsum("ij,ijk,ijl->kil", F * vol[None, :], dv, d)  # [k, i, l]: dv_k / dx_l
+    scale = np.abs(direct[:, fluid]).max()
+    np.testing.assert_allclose(gv[:, fluid, :2], direct[:, fluid], atol=2e-5 * scale)
+    assert not gv[:, ~fluid].any()
+    # a shear u = y on a square lattice, away from the seam: du/dy = 1 times the lattice's
+    # own sum -sum_j V_j y_ij^2 F (0.974 for Wendland at h = 1.3 dx), the rest 0
+    scene = sph.SPHScene(name="box", dim=2, dx=1.0 / 16, fluid_size=(1.0, 1.0, 0.0),
+                         tank_size=(0.0, 0.0, 0.0), wall_layers=0, h_factor=1.3,
+                         sound_speed=10.0, visc_alpha=0.0, gravity=0.0, laminar_nu=0.01,
+                         case="taylor-green", periodic=("x", "y"), flow_speed=0.0,
+                         transport_pressure=1e5)
+    s = sph.SPHSystem(scene, backend="numpy")
+    vel = s.particles.vel.copy()
+    vel[:, 0] = s.particles.pos[:, 1]
+    s.vel[...] = vel
+    s.neighbours(s.pos, s.vel, s.rho)
+    s._shift_gradient()
+    y = s.particles.pos[:, 1]
+    inner = (y > 0.25) & (y < 0.75)
+    np.testing.assert_allclose(s.grad_v[0][inner, 1], 0.974, rtol=1e-3)
+    assert np.abs(s.grad_v[0][inner, 0]).max() < 1e-3
+    assert np.abs(s.grad_v[1][inner, :3]).max() < 1e-3
+
+
+def test_the_velocity_is_carried_by_the_taylor_series_of_the_shift():
+    st = periodic_xy_state("wendland", 2, n=400, seed=25)
+    ref, n = _transport_ref(st), st["n"]
+    rng = np.random.default_rng(26)
+    grad = np.zeros((n, 4), np.float32)
+    grad[:, :2] = rng.normal(size=(n, 2)) * 1e-6
+    gv = np.zeros((3, n, 4), np.float32)
+    gv[:, :, :3] = rng.normal(size=(3, n, 3))
+    clock = StepRecord(np).clock.copy()
+    clock[CLOCK_DT] = 0.01
+    vel = st["vel"].copy()
+    ref.sph_shift_vel(vel, gv, grad, st["ptype"], clock, 5e4, n)
+    dr = -5e4 * 0.01 ** 2 * grad[:, :3].astype(np.float64)
+    want = st["vel"][:, :3] + np.einsum("kil,il->ik", gv[:, :, :3].astype(np.float64), dr)
+    fluid = st["ptype"] == 0
+    np.testing.assert_allclose(vel[fluid, :3], want[fluid], rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(vel[~fluid], st["vel"][~fluid])
+    np.testing.assert_array_equal(vel[:, 3], st["vel"][:, 3])
+    clock[CLOCK_DT] = 0.0
+    again = st["vel"].copy()
+    ref.sph_shift_vel(again, gv, grad, st["ptype"], clock, 5e4, n)
+    np.testing.assert_array_equal(again, st["vel"])
+
+
 def test_the_transport_shift_keeps_taylor_green_near_its_solution():
     """The plain scheme's error grows about e^{37 t} (docs/SPH.md); with the background-
     pressure shift it stays bounded (16 per side, the plain run off without the shift)."""
@@ -148,10 +214,10 @@ def test_the_transport_shift_keeps_taylor_green_near_its_solution():
                                       changes={"t_end": 0.15, "transport_pressure": 0.0},
                                       samples=1)
     shifted = validation.validate_exact("taylor-green", 16, backend="numpy",
-                                        changes={"t_end": 0.15, "transport_pressure": 2e6},
+                                        changes={"t_end": 0.15, "transport_pressure": 1.2e6},
                                         samples=1)
     assert plain["errors"]["l2_velocity"] > 0.25
-    assert shifted["errors"]["l2_velocity"] < 0.12
+    assert shifted["errors"]["l2_velocity"] < 0.08
     assert shifted["errors"]["max_speed_decay"] < 0.05
 
 

@@ -73,6 +73,31 @@ def test_emulated_periodic_xy_moving_walls_and_shifting_equal_the_twin(kernel, d
             ref.sph_shift(pos, st["vel"], grad, st["ptype"], clock, coef, n)
         out.append([p, r, v, acc, drho, grad, pos])
     assert np.abs(out[1][6] - st["pos"]).max() > 0  # the shift moved something
+    if shift == "PARTICLES_SPH_TRANSPORT":  # the velocity gradient and the carried velocity
+        res = []
+        for b in (emu, ref):
+            gv = np.full((3, n, 4), np.nan, np.float32)
+            if b is emu:
+                emu._run("sphVelGradD", n, gv[0], gv[1], gv[2], st["sorted_pos"],
+                         st["sorted_vel"], st["sorted_mass"], st["sorted_rho"],
+                         st["sorted_type"], st["index"], st["cell_start"], st["cell_end"],
+                         ctypes.c_uint(n))
+            else:
+                ref.sph_vel_grad(gv, st["sorted_pos"], st["sorted_vel"], st["sorted_mass"],
+                                 st["sorted_rho"], st["sorted_type"], st["index"],
+                                 st["cell_start"], st["cell_end"], n)
+            vel = st["vel"].copy()
+            if b is emu:
+                emu._run("sphShiftVelD", n, vel, gv[0], gv[1], gv[2], out[1][5], st["ptype"],
+                         clock, ctypes.c_float(coef), ctypes.c_uint(n))
+            else:
+                ref.sph_shift_vel(vel, gv, out[1][5], st["ptype"], clock, coef, n)
+            res.append([gv, vel])
+        for name, a, b in zip(("grad v", "carried vel"), *res):
+            assert np.all(np.isfinite(a)), name
+            scale = max(float(np.abs(b).max()), 1e-30)
+            assert float(np.abs(a - b).max()) <= 1e-5 * scale, name
+        assert np.abs(res[1][1] - st["vel"]).max() > 0  # the velocities were carried
     names = ("wall press", "wall rho", "wall vel", "acc", "drho", "grad C", "shifted pos")
     for name, a, b in zip(names, *out):
         assert np.all(np.isfinite(a)), name

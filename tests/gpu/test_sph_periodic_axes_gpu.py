@@ -170,3 +170,28 @@ def test_particle_shifting_kernels_match_the_twin(kernel, dim, shift):
     ref.sph_shift(pos, st["vel"], rgrad, st["ptype"], _clock(0.01), coef, n)
     np.testing.assert_allclose(cp.asnumpy(gp), pos, rtol=1e-6, atol=1e-6)
     assert np.abs(pos - st["pos"]).max() > 0  # something moved
+    if shift != "PARTICLES_SPH_TRANSPORT":
+        return
+    # the velocity gradient (sphVelGradD) and the velocity carried along (sphShiftVelD)
+    gv = cp.full((3, n, 4), np.nan, np.float32)
+    gpu.sph_vel_grad(gv, d["sorted_pos"], d["sorted_vel"], d["sorted_mass"], d["sorted_rho"],
+                     d["sorted_type"], d["index"], d["cell_start"], d["cell_end"], n)
+    rgv = np.full((3, n, 4), np.nan, np.float32)
+    ref.sph_vel_grad(rgv, st["sorted_pos"], st["sorted_vel"], st["sorted_mass"],
+                     st["sorted_rho"], st["sorted_type"], st["index"], st["cell_start"],
+                     st["cell_end"], n)
+    g = cp.asnumpy(gv)
+    assert np.all(np.isfinite(g))
+    np.testing.assert_allclose(g, rgv, rtol=1e-4, atol=1e-5 * np.abs(rgv).max())
+    vel = st["vel"].copy()
+    gvel = _up(vel)
+    gvel_nan = gvel.copy()
+    gvel_nan[st["ptype"] != 0] = np.nan  # walls must be left as they are: poisoned
+    gpu.sph_shift_vel(gvel_nan, _up(rgv), _up(rgrad), _up(st["ptype"]), _up(_clock(0.01)),
+                      coef, n)
+    ref.sph_shift_vel(vel, rgv, rgrad, st["ptype"], _clock(0.01), coef, n)
+    out = cp.asnumpy(gvel_nan)
+    fluid = st["ptype"] == 0
+    np.testing.assert_allclose(out[fluid], vel[fluid], rtol=1e-6, atol=1e-6)
+    assert np.all(np.isnan(out[~fluid]))
+    assert np.abs(vel - st["vel"]).max() > 0  # the velocities were carried

@@ -237,6 +237,21 @@ class CudaBackend:
                      (pos, vel, grad_c, ptype, clock, self.real(coef_h),
                       np.uint32(num_particles)), clock=clock)
 
+    def sph_vel_grad(self, grad_v, sorted_pos, sorted_vel, sorted_mass, sorted_rho,
+                     sorted_type, grid_particle_index, cell_start, cell_end,
+                     num_particles: int) -> None:
+        """sphVelGradD (in the module only with PARTICLES_SPH_TRANSPORT=1); grad_v: 3 arrays."""
+        self._launch("sphVelGradD", num_particles,
+                     (grad_v[0], grad_v[1], grad_v[2], sorted_pos, sorted_vel, sorted_mass,
+                      sorted_rho, sorted_type, grid_particle_index, cell_start, cell_end,
+                      np.uint32(num_particles)))
+
+    def sph_shift_vel(self, vel, grad_v, grad_c, ptype, clock, coef_h: float,
+                      num_particles: int) -> None:
+        self._launch("sphShiftVelD", num_particles,
+                     (vel, grad_v[0], grad_v[1], grad_v[2], grad_c, ptype, clock,
+                      self.real(coef_h), np.uint32(num_particles)), clock=clock)
+
     def sph_time_step(self, clock, max_bits, status, status_value, h: float, c0: float,
                       cfl: float, viscous_dt: float, fixed_dt: float, settle_time: float,
                       settle_tau: float, corrective_every: int) -> None:

@@ -463,6 +463,49 @@ class SPHReference:
         self.sph_wrap(moved)
         pos[:n, :3][f] = moved
 
+    def sph_vel_grad(self, grad_v, sorted_pos, sorted_vel, sorted_mass, sorted_rho,
+                     sorted_type, grid_particle_index, cell_start, cell_end,
+                     num_particles: int) -> None:
+        """sphVelGradD: G_i = sum_j V_j (v_j - v_i) (x) F(r_ij) r_ij over the fluid neighbours
+        (the particle itself and walls left out); grad_v[k] (3 arrays (n, 4)) the gradient
+        of v_k, to the unsorted slot; walls 0."""
+        real = self.real
+        n = num_particles
+        ptype = sorted_type[:n]
+        fluid = ptype == 0
+        i, j, d, r2 = self.sph_pairs(sorted_pos, cell_start, cell_end, n, include_self=False,
+                                     rows=fluid, cols=fluid)
+        vol = (sorted_mass[:n].astype(real) / sorted_rho[:n].astype(real)).astype(real)
+        gw = (d * (self.sph_f(np.sqrt(r2)) * vol[j])[:, None]).astype(real)
+        vel = sorted_vel[:n, :3].astype(real)
+        dv = (vel[j] - vel[i]).astype(real)
+        slot = grid_particle_index[:n]
+        for k in range(3):
+            out = np.zeros((n, 4), dtype=real)
+            for m in range(3):
+                out[:, m] = self._sum(i, (gw[:, m] * dv[:, k]).astype(real), n)
+            out[~fluid] = 0.0
+            grad_v[k][slot] = out
+
+    def sph_shift_vel(self, vel, grad_v, grad_c, ptype, clock, coef_h: float,
+                      num_particles: int) -> None:
+        """sphShiftVelD: fluid velocities v + G dr, dr = -(coef_h dt^2) grad C (sphShiftD's
+        move with PARTICLES_SPH_TRANSPORT); nothing with dt = 0."""
+        real = self.real
+        n = num_particles
+        dt = real(clock[CLOCK_DT])
+        if dt == 0:
+            return
+        f = ptype[:n] == 0
+        s = -(real(coef_h) * dt * dt)
+        dr = (s * grad_c[:n, :3][f].astype(real)).astype(real)
+        v = vel[:n][f].astype(real)
+        for k in range(3):
+            g = grad_v[k][:n][f].astype(real)
+            dot = g[:, 0] * dr[:, 0] + g[:, 1] * dr[:, 1] + g[:, 2] * dr[:, 2]
+            v[:, k] = v[:, k] + dot
+        vel[:n][f] = v
+
     # -- the step's clock and checks (kernels/sph_step.cuh) --------------------------------
     def sph_time_step(self, clock, max_bits, status, status_value, h: float, c0: float,
                       cfl: float, viscous_dt: float, fixed_dt: float, settle_time: float,

@@ -121,6 +121,9 @@ class SPHSystem(Model):
         # transport velocity's background pressure)
         self.grad_c = xp.zeros_like(self.pos) \
             if scene.shifting > 0 or scene.transport_pressure > 0 else None
+        # the velocity gradient (rows: grad v_x, v_y, v_z) for the transport shift's correction
+        self.grad_v = xp.zeros((3,) + self.pos.shape, dtype=self.pos.dtype) \
+            if scene.transport_pressure > 0 else None
         self.sorted_rho, self.sorted_mass = b.empty(n, real), b.empty(n, real)
         self.sorted_press = b.empty(n, real)
         self.sorted_type = b.empty(n, np.uint32)
@@ -152,7 +155,8 @@ class SPHSystem(Model):
                self.sorted_mass, self.sorted_press, self.sorted_type, self.densidad,
                self.kernel_sum, self._fluid, self.max_bits, self.record.buffer]
         return own + ([self.rho_initial] if self.rho_initial is not None else []) + \
-            ([self.grad_c] if self.grad_c is not None else []) + self.grid.arrays()
+            ([self.grad_c] if self.grad_c is not None else []) + \
+            ([self.grad_v] if self.grad_v is not None else []) + self.grid.arrays()
 
     @property
     def cell_start(self):
@@ -266,6 +270,8 @@ class SPHSystem(Model):
         if self.grad_c is not None:
             coef = 0.5 * self.scene.transport_pressure if self.scene.transport_pressure > 0 \
                 else self.scene.shifting * self.scene.h
+            if self.grad_v is not None:  # the velocity carried along first (Lind et al.)
+                b.sph_shift_vel(self.vel, self.grad_v, self.grad_c, self.ptype, clock, coef, n)
             b.sph_shift(self.pos, self.vel, self.grad_c, self.ptype, clock, coef, n)
         if self.scene.settle_time > 0:  # relaxation: damp the velocities (walls are 0)
             b.sph_settle(self.vel, clock, n)
@@ -279,6 +285,10 @@ class SPHSystem(Model):
         self._backend.sph_shift_grad(self.grad_c, g.sorted_pos, self.sorted_mass,
                                      self.sorted_rho, self.sorted_type, g.sorted_index,
                                      g.cell_start, g.cell_end, self.n)
+        if self.grad_v is not None:
+            self._backend.sph_vel_grad(self.grad_v, g.sorted_pos, g.sorted_vel, self.sorted_mass,
+                                       self.sorted_rho, self.sorted_type, g.sorted_index,
+                                       g.cell_start, g.cell_end, self.n)
 
     def _launch_static_step(self, args: tuple) -> None:
         """The thesis's static evaluation: Densidad_updateD on the unmoved particles,
@@ -472,6 +482,10 @@ class SPHSystem(Model):
             self.sorted_press = b.empty(n, real)
             self.sorted_type = b.empty(n, np.uint32)
             self.densidad, self.kernel_sum = b.empty(n, real), b.empty(n, real)
+            if self.grad_c is not None:  # the shift's per-step sums, for the new count
+                self.grad_c = xp.zeros_like(self.pos)
+            if self.grad_v is not None:
+                self.grad_v = xp.zeros((3,) + self.pos.shape, dtype=self.pos.dtype)
         self._fluid = self.ptype == FLUID
 
     def halo_stages(self) -> tuple[bool, ...]:
