@@ -269,11 +269,11 @@ extern "C" __global__ void sphShiftD(real4 *pos, const real4 *vel, const real4 *
     if (type[index] != SPH_FLUID) return;
     const real dt = (real)clock[CLOCK_DT];
     if (dt == 0.0f) return;
-    real4 p = pos[index], v = vel[index], g = gradC[index];
+    real4 p = pos[index], g = gradC[index];
 #if PARTICLES_SPH_TRANSPORT
-    (void)v;
-    real s = -(coefH * dt * dt);
+    real s = -(coefH * dt * dt);  // vel is not read: the move is the same at any speed
 #else
+    real4 v = vel[index];
     real speed = sphSqrt(v.x * v.x + v.y * v.y + v.z * v.z);
     real s = -(coefH * speed * dt);
 #endif
