@@ -41,16 +41,20 @@ BEGIN, END = "<!-- exact cases: scripts/exact_study.py --report -->", "<!-- end 
 RESOLUTIONS = {"taylor-green": (64, 128, 256), "poiseuille": (20, 40, 80),
                "couette": (20, 40, 80), "drop": (20, 40, 80)}
 # the choices on Taylor-Green (t = 0.5) and Poiseuille (to its end), one at a time from
-# the scene's own (Wendland, continuity, symplectic, float32)
+# the scene's own (Wendland, continuity, symplectic, float32; Taylor-Green's transport shift)
 CHOICE_RESOLUTIONS = {"taylor-green": (32, 64, 128), "poiseuille": (20, 40, 80)}
 CHOICE_END = {"taylor-green": 0.5, "poiseuille": None}
 VARIANTS = {"default": {}, "lucy": {"kernel": "lucy", "h_factor": 2.6},
             "cubic": {"kernel": "cubic"}, "summation": {"density_mode": "summation"},
             "verlet": {"integrator": "verlet"}, "mixed": {"precision": "mixed"},
             "float64": {"precision": "float64"}}
-# Taylor-Green only: the remedies for its particle disorder, measured like the choices
-TG_VARIANTS = {"shifting A=2": {"shifting": 2.0}, "shifting A=10": {"shifting": 10.0},
-               "h = 2 dx": {"h_factor": 2.0}}
+# Taylor-Green only: the scene's own remedy for its particle disorder (the transport shift)
+# taken off, and the other remedies in its place, measured like the choices
+_PLAIN = {"transport_pressure": 0.0}
+TG_VARIANTS = {"plain (no shift)": _PLAIN,
+               "shifting A=2": dict(_PLAIN, shifting=2.0),
+               "shifting A=10": dict(_PLAIN, shifting=10.0),
+               "h = 2 dx": dict(_PLAIN, h_factor=2.0)}
 
 
 def _machine(backend: str) -> str:
@@ -186,7 +190,8 @@ def report() -> str:
         lines.append("")
     if "choices" in data:
         lines += ["Each choice alone against the scene's own (Wendland, continuity, "
-                  "symplectic, float32); Taylor-Green to t = 0.5:", "",
+                  "symplectic, float32; Taylor-Green with its transport shift, "
+                  "`plain (no shift)` without it); Taylor-Green to t = 0.5:", "",
                   "| case | choice | resolutions | errors | observed orders | converges | "
                   "seconds |", "| --- | --- | --- | --- | --- | --- | --- |"]
         for row in data["choices"]["rows"]:

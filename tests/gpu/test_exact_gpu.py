@@ -13,9 +13,9 @@ from particles import validation  # noqa: E402
 
 SHORT = {"taylor-green": (12, 0.04), "poiseuille": (12, 0.03), "couette": (12, 0.03),
          "drop": (6, 0.0015)}
-# the coarse resolution; the finer run is twice it. Taylor-Green to t = 0.1 only: over its
-# whole run the plain scheme's particle disorder grows (docs/SPH.md), which the study
-# reports (scripts/exact_study.py) rather than this test
+# the coarse resolution; the finer run is twice it. Taylor-Green (the scene's transport
+# shift on) to t = 0.1, which keeps the test short; its whole run is the study's
+# (scripts/exact_study.py)
 WHOLE = {"taylor-green": 32, "poiseuille": 20, "couette": 20, "drop": 20}
 END = {"taylor-green": {"t_end": 0.1}}
 
