@@ -186,7 +186,7 @@ def test_particle_shifting_kernels_match_the_twin(kernel, dim, shift):
     vel = st["vel"].copy()
     gvel = _up(vel)
     gvel_nan = gvel.copy()
-    gvel_nan[st["ptype"] != 0] = np.nan  # walls must be left as they are: poisoned
+    gvel_nan[cp.asarray(st["ptype"] != 0)] = np.nan  # walls must be left as they are: poisoned
     gpu.sph_shift_vel(gvel_nan, _up(rgv), _up(rgrad), _up(st["ptype"]), _up(_clock(0.01)),
                       coef, n)
     ref.sph_shift_vel(vel, rgv, rgrad, st["ptype"], _clock(0.01), coef, n)
