@@ -119,21 +119,20 @@ class Simulation:
         return out
 
     def save_checkpoint(self, path) -> Path:
-        """Write atomically (a temporary file renamed), so a reader never sees half of it."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez(tmp, **self.state_arrays())
-        os.replace(tmp, path)
-        return path
+        return write_checkpoint(path, self.state_arrays())
 
     def load_checkpoint(self, path) -> None:
         """Restore a checkpoint, or refuse it with one line (CheckpointError) when it is not
         this program's archive, not whole, of another format, scene or particle count, or
         short of an array (all checked before the model reads it), or when the model finds
         an array of another shape or dtype."""
-        path = Path(path)
         data = read_checkpoint(path)
+        self.check_checkpoint(path, data)
+        self.load_checked(path, data)
+
+    def check_checkpoint(self, path, data: dict) -> None:
+        """Refuse ``data`` (read from ``path``) with one line unless this scene can load it."""
+        path = Path(path)
         fmt = data.get("format")
         if fmt is None or fmt.shape != () or not np.issubdtype(fmt.dtype, np.integer):
             raise CheckpointError(f"checkpoint {path}: has no format number; it is not a "
@@ -155,6 +154,9 @@ class Simulation:
         if count != self.num_particles:
             raise CheckpointError(f"checkpoint {path}: holds {count} particles, this scene has "
                                   f"{self.num_particles}")
+
+    def load_checked(self, path, data: dict) -> None:
+        """The model and the rand() stream from checked checkpoint ``data``."""
         try:
             self.model.load(data)
         except (ModelStateError, ValueError, KeyError) as exc:
@@ -162,11 +164,61 @@ class Simulation:
         _set_rng_state(data["rng_state"])
 
 
+def write_checkpoint(path, arrays: dict) -> Path:
+    """Write atomically (a temporary file renamed), so a reader never sees half of it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+    return path
+
+
+MAPPED_FROM = 1 << 16  # bytes: smaller members are read
+
+
+def _mapped_arrays(path: Path) -> dict[str, np.ndarray]:
+    """read_checkpoint(mapped=True)'s arrays: each stored .npy member mapped where its
+    bytes lie in the archive (after its local header), the others read."""
+    out = {}
+    with zipfile.ZipFile(path) as archive, open(path, "rb") as fh:
+        for info in archive.infolist():
+            name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+            if info.compress_type != zipfile.ZIP_STORED:
+                with archive.open(info) as member:
+                    out[name] = np.lib.format.read_array(member, allow_pickle=False)
+                continue
+            fh.seek(info.header_offset)
+            local = fh.read(30)
+            if local[:4] != b"PK\x03\x04":
+                raise zipfile.BadZipFile(f"member {info.filename}: no local header")
+            start = info.header_offset + 30 + int.from_bytes(local[26:28], "little") + \
+                int.from_bytes(local[28:30], "little")
+            fh.seek(start)
+            version = np.lib.format.read_magic(fh)
+            header = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
+                np.lib.format.read_array_header_2_0
+            shape, fortran, dtype = header(fh)
+            if dtype.hasobject:
+                raise ValueError(f"member {info.filename}: holds Python objects")
+            if int(np.prod(shape, dtype=np.int64)) == 0:
+                out[name] = np.zeros(shape, dtype=dtype)
+                continue
+            mapped = np.memmap(path, dtype=dtype, mode="r", offset=fh.tell(), shape=shape,
+                               order="F" if fortran else "C")
+            # the small ones (scalars, the scene's name) read as plain arrays
+            out[name] = mapped if mapped.nbytes >= MAPPED_FROM else np.array(mapped)
+    return out
+
+
 ZIP_MAGIC = b"PK\x03\x04"  # what every .npz (a zip archive) starts with
 
 
-def read_checkpoint(path) -> dict[str, np.ndarray]:
-    """All arrays of a checkpoint file, or CheckpointError saying why it cannot be one."""
+def read_checkpoint(path, mapped: bool = False) -> dict[str, np.ndarray]:
+    """All arrays of a checkpoint file, or CheckpointError saying why it cannot be one.
+    ``mapped``: the arrays stored uncompressed (np.savez's) as read-only memory maps of
+    the file, so that a reader of a few rows (a process of a decomposed run taking its
+    share) reads those pages alone."""
     path = Path(path)
     try:
         with open(path, "rb") as fh:
@@ -182,6 +234,8 @@ def read_checkpoint(path) -> dict[str, np.ndarray]:
                               f"directory, {path.stat().st_size} bytes); use an earlier "
                               f"checkpoint")
     try:
+        if mapped:
+            return _mapped_arrays(path)
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:

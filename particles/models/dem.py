@@ -20,8 +20,8 @@ import numpy as np
 from .. import rng
 from ..backends import make_backend
 from ..checks import require_float, require_int, require_vector
-from ..grid import MAX_PARTICLES, NeighbourGrid, check_grid_size
-from ..params import Float3, SimParams, params_bytes, params_from_bytes
+from ..grid import MAX_PARTICLES, NeighbourGrid, check_grid_size, grown_capacity
+from ..params import Float3, SimParams, Uint3, params_bytes, params_from_bytes
 from .base import Model, require_state
 
 ARRAYS = ("position", "velocity")
@@ -105,6 +105,7 @@ class ParticleSystem(Model):
         xp = self._backend.xp
         self._pos = xp.zeros((n, 4), dtype=np.float32)
         self._vel = xp.zeros((n, 4), dtype=np.float32)
+        self._store = None  # set_particle_arrays' buffers (a decomposed run's capacity)
         self._params_dirty = True
         self.collider = Collider(self)
 
@@ -165,7 +166,8 @@ class ParticleSystem(Model):
         self.steps += 1
 
     def device_arrays(self) -> list:
-        return [self._pos, self._vel] + self.grid.arrays()
+        own = list(self._store) if self._store is not None else [self._pos, self._vel]
+        return own + self.grid.arrays()
 
     def replace_backend(self, backend) -> None:
         super().replace_backend(backend)
@@ -257,13 +259,34 @@ class ParticleSystem(Model):
             raise ValueError(f"position and velocity must both be ({n}, 4), got "
                              f"{tuple(pos.shape)} and {tuple(vel.shape)}")
         xp = self._backend.xp
-        if n != self._num_particles:
-            self.grid = NeighbourGrid(self._backend, n, self.grid.sides, np.float32,
+        grid = self.grid
+        if n > grid.capacity:  # a capacity with room, so that the next counts fit
+            self.grid = grid = NeighbourGrid(self._backend, n, grid.sides, np.float32,
+                                             self._sort_policy,
+                                             model_bytes=MODEL_BYTES_PER_PARTICLE,
+                                             graph=self._graph,
+                                             capacity=grown_capacity(n, grid.capacity))
+        grid.resize(n)
+        if self._store is None or len(self._store[0]) < grid.capacity:
+            self._store = (xp.empty((grid.capacity, 4), np.float32),
+                           xp.empty((grid.capacity, 4), np.float32))
+        self._num_particles = n
+        self._pos, self._vel = self._store[0][:n], self._store[1][:n]
+        self._pos[...] = xp.asarray(pos, dtype=np.float32)  # copies: the step is in place
+        self._vel[...] = xp.asarray(vel, dtype=np.float32)
+
+    def set_grid_sides(self, sides) -> None:
+        """Hash into a grid of these sides from now on (the cells stay the global grid's
+        and the hash wraps each axis at its side: a decomposed run's process holds a
+        window of its slab and halo); the grid is reallocated only when they change."""
+        sides = check_grid_size(sides)
+        self.params.gridSize = Uint3(*sides)
+        self.params.numCells = sides[0] * sides[1] * sides[2]
+        self._params_dirty = True
+        if sides != self.grid.sides:
+            self.grid = NeighbourGrid(self._backend, self._num_particles, sides, np.float32,
                                       self._sort_policy, model_bytes=MODEL_BYTES_PER_PARTICLE,
-                                      graph=self._graph)
-            self._num_particles = n
-        self._pos = xp.array(pos, dtype=np.float32, order="C")  # copies: the step is in place
-        self._vel = xp.array(vel, dtype=np.float32, order="C")
+                                      graph=self._graph, capacity=self.grid.capacity)
 
     def halo_stages(self) -> tuple[bool, ...]:
         """collideD, on the positions integrateD has just moved."""
@@ -393,19 +416,12 @@ class ParticleSystem(Model):
         velocity = require_vector("vel", vel, 4)
         r = require_int("r", r, 0)
         spacing = np.float32(require_float("spacing", spacing, 0.0, low_open=True))
-        f = np.float32
-        particle_radius = f(self.params.particleRadius)
-        jitter = particle_radius * f(0.01)
-        d = sphere_offsets(r, float(spacing), float(particle_radius))[:self._num_particles - start]
-        count = len(d)
-        if count:
-            u = rng.frand_array(3 * count).reshape(count, 3)
-            rows = np.empty((count, 4), dtype=f)
-            rows[:, :3] = centre[:3] + d + (u * f(2.0) - f(1.0)) * jitter
-            rows[:, 3] = centre[3]
+        rows, vels = sphere_rows(centre, velocity, r, float(spacing), self.params.particleRadius,
+                                 self._num_particles - start)
+        if len(rows):
             self.set_array("position", rows, start)
-            self.set_array("velocity", np.tile(velocity, (count, 1)), start)
-        return count
+            self.set_array("velocity", vels, start)
+        return len(rows)
 
     # -- parameters (the sample's setters) ---------------------------------------
     def _set(self, field: str, value) -> None:
@@ -474,6 +490,37 @@ def sphere_offsets(r: int, spacing: float, particle_radius: float) -> np.ndarray
     return d[length <= particle_radius * f(2.0) * f(r)]
 
 
+def sphere_rows(centre, velocity, r: int, spacing: float, particle_radius: float, limit: int,
+                stream=None) -> tuple[np.ndarray, np.ndarray]:
+    """addSphere's rows: positions and velocities (k, 4) float32 of the jittered ball, at
+    most ``limit``, drawing 3 frand() per particle from ``stream`` (the global one)."""
+    f = np.float32
+    centre, velocity = np.asarray(centre, f), np.asarray(velocity, f)
+    spacing, particle_radius = f(spacing), f(particle_radius)
+    jitter = particle_radius * f(0.01)
+    d = sphere_offsets(r, float(spacing), float(particle_radius))[:max(0, limit)]
+    count = len(d)
+    u = (stream or rng.stream()).frand_array(3 * count).reshape(count, 3)
+    rows = np.empty((count, 4), dtype=f)
+    rows[:, :3] = centre[:3] + d + (u * f(2.0) - f(1.0)) * jitter
+    rows[:, 3] = centre[3]
+    return rows, np.tile(velocity, (count, 1))
+
+
+def part_draw(stream, per: int, part, total: int) -> np.ndarray:
+    """frand() values ``per`` particle for the particles ``part`` = (lo, hi) of a draw of
+    ``total`` particles that starts where ``stream`` is: (hi - lo, per) float32; the stream
+    is left where the whole draw leaves it (jumped, not drawn, past the others)."""
+    lo, hi = part
+    if lo == 0 and hi == total:
+        return stream.frand_array(per * total).reshape(total, per)
+    ahead = stream.copy()
+    ahead.skip(per * lo)
+    u = ahead.frand_array(per * (hi - lo)).reshape(hi - lo, per)
+    stream.skip(per * total)
+    return u
+
+
 def grid_cube_side(num_particles: int) -> int:
     """The sample's (int) ceilf(powf((float) N, 1.0f / 3.0f)), with the C library's powf."""
     return int(math.ceil(_powf(float(np.float32(num_particles)), float(np.float32(1.0 / 3.0)))))
@@ -491,29 +538,35 @@ def _powf(x: float, y: float) -> float:
         return float(np.float32(float(x) ** float(y)))
 
 
-def grid_positions(num_particles: int, particle_radius: float) -> np.ndarray:
-    """The sample's initGrid, vectorised, in the same float32 operations."""
+def grid_positions(num_particles: int, particle_radius: float, part=None,
+                   stream=None) -> np.ndarray:
+    """The sample's initGrid, vectorised, in the same float32 operations; ``part`` (lo,
+    hi): the rows lo..hi-1 alone, the stream left as the whole leaves it."""
     f = np.float32
     n = num_particles
+    lo, hi = part or (0, n)
     radius = f(particle_radius)
     spacing = radius * f(2.0)
     jitter = radius * f(0.01)
     s = grid_cube_side(n)
-    i = np.arange(n, dtype=np.int64)
+    i = np.arange(lo, hi, dtype=np.int64)
     lattice = np.stack([i % s, (i // s) % s, i // (s * s)], axis=1).astype(f)
-    rng.srand(1973)
-    u = rng.frand_array(3 * n).reshape(n, 3)  # x, y, z in that order, particle by particle
-    pos = np.empty((n, 4), dtype=f)
+    stream = stream or rng.stream()
+    stream.srand(1973)
+    u = part_draw(stream, 3, (lo, hi), n)  # x, y, z in that order, particle by particle
+    pos = np.empty((hi - lo, 4), dtype=f)
     pos[:, :3] = (spacing * lattice + radius - f(1.0)) + (u * f(2.0) - f(1.0)) * jitter
     pos[:, 3] = f(1.0)
     return pos
 
 
-def random_positions(num_particles: int) -> np.ndarray:
-    """The sample's CONFIG_RANDOM: 2 * (frand() - 0.5) per axis, stream not reseeded."""
+def random_positions(num_particles: int, part=None, stream=None) -> np.ndarray:
+    """The sample's CONFIG_RANDOM: 2 * (frand() - 0.5) per axis, stream not reseeded;
+    ``part`` as grid_positions'."""
     f = np.float32
-    u = rng.frand_array(3 * num_particles).reshape(num_particles, 3)
-    pos = np.empty((num_particles, 4), dtype=f)
+    lo, hi = part or (0, num_particles)
+    u = part_draw(stream or rng.stream(), 3, (lo, hi), num_particles)
+    pos = np.empty((hi - lo, 4), dtype=f)
     pos[:, :3] = f(2.0) * (u - f(0.5))
     pos[:, 3] = f(1.0)
     return pos

@@ -21,8 +21,8 @@ from ...backends.sph_clock import (
     StepRecord,
     split,
 )
-from ...grid import NeighbourGrid
-from ...params import SimParams, params_bytes, params_from_bytes
+from ...grid import NeighbourGrid, grown_capacity
+from ...params import SimParams, Uint3, params_bytes, params_from_bytes
 from ..base import Model, ModelDivergence, ModelStateError, require_state
 from .flags import check_flags, model_flags
 from .scene import FLUID, OPT_IN_FLAGS, TYPE_LABELS, SPHScene, check_scene, state_dtype
@@ -59,6 +59,15 @@ class SPHDivergence(ModelDivergence):
         self.step, self.index, self.quantity, self.value = step, index, quantity, value
 
 
+# the per-particle arrays of a step (set_particle_arrays keeps them in buffers of a
+# capacity), and those a new system starts at zero
+_PER_PARTICLE = ("pos", "vel", "rho", "mass", "ptype", "pos_h", "vel_h", "rho_h", "acc",
+                 "acc_h", "drho", "drho_h", "grad_c", "grad_vx", "grad_vy", "grad_vz",
+                 "sorted_rho", "sorted_mass", "sorted_press", "sorted_type", "densidad",
+                 "kernel_sum")
+_ZEROED = ("pos_h", "vel_h", "rho_h", "acc", "acc_h", "drho", "drho_h")
+
+
 class SPHSystem(Model):
     """Particles of one scene on a backend, stepped with the symplectic scheme or Verlet.
 
@@ -82,7 +91,7 @@ class SPHSystem(Model):
     field_units = {"speed": "m/s", "density": "kg/m^3", "pressure": "Pa"}
 
     def __init__(self, scene: SPHScene, backend: str = "auto", check_every: int = CHECK_EVERY,
-                 defines: dict | None = None, cuda_graph: bool = True):
+                 defines: dict | None = None, cuda_graph: bool = True, part=None):
         check_scene(scene)
         if defines is None:  # terms compiled only when a scene asks for them, the sums' type
             defines = {k: v for k, v in model_flags(scene).items() if k in OPT_IN_FLAGS and v} \
@@ -91,10 +100,13 @@ class SPHSystem(Model):
         self.scene = scene
         self.first_scene = scene  # retune changes ``scene``; the sliders' ranges follow this
         self.real = state_dtype(scene)  # the flags agree (check_flags)
-        self.particles = build_particles(scene)
+        # ``part`` (lo, hi): the particles of those global ids alone (a decomposed run's
+        # share); the grid is the whole scene's either way
+        self.particles = build_particles(scene, part)
         parts = self.particles
         self.n = n = parts.n
-        self.origin, self.cell, self.sides = grid_for(scene, parts.pos)
+        self._store = None  # set_particle_arrays' buffers (a decomposed run's capacity)
+        self.origin, self.cell, self.sides = grid_for(scene, parts.pos, parts.info["bounds"])
         self._backend, self.backend_note = make_backend(backend, defines)
         real = self.real
         self.grid = NeighbourGrid(self._backend, n, self.sides, real,
@@ -122,8 +134,9 @@ class SPHSystem(Model):
         self.grad_c = xp.zeros_like(self.pos) \
             if scene.shifting > 0 or scene.transport_pressure > 0 else None
         # the velocity gradient (rows: grad v_x, v_y, v_z) for the transport shift's correction
-        self.grad_v = xp.zeros((3,) + self.pos.shape, dtype=self.pos.dtype) \
-            if scene.transport_pressure > 0 else None
+        transport = scene.transport_pressure > 0
+        self.grad_vx, self.grad_vy, self.grad_vz = (
+            xp.zeros_like(self.pos) if transport else None for _ in range(3))
         self.sorted_rho, self.sorted_mass = b.empty(n, real), b.empty(n, real)
         self.sorted_press = b.empty(n, real)
         self.sorted_type = b.empty(n, np.uint32)
@@ -146,17 +159,25 @@ class SPHSystem(Model):
         self._grid_hi = tuple(hi.astype(real).tolist())
     # -- description --------------------------------------------------------------------
     @property
+    def grad_v(self):
+        """The velocity gradient's rows (grad v_x, grad v_y, grad v_z), or None."""
+        return None if self.grad_vx is None else (self.grad_vx, self.grad_vy, self.grad_vz)
+
+    @property
     def num_particles(self) -> int:
         return self.n
 
     def device_arrays(self) -> list:
+        if self._store is not None:  # the buffers of a capacity, as allocated
+            return [a for k, a in self._store.items() if k != "capacity"] + \
+                [self._fluid, self.max_bits, self.record.buffer] + self.grid.arrays()
         own = [self.pos, self.vel, self.rho, self.mass, self.ptype, self.pos_h, self.vel_h,
                self.rho_h, self.acc, self.acc_h, self.drho, self.drho_h, self.sorted_rho,
                self.sorted_mass, self.sorted_press, self.sorted_type, self.densidad,
                self.kernel_sum, self._fluid, self.max_bits, self.record.buffer]
         return own + ([self.rho_initial] if self.rho_initial is not None else []) + \
             ([self.grad_c] if self.grad_c is not None else []) + \
-            ([self.grad_v] if self.grad_v is not None else []) + self.grid.arrays()
+            (list(self.grad_v) if self.grad_v is not None else []) + self.grid.arrays()
 
     @property
     def cell_start(self):
@@ -464,29 +485,43 @@ class SPHSystem(Model):
         if n < 1:
             raise ValueError("a process needs at least one particle to step")
         b, xp, real = self._backend, self._backend.xp, self.real
+        grid = self.grid
+        if n > grid.capacity:  # a capacity with room, so that the next counts fit
+            self.grid = grid = NeighbourGrid(
+                b, n, grid.sides, real, model_bytes=sph_model_bytes(np.dtype(real).itemsize),
+                graph=False, capacity=grown_capacity(n, grid.capacity))
+        grid.resize(n)
+        capacity = grid.capacity
+        store = self._store
+        if store is None or store["capacity"] < capacity:  # every per-particle array
+            like = {name: getattr(self, name) for name in _PER_PARTICLE}
+            store = self._store = {name: xp.empty((capacity,) + tuple(a.shape[1:]), a.dtype)
+                                   for name, a in like.items() if a is not None}
+            store["capacity"] = capacity
+        for name in _PER_PARTICLE:
+            if name in store:
+                setattr(self, name, store[name][:n])
         for name, key in self._particle_names():  # copies: the step works in place
-            setattr(self, name, xp.array(arrays[key], dtype=getattr(self, name).dtype,
-                                         order="C"))
-        if n != self.n:
-            self.n = n
-            self.grid = NeighbourGrid(b, n, self.sides, real,
-                                      model_bytes=sph_model_bytes(np.dtype(real).itemsize),
-                                      graph=False)
-            if self.scene.integrator != "verlet":
-                self.vel_h = xp.zeros_like(self.vel)
-                self.rho_h = xp.zeros_like(self.rho)
-            self.pos_h = xp.zeros_like(self.pos)
-            self.acc, self.acc_h = xp.zeros_like(self.pos), xp.zeros_like(self.pos)
-            self.drho, self.drho_h = xp.zeros_like(self.rho), xp.zeros_like(self.rho)
-            self.sorted_rho, self.sorted_mass = b.empty(n, real), b.empty(n, real)
-            self.sorted_press = b.empty(n, real)
-            self.sorted_type = b.empty(n, np.uint32)
-            self.densidad, self.kernel_sum = b.empty(n, real), b.empty(n, real)
-            if self.grad_c is not None:  # the shift's per-step sums, for the new count
-                self.grad_c = xp.zeros_like(self.pos)
-            if self.grad_v is not None:
-                self.grad_v = xp.zeros((3,) + self.pos.shape, dtype=self.pos.dtype)
+            getattr(self, name)[...] = xp.asarray(arrays[key], dtype=getattr(self, name).dtype)
+        kept = {name for name, _ in self._particle_names()}
+        for name in _ZEROED:  # as a freshly built system holds them
+            if name not in kept:
+                getattr(self, name).fill(0)
+        self.n = n
         self._fluid = self.ptype == FLUID
+
+    def set_grid_sides(self, sides) -> None:
+        """Hash into a grid of these sides (the global cells, each axis wrapped at its
+        side: a decomposed run's window); ``sides`` (the domain's) stays for the checks."""
+        sides = tuple(int(v) for v in sides)
+        self.params.gridSize = Uint3(*sides)
+        self.params.numCells = sides[0] * sides[1] * sides[2]
+        self._backend.set_parameters(self.params)
+        if sides != self.grid.sides:
+            self.grid = NeighbourGrid(self._backend, self.n, sides, self.real,
+                                      model_bytes=sph_model_bytes(np.dtype(self.real).itemsize),
+                                      graph=False, capacity=self.grid.capacity)
+            self.num_cells = self.grid.num_cells
 
     def halo_stages(self) -> tuple[bool, ...]:
         """Per evaluation: the density sum (summation), the wall pressures (walls), the
