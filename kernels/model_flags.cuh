@@ -101,8 +101,9 @@
 // PARTICLES_SPH_TRANSPORT  0: none; 1: sphShiftGradD and sphShiftD are in the module in the
 //                         form of the transport velocity's background pressure (Adami, Hu &
 //                         Adams 2013): each step moves a fluid particle by dt^2 / 2 times
-//                         -(p_b / m_i) sum_j (V_i^2 + V_j^2) grad_i W_ij, whatever its speed
-//                         (scenes with transport_pressure > 0: Taylor-Green)
+//                         -(p_b / m_i) sum_j (V_i^2 + V_j^2) grad_i W_ij, whatever its speed,
+//                         its velocity carried along (sphVelGradD, sphShiftVelD: Lind et al.
+//                         2012) (scenes with transport_pressure > 0: Taylor-Green)
 #ifndef PARTICLES_SPH_TRANSPORT
 #define PARTICLES_SPH_TRANSPORT 0
 #endif

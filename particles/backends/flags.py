@@ -42,8 +42,9 @@ FLAGS: dict[str, tuple[int, tuple[int, ...], str]] = {
                                           "shifting > 0)"),
     "PARTICLES_SPH_TRANSPORT": (0, (0, 1), "the background-pressure shift of the transport-"
                                            "velocity formulation (Adami et al. 2013): "
-                                           "sphShiftGradD and sphShiftD in that form (scenes "
-                                           "with transport_pressure > 0)"),
+                                           "sphShiftGradD and sphShiftD in that form, and "
+                                           "sphVelGradD, sphShiftVelD: the velocity carried "
+                                           "along (scenes with transport_pressure > 0)"),
 }
 
 
