@@ -169,11 +169,13 @@ extern "C" __global__ void collideSPHD(real4 *acc, real *drho, const real4 *sort
     drho[originalIndex] = (real)d;
 }
 
-#if PARTICLES_SPH_SHIFTING
+#if PARTICLES_SPH_SHIFTING || PARTICLES_SPH_TRANSPORT
 // sphShiftGradD: the gradient of the particle concentration, grad C_i = sum_j V_j grad_i W_ij
 // (V_j = m_j / rho_j, every neighbour but the particle itself, walls included), summed pair by
 // pair in sph_acc, to the unsorted slot (w = 0); walls get zeros. Particle shifting (Lind et
-// al. 2012) moves particles down this gradient (sphShiftD).
+// al. 2012) moves particles down this gradient (sphShiftD). With PARTICLES_SPH_TRANSPORT the
+// sum is sum_j ((V_i^2 + V_j^2) / m_i) grad_i W_ij, the background-pressure term of Adami et
+// al. (2013) over p_b.
 extern "C" __global__ void sphShiftGradD(real4 *gradC, const real4 *sortedPos,
                                          const real *sortedMass, const real *sortedRho,
                                          const uint *sortedType, const uint *gridParticleIndex,
@@ -189,16 +191,67 @@ extern "C" __global__ void sphShiftGradD(real4 *gradC, const real4 *sortedPos,
     }
     real3 pos = make_real3(sortedPos[index]);
     int3 gridPos = calcGridPos(pos);
+#if PARTICLES_SPH_TRANSPORT
+    const real massA = sortedMass[index];
+    const real volA = massA / sortedRho[index];
+#endif
     sphAcc3 g = {0.0f, 0.0f, 0.0f};
     forEachNeighbour(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
         if (j == index) return;
         real3 rAB = sphRelPos(pos, make_real3(sortedPos[j]));
         real r = sphSqrt(dot(rAB, rAB));
         if (!(r < cudaParams.sphSupport)) return;  // as the reference's pairs
+#if PARTICLES_SPH_TRANSPORT
+        real volB = sortedMass[j] / sortedRho[j];
+        sphAdd(g, rAB * (sphF(r) * ((volA * volA + volB * volB) / massA)));
+#else
         sphAdd(g, rAB * (sphF(r) * (sortedMass[j] / sortedRho[j])));
+#endif
     });
     gradC[originalIndex] = make_real4((real)g.x, (real)g.y, (real)g.z, 0.0f);
 }
-#endif  // PARTICLES_SPH_SHIFTING
+#endif  // PARTICLES_SPH_SHIFTING || PARTICLES_SPH_TRANSPORT
+
+#if PARTICLES_SPH_TRANSPORT
+// sphVelGradD: a fluid particle's velocity gradient G_i = sum_j V_j (v_j - v_i) (x) grad_i W_ij
+// over its fluid neighbours (walls left out), row k the gradient of v_k (gradVx, gradVy,
+// gradVz), summed pair by pair in sph_acc, to the unsorted slot (w = 0); walls get zeros.
+// sphShiftVelD carries the velocity to the shifted position with it (Lind et al. 2012).
+extern "C" __global__ void sphVelGradD(real4 *gradVx, real4 *gradVy, real4 *gradVz,
+                                       const real4 *sortedPos, const real4 *sortedVel,
+                                       const real *sortedMass, const real *sortedRho,
+                                       const uint *sortedType, const uint *gridParticleIndex,
+                                       const uint *cellStart, const uint *cellEnd,
+                                       uint numParticles)
+{
+    uint index = blockIdx.x * blockDim.x + threadIdx.x;
+    if (index >= numParticles) return;
+    uint originalIndex = gridParticleIndex[index];
+    if (sortedType[index] != SPH_FLUID) {
+        gradVx[originalIndex] = make_real4(0.0f, 0.0f, 0.0f, 0.0f);
+        gradVy[originalIndex] = make_real4(0.0f, 0.0f, 0.0f, 0.0f);
+        gradVz[originalIndex] = make_real4(0.0f, 0.0f, 0.0f, 0.0f);
+        return;
+    }
+    real3 pos = make_real3(sortedPos[index]);
+    real3 vel = make_real3(sortedVel[index]);
+    int3 gridPos = calcGridPos(pos);
+    sphAcc3 gx = {0.0f, 0.0f, 0.0f}, gy = {0.0f, 0.0f, 0.0f}, gz = {0.0f, 0.0f, 0.0f};
+    forEachNeighbour(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
+        if (j == index || sortedType[j] != SPH_FLUID) return;
+        real3 rAB = sphRelPos(pos, make_real3(sortedPos[j]));
+        real r = sphSqrt(dot(rAB, rAB));
+        if (!(r < cudaParams.sphSupport)) return;  // as the reference's pairs
+        real3 gw = rAB * (sphF(r) * (sortedMass[j] / sortedRho[j]));
+        real3 dv = sphSub(make_real3(sortedVel[j]), vel);
+        sphAdd(gx, gw * dv.x);
+        sphAdd(gy, gw * dv.y);
+        sphAdd(gz, gw * dv.z);
+    });
+    gradVx[originalIndex] = make_real4((real)gx.x, (real)gx.y, (real)gx.z, 0.0f);
+    gradVy[originalIndex] = make_real4((real)gy.x, (real)gy.y, (real)gy.z, 0.0f);
+    gradVz[originalIndex] = make_real4((real)gz.x, (real)gz.y, (real)gz.z, 0.0f);
+}
+#endif  // PARTICLES_SPH_TRANSPORT
 
 #endif  // SPH_KERNELS_CUH

@@ -252,10 +252,13 @@ extern "C" __global__ void sphVerletD(real4 *pos, real4 *vel, real *rho, real4 *
 }
 #endif  // PARTICLES_SPH_VERLET
 
-#if PARTICLES_SPH_SHIFTING
+#if PARTICLES_SPH_SHIFTING || PARTICLES_SPH_TRANSPORT
 // ---- particle shifting (Lind et al. 2012; the coefficient of Skillen et al. 2013) -----------
 // sphShiftD: every fluid particle moved by dr = -A h |v| dt grad C (gradC from sphShiftGradD,
 // coefH = A h), the periodic axes wrapped; velocities and densities stay as they are. With
+// PARTICLES_SPH_TRANSPORT, dr = -(p_b / 2) dt^2 gradC (coefH = p_b / 2): the transport
+// velocity's extra displacement dt^2 / 2 a_b (Adami et al. 2013), at any speed, so the
+// stagnation points, where the lattice is strained most, are regularised too. With
 // dt = 0 (a failed step) nothing moves.
 extern "C" __global__ void sphShiftD(real4 *pos, const real4 *vel, const real4 *gradC,
                                      const uint *type, const double *clock, real coefH,
@@ -266,13 +269,43 @@ extern "C" __global__ void sphShiftD(real4 *pos, const real4 *vel, const real4 *
     if (type[index] != SPH_FLUID) return;
     const real dt = (real)clock[CLOCK_DT];
     if (dt == 0.0f) return;
-    real4 p = pos[index], v = vel[index], g = gradC[index];
+    real4 p = pos[index], g = gradC[index];
+#if PARTICLES_SPH_TRANSPORT
+    real s = -(coefH * dt * dt);  // vel is not read: the move is the same at any speed
+#else
+    real4 v = vel[index];
     real speed = sphSqrt(v.x * v.x + v.y * v.y + v.z * v.z);
     real s = -(coefH * speed * dt);
+#endif
     pos[index] = make_real4(sphWrapX(p.x + s * g.x), sphWrapY(p.y + s * g.y),
                             sphWrapZ(p.z + s * g.z), p.w);
 }
-#endif  // PARTICLES_SPH_SHIFTING
+#endif  // PARTICLES_SPH_SHIFTING || PARTICLES_SPH_TRANSPORT
+
+#if PARTICLES_SPH_TRANSPORT
+// sphShiftVelD: a fluid particle's velocity carried to where sphShiftD moves it, by the Taylor
+// series v + G dr (dr = -(coefH dt^2) gradC, as sphShiftD's; G from sphVelGradD; Lind et al.
+// 2012): a shift that left the velocity as it was would carry momentum across the streamlines,
+// an error that does not fall with resolution. Launched before sphShiftD; nothing with dt = 0.
+extern "C" __global__ void sphShiftVelD(real4 *vel, const real4 *gradVx, const real4 *gradVy,
+                                        const real4 *gradVz, const real4 *gradC,
+                                        const uint *type, const double *clock, real coefH,
+                                        uint numParticles)
+{
+    uint index = blockIdx.x * blockDim.x + threadIdx.x;
+    if (index >= numParticles) return;
+    if (type[index] != SPH_FLUID) return;
+    const real dt = (real)clock[CLOCK_DT];
+    if (dt == 0.0f) return;
+    real s = -(coefH * dt * dt);
+    real4 g = gradC[index], v = vel[index];
+    real3 dr = make_real3(s * g.x, s * g.y, s * g.z);
+    real4 a = gradVx[index], b = gradVy[index], c = gradVz[index];
+    vel[index] = make_real4(v.x + (a.x * dr.x + a.y * dr.y + a.z * dr.z),
+                            v.y + (b.x * dr.x + b.y * dr.y + b.z * dr.z),
+                            v.z + (c.x * dr.x + c.y * dr.y + c.z * dr.z), v.w);
+}
+#endif  // PARTICLES_SPH_TRANSPORT
 
 // ---- the settling phase, density by summation -----------------------------------------------
 // sphSettleD: every particle's velocity times the clock's settling factor (nothing where it

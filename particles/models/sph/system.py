@@ -62,8 +62,9 @@ class SPHDivergence(ModelDivergence):
 # the per-particle arrays of a step (set_particle_arrays keeps them in buffers of a
 # capacity), and those a new system starts at zero
 _PER_PARTICLE = ("pos", "vel", "rho", "mass", "ptype", "pos_h", "vel_h", "rho_h", "acc",
-                 "acc_h", "drho", "drho_h", "grad_c", "sorted_rho", "sorted_mass",
-                 "sorted_press", "sorted_type", "densidad", "kernel_sum")
+                 "acc_h", "drho", "drho_h", "grad_c", "grad_vx", "grad_vy", "grad_vz",
+                 "sorted_rho", "sorted_mass", "sorted_press", "sorted_type", "densidad",
+                 "kernel_sum")
 _ZEROED = ("pos_h", "vel_h", "rho_h", "acc", "acc_h", "drho", "drho_h")
 
 
@@ -128,8 +129,14 @@ class SPHSystem(Model):
         self.rho_initial = self.rho.copy() if scene.static else None
         self.acc, self.acc_h = xp.zeros_like(self.pos), xp.zeros_like(self.pos)
         self.drho, self.drho_h = xp.zeros_like(self.rho), xp.zeros_like(self.rho)
-        # particle shifting's concentration gradient (scenes with shifting > 0)
-        self.grad_c = xp.zeros_like(self.pos) if scene.shifting > 0 else None
+        # particle shifting's concentration gradient (scenes with shifting > 0 or with a
+        # transport velocity's background pressure)
+        self.grad_c = xp.zeros_like(self.pos) \
+            if scene.shifting > 0 or scene.transport_pressure > 0 else None
+        # the velocity gradient (rows: grad v_x, v_y, v_z) for the transport shift's correction
+        transport = scene.transport_pressure > 0
+        self.grad_vx, self.grad_vy, self.grad_vz = (
+            xp.zeros_like(self.pos) if transport else None for _ in range(3))
         self.sorted_rho, self.sorted_mass = b.empty(n, real), b.empty(n, real)
         self.sorted_press = b.empty(n, real)
         self.sorted_type = b.empty(n, np.uint32)
@@ -152,6 +159,11 @@ class SPHSystem(Model):
         self._grid_hi = tuple(hi.astype(real).tolist())
     # -- description --------------------------------------------------------------------
     @property
+    def grad_v(self):
+        """The velocity gradient's rows (grad v_x, grad v_y, grad v_z), or None."""
+        return None if self.grad_vx is None else (self.grad_vx, self.grad_vy, self.grad_vz)
+
+    @property
     def num_particles(self) -> int:
         return self.n
 
@@ -164,7 +176,8 @@ class SPHSystem(Model):
                self.sorted_mass, self.sorted_press, self.sorted_type, self.densidad,
                self.kernel_sum, self._fluid, self.max_bits, self.record.buffer]
         return own + ([self.rho_initial] if self.rho_initial is not None else []) + \
-            ([self.grad_c] if self.grad_c is not None else []) + self.grid.arrays()
+            ([self.grad_c] if self.grad_c is not None else []) + \
+            (list(self.grad_v) if self.grad_v is not None else []) + self.grid.arrays()
 
     @property
     def cell_start(self):
@@ -276,8 +289,11 @@ class SPHSystem(Model):
             b.sph_corrector(self.pos, self.vel, self.rho, self.rho_h, self.acc_h, self.drho_h,
                             self.ptype, clock, n)
         if self.grad_c is not None:
-            b.sph_shift(self.pos, self.vel, self.grad_c, self.ptype, clock,
-                        self.scene.shifting * self.scene.h, n)
+            coef = 0.5 * self.scene.transport_pressure if self.scene.transport_pressure > 0 \
+                else self.scene.shifting * self.scene.h
+            if self.grad_v is not None:  # the velocity carried along first (Lind et al.)
+                b.sph_shift_vel(self.vel, self.grad_v, self.grad_c, self.ptype, clock, coef, n)
+            b.sph_shift(self.pos, self.vel, self.grad_c, self.ptype, clock, coef, n)
         if self.scene.settle_time > 0:  # relaxation: damp the velocities (walls are 0)
             b.sph_settle(self.vel, clock, n)
         self._check_state()
@@ -290,6 +306,10 @@ class SPHSystem(Model):
         self._backend.sph_shift_grad(self.grad_c, g.sorted_pos, self.sorted_mass,
                                      self.sorted_rho, self.sorted_type, g.sorted_index,
                                      g.cell_start, g.cell_end, self.n)
+        if self.grad_v is not None:
+            self._backend.sph_vel_grad(self.grad_v, g.sorted_pos, g.sorted_vel, self.sorted_mass,
+                                       self.sorted_rho, self.sorted_type, g.sorted_index,
+                                       g.cell_start, g.cell_end, self.n)
 
     def _launch_static_step(self, args: tuple) -> None:
         """The thesis's static evaluation: Densidad_updateD on the unmoved particles,
