@@ -2,7 +2,7 @@
 
 ``python tests/helpers/mpi_held.py SCENE N STEPS [BACKEND]``: every grid any model of this process
 builds is recorded (its particles and cells) while the scene of N particles is built
-and stepped STEPS times; each process prints one JSON line with what it held, and
+and stepped STEPS times; process 0 prints one JSON line per process with what it held, and
 a count of the grids (re)allocated after the second step (none in a steady state), and
 process 0 also steps the scene on one process and says whether the bits agree.
 """
@@ -57,7 +57,11 @@ def main(name: str, n: int, steps: int, backend: str = "numpy") -> None:
         one.advance(steps)
         report["same_bits"] = all(one.backend.to_host(v).tobytes() == whole[k].tobytes()
                                   for k, v in one.particle_arrays().items())
-    print(json.dumps(report), flush=True)
+    # gathered and printed by process 0 alone: lines written by several processes at once
+    # can interleave on mpiexec's shared stdout
+    reports = sim.transport.allgather(report)
+    if sim.transport.rank == 0:
+        print("\n".join(json.dumps(r) for r in reports), flush=True)
 
 
 if __name__ == "__main__":
