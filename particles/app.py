@@ -502,12 +502,9 @@ class ParticlesApp:
         self.camera.follow()
         self.modelview = self.camera.modelview()
         projection = Camera.projection(self.width, self.height)
-        collider = self.system.collider
-        self.renderer.draw(self.modelview, projection,
-                           collider.position if collider else np.zeros(3, np.float32),
-                           collider.radius if collider else 0.0, self.display_mode,
-                           show_particles=self.display_enabled, wireframe=self.wireframe,
-                           show_collider=collider is not None)
+        self.renderer.draw_with(self.modelview, projection, self.system.collider,
+                                self.display_mode, show_particles=self.display_enabled,
+                                wireframe=self.wireframe)
         viewport = (self.width, self.height)
         if self.display_sliders:
             self.overlay.draw("sliders", self.sliders.version, self.sliders.image,

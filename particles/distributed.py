@@ -366,7 +366,7 @@ class DistributedSimulation(Simulation):
             points, data = self.model.fields_of(host)
         vel = data["velocity"].astype(np.float64)
         speed2 = (vel * vel).sum(axis=1)
-        mass, use = self.model.diagnostic_weights(host)
+        mass, use = self.model.diagnostic_masses(data)
         has_density = "density" in data  # a model without density (DEM): no such columns
         rho = data["density"][use].astype(np.float64) if has_density else np.zeros(0)
         part = (float(0.5 * (mass[use] * speed2[use]).sum()),

@@ -14,14 +14,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from .output import _VTK_TYPES, DEFAULT_ENCODING, FrameWriter, write_pvd, write_vtu
-
-
-def _vtk_type(array: np.ndarray) -> str:
-    array = np.asarray(array)
-    if array.dtype not in _VTK_TYPES:  # write_vtu's own conversion
-        return "Float32" if array.dtype.kind == "f" else "Int64"
-    return _VTK_TYPES[array.dtype]
+from .output import DEFAULT_ENCODING, FrameWriter, _as_vtk, write_pvd, write_vtu
 
 
 def write_pvtu(path: Path, pieces: list[str], points: np.ndarray,
@@ -31,7 +24,7 @@ def write_pvtu(path: Path, pieces: list[str], points: np.ndarray,
     def declare(name, array):
         array = np.asarray(array)
         components = 1 if array.ndim == 1 else array.shape[1]
-        return (f'<PDataArray type="{_vtk_type(array)}" Name={quoteattr(name)} '
+        return (f'<PDataArray type="{_as_vtk(array)[1]}" Name={quoteattr(name)} '
                 f'NumberOfComponents="{components}"/>')
     points = np.asarray(points)
     point_type = "Float64" if points.dtype == np.float64 else "Float32"

@@ -17,24 +17,44 @@ from particles.models import sph
 from particles.scene import SceneError, builtin_text, parse_scene
 
 
-def _shifting_ref(st):
-    ref = ReferenceBackend(dict(st["flags"], PARTICLES_SPH_SHIFTING=1))
+def _flagged_ref(st, flag: str):
+    ref = ReferenceBackend(dict(st["flags"], **{flag: 1}))
     ref.set_parameters(st["params"])
     return ref
 
 
-def test_the_concentration_gradient_is_the_sum_over_every_pair():
-    st = periodic_xy_state("wendland", 2, n=600, seed=11)
-    ref, n = _shifting_ref(st), st["n"]
+def _shifting_ref(st):
+    return _flagged_ref(st, "PARTICLES_SPH_SHIFTING")
+
+
+def _transport_ref(st):
+    return _flagged_ref(st, "PARTICLES_SPH_TRANSPORT")
+
+
+def _shift_gradient(ref, st):
+    """sphShiftGradD's twin on the state, into a NaN-poisoned array."""
+    n = st["n"]
     grad = np.full((n, 4), np.nan, np.float32)
     ref.sph_shift_grad(grad, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
                        st["sorted_type"], st["index"], st["cell_start"], st["cell_end"], n)
+    return grad
+
+
+def _pair_geometry(ref, st):
+    """(d_ij by the minimum image (n, n, 2), F(r_ij) with r = inf on the diagonal), float64."""
     pos = st["pos"][:, :2].astype(np.float64)
     d = pos[:, None, :] - pos[None, :, :]
     d -= st["period"] * np.rint(d / st["period"])
     r = np.hypot(d[..., 0], d[..., 1])
     np.fill_diagonal(r, np.inf)
-    F = ref.sph_f(r.astype(np.float32).ravel()).reshape(r.shape).astype(np.float64)
+    return d, ref.sph_f(r.astype(np.float32).ravel()).reshape(r.shape).astype(np.float64)
+
+
+def test_the_concentration_gradient_is_the_sum_over_every_pair():
+    st = periodic_xy_state("wendland", 2, n=600, seed=11)
+    ref = _shifting_ref(st)
+    grad = _shift_gradient(ref, st)
+    d, F = _pair_geometry(ref, st)
     vol = (st["mass"] / st["rho"]).astype(np.float64)
     direct = np.einsum("ij,ijk->ik", F * vol[None, :], d)
     fluid = st["ptype"] == 0
@@ -93,25 +113,12 @@ def test_the_scene_key():
         parse_scene(text.replace("shifting = 2.0", "shifting = -1.0"))
 
 
-def _transport_ref(st):
-    ref = ReferenceBackend(dict(st["flags"], PARTICLES_SPH_TRANSPORT=1))
-    ref.set_parameters(st["params"])
-    return ref
-
-
 def test_the_transport_gradient_is_adamis_sum_over_every_pair():
     """PARTICLES_SPH_TRANSPORT: sum_j ((V_i^2 + V_j^2) / m_i) grad_i W_ij, by a direct sum."""
     st = periodic_xy_state("wendland", 2, n=600, seed=21)
-    ref, n = _transport_ref(st), st["n"]
-    grad = np.full((n, 4), np.nan, np.float32)
-    ref.sph_shift_grad(grad, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
-                       st["sorted_type"], st["index"], st["cell_start"], st["cell_end"], n)
-    pos = st["pos"][:, :2].astype(np.float64)
-    d = pos[:, None, :] - pos[None, :, :]
-    d -= st["period"] * np.rint(d / st["period"])
-    r = np.hypot(d[..., 0], d[..., 1])
-    np.fill_diagonal(r, np.inf)
-    F = ref.sph_f(r.astype(np.float32).ravel()).reshape(r.shape).astype(np.float64)
+    ref = _transport_ref(st)
+    grad = _shift_gradient(ref, st)
+    d, F = _pair_geometry(ref, st)
     m = st["mass"].astype(np.float64)
     vol = m / st["rho"].astype(np.float64)
     weight = (vol[:, None] ** 2 + vol[None, :] ** 2) / m[:, None]

@@ -21,7 +21,7 @@ A model stands on one NeighbourGrid (``grid``) and a backend, and gives:
   ``set_particle_arrays(arrays)`` (the per-particle state, any count), ``halo_stages()``
   (what one step reads of its neighbours), ``periodic_axes``, ``owned`` and
   ``allreduce_max`` (global maxima over owned particles only), ``fields_of(arrays)``,
-  ``diagnostic_weights(arrays)`` and ``lost_of(points, arrays)``.
+  and ``lost_of(points, arrays)``.
 """
 from __future__ import annotations
 
@@ -210,11 +210,6 @@ class Model(OnBackend):
     def fields_of(self, arrays: dict) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """``fields()`` of host particle arrays (``particle_arrays()`` on the host)."""
         raise NotImplementedError
-
-    def diagnostic_weights(self, arrays: dict) -> tuple[np.ndarray, np.ndarray]:
-        """``diagnostic_masses`` of host particle arrays."""
-        n = len(arrays["velocity"])
-        return np.ones(n), np.ones(n, dtype=bool)
 
     def lost_of(self, points: np.ndarray, arrays: dict) -> int:
         """``lost`` of these particles."""

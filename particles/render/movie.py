@@ -219,11 +219,8 @@ def draw_frames(run_dir, size: tuple[int, int] = (480, 360), mode: str = "sphere
                 if low is not None:
                     renderer.particles.set_colors(field_colors(view.field_values(name),
                                                                low, high))
-                collider = view.collider
-                renderer.draw(camera.modelview(), Camera.projection(width, height),
-                              collider.position if collider else np.zeros(3, np.float32),
-                              collider.radius if collider else 0.0, mode,
-                              show_collider=collider is not None)
+                renderer.draw_with(camera.modelview(), Camera.projection(width, height),
+                                   view.collider, mode)
                 if overlay is not None:
                     overlay.draw("legend", legend.version, legend.image, 10,
                                  height - legend.HEIGHT - 10, (width, height))

@@ -231,6 +231,15 @@ class SceneRenderer:
         mesh.draw()
         GL.glUseProgram(0)
 
+    def draw_with(self, modelview: np.ndarray, projection: np.ndarray, collider,
+                  mode: str = "spheres", **options) -> None:
+        """draw() with a model's collider (.position, .radius), or None for a scene
+        without one."""
+        self.draw(modelview, projection,
+                  collider.position if collider else np.zeros(3, np.float32),
+                  collider.radius if collider else 0.0, mode,
+                  show_collider=collider is not None, **options)
+
     def draw(self, modelview: np.ndarray, projection: np.ndarray, collider_pos,
              collider_radius: float, mode: str = "spheres", show_particles: bool = True,
              wireframe: bool = False, show_cube: bool = True, show_collider: bool = True) -> None:

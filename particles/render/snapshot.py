@@ -90,11 +90,8 @@ def take_snapshot(scene, steps: int = 0, size: tuple[int, int] = (640, 480),
                 legend = ColorLegend()
                 legend.set(field, field_unit(system, field), low, high)
             camera = Camera()
-            collider = system.collider
-            renderer.draw(camera.modelview(), Camera.projection(width, height),
-                          collider.position if collider else np.zeros(3, np.float32),
-                          collider.radius if collider else 0.0, mode,
-                          show_collider=collider is not None)
+            renderer.draw_with(camera.modelview(), Camera.projection(width, height),
+                               system.collider, mode)
             if legend is not None:
                 from .overlay import OverlayRenderer
                 overlay = OverlayRenderer()

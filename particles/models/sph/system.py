@@ -456,9 +456,6 @@ class SPHSystem(Model):
             "id": np.asarray(arrays["id"] if "id" in arrays else np.arange(len(rho)),
                              dtype=np.int32)}
 
-    def diagnostic_weights(self, arrays: dict):
-        return np.asarray(arrays["mass"], dtype=np.float64), np.asarray(arrays["ptype"]) == FLUID
-
     def lost_of(self, points: np.ndarray, arrays: dict) -> int:
         finite = np.isfinite(points).all(axis=1)
         lo = np.asarray(self.origin, dtype=np.float64)
@@ -538,7 +535,7 @@ class SPHSystem(Model):
         return tuple(period > 0 for period in self.scene.periods)
 
     def diagnostic_masses(self, data):
-        return np.asarray(self.particles.mass, dtype=np.float64), data["type"] == FLUID
+        return np.asarray(data["mass"], dtype=np.float64), data["type"] == FLUID
 
     def lost(self, points: np.ndarray) -> int:
         """Fluid particles outside the grid or whose position is not finite."""
