@@ -27,10 +27,21 @@ import time
 import numpy as np
 
 from .decomposition import CELLS_MOVED_PER_STEP, Slabs, halo_depth
+from .grid import GROWTH
 from .models.sph.system import SPHDivergence
 from .params import params_bytes
 from .simulation import CheckpointError, Simulation, read_checkpoint, write_checkpoint
-from .transport import Transport, pack, row_layout, row_width, unpack, world
+from .transport import (
+    Transport,
+    blocks_of,
+    chunk_offsets,
+    pack,
+    pack_blocks,
+    row_layout,
+    row_width,
+    unpack,
+    world,
+)
 
 # the slabs are recut when the fullest holds this much more than the mean (checked every
 # BALANCE_EVERY steps)
@@ -165,6 +176,7 @@ class DistributedSimulation(Simulation):
         arrays["id"] = xp.arange(lo, hi, dtype=np.int64)
         self._layout = row_layout(arrays)
         self._width = row_width(self._layout)
+        self.buffers = ExchangeBuffers(xp, self._layout)
         self._phantom = {k: v[:1].copy() for k, v in arrays.items()}
         self._phantom["id"][...] = -1
         cells = slabs.cell_of(xp, arrays["position"])
@@ -173,14 +185,21 @@ class DistributedSimulation(Simulation):
         slabs.rebalance(counts if whole else t.sum_int(counts))
         owner = slabs.owner(xp, cells)
         if whole:
-            mine = owner == t.rank
-            self._owned = {k: v[mine] for k, v in arrays.items()}
+            mine = xp.nonzero(owner == t.rank)[0]
+            own = self.buffers.rows("own", len(mine))
+            for k, v in arrays.items():
+                xp.take(v, mine, axis=0, out=own[k])
         else:
-            rows = pack(xp, arrays, self._layout)
-            came = unpack(xp, t.exchange(xp, [rows[owner == r] for r in range(t.size)],
-                                         self._width), self._layout)
-            order = xp.argsort(came["id"], kind="stable")
-            self._owned = {k: v[order] for k, v in came.items()}
+            came = self._swap(arrays, [xp.nonzero(owner == r)[0] for r in range(t.size)])
+            own = self.buffers.rows("own", sum(len(c["id"]) for c in came))
+            at = 0  # in process order; each process's rows in id order, its ids below the next's
+            for c in came:
+                for k, v in c.items():
+                    own[k][at:at + len(v)] = v
+                at += len(c["id"])
+            if len(own["id"]) > 1 and not bool((own["id"][1:] > own["id"][:-1]).all()):
+                raise RuntimeError(f"process {t.rank} received its particles out of id order")
+        self._owned = own
         self._fit_grid()
 
     def _fit_grid(self) -> None:
@@ -238,17 +257,10 @@ class DistributedSimulation(Simulation):
         owner = slabs.owner(xp, cells)
         wanted = [(owner == r) | (slabs.distance(xp, cells, r) <= self.depth)
                   for r in range(t.size)]
-        # only the rows another process wants are packed; this process's stay as they are
-        others = xp.zeros(len(cells), dtype=bool)
-        for r in range(t.size):
-            if r != t.rank:
-                others |= wanted[r]
-        leaving = xp.nonzero(others)[0]
-        rows = pack(xp, {k: v[leaving] for k, v in own.items()}, self._layout)
-        sends = [rows[:0] if r == t.rank else rows[wanted[r][leaving]] for r in range(t.size)]
-        came = unpack(xp, t.exchange(xp, sends, self._width), self._layout)
-        stay = {k: v[wanted[t.rank]] for k, v in own.items()}
-        local = _merge_by_id(xp, stay, came)
+        # only the particles another process wants are packed; this process's stay put
+        came = self._swap(own, [xp.nonzero(wanted[r])[0] if r != t.rank else
+                                xp.zeros(0, dtype=np.int64) for r in range(t.size)])
+        local = self._merge(own, xp.nonzero(wanted[t.rank])[0], came)
         if len(local["id"]) == 0:  # a stand-in particle, never owned: the step's
             local = {k: xp.asarray(v) for k, v in self._phantom.items()}  # reductions
         start_cells = slabs.cell_of(xp, local["position"])
@@ -256,8 +268,8 @@ class DistributedSimulation(Simulation):
         self.halo_particles = int(len(local["id"]) - int(mine.sum()))
         self._halo_total += self.halo_particles
         ids = local.pop("id")
-        if len(came["id"]):
-            arrived = slabs.owner(xp, slabs.cell_of(xp, came["position"])) == t.rank
+        for c in came:
+            arrived = slabs.owner(xp, slabs.cell_of(xp, c["position"])) == t.rank
             self.migrated += int(arrived.sum())
         model.owned = mine
         model.set_particle_arrays(local)
@@ -282,8 +294,11 @@ class DistributedSimulation(Simulation):
             failure = (model.steps + 1, -1, None, None,
                        f"process {t.rank}: {type(exc).__name__}: {exc}")
         after = model.particle_arrays()
-        kept = {k: v[mine] for k, v in after.items()}
-        kept["id"] = ids[mine]
+        keep = xp.nonzero(mine)[0]
+        kept = self.buffers.rows("own", len(keep))  # the old owned rows are in ``local``
+        for k, v in after.items():
+            xp.take(v, keep, axis=0, out=kept[k])
+        xp.take(ids, keep, axis=0, out=kept["id"])
         moved = slabs.cells_moved(xp, start_cells[mine], slabs.cell_of(xp, kept["position"]))
         if len(moved):
             most = moved.max()
@@ -308,6 +323,41 @@ class DistributedSimulation(Simulation):
                                f"or one process)")
         if self.balance_every and model.steps % self.balance_every == 0:
             self._balance()
+
+    def _swap(self, arrays: dict, index_for: list) -> list[dict]:
+        """To each process r the particles ``index_for[r]`` of ``arrays`` (one chunk each,
+        gathered into the send buffer); returns, per process that sent any, in process
+        order, views of its particles in the receive buffer (valid until the next swap)."""
+        xp, t, width, layout = self._xp(), self.transport, self._width, self._layout
+        counts = np.array([len(ix) for ix in index_for], dtype=np.int64)
+        got = t.alltoall_counts(counts)
+        sdispl, sent = chunk_offsets(counts, width)
+        rdispl, total = chunk_offsets(got, width)
+        send, recv = self.buffers.bytes("send", sent), self.buffers.bytes("recv", total)
+        for r, ix in enumerate(index_for):
+            if counts[r]:
+                pack_blocks(xp, send[sdispl[r]:], arrays, layout, ix)
+        t.alltoallv(xp, send, counts * width, sdispl, recv, got * width, rdispl)
+        return [blocks_of(recv[rdispl[r]:], int(got[r]), layout)
+                for r in range(t.size) if got[r]]
+
+    def _merge(self, own: dict, stay, came: list[dict]) -> dict:
+        """The particles ``stay`` of ``own`` (in id order) and those that came, in one id
+        order, in the buffer of the local set: those that came are first copied behind the
+        owned ones, then every array is gathered once in the merged order (merge_order)."""
+        xp, n = self._xp(), len(own["id"])
+        m = sum(len(c["id"]) for c in came)
+        store = self.buffers.rows("own", n + m, keep=n)
+        at = n
+        for c in came:
+            for k, v in c.items():
+                store[k][at:at + len(v)] = v
+            at += len(c["id"])
+        order = merge_order(xp, store["id"][:n + m], stay, n)
+        local = self.buffers.rows("local", len(order))
+        for k, v in store.items():
+            xp.take(v, order, axis=0, out=local[k])
+        return local
 
     def summary(self) -> str:
         """One line on the decomposition so far (collective: every process calls it)."""
@@ -439,22 +489,62 @@ def share_of(n: int, ranks: int, rank: int) -> tuple[int, int]:
     return (rank * n) // ranks, ((rank + 1) * n) // ranks
 
 
-def _merge_by_id(xp, a: dict, b: dict) -> dict:
-    """The particles of ``a`` (in id order) and ``b`` (in any order) in one id order:
-    each row's place is its rank in its own set plus the rows of the other set with a
+def merge_order(xp, ids, stay, n: int):
+    """Indices into ``ids`` that put its entries ``stay`` (of its first ``n``, in id
+    order) and all of its entries from ``n`` on (in any order) in one id order: each
+    entry's place is its rank in its own set plus the entries of the other set with a
     smaller id (ids are unique), a search instead of a sort of the whole."""
-    order = xp.argsort(b["id"])
-    b = {k: v[order] for k, v in b.items()}
-    ia, ib = a["id"], b["id"]
-    at_a = xp.arange(len(ia)) + xp.searchsorted(ib, ia)
-    at_b = xp.arange(len(ib)) + xp.searchsorted(ia, ib)
-    out = {}
-    for k in a:
-        merged = xp.empty((len(ia) + len(ib),) + tuple(a[k].shape[1:]), dtype=a[k].dtype)
-        merged[at_a] = a[k]
-        merged[at_b] = b[k]
-        out[k] = merged
-    return out
+    tail = xp.argsort(ids[n:]) + n
+    ia, ib = ids[stay], ids[tail]
+    order = xp.empty(len(ia) + len(ib), dtype=np.int64)
+    order[xp.arange(len(ia)) + xp.searchsorted(ib, ia)] = stay
+    order[xp.arange(len(ib)) + xp.searchsorted(ia, ib)] = tail
+    return order
+
+
+class ExchangeBuffers:
+    """What a process's exchange keeps from step to step, each at a capacity that grows
+    by GROWTH beyond the count that outgrew it (as the grid's): the flat byte buffers
+    sent and received, and per-particle stores (name -> array per layout entry): "own"
+    (the owned particles, with room behind them for those that arrive) and "local" (the
+    merged set a step runs on). After the first steps a step allocates none of them;
+    ``allocations`` counts the times one was (re)allocated."""
+
+    def __init__(self, xp, layout):
+        self.xp, self.layout = xp, layout
+        self._bytes: dict[str, object] = {}
+        self._rows: dict[str, dict] = {}
+        self.allocations = 0
+
+    def bytes(self, name: str, nbytes: int):
+        """A flat uint8 buffer of at least ``nbytes`` (its content not kept on growth)."""
+        buf = self._bytes.get(name)
+        if buf is None or len(buf) < nbytes:
+            buf = self._bytes[name] = self.xp.empty(_grown(nbytes), dtype=np.uint8)
+            self.allocations += 1
+        return buf
+
+    def rows(self, name: str, count: int, keep: int = 0) -> dict:
+        """Views of the first ``count`` particles of store ``name``; on growth its first
+        ``keep`` particles are copied into the new store."""
+        store = self._rows.get(name)
+        if store is None or len(next(iter(store.values()))) < count:
+            new = {k: self.xp.empty((_grown(count),) + shape, dtype=dtype)
+                   for k, dtype, shape in self.layout}
+            if store is not None and keep:
+                for k, v in new.items():
+                    v[:keep] = store[k][:keep]
+            store = self._rows[name] = new
+            self.allocations += 1
+        return {k: v[:count] for k, v in store.items()}
+
+    def held(self) -> list:
+        """Every buffer held (identities stay while nothing grows)."""
+        return list(self._bytes.values()) + [v for s in self._rows.values() for v in s.values()]
+
+
+def _grown(count: int) -> int:
+    return max(1, count + int(count * GROWTH))
 
 
 def _host(a):

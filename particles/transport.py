@@ -2,9 +2,11 @@
 
 ``world()`` is the MPI world when this process was started by an MPI launcher with more
 than one process (None otherwise; mpi4py is imported only then). ``Transport`` packs
-each particle's state into one row of bytes and swaps rows with MPI_Alltoallv: NumPy
-arrays directly; CuPy arrays directly with a CUDA-aware MPI, else through pinned host
-buffers. Maxima reduce with MPI_MAX, which is exact in any order.
+each destination's particles into one chunk of bytes (a block per array, gathered into a
+buffer the caller keeps) and swaps chunks with MPI_Alltoallv: NumPy arrays directly;
+CuPy arrays directly with a CUDA-aware MPI, else through pinned host buffers. A whole
+set gathered to process 0 (checkpoints) goes as rows, one per particle. Maxima reduce
+with MPI_MAX, which is exact in any order.
 """
 from __future__ import annotations
 
@@ -12,6 +14,8 @@ import ctypes
 import os
 
 import numpy as np
+
+from .grid import GROWTH
 
 # what launchers set in each process they start: MPICH's Hydra and Slurm (PMI), Open MPI,
 # PMIx
@@ -77,8 +81,10 @@ def cuda_aware() -> bool:
 
 
 def row_layout(arrays: dict) -> list[tuple[str, np.dtype, tuple[int, ...]]]:
-    """(name, dtype, shape of one particle's entry) per array, in name order."""
-    return [(k, np.dtype(arrays[k].dtype), tuple(arrays[k].shape[1:])) for k in sorted(arrays)]
+    """(name, dtype, shape of one particle's entry) per array: the widest items first
+    (so that in a chunk of blocks each block starts aligned for its dtype), then by name."""
+    names = sorted(arrays, key=lambda k: (-np.dtype(arrays[k].dtype).itemsize, k))
+    return [(k, np.dtype(arrays[k].dtype), tuple(arrays[k].shape[1:])) for k in names]
 
 
 def pack(xp, arrays: dict, layout) -> object:
@@ -103,7 +109,46 @@ def unpack(xp, rows, layout) -> dict:
 
 
 def row_width(layout) -> int:
-    return sum(d.itemsize * int(np.prod(s, dtype=np.int64)) for _, d, s in layout)
+    return sum(_entry_bytes(d, s) for _, d, s in layout)
+
+
+def _entry_bytes(dtype, shape) -> int:
+    return dtype.itemsize * int(np.prod(shape, dtype=np.int64))
+
+
+# chunks of blocks start at multiples of this many bytes (the widest item, and then some)
+CHUNK_ALIGN = 16
+
+
+def chunk_offsets(counts, width: int) -> tuple[np.ndarray, int]:
+    """Where each destination's (or source's) chunk of ``counts[r]`` particles starts in
+    a flat buffer (bytes, each aligned to CHUNK_ALIGN), and the bytes they span."""
+    sizes = (np.asarray(counts, dtype=np.int64) * width + CHUNK_ALIGN - 1) // CHUNK_ALIGN \
+        * CHUNK_ALIGN
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    return starts, int(sizes.sum())
+
+
+def pack_blocks(xp, out, arrays: dict, layout, index) -> None:
+    """The particles ``index`` of ``arrays`` into the flat uint8 ``out`` (len(index) *
+    width bytes, aligned) as one block per array in layout order: gathered straight
+    into place (take with out), no array allocated."""
+    k, at = len(index), 0
+    for name, dtype, shape in layout:
+        width = k * _entry_bytes(dtype, shape)
+        xp.take(arrays[name], index, axis=0,
+                out=out[at:at + width].view(dtype).reshape((k,) + shape))
+        at += width
+
+
+def blocks_of(flat, count: int, layout) -> dict:
+    """Views of the blocks of ``count`` particles packed by pack_blocks at ``flat``."""
+    out, at = {}, 0
+    for name, dtype, shape in layout:
+        width = count * _entry_bytes(dtype, shape)
+        out[name] = flat[at:at + width].view(dtype).reshape((count,) + shape)
+        at += width
+    return out
 
 
 class Transport:
@@ -128,34 +173,38 @@ class Transport:
         buf = self._pinned.get(key)
         if buf is None or buf.nbytes < nbytes:
             import cupyx
-            buf = cupyx.empty_pinned(max(nbytes, 1 << 20), dtype=np.uint8)
+            buf = cupyx.empty_pinned(max(nbytes + int(nbytes * GROWTH), 1 << 20),
+                                     dtype=np.uint8)
             self._pinned[key] = buf
         return buf[:nbytes]
 
-    def exchange(self, xp, rows_for: list, width: int):
-        """Send ``rows_for[r]`` ((k, width) uint8) to process r; returns the rows received,
-        from process 0 first, as one (m, width) array of ``xp``."""
-        counts = np.array([int(r.shape[0]) for r in rows_for], dtype=np.int64)
-        got = np.array(self.comm.alltoall(counts.tolist()), dtype=np.int64)
-        send = xp.concatenate(rows_for, axis=0) if len(rows_for) else xp.zeros((0, width),
-                                                                                np.uint8)
-        send = xp.ascontiguousarray(send)
-        sdispl = np.concatenate([[0], np.cumsum(counts)[:-1]]) * width
-        rdispl = np.concatenate([[0], np.cumsum(got)[:-1]]) * width
-        total = int(got.sum())
-        self.bytes_sent += int((counts.sum() - counts[self.rank]) * width)
-        device = xp is not np
-        if device and not self.cuda_aware:  # staged through pinned host memory
-            host_send = self._host_buffer("send", send.nbytes)
-            send.reshape(-1).get(out=host_send)
-            host_recv = self._host_buffer("recv", total * width)
-            self._alltoallv(host_send, counts * width, sdispl, host_recv, got * width, rdispl)
-            return xp.asarray(host_recv).reshape(total, width)
-        recv = xp.empty((total, width), dtype=np.uint8)
-        if device:
-            xp.cuda.get_current_stream().synchronize()
-        self._alltoallv(send, counts * width, sdispl, recv, got * width, rdispl)
-        return recv
+    def alltoall_counts(self, counts) -> np.ndarray:
+        """Each process's count for this one (host ints, one per process)."""
+        return np.array(self.comm.alltoall([int(c) for c in counts]), dtype=np.int64)
+
+    def alltoallv(self, xp, send, scounts, sdispl, recv, rcounts, rdispl) -> None:
+        """MPI_Alltoallv of bytes between flat uint8 buffers of ``xp`` (counts and
+        displacements in bytes, host ints): device buffers directly with a CUDA-aware
+        MPI, else staged through pinned host buffers kept from step to step."""
+        scounts, sdispl = np.asarray(scounts, np.int64), np.asarray(sdispl, np.int64)
+        rcounts, rdispl = np.asarray(rcounts, np.int64), np.asarray(rdispl, np.int64)
+        self.bytes_sent += int(scounts.sum() - scounts[self.rank])
+        if xp is np:
+            self._alltoallv(send, scounts, sdispl, recv, rcounts, rdispl)
+            return
+        if not self.cuda_aware:
+            sent = int((sdispl + scounts).max(initial=0))
+            got = int((rdispl + rcounts).max(initial=0))
+            host_send = self._host_buffer("send", sent)
+            if sent:
+                send[:sent].get(out=host_send)
+            host_recv = self._host_buffer("recv", got)
+            self._alltoallv(host_send, scounts, sdispl, host_recv, rcounts, rdispl)
+            if got:
+                recv[:got].set(host_recv)
+            return
+        xp.cuda.get_current_stream().synchronize()
+        self._alltoallv(send, scounts, sdispl, recv, rcounts, rdispl)
 
     def _alltoallv(self, send, scounts, sdispl, recv, rcounts, rdispl) -> None:
         byte = self.MPI.BYTE

@@ -256,23 +256,72 @@ def test_rows_pack_and_unpack_every_array_bit_for_bit():
     assert all(v.shape[0] == 0 for v in unpack(np, empty, layout).values())
 
 
-def test_merge_by_id_interleaves_two_sets_in_id_order():
-    from particles.distributed import _merge_by_id
-    a = {"id": np.array([1, 4, 6, 10]), "x": np.array([10.0, 40.0, 60.0, 100.0])}
-    b = {"id": np.array([7, 0, 5]), "x": np.array([70.0, 0.0, 50.0])}  # any order
-    merged = _merge_by_id(np, a, b)
-    assert merged["id"].tolist() == [0, 1, 4, 5, 6, 7, 10]
-    assert merged["x"].tolist() == [0.0, 10.0, 40.0, 50.0, 60.0, 70.0, 100.0]
-    empty = _merge_by_id(np, {k: v[:0] for k, v in a.items()}, b)
-    assert empty["id"].tolist() == [0, 5, 7]
+def test_merge_order_interleaves_two_sets_in_id_order():
+    from particles.distributed import merge_order
+    # the first 5 entries are the owned set (id order), of which 1, 2, 4 stay; 3 came
+    ids = np.array([1, 3, 4, 6, 10, 7, 0, 5])
+    order = merge_order(np, ids, np.array([0, 2, 3, 4]), 5)
+    assert ids[order].tolist() == [0, 1, 4, 5, 6, 7, 10]
+    assert merge_order(np, ids, np.zeros(0, dtype=np.int64), 5).tolist() == [6, 7, 5]
+    assert merge_order(np, ids[:5], np.arange(5), 5).tolist() == list(range(5))
+
+
+def test_exchange_buffers_grow_by_a_margin_and_keep_what_they_hold():
+    from particles.distributed import ExchangeBuffers
+    from particles.grid import GROWTH
+    layout = [("id", np.dtype(np.int64), ()), ("position", np.dtype(np.float32), (4,))]
+    buffers = ExchangeBuffers(np, layout)
+    own = buffers.rows("own", 100)
+    own["id"][:] = np.arange(100)
+    held = [id(b) for b in buffers.held()]
+    for count in (90, 100, 100 + int(100 * GROWTH)):  # within the capacity: the same arrays
+        rows = buffers.rows("own", count)
+        assert rows["position"].shape == (count, 4) and rows["id"].base is not None
+        assert [id(b) for b in buffers.held()] == held and buffers.allocations == 1
+    grown = buffers.rows("own", 200, keep=100)  # beyond it: a new store, the first rows kept
+    assert buffers.allocations == 2 and grown["id"][:100].tolist() == list(range(100))
+    assert len(buffers.held()[0]) == 200 + int(200 * GROWTH)
+    flat = buffers.bytes("send", 1000)
+    assert flat.dtype == np.uint8 and buffers.bytes("send", 1200) is flat
+    assert buffers.bytes("send", 2000) is not flat and buffers.allocations == 4
+
+
+def test_blocks_pack_into_aligned_chunks_and_read_back_as_views():
+    from particles.transport import (
+        CHUNK_ALIGN,
+        blocks_of,
+        chunk_offsets,
+        pack_blocks,
+        row_layout,
+        row_width,
+    )
+    rng = np.random.default_rng(5)
+    arrays = {"position": rng.random((7, 4), dtype=np.float32), "density": rng.random(7),
+              "ptype": rng.integers(0, 2, 7).astype(np.uint32),
+              "rho": rng.random(7, dtype=np.float32), "id": np.arange(7, dtype=np.int64)}
+    layout = row_layout(arrays)
+    assert [np.dtype(d).itemsize for _, d, _ in layout] == [8, 8, 4, 4, 4]  # widest first
+    width = row_width(layout)
+    picks = [np.array([6, 0, 3]), np.array([], dtype=np.int64), np.array([1])]
+    starts, total = chunk_offsets([len(p) for p in picks], width)
+    assert all(s % CHUNK_ALIGN == 0 for s in starts) and total >= 4 * width
+    flat = np.full(total, 0xEE, dtype=np.uint8)
+    for at, pick in zip(starts, picks):
+        pack_blocks(np, flat[at:], arrays, layout, pick)
+    for at, pick in zip(starts, picks):
+        back = blocks_of(flat[at:], len(pick), layout)
+        for k, v in arrays.items():
+            assert back[k].base is not None and back[k].tobytes() == v[pick].tobytes(), k
+            assert back[k].ctypes.data % back[k].dtype.itemsize == 0, k  # aligned views
 
 
 def test_each_process_builds_and_holds_its_share_alone(tmp_path):
     """4 processes, the sample's random start of 4096 particles on its 64^3 grid: each
     builds the 1024 ids of its share and no model ever holds the whole set (about N/P
     owned plus the halo, in buffers of a capacity that stop growing after the first
-    steps), each hashes into a window of the global grid, and the bits after 19 steps
-    (before the first rebalance) are the one-process ones."""
+    steps: the model's and the exchange's alike), each hashes into a window of the global
+    grid, and the bits after 19 steps (before the first rebalance) are the one-process
+    ones."""
     import json
     import subprocess
     import sys
@@ -291,6 +340,8 @@ def test_each_process_builds_and_holds_its_share_alone(tmp_path):
         assert r["first_grid_particles"] == n // ranks, r  # its share, built alone
         assert r["most_grid_particles"] <= 2 * n // ranks, r  # owned + halo, never all
         assert r["grids_built_after_two_steps"] == 0, r  # the buffers are reused
+        assert r["exchange_allocations_after_two_steps"] == 0, r  # and the exchange's
+        assert r["exchange_buffers_kept"] is True, r
         assert r["grid_cells"] < r["global_cells"], r  # a window, not the global grid
         assert r["device_bytes"] < 0.6 * reports[0]["one_process_bytes"], r
     assert reports[0]["one_process_grid_cells"] == reports[0]["global_cells"]

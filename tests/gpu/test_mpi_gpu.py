@@ -45,8 +45,9 @@ def test_two_processes_on_one_gpu_have_the_one_process_bits(tmp_path, kind):
 def test_four_processes_on_one_gpu_build_their_share_and_hold_a_window(tmp_path):
     """tests/test_mpi.py's memory test with --backend cuda: each of 4 processes (all on
     the first GPU) builds its 1024 ids alone, holds about its share and halo in buffers
-    that stop growing, hashes into a window of the 64^3 grid, and after 19 steps the
-    bits are one process's on the GPU."""
+    that stop growing (the model's, and the exchange's: the same ones, and the memory
+    pool's bytes in use steady after the second step), hashes into a window of the 64^3
+    grid, and after 19 steps the bits are one process's on the GPU."""
     import json
     import subprocess
     import sys
@@ -68,5 +69,13 @@ def test_four_processes_on_one_gpu_build_their_share_and_hold_a_window(tmp_path)
         assert r["first_grid_particles"] == n // ranks, r
         assert r["most_grid_particles"] <= 2 * n // ranks, r
         assert r["grids_built_after_two_steps"] == 0, r
+        assert r["exchange_allocations_after_two_steps"] == 0, r
+        assert r["exchange_buffers_kept"] is True, r
         assert r["grid_cells"] < r["global_cells"], r
+        # the pool's bytes in use after each step move only with the step's own masks (a
+        # bool per local particle, in 512-byte units); a buffer of rows reallocated would
+        # add a quarter of its count times the row's 40 bytes
+        used, local = r["pool_used_bytes"], r["local_counts"]
+        assert len(used) == 19 - 2, r
+        assert max(used) - min(used) <= 2 * (max(local) - min(local)) + 2 * 1024, r
     assert reports[0]["same_bits"] is True
