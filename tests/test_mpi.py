@@ -4,8 +4,8 @@
 steps, against the same run on one process: the final checkpoints (every state array,
 the clock, the parameters) byte for byte, so particle count and masses too; the frames'
 pieces hold every particle once and particles move between processes on the way; a
-2-process checkpoint restarts on 3 processes with the same bits. Then the bad inputs:
-one line each, exit status 2. Skips when mpi4py or mpiexec is missing.
+checkpoint of 1, 2 or 3 processes restarts on another count with the same bits. Then
+the bad inputs: one line each, exit status 2. Skips when mpi4py or mpiexec is missing.
 """
 from __future__ import annotations
 
@@ -115,24 +115,34 @@ def test_vtk_reads_a_decomposed_frame_as_one_with_its_time(cases, kind):
     assert fields.GetAbstractArray("model").GetValue(0) == kind.upper()
 
 
+@pytest.mark.parametrize("first,then", [(2, 3), (2, 1), (1, 3), (3, 2)])
 @pytest.mark.parametrize("kind", ["dem", "sph"])
-def test_a_two_process_checkpoint_restarts_on_three(cases, kind):
+def test_a_checkpoint_restarts_on_any_count_of_processes(cases, kind, first, then):
+    """A checkpoint is one file in the one-process format (a decomposed run's gathered on
+    process 0, in global-id order), so a run of ``first`` processes stopped at step 100
+    continues on ``then`` with the bits of the run never stopped."""
     folder, scenes, one = cases
-    out = folder / f"{kind}_restart"
+    out = folder / f"{kind}_restart_{first}_{then}"
     common = ["run", str(scenes[kind]), "--every", "100", "--backend", "numpy", "--out",
               str(out)]
-    first = run_particles(2, common + ["--steps", "100"], folder)
-    assert first.returncode == 0, first.stderr
-    second = run_particles(3, common + ["--steps", str(STEPS), "--restart",
-                                        str(out / "checkpoint_00000100.npz")], folder)
-    assert second.returncode == 0, second.stderr
+    ranks = {1: 0, 2: 2, 3: 3}  # one process: the command without mpiexec
+    done = run_particles(ranks[first], common + ["--steps", "100"], folder)
+    assert done.returncode == 0, done.stderr
+    checkpoint = out / "checkpoint_00000100.npz"
+    assert_same_bits(checkpoint_arrays(one[kind] / checkpoint.name),
+                     checkpoint_arrays(checkpoint), f"{kind}: the checkpoint of {first}")
+    done = run_particles(ranks[then], common + ["--steps", str(STEPS), "--restart",
+                                                str(checkpoint)], folder)
+    assert done.returncode == 0, done.stderr
     name = f"checkpoint_{STEPS:08d}.npz"
     assert_same_bits(checkpoint_arrays(one[kind] / name), checkpoint_arrays(out / name),
-                     f"{kind}: 2 processes, then 3 from the checkpoint")
+                     f"{kind}: {first} processes, then {then} from the checkpoint")
+    suffix = {1: "vtu", 2: "pvtu", 3: "pvtu"}
     pvd = ET.parse(out / f"{load_scene(str(scenes[kind])).name}.pvd").getroot()
     assert [d.get("file") for d in pvd.iter("DataSet")] == \
-        [f"frame_{k:05d}.pvtu" for k in range(3)]
-    assert len(_pieces(out / "frame_00002.pvtu")) == 3
+        [f"frame_{k:05d}.{suffix[first]}" for k in range(2)] + [f"frame_00002.{suffix[then]}"]
+    if then > 1:
+        assert len(_pieces(out / "frame_00002.pvtu")) == then
 
 
 # -- bad input: one line, exit status 2 --------------------------------------------------
