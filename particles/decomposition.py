@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .grid import MAX_GRID_CELLS
+
 # a particle may cross at most this many cells along the slab axis in one step (the
 # run stops, naming the step, if one crosses more); SPH's CFL step and the DEM
 # sample's move far less than a cell
@@ -44,13 +46,29 @@ def even_bounds(cells: int, ranks: int) -> np.ndarray:
     return np.array([(k * cells) // ranks for k in range(ranks + 1)], dtype=np.int64)
 
 
-def balanced_bounds(counts: np.ndarray, ranks: int) -> np.ndarray:
+def provisional_window(sides, periodic) -> tuple[int, int, int]:
+    """The sides a process of a decomposed run may build its model's grid with before its
+    slab is cut: the domain's where the hash holds it, else one cell along the slab axis
+    (the model steps only after Slabs.window has replaced it)."""
+    sides = tuple(int(v) for v in sides)
+    if sides[0] * sides[1] * sides[2] <= MAX_GRID_CELLS:
+        return sides
+    out = list(sides)
+    out[slab_axis(sides, periodic)] = 1
+    return tuple(out)
+
+
+def balanced_bounds(counts: np.ndarray, ranks: int, widest: int | None = None) -> np.ndarray:
     """Boundaries that give each slab about the same number of particles: slab k ends
     after the first cell where the running count reaches (k + 1) / ranks of the total;
-    every slab at least one cell wide. Integer arithmetic alone, so every process finds
-    the same boundaries from the same counts."""
+    every slab at least one cell wide and at most ``widest`` (so that its window of the
+    grid fits the hash: a sparse end is cut by cells). Integer arithmetic alone, so every
+    process finds the same boundaries from the same counts."""
     counts = np.asarray(counts, dtype=np.int64)
     cells = len(counts)
+    widest = cells if widest is None else int(widest)
+    if ranks * widest < cells:
+        raise ValueError(f"{ranks} slabs of at most {widest} cells cannot cover {cells}")
     total = int(counts.sum())
     cum = np.cumsum(counts)
     bounds = np.zeros(ranks + 1, dtype=np.int64)
@@ -58,30 +76,91 @@ def balanced_bounds(counts: np.ndarray, ranks: int) -> np.ndarray:
     for k in range(1, ranks):
         cut = int(np.searchsorted(cum * ranks, k * total, side="left")) + 1 if total else \
             (k * cells) // ranks
-        bounds[k] = min(max(cut, bounds[k - 1] + 1), cells - (ranks - k))
+        low = max(bounds[k - 1] + 1, cells - (ranks - k) * widest)  # room for the rest
+        high = min(bounds[k - 1] + widest, cells - (ranks - k))
+        bounds[k] = min(max(cut, low), high)
     return bounds
+
+
+def window_side(cells: int) -> int:
+    """The hash's side along the slab axis for a slab and its halo of ``cells`` cells: a
+    power of two with two cells more each side (a particle that steps out, and its
+    stencil), so that no two cells a step visits share a key."""
+    return 1 << max(0, (cells + 4 - 1).bit_length())
+
+
+def widest_slab(sides, axis: int, periodic: bool, depth: int,
+                limit: int = MAX_GRID_CELLS) -> int:
+    """The widest slab (cells along ``axis``) whose window of the grid, with a halo of
+    ``depth`` cells each side, holds at most ``limit`` cells: the whole axis where the
+    whole grid does. ValueError where no slab's window fits."""
+    sides = [int(v) for v in sides]
+    total = sides[0] * sides[1] * sides[2]
+    if total <= limit:
+        return sides[axis]
+    cross = total // sides[axis]
+    shape = "x".join(str(v) for v in sides)
+    if periodic:
+        raise ValueError(f"a grid of {shape} = {total} cells, periodic along "
+                         f"{'xyz'[axis]}: its windows are the whole grid, at most {limit} "
+                         f"cells (2^24, the hash's 24-bit multiplies) are allowed")
+    side = 1 << max(0, (limit // cross).bit_length() - 1) if cross <= limit else 0
+    widest = side - 4 - 2 * depth
+    if widest < 1:
+        raise ValueError(f"a grid of {shape} = {total} cells: a window of it one cell wide "
+                         f"along {'xyz'[axis]} with the halo of {depth} cells holds more "
+                         f"than {limit} cells (2^24, the hash's 24-bit multiplies); allowed: "
+                         f"a cross-section of at most {limit // window_side(1 + 2 * depth)} "
+                         f"cells")
+    return widest
 
 
 class Slabs:
     """Slabs of cells along one axis of the global grid, one per process.
 
-    ``origin``, ``cell``, ``sides``: the grid's worldOrigin, cellSize and gridSize;
-    ``periodic``: per axis; ``ranks``: the processes. ``bounds`` (ranks + 1 ints): slab
-    k holds the cells [bounds[k], bounds[k + 1]) along ``axis``.
+    ``origin``, ``cell``, ``sides``: the grid's worldOrigin, cellSize and gridSize (the
+    whole domain's, which may hold more cells than one process's hash may); ``periodic``:
+    per axis; ``ranks``: the processes; ``depth``: the halo's cells each side. ``bounds``
+    (ranks + 1 ints): slab k holds the cells [bounds[k], bounds[k + 1]) along ``axis``,
+    none wider than ``widest`` cells, so that each process's window (``window``) is
+    within the hash's MAX_GRID_CELLS.
     """
 
-    def __init__(self, origin, cell, sides, periodic, ranks: int):
+    def __init__(self, origin, cell, sides, periodic, ranks: int, depth: int = 0):
+        self.sides = tuple(int(v) for v in sides)
         self.axis = slab_axis(sides, periodic)
         self.cells = int(sides[self.axis])
         self.periodic = bool(periodic[self.axis])
         self.ranks = int(ranks)
+        self.depth = int(depth)
         if self.ranks > self.cells:
             raise ValueError(f"{self.ranks} processes for a grid of {self.cells} cells along "
                              f"{'xyz'[self.axis]}: at most {self.cells} (one slab of at least "
                              f"one cell each)")
+        self.widest = widest_slab(self.sides, self.axis, self.periodic, self.depth)
+        if self.ranks * self.widest < self.cells:
+            shape = "x".join(str(v) for v in self.sides)
+            need = -(-self.cells // self.widest)
+            raise ValueError(f"{self.ranks} processes for a grid of {shape} = "
+                             f"{int(np.prod(self.sides))} cells: each window of the grid holds "
+                             f"at most {MAX_GRID_CELLS} cells (2^24, the hash's 24-bit "
+                             f"multiplies), a slab at most {self.widest} cells along "
+                             f"{'xyz'[self.axis]}; allowed: at least {need} processes")
         self.origin = float(origin[self.axis])
         self.cell = float(cell[self.axis])
         self.bounds = even_bounds(self.cells, self.ranks)
+
+    def window(self, rank: int) -> tuple[int, int, int]:
+        """The grid sides process ``rank`` hashes into: along the slab axis its slab and
+        halo (window_side), the whole grid's side where that is as narrow (or the axis is
+        periodic); the other axes whole."""
+        lo = max(0, int(self.bounds[rank]) - self.depth)
+        hi = min(self.cells, int(self.bounds[rank + 1]) + self.depth)
+        side = window_side(hi - lo)
+        sides = list(self.sides)
+        if not self.periodic and side < sides[self.axis]:
+            sides[self.axis] = side
+        return tuple(sides)
 
     # -- where particles are ------------------------------------------------------------
     def cell_of(self, xp, pos):
@@ -131,7 +210,7 @@ class Slabs:
 
     def rebalance(self, cell_counts: np.ndarray) -> bool:
         """Move the boundaries to balance these counts; True if they moved."""
-        new = balanced_bounds(cell_counts, self.ranks)
+        new = balanced_bounds(cell_counts, self.ranks, self.widest)
         moved = not np.array_equal(new, self.bounds)
         self.bounds = new
         return moved

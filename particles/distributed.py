@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 from .decomposition import CELLS_MOVED_PER_STEP, Slabs, halo_depth
-from .grid import GROWTH
+from .grid import GROWTH, MAX_GRID_CELLS
 from .models.sph.system import SPHDivergence
 from .params import params_bytes
 from .simulation import CheckpointError, Simulation, read_checkpoint, write_checkpoint
@@ -99,7 +99,8 @@ class DistributedSimulation(Simulation):
         # middle
         self._share = share_of(n, t.size, t.rank)
         self.model = model = t.agree(scene.create_model, backend, cuda_graph=False,
-                                     part=self._share if n >= t.size else None)
+                                     part=self._share if n >= t.size else None,
+                                     grid_window=True)
         if model.num_particles == n:
             self._share = (0, n)
         model.params.numBodies = n  # the one-process parameters, but for the grid's window
@@ -112,8 +113,8 @@ class DistributedSimulation(Simulation):
                              f"state); it runs on one process")
         origin, cell, sides = model.grid_geometry()
         self.global_sides = tuple(int(v) for v in sides)
-        self.slabs = Slabs(origin, cell, sides, model.periodic_axes, t.size)
         self.depth = halo_depth(model.halo_stages())
+        self.slabs = Slabs(origin, cell, sides, model.periodic_axes, t.size, self.depth)
         self.balance_threshold = float(balance_threshold)
         self.balance_every = int(balance_every)
         model.allreduce_max = t.allreduce_max_inplace
@@ -182,7 +183,9 @@ class DistributedSimulation(Simulation):
         cells = slabs.cell_of(xp, arrays["position"])
         whole = (lo, hi) == (0, self._n)  # every process holds every particle
         counts = slabs.counts(xp, cells)
-        slabs.rebalance(counts if whole else t.sum_int(counts))
+        counts = counts if whole else t.sum_int(counts)
+        slabs.rebalance(counts)
+        self._check_memory(counts)
         owner = slabs.owner(xp, cells)
         if whole:
             mine = xp.nonzero(owner == t.rank)[0]
@@ -202,19 +205,28 @@ class DistributedSimulation(Simulation):
         self._owned = own
         self._fit_grid()
 
+    def _check_memory(self, counts: np.ndarray) -> None:
+        """Before the step's buffers are allocated: each process's need for the whole run
+        (its slab and halo as now cut, from the whole set's counts per cell) against the
+        free memory of its GPU (or host), the needs of processes sharing one summed; one
+        line naming the first process that would not fit, raised on every process."""
+        t, model = self.transport, self.model
+        needs = [share_need(self.slabs, counts, r, model.grid.bytes_per_particle, self._width)
+                 for r in range(t.size)]
+        free, where = model.backend.available_memory()
+        held = int(sum(a.nbytes for a in model.device_arrays()))
+        places = t.allgather((memory_place(model.backend), free + held, where))
+        line = memory_shortfall(needs, places)
+        if line is not None:
+            raise MemoryError(line)
+
     def _fit_grid(self) -> None:
-        """Hash into a window of the global grid: along the slab axis the cells of this
-        process's slab and halo, with two cells each side (a particle that steps out, and
-        its stencil) so that no two cells a step visits share a key; the global grid's
-        side where the window would be as wide (or on a periodic axis)."""
-        slabs, depth = self.slabs, self.depth
-        lo = max(0, int(slabs.bounds[self.transport.rank]) - depth)
-        hi = min(slabs.cells, int(slabs.bounds[self.transport.rank + 1]) + depth)
-        side = 1 << max(0, (hi - lo + 4 - 1).bit_length())
-        sides = list(self.global_sides)
-        if not slabs.periodic and side < sides[slabs.axis]:
-            sides[slabs.axis] = side
-        self.model.set_grid_sides(tuple(sides))
+        """Hash into this process's window of the global grid (Slabs.window)."""
+        sides = self.slabs.window(self.transport.rank)
+        if int(np.prod(sides)) > MAX_GRID_CELLS:  # the slabs are cut so that it never is
+            raise RuntimeError(f"process {self.transport.rank}'s window {sides} of the grid "
+                               f"holds more than {MAX_GRID_CELLS} cells")
+        self.model.set_grid_sides(sides)
 
     def whole_params(self):
         """The model's SimParams as one process holds them: the global grid, N bodies."""
@@ -482,6 +494,66 @@ class DistributedSimulation(Simulation):
         self.load_checked(path, {**data, **part})
         self.model.params.numBodies = self._n
         return part
+
+
+def share_need(slabs: Slabs, counts: np.ndarray, rank: int, bytes_per_particle: int,
+               width: int) -> tuple[int, int, int]:
+    """(bytes, particles stepped, cells of the window) process ``rank`` needs for a step:
+    its slab's particles and its halo's (``counts``: the whole set's per cell along the
+    axis), held by the model (``bytes_per_particle``) and twice more as rows of
+    ``width`` bytes by the exchange, all at a capacity GROWTH beyond the count, and the
+    grid's cells of its window."""
+    from .grid import BYTES_PER_CELL
+    lo, hi = int(slabs.bounds[rank]), int(slabs.bounds[rank + 1])
+    reach = np.arange(lo - slabs.depth, hi + slabs.depth)
+    reach = np.unique(reach % slabs.cells) if slabs.periodic else \
+        reach[(reach >= 0) & (reach < slabs.cells)]
+    local = int(np.asarray(counts, dtype=np.int64)[reach].sum())
+    capacity = local + int(local * GROWTH)
+    cells = int(np.prod(slabs.window(rank)))
+    need = capacity * (bytes_per_particle + 2 * width) + cells * BYTES_PER_CELL
+    return need, local, cells
+
+
+def memory_place(backend) -> tuple[str, str]:
+    """(host, device) of a backend's memory: processes with the same one share it."""
+    host = socket.gethostname()
+    if backend.xp is np:
+        return host, "host"
+    import cupy
+    return host, cupy.cuda.Device().pci_bus_id
+
+
+def memory_shortfall(needs: list, places: list) -> str | None:
+    """The line for the first process whose memory cannot hold the needs of every process
+    on it (``needs[r]``: share_need; ``places[r]``: ((host, device), bytes free to the
+    run, what memory)), or None where all fit."""
+    groups: dict = {}
+    for r, (place, _, _) in enumerate(places):
+        groups.setdefault(tuple(place), []).append(r)
+    for r, (place, free, where) in enumerate(places):
+        sharing = groups[tuple(place)]
+        if sharing[0] != r:
+            continue
+        need = sum(needs[k][0] for k in sharing)
+        if need > free:
+            own, local, cells = needs[r]
+            others = sharing[1:]
+            with_others = f"; with process{'es' if len(others) > 1 else ''} " \
+                          f"{', '.join(map(str, others))} on the same memory, {_size(need)} " \
+                          f"in all" if others else ""
+            return (f"process {r} on {place[0]} needs {_size(own)} of {where} for its share "
+                    f"of the scene ({local} particles with its halo, a window of {cells} "
+                    f"cells){with_others}; only {_size(free)} are free; allowed: more "
+                    f"processes (or GPUs), or fewer particles")
+    return None
+
+
+def _size(nbytes: int) -> str:
+    for unit, scale in (("GiB", 2**30), ("MiB", 2**20)):
+        if nbytes >= scale:
+            return f"{nbytes / scale:.2f} {unit}"
+    return f"{nbytes / 2**10:.1f} KiB"
 
 
 def share_of(n: int, ranks: int, rank: int) -> tuple[int, int]:

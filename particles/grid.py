@@ -26,7 +26,10 @@ BYTES_PER_CELL = 2 * 4  # cellStart, cellEnd
 # Thrust's scratch (measured: 104.2 against 88.3 B per particle held, docs/PERFORMANCE.md)
 CUPY_SORT_EXTRA_BYTES = 16
 MAX_PARTICLES = 2 ** 31 - 1  # indices are uint32 and kernels index with int
-MAX_GRID_CELLS = 2 ** 24  # calcGridHash multiplies with __umul24
+MAX_GRID_CELLS = 2 ** 24  # calcGridHash multiplies with __umul24: the cells one process hashes
+# a domain decomposed over processes may hold more (each hashes a window of it); its cell
+# count is SimParams.numCells, a uint32, in a checkpoint's parameters
+MAX_DOMAIN_CELLS = 2 ** 31
 
 
 def grid_bytes_per_particle(real=np.float32) -> int:
@@ -52,8 +55,10 @@ def resolve_sort(sort: str, num_particles: int) -> str:
     return "cupy" if num_particles >= CUPY_SORT_FROM else "radix"
 
 
-def check_grid_size(grid_size) -> tuple[int, int, int]:
-    """Grid sides: one int or three, each a power of two (the hash wraps with a mask)."""
+def check_grid_size(grid_size, limit: int = MAX_GRID_CELLS) -> tuple[int, int, int]:
+    """Grid sides: one int or three, each a power of two (the hash wraps with a mask), at
+    most ``limit`` cells: MAX_GRID_CELLS for the grid a process hashes into, or
+    MAX_DOMAIN_CELLS for a domain a decomposed run cuts into windows."""
     sides = (grid_size,) * 3 if isinstance(grid_size, numbers.Integral) else tuple(grid_size)
     if len(sides) != 3:
         raise ValueError(f"grid_size must be one side or three, got {grid_size!r}")
@@ -65,9 +70,11 @@ def check_grid_size(grid_size) -> tuple[int, int, int]:
                              f"& (side - 1)), got {side}")
         out.append(side)
     cells = out[0] * out[1] * out[2]
-    if cells > MAX_GRID_CELLS:
-        raise ValueError(f"grid_size {tuple(out)} has {cells} cells; at most {MAX_GRID_CELLS} "
-                         f"(2^24, the limit of the hash's 24-bit multiplies) are allowed")
+    if cells > limit:
+        why = "(2^24, the limit of the hash's 24-bit multiplies) are allowed on one process; " \
+              "a run decomposed over MPI processes (mpiexec -n N) hashes a window of it on " \
+              "each" if limit == MAX_GRID_CELLS else "(2^31) are allowed in a domain"
+        raise ValueError(f"grid_size {tuple(out)} has {cells} cells; at most {limit} {why}")
     return tuple(out)
 
 

@@ -205,7 +205,13 @@ class Model(OnBackend):
         """(worldOrigin, cellSize, gridSize) of the grid: what every process shares."""
         p = self.params
         return (p.worldOrigin.as_array().astype(np.float64),
-                p.cellSize.as_array().astype(np.float64), tuple(self.grid.sides))
+                p.cellSize.as_array().astype(np.float64), tuple(self.domain_sides))
+
+    @property
+    def domain_sides(self) -> tuple[int, int, int]:
+        """The grid sides of the whole domain (a decomposed run's process hashes into a
+        window of them)."""
+        return tuple(self.grid.sides)
 
     def fields_of(self, arrays: dict) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """``fields()`` of host particle arrays (``particle_arrays()`` on the host)."""

@@ -20,7 +20,15 @@ import numpy as np
 from .. import rng
 from ..backends import make_backend
 from ..checks import require_float, require_int, require_vector
-from ..grid import MAX_PARTICLES, NeighbourGrid, check_grid_size, grown_capacity
+from ..decomposition import provisional_window
+from ..grid import (
+    MAX_DOMAIN_CELLS,
+    MAX_GRID_CELLS,
+    MAX_PARTICLES,
+    NeighbourGrid,
+    check_grid_size,
+    grown_capacity,
+)
 from ..params import Float3, SimParams, Uint3, params_bytes, params_from_bytes
 from .base import Model, require_state
 
@@ -84,9 +92,13 @@ class ParticleSystem(Model):
     def __init__(self, num_particles: int = 16384, grid_size=64, backend: str = "auto",
                  particle_radius: float = 1.0 / 64.0, cuda_graph: bool = True,
                  defines: dict[str, object] | None = None, fuse_integrate_hash: bool = True,
-                 sort: str = "auto"):
+                 sort: str = "auto", grid_window: bool = False):
         n = require_int("num_particles", num_particles, 1, MAX_PARTICLES)
-        sides = check_grid_size(grid_size)
+        # grid_window: a process of a decomposed run, which hashes into a window of the
+        # domain (set_grid_sides) that may hold more cells than one grid can
+        self._domain_sides = check_grid_size(
+            grid_size, MAX_DOMAIN_CELLS if grid_window else MAX_GRID_CELLS)
+        sides = provisional_window(self._domain_sides, self.periodic_axes)
         radius = require_float("particle_radius", particle_radius, 0.0, 1.0, low_open=True)
         self.fuse_integrate_hash = bool(fuse_integrate_hash)
         self._backend, self.backend_note = make_backend(backend, defines)
@@ -117,6 +129,10 @@ class ParticleSystem(Model):
     @property
     def grid_size(self) -> tuple[int, int, int]:
         return self.grid.sides
+
+    @property
+    def domain_sides(self) -> tuple[int, int, int]:
+        return self._domain_sides
 
     @property
     def num_cells(self) -> int:

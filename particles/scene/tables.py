@@ -7,7 +7,7 @@ import math
 import numbers
 
 from ..backends import host_memory
-from ..grid import BYTES_PER_PARTICLE, MAX_GRID_CELLS, MAX_PARTICLES
+from ..grid import BYTES_PER_PARTICLE, MAX_DOMAIN_CELLS, MAX_GRID_CELLS, MAX_PARTICLES
 
 
 class SceneError(ValueError):
@@ -190,9 +190,11 @@ def check_memory(num_particles: int, where: str,
 
 
 def check_grid(value, where: str) -> tuple[int, int, int]:
-    """A DEM grid: one side or [x, y, z], each a power of two, at most MAX_GRID_CELLS."""
+    """A DEM grid: one side or [x, y, z], each a power of two, at most MAX_DOMAIN_CELLS (one
+    process hashes at most MAX_GRID_CELLS; a decomposed run a window of it per process:
+    the model and the slabs check those)."""
     allowed = "a power of two per side (1, 2, 4, ..., 1024), one side or [x, y, z], " \
-              f"at most {MAX_GRID_CELLS} cells"
+              f"at most {MAX_DOMAIN_CELLS} cells ({MAX_GRID_CELLS} on one process)"
     sides = [value] * 3 if not isinstance(value, (list, tuple)) else list(value)
     if len(sides) != 3 or any(isinstance(s, bool) or not isinstance(s, numbers.Integral)
                               for s in sides):
@@ -202,7 +204,7 @@ def check_grid(value, where: str) -> tuple[int, int, int]:
         if s < 1 or s & (s - 1):
             raise SceneError(f"{where} = {_show(value)}: {s} is not a power of two (the hash "
                              f"wraps with & (side - 1)); allowed: {allowed}")
-    if sides[0] * sides[1] * sides[2] > MAX_GRID_CELLS:
+    if sides[0] * sides[1] * sides[2] > MAX_DOMAIN_CELLS:
         raise SceneError(f"{where} = {_show(value)}: {sides[0] * sides[1] * sides[2]} cells; "
                          f"allowed: {allowed}")
     return tuple(int(s) for s in sides)

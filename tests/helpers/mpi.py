@@ -61,9 +61,11 @@ def environment(extra: dict | None = None) -> dict:
 
 
 def run_particles(ranks: int, args: list[str], cwd: Path, extra_env: dict | None = None,
-                  timeout: float = 600) -> subprocess.CompletedProcess:
-    """``mpiexec -n ranks python -m particles ARGS`` (ranks 0: without mpiexec)."""
-    cmd = [sys.executable, "-m", "particles", *args]
+                  timeout: float = 600, python_args: list[str] | None = None
+                  ) -> subprocess.CompletedProcess:
+    """``mpiexec -n ranks python -m particles ARGS`` (ranks 0: without mpiexec);
+    ``python_args`` in place of ``-m particles`` (a script that runs the command)."""
+    cmd = [sys.executable, *(python_args or ["-m", "particles"]), *args]
     if ranks:
         cmd = [mpiexec_or_skip(), "-n", str(ranks), *cmd]
     return subprocess.run(cmd, cwd=cwd, env=environment(extra_env), capture_output=True,

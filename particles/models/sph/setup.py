@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from ...grid import MAX_GRID_CELLS
+from ...grid import MAX_DOMAIN_CELLS, MAX_GRID_CELLS
 from ...params import Float3, SimParams, Uint3
 from .cases import build_case
 from .particles import Particles
@@ -202,13 +202,14 @@ def periodic_cell(periods, support: float, what: str = "") -> tuple[float, dict]
     return cell, sides
 
 
-def grid_for(scene: SPHScene, pos: np.ndarray, bounds=None):
+def grid_for(scene: SPHScene, pos: np.ndarray, bounds=None, limit: int = MAX_DOMAIN_CELLS):
     """(worldOrigin, cellSize, gridSize): cells of the kernel support, power-of-two sides
     covering the particles with room to move (a cell of margin, and the tank's height).
     A periodic slab [0, P) in z: PERIODIC_CELLS_Z cells of P / 4 span it, so that the
     hash's wrap in z is the periodic image. A case's periodic axes [0, P): cells of one
     size (periodic_cell) spanning each period. ``bounds`` (lo, hi): the particles'
-    corners, where ``pos`` is not the whole set."""
+    corners, where ``pos`` is not the whole set. ``limit``: the cells allowed (the
+    domain's by default, as the scene loader checks; one process's grid: MAX_GRID_CELLS)."""
     cell = scene.support
     periodic_sides = {}
     if scene.periodic_z:
@@ -239,9 +240,12 @@ def grid_for(scene: SPHScene, pos: np.ndarray, bounds=None):
         need = int(math.ceil((hi[k] + cell - origin[k]) / cell)) + 1
         sides.append(max(4, _pow2(need)))
     cells = sides[0] * sides[1] * sides[2]
-    if cells > MAX_GRID_CELLS:
+    if cells > limit:
+        why = " on one process (2^24, the hash's 24-bit multiplies): lower the resolution, " \
+              "or decompose it over MPI processes (mpiexec -n N), each hashing a window of " \
+              "it" if limit == MAX_GRID_CELLS else " in a domain: lower the resolution"
         raise ValueError(f"scene {scene.name!r} needs a grid of {sides} = {cells} cells; at most "
-                         f"{MAX_GRID_CELLS} are allowed: lower the resolution")
+                         f"{limit} are allowed{why}")
     return origin, cell, tuple(sides)
 
 

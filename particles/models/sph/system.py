@@ -21,7 +21,8 @@ from ...backends.sph_clock import (
     StepRecord,
     split,
 )
-from ...grid import NeighbourGrid, grown_capacity
+from ...decomposition import provisional_window
+from ...grid import MAX_DOMAIN_CELLS, MAX_GRID_CELLS, NeighbourGrid, grown_capacity
 from ...params import SimParams, Uint3, params_bytes, params_from_bytes
 from ..base import Model, ModelDivergence, ModelStateError, require_state
 from .flags import check_flags, model_flags
@@ -91,7 +92,8 @@ class SPHSystem(Model):
     field_units = {"speed": "m/s", "density": "kg/m^3", "pressure": "Pa"}
 
     def __init__(self, scene: SPHScene, backend: str = "auto", check_every: int = CHECK_EVERY,
-                 defines: dict | None = None, cuda_graph: bool = True, part=None):
+                 defines: dict | None = None, cuda_graph: bool = True, part=None,
+                 grid_window: bool = False):
         check_scene(scene)
         if defines is None:  # terms compiled only when a scene asks for them, the sums' type
             defines = {k: v for k, v in model_flags(scene).items() if k in OPT_IN_FLAGS and v} \
@@ -106,10 +108,15 @@ class SPHSystem(Model):
         parts = self.particles
         self.n = n = parts.n
         self._store = None  # set_particle_arrays' buffers (a decomposed run's capacity)
-        self.origin, self.cell, self.sides = grid_for(scene, parts.pos, parts.info["bounds"])
+        # grid_window: a process of a decomposed run, which hashes into a window of the
+        # domain (set_grid_sides) that may hold more cells than one grid can
+        self.origin, self.cell, self.sides = grid_for(
+            scene, parts.pos, parts.info["bounds"],
+            limit=MAX_DOMAIN_CELLS if grid_window else MAX_GRID_CELLS)
+        hashed = provisional_window(self.sides, self.periodic_axes)
         self._backend, self.backend_note = make_backend(backend, defines)
         real = self.real
-        self.grid = NeighbourGrid(self._backend, n, self.sides, real,
+        self.grid = NeighbourGrid(self._backend, n, hashed, real,
                                   model_bytes=sph_model_bytes(np.dtype(real).itemsize),
                                   what=f"scene {scene.name!r}: ", hint=": lower the resolution",
                                   graph=cuda_graph and not scene.static)
@@ -118,7 +125,7 @@ class SPHSystem(Model):
         self.num_cells = self.grid.num_cells
         self.sort = self.grid.sort if self._backend.name == "cuda" else "numpy"
         b, xp = self._backend, self._backend.xp
-        self.params = sim_params(scene, n, self.origin, self.cell, self.sides)
+        self.params = sim_params(scene, n, self.origin, self.cell, hashed)
         b.set_parameters(self.params)
         up = lambda a: xp.asarray(np.ascontiguousarray(a))  # noqa: E731
         self.pos, self.vel = up(parts.pos), up(parts.vel)
@@ -534,6 +541,10 @@ class SPHSystem(Model):
     def periodic_axes(self) -> tuple[bool, bool, bool]:
         return tuple(period > 0 for period in self.scene.periods)
 
+    @property
+    def domain_sides(self) -> tuple[int, int, int]:
+        return tuple(self.sides)
+
     def diagnostic_masses(self, data):
         return np.asarray(data["mass"], dtype=np.float64), data["type"] == FLUID
 
@@ -648,7 +659,7 @@ class SPHSystem(Model):
             scene = scene.replace(fixed_dt=limit)
         check_scene(scene)
         self.scene = scene
-        self.params = sim_params(scene, self.n, self.origin, self.cell, self.sides)
+        self.params = sim_params(scene, self.n, self.origin, self.cell, self.grid.sides)
         self._backend.set_parameters(self.params)
         return note
 
