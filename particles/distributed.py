@@ -60,28 +60,48 @@ def open_simulation(scene, backend: str = "auto", cuda_graph: bool = True):
     return DistributedSimulation(scene, backend, Transport(comm))
 
 
-def select_device(transport: Transport, backend: str) -> None:
-    """Give each process of a host its own GPU (process i of a host: GPU i mod count);
-    every process learns if one has none, so that all stop with the same line."""
+def device_for(local_rank: int, local_size: int, gpus: int) -> tuple[int, bool]:
+    """(the GPU process ``local_rank`` of the ``local_size`` on its host takes, whether
+    processes share GPUs there): GPU local_rank mod gpus, so that each has its own where
+    the host has as many GPUs as processes."""
+    if gpus < 1:
+        raise ValueError("no GPU to select")
+    return local_rank % gpus, local_size > gpus
+
+
+def select_device(transport: Transport, backend: str) -> str:
+    """Give each process of a host its own GPU (process i of a host, by MPI's split of the
+    processes sharing memory: GPU i mod count); every process learns if one has none, so
+    that all stop with the same line. Returns a note for the run's header where the
+    processes of a host share its GPUs (empty otherwise)."""
     if backend not in ("cuda", "auto"):
-        return
+        return ""
     try:  # the device chosen before anything makes a context (on GPU 0 by default)
         import cupy
         count = cupy.cuda.runtime.getDeviceCount()
     except Exception:  # noqa: BLE001 - no cupy, no driver, no device: cuda_status says which
         count = 0
+    shared = False
     if count:
-        local = transport.comm.Split_type(transport.MPI.COMM_TYPE_SHARED).Get_rank()
-        cupy.cuda.Device(local % count).use()
+        local = transport.comm.Split_type(transport.MPI.COMM_TYPE_SHARED)
+        device, shared = device_for(local.Get_rank(), local.Get_size(), count)
+        cupy.cuda.Device(device).use()
     from .backends import cuda_status
     usable, reason = cuda_status()
-    missing = [(r, host, why) for r, (ok, host, why) in
-               enumerate(transport.allgather((usable, socket.gethostname(), reason))) if not ok]
+    reports = transport.allgather((usable, socket.gethostname(), reason, shared, count))
+    missing = [(r, host, why) for r, (ok, host, why, _, _) in enumerate(reports) if not ok]
     if backend == "cuda" and missing:
         r, host, why = missing[0]
         raise RuntimeError(f"process {r} on {host} has no usable GPU for --backend cuda ({why})"
                            f"; allowed: a GPU on every host for its processes to share, or "
                            f"--backend numpy")
+    crowded = sorted({(host, gpus) for _, host, _, shared, gpus in reports if shared})
+    if not crowded or missing:
+        return ""
+    hosts = ", ".join(f"{host} ({gpus} GPU{'s' if gpus > 1 else ''} for "
+                      f"{sum(1 for rep in reports if rep[1] == host)} processes)"
+                      for host, gpus in crowded)
+    return f"processes share GPUs on {hosts}"
 
 
 class DistributedSimulation(Simulation):
@@ -91,7 +111,7 @@ class DistributedSimulation(Simulation):
                  balance_threshold: float = BALANCE_THRESHOLD,
                  balance_every: int = BALANCE_EVERY):
         self.transport = t = transport
-        select_device(t, backend)
+        sharing = select_device(t, backend)
         self.scene = scene
         self._n = n = int(scene.num_particles)
         # this process builds its share of the ids alone (all of them where some share
@@ -127,7 +147,8 @@ class DistributedSimulation(Simulation):
             model.check_every = 0
         self._most_moved = None  # on the device: the most cells crossed since the last read
         self.backend_note = (f"{model.backend_note}; {t.size} MPI processes, slabs along "
-                             f"{'xyz'[self.slabs.axis]}, halo {self.depth} cells")
+                             f"{'xyz'[self.slabs.axis]}, halo {self.depth} cells"
+                             + (f"; {sharing}" if sharing else ""))
         self._started = False
         self._distribute(dict(model.particle_arrays()), self._share)
         self.halo_particles = 0  # of this process, at the last step
