@@ -80,7 +80,7 @@ def _bench_decomposed(args, comm) -> int:
     text = text.replace(radius, f"particle_radius = {args.radius!r} ")
     scene = parse_scene(text, "built-in default.toml").with_overrides(
         num_particles=args.n, grid_size=args.grid)
-    sim = DistributedSimulation(scene, args.backend, Transport(comm))
+    sim = DistributedSimulation(scene, args.backend, Transport(comm), link=args.transport)
     root = sim.is_root
     if root:
         print(sim.backend_note, file=sys.stderr)
@@ -102,6 +102,15 @@ def cmd_scenes(args) -> int:
     return 0
 
 
+def _add_transport(parser) -> None:
+    from .transport import LINKS
+    parser.add_argument("--transport", choices=LINKS, default="auto",
+                        help="under mpiexec, how particles travel between the processes' "
+                             "GPUs: NCCL where each has a GPU of its own on one host (auto), "
+                             "else MPI (device buffers with a CUDA-aware MPI, else pinned "
+                             "host buffers)")
+
+
 def cmd_run(args) -> int:
     from .runner import run_scene
     from .scene import load_scene
@@ -110,7 +119,7 @@ def cmd_run(args) -> int:
                        every=args.every, backend=args.backend, restart=args.restart,
                        verbose=args.verbose, checkpoint_every=args.checkpoint_every,
                        cuda_graph=args.graph, every_time=args.every_time,
-                       frame_encoding=args.frame_encoding)
+                       frame_encoding=args.frame_encoding, link=args.transport)
     return result.status
 
 
@@ -356,6 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="particle radius (1/64); the cell size stays one diameter")
     bench.add_argument("-i", type=_positive_int, default=300, help="timed iterations (300)")
     bench.add_argument("--backend", choices=BACKENDS, default="auto")
+    _add_transport(bench)
     bench.add_argument("--graph", action=argparse.BooleanOptionalAction, default=True,
                        help="replay each step as a captured CUDA graph (GPU only; on)")
     bench.add_argument("--fuse", action=argparse.BooleanOptionalAction, default=True,
@@ -399,6 +409,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a checkpoint every C steps (default: the scene's; always one at "
                           "the end and on Ctrl-C)")
     run.add_argument("--backend", choices=BACKENDS, default="auto")
+    _add_transport(run)
     run.add_argument("--restart", metavar="FILE.npz",
                      help="continue from a checkpoint of this scene; --steps and --time stay "
                           "the run's end and must lie beyond the checkpoint's step or time")

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import socket
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -32,9 +33,12 @@ from .models.sph.system import SPHDivergence
 from .params import params_bytes
 from .simulation import CheckpointError, Simulation, read_checkpoint, write_checkpoint
 from .transport import (
+    LINKS,
     Transport,
     blocks_of,
+    choose_link,
     chunk_offsets,
+    nccl_status,
     pack,
     pack_blocks,
     row_layout,
@@ -51,13 +55,17 @@ BALANCE_EVERY = 20
 CHECK_EVERY = 20
 
 
-def open_simulation(scene, backend: str = "auto", cuda_graph: bool = True):
+def open_simulation(scene, backend: str = "auto", cuda_graph: bool = True,
+                    link: str = "auto"):
     """The scene's Simulation: a DistributedSimulation when started by an MPI launcher
-    with more than one process, else the one-process Simulation."""
+    with more than one process (``link``: transport.LINKS), else the one-process
+    Simulation."""
+    if link not in LINKS:
+        raise ValueError(f"--transport {link!r}: allowed: {', '.join(LINKS)}")
     comm = world()
     if comm is None:
         return Simulation(scene, backend, cuda_graph=cuda_graph)
-    return DistributedSimulation(scene, backend, Transport(comm))
+    return DistributedSimulation(scene, backend, Transport(comm), link=link)
 
 
 def device_for(local_rank: int, local_size: int, gpus: int) -> tuple[int, bool]:
@@ -69,13 +77,21 @@ def device_for(local_rank: int, local_size: int, gpus: int) -> tuple[int, bool]:
     return local_rank % gpus, local_size > gpus
 
 
-def select_device(transport: Transport, backend: str) -> str:
+class Placement(NamedTuple):
+    """Where the processes run: a note for the run's header where the processes of a host
+    share its GPUs (empty otherwise), whether any do, and each process's host."""
+    note: str
+    shared: bool
+    hosts: tuple
+
+
+def select_device(transport: Transport, backend: str) -> Placement:
     """Give each process of a host its own GPU (process i of a host, by MPI's split of the
     processes sharing memory: GPU i mod count); every process learns if one has none, so
-    that all stop with the same line. Returns a note for the run's header where the
-    processes of a host share its GPUs (empty otherwise)."""
+    that all stop with the same line."""
     if backend not in ("cuda", "auto"):
-        return ""
+        hosts = tuple(transport.allgather(socket.gethostname()))
+        return Placement("", False, hosts)
     try:  # the device chosen before anything makes a context (on GPU 0 by default)
         import cupy
         count = cupy.cuda.runtime.getDeviceCount()
@@ -95,13 +111,14 @@ def select_device(transport: Transport, backend: str) -> str:
         raise RuntimeError(f"process {r} on {host} has no usable GPU for --backend cuda ({why})"
                            f"; allowed: a GPU on every host for its processes to share, or "
                            f"--backend numpy")
+    hosts = tuple(rep[1] for rep in reports)
     crowded = sorted({(host, gpus) for _, host, _, shared, gpus in reports if shared})
     if not crowded or missing:
-        return ""
-    hosts = ", ".join(f"{host} ({gpus} GPU{'s' if gpus > 1 else ''} for "
+        return Placement("", bool(crowded), hosts)
+    where = ", ".join(f"{host} ({gpus} GPU{'s' if gpus > 1 else ''} for "
                       f"{sum(1 for rep in reports if rep[1] == host)} processes)"
                       for host, gpus in crowded)
-    return f"processes share GPUs on {hosts}"
+    return Placement(f"processes share GPUs on {where}", True, hosts)
 
 
 class DistributedSimulation(Simulation):
@@ -109,9 +126,9 @@ class DistributedSimulation(Simulation):
 
     def __init__(self, scene, backend: str, transport: Transport,
                  balance_threshold: float = BALANCE_THRESHOLD,
-                 balance_every: int = BALANCE_EVERY):
+                 balance_every: int = BALANCE_EVERY, link: str = "auto"):
         self.transport = t = transport
-        sharing = select_device(t, backend)
+        placement = select_device(t, backend)
         self.scene = scene
         self._n = n = int(scene.num_particles)
         # this process builds its share of the ids alone (all of them where some share
@@ -128,6 +145,11 @@ class DistributedSimulation(Simulation):
         if len(set(names)) > 1:
             raise RuntimeError(f"the processes run on different backends ({names}); allowed: "
                                f"one backend for all (name it with --backend)")
+        usable = t.allgather(nccl_status() if model.backend_name == "cuda" else (False, ""))
+        failing = [u for u in usable if not u[0]]
+        if choose_link(link, model.backend_name, placement.shared, placement.hosts,
+                       failing[0] if failing else (True, "")) == "nccl":
+            t.agree(t.use_nccl)
         if getattr(getattr(model, "scene", None), "static", False):
             raise ValueError(f"scene {scene.name!r} is static (one evaluation of the initial "
                              f"state); it runs on one process")
@@ -147,8 +169,9 @@ class DistributedSimulation(Simulation):
             model.check_every = 0
         self._most_moved = None  # on the device: the most cells crossed since the last read
         self.backend_note = (f"{model.backend_note}; {t.size} MPI processes, slabs along "
-                             f"{'xyz'[self.slabs.axis]}, halo {self.depth} cells"
-                             + (f"; {sharing}" if sharing else ""))
+                             f"{'xyz'[self.slabs.axis]}, halo {self.depth} cells, "
+                             f"{self._link_note()}"
+                             + (f"; {placement.note}" if placement.note else ""))
         self._started = False
         self._distribute(dict(model.particle_arrays()), self._share)
         self.halo_particles = 0  # of this process, at the last step
@@ -159,6 +182,15 @@ class DistributedSimulation(Simulation):
         self.exchange_seconds = 0.0  # in the exchange while timing (timed_advance)
 
     # -- description -----------------------------------------------------------------
+    def _link_note(self) -> str:
+        t = self.transport
+        if t.link_name == "nccl":
+            return "exchange through NCCL"
+        if self.model.backend_name != "cuda":
+            return "exchange through MPI"
+        return "exchange through MPI, " + ("device buffers (CUDA-aware)" if t.cuda_aware else
+                                           "pinned host buffers")
+
     @property
     def is_root(self) -> bool:
         return self.transport.is_root

@@ -151,8 +151,93 @@ def blocks_of(flat, count: int, layout) -> dict:
     return out
 
 
+# how the particles' bytes and the device's maxima travel: "auto" takes NCCL where every
+# process has a GPU of its own on one host, else MPI
+LINKS = ("auto", "mpi", "nccl")
+
+
+def nccl_status() -> tuple[bool, str]:
+    """(usable, why not): whether cupy's NCCL binding is there."""
+    try:
+        from cupy.cuda import nccl
+    except Exception as exc:  # noqa: BLE001 - no cupy, or a cupy built without NCCL
+        return False, f"cupy.cuda.nccl cannot be imported ({exc})"
+    if not getattr(nccl, "available", False):
+        return False, "cupy was built without NCCL"
+    return True, ""
+
+
+def choose_link(asked: str, backend_name: str, shared_gpu: bool, hosts, nccl: tuple) -> str:
+    """The link a run takes (LINKS): "nccl" where asked or, for "auto", where the arrays
+    are on GPUs, no two processes share one (NCCL refuses that), all are on one host and
+    NCCL is usable on every process (``nccl``: (usable, why not) of the first that is
+    not); else "mpi". ValueError where "nccl" is asked and cannot be."""
+    if asked not in LINKS:
+        raise ValueError(f"--transport {asked!r}: allowed: {', '.join(LINKS)}")
+    if asked == "mpi":
+        return "mpi"
+    problem = None
+    if backend_name != "cuda":
+        problem = f"the {backend_name} backend's arrays are on the host"
+    elif shared_gpu:
+        problem = "processes share a GPU, and NCCL takes one process per GPU"
+    elif not nccl[0]:
+        problem = nccl[1]
+    if asked == "nccl":
+        if problem:
+            raise ValueError(f"--transport nccl: {problem}; allowed: --transport auto or mpi")
+        return "nccl"
+    return "mpi" if problem or len(set(hosts)) > 1 else "nccl"
+
+
+class NcclLink:
+    """Device buffers between the processes through NCCL (cupy.cuda.nccl), MPI only to
+    broadcast the communicator's unique id: the exchange's bytes as grouped send and
+    receive pairs, the maxima as an all-reduce, both on the current stream (no wait for
+    the device in between)."""
+
+    def __init__(self, comm, rank: int, size: int):
+        from cupy.cuda import nccl
+        self.nccl = nccl
+        uid = comm.bcast(nccl.get_unique_id() if rank == 0 else None, root=0)
+        self.comm = nccl.NcclCommunicator(size, uid, rank)
+        self.rank, self.size = rank, size
+
+    def alltoallv(self, send, scounts, sdispl, recv, rcounts, rdispl) -> None:
+        import cupy
+        stream = cupy.cuda.get_current_stream().ptr
+        nccl, me = self.nccl, self.rank
+        if scounts[me]:  # its own bytes: a copy on the device
+            recv[rdispl[me]:rdispl[me] + rcounts[me]] = send[sdispl[me]:sdispl[me] + scounts[me]]
+        nccl.groupStart()
+        try:
+            for r in range(self.size):
+                if r == me:
+                    continue
+                if scounts[r]:
+                    self.comm.send(send.data.ptr + int(sdispl[r]), int(scounts[r]),
+                                   nccl.NCCL_UINT8, r, stream)
+                if rcounts[r]:
+                    self.comm.recv(recv.data.ptr + int(rdispl[r]), int(rcounts[r]),
+                                   nccl.NCCL_UINT8, r, stream)
+        finally:
+            nccl.groupEnd()
+
+    def allreduce_max(self, array) -> None:
+        import cupy
+        kinds = {np.dtype(np.uint32): self.nccl.NCCL_UINT32,
+                 np.dtype(np.uint64): self.nccl.NCCL_UINT64}
+        if np.dtype(array.dtype) not in kinds or not array.flags.c_contiguous:
+            raise TypeError(f"NCCL's maximum takes contiguous uint32 or uint64, got "
+                            f"{array.dtype}")
+        self.comm.allReduce(array.data.ptr, array.data.ptr, int(array.size),
+                            kinds[np.dtype(array.dtype)], self.nccl.NCCL_MAX,
+                            cupy.cuda.get_current_stream().ptr)
+
+
 class Transport:
-    """The collective operations a decomposed run needs, over ``comm`` (mpi4py)."""
+    """The collective operations a decomposed run needs, over ``comm`` (mpi4py); device
+    buffers through ``link`` where one is set (use_nccl), else MPI."""
 
     def __init__(self, comm):
         from mpi4py import MPI
@@ -163,6 +248,13 @@ class Transport:
         self.cuda_aware = cuda_aware()
         self._pinned: dict[str, np.ndarray] = {}
         self.bytes_sent = 0  # this process's rows sent to others, for the measurements
+        self.link = None  # NcclLink for device buffers, else MPI
+        self.link_name = "mpi"
+
+    def use_nccl(self) -> None:
+        """Device buffers through NCCL from now on (collective: every process calls it)."""
+        self.link = NcclLink(self.comm, self.rank, self.size)
+        self.link_name = "nccl"
 
     @property
     def is_root(self) -> bool:
@@ -192,6 +284,9 @@ class Transport:
         if xp is np:
             self._alltoallv(send, scounts, sdispl, recv, rcounts, rdispl)
             return
+        if self.link is not None:
+            self.link.alltoallv(send, scounts, sdispl, recv, rcounts, rdispl)
+            return
         if not self.cuda_aware:
             sent = int((sdispl + scounts).max(initial=0))
             got = int((rdispl + rcounts).max(initial=0))
@@ -214,6 +309,9 @@ class Transport:
     def allreduce_max_inplace(self, array) -> None:
         """Element-wise maximum over the processes, written back into ``array`` (of
         unsigned ordered bits: the maximum is the same in any order)."""
+        if self.link is not None and not isinstance(array, np.ndarray):
+            self.link.allreduce_max(array)
+            return
         host = array.get() if hasattr(array, "get") else array
         out = np.empty_like(host)
         self.comm.Allreduce(np.ascontiguousarray(host), out, op=self.MPI.MAX)

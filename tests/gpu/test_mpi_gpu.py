@@ -36,6 +36,9 @@ def test_two_processes_on_one_gpu_have_the_one_process_bits(tmp_path, kind):
                                      str(STEPS), "--backend", "cuda", "--out", str(out)],
                              tmp_path, extra_env=env)
         assert done.returncode == 0, done.stderr
+        if ranks:  # one GPU for both: MPI (NCCL refuses two processes on one GPU), said once
+            assert "exchange through MPI" in done.stderr, done.stderr
+            assert done.stderr.count("processes share GPUs on") == 1, done.stderr
         outs[ranks] = out
     name = f"checkpoint_{STEPS:08d}.npz"
     assert_same_bits(checkpoint_arrays(outs[0] / name), checkpoint_arrays(outs[2] / name),
