@@ -137,12 +137,9 @@ def table(kind: str, ns: float, counts_for, depth: int, row: int, copy_bw: float
     return out
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--out", default=str(ROOT / "docs" / "SCALING.md"))
-    parser.add_argument("--staged", action="store_true",
-                        help="the rows through pinned host buffers (MPI not CUDA-aware)")
-    args = parser.parse_args(argv)
+def predictions(staged: bool = False) -> dict:
+    """The model's four tables, {(model, mode): rows} (rows as ``table`` gives them), and
+    what they rest on under the key "inputs"."""
     perf = json.loads((ROOT / "docs" / "PERFORMANCE.json").read_text())
     cases = {c["name"]: c for c in perf["cases"]}
     copy_bw = float(perf["bandwidth"]["bandwidth"])
@@ -159,14 +156,39 @@ def main(argv=None) -> int:
     dem_grid = int(dem["grid"])
     dem_depth = halo_depth((True,))
     dem_strong = table("dem", dem_ns, lambda r: dem_layers(dem["n"], dem_grid), dem_depth,
-                       rows_bytes("dem"), copy_bw, args.staged)
+                       rows_bytes("dem"), copy_bw, staged)
     dem_weak = table("dem", dem_ns, lambda r: np.tile(dem_layers(dem["n"], dem_grid), r),
-                     dem_depth, rows_bytes("dem"), copy_bw, args.staged)
+                     dem_depth, rows_bytes("dem"), copy_bw, staged)
     sph_strong = table("sph", sph_ns, lambda r: sph_counts, sph_depth, rows_bytes("sph"),
-                       copy_bw, args.staged)
+                       copy_bw, staged)
     # SPH weak scaling: the dam break sqrt(R) times finer on R GPUs
     sph_weak = table("sph", sph_ns, lambda r: refined(sph_counts, math.sqrt(r)), sph_depth,
-                     rows_bytes("sph"), copy_bw, args.staged)
+                     rows_bytes("sph"), copy_bw, staged)
+
+    return {("dem", "strong"): dem_strong, ("dem", "weak"): dem_weak,
+            ("sph", "strong"): sph_strong, ("sph", "weak"): sph_weak,
+            "inputs": {"perf": perf, "copy_bw": copy_bw, "dem": dem, "dem_ms": dem_ms,
+                       "dem_ns": dem_ns, "sph": sph, "sph_ms": sph_ms, "sph_ns": sph_ns,
+                       "sph_counts": sph_counts, "sph_depth": sph_depth, "sph_axis": sph_axis,
+                       "sph_n": sph_n, "dem_grid": dem_grid, "dem_depth": dem_depth}}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", default=str(ROOT / "docs" / "SCALING.md"))
+    parser.add_argument("--staged", action="store_true",
+                        help="the rows through pinned host buffers (MPI not CUDA-aware)")
+    args = parser.parse_args(argv)
+    tables = predictions(args.staged)
+    dem_strong, dem_weak = tables[("dem", "strong")], tables[("dem", "weak")]
+    sph_strong, sph_weak = tables[("sph", "strong")], tables[("sph", "weak")]
+    inputs = tables["inputs"]
+    perf, copy_bw, dem, dem_ms, dem_ns = (inputs[k] for k in ("perf", "copy_bw", "dem",
+                                                               "dem_ms", "dem_ns"))
+    sph, sph_ms, sph_ns, sph_counts = (inputs[k] for k in ("sph", "sph_ms", "sph_ns",
+                                                           "sph_counts"))
+    sph_depth, sph_axis, sph_n, dem_grid, dem_depth = (
+        inputs[k] for k in ("sph_depth", "sph_axis", "sph_n", "dem_grid", "dem_depth"))
 
     # a billion-particle dam break: the same 2D case at resolution r (N ~ r^2), its cell
     # layers r / r0 times as full and r / r0 times as many
@@ -310,7 +332,12 @@ fullest process holds {big[0]['gib']:.0f} GiB.
   at these sizes, docs/PERFORMANCE.md's small-N table), imbalance as the flow moves
   between rebalances.
 """
-    Path(args.out).write_text(text)
+    out = Path(args.out)
+    old = out.read_text() if out.exists() else ""
+    start, end = "<!-- mpi_scaling.py: measured -->", "<!-- mpi_scaling.py: end -->"
+    if start in old and end in old:  # the measurements beside the model stay
+        text = text.rstrip("\n") + "\n\n" + old[old.index(start):old.index(end) + len(end)] + "\n"
+    out.write_text(text)
     print(text.split("## DEM")[0][-400:])
     for name, data in (("DEM strong", dem_strong), ("DEM weak", dem_weak),
                        ("SPH strong", sph_strong), ("SPH weak", sph_weak)):
