@@ -179,10 +179,12 @@ def scaling(comm, kind: str, mode: str, scale: dict, counts: list[int], args) ->
             res = scale["sph_res"] if mode == "strong" else \
                 int(round(scale["sph_res"] * math.sqrt(gpus)))
             scene = sph_scene(res)
-        record = measure(comm, scene, gpus, args.backend, args.steps, args.warmup,
-                         args.transport, bits=mode == "strong")
+        refused = _windows_refuse(scene, gpus) if gpus > 1 else None  # before any share
+        record = {"skipped": refused} if refused else \
+            measure(comm, scene, gpus, args.backend, args.steps, args.warmup, args.transport,
+                    bits=mode == "strong")
         if comm.Get_rank() == 0:
-            record.update(model=kind, mode=mode, gpus=gpus)
+            record = dict(record, model=kind, mode=mode, gpus=gpus)
             rows.append(record)
             _say(record)
     if comm.Get_rank() != 0:
@@ -225,7 +227,7 @@ def largest(comm, scale: dict, args) -> list[dict]:
                 tried.append({"n": cand[0] if kind == "dem" else 0, "resolution": cand,
                               "why": str(exc).splitlines()[0]})
                 continue
-            refused = _windows_refuse(scene, comm.Get_size()) if kind == "dem" else None
+            refused = _windows_refuse(scene, comm.Get_size())
             if refused is None:
                 record = _largest_run(comm, scene, kind, scale, args)
                 if "skipped" not in record:
@@ -242,14 +244,25 @@ def largest(comm, scale: dict, args) -> list[dict]:
 
 
 def _windows_refuse(scene, ranks: int) -> str | None:
-    """Why the slabs of a DEM scene's grid cannot be cut into windows the hash holds on
-    ``ranks`` processes (None where they can): no particle needed."""
+    """Why the slabs of the scene's grid cannot be cut into windows the hash holds on
+    ``ranks`` processes (None where they can), found before any share is built: the
+    grid from the scene (SPH: from its corners), the halo from the model's stages (SPH:
+    of the same scene, coarse)."""
     from particles.decomposition import Slabs, halo_depth
     try:
-        Slabs(np.zeros(3), np.ones(3), scene.grid_size, (False,) * 3, ranks,
-              halo_depth((True,) * int(scene.iterations)))
+        if scene.model == "dem":
+            origin, cell, sides = np.zeros(3), np.ones(3), scene.grid_size
+            periodic, stages = (False,) * 3, (True,) * int(scene.iterations)
+        else:
+            from particles.models.sph.setup import build_particles, grid_for
+            corner = build_particles(scene.sph, (0, 1))
+            origin, step, sides = grid_for(scene.sph, corner.pos, corner.info["bounds"])
+            cell = np.full(3, step)
+            periodic = tuple(p > 0 for p in scene.sph.periods)
+            stages = sph_scene(SCALES["tiny"]["sph_res"]).create_model("numpy").halo_stages()
+        Slabs(origin, cell, sides, periodic, ranks, halo_depth(stages))
     except ValueError as exc:
-        return str(exc)
+        return str(exc).splitlines()[0]
     return None
 
 
