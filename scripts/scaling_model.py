@@ -137,6 +137,42 @@ def table(kind: str, ns: float, counts_for, depth: int, row: int, copy_bw: float
     return out
 
 
+def windows_need(sides, periodic, depth: int) -> str:
+    """The fewest processes whose windows of a grid of ``sides`` the hash holds (2^24 cells
+    each, decomposition.widest_slab), as a table cell."""
+    from particles.decomposition import slab_axis, widest_slab
+    axis = slab_axis(sides, periodic)
+    try:
+        widest = widest_slab(sides, axis, bool(periodic[axis]), depth)
+    except ValueError:
+        return "none"
+    return str(max(1, -(-int(sides[axis]) // widest)))
+
+
+def dem_sides(n: int) -> tuple[int, int, int]:
+    """The grid of the box filled by the sample's block of ``n`` (a power of two)."""
+    side = math.ceil(round(n ** (1 / 3), 9))
+    return (1 << (side - 1).bit_length(),) * 3
+
+
+def sph_sides(resolution: float):
+    """(the dam break's grid at ``resolution``, or None beyond the domain's cells; the
+    scene): the grid from the corners of its particles, the wall layers' outside (no
+    particle built: at a billion they would not fit here)."""
+    from particles.models.sph.setup import grid_for
+    from particles.scene import cases
+    base = cases.dambreak(2000)  # the case's own resolution check stops there
+    scene = base.replace(dx=base.fluid_size[0] / int(round(resolution)))
+    reach = (scene.wall_layers - 0.5) * scene.dx  # the outer layer's centres
+    dims = [k for k in range(3) if scene.tank_size[k] > 0]
+    lo = [-reach if k in dims else 0.0 for k in range(3)]
+    hi = [scene.tank_size[k] + reach if k in dims else 0.0 for k in range(3)]
+    try:
+        return grid_for(scene, None, (lo, hi))[2], scene
+    except ValueError:
+        return None, scene
+
+
 def predictions(staged: bool = False) -> dict:
     """The model's four tables, {(model, mode): rows} (rows as ``table`` gives them), and
     what they rest on under the key "inputs"."""
@@ -202,6 +238,20 @@ def main(argv=None) -> int:
         big.append({"gpus": ranks, "owned": owned, "halo": halo, "ms": 1e3 * t,
                     "exchange_ms": 1e3 * x,
                     "gib": (owned + halo) * 217.5 / 2**30})
+
+    # what the hash's windows allow: the fewest processes for each weak-scaling scene
+    need_rows = []
+    for ranks in GPUS[1:]:
+        dem_n = int(dem["n"]) * ranks
+        grid = dem_sides(dem_n)
+        sides, _ = sph_sides(res0 * math.sqrt(ranks))
+        sph_cell = (f"{'x'.join(map(str, sides))}: {windows_need(sides, (False,) * 3, sph_depth)}"
+                    if sides else "beyond 2^31 cells: none")
+        need_rows.append(f"| {ranks} | {dem_n:,} on {'x'.join(map(str, grid))}: "
+                         f"{windows_need(grid, (False,) * 3, dem_depth)} | {sph_cell} |")
+    big_sides, _ = sph_sides(res0 * scale)
+    big_need = windows_need(big_sides, (False,) * 3, sph_depth) if big_sides else \
+        "none (beyond 2^31 cells)"
 
     def rows(data):
         lines = ["| GPUs | N | owned (fullest) | halo | halo MiB | ms/step | exchange ms | "
@@ -295,10 +345,11 @@ fullest process holds {big[0]['gib']:.0f} GiB.
 ## What the model says, and what limits it
 
 - The exchange's device work is mostly passes over the whole local set (selecting
-  what stays, the merge's scatter, keeping the owned after the step): only the rows that
-  cross a face are packed, sent and sorted. Stepping the model in place on persistent
-  arrays, with the halo appended, would remove most of those passes; the measured
-  exchange share (scripts/mpi_exchange.py) says whether it is worth it.
+  what stays, the merge's gather, keeping the owned after the step): only the particles
+  that cross a face are packed, sent and sorted. Stepping the model in place on
+  persistent arrays, with the halo appended, would remove most of those passes; the
+  measured exchange share (scripts/mpi_exchange.py, scripts/mpi_scaling.py) says whether
+  it is worth it.
 - Slabs are cheap to cut and keep neighbour order trivially, but the halo per process
   does not shrink as processes are added: from the point where the slab is as thin as
   a few halo depths, every process steps about as many halo particles as its own, and
@@ -313,21 +364,31 @@ fullest process holds {big[0]['gib']:.0f} GiB.
   sends them to their owners, and hashes into a window of the global grid: along the
   slab axis its slab, the halo and two cells each side, the hash wrapping at the
   window's power-of-two side (the same cells and within-cell order as one process). So
-  a process holds about its share plus its halo, and a grid of its slab's cells. The
-  billion-particle dam break needs {int(np.prod(sph['sides']) * scale * scale):,} cells
-  in all, beyond the 2^24 of the hash's 24-bit multiplies; a window is within it where
-  its slab and halo are narrow enough (a power of two of cells times the other sides;
-  the balance by counts leaves the slab over the empty end of the tank wide, so that
-  run wants slabs cut by cells there too). What else still stands in its way: the
-  scene loader's checks (host memory, the global grid's 2^24 cells) and the model's
-  first build (on the global grid, before the window is cut) are made for one process,
-  and a checkpoint is gathered to process 0 to be written (a restart maps the file and
-  each process reads its share's rows alone).
+  a process holds about its share plus its halo, and a grid of its slab's cells; before
+  its step's buffers are allocated it checks its share and halo against its GPU's free
+  memory, and a checkpoint is gathered to process 0 (a restart maps the file and each
+  process reads its share's rows alone).
+- The hash's 24-bit multiplies (calcGridHash's `__umul24`) hold 2^24 cells per window;
+  the slabs are cut no wider than a window allows, so a domain of more cells needs
+  enough processes. The fewest for each weak-scaling scene as scripts/mpi_scaling.py
+  runs it (the DEM box filled finer, its cubic grid a power of two: the sample's walls
+  stand at -1 and 1, so the box cannot be stretched as the DEM weak rows above assume;
+  the dam break sqrt(R) times finer), from `decomposition.widest_slab`:
+
+  | GPUs | DEM: N on its grid: processes | SPH: grid: processes |
+  | ---: | --- | --- |
+{chr(10).join("  " + row for row in need_rows)}
+
+  The billion-particle dam break needs {int(np.prod(sph['sides']) * scale * scale):,} cells
+  in all: {big_need} processes. Where a row needs more processes than it has GPUs, the
+  run is refused in one line (scripts/mpi_scaling.py lists it as not run); the hash
+  multiplied in 32 bits (identical keys up to 2^24 cells) would lift the bound to 2^32
+  cells per window.
 - A decomposed step reuses its buffers (the grid and the model's per-particle arrays,
-  held at a capacity that grows by a quarter when a count passes it) and reads the
-  device's checks (SPH's record, the cells a particle crossed) every 20 steps as one
-  process does; the exchange's own temporaries (the rows packed and merged) still come
-  from cupy's pool each step.
+  and the exchange's send and receive buffers and its owned and local sets, each held
+  at a capacity that grows by a quarter when a count passes it) and reads the device's
+  checks (SPH's record, the cells a particle crossed) every 20 steps as one process
+  does; only index arrays and masks come from cupy's pool each step.
 - Not modelled: the loss of the CUDA graph in a decomposed step (a few launches' worth
   at these sizes, docs/PERFORMANCE.md's small-N table), imbalance as the flow moves
   between rebalances.
