@@ -22,8 +22,9 @@ first R processes (each its own GPU where the host has them; the rest wait):
   each, frames as .pvtu (first and last) under ``--largest-out``.
 
 A configuration that cannot run (a grid window beyond the hash's 2^24 cells, memory)
-is listed with the line it was refused with. Writes docs/figures/scaling_<backend>.json
-and a section "Measured" in docs/SCALING.md and docs/PERFORMANCE.md (``--doc``) beside
+is listed with the line it was refused with. Writes docs/figures/scaling_<backend>_<scale>.json
+(and largest_<backend>_<scale>.json) and the sections "Measured" in docs/SCALING.md
+and docs/PERFORMANCE.md (``--doc``; each part's section replaced by the next run of it) beside
 the model's predictions (scripts/scaling_model.py), with the date, the cards and the
 command; the summary comes last.
 """
@@ -66,8 +67,10 @@ SCALES = {
              "largest_dem": ((4096, 512), (32768, 64), (4096, 16)), "largest_sph": (24, 16),
              "largest_steps": 4},
 }
-START = "<!-- mpi_scaling.py: measured -->"
-END = "<!-- mpi_scaling.py: end -->"
+# a page's sections, one per part ("scaling", "largest"), each replaced by the next run
+# that measures it (scaling_model.py keeps them when it rewrites docs/SCALING.md)
+START = "<!-- mpi_scaling.py: measured {} -->"
+END = "<!-- mpi_scaling.py: end {} -->"
 FAILURES = (ValueError, MemoryError, RuntimeError, SharedFailure)
 
 
@@ -213,12 +216,14 @@ def _say(r: dict) -> None:
 
 # -- the largest runs --------------------------------------------------------------------
 
-def largest(comm, scale: dict, args) -> list[dict]:
+def largest(comm, scale: dict, args, models) -> list[dict]:
     """The largest DEM and SPH runs that fit: candidates from the largest down, each
     checked before it is built where the checks need no particles (the grid's windows),
     else refused by the run's own checks (windows, memory) and the next one tried."""
     out = []
     for kind, candidates in (("dem", scale["largest_dem"]), ("sph", scale["largest_sph"])):
+        if kind not in models:
+            continue
         tried = []
         for cand in candidates:
             try:
@@ -324,15 +329,18 @@ def predictions() -> dict | None:
             for (model, mode), rows in tables.items() for r in rows}
 
 
-def markdown(meta: dict, rows: list[dict], big: list[dict], predicted: dict | None) -> str:
+def markdown(meta: dict, rows: list[dict], big: list[dict], predicted: dict | None) -> dict:
+    """{part: its section} for the parts this run measured."""
     unit = "processes" if meta["backend"] == "numpy" else "GPUs"
-    lines = [START, "## Measured: scaling over the GPUs of one host", "",
-             "Written by `scripts/mpi_scaling.py`; the predictions are the model's on paper "
-             "(docs/SCALING.md, scripts/scaling_model.py).", "",
-             f"- date: {meta['date']}; machine: {meta['machine']}; cards: "
-             f"{', '.join(meta['cards'])}", f"- command: `{meta['command']}`",
-             f"- {meta['steps']} steps timed after {meta['warmup']}; scale {meta['scale']}; "
-             f"transport {meta['transport']}", ""]
+    head = ["Written by `scripts/mpi_scaling.py`; the predictions are the model's on paper "
+            "(docs/SCALING.md, scripts/scaling_model.py).", "",
+            f"- date: {meta['date']}; machine: {meta['machine']}; cards: "
+            f"{', '.join(meta['cards'])}", f"- command: `{meta['command']}`",
+            f"- {meta['steps']} steps timed after {meta['warmup']}; scale {meta['scale']}; "
+            f"transport {meta['transport']}", ""]
+    out = {}
+    lines = [START.format("scaling"), "## Measured: scaling over the GPUs of one host", "",
+             *head]
     for model, mode in (("dem", "strong"), ("dem", "weak"), ("sph", "strong"),
                         ("sph", "weak")):
         part = [r for r in rows if r["model"] == model and r["mode"] == mode]
@@ -354,8 +362,10 @@ def markdown(meta: dict, rows: list[dict], big: list[dict], predicted: dict | No
                          f"{100 * r.get('efficiency', 0):.0f} % | "
                          f"{'' if guess is None else f'{100 * guess:.0f} %'} | {same} |")
         lines.append("")
+    if rows:
+        out["scaling"] = "\n".join(lines + [END.format("scaling")]) + "\n"
     if big:
-        lines += ["The largest runs:", ""]
+        lines = [START.format("largest"), "## Measured: the largest runs", "", *head]
         for r in big:
             if "n" in r:
                 lines.append(f"- {r['model'].upper()}: {r['n']:,} particles on {r['gpus']} "
@@ -366,16 +376,16 @@ def markdown(meta: dict, rows: list[dict], big: list[dict], predicted: dict | No
                 lines.append(f"  - {what} not run: {t['why']}")
             if "skipped" in r:
                 lines.append(f"- {r['model'].upper()}: {r['skipped']}")
-        lines.append("")
-    lines.append(END)
-    return "\n".join(lines) + "\n"
+        out["largest"] = "\n".join(lines + ["", END.format("largest")]) + "\n"
+    return out
 
 
-def write_section(path: Path, section: str) -> None:
-    """The section between START and END replaced (appended where there is none)."""
+def write_section(path: Path, part: str, section: str) -> None:
+    """The page's section of ``part`` replaced (appended where there is none)."""
     text = path.read_text() if path.exists() else ""
-    if START in text and END in text:
-        text = text[:text.index(START)] + section + text[text.index(END) + len(END) + 1:]
+    start, end = START.format(part), END.format(part)
+    if start in text and end in text:
+        text = text[:text.index(start)] + section + text[text.index(end) + len(end) + 1:]
     else:
         text = text.rstrip("\n") + ("\n\n" if text else "") + section
     path.write_text(text)
@@ -406,7 +416,8 @@ def main(argv=None) -> int:
     parser.add_argument("--steps", type=int, help="steps timed (full 200, tiny 6)")
     parser.add_argument("--warmup", type=int, help="steps before the timing (full 5)")
     parser.add_argument("--models", default="dem,sph", help="dem, sph or both (dem,sph)")
-    parser.add_argument("--modes", default="strong,weak", help="strong, weak or both")
+    parser.add_argument("--modes", default="strong,weak",
+                        help="strong, weak, both, or none ('') for --largest alone")
     parser.add_argument("--transport", default="auto", choices=("auto", "mpi", "nccl"))
     parser.add_argument("--largest", action="store_true",
                         help="also the largest DEM and SPH runs that fit, frames as .pvtu")
@@ -438,7 +449,7 @@ def main(argv=None) -> int:
     for kind in models:
         for mode in modes:
             rows += scaling(comm, kind, mode, scale, counts, args)
-    big = largest(comm, scale, args) if args.largest else []
+    big = largest(comm, scale, args, models) if args.largest else []
     if not root:
         return 0
     meta = {"date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
@@ -451,16 +462,19 @@ def main(argv=None) -> int:
     predicted = predictions() if args.scale == "full" else None
     figures = Path(args.figures)
     figures.mkdir(parents=True, exist_ok=True)
-    name = re.sub(r"[^a-z0-9]+", "_", f"scaling_{args.backend}_{args.scale}")
-    json_path = figures / f"{name}.json"
-    json_path.write_text(json.dumps({"meta": meta, "runs": rows, "largest": big,
-                                     "predicted_efficiency": predicted}, indent=1) + "\n")
-    section = markdown(meta, rows, big, predicted)
-    for doc in args.doc or [str(ROOT / "docs" / "SCALING.md"),
-                            str(ROOT / "docs" / "PERFORMANCE.md")]:
-        write_section(Path(doc), section)
-    docs = args.doc or ["docs/SCALING.md", "docs/PERFORMANCE.md"]
-    print(f"\nwrote {json_path} and the section in {', '.join(docs)}")
+    written = []
+    for part, data in (("scaling", {"runs": rows, "predicted_efficiency": predicted}),
+                       ("largest", {"largest": big})):
+        if (rows if part == "scaling" else big):
+            name = re.sub(r"[^a-z0-9]+", "_", f"{part}_{args.backend}_{args.scale}")
+            path = figures / f"{name}.json"
+            path.write_text(json.dumps({"meta": meta, **data}, indent=1) + "\n")
+            written.append(str(path))
+    docs = args.doc or [str(ROOT / "docs" / "SCALING.md"), str(ROOT / "docs" / "PERFORMANCE.md")]
+    for part, section in markdown(meta, rows, big, predicted).items():
+        for doc in docs:
+            write_section(Path(doc), part, section)
+    print(f"\nwrote {', '.join(written)} and the sections in {', '.join(docs)}")
     print(f"summary ({comm.Get_size()} processes on {meta['machine']}, "
           f"{', '.join(sorted(set(meta['cards'])))}, {args.steps} steps, backend "
           f"{args.backend}):")

@@ -395,9 +395,10 @@ fullest process holds {big[0]['gib']:.0f} GiB.
 """
     out = Path(args.out)
     old = out.read_text() if out.exists() else ""
-    start, end = "<!-- mpi_scaling.py: measured -->", "<!-- mpi_scaling.py: end -->"
+    start, end = "<!-- mpi_scaling.py: measured", "<!-- mpi_scaling.py: end"
     if start in old and end in old:  # the measurements beside the model stay
-        text = text.rstrip("\n") + "\n\n" + old[old.index(start):old.index(end) + len(end)] + "\n"
+        last = old.index("-->", old.rindex(end)) + 3
+        text = text.rstrip("\n") + "\n\n" + old[old.index(start):last] + "\n"
     out.write_text(text)
     print(text.split("## DEM")[0][-400:])
     for name, data in (("DEM strong", dem_strong), ("DEM weak", dem_weak),

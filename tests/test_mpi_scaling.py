@@ -13,13 +13,13 @@ from particles.output import read_pvd
 from tests.helpers.mpi import ROOT, environment, mpiexec_or_skip
 
 
-def _run(tmp_path, doc):
+def _run(tmp_path, doc, *more):
     return subprocess.run(
         [mpiexec_or_skip(), "-n", "2", sys.executable, str(ROOT / "scripts" / "mpi_scaling.py"),
          "--backend", "numpy", "--scale", "tiny", "--largest", "--figures",
          str(tmp_path / "figures"), "--doc", str(doc), "--largest-out",
-         str(tmp_path / "largest")], cwd=tmp_path, env=environment(), capture_output=True,
-        text=True, timeout=600)
+         str(tmp_path / "largest"), *more], cwd=tmp_path, env=environment(),
+        capture_output=True, text=True, timeout=600)
 
 
 def test_the_scaling_script_measures_every_configuration_at_the_tiny_scale(tmp_path):
@@ -28,6 +28,7 @@ def test_the_scaling_script_measures_every_configuration_at_the_tiny_scale(tmp_p
     done = _run(tmp_path, doc)
     assert done.returncode == 0, done.stderr
     data = json.loads((tmp_path / "figures" / "scaling_numpy_tiny.json").read_text())
+    largest = json.loads((tmp_path / "figures" / "largest_numpy_tiny.json").read_text())
     assert data["meta"]["processes"] == 2 and data["meta"]["backend"] == "numpy"
     assert data["meta"]["command"].startswith("mpiexec -n 2 python3 scripts/mpi_scaling.py")
     runs = {(r["model"], r["mode"], r["gpus"]): r for r in data["runs"]}
@@ -42,7 +43,7 @@ def test_the_scaling_script_measures_every_configuration_at_the_tiny_scale(tmp_p
         assert runs[(model, "strong", 2)]["same_bits"] is True
         assert runs[(model, "strong", 2)]["n"] == runs[(model, "strong", 1)]["n"]
         assert runs[(model, "weak", 2)]["n"] > runs[(model, "weak", 1)]["n"]  # N per GPU
-    big = {r["model"]: r for r in data["largest"]}
+    big = {r["model"]: r for r in largest["largest"]}
     assert big["dem"]["n"] == 32768 and big["dem"]["gpus"] == 2
     assert [t["n"] for t in big["dem"]["refused"]] == [4096]
     assert "allowed: at least" in big["dem"]["refused"][0]["why"]
@@ -53,14 +54,19 @@ def test_the_scaling_script_measures_every_configuration_at_the_tiny_scale(tmp_p
     text = doc.read_text()
     assert text.startswith("# Scaling\n\nThe model's text.\n")
     assert text.count("## Measured: scaling over the GPUs of one host") == 1
+    assert text.count("## Measured: the largest runs") == 1
     assert "- command: `mpiexec -n 2 python3 scripts/mpi_scaling.py" in text
     assert "| 2 | 2,048 |" in text and "| same |" in text
     lines = done.stdout.strip().splitlines()
     at = next(k for k, line in enumerate(lines) if line.startswith("summary ("))
     assert [line.split(":")[0].strip() for line in lines[at + 1:]] == \
         ["DEM strong", "DEM weak", "SPH strong", "SPH weak", "largest DEM", "largest SPH"]
-    again = _run(tmp_path, doc)  # a second run replaces its section, the rest stays
+    # a run of the largest alone replaces its section, the rest stays
+    again = _run(tmp_path, doc, "--modes", "", "--models", "sph")
     assert again.returncode == 0, again.stderr
     text = doc.read_text()
     assert text.startswith("# Scaling\n\nThe model's text.\n")
     assert text.count("## Measured: scaling over the GPUs of one host") == 1
+    assert "| 2 | 2,048 |" in text  # the scaling section as it was
+    largest = text[text.index("## Measured: the largest runs"):]
+    assert "SPH: 1,836 particles" in largest and "DEM:" not in largest
