@@ -3,7 +3,8 @@
 // names and are extern "C" so that the host finds them unmangled: integrateD, calcHashD,
 // reorderDataAndFindCellStartD, collideD, integrateAndHashD (the first two fused), the
 // radix sort's radixSortHistogramD, radixSortScanD, radixSortScatterD, its one-block form
-// radixSortBlockD, and gatherSortedValuesD (cupy's sort path); with PARTICLES_SPH the SPH
+// radixSortBlockD, and gatherSortedValuesD (cupy's sort path), the fast grid mode's counting
+// sort (cellsort.cuh); with PARTICLES_SPH the SPH
 // kernels of sph_kernels.cuh (one evaluation) and sph_step.cuh (the clock, the
 // integrators, the checks).
 //
@@ -12,6 +13,7 @@
 #include "particles_kernel_impl.cuh"
 #include "radixsort.cuh"
 #include "radixsort_block.cuh"
+#include "cellsort.cuh"  // the fast grid mode's counting sort into cells
 #if PARTICLES_SPH
 #include "sph_kernels.cuh"
 #include "sph_step.cuh"

@@ -2,6 +2,12 @@
 
 Cell keys (calcHash), the sort and its policy, the reorder into cell order with each
 cell's start and end, the memory budget, and the capture of a step as a CUDA graph.
+
+Two modes: "exact" (the default) keeps the sample's bits: a stable sort by cell key, then
+reorderDataAndFindCellStartD. "fast" allows other bits for the same physics: a counting
+sort into cells (kernels/cellsort.cuh) whose order within a cell is the atomics', and a
+model may keep its state in that order between steps (``adopt_sorted``), an id per slot
+(``ids``) mapping it back to the particles' order.
 """
 from __future__ import annotations
 
@@ -9,11 +15,14 @@ import numbers
 
 import numpy as np
 
+from .backends.cellsort_plan import cell_scan_tiles
 from .checks import require_int
 
 # auto: by N; ours over the key bits in use; ours in one block for at most 16384 keys
 # (opt-in until timed on a GPU); cupy's Thrust
 SORTS = ("auto", "radix", "radix-block", "cupy")
+MODES = ("exact", "fast")
+COUNTING_SORT = "counting"  # the fast mode's sort, as ``sort`` names it
 # "auto" takes cupy's sort from this many particles up: the faster from there as measured
 # (docs/PERFORMANCE.md)
 CUPY_SORT_FROM = 2 ** 20
@@ -22,6 +31,10 @@ EMPTY_CELL = 0xFFFFFFFF
 # (uint32 each), and the sorted positions and velocities (two real4)
 GRID_INDEX_BYTES = 4 * 4
 BYTES_PER_CELL = 2 * 4  # cellStart, cellEnd
+# the fast mode: hash, index, rank in the cell, the id per slot and its sorted copy, the
+# identity (a step's writes in slot order); a count per cell
+FAST_INDEX_BYTES = 6 * 4
+FAST_BYTES_PER_CELL = 3 * 4
 # cupy's sort holds more than ours' second key/value buffers: the 64-bit permutation and
 # Thrust's scratch (measured: 104.2 against 88.3 B per particle held, docs/PERFORMANCE.md)
 CUPY_SORT_EXTRA_BYTES = 16
@@ -29,9 +42,17 @@ MAX_PARTICLES = 2 ** 31 - 1  # indices are uint32 and kernels index with int
 MAX_GRID_CELLS = 2 ** 24  # calcGridHash multiplies with __umul24
 
 
-def grid_bytes_per_particle(real=np.float32) -> int:
+def grid_bytes_per_particle(real=np.float32, mode: str = "exact") -> int:
     """Device bytes per particle the grid holds: indices and the sorted pos and vel."""
-    return GRID_INDEX_BYTES + 2 * 4 * np.dtype(real).itemsize
+    index = FAST_INDEX_BYTES if mode == "fast" else GRID_INDEX_BYTES
+    return index + 2 * 4 * np.dtype(real).itemsize
+
+
+def check_mode(mode) -> str:
+    """The grid mode: "exact" (the sample's bits) or "fast" (the bits may differ)."""
+    if not isinstance(mode, str) or mode not in MODES:
+        raise ValueError(f"grid mode must be one of {MODES}; got {mode!r}")
+    return mode
 
 
 # the DEM system's device bytes per particle: its pos and vel (float4) and the grid's
@@ -88,14 +109,15 @@ def available_memory(backend) -> tuple[int, str]:
 
 
 def check_memory(num_particles: int, bytes_per_particle: int, num_cells: int, where: str,
-                 backend, what: str = "", hint: str = "") -> None:
+                 backend, what: str = "", hint: str = "",
+                 bytes_per_cell: int = BYTES_PER_CELL) -> None:
     """Refuse arrays that would not fit: MemoryError naming the need and what is free."""
-    need = num_particles * bytes_per_particle + num_cells * BYTES_PER_CELL
+    need = num_particles * bytes_per_particle + num_cells * bytes_per_cell
     have, memory = available_memory(backend)
     if need > have:
         raise MemoryError(
             f"{what}{num_particles} particles on a {where} grid need {need / 2**30:.2f} GiB of "
-            f"{memory} ({bytes_per_particle} B per particle, {BYTES_PER_CELL} B per cell); only "
+            f"{memory} ({bytes_per_particle} B per particle, {bytes_per_cell} B per cell); only "
             f"{have / 2**30:.2f} GiB are free{hint}")
 
 
@@ -113,40 +135,68 @@ class NeighbourGrid:
 
     ``model_bytes``: the model's own device bytes per particle, so that the memory
     budget is checked once for the system as a whole, before anything is allocated.
+
+    ``mode``: "exact" or "fast" (MODES). The fast mode sorts by counting into cells (the
+    ``sort`` policy is not used; ``sort`` reads "counting") and holds ``ids`` (the
+    particle of each slot of a model's state, the identity until ``adopt_sorted``),
+    ``sorted_ids`` (the same in cell order after a search) and ``slots`` (the identity:
+    as the index of a pair kernel, it writes its output in cell order).
     """
 
     def __init__(self, backend, num_particles: int, sides, real=np.float32, sort: str = "auto",
                  model_bytes: int = 0, what: str = "", hint: str = "", graph: bool = True,
-                 capacity: int | None = None):
+                 capacity: int | None = None, mode: str = "exact"):
         n = require_int("num_particles", num_particles, 1, MAX_PARTICLES)
         capacity = n if capacity is None else require_int("capacity", capacity, n, MAX_PARTICLES)
+        self.mode = check_mode(mode)
+        fast = self.fast
         self.backend = backend
         self.capacity = capacity
         self.sides = check_grid_size(sides)
         self.num_cells = self.sides[0] * self.sides[1] * self.sides[2]
         self.key_bits = max(1, (self.num_cells - 1).bit_length())
-        self.sort = resolve_sort(sort, capacity)
+        self.sort = resolve_sort(sort, capacity)  # checked either way
+        if fast:
+            self.sort = COUNTING_SORT
         self.real = real
-        self.bytes_per_particle = (model_bytes + grid_bytes_per_particle(real)
+        self.bytes_per_particle = (model_bytes + grid_bytes_per_particle(real, self.mode)
                                    + sort_extra_bytes(backend.name, self.sort))
+        cell_bytes = FAST_BYTES_PER_CELL if fast else BYTES_PER_CELL
         check_memory(capacity, self.bytes_per_particle, self.num_cells, str(self.sides),
-                     backend, what, hint)
+                     backend, what, hint, bytes_per_cell=cell_bytes)
         b, xp = backend, backend.xp
         self._store = (b.empty(capacity, np.uint32), b.empty(capacity, np.uint32),
                        b.empty((capacity, 4), real), b.empty((capacity, 4), real))
         self.cell_start = xp.full(self.num_cells, EMPTY_CELL, dtype=np.uint32)
         self.cell_end = xp.zeros(self.num_cells, dtype=np.uint32)
-        b.prepare_sort(capacity, self.key_bits, self.sort)
+        if fast:
+            # ranks, ids, sorted ids, the identity; counts per cell, the scan's tile totals
+            self._fast_store = tuple(b.empty(capacity, np.uint32) for _ in range(3)) + \
+                (xp.arange(capacity, dtype=np.uint32),)
+            self._cell_scratch = (xp.zeros(self.num_cells, dtype=np.uint32),
+                                  xp.zeros(cell_scan_tiles(self.num_cells), dtype=np.uint32))
+        else:
+            self._fast_store = self._cell_scratch = ()
+            b.prepare_sort(capacity, self.key_bits, self.sort)
         self.resize(n)
         self.capture, self.note = StepCapture.for_backend(backend, graph)
 
+    @property
+    def fast(self) -> bool:
+        return self.mode == "fast"
+
     def resize(self, num_particles: int) -> None:
         """Hold ``num_particles`` (at most ``capacity``) from now on: the per-particle
-        arrays become the first rows of the ones allocated, nothing is allocated."""
+        arrays become the first rows of the ones allocated, nothing is allocated (the
+        fast mode's ids become the identity: the state is taken in the particles' order)."""
         n = require_int("num_particles", num_particles, 1, self.capacity)
         self.num_particles = n
         self.hash, self.index, self.sorted_pos, self.sorted_vel = (a[:n] for a in self._store)
         self.sorted_index = self.index  # the array the last sort left the indices in
+        if self.fast:
+            self._ranks, self.ids, self.sorted_ids, self.slots = \
+                (a[:n] for a in self._fast_store)
+            self.backend.copy_array(self.ids, self.slots)
 
     # -- one step's neighbour search ------------------------------------------------
     def hash_particles(self, pos) -> None:
@@ -155,8 +205,16 @@ class NeighbourGrid:
 
     def sort_and_reorder(self, pos, vel):
         """Sort by cell key, then reorderDataAndFindCellStartD: the cell ranges and pos,
-        vel in cell order. Returns the sorted particle indices."""
+        vel in cell order (the fast mode: the counting sort, which also moves the ids into
+        ``sorted_ids``). Returns the sorted particle indices (each slot's old index)."""
         b, n = self.backend, self.num_particles
+        if self.fast:
+            counts, tiles = self._cell_scratch
+            b.cell_sort(self.cell_start, self.cell_end, self.sorted_pos, self.sorted_vel,
+                        self.index, self.sorted_ids, (counts, self._ranks, tiles), self.hash,
+                        pos, vel, self.ids, n, self.num_cells)
+            self.sorted_index = self.index
+            return self.index
         hashes, index = b.sort_particles(self.hash, self.index, n)
         b.reorder_data_and_find_cell_start(self.cell_start, self.cell_end, self.sorted_pos,
                                            self.sorted_vel, hashes, index, pos, vel, n,
@@ -168,6 +226,22 @@ class NeighbourGrid:
         """hash_particles then sort_and_reorder."""
         self.hash_particles(pos)
         return self.sort_and_reorder(pos, vel)
+
+    def adopt_sorted(self, pos) -> None:
+        """The fast mode's state kept in cell order: ``pos`` becomes the sorted positions
+        and ``ids`` the sorted ids (two device copies; the model wrote its velocities in
+        slot order through ``slots``)."""
+        if not self.fast:
+            raise ValueError("adopt_sorted needs grid mode 'fast'; this grid is 'exact'")
+        self.backend.copy_array(pos, self.sorted_pos)
+        self.backend.copy_array(self.ids, self.sorted_ids)
+
+    def host_ids(self) -> np.ndarray:
+        """The particle (its id) of each slot of the state, on the host; the identity in
+        exact mode."""
+        if not self.fast:
+            return np.arange(self.num_particles)
+        return self.backend.to_host(self.ids).astype(np.int64)
 
     # -- what the last search found ---------------------------------------------------
     def cell_counts(self) -> np.ndarray:
@@ -187,6 +261,9 @@ class NeighbourGrid:
 
     def arrays(self) -> list:
         """The arrays the grid holds on the backend, and its sort's scratch."""
+        if self.fast:
+            return [*self._store, *self._fast_store, self.cell_start, self.cell_end,
+                    *self._cell_scratch]
         return [*self._store, self.cell_start, self.cell_end] + self.backend.sort_arrays()
 
 

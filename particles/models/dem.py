@@ -71,6 +71,12 @@ class ParticleSystem(Model):
         is timed on a GPU); all stable, so the results are the
         same; the numpy backend always sorts with NumPy. ``self.sort`` says
         which sort runs.
+    fast : the grid's fast mode (particles/grid.py): the counting sort into cells, and
+        the state kept in cell order between steps (no gather of pos and vel by the
+        sorted indices, collideD writes in slot order); get_array, fields, state and
+        checkpoints give the particles in their own order as the exact mode does. The
+        bits differ from the exact mode's (the order of each cell's force sum); ``sort``
+        is not used. The desktop program draws from host copies (no interop).
     The defaults (graph, fused, auto sort) are the measured fastest choices;
     ``cuda_graph=False, fuse_integrate_hash=False, sort="radix"`` runs the
     sample's kernel sequence launch by launch, with the same bits.
@@ -84,7 +90,7 @@ class ParticleSystem(Model):
     def __init__(self, num_particles: int = 16384, grid_size=64, backend: str = "auto",
                  particle_radius: float = 1.0 / 64.0, cuda_graph: bool = True,
                  defines: dict[str, object] | None = None, fuse_integrate_hash: bool = True,
-                 sort: str = "auto"):
+                 sort: str = "auto", fast: bool = False):
         n = require_int("num_particles", num_particles, 1, MAX_PARTICLES)
         sides = check_grid_size(grid_size)
         radius = require_float("particle_radius", particle_radius, 0.0, 1.0, low_open=True)
@@ -93,8 +99,11 @@ class ParticleSystem(Model):
         self._num_particles = n
         self.params = SimParams.defaults(n, sides, radius)
         self._sort_policy, self._graph = sort, cuda_graph
+        self.fast = bool(fast)
+        self.supports_interop = not self.fast  # the views' colours are in the particles' order
         self.grid = NeighbourGrid(self._backend, n, sides, np.float32, sort,
-                                  model_bytes=MODEL_BYTES_PER_PARTICLE, graph=cuda_graph)
+                                  model_bytes=MODEL_BYTES_PER_PARTICLE, graph=cuda_graph,
+                                  mode=self.grid_mode)
         if self.grid.note:
             self.backend_note += "; " + self.grid.note
         self.sort = self.grid.sort
@@ -113,6 +122,10 @@ class ParticleSystem(Model):
     @property
     def num_particles(self) -> int:
         return self._num_particles
+
+    @property
+    def grid_mode(self) -> str:
+        return "fast" if self.fast else "exact"
 
     @property
     def grid_size(self) -> tuple[int, int, int]:
@@ -153,6 +166,11 @@ class ParticleSystem(Model):
                 b.integrate_system(self._pos, self._vel, sub_dt, n)
                 grid.hash_particles(self._pos)
             index = grid.sort_and_reorder(self._pos, self._vel)
+            if self.fast:  # velocities written in slot order, positions taken from the sort
+                b.collide(self._vel, grid.sorted_pos, grid.sorted_vel, grid.slots,
+                          grid.cell_start, grid.cell_end, n, grid.num_cells)
+                grid.adopt_sorted(self._pos)
+                continue
             b.collide(self._vel, grid.sorted_pos, grid.sorted_vel, index, grid.cell_start,
                       grid.cell_end, n, grid.num_cells)
 
@@ -213,7 +231,7 @@ class ParticleSystem(Model):
 
     def frame_metadata(self) -> dict:
         """A frame's field data: the sample's units are those of its box [-1, 1]^3."""
-        out = {"model": "DEM",
+        out = {"model": "DEM", "grid_mode": self.grid_mode,
                "units": ["length: the sample's box [-1, 1] (dimensionless)",
                          "time: the sample's steps times the time step (dimensionless)",
                          "velocity: length per time", "radius: length"]}
@@ -250,6 +268,7 @@ class ParticleSystem(Model):
         self._clock_base = (0, 0.0)
 
     def particle_arrays(self) -> dict:
+        self._to_particle_order()  # a decomposed run's rows are the particles' order
         return {"position": self._pos, "velocity": self._vel}
 
     def set_particle_arrays(self, arrays: dict) -> None:
@@ -265,7 +284,8 @@ class ParticleSystem(Model):
                                              self._sort_policy,
                                              model_bytes=MODEL_BYTES_PER_PARTICLE,
                                              graph=self._graph,
-                                             capacity=grown_capacity(n, grid.capacity))
+                                             capacity=grown_capacity(n, grid.capacity),
+                                             mode=self.grid_mode)
         grid.resize(n)
         if self._store is None or len(self._store[0]) < grid.capacity:
             self._store = (xp.empty((grid.capacity, 4), np.float32),
@@ -284,9 +304,11 @@ class ParticleSystem(Model):
         self.params.numCells = sides[0] * sides[1] * sides[2]
         self._params_dirty = True
         if sides != self.grid.sides:
+            self._to_particle_order()  # a new grid's ids are the identity
             self.grid = NeighbourGrid(self._backend, self._num_particles, sides, np.float32,
                                       self._sort_policy, model_bytes=MODEL_BYTES_PER_PARTICLE,
-                                      graph=self._graph, capacity=self.grid.capacity)
+                                      graph=self._graph, capacity=self.grid.capacity,
+                                      mode=self.grid_mode)
 
     def halo_stages(self) -> tuple[bool, ...]:
         """collideD, on the positions integrateD has just moved."""
@@ -333,8 +355,30 @@ class ParticleSystem(Model):
         return self._pos if name == "position" else self._vel
 
     def get_array(self, name: str) -> np.ndarray:
-        """A host float32 copy of shape (N, 4): "position" (x, y, z, w) or "velocity"."""
-        return self._backend.to_host(self._array(name))
+        """A host float32 copy of shape (N, 4): "position" (x, y, z, w) or "velocity", in
+        the particles' order (the fast mode's cell order mapped back through the ids)."""
+        rows = self._backend.to_host(self._array(name))
+        if not self.fast:
+            return rows
+        out = np.empty_like(rows)
+        out[self.grid.host_ids()] = rows
+        return out
+
+    def _to_particle_order(self) -> None:
+        """The fast mode's state back in the particles' order, the ids the identity (before
+        rows are written by particle index; nothing to do when they already are)."""
+        if not self.fast:
+            return
+        ids = self.grid.host_ids()
+        if np.array_equal(ids, np.arange(len(ids))):
+            return
+        b = self._backend
+        for target in (self._pos, self._vel):
+            rows = b.to_host(target)
+            ordered = np.empty_like(rows)
+            ordered[ids] = rows
+            b.copy_from_host(target, ordered)
+        b.copy_array(self.grid.ids, self.grid.slots)
 
     def set_array(self, name: str, data, start: int = 0) -> None:
         """Write rows ``start, start + 1, ...`` of "position" or "velocity" from (k, 4) data."""
@@ -355,6 +399,7 @@ class ParticleSystem(Model):
             raise ValueError(f"set_array({name!r}) rows {start}..{start + count - 1} exceed the "
                              f"{self._num_particles} particles")
         values = values.astype(np.float32)
+        self._to_particle_order()
         bad = ~np.isfinite(values)
         if bad.any():
             row, col = np.argwhere(bad)[0]
@@ -377,6 +422,9 @@ class ParticleSystem(Model):
         Drawing code uses this to step in place in an OpenGL buffer mapped
         into CUDA.
         """
+        if self.fast:
+            raise ValueError("grid mode 'fast' keeps the positions in cell order; an OpenGL "
+                             "buffer is drawn in the particles' order: use grid mode 'exact'")
         if tuple(buffer.shape) != (self._num_particles, 4) or buffer.dtype != np.float32:
             raise ValueError(f"position buffer must be float32 of shape ({self._num_particles}, 4),"
                              f" got {buffer.dtype} {tuple(buffer.shape)}")

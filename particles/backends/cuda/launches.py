@@ -7,6 +7,7 @@ import cupy as cp
 import numpy as np
 
 from ...params import SimParams
+from ..cellsort_plan import CELL_SCAN_THREADS, cell_scan_tiles
 from ..cuda_source import BASE_OPTIONS
 from ..flags import options as flag_options
 from ..flags import real_dtype, resolve
@@ -73,7 +74,7 @@ class CudaBackend:
     def new_step_graph(self):
         """(a StepGraph, "") for the step's capture, or (None, why not): a sort that
         allocates cannot be captured."""
-        if not self.sorter.graph_safe:
+        if self.sorter is not None and not self.sorter.graph_safe:
             return None, f"no CUDA graph: the sort ({self.sorter.path}) allocates"
         return StepGraph(), ""
 
@@ -124,6 +125,34 @@ class CudaBackend:
             (cell_start, cell_end, sorted_pos, sorted_vel, grid_particle_hash,
              grid_particle_index, old_pos, old_vel, np.uint32(num_particles)),
             shared_mem=(threads + 1) * 4)
+
+    def cell_sort(self, cell_start, cell_end, sorted_pos, sorted_vel, grid_particle_index,
+                  sorted_id, scratch, grid_particle_hash, old_pos, old_vel, old_id,
+                  num_particles: int, num_cells: int) -> None:
+        """The fast mode's counting sort (kernels/cellsort.cuh): five kernels and a memset,
+        nothing allocated (``scratch``: counts, ranks, tile totals, held by the grid)."""
+        counts, ranks, tiles = scratch
+        n, cells = np.uint32(num_particles), np.uint32(num_cells)
+        counts[:num_cells].fill(0)
+        blocks, threads = blocks_for(num_particles, HASH_BLOCK)
+        self.kernel("countCellsD")((blocks,), (threads,), (counts, ranks, grid_particle_hash, n))
+        num_tiles = cell_scan_tiles(num_cells)
+        self.kernel("scanCellsD")((num_tiles,), (CELL_SCAN_THREADS,),
+                                  (cell_start, tiles, counts, cells))
+        self.kernel("scanCellTotalsD")((1,), (CELL_SCAN_THREADS,), (tiles, np.uint32(num_tiles)))
+        cell_blocks, cell_threads = blocks_for(num_cells, REORDER_BLOCK)
+        self.kernel("cellRangesD")((cell_blocks,), (cell_threads,),
+                                   (cell_start, cell_end, counts, tiles, cells))
+        self.kernel("scatterCellsD")((blocks,), (threads,),
+                                     (sorted_pos, sorted_vel, grid_particle_index, sorted_id,
+                                      cell_start, ranks, grid_particle_hash, old_pos, old_vel,
+                                      old_id, n))
+
+    def copy_array(self, dst, src) -> None:
+        """dst[...] = src as one device-to-device copy on the current stream (capturable)."""
+        if dst.nbytes != src.nbytes:
+            raise ValueError(f"copy of {src.nbytes} bytes into an array of {dst.nbytes}")
+        dst.data.copy_from_device_async(src.data, src.nbytes, cp.cuda.get_current_stream())
 
     def collide(self, new_vel, sorted_pos, sorted_vel, grid_particle_index, cell_start, cell_end,
                 num_particles: int, num_cells: int) -> None:

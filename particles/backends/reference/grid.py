@@ -1,6 +1,7 @@
 """The grid's twins: calcGridPos, calcGridHash, calcHashD, the stable sort,
-reorderDataAndFindCellStartD, and the neighbour-cell loop the pair kernels share
-(forEachNeighbourCell in kernels/neighbours.cuh: ``neighbour_cells``)."""
+reorderDataAndFindCellStartD, the fast mode's counting sort (kernels/cellsort.cuh), and
+the neighbour-cell loop the pair kernels share (forEachNeighbourCell in
+kernels/neighbours.cuh: ``neighbour_cells``)."""
 from __future__ import annotations
 
 import numpy as np
@@ -68,6 +69,36 @@ class GridReference:
         index = grid_particle_index[:n]
         sorted_pos[:n] = old_pos[index]
         sorted_vel[:n] = old_vel[index]
+
+    def cell_sort(self, cell_start, cell_end, sorted_pos, sorted_vel, grid_particle_index,
+                  sorted_id, scratch, grid_particle_hash, old_pos, old_vel, old_id,
+                  num_particles: int, num_cells: int) -> None:
+        """The fast mode's counting sort (countCellsD, scanCellsD, scanCellTotalsD,
+        cellRangesD, scatterCellsD): every cell's range, EMPTY_CELL as the start of an empty
+        one and its end its scan; pos, vel and ids moved to their slots; each slot's old
+        index in ``grid_particle_index``. Within a cell the order is by old index (the
+        kernels' is the atomics', any order), so the ranges and the set of each cell are
+        the kernels' exactly. ``scratch``: (counts, ranks, tile totals), as the kernels'."""
+        n, cells = num_particles, num_cells
+        counts, ranks, _tiles = scratch
+        hashes = grid_particle_hash[:n].astype(np.int64)
+        order = np.argsort(hashes, kind="stable")
+        counts[:cells] = np.bincount(hashes, minlength=cells)[:cells].astype(np.uint32)
+        scan = np.zeros(cells, dtype=np.int64)
+        np.cumsum(counts[:cells].astype(np.int64)[:-1], out=scan[1:])
+        # the rank of each particle in its cell: its place among the cell's, by old index
+        ranks[order] = (np.arange(n) - scan[hashes[order]]).astype(np.uint32)
+        cell_end[:cells] = (scan + counts[:cells]).astype(np.uint32)
+        cell_start[:cells] = np.where(counts[:cells] > 0, scan, EMPTY_CELL).astype(np.uint32)
+        slot = scan[hashes] + ranks[:n]
+        sorted_pos[slot] = old_pos[:n]
+        sorted_vel[slot] = old_vel[:n]
+        grid_particle_index[slot] = np.arange(n, dtype=np.uint32)
+        sorted_id[slot] = old_id[:n]
+
+    def copy_array(self, dst, src) -> None:
+        """dst[...] = src (a device-to-device copy on the GPU)."""
+        dst[...] = src
 
     def neighbour_cells(self, grid_pos: np.ndarray, cell_start: np.ndarray,
                         cell_end: np.ndarray, z_range: int):
