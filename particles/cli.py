@@ -16,6 +16,8 @@ DESCRIPTION = ("NVIDIA's CUDA Particles sample (DEM) and SPH fluids, on the GPU 
 EPILOG = ("'particles COMMAND --help' tells more; 'particles run default' runs the sample's "
           "scene; 'particles doctor' says what this machine can run.")
 SAMPLE_TIMESTEP = 0.5
+FAST_HELP = ("grid mode fast: a counting sort into cells, DEM's state kept in cell order; "
+             "the same physics with other bits than the exact mode's (docs/FAST_MODE.md)")
 BENCH_LINE = ("particles, Throughput = %.4f KParticles/s, Time = %.5f s, Size = %u particles, "
               "NumDevsUsed = %u, Workgroup = %u")
 
@@ -49,13 +51,15 @@ def cmd_bench(args) -> int:
         return _bench_decomposed(args, comm)
     from .models.dem import ParticleSystem
     system = ParticleSystem(args.n, args.grid, backend=args.backend, particle_radius=args.radius,
-                            cuda_graph=args.graph, fuse_integrate_hash=args.fuse, sort=args.sort)
+                            cuda_graph=args.graph, fuse_integrate_hash=args.fuse, sort=args.sort,
+                            fast=args.fast)
     print(system.backend_note, file=sys.stderr)
     print(f"step: {'one CUDA graph' if system.grid.capture.active else 'launch by launch'}, "
           f"{'integrateAndHashD' if system.fuse_integrate_hash else 'integrateD + calcHashD'}, "
-          f"sort {system.sort}", file=sys.stderr)
+          f"sort {system.sort}, grid mode {system.grid_mode}", file=sys.stderr)
     system.reset("grid")
-    print(f"Run {system.num_particles} particles simulation for {args.i} iterations...\n")
+    mode = " (grid mode fast)" if system.fast else ""  # the exact mode's line is the sample's
+    print(f"Run {system.num_particles} particles simulation for {args.i} iterations{mode}...\n")
     seconds = time_updates(system, args.i, warmup=0 if system.backend_name == "numpy" else 10)
     print(BENCH_LINE % (1.0e-3 * system.num_particles / seconds, seconds, system.num_particles,
                         1, 0))
@@ -80,6 +84,8 @@ def _bench_decomposed(args, comm) -> int:
     text = text.replace(radius, f"particle_radius = {args.radius!r} ")
     scene = parse_scene(text, "built-in default.toml").with_overrides(
         num_particles=args.n, grid_size=args.grid)
+    if args.fast:
+        scene = scene.with_grid_mode("fast")
     sim = DistributedSimulation(scene, args.backend, Transport(comm))
     root = sim.is_root
     if root:
@@ -106,6 +112,8 @@ def cmd_run(args) -> int:
     from .runner import run_scene
     from .scene import load_scene
     scene = load_scene(args.scene)
+    if args.fast:
+        scene = scene.with_grid_mode("fast")
     result = run_scene(scene, steps=args.steps, end_time=args.time, out=args.out,
                        every=args.every, backend=args.backend, restart=args.restart,
                        verbose=args.verbose, checkpoint_every=args.checkpoint_every,
@@ -117,7 +125,8 @@ def cmd_run(args) -> int:
 def _view_scene(args):
     """The named scene (or file), with the sample's -n and -grid overrides."""
     from .scene import load_scene
-    return load_scene(args.scene).with_overrides(num_particles=args.n, grid_size=args.grid)
+    scene = load_scene(args.scene).with_overrides(num_particles=args.n, grid_size=args.grid)
+    return scene.with_grid_mode("fast") if args.fast else scene
 
 
 def cmd_gui(args) -> int:
@@ -219,6 +228,8 @@ def _add_view_options(parser: argparse.ArgumentParser) -> None:
                              "DEM index (the sample's ramp) or speed; SPH speed, density or "
                              "pressure (auto: the first)")
     parser.add_argument("--backend", choices=BACKENDS, default="auto")
+    parser.add_argument("--fast", action="store_true",
+                        help=FAST_HELP + " (no interop); without it the scene's [grid] mode")
     parser.add_argument("--interop", choices=("auto", "on", "off"), default="auto",
                         help="share the position buffer between CUDA and OpenGL: auto = when "
                              "the backend is cuda and OpenGL runs on the NVIDIA GPU; "
@@ -366,6 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "(auto); radix-block: ours in one block up to 16384 particles "
                             "(opt-in, not yet timed). --no-graph --no-fuse --sort radix: the "
                             "sample's sequence")
+    bench.add_argument("--fast", action="store_true", help=FAST_HELP)
     bench.add_argument("--kernels", action="store_true",
                        help="after the benchmark line: per-kernel ms, the bytes each must move "
                             "and the floor at the measured copy bandwidth")
@@ -404,6 +416,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "the run's end and must lie beyond the checkpoint's step or time")
     run.add_argument("--graph", action=argparse.BooleanOptionalAction, default=True,
                      help="replay each step as one captured CUDA graph (GPU only; on)")
+    run.add_argument("--fast", action="store_true",
+                     help=FAST_HELP + "; without it the scene's [grid] mode")
     run.add_argument("--verbose", "-v", action="store_true",
                      help="print the model flags and compiler options of the kernels")
     run.set_defaults(func=cmd_run)

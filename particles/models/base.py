@@ -55,6 +55,7 @@ class Model(OnBackend):
     collider = None
     timestep = None  # a fixed step the model takes (DEM's), or None: it chooses each step
     grid = None
+    grid_mode = "exact"  # the grid's mode (particles/grid.py MODES): "exact" or "fast"
     periodic_axes: tuple[bool, bool, bool] = (False, False, False)
     # a decomposed run: a backend bool array, True for the particles this process owns
     # (the others are a halo whose neighbourhoods are incomplete), and the reduction of a

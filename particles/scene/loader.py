@@ -8,6 +8,7 @@ from pathlib import Path
 
 import tomllib
 
+from ..grid import MODES as GRID_MODES
 from .dem import parse_dem
 from .scene import MODELS, Scene
 from .sph import parse_sph
@@ -73,10 +74,13 @@ def parse_scene(text: str, source: str = "<scene>") -> Scene:
                         allowed="an integer in [0, 2^32 - 1]: srand() before the blocks "
                                 "(the sample's 1973)")
     head.finish()
+    grid = root.table("grid", {})
+    grid_mode = grid.choice("mode", GRID_MODES, "exact", what="grid mode")
+    grid.finish()
     parse = parse_dem if model == "dem" else parse_sph
     scene = parse(root, name, description, source, text)
     root.finish()
-    scene = dataclasses.replace(scene, seed=seed)
+    scene = dataclasses.replace(scene, seed=seed, grid_mode=grid_mode)
     check_memory(scene.num_particles, f"{source}: the scene's particles",
                  HOST_BYTES_PER_PARTICLE if model == "dem" else
                  sph_host_bytes_per_particle(scene.sph.precision))

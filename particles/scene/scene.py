@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import rng
+from ..grid import MODES as GRID_MODES
 from ..models.dem import (
     CONFIGS,
     ParticleSystem,
@@ -78,6 +79,7 @@ class Scene:
     sph: SPHScene | None = None
     overrides: tuple = ()            # (key, value) pairs applied after loading (-n, --grid)
     seed: int = 1973                 # srand(seed) before the blocks are written
+    grid_mode: str = "exact"         # [grid] mode: "exact" (the sample's bits) or "fast"
 
     @property
     def fingerprint(self) -> str:
@@ -116,6 +118,15 @@ class Scene:
             return self
         return dataclasses.replace(self, overrides=tuple(overrides), **changes)
 
+    def with_grid_mode(self, mode: str) -> Scene:
+        """The scene with its grid in ``mode`` (GRID_MODES), as ``[grid] mode`` sets it
+        (the command line's --fast); the checkpoints' fingerprint stays: both modes
+        write the particles in their own order."""
+        if mode not in GRID_MODES:
+            raise SceneError(f"{self.source}: grid mode {mode!r}: unknown; allowed: "
+                             f"{', '.join(repr(m) for m in GRID_MODES)}")
+        return dataclasses.replace(self, grid_mode=mode)
+
     def summary(self) -> str:
         """One line for `particles scenes`."""
         return f"{self.name:<13} {self.model.upper():<4} {self.num_particles:>8} particles  " \
@@ -145,6 +156,7 @@ class Scene:
                 raise ValueError(f"part must be ids lo..hi-1 within the scene's "
                                  f"{self.num_particles} particles, got {part!r}")
             part = None if (lo, hi) == (0, self.num_particles) else (lo, hi)
+        options.setdefault("fast", self.grid_mode == "fast")
         return MODEL_BUILDERS[self.model](self, backend, cuda_graph, part=part, **options)
 
     def initial_rows(self, particle_radius: float, part) -> tuple[np.ndarray, np.ndarray]:

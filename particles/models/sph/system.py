@@ -84,6 +84,10 @@ class SPHSystem(Model):
     raises SPHDivergence with the step, the particle and the value that went wrong.
     The state arrays are of dtype ``real``: float32, or float64 for precision "float64"
     (PARTICLES_SPH_FLOAT64); host_state and checkpoints keep it.
+
+    ``fast``: the grid's fast mode (particles/grid.py), the counting sort into cells in
+    place of the sort and reorder; the state stays in the particles' order (the sorted
+    copies are rebuilt by every search, as in the exact mode).
     """
 
     kind = "sph"
@@ -91,7 +95,8 @@ class SPHSystem(Model):
     field_units = {"speed": "m/s", "density": "kg/m^3", "pressure": "Pa"}
 
     def __init__(self, scene: SPHScene, backend: str = "auto", check_every: int = CHECK_EVERY,
-                 defines: dict | None = None, cuda_graph: bool = True, part=None):
+                 defines: dict | None = None, cuda_graph: bool = True, part=None,
+                 fast: bool = False):
         check_scene(scene)
         if defines is None:  # terms compiled only when a scene asks for them, the sums' type
             defines = {k: v for k, v in model_flags(scene).items() if k in OPT_IN_FLAGS and v} \
@@ -109,14 +114,15 @@ class SPHSystem(Model):
         self.origin, self.cell, self.sides = grid_for(scene, parts.pos, parts.info["bounds"])
         self._backend, self.backend_note = make_backend(backend, defines)
         real = self.real
-        self.grid = NeighbourGrid(self._backend, n, self.sides, real,
+        self.grid_mode = "fast" if fast else "exact"
+        self.grid = NeighbourGrid(self._backend, n, self.sides, real, mode=self.grid_mode,
                                   model_bytes=sph_model_bytes(np.dtype(real).itemsize),
                                   what=f"scene {scene.name!r}: ", hint=": lower the resolution",
                                   graph=cuda_graph and not scene.static)
         if self.grid.note:
             self.backend_note += "; " + self.grid.note
         self.num_cells = self.grid.num_cells
-        self.sort = self.grid.sort if self._backend.name == "cuda" else "numpy"
+        self.sort = self.grid.sort if self._backend.name == "cuda" or fast else "numpy"
         b, xp = self._backend, self._backend.xp
         self.params = sim_params(scene, n, self.origin, self.cell, self.sides)
         b.set_parameters(self.params)
@@ -438,7 +444,7 @@ class SPHSystem(Model):
         """A frame's field data: SI units, the names of the ``type`` values, the spacing,
         the box the views draw (the tank's inside)."""
         lo, hi = self.box()
-        return {"model": "SPH",
+        return {"model": "SPH", "grid_mode": self.grid_mode,
                 "units": ["length: m", "time: s", "velocity: m/s", "density: kg/m^3",
                           "pressure: Pa", "mass: kg", "smoothing_length: m"],
                 "type_labels": [label for _, label in sorted(TYPE_LABELS.items())],
@@ -486,7 +492,7 @@ class SPHSystem(Model):
         if n > grid.capacity:  # a capacity with room, so that the next counts fit
             self.grid = grid = NeighbourGrid(
                 b, n, grid.sides, real, model_bytes=sph_model_bytes(np.dtype(real).itemsize),
-                graph=False, capacity=grown_capacity(n, grid.capacity))
+                graph=False, capacity=grown_capacity(n, grid.capacity), mode=self.grid_mode)
         grid.resize(n)
         capacity = grid.capacity
         store = self._store
@@ -517,7 +523,8 @@ class SPHSystem(Model):
         if sides != self.grid.sides:
             self.grid = NeighbourGrid(self._backend, self.n, sides, self.real,
                                       model_bytes=sph_model_bytes(np.dtype(self.real).itemsize),
-                                      graph=False, capacity=self.grid.capacity)
+                                      graph=False, capacity=self.grid.capacity,
+                                      mode=self.grid_mode)
             self.num_cells = self.grid.num_cells
 
     def halo_stages(self) -> tuple[bool, ...]:
