@@ -301,7 +301,7 @@ def cmd_validate(args) -> int:
         if args.resolution or args.dt is not None:
             raise ValueError("validate thesis is static and takes no --resolution or --dt "
                              "(the thesis's 10 particles per axis)")
-        result = v.validate_thesis(args.backend)
+        result = v.validate_thesis(args.backend, fast=args.fast)
         print(result["backend"])
         print(v.thesis_table_text(result))
         results = [result]
@@ -322,7 +322,8 @@ def cmd_validate(args) -> int:
         for r in resolutions:
             t0 = time.perf_counter()
             extra = {"slab": True} if args.slab else {}
-            result = run(r, backend=args.backend, progress=progress, fixed_dt=args.dt, **extra)
+            result = run(r, backend=args.backend, progress=progress, fixed_dt=args.dt,
+                         fast=args.fast, **extra)
             result["wall_seconds"] = time.perf_counter() - t0
             print(result["backend"])
             print(text(result))
@@ -469,6 +470,7 @@ def build_parser() -> argparse.ArgumentParser:
                               "cases with exact solutions")
     validate.add_argument("case", choices=VALIDATIONS)
     validate.add_argument("--backend", choices=BACKENDS, default="auto")
+    validate.add_argument("--fast", action="store_true", help=FAST_HELP)
     validate.add_argument("--resolution", type=_resolutions, action="append", default=None,
                           help="particles over the depth (hydrostatic), across L (dambreak), "
                                "per side (taylor-green), across the channel (poiseuille, "

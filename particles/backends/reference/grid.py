@@ -83,13 +83,13 @@ class GridReference:
         counts, ranks, _tiles = scratch
         hashes = grid_particle_hash[:n].astype(np.int64)
         order = np.argsort(hashes, kind="stable")
-        counts[:cells] = np.bincount(hashes, minlength=cells)[:cells].astype(np.uint32)
-        scan = np.zeros(cells, dtype=np.int64)
-        np.cumsum(counts[:cells].astype(np.int64)[:-1], out=scan[1:])
+        count = np.bincount(hashes, minlength=cells)[:cells]
+        scan = np.cumsum(count) - count  # exclusive
+        counts[:cells] = count
         # the rank of each particle in its cell: its place among the cell's, by old index
         ranks[order] = (np.arange(n) - scan[hashes[order]]).astype(np.uint32)
-        cell_end[:cells] = (scan + counts[:cells]).astype(np.uint32)
-        cell_start[:cells] = np.where(counts[:cells] > 0, scan, EMPTY_CELL).astype(np.uint32)
+        cell_end[:cells] = scan + count
+        cell_start[:cells] = np.where(count > 0, scan, EMPTY_CELL)
         slot = scan[hashes] + ranks[:n]
         sorted_pos[slot] = old_pos[:n]
         sorted_vel[slot] = old_vel[:n]
