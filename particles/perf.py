@@ -29,6 +29,11 @@ DEM (N particles, C cells, K occupied cells, P radix passes):
   collideD                 own sorted pos, vel; index; new vel written;
                            cellStart of the occupied cells and their
                            neighbours, cellEnd of the occupied     52 N + 4 min(C, 27 K) + 4 K
+  cellSort                 (grid mode fast, in place of the sort and the reorder) counts
+                           zeroed, counted (hash read, an atomic, rank written), scanned,
+                           the ranges written; the scatter: hash, rank, cellStart, pos,
+                           vel, id read, pos, vel, index, id written       104 N + 28 C
+  adoptSorted              (grid mode fast, DEM) sorted pos and ids copied to the state 40 N
 SPH (N = Nf fluid + Nw wall particles; two evaluations per step, 9 cells in 2D):
   calcHashD, sort, reorder as above, each twice
   reorderSPHD              index read; rho, mass, type gathered; written;
@@ -72,6 +77,8 @@ KERNEL_OF = {
     "sort_particles": "sort",
     "reorder_data_and_find_cell_start": "reorderDataAndFindCellStartD",
     "collide": "collideD",
+    "cell_sort": "cellSort",
+    "copy_array": "adoptSorted",
     "sph_reorder": "reorderSPHD",
     "sph_density": "Densidad_updateD",
     "sph_eos": "eosD",
@@ -109,6 +116,11 @@ def sort_bytes(n: int, key_bits: int, kind: str = "radix") -> int:
     raise ValueError(f"sort kind must be 'radix', 'radix-block' or 'cupy', got {kind!r}")
 
 
+def cell_sort_bytes(n: int, n_cells: int) -> int:
+    """Bytes the fast mode's counting sort moves (kernels/cellsort.cuh; the module doc)."""
+    return 104 * n + 28 * n_cells
+
+
 def _cell_reads(n_cells: int, occupied: int, neighbours: int) -> int:
     return 4 * min(n_cells, neighbours * occupied) + 4 * occupied
 
@@ -127,6 +139,11 @@ def dem_bytes(n: int, n_cells: int, key_bits: int, occupied: int | None = None,
     else:
         out["integrateD"] = 64 * n
         out["calcHashD"] = 24 * n
+    if sort == "counting":  # grid mode fast: the state kept in cell order
+        out["cellSort"] = cell_sort_bytes(n, n_cells)
+        out["collideD"] = 52 * n + _cell_reads(n_cells, k, 27)
+        out["adoptSorted"] = 40 * n
+        return out
     out["sort"] = sort_bytes(n, key_bits, sort)
     out["reorderDataAndFindCellStartD"] = reorder_bytes(n, n_cells, k)
     out["collideD"] = 52 * n + _cell_reads(n_cells, k, 27)
@@ -141,9 +158,13 @@ def sph_bytes(n_fluid: int, n_wall: int, n_cells: int, key_bits: int, dim: int =
     n = n_fluid + n_wall
     k = min(n, n_cells) if occupied is None else int(occupied)
     neighbours = 27 if dim == 3 else 9
-    evaluation = {"calcHashD": 24 * n, "sort": sort_bytes(n, key_bits, sort),
-                  "reorderDataAndFindCellStartD": reorder_bytes(n, n_cells, k),
-                  "reorderSPHD": 32 * n}
+    if sort == "counting":  # grid mode fast
+        evaluation = {"calcHashD": 24 * n, "cellSort": cell_sort_bytes(n, n_cells),
+                      "reorderSPHD": 32 * n}
+    else:
+        evaluation = {"calcHashD": 24 * n, "sort": sort_bytes(n, key_bits, sort),
+                      "reorderDataAndFindCellStartD": reorder_bytes(n, n_cells, k),
+                      "reorderSPHD": 32 * n}
     if summation:
         evaluation["Densidad_updateD"] = 36 * n + _cell_reads(n_cells, k, neighbours)
         evaluation["reorderSPHD"] += 32 * n  # reordered again with the new densities
@@ -344,7 +365,7 @@ def dem_kernel_report(system, step_ms: float, steps: int = 20, bandwidth: dict |
     clock = clock or Clock(system.backend_name)
     bandwidth = bandwidth or copy_bandwidth(system.backend_name)
     kernels, done = time_kernels(system, clock, steps)
-    sort = system.grid.sort if system.backend_name == "cuda" else "radix"
+    sort = system.grid.sort if system.backend_name == "cuda" or system.grid.fast else "radix"
     model = dem_bytes(system.num_particles, system.num_cells, system.key_bits,
                       occupied_cells(system), system.fuse_integrate_hash, sort)
     return {"kernels_ms": kernels, "kernel_steps": done, "bytes": model, "step_ms": step_ms,

@@ -203,3 +203,14 @@ def test_sph_hydrostatic_and_dam_break_errors_within_1pct_of_exact():
         assert (exact["grid_mode"], fast["grid_mode"]) == ("exact", "fast")
         assert exact[key] > 0
         assert abs(fast[key] - exact[key]) <= 0.01 * exact[key], (key, exact[key], fast[key])
+
+
+def test_the_bytes_model_of_a_fast_step_counts_the_cell_sort_and_the_copies():
+    from particles import perf
+    n, cells = 1000, 64 ** 3
+    fast = perf.dem_bytes(n, cells, 18, occupied=900, fused=True, sort="counting")
+    assert list(fast) == ["integrateAndHashD", "cellSort", "collideD", "adoptSorted"]
+    assert fast["cellSort"] == 104 * n + 28 * cells and fast["adoptSorted"] == 40 * n
+    sph_fast = perf.sph_bytes(800, 200, cells, 18, dim=3, sort="counting")
+    assert sph_fast["cellSort"] == 2 * (104 * 1000 + 28 * cells)
+    assert "sort" not in sph_fast and "reorderDataAndFindCellStartD" not in sph_fast
