@@ -13,7 +13,7 @@
 #include "particles_kernel_impl.cuh"
 #include "radixsort.cuh"
 #include "radixsort_block.cuh"
-#include "cellsort.cuh"  // the fast grid mode's counting sort into cells
+#include "cellsort.cuh"
 #if PARTICLES_SPH
 #include "sph_kernels.cuh"
 #include "sph_step.cuh"
