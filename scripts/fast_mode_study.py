@@ -115,8 +115,10 @@ def doc_text(meta: dict, dem: list, sph_rows: list, timing: list) -> str:
     if not gpu:
         lines += ["**Not measured on a GPU yet**: the numbers below are the NumPy backend's on "
                   "the CPU, at small sizes (the GPU's atomics order each cell otherwise; on the "
-                  "CPU the counting sort orders a cell by old index). Run the command above "
-                  "with `--backend cuda` on a GPU machine to replace them.", ""]
+                  "CPU the counting sort orders a cell by old index, and its NumPy twin's pass "
+                  "over every cell of the grid costs more than the few particles it sorts: "
+                  "CPU times say nothing of the GPU's). `python3 scripts/fast_mode_study.py "
+                  "--backend cuda --out docs` on a GPU machine replaces them.", ""]
     lines += [
         "The fast mode (`fast=True`, `--fast`, `[grid] mode = \"fast\"`) sorts by counting "
         "particles into cells (an atomic per particle, a scan of the counts, a scatter that "
