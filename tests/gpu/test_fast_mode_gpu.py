@@ -78,13 +78,17 @@ def test_fast_mode_gives_exact_modes_bits_while_no_cell_holds_three():
     the fast mode's step is the exact mode's, particle by particle, through the ids."""
     exact, fast = (load_scene("default").with_grid_mode(m).create_model("cuda")
                    for m in ("exact", "fast"))
-    for _ in range(10):
+    compared = 0
+    for step in range(1, 101):
         for model in (exact, fast):
-            model.advance(10)
-        if exact.grid.max_cell_occupancy() > 2:
+            model.advance(1)
+        if exact.grid.max_cell_occupancy() > 2:  # from here the sums may part
             break
-        for name in ("position", "velocity"):
-            np.testing.assert_array_equal(fast.get_array(name), exact.get_array(name))
+        if step % 10 == 0:
+            for name in ("position", "velocity"):
+                np.testing.assert_array_equal(fast.get_array(name), exact.get_array(name))
+            compared += 1
+    assert compared > 0
     ids = fast.grid.host_ids()
     assert not np.array_equal(ids, np.arange(len(ids)))  # the state is in cell order
 
