@@ -214,3 +214,24 @@ def test_the_bytes_model_of_a_fast_step_counts_the_cell_sort_and_the_copies():
     sph_fast = perf.sph_bytes(800, 200, cells, 18, dim=3, sort="counting")
     assert sph_fast["cellSort"] == 2 * (104 * 1000 + 28 * cells)
     assert "sort" not in sph_fast and "reorderDataAndFindCellStartD" not in sph_fast
+
+
+def test_the_study_runs_small_on_the_cpu_and_its_page_says_no_where_fast_parts(tmp_path):
+    """scripts/fast_mode_study.py end to end at a few steps (both modes' rows, the page),
+    then its verdicts on the measured rows with fast's energy moved 2 % and 0.5 %."""
+    import json
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import fast_mode_study as study
+    assert study.main(["--backend", "numpy", "--out", str(tmp_path), "--dem-n", "64",
+                       "--dem-steps", "3", "--timed-steps", "10", "--sph-resolution", "",
+                       "--sph-time-resolution", ""]) == 0
+    data = json.loads((tmp_path / "figures" / "fast_mode_numpy.json").read_text())
+    assert [(p["n"], p["mode"]) for p in data["dem"]] == [(64, "exact"), (64, "fast")]
+    page = (tmp_path / "FAST_MODE.md").read_text()
+    assert "Not measured on a GPU yet" in page and "| 64 | 3 | fast |" in page
+    exact, fast = data["dem"]
+    for shift, verdict in ((1.02, "| NO (energy"), (1.005, "| yes (energy")):
+        moved = dict(fast, kinetic_energy=exact["kinetic_energy"] * shift)
+        assert verdict in study.doc_text(data["meta"], [exact, moved], [], [])
