@@ -242,7 +242,7 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     if restart is not None:
         frames.resume(sim.time)
     print(f"scene {scene.name!r} ({scene.source}): {sim.num_particles} particles, "
-          f"{sim.model.kind.upper()}; {sim.backend_note}", file=log)
+          f"{sim.model.kind.upper()}, grid mode {scene.grid_mode}; {sim.backend_note}", file=log)
     if verbose:
         print("model flags: "
               f"{' '.join(f'-D{k}={v}' for k, v in sorted(scene.model_flags().items()))}",

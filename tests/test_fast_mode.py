@@ -92,6 +92,7 @@ def test_run_fast_writes_frames_that_name_the_mode(tmp_path, capsys):
     from particles.output import read_vtu
     assert main(["run", "default", "--steps", "2", "--backend", "numpy", "--fast", "--out",
                  str(tmp_path), "--every", "2"]) == 0
+    assert "DEM, grid mode fast;" in capsys.readouterr().err
     frames = sorted(tmp_path.glob("*.vtu"))
     assert frames
     field_data = read_vtu(frames[-1])[2]
