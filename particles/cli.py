@@ -16,7 +16,7 @@ DESCRIPTION = ("NVIDIA's CUDA Particles sample (DEM) and SPH fluids, on the GPU 
 EPILOG = ("'particles COMMAND --help' tells more; 'particles run default' runs the sample's "
           "scene; 'particles doctor' says what this machine can run.")
 SAMPLE_TIMESTEP = 0.5
-FAST_HELP = ("grid mode fast: a counting sort into cells, DEM's state kept in cell order; "
+FAST_HELP = ("grid mode fast: a counting sort into cells, the state kept in cell order; "
              "the same physics with other bits than the exact mode's (docs/FAST_MODE.md)")
 BENCH_LINE = ("particles, Throughput = %.4f KParticles/s, Time = %.5f s, Size = %u particles, "
               "NumDevsUsed = %u, Workgroup = %u")

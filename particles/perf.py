@@ -34,6 +34,7 @@ DEM (N particles, C cells, K occupied cells, P radix passes):
                            the ranges written; the scatter: hash, rank, cellStart, pos,
                            vel, id read, pos, vel, index, id written       104 N + 28 C
   adoptSorted              (grid mode fast, DEM) sorted pos and ids copied to the state 40 N
+                           (SPH, symplectic: sorted pos, vel, rho, mass, type, ids)  96 N
 SPH (N = Nf fluid + Nw wall particles; two evaluations per step, 9 cells in 2D):
   calcHashD, sort, reorder as above, each twice
   reorderSPHD              index read; rho, mass, type gathered; written;
@@ -178,6 +179,8 @@ def sph_bytes(n_fluid: int, n_wall: int, n_cells: int, key_bits: int, dim: int =
         out["sphVerletD"] = 4 * n + 132 * n_fluid
         return out
     out = {name: 2 * b for name, b in evaluation.items()}
+    if sort == "counting":  # the state taken in cell order once a step
+        out["adoptSorted"] = 96 * n
     out["sphPredictorD"] = 96 * n_fluid + 76 * n_wall
     out["sphCorrectorD"] = 4 * n + 96 * n_fluid
     return out

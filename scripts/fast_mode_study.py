@@ -124,8 +124,9 @@ def doc_text(meta: dict, dem: list, sph_rows: list, timing: list) -> str:
         "particles into cells (an atomic per particle, a scan of the counts, a scatter that "
         "moves pos, vel and the id: kernels/cellsort.cuh) and keeps DEM's state in that cell "
         "order between steps (no gather by sorted index; collideD writes in slot order); the "
-        "ids map it back to the particles' order for every output. SPH takes the counting "
-        "sort; its state stays in the particles' order. The bits differ from the exact "
+        "ids map it back to the particles' order for every output. SPH's symplectic scheme "
+        "does the same (the state taken in the cell order of each step's first search); "
+        "Verlet takes the counting sort alone. The bits differ from the exact "
         "mode's only where the order of a sum changes: two forces add to the same bits in "
         "either order, so a DEM cell (one diameter) must hold three particles for the bits "
         "to part.", "",

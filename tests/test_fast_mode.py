@@ -214,6 +214,7 @@ def test_the_bytes_model_of_a_fast_step_counts_the_cell_sort_and_the_copies():
     assert fast["cellSort"] == 104 * n + 28 * cells and fast["adoptSorted"] == 40 * n
     sph_fast = perf.sph_bytes(800, 200, cells, 18, dim=3, sort="counting")
     assert sph_fast["cellSort"] == 2 * (104 * 1000 + 28 * cells)
+    assert sph_fast["adoptSorted"] == 96 * 1000
     assert "sort" not in sph_fast and "reorderDataAndFindCellStartD" not in sph_fast
 
 
@@ -236,3 +237,31 @@ def test_the_study_runs_small_on_the_cpu_and_its_page_says_no_where_fast_parts(t
     for shift, verdict in ((1.02, "| NO (energy"), (1.005, "| yes (energy")):
         moved = dict(fast, kinetic_energy=exact["kinetic_energy"] * shift)
         assert verdict in study.doc_text(data["meta"], [exact, moved], [], [])
+
+
+# -- SPH: the state in cell order -------------------------------------------------------------
+def test_fast_sph_keeps_cell_order_and_gives_the_particles_in_their_own_order(tmp_path):
+    exact, fast = (load_scene("dambreak").with_grid_mode(m).create_model("numpy")
+                   for m in ("exact", "fast"))
+    for model in (exact, fast):
+        model.advance(25)
+    ids = fast.grid.host_ids()
+    assert not np.array_equal(ids, np.arange(len(ids)))  # the state is in cell order
+    np.testing.assert_array_equal(np.sort(ids), np.arange(len(ids)))
+    (p0, d0), (p1, d1) = exact.fields(), fast.fields()
+    for key in ("type", "mass", "id"):
+        np.testing.assert_array_equal(d1[key], d0[key])
+    np.testing.assert_allclose(p1, p0, rtol=0, atol=1e-6)  # the sums' order, no more
+    np.testing.assert_allclose(d1["density"], d0["density"], rtol=1e-6)
+    # a checkpoint continues in the particles' order; reset gives the initial state back
+    state = fast.state()
+    again = load_scene("dambreak").with_grid_mode("fast").create_model("numpy")
+    again.load(state)
+    assert np.array_equal(again.grid.host_ids(), np.arange(len(ids)))
+    for model in (fast, again):
+        model.advance(10)
+    np.testing.assert_allclose(again.fields()[0], fast.fields()[0], rtol=0, atol=1e-6)
+    fast.reset()
+    np.testing.assert_array_equal(fast.positions()[:, :3],
+                                  fast.particles.pos[:, :3].astype(np.float32))
+    np.testing.assert_array_equal(fast.host_state()["type"], fast.particles.ptype)

@@ -86,8 +86,12 @@ class SPHSystem(Model):
     (PARTICLES_SPH_FLOAT64); host_state and checkpoints keep it.
 
     ``fast``: the grid's fast mode (particles/grid.py), the counting sort into cells in
-    place of the sort and reorder; the state stays in the particles' order (the sorted
-    copies are rebuilt by every search, as in the exact mode).
+    place of the sort and reorder; with the symplectic scheme on one process the state is
+    also kept in the cell order of each step's first search (pos, vel, rho, mass and type
+    taken from their sorted copies, the derivatives written in slot order), the grid's ids
+    mapping it back: host views, frames and checkpoints give the particles in their own
+    order. (Verlet's previous state, a static scene and a decomposed run keep the
+    particles' order.)
     """
 
     kind = "sph"
@@ -123,10 +127,13 @@ class SPHSystem(Model):
             self.backend_note += "; " + self.grid.note
         self.num_cells = self.grid.num_cells
         self.sort = self.grid.sort if self._backend.name == "cuda" or fast else "numpy"
+        # the state kept in cell order (the class doc says where not)
+        self._adopt = bool(fast) and not scene.static and scene.integrator == "symplectic"
         b, xp = self._backend, self._backend.xp
         self.params = sim_params(scene, n, self.origin, self.cell, self.sides)
         b.set_parameters(self.params)
-        up = lambda a: xp.asarray(np.ascontiguousarray(a))  # noqa: E731
+        # copies: the step works in place (and the fast mode permutes), self.particles stays
+        up = lambda a: xp.array(np.ascontiguousarray(a), copy=True)  # noqa: E731
         self.pos, self.vel = up(parts.pos), up(parts.vel)
         self.rho, self.mass, self.ptype = up(parts.rho), up(parts.mass), up(parts.ptype)
         self.pos_h, self.vel_h = xp.zeros_like(self.pos), xp.zeros_like(self.vel)
@@ -214,31 +221,61 @@ class SPHSystem(Model):
         self._backend.sph_reorder(self.sorted_rho, self.sorted_mass, self.sorted_type,
                                   self.sorted_press, index, rho, self.mass, self.ptype, self.n)
 
-    def density_summation(self):
-        """Densidad_updateD on the current neighbour lists: (sum m W, sum V W), unsorted."""
+    def density_summation(self, index=None):
+        """Densidad_updateD on the current neighbour lists: (sum m W, sum V W), unsorted
+        (written through ``index``, the sorted indices unless given)."""
         g = self.grid
         self._backend.sph_density(self.densidad, self.kernel_sum, g.sorted_pos,
-                                  self.sorted_mass, self.sorted_rho, g.sorted_index,
+                                  self.sorted_mass, self.sorted_rho,
+                                  g.sorted_index if index is None else index,
                                   g.cell_start, g.cell_end, self.n)
         return self.densidad, self.kernel_sum
 
-    def evaluate(self, pos, vel, rho, acc, drho) -> None:
-        """Derivatives (acc, drho) of the state (pos, vel, rho)."""
+    def _adopt_sorted(self) -> None:
+        """The fast mode's state taken in cell order from the search's sorted copies
+        (device copies); from here the step writes through the grid's ``slots``."""
+        b, g = self._backend, self.grid
+        for state, ordered in ((self.vel, g.sorted_vel), (self.rho, self.sorted_rho),
+                               (self.mass, self.sorted_mass), (self.ptype, self.sorted_type)):
+            b.copy_array(state, ordered)
+        g.adopt_sorted(self.pos)
+
+    def _in_particle_order(self, rows: np.ndarray) -> np.ndarray:
+        """Host rows of the state in the particles' order (the fast mode's cell order
+        mapped back through the grid's ids)."""
+        if not self._adopt:
+            return rows
+        out = np.empty_like(rows)
+        out[self.grid.host_ids()] = rows
+        return out
+
+    def _particle_order_ids(self) -> None:
+        """The state was just written in the particles' order: the ids the identity."""
+        if self._adopt:
+            self._backend.copy_array(self.grid.ids, self.grid.slots)
+
+    def evaluate(self, pos, vel, rho, acc, drho, adopt: bool = False) -> None:
+        """Derivatives (acc, drho) of the state (pos, vel, rho); ``adopt``: the state taken
+        in the search's cell order first (the fast mode's first evaluation of a step)."""
         b, n, g = self._backend, self.n, self.grid
         self.neighbours(pos, vel, rho)
+        index = g.sorted_index
+        if adopt:
+            self._adopt_sorted()
+            index = g.slots
         if self.scene.density_mode == "summation":
             # plain summation rho_i = sum_j m_j W_ij: it answers compression. (The Shepard
             # ratio sum m W / sum (m/rho) W that the static thesis case prints is a
             # weighted mean of the current densities, a fixed point that never changes.)
-            dens, _ = self.density_summation()
+            dens, _ = self.density_summation(index)
             b.sph_summation(rho, dens, self.ptype, n)
             b.sph_reorder(self.sorted_rho, self.sorted_mass, self.sorted_type,
-                          self.sorted_press, g.sorted_index, rho, self.mass, self.ptype, n)
+                          self.sorted_press, index, rho, self.mass, self.ptype, n)
         if self.flags["PARTICLES_SPH_WALLS"]:
             b.sph_wall_pressure(self.sorted_press, self.sorted_rho, g.sorted_vel, g.sorted_pos,
                                 self.sorted_type, g.cell_start, g.cell_end, n)
         b.sph_forces(acc, drho, g.sorted_pos, g.sorted_vel, self.sorted_rho, self.sorted_press,
-                     self.sorted_mass, self.sorted_type, g.sorted_index, g.cell_start,
+                     self.sorted_mass, self.sorted_type, index, g.cell_start,
                      g.cell_end, n)
 
     def _time_step_args(self) -> tuple:
@@ -279,7 +316,7 @@ class SPHSystem(Model):
     def _launch_step(self, args: tuple) -> None:
         """One step of the scene's integrator, every launch queued, nothing read back."""
         b, n, clock = self._backend, self.n, self.record.clock
-        self.evaluate(self.pos, self.vel, self.rho, self.acc, self.drho)
+        self.evaluate(self.pos, self.vel, self.rho, self.acc, self.drho, adopt=self._adopt)
         self._time_step(self.acc, args)
         if self.scene.integrator == "verlet":
             self._shift_gradient()  # on state n's neighbour lists
@@ -371,6 +408,8 @@ class SPHSystem(Model):
                                  f"SPH run diverged at step {step}: non-finite acceleration "
                                  f"(max |a|^2 = {float(value[0])})")
         i = int(status[STATUS_PARTICLE])
+        if i != NO_PARTICLE and self._adopt:  # the slot's particle
+            i = int(self.grid.host_ids()[i])
         count = int(status[STATUS_COUNT + q])
         lo, hi = 0.5 * self.scene.rest_density, 1.5 * self.scene.rest_density
         if q == Q_DENSITY:
@@ -436,7 +475,8 @@ class SPHSystem(Model):
             "velocity": st["vel"][:, :3].copy(), "density": st["rho"].copy(),
             "pressure": np.asarray(st["press"], dtype=real),
             "type": np.asarray(st["type"], dtype=np.int32),
-            "mass": np.asarray(self._backend.to_host(self.mass), dtype=real),
+            "mass": np.asarray(self._in_particle_order(self._backend.to_host(self.mass)),
+                               dtype=real),
             "smoothing_length": np.full(n, self.scene.h, dtype=real),
             "id": np.arange(n, dtype=np.int32)}
 
@@ -512,6 +552,7 @@ class SPHSystem(Model):
                 getattr(self, name).fill(0)
         self.n = n
         self._fluid = self.ptype == FLUID
+        self._adopt = False  # a decomposed run's rows stay in the order they were given
 
     def set_grid_sides(self, sides) -> None:
         """Hash into a grid of these sides (the global cells, each axis wrapped at its
@@ -555,9 +596,10 @@ class SPHSystem(Model):
 
     def state(self) -> dict[str, np.ndarray]:
         b = self._backend
-        out = {"position": b.to_host(self.pos), "velocity": b.to_host(self.vel),
-               "density": b.to_host(self.rho), "mass": b.to_host(self.mass),
-               "ptype": b.to_host(self.ptype), "params": params_bytes(self.params),
+        host = lambda a: self._in_particle_order(b.to_host(a))  # noqa: E731
+        out = {"position": host(self.pos), "velocity": host(self.vel),
+               "density": host(self.rho), "mass": host(self.mass),
+               "ptype": host(self.ptype), "params": params_bytes(self.params),
                "steps": np.array(self.steps, dtype=np.int64),
                "time": np.array(self.time, dtype=np.float64),
                "last_dt": np.array(self.last_dt, dtype=np.float64)}
@@ -575,6 +617,7 @@ class SPHSystem(Model):
                   for name, key in arrays}  # all checked before any is written
         for name, value in values.items():  # stored bits, restored as they are
             getattr(self, name)[...] = xp.asarray(value)
+        self._particle_order_ids()
         try:
             self.params = params_from_bytes(state["params"])
         except KeyError:
@@ -668,20 +711,21 @@ class SPHSystem(Model):
         """Host copies of the state in its own dtype (float64 for precision "float64"):
         pos, vel, rho, press (the EOS of rho, in the same precision), type, layer."""
         b = self._backend
-        rho = b.to_host(self.rho)
+        rho = self._in_particle_order(b.to_host(self.rho))
         press = _host_pressure(self.params, rho)
-        return {"pos": b.to_host(self.pos), "vel": b.to_host(self.vel), "rho": rho,
+        return {"pos": self._in_particle_order(b.to_host(self.pos)),
+                "vel": self._in_particle_order(b.to_host(self.vel)), "rho": rho,
                 "press": press, "type": self.particles.ptype, "layer": self.particles.layer}
 
     def positions(self) -> np.ndarray:
         """(N, 4) float32 positions in metres, w = 1 (what OpenGL draws)."""
-        pos = self._backend.to_host(self.pos)
+        pos = self._in_particle_order(self._backend.to_host(self.pos))
         out = np.ones((len(pos), 4), dtype=np.float32)
         out[:, :3] = pos[:, :3]
         return out
 
     def velocities(self) -> np.ndarray:
-        return self._backend.to_host(self.vel).astype(np.float32)
+        return self._in_particle_order(self._backend.to_host(self.vel)).astype(np.float32)
 
     def extent(self) -> tuple[np.ndarray, np.ndarray]:
         """The box the views fit: the particles' initial bounds (fluid and walls), widened
@@ -721,8 +765,9 @@ class SPHSystem(Model):
         """Keys 1 and 2: the scene's initial state again."""
         xp = self._backend.xp
         parts = self.particles
-        for name in ("pos", "vel", "rho"):
+        for name in ("pos", "vel", "rho", "mass", "ptype"):  # (the fast mode moves them all)
             getattr(self, name)[...] = xp.asarray(getattr(parts, name))
+        self._particle_order_ids()
         for name in ("pos_h", "vel_h", "rho_h", "acc", "acc_h", "drho", "drho_h"):
             getattr(self, name)[...] = 0
         self.steps = 0
