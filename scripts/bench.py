@@ -100,12 +100,15 @@ DEM_VARIANTS = [
     # timed only where the sort runs in one block (N <= RADIX_BLOCK_MAX_KEYS)
     ("graph+fused+block-sort", {"cuda_graph": True, "fuse_integrate_hash": True,
                                 "sort": "radix-block"}),
+    # grid mode fast: the counting sort, the state kept in cell order (other bits)
+    ("graph+fused+fast", {"cuda_graph": True, "fuse_integrate_hash": True, "sort": "radix",
+                          "fast": True}),
 ]
 # symplectic (the scene's) with the CFL step, then with it fixed, then Verlet (one
 # evaluation per step, the balanced preset's scheme) with the CFL step
 # the default (one captured graph per step, dt on the device), the same launched kernel by
 # kernel, and Verlet (one evaluation per step)
-SPH_VARIANTS = ["symplectic", "symplectic-launches", "verlet"]
+SPH_VARIANTS = ["symplectic", "symplectic-launches", "verlet", "symplectic-fast"]
 NATIVE_SHARE = 0.25  # of a DEM case's time for the native sample
 
 
@@ -169,7 +172,8 @@ def run_dem(case: Case, backend: str, seconds: float, variants=None, save=None) 
             ps.timestep = DT
             kernels, done = perf.time_kernels(ps, clock, case.kernel_steps, seconds=0.2 * share)
             occupied = perf.occupied_cells(ps)
-            sort = options["sort"] if backend == "cuda" else "radix"
+            sort = "counting" if options.get("fast") else \
+                options["sort"] if backend == "cuda" else "radix"
             model = perf.dem_bytes(case.n, ps.num_cells, ps.key_bits, occupied,
                                    options["fuse_integrate_hash"], sort)
             final = ps.get_array("position")
@@ -233,14 +237,15 @@ def run_sph(case: Case, backend: str, seconds: float, save=None) -> dict:
                 _free_pool(backend)
                 s = sph.SPHSystem(scene.replace(integrator="verlet") if name == "verlet"
                                   else scene, backend=backend,
-                                  cuda_graph=name != "symplectic-launches")
+                                  cuda_graph=name != "symplectic-launches",
+                                  fast=name == "symplectic-fast")
             times = perf.time_steps(s.advance, clock, warmup=5, max_steps=steps_target,
                                     seconds=0.55 * share, batch=20)
             if k == 0:
                 steps_target = len(times)
             kernels, done = perf.time_kernels(s, clock, case.kernel_steps, seconds=0.2 * share)
             occupied = perf.occupied_cells(s)
-            sort = s.sort if backend == "cuda" else "radix"
+            sort = s.sort if backend == "cuda" or s.grid.fast else "radix"
             model = perf.sph_bytes(out["n_fluid"], out["n_wall"], s.num_cells, out["key_bits"],
                                    dim=s.scene.dim, occupied=occupied,
                                    walls=bool(s.flags["PARTICLES_SPH_WALLS"]),

@@ -18,9 +18,12 @@ from particles import perf
 SPH_SCHEMES = {"symplectic": "symplectic (the default: one graph, dt on the device)",
                "symplectic-launches": "symplectic, launch by launch",
                "verlet": "Verlet (one graph, dt on the device)",
+               "symplectic-fast": "symplectic, grid mode fast (one graph)",
                "cfl-dt-kernel": "symplectic (dt read back each step)",
                "cfl-dt": "symplectic, array maxima",
                "cfl-dt-array": "symplectic, array maxima", "verlet-cfl-dt": "Verlet"}
+# grid mode fast (other bits than the sample's): held to their own targets
+FAST_VARIANTS = ("graph+fused+fast", "symplectic-fast")
 # the native driver's wrappers -> the rows of the kernel tables (its sort is Thrust's, 32 bits)
 NATIVE_LABEL = {"setParameters": "setParameters (native: cudaMemcpyToSymbol)",
                 "integrateSystem": "integrateD", "calcHash": "calcHashD",
@@ -49,8 +52,9 @@ def _ok_variants(case: dict) -> list[dict]:
     return [v for v in case.get("variants", []) if "ms_median" in v]
 
 
-def best_variant(case: dict) -> dict | None:
-    ok = _ok_variants(case)
+def best_variant(case: dict, fast: bool = False) -> dict | None:
+    """The fastest variant of the exact mode (the sample's bits), or of the fast mode."""
+    ok = [v for v in _ok_variants(case) if (v["variant"] in FAST_VARIANTS) == fast]
     return min(ok, key=lambda v: v["ms_median"]) if ok else None
 
 
@@ -245,6 +249,7 @@ def target_lines(data: dict) -> list[str]:
             verdict = "met" if ratio <= 3 else f"missed by {ratio / 3:.2f}x"
             lines.append(f"- {case['name']}: {ratio:.1f}x the bandwidth floor; target 3x: "
                          f"{verdict}")
+        lines += _fast_target_lines(case, native, bw)
     for row in sph_rows(data):
         if row[2] in SPH_SCHEMES and row[-1] != "-":
             ratio = float(row[-1].rstrip("x"))
@@ -253,6 +258,26 @@ def target_lines(data: dict) -> list[str]:
             lines.append(f"- {row[0]}: SPH step ({scheme}) {ratio:.2f}x the DEM step per "
                          f"particle (nearest DEM size); target 3x: {verdict}")
     return lines
+
+
+def _fast_target_lines(case: dict, native: dict, bw: float) -> list[str]:
+    """Grid mode fast: at least 2x the native sample from 262144 particles, within 2x of
+    the bandwidth floor from 2M."""
+    f = best_variant(case, fast=True)
+    if not f or case["n"] < 262144:
+        return []
+    out = []
+    if native.get("ms_median") and "error" not in native:
+        speed = native["ms_median"] / f["ms_median"]
+        verdict = "met" if speed >= 2.0 else f"missed by {2.0 / speed:.2f}x"
+        out.append(f"- {case['name']} fast: {speed:.2f}x the native sample's throughput "
+                   f"({f['variant']}); target 2x: {verdict}")
+    if case["n"] >= 2097152:
+        ratio = f["ms_median"] / variant_floor_ms(f, bw)
+        verdict = "met" if ratio <= 2 else f"missed by {ratio / 2:.2f}x"
+        out.append(f"- {case['name']} fast: {ratio:.1f}x its bandwidth floor; target 2x: "
+                   f"{verdict}")
+    return out
 
 
 def render_markdown(data: dict) -> str:

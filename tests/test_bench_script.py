@@ -83,6 +83,22 @@ def test_the_best_variant_and_the_targets():
     assert any("dem-16k: 3.00x" in ln and ln.endswith(": met") for ln in met)
 
 
+def test_the_fast_mode_has_targets_of_its_own_and_is_not_the_exact_best():
+    data = fake_data(native_ms=1.0)
+    n = 2 ** 18
+    case = dict(data["cases"][0], name="dem-256k", n=n)
+    case["variants"] = [dem_variant("graph+fused", 0.8, n, fused=True),
+                        dem_variant("graph+fused+fast", 0.4, n, fused=True, sort="counting")]
+    data["cases"][0] = case
+    assert report.best_variant(case)["variant"] == "graph+fused"
+    assert report.best_variant(case, fast=True)["variant"] == "graph+fused+fast"
+    lines = report.target_lines(data)
+    assert any(ln.startswith("- dem-256k: 1.25x the native") and "graph+fused)" in ln
+               for ln in lines)
+    assert any(ln.startswith("- dem-256k fast: 2.50x the native") and ln.endswith(": met")
+               for ln in lines)
+
+
 def test_sorts_compare_the_two_graph_fused_variants():
     rows = report.sort_rows(fake_data())
     assert rows == [["dem-16k", "16384", "18", f"{0.3 / 8:.4f}", f"{0.35 / 8:.4f}", "0.3000",
