@@ -108,4 +108,13 @@
 #define PARTICLES_SPH_TRANSPORT 0
 #endif
 
+// PARTICLES_DEM_PERIODIC  0: the DEM box has walls on every axis (the sample's); 1: each
+//                         axis whose period cudaParams.sphPeriodX/Y/Z is > 0 (2: the box
+//                         [-1, 1)) is periodic: integrateD wraps it instead of bouncing,
+//                         collideD takes a neighbour's image next to the particle (DEM
+//                         scenes with [domain] periodic)
+#ifndef PARTICLES_DEM_PERIODIC
+#define PARTICLES_DEM_PERIODIC 0
+#endif
+
 #endif  // MODEL_FLAGS_CUH

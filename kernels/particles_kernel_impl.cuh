@@ -1,7 +1,8 @@
 // Device code of the uniform-grid particle system (the CUDA Particles sample):
 // integrate, grid hashing, reorder/cell start, and DEM collisions; plus
 // integrateAndHashD, integrate and hash fused into one pass. The model flags it reads
-// (PARTICLES_COLLIDER, PARTICLES_SPH_FLOAT64) and their defaults: model_flags.cuh.
+// (PARTICLES_COLLIDER, PARTICLES_SPH_FLOAT64, PARTICLES_DEM_PERIODIC) and their defaults:
+// model_flags.cuh.
 #ifndef PARTICLES_KERNEL_IMPL_CUH
 #define PARTICLES_KERNEL_IMPL_CUH
 
@@ -12,6 +13,26 @@
 
 // simulation parameters in constant memory (uploaded with RawModule.get_global)
 __constant__ SimParams cudaParams;
+
+#if PARTICLES_DEM_PERIODIC
+// One axis of the box: periodic (period P = 2 > 0, the box [-1, 1) with origin -1): the
+// coordinate wrapped into [origin, origin + P); else the sample's walls at -1 + r, 1 - r.
+__device__ __forceinline__ void demWallOrWrap(float &p, float &v, float P, float origin, float r)
+{
+    if (P > 0.0f) {
+        p -= P * floorf((p - origin) / P);
+        return;
+    }
+    if (p > 1.0f - r) { p = 1.0f - r; v *= cudaParams.boundaryDamping; }
+    if (p < -1.0f + r) { p = -1.0f + r; v *= cudaParams.boundaryDamping; }
+}
+
+// b's image nearest a on a periodic axis (period P > 0): b itself when |b - a| < P / 2
+__device__ __forceinline__ float demImage(float b, float a, float P)
+{
+    return P > 0.0f ? b - P * rintf((b - a) / P) : b;
+}
+#endif
 
 // Explicit Euler step with the box walls at [-1 + r, 1 - r] on each axis.
 __device__ void integrate(float4 &posData, float4 &velData, float deltaTime)
@@ -25,12 +46,20 @@ __device__ void integrate(float4 &posData, float4 &velData, float deltaTime)
     pos += vel * deltaTime;
 
     const float r = cudaParams.particleRadius;
+#if PARTICLES_DEM_PERIODIC
+    // a periodic axis wraps into [-1, 1); the others bounce as below (the axes are
+    // independent, so the order of the walls does not change a bit)
+    demWallOrWrap(pos.x, vel.x, cudaParams.sphPeriodX, cudaParams.worldOrigin.x, r);
+    demWallOrWrap(pos.y, vel.y, cudaParams.sphPeriodY, cudaParams.worldOrigin.y, r);
+    demWallOrWrap(pos.z, vel.z, cudaParams.sphPeriodZ, cudaParams.worldOrigin.z, r);
+#else
     if (pos.x > 1.0f - r) { pos.x = 1.0f - r; vel.x *= cudaParams.boundaryDamping; }
     if (pos.x < -1.0f + r) { pos.x = -1.0f + r; vel.x *= cudaParams.boundaryDamping; }
     if (pos.y > 1.0f - r) { pos.y = 1.0f - r; vel.y *= cudaParams.boundaryDamping; }
     if (pos.z > 1.0f - r) { pos.z = 1.0f - r; vel.z *= cudaParams.boundaryDamping; }
     if (pos.z < -1.0f + r) { pos.z = -1.0f + r; vel.z *= cudaParams.boundaryDamping; }
     if (pos.y < -1.0f + r) { pos.y = -1.0f + r; vel.y *= cudaParams.boundaryDamping; }
+#endif
 
     posData = make_float4(pos, posData.w);
     velData = make_float4(vel, velData.w);
@@ -159,6 +188,13 @@ __device__ float3 collideCell(uint start, uint end, uint index, float3 pos, floa
         if (j != index) {
             float3 pos2 = make_float3(oldPos[j]);
             float3 vel2 = make_float3(oldVel[j]);
+#if PARTICLES_DEM_PERIODIC
+            // a neighbour across a periodic face (its cell found by the hash's wrap) at
+            // its image next to pos
+            pos2.x = demImage(pos2.x, pos.x, cudaParams.sphPeriodX);
+            pos2.y = demImage(pos2.y, pos.y, cudaParams.sphPeriodY);
+            pos2.z = demImage(pos2.z, pos.z, cudaParams.sphPeriodZ);
+#endif
             force += collideSpheres(pos, pos2, vel, vel2, cudaParams.particleRadius,
                                     cudaParams.particleRadius, cudaParams.attraction);
         }

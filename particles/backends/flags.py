@@ -45,6 +45,10 @@ FLAGS: dict[str, tuple[int, tuple[int, ...], str]] = {
                                            "sphShiftGradD and sphShiftD in that form, and "
                                            "sphVelGradD, sphShiftVelD: the velocity carried "
                                            "along (scenes with transport_pressure > 0)"),
+    "PARTICLES_DEM_PERIODIC": (0, (0, 1), "the DEM box's axes with a period sphPeriodX/Y/Z "
+                                          "> 0 are periodic: integrateD wraps them, collideD "
+                                          "takes the minimum image (DEM scenes with [domain] "
+                                          "periodic)"),
 }
 
 

@@ -29,6 +29,30 @@ CONFIGS = ("grid", "random")
 MODEL_BYTES_PER_PARTICLE = 2 * 16  # pos, vel (float4); the grid adds its own
 
 
+AXES = ("x", "y", "z")
+DEM_PERIOD = 2.0  # the box [-1, 1) on a periodic axis
+
+
+def dem_periods(periodic, sides, cell) -> tuple[float, float, float]:
+    """The period of each axis (DEM_PERIOD on the axes named in ``periodic``, else 0), the
+    grid checked: the hash's wrap is the periodic image only where the grid spans the box
+    exactly (side x cell = 2), and -1, 0, +1 are distinct cells only from 4 cells."""
+    if isinstance(periodic, str) or not all(a in AXES for a in periodic) or \
+            len(set(periodic)) != len(tuple(periodic)):
+        raise ValueError(f"periodic must name distinct axes of {AXES}, got {periodic!r}")
+    out = [0.0, 0.0, 0.0]
+    for a in periodic:
+        k = AXES.index(a)
+        span = float(sides[k]) * float(cell[k])
+        if sides[k] < 4 or abs(span - DEM_PERIOD) > 1e-6:
+            raise ValueError(f"a periodic {a} needs grid side {a} >= 4 with side x cell (one "
+                             f"diameter) = the box's {DEM_PERIOD:g}; got side {sides[k]}, cell "
+                             f"{float(cell[k]):.6g} (span {span:.6g}); allowed: particle_radius "
+                             f"= 1 / grid side {a}")
+        out[k] = DEM_PERIOD
+    return tuple(out)
+
+
 class Collider:
     """The sample's collider sphere, moved with the mouse in the desktop program."""
 
@@ -71,6 +95,10 @@ class ParticleSystem(Model):
         is timed on a GPU); all stable, so the results are the
         same; the numpy backend always sorts with NumPy. ``self.sort`` says
         which sort runs.
+    periodic : axis names ("x", "y", "z") on which the box [-1, 1) is periodic (period 2)
+        instead of walled: particles wrap, pairs across the face collide as neighbours
+        (the model flag PARTICLES_DEM_PERIODIC, set here when ``defines`` leaves it out);
+        each such axis needs grid side x cell (one diameter) = 2, at least 4 cells
     The defaults (graph, fused, auto sort) are the measured fastest choices;
     ``cuda_graph=False, fuse_integrate_hash=False, sort="radix"`` runs the
     sample's kernel sequence launch by launch, with the same bits.
@@ -84,14 +112,24 @@ class ParticleSystem(Model):
     def __init__(self, num_particles: int = 16384, grid_size=64, backend: str = "auto",
                  particle_radius: float = 1.0 / 64.0, cuda_graph: bool = True,
                  defines: dict[str, object] | None = None, fuse_integrate_hash: bool = True,
-                 sort: str = "auto"):
+                 sort: str = "auto", periodic=()):
         n = require_int("num_particles", num_particles, 1, MAX_PARTICLES)
         sides = check_grid_size(grid_size)
         radius = require_float("particle_radius", particle_radius, 0.0, 1.0, low_open=True)
+        params = SimParams.defaults(n, sides, radius)
+        periods = dem_periods(periodic, sides, params.cellSize.as_array())
+        if any(periods):
+            defines = dict(defines or {})
+            if defines.setdefault("PARTICLES_DEM_PERIODIC", 1) != 1:
+                raise ValueError(f"periodic axes {tuple(periodic)} need the model flag "
+                                 f"PARTICLES_DEM_PERIODIC = 1, got "
+                                 f"{defines['PARTICLES_DEM_PERIODIC']!r}")
+        params.sphPeriodX, params.sphPeriodY, params.sphPeriodZ = periods
+        self.periodic_axes = tuple(bool(v) for v in periods)
         self.fuse_integrate_hash = bool(fuse_integrate_hash)
         self._backend, self.backend_note = make_backend(backend, defines)
         self._num_particles = n
-        self.params = SimParams.defaults(n, sides, radius)
+        self.params = params
         self._sort_policy, self._graph = sort, cuda_graph
         self.grid = NeighbourGrid(self._backend, n, sides, np.float32, sort,
                                   model_bytes=MODEL_BYTES_PER_PARTICLE, graph=cuda_graph)

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..models.dem import CONFIGS, sphere_offsets
+from ..models.dem import AXES, CONFIGS, dem_periods, sphere_offsets
+from ..params import SimParams
 from .scene import Block, DEMPhysics, Scene, box_lattice
 from .tables import (
     MISSING,
@@ -27,6 +28,17 @@ def parse_dem(root: Table, name, description, source, text) -> Scene:
     dom.choice("units", ("dimensionless",), "dimensionless", what="units for a DEM scene")
     grid = check_grid(dom.raw("grid_size", 64, ""), f"{source}: [domain] grid_size")
     radius = dom.number("particle_radius", 1.0 / 64.0, low=0.0, high=1.0, low_open=True)
+    # the key SPH's cases use: the axes on which the box is periodic instead of walled
+    periodic = dom.raw("periodic", [], "a list of axis names, e.g. ['x', 'z']")
+    if not isinstance(periodic, list) or any(a not in AXES for a in periodic) or \
+            len(set(periodic)) != len(periodic):
+        raise dom.error("periodic", "must list distinct axes", f"a list of {list(AXES)}")
+    try:
+        dem_periods(periodic, grid, SimParams.defaults(1, grid, radius).cellSize.as_array())
+    except ValueError as exc:
+        raise dom.error("periodic", str(exc).split("; allowed")[0],
+                        "a periodic axis of grid_size N needs particle_radius = 1 / N "
+                        "(the grid spans the box), N >= 4") from None
     dom.finish()
     dt, steps, t_end, iterations, t = parse_time(root, "dem")
     t.finish()
@@ -41,6 +53,7 @@ def parse_dem(root: Table, name, description, source, text) -> Scene:
         "gravity": d.vector("gravity", 3, (0.0, -0.0003, 0.0)),
         "integrator": d.choice("integrator", INTEGRATORS, "euler", what="integrator"),
         "precision": d.choice("precision", PRECISIONS, "float32", what="precision"),
+        "periodic": tuple(periodic),
     }
     d.finish()
     w = root.table("walls", {})

@@ -54,6 +54,7 @@ class DEMPhysics:
     collider_radius: float = 0.2
     integrator: str = "euler"
     precision: str = "float32"
+    periodic: tuple = ()             # axes of the box that are periodic instead of walled
 
 
 @dataclass(frozen=True)
@@ -89,7 +90,10 @@ class Scene:
     def model_flags(self) -> dict[str, int]:
         """The -D options this scene's kernels are built with (backends/flags.py)."""
         if self.model == "dem":
-            return {"PARTICLES_COLLIDER": int(self.dem.collider), "PARTICLES_SPH": 0}
+            flags = {"PARTICLES_COLLIDER": int(self.dem.collider), "PARTICLES_SPH": 0}
+            if self.dem.periodic:
+                flags["PARTICLES_DEM_PERIODIC"] = 1
+            return flags
         return model_flags(self.sph)
 
     def with_overrides(self, num_particles: int | None = None, grid_size=None) -> Scene:
@@ -251,7 +255,7 @@ def _build_dem(scene: Scene, backend: str, cuda_graph: bool, part=None,
     n = scene.num_particles if part is None else part[1] - part[0]
     system = ParticleSystem(n, scene.grid_size, backend=backend,
                             particle_radius=scene.particle_radius, cuda_graph=cuda_graph,
-                            defines=scene.model_flags(), **options)
+                            defines=scene.model_flags(), periodic=d.periodic, **options)
     system.set_collide_spring(d.spring)
     system.set_collide_damping(d.damping)
     system.set_collide_shear(d.shear)

@@ -113,6 +113,9 @@ class EmuBackend(ReferenceBackend):
     def collide(self, new_vel, sorted_pos, sorted_vel, idx, cs, ce, n, num_cells):
         self._run("collideD", n, new_vel, sorted_pos, sorted_vel, idx, cs, ce, ctypes.c_uint(n))
 
+    def integrate_system(self, pos, vel, delta_time, n):
+        self._run("integrateD", n, pos, vel, ctypes.c_float(delta_time), ctypes.c_uint(n))
+
     # -- SPH: one evaluation (sph_kernels.cuh) -------------------------------------------
     def sph_reorder(self, sr, sm, st, sp, idx, rho, mass, ptype, n):
         self._run("reorderSPHD", n, sr, sm, st, sp, idx, rho, mass, ptype, ctypes.c_uint(n))
@@ -484,9 +487,11 @@ def float64_ok(worst: dict) -> bool:
 
 
 # -- collideD (DEM) ----------------------------------------------------------------------
-def dem_state(n: int, rng, collider: bool = True) -> dict:
+def dem_state(n: int, rng, collider: bool = True, periods=None) -> dict:
     """A random DEM state of the sample's grid (64^3 cells of one diameter), crowded enough
-    that many particles touch others, sorted with the reference."""
+    that many particles touch others, sorted with the reference. ``periods`` (3 floats, 2 on
+    a periodic axis): the box's periodic axes (PARTICLES_DEM_PERIODIC), the particles
+    crowded in slabs on both sides of each periodic face, so that many pairs touch across it."""
     from particles.params import Float3, SimParams
     params = SimParams.defaults(n, (64, 64, 64))
     params.attraction = 0.02
@@ -496,9 +501,18 @@ def dem_state(n: int, rng, collider: bool = True) -> dict:
     pos = np.ones((n, 4), np.float32)
     pos[:, :3] = rng.uniform(-0.45, 0.45, (n, 3))
     pos[: n // 10, :3] = rng.uniform(-1.0, 1.0, (n // 10, 3))  # some in the far cells
+    flags = {"PARTICLES_COLLIDER": int(collider)}
+    if periods is not None:
+        params.sphPeriodX, params.sphPeriodY, params.sphPeriodZ = periods
+        flags["PARTICLES_DEM_PERIODIC"] = 1
+        for k in range(3):
+            if periods[k] > 0:  # a third of them within 4 radii of the face, either side
+                rows = rng.random(n) < 1 / 3
+                side = np.where(rng.random(rows.sum()) < 0.5, -1.0, 1.0)
+                pos[rows, k] = side * (1.0 - rng.uniform(0.0, 4.0 / 64.0, rows.sum()))
     vel = np.zeros((n, 4), np.float32)
     vel[:, :3] = rng.normal(0.0, 0.01, (n, 3))
-    ref = ReferenceBackend({"PARTICLES_COLLIDER": int(collider)})
+    ref = ReferenceBackend(flags)
     ref.set_parameters(params)
     cells = 64 ** 3
     h, idx = np.empty(n, np.uint32), np.empty(n, np.uint32)
@@ -540,6 +554,36 @@ def check_collide(seed=None) -> bool:
               f"{'equal to the bit' if equal else 'DIFFERENT'} ({moved} of 3000 particles "
               f"pushed; seed {seed})")
         ok &= equal
+    return ok
+
+
+def check_dem_periodic(seed=None) -> bool:
+    """collideD and integrateD with PARTICLES_DEM_PERIODIC (every axis periodic; x and z
+    periodic, y walled) against the twins on fresh random states crowded at the periodic
+    faces, outputs poisoned: to the bit; the integration carries particles through the faces."""
+    seed = np.random.SeedSequence(seed).entropy
+    rng = np.random.default_rng(seed)
+    flags = {"PARTICLES_COLLIDER": 0, "PARTICLES_DEM_PERIODIC": 1}
+    emu, ref = EmuBackend(flags), ReferenceBackend(flags)
+    ok = True
+    for periods in ((2.0, 2.0, 2.0), (2.0, 0.0, 2.0)):
+        st = dem_state(3000, rng, False, periods)
+        equal, moved = collide_equal(emu, ref, st)
+        out = []
+        for b in (ref, emu):
+            b.set_parameters(st["params"])
+            pos = np.full((st["n"], 4), np.nan, np.float32)  # poisoned, then the inputs
+            vel = np.full((st["n"], 4), np.nan, np.float32)
+            pos[:], vel[:] = st["sorted_pos"], st["sorted_vel"] * np.float32(40.0)
+            b.integrate_system(pos, vel, 0.5, st["n"])
+            out.append((pos, vel))
+        same = all(np.array_equal(a.view(np.uint32), c.view(np.uint32))
+                   for a, c in zip(out[0], out[1]))
+        wrapped = int((np.abs(out[0][0][:, :3] - st["sorted_pos"][:, :3]) > 1.0).any(axis=1).sum())
+        print(f"PARTICLES_DEM_PERIODIC periods {periods}: collideD "
+              f"{'equal to the bit' if equal else 'DIFFERENT'} ({moved} pushed), integrateD "
+              f"{'equal to the bit' if same else 'DIFFERENT'} ({wrapped} wrapped; seed {seed})")
+        ok &= equal and same and moved > 0 and wrapped > 0
     return ok
 
 

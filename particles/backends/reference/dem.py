@@ -34,15 +34,30 @@ class DEMReference:
         r = _F(p.particleRadius)
         hi, lo = _F(1.0) - r, _F(-1.0) + r
         bounce = _F(p.boundaryDamping)
-        # the kernel's order: x high, x low, y high, z high, z low, y low
-        for coord, velc, bound, above in ((px, vx, hi, True), (px, vx, lo, False),
-                                          (py, vy, hi, True), (pz, vz, hi, True),
-                                          (pz, vz, lo, False), (py, vy, lo, False)):
+        periods = self._dem_periods()
+        origin = p.worldOrigin.as_array()
+        # the kernel's order: x high, x low, y high, z high, z low, y low (a periodic axis,
+        # PARTICLES_DEM_PERIODIC, wraps into [origin, origin + P) instead)
+        for k, coord, velc, bound, above in ((0, px, vx, hi, True), (0, px, vx, lo, False),
+                                             (1, py, vy, hi, True), (2, pz, vz, hi, True),
+                                             (2, pz, vz, lo, False), (1, py, vy, lo, False)):
+            if periods[k] > 0:
+                if above:
+                    coord -= periods[k] * np.floor((coord - origin[k]) / periods[k])
+                continue
             hit = coord > bound if above else coord < bound
             coord[hit] = bound
             velc[hit] = velc[hit] * bounce
         pos[:n, 0], pos[:n, 1], pos[:n, 2] = px, py, pz
         vel[:n, 0], vel[:n, 1], vel[:n, 2] = vx, vy, vz
+
+    def _dem_periods(self) -> np.ndarray:
+        """The DEM box's period per axis (float32; 0: walls), the kernels' sphPeriodX/Y/Z
+        with PARTICLES_DEM_PERIODIC, else none."""
+        p = self.params
+        if not self.flags["PARTICLES_DEM_PERIODIC"]:
+            return np.zeros(3, dtype=_F)
+        return np.array([p.sphPeriodX, p.sphPeriodY, p.sphPeriodZ], dtype=_F)
 
     def integrate_and_hash(self, pos: np.ndarray, vel: np.ndarray, grid_particle_hash: np.ndarray,
                            grid_particle_index: np.ndarray, delta_time: float,
@@ -86,6 +101,7 @@ class DEMReference:
         radius, attraction = _F(p.particleRadius), _F(p.attraction)
         me = np.arange(n)
         force = np.zeros((n, 3), dtype=_F)
+        periods = self._dem_periods()
         # each of the 27 cells' forces summed on its own, then added to the total: collideD's
         # order of additions (force += collideCell(...)), so the same bits
         for start, count in self.neighbour_cells(grid_pos, cell_start, cell_end, 1):
@@ -94,7 +110,12 @@ class DEMReference:
                 j = start + k
                 use = (k < count) & (j != me)
                 jj = np.where(use, j, 0)
-                f = self.collide_spheres(pos, sorted_pos[jj, :3], vel, sorted_vel[jj, :3],
+                other = sorted_pos[jj, :3].astype(_F)
+                for axis in np.nonzero(periods > 0)[0]:  # the image next to pos (demImage)
+                    P = periods[axis]
+                    other[:, axis] = other[:, axis] - P * np.rint(
+                        (other[:, axis] - pos[:, axis]) / P)
+                f = self.collide_spheres(pos, other, vel, sorted_vel[jj, :3],
                                          radius, radius, attraction)
                 cell_force = np.where(use[:, None], cell_force + f, cell_force)
             force = force + cell_force
