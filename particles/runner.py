@@ -11,6 +11,8 @@ Outputs in the run's folder (``--out``, default ``out/<scene>``):
   time (``TimeValue``), the model, the scene, the units and the ``type`` labels;
 - ``diagnostics.csv``: one row per frame (step, time, dt, kinetic energy,
   largest speed, density min/mean/max, particles lost);
+- ``probes.csv`` (a scene with [probes]): one row every ``every`` steps of [probes]
+  (step, time, each probe's value: SPH's pressure in Pa, models/sph/probes.py);
 - ``checkpoint_<step>.npz``: every ``checkpoint_every`` steps, at the end
   and when stopped; ``--restart`` continues from one bit for bit.
 
@@ -239,6 +241,12 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     diag = shared(DiagnosticsWriter, out / "diagnostics.csv" if parallel is None or
                   parallel.is_root else os.devnull,
                   sim.steps if restart is not None else None)
+    probe_every = sim.probe_every if parallel is None else 0
+    if parallel is not None and scene.sph is not None and scene.sph.probes:
+        raise ValueError(f"scene {scene.name!r} has [probes], which read one process's "
+                         f"particles; allowed: run it on one process, or without [probes]")
+    probes = DiagnosticsWriter(out / "probes.csv", sim.steps if restart is not None else None) \
+        if probe_every else None
     if restart is not None:
         frames.resume(sim.time)
     print(f"scene {scene.name!r} ({scene.source}): {sim.num_particles} particles, "
@@ -304,15 +312,21 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
                 schedule_after(sim.time)
             if restart is None or len(frames.frames) == 0:
                 write_output()
+            if probes is not None and restart is None:
+                probes.write(sim.probe_row())
             # else: the checkpoint's frame, if any, was written by the first run
             while (todo := steps_to_go()) > 0:
                 # as far as the next frame, checkpoint or progress line, in one go
                 todo = min(todo, steps_to_frame(), progress.steps_until_due(sim.steps))
                 if checkpoint_every:
                     todo = min(todo, checkpoint_every - sim.steps % checkpoint_every)
+                if probes is not None:
+                    todo = min(todo, probe_every - sim.steps % probe_every)
                 if parallel is not None:  # process 0 paces the run: all step alike
                     todo = parallel.bcast(todo)
                 sim.advance(todo)
+                if probes is not None and sim.steps % probe_every == 0:
+                    probes.write(sim.probe_row())
                 if frame_due():
                     write_output()
                 if checkpoint_every and sim.steps % checkpoint_every == 0:
@@ -328,6 +342,8 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
     finally:
         progress.close()
         diag.close()
+        if probes is not None:
+            probes.close()
     if parallel is not None and verbose:
         print(sim.summary(), file=log)
     if status == 130:

@@ -104,6 +104,15 @@ class Simulation:
     def diagnostics(self, points=None, data=None) -> dict:
         return self.model.diagnostics(points, data)
 
+    @property
+    def probe_every(self) -> int:
+        """Steps between two samples of the scene's probes; 0: it has none."""
+        return self.model.probe_every
+
+    def probe_row(self) -> dict:
+        """One row of probes.csv: step, time and each probe's value."""
+        return {"step": self.steps, "time": self.time, **self.model.probe_values()}
+
     # -- checkpoints --------------------------------------------------------------------
     def state_arrays(self) -> dict[str, np.ndarray]:
         """Everything the state needs, as host arrays."""

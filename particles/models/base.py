@@ -134,6 +134,13 @@ class Model(OnBackend):
         row["particles_lost"] = self.lost(points)
         return row
 
+    # probes (SPH's pressure probes): sampled every probe_every steps, 0: the model has none
+    probe_every = 0
+
+    def probe_values(self) -> dict[str, float]:
+        """The scene's probes now, name -> value (none by default)."""
+        return {}
+
     def frame_metadata(self) -> dict:
         """What every frame carries as field data besides its time: the model, the units
         (and, where particles have a ``type``, the names of its values)."""

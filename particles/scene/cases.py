@@ -71,6 +71,21 @@ def dambreak_slab(resolution: int = 20, length: float | None = None) -> SPHScene
     return dambreak(resolution, length, slab=True)
 
 
+def dambreak_lobovsky(resolution: int = 30) -> SPHScene:
+    """Lobovsky et al.'s dam break (dambreak-lobovsky.toml: 2D, a column 0.6 m long and H =
+    0.3 m high in a tank 1.61 m long, probes on the downstream wall), ``resolution``
+    particles across H: dx = H / resolution. The tank holds round(1.61 m / dx) spacings; a
+    probe on the file's wall (x = 1.61 m) stays on the built wall where that rounds (a
+    resolution that is not a multiple of 30)."""
+    resolution = _check_resolution(resolution)
+    scene = load_scene("dambreak-lobovsky").sph
+    dx = scene.fluid_height / resolution
+    wall, built = scene.tank_size[0], round(scene.tank_size[0] / dx) * dx
+    probes = tuple((name, (built if x == wall else x, y, z))
+                   for name, (x, y, z) in scene.probes)
+    return scene.replace(dx=dx, probes=probes)
+
+
 def taylor_green(resolution: int = 32, reynolds: float | None = None) -> SPHScene:
     """The Taylor-Green vortex (taylor-green.toml: the unit box periodic in x and y, U = 1,
     Re = 100), ``resolution`` particles per side: dx = L / resolution. ``reynolds`` sets
@@ -113,7 +128,8 @@ def _channel(name: str, resolution: int) -> SPHScene:
 
 
 SCENES = {"thesis-tank": thesis_tank, "hydrostatic": hydrostatic, "dambreak": dambreak,
-          "dambreak-slab": dambreak_slab, "taylor-green": taylor_green,
+          "dambreak-slab": dambreak_slab, "dambreak-lobovsky": dambreak_lobovsky,
+          "taylor-green": taylor_green,
           "poiseuille": poiseuille, "couette": couette, "drop": drop}
 
 

@@ -153,6 +153,7 @@ def parse_sph(root: Table, name, description, source, text) -> Scene:
     ph.finish()
     every, checkpoint_every = parse_output(root)
     case = _parse_case(root, dim)
+    probes, probe_every = _parse_probes(root, dim)
 
     try:
         scene_sph = SPHScene(
@@ -165,7 +166,7 @@ def parse_sph(root: Table, name, description, source, text) -> Scene:
             verlet_steps=verlet_steps, fixed_dt=dt if dt > 0 else None, t_end=t_end,
             centre=_xyz(centre) if centre is not None else None, precision=precision,
             static=static, shifting=shifting,
-            transport_pressure=transport, **case)
+            transport_pressure=transport, probes=probes, probe_every=probe_every, **case)
         check_scene(scene_sph)
     except ValueError as exc:
         raise SceneError(f"{source}: {exc}; allowed: see particles/scenes/dambreak.toml") \
@@ -203,6 +204,29 @@ def _scene_on_grid(scene_sph, extent, n: int, dx: float, source, **fields) -> Sc
                          f"spacing") from None
     return Scene(model="sph", source=source, num_particles=n, grid_size=(0, 0, 0),
                  particle_radius=dx / 2, sph=scene_sph, **fields)
+
+
+def _parse_probes(root: Table, dim: int) -> tuple[tuple, int]:
+    """[probes]: ``every`` (steps between samples) and NAME = a point ([x, y] in 2D) or a list
+    of points (named NAME_1, NAME_2, ...): the pressure probes, in file order."""
+    p = root.table("probes", {})
+    every = p.integer("every", 10, low=1, allowed="an integer >= 1 (steps between samples)")
+    allowed = f"a point of {dim} numbers in m, or a list of such points"
+    probes = []
+    for name in [k for k in p.data if k != "every"]:
+        value = p.raw(name, MISSING, allowed)
+        points = value if isinstance(value, list) and value and \
+            all(isinstance(v, list) for v in value) else [value]
+        for v in points:
+            if not isinstance(v, list) or len(v) != dim or any(
+                    isinstance(c, bool) or not isinstance(c, (int, float)) for c in v) or \
+                    not all(np.isfinite(v)):
+                raise p.error(name, f"must be {dim} finite numbers or a list of such", allowed)
+        names = [name] if len(points) == 1 and points[0] is value else \
+            [f"{name}_{k + 1}" for k in range(len(points))]
+        probes += [(n, _xyz(tuple(float(c) for c in v))) for n, v in zip(names, points)]
+    p.finish()
+    return tuple(probes), every
 
 
 def _parse_case(root: Table, dim: int) -> dict:

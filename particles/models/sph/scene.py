@@ -90,6 +90,8 @@ class SPHScene:
                                    # 2013), dr = -A h |v| dt grad C each step; 0: none
     transport_pressure: float = 0.0  # p_b (Pa) of the transport velocity's background-
                                    # pressure shift (Adami et al. 2013); 0: none
+    probes: tuple = ()             # pressure probes: (name, (x, y, z)) in m (models/sph/probes.py)
+    probe_every: int = 10          # steps between two samples of the probes
 
     def replace(self, **changes) -> SPHScene:
         return dataclasses.replace(self, **changes)
@@ -270,6 +272,7 @@ def check_scene(scene: SPHScene) -> None:
                          f"{scene.support:.4g} m (dx = {scene.dx:.4g} m)")
     _check_periodic(scene)
     _check_case(scene)
+    _check_probes(scene)
     if scene.settle_time > 0 and not scene.settle_tau > 0:
         raise ValueError(f"settle_tau must be > 0 when settle_time > 0, got {scene.settle_tau}")
     if not 0 < scene.cfl <= 0.5:
@@ -340,6 +343,28 @@ def _check_case(scene: SPHScene) -> None:
             raise ValueError(f"{name} must be a finite number, got {getattr(scene, name)!r}")
     if scene.wall_speed != 0 and scene.case != "couette":
         raise ValueError("wall_speed moves the upper wall of case 'couette' only")
+
+
+def _check_probes(scene: SPHScene) -> None:
+    """Probes: distinct names, each a point of three finite coordinates (z = 0 in 2D)."""
+    if not isinstance(scene.probes, tuple):
+        raise ValueError(f"probes must be a tuple of (name, (x, y, z)), got {scene.probes!r}")
+    names = [p[0] for p in scene.probes if isinstance(p, tuple) and len(p) == 2]
+    if len(names) != len(scene.probes) or len(set(names)) != len(names) or \
+            not all(isinstance(n, str) and n for n in names):
+        raise ValueError(f"probes must be (name, (x, y, z)) with distinct names, got "
+                         f"{scene.probes!r}")
+    for name, point in scene.probes:
+        if len(point) != 3 or not all(isinstance(v, (int, float)) and math.isfinite(v)
+                                      for v in point) or (scene.dim == 2 and point[2] != 0):
+            raise ValueError(f"probe {name!r} must be 3 finite coordinates in m (z = 0 in 2D), "
+                             f"got {point!r}")
+    if scene.probes and (scene.periodic or scene.periodic_z):
+        raise ValueError("probes read a tank's fluid; allowed: no probes in a scene with "
+                         "periodic axes")
+    every = scene.probe_every
+    if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+        raise ValueError(f"probe_every must be a whole number >= 1 (steps), got {every!r}")
 
 
 def _check_periodic(scene: SPHScene) -> None:

@@ -534,6 +534,17 @@ class SPHSystem(Model):
     def periodic_axes(self) -> tuple[bool, bool, bool]:
         return tuple(period > 0 for period in self.scene.periods)
 
+    @property
+    def probe_every(self) -> int:
+        return self.scene.probe_every if self.scene.probes else 0
+
+    def probe_values(self) -> dict[str, float]:
+        """The scene's pressure probes now (name -> Pa): models/sph/probes.py."""
+        from .probes import probe_pressures
+        names = [name for name, _ in self.scene.probes]
+        values = probe_pressures(self, [point for _, point in self.scene.probes])
+        return dict(zip(names, (float(v) for v in values)))
+
     def diagnostic_masses(self, data):
         return np.asarray(data["mass"], dtype=np.float64), data["type"] == FLUID
 

@@ -1,0 +1,244 @@
+"""The dam break's pressure on the downstream wall at three resolutions, beside Lobovsky et
+al. 2014's sensors (context, not pass/fail).
+
+    python3 scripts/dambreak_pressure.py                           # H/dx 60, 120, 240
+    python3 scripts/dambreak_pressure.py --resolution 30,60,120 --backend numpy
+    python3 scripts/dambreak_pressure.py --report                  # docs/SPH.md's section
+
+Each run is the scene dambreak-lobovsky (cases.dambreak_lobovsky: H/dx = R) to T = t
+(g / H)^(1/2) = 7, its probes P1 (3 mm), P2 (15 mm), P3 (30 mm), P4 (80 mm) on the wall
+x = 1.61 m sampled every [probes] every steps (models/sph/probes.py). Per sensor with data
+(P1, P3, P4; docs/data/lobovsky2014_pressure.csv) and per run: the peak p / (rho g H) and its
+T, the arrival (the first T with p >= 0.1 rho g H), the mean plateau over 3.5 <= T <= 5.5
+(after the impact, before the reflected wave returns near T = 5.8). Between successive
+resolutions: the mean |difference| of the curves over 0 <= T <= T_end; the observed order
+log2(d_1 / d_2) where both shrink. The JSON and the plot go to docs/figures/
+(dambreak_pressure.json, .png), the section "Dam-break wall pressure" to docs/SPH.md. A
+summary line last.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from particles.models.sph import SPHSystem  # noqa: E402
+from particles.scene import cases  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "docs" / "data" / "lobovsky2014_pressure.csv"
+FIGURES = ROOT / "docs" / "figures"
+PAGE = ROOT / "docs" / "SPH.md"
+BEGIN = "<!-- dam-break wall pressure: scripts/dambreak_pressure.py --report -->"
+END = "<!-- end of dam-break wall pressure -->"
+PLATEAU = (3.5, 5.5)
+ARRIVAL = 0.1   # p / (rho g H) that marks the water's arrival at a sensor
+GRID_DT = 0.01  # the T spacing on which curves of two resolutions are compared
+
+
+def experiment() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """sensor -> (T, p / (rho g H)) of the digitised experiment, in time order."""
+    rows: dict[str, list] = {}
+    with DATA.open() as fh:
+        for row in csv.DictReader(line for line in fh if not line.startswith("#")):
+            rows.setdefault(row["sensor"], []).append((float(row["T"]), float(row["p"])))
+    out = {}
+    for name, pts in rows.items():
+        pts.sort()
+        out[name] = (np.array([t for t, _ in pts]), np.array([p for _, p in pts]))
+    return out
+
+
+def features(T: np.ndarray, p: np.ndarray) -> dict:
+    """The peak (value, T), the arrival T and the plateau's mean of one curve."""
+    k = int(np.argmax(p))
+    wet = np.nonzero(p >= ARRIVAL)[0]
+    lo, hi = PLATEAU
+    plateau = p[(T >= lo) & (T <= hi)]
+    return {"peak": float(p[k]), "peak_T": float(T[k]),
+            "arrival_T": float(T[wet[0]]) if len(wet) else None,
+            "plateau": float(plateau.mean()) if len(plateau) else None}
+
+
+def run(resolution: int, backend: str, end_T: float, progress=print) -> dict:
+    """One resolution's probes: T and p / (rho g H) per probe."""
+    scene = cases.dambreak_lobovsky(resolution)
+    H, g = scene.fluid_height, scene.gravity
+    tscale = math.sqrt(g / H)
+    scene = scene.replace(t_end=end_T / tscale)
+    t0 = time.perf_counter()
+    system = SPHSystem(scene, backend=backend)
+    scale = scene.rest_density * g * H
+    T, values = [], {name: [] for name, _ in scene.probes}
+
+    def sample():
+        T.append(system.time * tscale)
+        for name, v in system.probe_values().items():
+            values[name].append(v / scale)
+
+    sample()
+    while system.time < scene.t_end - 1e-12:
+        system.advance(min(scene.probe_every, system.safe_steps(scene.t_end - system.time)))
+        sample()
+    seconds = time.perf_counter() - t0
+    progress(f"H/dx {resolution}: {system.n} particles, {system.steps} steps, {seconds:.1f} s",
+             flush=True)
+    return {"resolution": resolution, "num_particles": system.n,
+            "num_fluid": int(system.particles.info["num_fluid"]), "dx_m": scene.dx,
+            "steps": system.steps, "wall_seconds": seconds, "backend": system.backend_note,
+            "probes": {name: list(point) for name, point in scene.probes},
+            "T": T, "p": values}
+
+
+def analyse(runs: list[dict], data: dict) -> dict:
+    """Per probe: each run's features beside the experiment's, and the convergence."""
+    runs = sorted(runs, key=lambda r: r["resolution"])
+    end = min(r["T"][-1] for r in runs)
+    grid = np.arange(0.0, end + 1e-9, GRID_DT)
+    out = {}
+    for name in runs[0]["p"]:
+        curves = [np.interp(grid, r["T"], r["p"][name]) for r in runs]
+        diffs = [float(np.mean(np.abs(b - a))) for a, b in zip(curves, curves[1:])]
+        order = None
+        if len(diffs) >= 2 and diffs[-1] > 0 and diffs[-2] > diffs[-1]:
+            order = math.log(diffs[-2] / diffs[-1]) / math.log(2.0)
+        entry = {"runs": [{"resolution": r["resolution"],
+                           **features(np.asarray(r["T"]), np.asarray(r["p"][name]))}
+                          for r in runs],
+                 "mean_successive_differences": diffs,
+                 "differences_shrink": all(b < a for a, b in zip(diffs, diffs[1:])),
+                 "observed_order": order}
+        if name in data:
+            t_exp, p_exp = data[name]
+            keep = t_exp <= end
+            entry["experiment"] = features(t_exp[keep], p_exp[keep])
+        out[name] = entry
+    return out
+
+
+def plot(record: dict, data: dict, path: Path) -> None:
+    from particles import validation
+    plt = validation._pyplot()
+    names = [n for n in record["runs"][0]["p"] if n in data] or list(record["runs"][0]["p"])
+    fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.6 * len(names)), sharex=True,
+                             squeeze=False)
+    for ax, name in zip(axes[:, 0], names):
+        for r in record["runs"]:
+            ax.plot(r["T"], r["p"][name], lw=0.8, label=f"H/dx = {r['resolution']}")
+        if name in data:
+            ax.plot(*data[name], "k.", ms=3, label="Lobovsky et al. 2014")
+        height = 1e3 * record["runs"][0]["probes"][name][1]
+        ax.set(ylabel="p / (rho g H)", title=f"{name}: y = {height:g} mm on the wall x = 1.61 m")
+        ax.legend(fontsize=7)
+    axes[-1, 0].set_xlabel("T = t (g / H)^(1/2)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _f(v, fmt=".3f") -> str:
+    return "n/a" if v is None else format(v, fmt)
+
+
+def section(record: dict) -> str:
+    a = record["analysis"]
+    lines = [BEGIN, "### Dam-break wall pressure (measured)", "",
+             f"`{record['command']}`: {record['machine']}, {record['date']}. Context, not "
+             f"pass/fail: p / (rho g H) on the wall x = 1.61 m against T = t (g / H)^(1/2); "
+             f"peak (its T), arrival (first p >= {ARRIVAL:g}), mean plateau over "
+             f"{PLATEAU[0]:g} <= T <= {PLATEAU[1]:g}.", "",
+             "| probe | H/dx | particles | peak | peak T | arrival T | plateau |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    counts = {r["resolution"]: r["num_particles"] for r in record["runs"]}
+    for name, entry in a.items():
+        if "experiment" in entry:
+            e = entry["experiment"]
+            lines.append(f"| {name} | experiment | | {_f(e['peak'])} | {_f(e['peak_T'])} | "
+                         f"{_f(e['arrival_T'])} | {_f(e['plateau'])} |")
+        for r in entry["runs"]:
+            lines.append(f"| {name} | {r['resolution']} | {counts[r['resolution']]} | "
+                         f"{_f(r['peak'])} | {_f(r['peak_T'])} | {_f(r['arrival_T'])} | "
+                         f"{_f(r['plateau'])} |")
+    lines += ["", "Mean |difference| between successive resolutions' curves:", ""]
+    for name, entry in a.items():
+        diffs = ", ".join(f"{d:.4f}" for d in entry["mean_successive_differences"])
+        trend = "shrinking" if entry["differences_shrink"] else "not shrinking"
+        lines.append(f"- {name}: {diffs} ({trend}; observed order "
+                     f"{_f(entry['observed_order'], '.2f')})")
+    lines += ["", "![the wall pressure at each resolution beside the experiment]"
+                  "(figures/dambreak_pressure.png)", END]
+    return "\n".join(lines)
+
+
+def write_section(record: dict, page: Path) -> None:
+    text = page.read_text() if page.exists() else ""
+    new = section(record)
+    if BEGIN in text:
+        head, rest = text.split(BEGIN, 1)
+        text = head + new + rest.split(END, 1)[1]
+    else:
+        marker = "## The quasi-2D dam break"
+        text = text.replace(marker, new + "\n\n" + marker, 1) if marker in text \
+            else text + "\n" + new + "\n"
+    page.write_text(text)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--resolution", default="60,120,240",
+                    help="H/dx, three, comma-separated, each twice the one before")
+    ap.add_argument("--backend", choices=("cuda", "numpy", "auto"), default="cuda")
+    ap.add_argument("--end", type=float, default=7.0, help="the last T = t (g/H)^(1/2)")
+    ap.add_argument("--out", type=Path, default=FIGURES,
+                    help="folder of dambreak_pressure.json and .png")
+    ap.add_argument("--page", type=Path, default=PAGE, help="the page of the section")
+    ap.add_argument("--report", action="store_true",
+                    help="no runs: write the page's section from the JSON")
+    args = ap.parse_args(argv)
+    json_path, png_path = args.out / "dambreak_pressure.json", args.out / "dambreak_pressure.png"
+    if args.report:
+        write_section(json.loads(json_path.read_text()), args.page)
+        print(f"wrote the dam-break wall pressure section of {args.page}")
+        return 0
+    try:
+        res = [int(v) for v in args.resolution.split(",")]
+    except ValueError:
+        ap.error(f"--resolution must be integers separated by commas, got {args.resolution!r}")
+    if len(res) != 3 or any(b != 2 * a for a, b in zip(res, res[1:])):
+        ap.error(f"--resolution needs three, each twice the one before; got {res}")
+    if not (math.isfinite(args.end) and 0 < args.end <= 20):
+        ap.error(f"--end must be a T in (0, 20], got {args.end!r}")
+    data = experiment()
+    runs = [run(r, args.backend, args.end) for r in res]
+    record = {"command": "python3 scripts/dambreak_pressure.py " +
+                         " ".join(argv if argv is not None else sys.argv[1:]),
+              "machine": runs[0]["backend"],
+              "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+              "runs": runs}
+    record["analysis"] = analyse(runs, data)
+    args.out.mkdir(parents=True, exist_ok=True)
+    json_path.write_text(json.dumps(record, indent=1, default=float))
+    plot(record, data, png_path)
+    write_section(record, args.page)
+    summary = "; ".join(
+        f"{name} peak {_f(e['runs'][-1]['peak'], '.2f')} at T {_f(e['runs'][-1]['peak_T'], '.2f')}"
+        + (f" (experiment {_f(e['experiment']['peak'], '.2f')} at "
+           f"{_f(e['experiment']['peak_T'], '.2f')})" if "experiment" in e else "")
+        for name, e in record["analysis"].items())
+    print(f"dam-break wall pressure at H/dx {res[-1]}: {summary}; wrote {json_path.name}, "
+          f"{png_path.name}, {args.page.name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

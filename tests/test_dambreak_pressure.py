@@ -1,0 +1,137 @@
+"""Pressure probes (models/sph/probes.py, [probes], probes.csv) and
+scripts/dambreak_pressure.py at a tiny resolution on the reference backend: the probe reads
+rho g depth where the water is at rest, 0 on a dry wall, and the script writes its record."""
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from particles.cli import main
+from particles.models.sph import SPHSystem
+from particles.models.sph.probes import WET_FRACTION, probe_pressures
+from particles.scene import SceneError, builtin_text, cases, load_scene, parse_scene
+
+PATH = Path(__file__).resolve().parents[1] / "scripts" / "dambreak_pressure.py"
+spec = importlib.util.spec_from_file_location("dambreak_pressure", PATH)
+study = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(study)
+
+DEPTHS = (0.4, 0.6, 0.8)  # fractions of the depth H, mid-tank
+
+
+def _hydrostatic_text(resolution: int) -> str:
+    """hydrostatic.toml at ``resolution`` particles deep (H = 1 m), probes at DEPTHS."""
+    text = builtin_text("hydrostatic").replace("spacing = 0.05", f"spacing = {1 / resolution}")
+    points = ", ".join(f"[0.5, {1 - d}]" for d in DEPTHS)
+    return text.replace("[output]", f"[probes]\nevery = 5\nmid = [{points}]\n"
+                                    f"side = [0.0, 0.5]\n\n[output]")
+
+
+def test_the_probe_reads_rho_g_depth_in_water_at_rest(tmp_path):
+    """`particles run` of the tank through a third of its settling (the start's transient
+    gone): probes.csv has a row every 5 steps, and the last reads rho g depth within 3 %, in
+    the water and on the face of the side wall (half its support in the wall: wet)."""
+    path = tmp_path / "tank.toml"
+    path.write_text(_hydrostatic_text(8))
+    scene = load_scene(str(path))
+    assert [n for n, _ in scene.sph.probes] == ["mid_1", "mid_2", "mid_3", "side"]
+    out = tmp_path / "out"
+    end = scene.sph.settle_time / 3
+    assert main(["run", str(path), "--time", str(end), "--backend", "numpy",
+                 "--out", str(out)]) == 0
+    rows = list(csv.DictReader((out / "probes.csv").open()))
+    assert list(rows[0]) == ["step", "time", "mid_1", "mid_2", "mid_3", "side"]
+    steps = [int(r["step"]) for r in rows]
+    assert steps[0] == 0 and all(s % 5 == 0 for s in steps) and steps == sorted(steps)
+    assert float(rows[-1]["time"]) > 0.9 * end
+    weight = scene.sph.rest_density * scene.sph.gravity  # H = 1 m
+    for k, depth in enumerate(DEPTHS):
+        assert float(rows[-1][f"mid_{k + 1}"]) == pytest.approx(weight * depth, rel=0.03)
+    assert float(rows[-1]["side"]) == pytest.approx(weight * 0.5, rel=0.03)
+
+
+def test_the_lobovsky_probes_read_the_column_at_rest_and_a_dry_wall():
+    """Before the dam breaks, inside the column: rho g depth within 3 %; on the downstream
+    wall: 0 (dry) until the water arrives; far outside the water: 0."""
+    scene = cases.dambreak_lobovsky(10)
+    system = SPHSystem(scene, backend="numpy")
+    H = scene.fluid_height
+    column = [(0.3, y, 0.0) for y in (0.05, 0.15, 0.25)] + [(3.0, 3.0, 0.0)]
+    p = probe_pressures(system, column)
+    weight = scene.rest_density * scene.gravity
+    np.testing.assert_allclose(p[:3], [weight * (H - y) for _, y, _ in column[:3]], rtol=0.03)
+    assert p[3] == 0.0
+    assert set(system.probe_values()) == {"P1", "P2", "P3", "P4"}
+    assert all(v == 0.0 for v in system.probe_values().values())
+    assert 0 < WET_FRACTION <= 1
+
+
+def test_a_probe_on_the_built_wall_where_the_tank_rounds():
+    s = cases.dambreak_lobovsky(10)   # dx = 0.03: 1.61 m is 53.67 spacings, the tank 54
+    assert dict(s.probes)["P1"][0] == pytest.approx(54 * 0.03)
+    assert dict(cases.dambreak_lobovsky(30).probes) == dict(load_scene("dambreak-lobovsky")
+                                                            .sph.probes)
+
+
+@pytest.mark.parametrize("change, words", [
+    ("P1 = [1.61, 0.003]", "P1 = [1.61]"),
+    ("every = 10", "every = 0"),
+    ("P1 = [1.61, 0.003]", "P1 = [[1.61, 0.003], true]"),
+])
+def test_bad_probes_are_refused_in_one_line(change, words):
+    with pytest.raises(SceneError) as err:
+        parse_scene(builtin_text("dambreak-lobovsky").replace(change, words))
+    assert "\n" not in str(err.value) and "[probes]" in str(err.value)
+
+
+def test_the_script_runs_three_tiny_resolutions(tmp_path):
+    """H/dx 4, 8, 16 to T = 0.3 on the reference: the record, the plot and the page's
+    section; the wall is dry before the impact (T ~ 2.4)."""
+    page = tmp_path / "SPH.md"
+    page.write_text("# SPH\n")
+    assert study.main(["--resolution", "4,8,16", "--backend", "numpy", "--end", "0.3",
+                       "--out", str(tmp_path), "--page", str(page)]) == 0
+    record = json.loads((tmp_path / "dambreak_pressure.json").read_text())
+    assert [r["resolution"] for r in record["runs"]] == [4, 8, 16]
+    for r in record["runs"]:
+        assert r["T"][0] == 0.0 and r["T"][-1] == pytest.approx(0.3, abs=0.05)
+        assert set(r["p"]) == {"P1", "P2", "P3", "P4"}
+        assert all(v == 0.0 for series in r["p"].values() for v in series)
+    a = record["analysis"]
+    assert a["P1"]["experiment"]["arrival_T"] is None  # T <= 0.3: the sensor is dry too
+    assert (tmp_path / "dambreak_pressure.png").stat().st_size > 1000
+    text = page.read_text()
+    assert study.BEGIN in text and study.END in text and "| P3 | 16 |" in text
+
+
+def test_the_analysis_on_curves_whose_difference_is_known():
+    """Successive differences halving: order 1; the features of a known curve."""
+    T = np.linspace(0.0, 7.0, 701)
+    base = np.where(T > 2.4, 1.0 + np.exp(-(T - 2.4)), 0.0)
+    runs = [{"resolution": r, "T": T.tolist(), "p": {"P1": (base + 0.4 / r).tolist()},
+             "num_particles": 1} for r in (10, 20, 40)]
+    a = study.analyse(runs, study.experiment())["P1"]
+    assert a["differences_shrink"] and a["observed_order"] == pytest.approx(1.0)
+    f = study.features(T, base)
+    assert f["peak"] == pytest.approx(2.0, abs=0.02)
+    assert f["peak_T"] == pytest.approx(2.41, abs=0.01)
+    assert f["arrival_T"] == pytest.approx(2.41, abs=0.01)
+    lo, hi = study.PLATEAU
+    want = np.mean(1 + np.exp(-(T[(T >= lo) & (T <= hi)] - 2.4)))
+    assert f["plateau"] == pytest.approx(want)
+    exp = a["experiment"]  # Lobovsky's P1: the impact peak near T = 2.45
+    assert exp["peak"] > 2.5 and 2.4 < exp["peak_T"] < 2.5 and math.isclose(
+        exp["arrival_T"], 2.427, abs_tol=1e-9)
+
+
+def test_the_data_file_holds_the_three_sensors():
+    data = study.experiment()
+    assert sorted(data) == ["P1", "P3", "P4"]
+    for t, p in data.values():
+        assert len(t) > 50 and (np.diff(t) >= 0).all() and t.max() < 7.0 and p.max() < 3.0
