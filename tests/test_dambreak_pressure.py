@@ -135,3 +135,13 @@ def test_the_data_file_holds_the_three_sensors():
     assert sorted(data) == ["P1", "P3", "P4"]
     for t, p in data.values():
         assert len(t) > 50 and (np.diff(t) >= 0).all() and t.max() < 7.0 and p.max() < 3.0
+
+
+def test_a_restarted_run_continues_probes_csv(tmp_path):
+    """A run stopped at a checkpoint and restarted: probes.csv holds each sample once."""
+    out = tmp_path / "o"
+    args = ["run", "dambreak-lobovsky", "--backend", "numpy", "--out", str(out)]
+    assert main(args + ["--steps", "20", "--checkpoint-every", "20"]) == 0
+    assert main(args + ["--steps", "40", "--restart", str(out / "checkpoint_00000020.npz")]) == 0
+    steps = [int(r["step"]) for r in csv.DictReader((out / "probes.csv").open())]
+    assert steps == [0, 10, 20, 30, 40]
