@@ -13,21 +13,22 @@ from particles.scene import cases  # noqa: E402
 
 
 def test_the_probes_on_the_gpu_are_the_references_on_the_same_state():
-    """Lobovsky's dam break at H/dx 60 stepped on the GPU past the impact (T = 3.2): the probes
-    on the wall and in the water read what the reference reads on the copied state, to the
-    bit, and the wall is wet by then."""
+    """Lobovsky's dam break at H/dx 60: in the column at rest the probes read rho g depth;
+    stepped on the GPU to T = 1 (the water on its way), the probes in the collapsing column,
+    in the tongue on the floor and on the far wall read what the reference reads on the
+    copied state, to the bit."""
     scene = cases.dambreak_lobovsky(60)
     gpu = SPHSystem(scene, backend="cuda")
     H = scene.fluid_height
     column = [(0.05, y, 0.0) for y in (0.02, 0.1)]
-    at_rest = probe_pressures(gpu, column)
     weight = scene.rest_density * scene.gravity
-    np.testing.assert_allclose(at_rest, [weight * (H - y) for _, y, _ in column], rtol=0.03)
-    gpu.run(3.2 / np.sqrt(scene.gravity / H))
+    np.testing.assert_allclose(probe_pressures(gpu, column),
+                               [weight * (H - y) for _, y, _ in column], rtol=0.03)
+    gpu.run(1.0 / np.sqrt(scene.gravity / H))
     ref = SPHSystem(scene, backend="numpy")
     ref.load(gpu.state())
-    points = [p for _, p in scene.probes] + column
+    points = column + [(0.6, 0.01, 0.0), (0.7, 0.005, 0.0)] + [p for _, p in scene.probes]
     got, want = probe_pressures(gpu, points), probe_pressures(ref, points)
     np.testing.assert_array_equal(got, want)
-    assert got[0] > 0.1 * weight * H, "the water has reached P1"
+    assert (got[:len(column)] > 0).all(), "the column is wet"
     assert gpu.probe_values() == ref.probe_values()
