@@ -9,8 +9,10 @@ Each run is the scene dambreak-lobovsky (cases.dambreak_lobovsky: H/dx = R) to T
 (g / H)^(1/2) = 7, its probes P1 (3 mm), P2 (15 mm), P3 (30 mm), P4 (80 mm) on the wall
 x = 1.61 m sampled every [probes] every steps (models/sph/probes.py). Per sensor with data
 (P1, P3, P4; docs/data/lobovsky2014_pressure.csv) and per run: the peak p / (rho g H) and its
-T, the arrival (the first T with p >= 0.1 rho g H), the mean plateau over 3.5 <= T <= 5.5
-(after the impact, before the reflected wave returns near T = 5.8). Between successive
+T, the peak of the curve averaged over windows of T 0.02 wide (a weakly compressible
+scheme's impact rings at the sound speed, and a sensor has a size), the arrival (the first T
+with p >= 0.1 rho g H), the mean plateau over 3.5 <= T <= 5.5 (after the impact, before the
+reflected wave returns near T = 5.8). Between successive
 resolutions: the mean |difference| of the curves over 0 <= T <= T_end; the observed order
 log2(d_1 / d_2) where both shrink. The JSON and the plot go to docs/figures/
 (dambreak_pressure.json, .png), the section "Dam-break wall pressure" to docs/SPH.md. A
@@ -43,6 +45,7 @@ END = "<!-- end of dam-break wall pressure -->"
 PLATEAU = (3.5, 5.5)
 ARRIVAL = 0.1   # p / (rho g H) that marks the water's arrival at a sensor
 GRID_DT = 0.01  # the T spacing on which curves of two resolutions are compared
+WINDOW = 0.02   # the T width of the averaging windows of the filtered peak
 
 
 def experiment() -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -58,13 +61,21 @@ def experiment() -> dict[str, tuple[np.ndarray, np.ndarray]]:
     return out
 
 
+def windowed_peak(T: np.ndarray, p: np.ndarray, width: float = WINDOW) -> float:
+    """The largest mean of p over consecutive windows of T ``width`` wide."""
+    bins = np.floor((T - T[0]) / width).astype(np.int64)
+    sums, counts = np.bincount(bins, p), np.bincount(bins)
+    return float((sums[counts > 0] / counts[counts > 0]).max())
+
+
 def features(T: np.ndarray, p: np.ndarray) -> dict:
-    """The peak (value, T), the arrival T and the plateau's mean of one curve."""
+    """The peak (value, T), the windowed peak, the arrival T and the plateau's mean of one
+    curve."""
     k = int(np.argmax(p))
     wet = np.nonzero(p >= ARRIVAL)[0]
     lo, hi = PLATEAU
     plateau = p[(T >= lo) & (T <= hi)]
-    return {"peak": float(p[k]), "peak_T": float(T[k]),
+    return {"peak": float(p[k]), "peak_T": float(T[k]), "peak_windowed": windowed_peak(T, p),
             "arrival_T": float(T[wet[0]]) if len(wet) else None,
             "plateau": float(plateau.mean()) if len(plateau) else None}
 
@@ -154,20 +165,22 @@ def section(record: dict) -> str:
     lines = [BEGIN, "### Dam-break wall pressure (measured)", "",
              f"`{record['command']}`: {record['machine']}, {record['date']}. Context, not "
              f"pass/fail: p / (rho g H) on the wall x = 1.61 m against T = t (g / H)^(1/2); "
-             f"peak (its T), arrival (first p >= {ARRIVAL:g}), mean plateau over "
-             f"{PLATEAU[0]:g} <= T <= {PLATEAU[1]:g}.", "",
-             "| probe | H/dx | particles | peak | peak T | arrival T | plateau |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+             f"peak (its T), the peak of means over windows of T {WINDOW:g}, arrival (first "
+             f"p >= {ARRIVAL:g}), mean plateau over {PLATEAU[0]:g} <= T <= {PLATEAU[1]:g}.",
+             "", "| probe | H/dx | particles | peak | peak T | windowed peak | arrival T | "
+                 "plateau |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     counts = {r["resolution"]: r["num_particles"] for r in record["runs"]}
     for name, entry in a.items():
         if "experiment" in entry:
             e = entry["experiment"]
             lines.append(f"| {name} | experiment | | {_f(e['peak'])} | {_f(e['peak_T'])} | "
-                         f"{_f(e['arrival_T'])} | {_f(e['plateau'])} |")
+                         f"{_f(e['peak_windowed'])} | {_f(e['arrival_T'])} | "
+                         f"{_f(e['plateau'])} |")
         for r in entry["runs"]:
             lines.append(f"| {name} | {r['resolution']} | {counts[r['resolution']]} | "
-                         f"{_f(r['peak'])} | {_f(r['peak_T'])} | {_f(r['arrival_T'])} | "
-                         f"{_f(r['plateau'])} |")
+                         f"{_f(r['peak'])} | {_f(r['peak_T'])} | {_f(r['peak_windowed'])} | "
+                         f"{_f(r['arrival_T'])} | {_f(r['plateau'])} |")
     lines += ["", "Mean |difference| between successive resolutions' curves:", ""]
     for name, entry in a.items():
         diffs = ", ".join(f"{d:.4f}" for d in entry["mean_successive_differences"])

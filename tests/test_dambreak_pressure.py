@@ -122,6 +122,12 @@ def test_the_analysis_on_curves_whose_difference_is_known():
     assert f["peak"] == pytest.approx(2.0, abs=0.02)
     assert f["peak_T"] == pytest.approx(2.41, abs=0.01)
     assert f["arrival_T"] == pytest.approx(2.41, abs=0.01)
+    spike = base.copy()
+    spike[300] = 50.0  # one sample: the raw peak, hardly the windowed one
+    g = study.features(T, spike)
+    assert g["peak"] == 50.0 and g["peak_windowed"] < 2.0 + 50.0 / 2 and \
+        g["peak_windowed"] == pytest.approx(study.windowed_peak(T, spike))
+    assert study.windowed_peak(np.arange(4.0) * 0.01, np.array([1.0, 3.0, 5.0, 7.0])) == 6.0
     lo, hi = study.PLATEAU
     want = np.mean(1 + np.exp(-(T[(T >= lo) & (T <= hi)] - 2.4)))
     assert f["plateau"] == pytest.approx(want)
