@@ -3,8 +3,9 @@
 // names and are extern "C" so that the host finds them unmangled: integrateD, calcHashD,
 // reorderDataAndFindCellStartD, collideD, integrateAndHashD (the first two fused), the
 // radix sort's radixSortHistogramD, radixSortScanD, radixSortScatterD, its one-block form
-// radixSortBlockD, and gatherSortedValuesD (cupy's sort path), the fast grid mode's counting
-// sort (cellsort.cuh); with PARTICLES_SPH the SPH
+// radixSortBlockD, the one-sweep sort's onesweepHistogramD, onesweepScanD and
+// onesweepPass{1,4,16}D, and gatherSortedValuesD (cupy's sort path), the fast grid
+// mode's counting sort (cellsort.cuh); with PARTICLES_SPH the SPH
 // kernels of sph_kernels.cuh (one evaluation) and sph_step.cuh (the clock, the
 // integrators, the checks).
 //
@@ -14,6 +15,7 @@
 #include "radixsort.cuh"
 #include "radixsort_block.cuh"
 #include "cellsort.cuh"
+#include "onesweep.cuh"
 #if PARTICLES_SPH
 #include "sph_kernels.cuh"
 #include "sph_step.cuh"

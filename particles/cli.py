@@ -376,6 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="radix: ours, over the key bits in use; cupy: cupy's Thrust sort "
                             "(GPU only); auto: radix below 2^20 particles, cupy from there "
                             "(auto); radix-block: ours in one block up to 16384 particles "
+                            "(opt-in, not yet timed); onesweep: ours, one kernel per digit "
                             "(opt-in, not yet timed). --no-graph --no-fuse --sort radix: the "
                             "sample's sequence")
     bench.add_argument("--fast", action="store_true", help=FAST_HELP)

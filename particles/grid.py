@@ -19,8 +19,9 @@ from .backends.cellsort_plan import cell_scan_tiles
 from .checks import require_int
 
 # auto: by N; ours over the key bits in use; ours in one block for at most 16384 keys
-# (opt-in until timed on a GPU); cupy's Thrust
-SORTS = ("auto", "radix", "radix-block", "cupy")
+# and ours in one sweep (one kernel per digit; both opt-in until timed on a GPU); cupy's
+# Thrust
+SORTS = ("auto", "radix", "radix-block", "onesweep", "cupy")
 MODES = ("exact", "fast")
 COUNTING_SORT = "counting"  # the fast mode's sort, as ``sort`` names it
 # "auto" takes cupy's sort from this many particles up: the faster from there as measured

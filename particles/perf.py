@@ -21,6 +21,9 @@ DEM (N particles, C cells, K occupied cells, P radix passes):
                            values once, both written; digit counts        20 N P + counts
   sort, ours in one block  N <= 16384: the same per pass of 4 bits, the
     (radix-block)          counts in shared memory                         20 N P4
+  sort, ours in one sweep  keys read once for every pass's histogram; per
+    (onesweep)             pass keys and values read and written once; the
+                           status words zeroed, then written twice (S words)  4 N + 16 N P + 12 S
   sort, cupy (Thrust/CUB)  one histogram pass, then 4 passes of 8 bits over
                            the 32 key bits with 64-bit values; the gather  4 N + 96 N + 16 N
   reorderDataAndFind...    cellStart memset; hash, index read; pos, vel
@@ -66,6 +69,8 @@ from .backends.radix_plan import (
     digit_plan,
     items_per_thread,
     num_tiles,
+    onesweep_items,
+    onesweep_plan,
 )
 
 EMPTY_CELL = 0xFFFFFFFF
@@ -112,9 +117,14 @@ def sort_bytes(n: int, key_bits: int, kind: str = "radix") -> int:
         if n > RADIX_BLOCK_MAX_KEYS:
             return sort_bytes(n, key_bits, "radix")
         return block_passes(key_bits) * 20 * n  # keys read twice, values once, both written
+    if kind == "onesweep":
+        plan = onesweep_plan(n, key_bits, onesweep_items(n))
+        words = plan.zero_words - plan.hist  # the status words (counters, histograms: few)
+        return 4 * n + 16 * n * len(plan.passes) + 12 * words
     if kind == "cupy":
         return 4 * n + 4 * 24 * n + 16 * n
-    raise ValueError(f"sort kind must be 'radix', 'radix-block' or 'cupy', got {kind!r}")
+    raise ValueError(f"sort kind must be 'radix', 'radix-block', 'onesweep' or 'cupy', "
+                     f"got {kind!r}")
 
 
 def cell_sort_bytes(n: int, n_cells: int) -> int:

@@ -96,6 +96,8 @@ DEM_VARIANTS = [
     ("launches", {"cuda_graph": False, "fuse_integrate_hash": False, "sort": "radix"}),
     ("graph", {"cuda_graph": True, "fuse_integrate_hash": False, "sort": "radix"}),
     ("graph+fused", {"cuda_graph": True, "fuse_integrate_hash": True, "sort": "radix"}),
+    ("graph+fused+onesweep-sort", {"cuda_graph": True, "fuse_integrate_hash": True,
+                                   "sort": "onesweep"}),
     ("graph+fused+cupy-sort", {"cuda_graph": True, "fuse_integrate_hash": True, "sort": "cupy"}),
     # timed only where the sort runs in one block (N <= RADIX_BLOCK_MAX_KEYS)
     ("graph+fused+block-sort", {"cuda_graph": True, "fuse_integrate_hash": True,

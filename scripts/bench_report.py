@@ -153,18 +153,25 @@ def kernel_table(case: dict, bandwidth: float) -> str:
     return markdown_table(headers, rows)
 
 
+# the sorts compared, each by its graph+fused variant (scripts/bench.py's DEM_VARIANTS)
+SORT_VARIANTS = (("radix", "graph+fused"), ("onesweep", "graph+fused+onesweep-sort"),
+                 ("cupy", "graph+fused+cupy-sort"))
+
+
 def sort_rows(data: dict) -> list[list[str]]:
+    """Per DEM case with radix and at least one other sort timed: each sort's kernel ms,
+    then each one's step ms ("-" where not timed), then the fastest step's sort."""
     rows = []
     for case in data["cases"]:
         by = {v["variant"]: v for v in _ok_variants(case)}
-        radix, cupy = by.get("graph+fused"), by.get("graph+fused+cupy-sort")
-        if not radix or not cupy:
+        timed = {sort: by.get(variant) for sort, variant in SORT_VARIANTS}
+        if not timed["radix"] or sum(v is not None for v in timed.values()) < 2:
             continue
-        kr = radix["kernels_ms"].get(sort_label("radix"))
-        kc = cupy["kernels_ms"].get(sort_label("cupy"))
-        faster = "radix" if radix["ms_median"] <= cupy["ms_median"] else "cupy"
-        rows.append([case["name"], str(case["n"]), str(case["key_bits"]),
-                     _f(kr, 4), _f(kc, 4), _f(radix["ms_median"], 4), _f(cupy["ms_median"], 4),
+        kernel = [_f(v["kernels_ms"].get(sort_label(s)) if v else None, 4)
+                  for s, v in timed.items()]
+        step = [_f(v["ms_median"] if v else None, 4) for v in timed.values()]
+        faster = min((v["ms_median"], s) for s, v in timed.items() if v)[1]
+        rows.append([case["name"], str(case["n"]), str(case["key_bits"]), *kernel, *step,
                      faster])
     return rows
 
@@ -313,9 +320,11 @@ def _render_markdown(data: dict) -> str:
            ""]
     srows = sort_rows(data)
     if srows:
-        out += ["## Sorts: ours (radix over the key bits in use) against cupy's (Thrust)", "",
-                markdown_table(["case", "N", "key bits", "radix sort ms", "cupy sort ms",
-                                "step ms, radix", "step ms, cupy", "faster"], srows), ""]
+        sorts = [s for s, _ in SORT_VARIANTS]
+        out += ["## Sorts: ours (radix, and onesweep: one kernel per digit, both over the key "
+                "bits in use) against cupy's (Thrust)", "",
+                markdown_table(["case", "N", "key bits", *(f"{s} sort ms" for s in sorts),
+                                *(f"step ms, {s}" for s in sorts), "faster"], srows), ""]
     rows = sph_rows(data)
     if rows:
         out += ["## SPH dam break against DEM", "",
@@ -396,8 +405,10 @@ def _summary_lines(data: dict) -> list[str]:
             text += f"  native failed: {native.get('error', '').splitlines()[0][:60]}"
         lines.append(text)
     for row in sort_rows(data):
-        lines.append(f"sort {row[0]}: radix {row[3]} ms, cupy {row[4]} ms (step {row[5]} vs "
-                     f"{row[6]} ms): {row[7]} faster")
+        k = len(SORT_VARIANTS)
+        sorts = ", ".join(f"{s} {row[3 + i]} ms (step {row[3 + k + i]} ms)"
+                          for i, (s, _) in enumerate(SORT_VARIANTS))
+        lines.append(f"sort {row[0]}: {sorts}: {row[-1]} fastest")
     for row in sph_rows(data):
         lines.append(f"{row[0]} {row[2]}: {row[3]} ms/step, SPH/DEM per particle {row[7]}")
     return lines

@@ -99,10 +99,21 @@ def test_the_fast_mode_has_targets_of_its_own_and_is_not_the_exact_best():
                for ln in lines)
 
 
-def test_sorts_compare_the_two_graph_fused_variants():
-    rows = report.sort_rows(fake_data())
-    assert rows == [["dem-16k", "16384", "18", f"{0.3 / 8:.4f}", f"{0.35 / 8:.4f}", "0.3000",
-                     "0.3500", "radix"]]
+def test_sorts_compare_the_graph_fused_variants():
+    """A row per case: each sort's kernel and step ms, "-" for a sort not timed."""
+    data = fake_data()
+    rows = report.sort_rows(data)
+    assert rows == [["dem-16k", "16384", "18", f"{0.3 / 8:.4f}", "-", f"{0.35 / 8:.4f}",
+                     "0.3000", "-", "0.3500", "radix"]]
+    n = 16384
+    data["cases"][0]["variants"].append(
+        dem_variant("graph+fused+onesweep-sort", 0.25, n, fused=True, sort="onesweep"))
+    rows = report.sort_rows(data)
+    onesweep_sort_ms = 0.25 / (2 * len(data["cases"][0]["variants"][-1]["bytes"]))
+    assert rows == [["dem-16k", "16384", "18", f"{0.3 / 8:.4f}", f"{onesweep_sort_ms:.4f}",
+                     f"{0.35 / 8:.4f}", "0.3000", "0.2500", "0.3500", "onesweep"]]
+    assert any(ln.startswith("sort dem-16k: radix") and ln.endswith("onesweep fastest")
+               for ln in report.summary_lines(data))
 
 
 def test_kernel_table_has_the_native_wrappers_beside_our_kernels():

@@ -23,7 +23,8 @@ def test_kernels_compile_to_ptx_without_warnings(nvcc, tmp_path, arch):
     ptx = out.read_text()
     for kernel in ("integrateD", "calcHashD", "reorderDataAndFindCellStartD", "collideD",
                    "radixSortHistogramD", "radixSortScanD", "radixSortScatterD",
-                   "radixSortBlockD", "integrateAndHashD", "gatherSortedValuesD",
+                   "radixSortBlockD", "onesweepHistogramD", "onesweepScanD", "onesweepPass1D",
+                   "onesweepPass4D", "onesweepPass16D", "integrateAndHashD", "gatherSortedValuesD",
                    "Densidad_updateD", "wallPressureD", "collideSPHD", "sphTimeStepD",
                    "sphCheckD", "sphCheckRecordD"):
         assert f".entry {kernel}(" in ptx

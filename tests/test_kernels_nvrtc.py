@@ -33,7 +33,8 @@ from particles.params import SimParams
 CUPY_OPTIONS = ("-ftz=true", "--device-as-default-execution-space")
 DEM_KERNELS = ("integrateD", "calcHashD", "reorderDataAndFindCellStartD", "collideD",
                "integrateAndHashD", "radixSortHistogramD", "radixSortScanD",
-               "radixSortScatterD", "gatherSortedValuesD", "reportSimParamsLayoutD")
+               "radixSortScatterD", "onesweepHistogramD", "onesweepScanD", "onesweepPass1D",
+               "onesweepPass4D", "onesweepPass16D", "gatherSortedValuesD", "reportSimParamsLayoutD")
 SPH_KERNELS = ("reorderSPHD", "Densidad_updateD", "eosD", "wallPressureD", "collideSPHD",
                "sphPredictorD", "sphCorrectorD", "sphMaxAccelerationD", "sphTimeStepD",
                "sphSettleD", "sphSummationD", "sphCheckD", "sphCheckRecordD")

@@ -92,7 +92,8 @@ class ParticleSystem(Model):
         sort) or "auto" (radix below CUPY_SORT_FROM particles, cupy from there,
         the faster of the two as measured); "radix-block" (ours in one block of
         1024 threads for at most 16384 particles, "radix" above: opt-in until it
-        is timed on a GPU); all stable, so the results are the
+        is timed on a GPU); "onesweep" (ours, one kernel per digit with decoupled
+        look-back, opt-in until timed on a GPU); all stable, so the results are the
         same; the numpy backend always sorts with NumPy. ``self.sort`` says
         which sort runs.
     fast : the grid's fast mode (particles/grid.py): the counting sort into cells, and

@@ -103,7 +103,8 @@ PLAIN = dict(cuda_graph=False, fuse_integrate_hash=False, sort="radix")  # the s
 VARIANTS = [None, dict(cuda_graph=True), dict(fuse_integrate_hash=True), dict(sort="cupy"),
             dict(cuda_graph=True, fuse_integrate_hash=True),
             dict(cuda_graph=True, fuse_integrate_hash=True, sort="cupy"), dict(sort="radix-block"),
-            dict(cuda_graph=True, fuse_integrate_hash=True, sort="radix-block")]
+            dict(cuda_graph=True, fuse_integrate_hash=True, sort="radix-block"),
+            dict(sort="onesweep"), dict(cuda_graph=True, fuse_integrate_hash=True, sort="onesweep")]
 
 
 @pytest.mark.parametrize("options", VARIANTS,

@@ -7,7 +7,7 @@ particleSystem_cuda.cu: ``set_parameters`` (cudaMemcpyToSymbol through
 a kernel launch on the current stream that neither allocates nor waits.
 
 modules   compiling and caching the RawModule per option set
-sorters   the sorts behind sort_particles (ours, ours in one block, cupy's)
+sorters   the sorts behind sort_particles (ours, ours in one block, ours in one sweep, cupy's)
 graph     a step captured once as a CUDA graph and replayed
 launches  CudaBackend: one method per kernel
 """
@@ -22,7 +22,7 @@ except ImportError as exc:  # pragma: no cover - exercised on machines without c
 from .graph import StepGraph
 from .launches import CudaBackend
 from .modules import device_name, gpu_available, load_module
-from .sorters import SORTERS, BlockRadixSorter, CupySorter, RadixSorter
+from .sorters import SORTERS, BlockRadixSorter, CupySorter, OnesweepSorter, RadixSorter
 
 __all__ = ["CudaBackend", "StepGraph", "load_module", "gpu_available", "device_name",
-           "SORTERS", "RadixSorter", "BlockRadixSorter", "CupySorter"]
+           "SORTERS", "RadixSorter", "BlockRadixSorter", "OnesweepSorter", "CupySorter"]

@@ -80,7 +80,8 @@ class CudaBackend:
 
     def prepare_sort(self, capacity: int, key_bits: int, kind: str = "radix") -> None:
         """The sorter of sort_particles: "radix" (ours, only the key bits in use),
-        "radix-block" (the same in one block for small sorts) or "cupy"."""
+        "radix-block" (the same in one block for small sorts), "onesweep" (ours, one
+        kernel per digit) or "cupy"."""
         if kind not in SORTERS:
             raise ValueError(f"sort must be one of {tuple(SORTERS)}, got {kind!r}")
         self.sorter = SORTERS[kind](self.kernel, capacity, key_bits)

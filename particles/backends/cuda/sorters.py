@@ -1,7 +1,8 @@
 """The sorts behind sort_particles: stable sorts of (uint32 key, uint32 value) pairs.
 
 RadixSorter (ours, over the key bits in use), BlockRadixSorter (ours in one block for
-small sorts) and CupySorter (cupy's Thrust sort). Each allocates its scratch once, so
+small sorts), OnesweepSorter (ours, one kernel per digit with decoupled look-back) and
+CupySorter (cupy's Thrust sort). Each allocates its scratch once, so
 that ``sort`` allocates nothing and can be captured in a graph.
 """
 from __future__ import annotations
@@ -12,6 +13,9 @@ import cupy as cp
 import numpy as np
 
 from ..radix_plan import (
+    ONESWEEP_DIGITS,
+    ONESWEEP_MAX_KEYS,
+    ONESWEEP_THREADS,
     RADIX_BLOCK_MAX_KEYS,
     RADIX_BLOCK_THREADS,
     RADIX_THREADS,
@@ -19,6 +23,8 @@ from ..radix_plan import (
     digit_plan,
     items_per_thread,
     num_tiles,
+    onesweep_items,
+    onesweep_plan,
 )
 from .modules import blocks_for
 
@@ -199,4 +205,73 @@ class BlockRadixSorter(RadixSorter):
         return (self.alt_keys, self.alt_values) if odd else (keys, values)
 
 
-SORTERS = {"radix": RadixSorter, "radix-block": BlockRadixSorter, "cupy": CupySorter}
+class OnesweepSorter:
+    """Stable LSD radix sort of (uint32 key, uint32 value) pairs over ``key_bits`` bits,
+    one sweep (kernels/onesweep.cuh): one memset of the scratch, one histogram of every
+    digit, one scan, then one kernel per digit that ranks a tile in shared memory, finds
+    its place by decoupled look-back and writes the tile in digit order. Opt-in
+    (sort="onesweep") until it is timed on a GPU.
+
+    Scratch (the second key/value buffers; tile counters, histograms and status words
+    in one buffer) is allocated once here, so ``sort`` allocates nothing and can be
+    captured in a graph (the memset is a node of it).
+    """
+
+    graph_safe = True
+    path = "onesweep"
+
+    def __init__(self, kernel: Callable[[str], object], capacity: int, key_bits: int):
+        self.kernel = kernel  # the module's kernel of a name
+        self.capacity = int(capacity)
+        self.key_bits = int(key_bits)
+        if self.capacity > ONESWEEP_MAX_KEYS:
+            raise ValueError(f"sort 'onesweep' holds at most {ONESWEEP_MAX_KEYS} keys (its "
+                             f"status words count in 30 bits), got {self.capacity}; use "
+                             f"sort 'radix' or 'cupy'")
+        # tiles sized for the capacity; fewer keys make fewer tiles of the same size
+        self.items = onesweep_items(self.capacity)
+        self.pass_kernel = f"onesweepPass{self.items}D"
+        self.alt_keys = cp.empty(self.capacity, dtype=cp.uint32)
+        self.alt_values = cp.empty(self.capacity, dtype=cp.uint32)
+        words = onesweep_plan(self.capacity, self.key_bits, self.items).zero_words
+        self.scratch = cp.empty(words, dtype=cp.uint32)
+        self._plans: dict[int, object] = {}
+
+    def arrays(self) -> list:
+        return [self.alt_keys, self.alt_values, self.scratch]
+
+    def plan(self, n: int):
+        plan = self._plans.get(n)
+        if plan is None:
+            plan = self._plans[n] = onesweep_plan(n, self.key_bits, self.items)
+        return plan
+
+    def sort(self, keys, values, n: int):
+        """Sorts keys[:n] with values[:n]; returns the (keys, values) arrays holding the result."""
+        if n > self.capacity:
+            raise ValueError(f"sort of {n} keys exceeds the sorter's capacity {self.capacity}")
+        if n <= 1:
+            return keys, values
+        plan = self.plan(n)
+        scratch = self.scratch
+        cp.cuda.runtime.memsetAsync(scratch.data.ptr, 0, 4 * plan.zero_words,
+                                    cp.cuda.get_current_stream().ptr)
+        hist = scratch[plan.hist:]
+        self.kernel("onesweepHistogramD")(
+            (plan.hist_blocks,), (ONESWEEP_THREADS,),
+            (hist, keys, np.uint32(n), np.uint32(len(plan.passes)), np.uint32(plan.digit_bits),
+             np.uint32(plan.key_bits)))
+        self.kernel("onesweepScanD")((len(plan.passes),), (ONESWEEP_THREADS,), (hist,))
+        step = self.kernel(self.pass_kernel)
+        src = (keys, values)
+        dst = (self.alt_keys, self.alt_values)
+        for p, (shift, bits) in enumerate(plan.passes):
+            step((plan.tiles,), (ONESWEEP_THREADS,),
+                 (dst[0], dst[1], src[0], src[1], np.uint32(n), hist[ONESWEEP_DIGITS * p:],
+                  scratch[plan.status[p]:], scratch[p:], np.uint32(shift), np.uint32(1 << bits)))
+            src, dst = dst, src
+        return src
+
+
+SORTERS = {"radix": RadixSorter, "radix-block": BlockRadixSorter, "onesweep": OnesweepSorter,
+           "cupy": CupySorter}
