@@ -16,6 +16,7 @@ import numbers
 import numpy as np
 
 from .backends.cellsort_plan import cell_scan_tiles
+from .backends.radix_plan import onesweep_items, onesweep_plan
 from .checks import require_int
 
 # auto: by N; ours over the key bits in use; ours in one block for at most 16384 keys
@@ -60,9 +61,20 @@ def check_mode(mode) -> str:
 BYTES_PER_PARTICLE = 2 * 16 + grid_bytes_per_particle(np.float32)
 
 
-def sort_extra_bytes(backend_name: str, sort: str) -> int:
-    """Device bytes per particle a sort holds beyond the grid's second buffers."""
-    return CUPY_SORT_EXTRA_BYTES if sort == "cupy" and backend_name == "cuda" else 0
+def sort_extra_bytes(backend_name: str, sort: str, num_particles: int = 1,
+                     key_bits: int = 24) -> int:
+    """Device bytes per particle a sort holds beyond the grid's second buffers: cupy's
+    permutation and scratch; the one-sweep sort's counters, histograms and status words
+    (a few bytes per particle below 2^20, under one from 2^22)."""
+    if backend_name != "cuda":
+        return 0
+    if sort == "cupy":
+        return CUPY_SORT_EXTRA_BYTES
+    if sort == "onesweep":
+        n = max(1, int(num_particles))
+        words = onesweep_plan(n, key_bits, onesweep_items(n)).zero_words
+        return -(-4 * words // n)
+    return 0
 
 
 def resolve_sort(sort: str, num_particles: int) -> str:
@@ -161,7 +173,8 @@ class NeighbourGrid:
             self.sort = COUNTING_SORT
         self.real = real
         self.bytes_per_particle = (model_bytes + grid_bytes_per_particle(real, self.mode)
-                                   + sort_extra_bytes(backend.name, self.sort))
+                                   + sort_extra_bytes(backend.name, self.sort, capacity,
+                                                      self.key_bits))
         cell_bytes = FAST_BYTES_PER_CELL if fast else BYTES_PER_CELL
         check_memory(capacity, self.bytes_per_particle, self.num_cells, str(self.sides),
                      backend, what, hint, bytes_per_cell=cell_bytes)
