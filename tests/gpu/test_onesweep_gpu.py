@@ -131,7 +131,7 @@ def test_the_sort_allocates_nothing(gpu, rng):
     (16384, dict(cuda_graph=False, fuse_integrate_hash=False)),
     (16384, dict(cuda_graph=True, fuse_integrate_hash=True)),
     (262144, dict(cuda_graph=True, fuse_integrate_hash=True)),
-    (2 ** 21, dict(cuda_graph=True, fuse_integrate_hash=True))])
+    (2 ** 22 + 1000, dict(cuda_graph=True, fuse_integrate_hash=True))])
 def test_a_dem_system_keeps_the_sample_bits(n, options):
     """sort="onesweep" gives the positions and velocities of sort="radix", bit for bit."""
     systems = [ParticleSystem(n, 64 if n <= 262144 else 128, backend="cuda", sort=sort,
