@@ -10,9 +10,8 @@
 # them. Each size runs in the defaults (a CUDA graph, integrate+hash fused, the sort chosen
 # by N), in the sample's own sequence (--no-graph --no-fuse --sort radix), in the grid's
 # fast mode (--fast) and with the one-sweep sort (--sort onesweep, opt-in until timed). The
-# suite
-# names tests/gpu first so that the core kernels' tests run before the long ones, and -v
-# names each result as it comes, so that a stopped run still says what failed; -rfEs
+# suite names tests/gpu first so that the core kernels' tests run before the long ones, and
+# -v names each result as it comes, so that a stopped run still says what failed; -rfEs
 # lists failures, errors and the reason of every skip (no EGL, no Xvfb, ...).
 set -uo pipefail
 OUTDIR=${1:-gpu-check}
