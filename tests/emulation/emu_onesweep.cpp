@@ -6,8 +6,8 @@
 // arrays this library's statics. The fibers resume in a shuffled order at every barrier
 // (a seed), so that a barrier missing between a block's threads can show. Loading copies
 // of the library gives several multiprocessors, each with its own shared memory, running
-// blocks at once on the same (host) global memory: blocks are taken from one queue in the order the
-// caller gives, so a tile's look-back may meet predecessors still running.
+// blocks at once on the same (host) global memory: blocks are taken from one queue in the
+// order the caller gives, so a tile's look-back may meet predecessors still running.
 // tests/emulation/test_onesweep_emulated.py drives it.
 #include <ucontext.h>
 
