@@ -47,7 +47,7 @@ def check_sort(sorter, keys, values, key_bits):
     order = np.argsort(keys, kind="stable")
     np.testing.assert_array_equal(cp.asnumpy(out_k[:n]), keys[order])
     np.testing.assert_array_equal(cp.asnumpy(out_v[:n]), values[order])
-    if n <= 1:
+    if n <= 1 or n > 2 ** 22:  # the twins' scratch: up to 4M keys (tiles of 4096 there too)
         return
     plan = sorter.plan(n)
     twin = onesweep_sort(keys, values, plan)

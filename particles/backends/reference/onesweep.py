@@ -44,8 +44,9 @@ def onesweep_pass(keys: np.ndarray, values: np.ndarray, digit_start: np.ndarray,
     values_out = np.empty_like(v)
     keys_out[slot], values_out[slot] = k[order], v[order]
     digits = 1 << bits
-    counts = np.zeros((plan.tiles, digits), np.int64)
-    np.add.at(counts, (np.arange(plan.n) // (ONESWEEP_THREADS * plan.items), d), 1)
+    tile_of = np.arange(plan.n) // (ONESWEEP_THREADS * plan.items)
+    counts = np.bincount(tile_of * digits + d, minlength=plan.tiles * digits)
+    counts = counts.reshape(plan.tiles, digits)
     status = (np.cumsum(counts, axis=0) | ONESWEEP_PREFIX).astype(np.uint32)
     return keys_out, values_out, status
 
