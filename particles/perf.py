@@ -21,6 +21,9 @@ DEM (N particles, C cells, K occupied cells, P radix passes):
                            values once, both written; digit counts        20 N P + counts
   sort, ours in one block  N <= 16384: the same per pass of 4 bits, the
     (radix-block)          counts in shared memory                         20 N P4
+  sort, ours in one sweep  keys read once for every pass's histogram; per
+    (onesweep)             pass keys and values read and written once; the
+                           status words zeroed, then written twice (S words)  4 N + 16 N P + 12 S
   sort, cupy (Thrust/CUB)  one histogram pass, then 4 passes of 8 bits over
                            the 32 key bits with 64-bit values; the gather  4 N + 96 N + 16 N
   reorderDataAndFind...    cellStart memset; hash, index read; pos, vel
@@ -29,6 +32,12 @@ DEM (N particles, C cells, K occupied cells, P radix passes):
   collideD                 own sorted pos, vel; index; new vel written;
                            cellStart of the occupied cells and their
                            neighbours, cellEnd of the occupied     52 N + 4 min(C, 27 K) + 4 K
+  cellSort                 (grid mode fast, in place of the sort and the reorder) counts
+                           zeroed, counted (hash read, an atomic, rank written), scanned,
+                           the ranges written; the scatter: hash, rank, cellStart, pos,
+                           vel, id read, pos, vel, index, id written       104 N + 28 C
+  adoptSorted              (grid mode fast, DEM) sorted pos and ids copied to the state 40 N
+                           (SPH, symplectic: sorted pos, vel, rho, mass, type, ids)  96 N
 SPH (N = Nf fluid + Nw wall particles; two evaluations per step, 9 cells in 2D):
   calcHashD, sort, reorder as above, each twice
   reorderSPHD              index read; rho, mass, type gathered; written;
@@ -60,6 +69,8 @@ from .backends.radix_plan import (
     digit_plan,
     items_per_thread,
     num_tiles,
+    onesweep_items,
+    onesweep_plan,
 )
 
 EMPTY_CELL = 0xFFFFFFFF
@@ -72,6 +83,8 @@ KERNEL_OF = {
     "sort_particles": "sort",
     "reorder_data_and_find_cell_start": "reorderDataAndFindCellStartD",
     "collide": "collideD",
+    "cell_sort": "cellSort",
+    "copy_array": "adoptSorted",
     "sph_reorder": "reorderSPHD",
     "sph_density": "Densidad_updateD",
     "sph_eos": "eosD",
@@ -104,9 +117,19 @@ def sort_bytes(n: int, key_bits: int, kind: str = "radix") -> int:
         if n > RADIX_BLOCK_MAX_KEYS:
             return sort_bytes(n, key_bits, "radix")
         return block_passes(key_bits) * 20 * n  # keys read twice, values once, both written
+    if kind == "onesweep":
+        plan = onesweep_plan(n, key_bits, onesweep_items(n))
+        words = plan.zero_words - plan.hist  # the status words (counters, histograms: few)
+        return 4 * n + 16 * n * len(plan.passes) + 12 * words
     if kind == "cupy":
         return 4 * n + 4 * 24 * n + 16 * n
-    raise ValueError(f"sort kind must be 'radix', 'radix-block' or 'cupy', got {kind!r}")
+    raise ValueError(f"sort kind must be 'radix', 'radix-block', 'onesweep' or 'cupy', "
+                     f"got {kind!r}")
+
+
+def cell_sort_bytes(n: int, n_cells: int) -> int:
+    """Bytes the fast mode's counting sort moves (kernels/cellsort.cuh; the module doc)."""
+    return 104 * n + 28 * n_cells
 
 
 def _cell_reads(n_cells: int, occupied: int, neighbours: int) -> int:
@@ -127,6 +150,11 @@ def dem_bytes(n: int, n_cells: int, key_bits: int, occupied: int | None = None,
     else:
         out["integrateD"] = 64 * n
         out["calcHashD"] = 24 * n
+    if sort == "counting":  # grid mode fast: the state kept in cell order
+        out["cellSort"] = cell_sort_bytes(n, n_cells)
+        out["collideD"] = 52 * n + _cell_reads(n_cells, k, 27)
+        out["adoptSorted"] = 40 * n
+        return out
     out["sort"] = sort_bytes(n, key_bits, sort)
     out["reorderDataAndFindCellStartD"] = reorder_bytes(n, n_cells, k)
     out["collideD"] = 52 * n + _cell_reads(n_cells, k, 27)
@@ -141,9 +169,13 @@ def sph_bytes(n_fluid: int, n_wall: int, n_cells: int, key_bits: int, dim: int =
     n = n_fluid + n_wall
     k = min(n, n_cells) if occupied is None else int(occupied)
     neighbours = 27 if dim == 3 else 9
-    evaluation = {"calcHashD": 24 * n, "sort": sort_bytes(n, key_bits, sort),
-                  "reorderDataAndFindCellStartD": reorder_bytes(n, n_cells, k),
-                  "reorderSPHD": 32 * n}
+    if sort == "counting":  # grid mode fast
+        evaluation = {"calcHashD": 24 * n, "cellSort": cell_sort_bytes(n, n_cells),
+                      "reorderSPHD": 32 * n}
+    else:
+        evaluation = {"calcHashD": 24 * n, "sort": sort_bytes(n, key_bits, sort),
+                      "reorderDataAndFindCellStartD": reorder_bytes(n, n_cells, k),
+                      "reorderSPHD": 32 * n}
     if summation:
         evaluation["Densidad_updateD"] = 36 * n + _cell_reads(n_cells, k, neighbours)
         evaluation["reorderSPHD"] += 32 * n  # reordered again with the new densities
@@ -157,6 +189,8 @@ def sph_bytes(n_fluid: int, n_wall: int, n_cells: int, key_bits: int, dim: int =
         out["sphVerletD"] = 4 * n + 132 * n_fluid
         return out
     out = {name: 2 * b for name, b in evaluation.items()}
+    if sort == "counting":  # the state taken in cell order once a step
+        out["adoptSorted"] = 96 * n
     out["sphPredictorD"] = 96 * n_fluid + 76 * n_wall
     out["sphCorrectorD"] = 4 * n + 96 * n_fluid
     return out
@@ -344,7 +378,7 @@ def dem_kernel_report(system, step_ms: float, steps: int = 20, bandwidth: dict |
     clock = clock or Clock(system.backend_name)
     bandwidth = bandwidth or copy_bandwidth(system.backend_name)
     kernels, done = time_kernels(system, clock, steps)
-    sort = system.grid.sort if system.backend_name == "cuda" else "radix"
+    sort = system.grid.sort if system.backend_name == "cuda" or system.grid.fast else "radix"
     model = dem_bytes(system.num_particles, system.num_cells, system.key_bits,
                       occupied_cells(system), system.fuse_integrate_hash, sort)
     return {"kernels_ms": kernels, "kernel_steps": done, "bytes": model, "step_ms": step_ms,

@@ -18,9 +18,12 @@ from particles import perf
 SPH_SCHEMES = {"symplectic": "symplectic (the default: one graph, dt on the device)",
                "symplectic-launches": "symplectic, launch by launch",
                "verlet": "Verlet (one graph, dt on the device)",
+               "symplectic-fast": "symplectic, grid mode fast (one graph)",
                "cfl-dt-kernel": "symplectic (dt read back each step)",
                "cfl-dt": "symplectic, array maxima",
                "cfl-dt-array": "symplectic, array maxima", "verlet-cfl-dt": "Verlet"}
+# grid mode fast (other bits than the sample's): held to their own targets
+FAST_VARIANTS = ("graph+fused+fast", "symplectic-fast")
 # the native driver's wrappers -> the rows of the kernel tables (its sort is Thrust's, 32 bits)
 NATIVE_LABEL = {"setParameters": "setParameters (native: cudaMemcpyToSymbol)",
                 "integrateSystem": "integrateD", "calcHash": "calcHashD",
@@ -49,8 +52,9 @@ def _ok_variants(case: dict) -> list[dict]:
     return [v for v in case.get("variants", []) if "ms_median" in v]
 
 
-def best_variant(case: dict) -> dict | None:
-    ok = _ok_variants(case)
+def best_variant(case: dict, fast: bool = False) -> dict | None:
+    """The fastest variant of the exact mode (the sample's bits), or of the fast mode."""
+    ok = [v for v in _ok_variants(case) if (v["variant"] in FAST_VARIANTS) == fast]
     return min(ok, key=lambda v: v["ms_median"]) if ok else None
 
 
@@ -149,18 +153,25 @@ def kernel_table(case: dict, bandwidth: float) -> str:
     return markdown_table(headers, rows)
 
 
+# the sorts compared, each by its graph+fused variant (scripts/bench.py's DEM_VARIANTS)
+SORT_VARIANTS = (("radix", "graph+fused"), ("onesweep", "graph+fused+onesweep-sort"),
+                 ("cupy", "graph+fused+cupy-sort"))
+
+
 def sort_rows(data: dict) -> list[list[str]]:
+    """Per DEM case with radix and at least one other sort timed: each sort's kernel ms,
+    then each one's step ms ("-" where not timed), then the fastest step's sort."""
     rows = []
     for case in data["cases"]:
         by = {v["variant"]: v for v in _ok_variants(case)}
-        radix, cupy = by.get("graph+fused"), by.get("graph+fused+cupy-sort")
-        if not radix or not cupy:
+        timed = {sort: by.get(variant) for sort, variant in SORT_VARIANTS}
+        if not timed["radix"] or sum(v is not None for v in timed.values()) < 2:
             continue
-        kr = radix["kernels_ms"].get(sort_label("radix"))
-        kc = cupy["kernels_ms"].get(sort_label("cupy"))
-        faster = "radix" if radix["ms_median"] <= cupy["ms_median"] else "cupy"
-        rows.append([case["name"], str(case["n"]), str(case["key_bits"]),
-                     _f(kr, 4), _f(kc, 4), _f(radix["ms_median"], 4), _f(cupy["ms_median"], 4),
+        kernel = [_f(v["kernels_ms"].get(sort_label(s)) if v else None, 4)
+                  for s, v in timed.items()]
+        step = [_f(v["ms_median"] if v else None, 4) for v in timed.values()]
+        faster = min((v["ms_median"], s) for s, v in timed.items() if v)[1]
+        rows.append([case["name"], str(case["n"]), str(case["key_bits"]), *kernel, *step,
                      faster])
     return rows
 
@@ -245,6 +256,7 @@ def target_lines(data: dict) -> list[str]:
             verdict = "met" if ratio <= 3 else f"missed by {ratio / 3:.2f}x"
             lines.append(f"- {case['name']}: {ratio:.1f}x the bandwidth floor; target 3x: "
                          f"{verdict}")
+        lines += _fast_target_lines(case, native, bw)
     for row in sph_rows(data):
         if row[2] in SPH_SCHEMES and row[-1] != "-":
             ratio = float(row[-1].rstrip("x"))
@@ -253,6 +265,26 @@ def target_lines(data: dict) -> list[str]:
             lines.append(f"- {row[0]}: SPH step ({scheme}) {ratio:.2f}x the DEM step per "
                          f"particle (nearest DEM size); target 3x: {verdict}")
     return lines
+
+
+def _fast_target_lines(case: dict, native: dict, bw: float) -> list[str]:
+    """Grid mode fast: at least 2x the native sample from 262144 particles, within 2x of
+    the bandwidth floor from 2M."""
+    f = best_variant(case, fast=True)
+    if not f or case["n"] < 262144:
+        return []
+    out = []
+    if native.get("ms_median") and "error" not in native:
+        speed = native["ms_median"] / f["ms_median"]
+        verdict = "met" if speed >= 2.0 else f"missed by {2.0 / speed:.2f}x"
+        out.append(f"- {case['name']} fast: {speed:.2f}x the native sample's throughput "
+                   f"({f['variant']}); target 2x: {verdict}")
+    if case["n"] >= 2097152:
+        ratio = f["ms_median"] / variant_floor_ms(f, bw)
+        verdict = "met" if ratio <= 2 else f"missed by {ratio / 2:.2f}x"
+        out.append(f"- {case['name']} fast: {ratio:.1f}x its bandwidth floor; target 2x: "
+                   f"{verdict}")
+    return out
 
 
 def render_markdown(data: dict) -> str:
@@ -288,9 +320,11 @@ def _render_markdown(data: dict) -> str:
            ""]
     srows = sort_rows(data)
     if srows:
-        out += ["## Sorts: ours (radix over the key bits in use) against cupy's (Thrust)", "",
-                markdown_table(["case", "N", "key bits", "radix sort ms", "cupy sort ms",
-                                "step ms, radix", "step ms, cupy", "faster"], srows), ""]
+        sorts = [s for s, _ in SORT_VARIANTS]
+        out += ["## Sorts: ours (radix, and onesweep: one kernel per digit, both over the key "
+                "bits in use) against cupy's (Thrust)", "",
+                markdown_table(["case", "N", "key bits", *(f"{s} sort ms" for s in sorts),
+                                *(f"step ms, {s}" for s in sorts), "faster"], srows), ""]
     rows = sph_rows(data)
     if rows:
         out += ["## SPH dam break against DEM", "",
@@ -371,8 +405,10 @@ def _summary_lines(data: dict) -> list[str]:
             text += f"  native failed: {native.get('error', '').splitlines()[0][:60]}"
         lines.append(text)
     for row in sort_rows(data):
-        lines.append(f"sort {row[0]}: radix {row[3]} ms, cupy {row[4]} ms (step {row[5]} vs "
-                     f"{row[6]} ms): {row[7]} faster")
+        k = len(SORT_VARIANTS)
+        sorts = ", ".join(f"{s} {row[3 + i]} ms (step {row[3 + k + i]} ms)"
+                          for i, (s, _) in enumerate(SORT_VARIANTS))
+        lines.append(f"sort {row[0]}: {sorts}: {row[-1]} fastest")
     for row in sph_rows(data):
         lines.append(f"{row[0]} {row[2]}: {row[3]} ms/step, SPH/DEM per particle {row[7]}")
     return lines

@@ -55,6 +55,7 @@ class Model(OnBackend):
     collider = None
     timestep = None  # a fixed step the model takes (DEM's), or None: it chooses each step
     grid = None
+    grid_mode = "exact"  # the grid's mode (particles/grid.py MODES): "exact" or "fast"
     periodic_axes: tuple[bool, bool, bool] = (False, False, False)
     # a decomposed run: a backend bool array, True for the particles this process owns
     # (the others are a halo whose neighbourhoods are incomplete), and the reduction of a
@@ -133,6 +134,13 @@ class Model(OnBackend):
                        density_max=float(rho.max()) if rho.size else 0.0)
         row["particles_lost"] = self.lost(points)
         return row
+
+    # probes (SPH's pressure probes): sampled every probe_every steps, 0: the model has none
+    probe_every = 0
+
+    def probe_values(self) -> dict[str, float]:
+        """The scene's probes now, name -> value (none by default)."""
+        return {}
 
     def frame_metadata(self) -> dict:
         """What every frame carries as field data besides its time: the model, the units

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import rng
+from ..grid import MODES as GRID_MODES
 from ..models.dem import (
     CONFIGS,
     ParticleSystem,
@@ -54,6 +55,7 @@ class DEMPhysics:
     collider_radius: float = 0.2
     integrator: str = "euler"
     precision: str = "float32"
+    periodic: tuple = ()             # axes of the box that are periodic instead of walled
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,7 @@ class Scene:
     sph: SPHScene | None = None
     overrides: tuple = ()            # (key, value) pairs applied after loading (-n, --grid)
     seed: int = 1973                 # srand(seed) before the blocks are written
+    grid_mode: str = "exact"         # [grid] mode: "exact" (the sample's bits) or "fast"
 
     @property
     def fingerprint(self) -> str:
@@ -89,7 +92,10 @@ class Scene:
     def model_flags(self) -> dict[str, int]:
         """The -D options this scene's kernels are built with (backends/flags.py)."""
         if self.model == "dem":
-            return {"PARTICLES_COLLIDER": int(self.dem.collider), "PARTICLES_SPH": 0}
+            flags = {"PARTICLES_COLLIDER": int(self.dem.collider), "PARTICLES_SPH": 0}
+            if self.dem.periodic:
+                flags["PARTICLES_DEM_PERIODIC"] = 1
+            return flags
         return model_flags(self.sph)
 
     def with_overrides(self, num_particles: int | None = None, grid_size=None) -> Scene:
@@ -115,6 +121,15 @@ class Scene:
         if not changes:
             return self
         return dataclasses.replace(self, overrides=tuple(overrides), **changes)
+
+    def with_grid_mode(self, mode: str) -> Scene:
+        """The scene with its grid in ``mode`` (GRID_MODES), as ``[grid] mode`` sets it
+        (the command line's --fast); the checkpoints' fingerprint stays: both modes
+        write the particles in their own order."""
+        if mode not in GRID_MODES:
+            raise SceneError(f"{self.source}: grid mode {mode!r}: unknown; allowed: "
+                             f"{', '.join(repr(m) for m in GRID_MODES)}")
+        return dataclasses.replace(self, grid_mode=mode)
 
     def summary(self) -> str:
         """One line for `particles scenes`."""
@@ -145,6 +160,7 @@ class Scene:
                 raise ValueError(f"part must be ids lo..hi-1 within the scene's "
                                  f"{self.num_particles} particles, got {part!r}")
             part = None if (lo, hi) == (0, self.num_particles) else (lo, hi)
+        options.setdefault("fast", self.grid_mode == "fast")
         return MODEL_BUILDERS[self.model](self, backend, cuda_graph, part=part, **options)
 
     def initial_rows(self, particle_radius: float, part) -> tuple[np.ndarray, np.ndarray]:
@@ -251,7 +267,7 @@ def _build_dem(scene: Scene, backend: str, cuda_graph: bool, part=None,
     n = scene.num_particles if part is None else part[1] - part[0]
     system = ParticleSystem(n, scene.grid_size, backend=backend,
                             particle_radius=scene.particle_radius, cuda_graph=cuda_graph,
-                            defines=scene.model_flags(), **options)
+                            defines=scene.model_flags(), periodic=d.periodic, **options)
     system.set_collide_spring(d.spring)
     system.set_collide_damping(d.damping)
     system.set_collide_shear(d.shear)
