@@ -23,14 +23,29 @@ from __future__ import annotations
 import math
 import socket
 import time
+from typing import NamedTuple
 
 import numpy as np
 
 from .decomposition import CELLS_MOVED_PER_STEP, Slabs, halo_depth
+from .grid import GROWTH, MAX_GRID_CELLS
 from .models.sph.system import SPHDivergence
 from .params import params_bytes
 from .simulation import CheckpointError, Simulation, read_checkpoint, write_checkpoint
-from .transport import Transport, pack, row_layout, row_width, unpack, world
+from .transport import (
+    LINKS,
+    Transport,
+    blocks_of,
+    choose_link,
+    chunk_offsets,
+    nccl_status,
+    pack,
+    pack_blocks,
+    row_layout,
+    row_width,
+    unpack,
+    world,
+)
 
 # the slabs are recut when the fullest holds this much more than the mean (checked every
 # BALANCE_EVERY steps)
@@ -40,37 +55,70 @@ BALANCE_EVERY = 20
 CHECK_EVERY = 20
 
 
-def open_simulation(scene, backend: str = "auto", cuda_graph: bool = True):
+def open_simulation(scene, backend: str = "auto", cuda_graph: bool = True,
+                    link: str = "auto"):
     """The scene's Simulation: a DistributedSimulation when started by an MPI launcher
-    with more than one process, else the one-process Simulation."""
+    with more than one process (``link``: transport.LINKS), else the one-process
+    Simulation."""
+    if link not in LINKS:
+        raise ValueError(f"--transport {link!r}: allowed: {', '.join(LINKS)}")
     comm = world()
     if comm is None:
         return Simulation(scene, backend, cuda_graph=cuda_graph)
-    return DistributedSimulation(scene, backend, Transport(comm))
+    return DistributedSimulation(scene, backend, Transport(comm), link=link)
 
 
-def select_device(transport: Transport, backend: str) -> None:
-    """Give each process of a host its own GPU (process i of a host: GPU i mod count);
-    every process learns if one has none, so that all stop with the same line."""
+def device_for(local_rank: int, local_size: int, gpus: int) -> tuple[int, bool]:
+    """(the GPU process ``local_rank`` of the ``local_size`` on its host takes, whether
+    processes share GPUs there): GPU local_rank mod gpus, so that each has its own where
+    the host has as many GPUs as processes."""
+    if gpus < 1:
+        raise ValueError("no GPU to select")
+    return local_rank % gpus, local_size > gpus
+
+
+class Placement(NamedTuple):
+    """Where the processes run: a note for the run's header where the processes of a host
+    share its GPUs (empty otherwise), whether any do, and each process's host."""
+    note: str
+    shared: bool
+    hosts: tuple
+
+
+def select_device(transport: Transport, backend: str) -> Placement:
+    """Give each process of a host its own GPU (process i of a host, by MPI's split of the
+    processes sharing memory: GPU i mod count); every process learns if one has none, so
+    that all stop with the same line."""
     if backend not in ("cuda", "auto"):
-        return
+        hosts = tuple(transport.allgather(socket.gethostname()))
+        return Placement("", False, hosts)
     try:  # the device chosen before anything makes a context (on GPU 0 by default)
         import cupy
         count = cupy.cuda.runtime.getDeviceCount()
     except Exception:  # noqa: BLE001 - no cupy, no driver, no device: cuda_status says which
         count = 0
+    shared = False
     if count:
-        local = transport.comm.Split_type(transport.MPI.COMM_TYPE_SHARED).Get_rank()
-        cupy.cuda.Device(local % count).use()
+        local = transport.comm.Split_type(transport.MPI.COMM_TYPE_SHARED)
+        device, shared = device_for(local.Get_rank(), local.Get_size(), count)
+        cupy.cuda.Device(device).use()
     from .backends import cuda_status
     usable, reason = cuda_status()
-    missing = [(r, host, why) for r, (ok, host, why) in
-               enumerate(transport.allgather((usable, socket.gethostname(), reason))) if not ok]
+    reports = transport.allgather((usable, socket.gethostname(), reason, shared, count))
+    missing = [(r, host, why) for r, (ok, host, why, _, _) in enumerate(reports) if not ok]
     if backend == "cuda" and missing:
         r, host, why = missing[0]
         raise RuntimeError(f"process {r} on {host} has no usable GPU for --backend cuda ({why})"
                            f"; allowed: a GPU on every host for its processes to share, or "
                            f"--backend numpy")
+    hosts = tuple(rep[1] for rep in reports)
+    crowded = sorted({(host, gpus) for _, host, _, shared, gpus in reports if shared})
+    if not crowded or missing:
+        return Placement("", bool(crowded), hosts)
+    where = ", ".join(f"{host} ({gpus} GPU{'s' if gpus > 1 else ''} for "
+                      f"{sum(1 for rep in reports if rep[1] == host)} processes)"
+                      for host, gpus in crowded)
+    return Placement(f"processes share GPUs on {where}", True, hosts)
 
 
 class DistributedSimulation(Simulation):
@@ -78,9 +126,9 @@ class DistributedSimulation(Simulation):
 
     def __init__(self, scene, backend: str, transport: Transport,
                  balance_threshold: float = BALANCE_THRESHOLD,
-                 balance_every: int = BALANCE_EVERY):
+                 balance_every: int = BALANCE_EVERY, link: str = "auto"):
         self.transport = t = transport
-        select_device(t, backend)
+        placement = select_device(t, backend)
         self.scene = scene
         self._n = n = int(scene.num_particles)
         # this process builds its share of the ids alone (all of them where some share
@@ -88,7 +136,8 @@ class DistributedSimulation(Simulation):
         # middle
         self._share = share_of(n, t.size, t.rank)
         self.model = model = t.agree(scene.create_model, backend, cuda_graph=False,
-                                     part=self._share if n >= t.size else None)
+                                     part=self._share if n >= t.size else None,
+                                     grid_window=True)
         if model.num_particles == n:
             self._share = (0, n)
         model.params.numBodies = n  # the one-process parameters, but for the grid's window
@@ -96,13 +145,18 @@ class DistributedSimulation(Simulation):
         if len(set(names)) > 1:
             raise RuntimeError(f"the processes run on different backends ({names}); allowed: "
                                f"one backend for all (name it with --backend)")
+        usable = t.allgather(nccl_status() if model.backend_name == "cuda" else (False, ""))
+        failing = [u for u in usable if not u[0]]
+        if choose_link(link, model.backend_name, placement.shared, placement.hosts,
+                       failing[0] if failing else (True, "")) == "nccl":
+            t.agree(t.use_nccl)
         if getattr(getattr(model, "scene", None), "static", False):
             raise ValueError(f"scene {scene.name!r} is static (one evaluation of the initial "
                              f"state); it runs on one process")
         origin, cell, sides = model.grid_geometry()
         self.global_sides = tuple(int(v) for v in sides)
-        self.slabs = Slabs(origin, cell, sides, model.periodic_axes, t.size)
         self.depth = halo_depth(model.halo_stages())
+        self.slabs = Slabs(origin, cell, sides, model.periodic_axes, t.size, self.depth)
         self.balance_threshold = float(balance_threshold)
         self.balance_every = int(balance_every)
         model.allreduce_max = t.allreduce_max_inplace
@@ -115,7 +169,9 @@ class DistributedSimulation(Simulation):
             model.check_every = 0
         self._most_moved = None  # on the device: the most cells crossed since the last read
         self.backend_note = (f"{model.backend_note}; {t.size} MPI processes, slabs along "
-                             f"{'xyz'[self.slabs.axis]}, halo {self.depth} cells")
+                             f"{'xyz'[self.slabs.axis]}, halo {self.depth} cells, "
+                             f"{self._link_note()}"
+                             + (f"; {placement.note}" if placement.note else ""))
         self._started = False
         self._distribute(dict(model.particle_arrays()), self._share)
         self.halo_particles = 0  # of this process, at the last step
@@ -126,6 +182,15 @@ class DistributedSimulation(Simulation):
         self.exchange_seconds = 0.0  # in the exchange while timing (timed_advance)
 
     # -- description -----------------------------------------------------------------
+    def _link_note(self) -> str:
+        t = self.transport
+        if t.link_name == "nccl":
+            return "exchange through NCCL"
+        if self.model.backend_name != "cuda":
+            return "exchange through MPI"
+        return "exchange through MPI, " + ("device buffers (CUDA-aware)" if t.cuda_aware else
+                                           "pinned host buffers")
+
     @property
     def is_root(self) -> bool:
         return self.transport.is_root
@@ -165,37 +230,56 @@ class DistributedSimulation(Simulation):
         arrays["id"] = xp.arange(lo, hi, dtype=np.int64)
         self._layout = row_layout(arrays)
         self._width = row_width(self._layout)
+        self.buffers = ExchangeBuffers(xp, self._layout)
         self._phantom = {k: v[:1].copy() for k, v in arrays.items()}
         self._phantom["id"][...] = -1
         cells = slabs.cell_of(xp, arrays["position"])
         whole = (lo, hi) == (0, self._n)  # every process holds every particle
         counts = slabs.counts(xp, cells)
-        slabs.rebalance(counts if whole else t.sum_int(counts))
+        counts = counts if whole else t.sum_int(counts)
+        slabs.rebalance(counts)
+        self._check_memory(counts)
         owner = slabs.owner(xp, cells)
         if whole:
-            mine = owner == t.rank
-            self._owned = {k: v[mine] for k, v in arrays.items()}
+            mine = xp.nonzero(owner == t.rank)[0]
+            own = self.buffers.rows("own", len(mine))
+            for k, v in arrays.items():
+                xp.take(v, mine, axis=0, out=own[k])
         else:
-            rows = pack(xp, arrays, self._layout)
-            came = unpack(xp, t.exchange(xp, [rows[owner == r] for r in range(t.size)],
-                                         self._width), self._layout)
-            order = xp.argsort(came["id"], kind="stable")
-            self._owned = {k: v[order] for k, v in came.items()}
+            came = self._swap(arrays, [xp.nonzero(owner == r)[0] for r in range(t.size)])
+            own = self.buffers.rows("own", sum(len(c["id"]) for c in came))
+            at = 0  # in process order; each process's rows in id order, its ids below the next's
+            for c in came:
+                for k, v in c.items():
+                    own[k][at:at + len(v)] = v
+                at += len(c["id"])
+            if len(own["id"]) > 1 and not bool((own["id"][1:] > own["id"][:-1]).all()):
+                raise RuntimeError(f"process {t.rank} received its particles out of id order")
+        self._owned = own
         self._fit_grid()
 
+    def _check_memory(self, counts: np.ndarray) -> None:
+        """Before the step's buffers are allocated: each process's need for the whole run
+        (its slab and halo as now cut, from the whole set's counts per cell) against the
+        free memory of its GPU (or host), the needs of processes sharing one summed; one
+        line naming the first process that would not fit, raised on every process."""
+        t, model = self.transport, self.model
+        needs = [share_need(self.slabs, counts, r, model.grid.bytes_per_particle, self._width)
+                 for r in range(t.size)]
+        free, where = model.backend.available_memory()
+        held = int(sum(a.nbytes for a in model.device_arrays()))
+        places = t.allgather((memory_place(model.backend), free + held, where))
+        line = memory_shortfall(needs, places)
+        if line is not None:
+            raise MemoryError(line)
+
     def _fit_grid(self) -> None:
-        """Hash into a window of the global grid: along the slab axis the cells of this
-        process's slab and halo, with two cells each side (a particle that steps out, and
-        its stencil) so that no two cells a step visits share a key; the global grid's
-        side where the window would be as wide (or on a periodic axis)."""
-        slabs, depth = self.slabs, self.depth
-        lo = max(0, int(slabs.bounds[self.transport.rank]) - depth)
-        hi = min(slabs.cells, int(slabs.bounds[self.transport.rank + 1]) + depth)
-        side = 1 << max(0, (hi - lo + 4 - 1).bit_length())
-        sides = list(self.global_sides)
-        if not slabs.periodic and side < sides[slabs.axis]:
-            sides[slabs.axis] = side
-        self.model.set_grid_sides(tuple(sides))
+        """Hash into this process's window of the global grid (Slabs.window)."""
+        sides = self.slabs.window(self.transport.rank)
+        if int(np.prod(sides)) > MAX_GRID_CELLS:  # the slabs are cut so that it never is
+            raise RuntimeError(f"process {self.transport.rank}'s window {sides} of the grid "
+                               f"holds more than {MAX_GRID_CELLS} cells")
+        self.model.set_grid_sides(sides)
 
     def whole_params(self):
         """The model's SimParams as one process holds them: the global grid, N bodies."""
@@ -238,17 +322,10 @@ class DistributedSimulation(Simulation):
         owner = slabs.owner(xp, cells)
         wanted = [(owner == r) | (slabs.distance(xp, cells, r) <= self.depth)
                   for r in range(t.size)]
-        # only the rows another process wants are packed; this process's stay as they are
-        others = xp.zeros(len(cells), dtype=bool)
-        for r in range(t.size):
-            if r != t.rank:
-                others |= wanted[r]
-        leaving = xp.nonzero(others)[0]
-        rows = pack(xp, {k: v[leaving] for k, v in own.items()}, self._layout)
-        sends = [rows[:0] if r == t.rank else rows[wanted[r][leaving]] for r in range(t.size)]
-        came = unpack(xp, t.exchange(xp, sends, self._width), self._layout)
-        stay = {k: v[wanted[t.rank]] for k, v in own.items()}
-        local = _merge_by_id(xp, stay, came)
+        # only the particles another process wants are packed; this process's stay put
+        came = self._swap(own, [xp.nonzero(wanted[r])[0] if r != t.rank else
+                                xp.zeros(0, dtype=np.int64) for r in range(t.size)])
+        local = self._merge(own, xp.nonzero(wanted[t.rank])[0], came)
         if len(local["id"]) == 0:  # a stand-in particle, never owned: the step's
             local = {k: xp.asarray(v) for k, v in self._phantom.items()}  # reductions
         start_cells = slabs.cell_of(xp, local["position"])
@@ -256,8 +333,8 @@ class DistributedSimulation(Simulation):
         self.halo_particles = int(len(local["id"]) - int(mine.sum()))
         self._halo_total += self.halo_particles
         ids = local.pop("id")
-        if len(came["id"]):
-            arrived = slabs.owner(xp, slabs.cell_of(xp, came["position"])) == t.rank
+        for c in came:
+            arrived = slabs.owner(xp, slabs.cell_of(xp, c["position"])) == t.rank
             self.migrated += int(arrived.sum())
         model.owned = mine
         model.set_particle_arrays(local)
@@ -282,8 +359,11 @@ class DistributedSimulation(Simulation):
             failure = (model.steps + 1, -1, None, None,
                        f"process {t.rank}: {type(exc).__name__}: {exc}")
         after = model.particle_arrays()
-        kept = {k: v[mine] for k, v in after.items()}
-        kept["id"] = ids[mine]
+        keep = xp.nonzero(mine)[0]
+        kept = self.buffers.rows("own", len(keep))  # the old owned rows are in ``local``
+        for k, v in after.items():
+            xp.take(v, keep, axis=0, out=kept[k])
+        xp.take(ids, keep, axis=0, out=kept["id"])
         moved = slabs.cells_moved(xp, start_cells[mine], slabs.cell_of(xp, kept["position"]))
         if len(moved):
             most = moved.max()
@@ -308,6 +388,41 @@ class DistributedSimulation(Simulation):
                                f"or one process)")
         if self.balance_every and model.steps % self.balance_every == 0:
             self._balance()
+
+    def _swap(self, arrays: dict, index_for: list) -> list[dict]:
+        """To each process r the particles ``index_for[r]`` of ``arrays`` (one chunk each,
+        gathered into the send buffer); returns, per process that sent any, in process
+        order, views of its particles in the receive buffer (valid until the next swap)."""
+        xp, t, width, layout = self._xp(), self.transport, self._width, self._layout
+        counts = np.array([len(ix) for ix in index_for], dtype=np.int64)
+        got = t.alltoall_counts(counts)
+        sdispl, sent = chunk_offsets(counts, width)
+        rdispl, total = chunk_offsets(got, width)
+        send, recv = self.buffers.bytes("send", sent), self.buffers.bytes("recv", total)
+        for r, ix in enumerate(index_for):
+            if counts[r]:
+                pack_blocks(xp, send[sdispl[r]:], arrays, layout, ix)
+        t.alltoallv(xp, send, counts * width, sdispl, recv, got * width, rdispl)
+        return [blocks_of(recv[rdispl[r]:], int(got[r]), layout)
+                for r in range(t.size) if got[r]]
+
+    def _merge(self, own: dict, stay, came: list[dict]) -> dict:
+        """The particles ``stay`` of ``own`` (in id order) and those that came, in one id
+        order, in the buffer of the local set: those that came are first copied behind the
+        owned ones, then every array is gathered once in the merged order (merge_order)."""
+        xp, n = self._xp(), len(own["id"])
+        m = sum(len(c["id"]) for c in came)
+        store = self.buffers.rows("own", n + m, keep=n)
+        at = n
+        for c in came:
+            for k, v in c.items():
+                store[k][at:at + len(v)] = v
+            at += len(c["id"])
+        order = merge_order(xp, store["id"][:n + m], stay, n)
+        local = self.buffers.rows("local", len(order))
+        for k, v in store.items():
+            xp.take(v, order, axis=0, out=local[k])
+        return local
 
     def summary(self) -> str:
         """One line on the decomposition so far (collective: every process calls it)."""
@@ -434,27 +549,127 @@ class DistributedSimulation(Simulation):
         return part
 
 
+def share_need(slabs: Slabs, counts: np.ndarray, rank: int, bytes_per_particle: int,
+               width: int) -> tuple[int, int, int]:
+    """(bytes, particles stepped, cells of the window) process ``rank`` needs for a step:
+    its slab's particles and its halo's (``counts``: the whole set's per cell along the
+    axis), held by the model (``bytes_per_particle``) and twice more as rows of
+    ``width`` bytes by the exchange, all at a capacity GROWTH beyond the count, and the
+    grid's cells of its window."""
+    from .grid import BYTES_PER_CELL
+    lo, hi = int(slabs.bounds[rank]), int(slabs.bounds[rank + 1])
+    reach = np.arange(lo - slabs.depth, hi + slabs.depth)
+    reach = np.unique(reach % slabs.cells) if slabs.periodic else \
+        reach[(reach >= 0) & (reach < slabs.cells)]
+    local = int(np.asarray(counts, dtype=np.int64)[reach].sum())
+    capacity = local + int(local * GROWTH)
+    cells = int(np.prod(slabs.window(rank)))
+    need = capacity * (bytes_per_particle + 2 * width) + cells * BYTES_PER_CELL
+    return need, local, cells
+
+
+def memory_place(backend) -> tuple[str, str]:
+    """(host, device) of a backend's memory: processes with the same one share it."""
+    host = socket.gethostname()
+    if backend.xp is np:
+        return host, "host"
+    import cupy
+    return host, cupy.cuda.Device().pci_bus_id
+
+
+def memory_shortfall(needs: list, places: list) -> str | None:
+    """The line for the first process whose memory cannot hold the needs of every process
+    on it (``needs[r]``: share_need; ``places[r]``: ((host, device), bytes free to the
+    run, what memory)), or None where all fit."""
+    groups: dict = {}
+    for r, (place, _, _) in enumerate(places):
+        groups.setdefault(tuple(place), []).append(r)
+    for r, (place, free, where) in enumerate(places):
+        sharing = groups[tuple(place)]
+        if sharing[0] != r:
+            continue
+        need = sum(needs[k][0] for k in sharing)
+        if need > free:
+            own, local, cells = needs[r]
+            others = sharing[1:]
+            with_others = f"; with process{'es' if len(others) > 1 else ''} " \
+                          f"{', '.join(map(str, others))} on the same memory, {_size(need)} " \
+                          f"in all" if others else ""
+            return (f"process {r} on {place[0]} needs {_size(own)} of {where} for its share "
+                    f"of the scene ({local} particles with its halo, a window of {cells} "
+                    f"cells){with_others}; only {_size(free)} are free; allowed: more "
+                    f"processes (or GPUs), or fewer particles")
+    return None
+
+
+def _size(nbytes: int) -> str:
+    for unit, scale in (("GiB", 2**30), ("MiB", 2**20)):
+        if nbytes >= scale:
+            return f"{nbytes / scale:.2f} {unit}"
+    return f"{nbytes / 2**10:.1f} KiB"
+
+
 def share_of(n: int, ranks: int, rank: int) -> tuple[int, int]:
     """The ids (lo, hi) process ``rank`` builds or reads of ``n``: consecutive, even."""
     return (rank * n) // ranks, ((rank + 1) * n) // ranks
 
 
-def _merge_by_id(xp, a: dict, b: dict) -> dict:
-    """The particles of ``a`` (in id order) and ``b`` (in any order) in one id order:
-    each row's place is its rank in its own set plus the rows of the other set with a
+def merge_order(xp, ids, stay, n: int):
+    """Indices into ``ids`` that put its entries ``stay`` (of its first ``n``, in id
+    order) and all of its entries from ``n`` on (in any order) in one id order: each
+    entry's place is its rank in its own set plus the entries of the other set with a
     smaller id (ids are unique), a search instead of a sort of the whole."""
-    order = xp.argsort(b["id"])
-    b = {k: v[order] for k, v in b.items()}
-    ia, ib = a["id"], b["id"]
-    at_a = xp.arange(len(ia)) + xp.searchsorted(ib, ia)
-    at_b = xp.arange(len(ib)) + xp.searchsorted(ia, ib)
-    out = {}
-    for k in a:
-        merged = xp.empty((len(ia) + len(ib),) + tuple(a[k].shape[1:]), dtype=a[k].dtype)
-        merged[at_a] = a[k]
-        merged[at_b] = b[k]
-        out[k] = merged
-    return out
+    tail = xp.argsort(ids[n:]) + n
+    ia, ib = ids[stay], ids[tail]
+    order = xp.empty(len(ia) + len(ib), dtype=np.int64)
+    order[xp.arange(len(ia)) + xp.searchsorted(ib, ia)] = stay
+    order[xp.arange(len(ib)) + xp.searchsorted(ia, ib)] = tail
+    return order
+
+
+class ExchangeBuffers:
+    """What a process's exchange keeps from step to step, each at a capacity that grows
+    by GROWTH beyond the count that outgrew it (as the grid's): the flat byte buffers
+    sent and received, and per-particle stores (name -> array per layout entry): "own"
+    (the owned particles, with room behind them for those that arrive) and "local" (the
+    merged set a step runs on). After the first steps a step allocates none of them;
+    ``allocations`` counts the times one was (re)allocated."""
+
+    def __init__(self, xp, layout):
+        self.xp, self.layout = xp, layout
+        self._bytes: dict[str, object] = {}
+        self._rows: dict[str, dict] = {}
+        self.allocations = 0
+
+    def bytes(self, name: str, nbytes: int):
+        """A flat uint8 buffer of at least ``nbytes`` (its content not kept on growth)."""
+        buf = self._bytes.get(name)
+        if buf is None or len(buf) < nbytes:
+            buf = self._bytes[name] = self.xp.empty(_grown(nbytes), dtype=np.uint8)
+            self.allocations += 1
+        return buf
+
+    def rows(self, name: str, count: int, keep: int = 0) -> dict:
+        """Views of the first ``count`` particles of store ``name``; on growth its first
+        ``keep`` particles are copied into the new store."""
+        store = self._rows.get(name)
+        if store is None or len(next(iter(store.values()))) < count:
+            new = {k: self.xp.empty((_grown(count),) + shape, dtype=dtype)
+                   for k, dtype, shape in self.layout}
+            if store is not None and keep:
+                for k, v in new.items():
+                    v[:keep] = store[k][:keep]
+            store = self._rows[name] = new
+            self.allocations += 1
+        return {k: v[:count] for k, v in store.items()}
+
+    def held(self) -> list:
+        """Every buffer held (identities stay while nothing grows)."""
+        return list(self._bytes.values()) + [v for s in self._rows.values() for v in s.values()]
+
+
+def _grown(count: int) -> int:
+    return max(1, count + int(count * GROWTH))
 
 
 def _host(a):
