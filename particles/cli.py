@@ -86,7 +86,8 @@ def _bench_decomposed(args, comm) -> int:
         num_particles=args.n, grid_size=args.grid)
     if args.fast:
         scene = scene.with_grid_mode("fast")
-    sim = DistributedSimulation(scene, args.backend, Transport(comm), link=args.transport)
+    sim = DistributedSimulation(scene, args.backend, Transport(comm), link=args.transport,
+                                overlap=args.overlap)
     root = sim.is_root
     if root:
         print(sim.backend_note, file=sys.stderr)
@@ -97,7 +98,10 @@ def _bench_decomposed(args, comm) -> int:
         print(BENCH_LINE % (1.0e-3 * sim.num_particles / seconds, seconds, sim.num_particles,
                             sim.transport.size, 0))
         print(f"exchange: {1e3 * exchange:.3f} ms of {1e3 * seconds:.3f} ms per step "
-              f"({100 * exchange / seconds:.1f} %), the slowest process's")
+              f"({100 * exchange / seconds:.1f} %), the slowest process's; "
+              + ", ".join(f"{k} {1e3 * v:.3f}" for k, v in sim.exchange_split.items())
+              + (" ms (overlap: the interior stepped during the wait)" if sim.overlap
+                 else " ms"))
     return 0
 
 
@@ -115,6 +119,10 @@ def _add_transport(parser) -> None:
                              "GPUs: NCCL where each has a GPU of its own on one host (auto), "
                              "else MPI (device buffers with a CUDA-aware MPI, else pinned "
                              "host buffers)")
+    parser.add_argument("--overlap", action="store_true",
+                        help="under mpiexec, DEM only: step each process's interior while "
+                             "its halo is in flight, then the particles near its slab's "
+                             "faces (the same bits; those near a face are stepped twice)")
 
 
 def cmd_run(args) -> int:
@@ -127,7 +135,8 @@ def cmd_run(args) -> int:
                        every=args.every, backend=args.backend, restart=args.restart,
                        verbose=args.verbose, checkpoint_every=args.checkpoint_every,
                        cuda_graph=args.graph, every_time=args.every_time,
-                       frame_encoding=args.frame_encoding, link=args.transport)
+                       frame_encoding=args.frame_encoding, link=args.transport,
+                       overlap=args.overlap)
     return result.status
 
 

@@ -187,6 +187,19 @@ class Slabs:
             return xp.where(inside, 0, d)
         return xp.maximum(xp.maximum(lo - cells, cells - hi), 0)
 
+    def face_distance(self, xp, cells, rank: int):
+        """Cells between each cell and the nearest cell of another process's slab (0 for
+        a cell outside slab ``rank``; a slab end that borders no other slab is no face):
+        a particle further than the step's halo depth from that face reads no particle
+        held by another process."""
+        others = [self.distance(xp, cells, r) for r in range(self.ranks) if r != rank]
+        if not others:
+            return xp.full(cells.shape, self.cells + 1, dtype=np.int64)
+        out = others[0]
+        for d in others[1:]:
+            out = xp.minimum(out, d)
+        return out
+
     def cells_moved(self, xp, before, after):
         """How many cells each particle crossed along the axis (the shorter way round on a
         periodic axis)."""

@@ -53,19 +53,24 @@ BALANCE_THRESHOLD = 1.2
 BALANCE_EVERY = 20
 # the device's checks are read this often where the model names no period of its own
 CHECK_EVERY = 20
+# the exchange's cost, split: the rows gathered into chunks (with the counts swapped),
+# the transfer (the blocking MPI_Alltoallv, or only its posting with overlap), the wait
+# for it after the interior's step was queued (overlap), and the merge by id with the
+# hand-over to the model
+EXCHANGE_PARTS = ("pack", "transfer", "wait", "unpack")
 
 
 def open_simulation(scene, backend: str = "auto", cuda_graph: bool = True,
-                    link: str = "auto"):
+                    link: str = "auto", overlap: bool = False):
     """The scene's Simulation: a DistributedSimulation when started by an MPI launcher
-    with more than one process (``link``: transport.LINKS), else the one-process
-    Simulation."""
+    with more than one process (``link``: transport.LINKS; ``overlap``: see
+    DistributedSimulation), else the one-process Simulation."""
     if link not in LINKS:
         raise ValueError(f"--transport {link!r}: allowed: {', '.join(LINKS)}")
     comm = world()
     if comm is None:
         return Simulation(scene, backend, cuda_graph=cuda_graph)
-    return DistributedSimulation(scene, backend, Transport(comm), link=link)
+    return DistributedSimulation(scene, backend, Transport(comm), link=link, overlap=overlap)
 
 
 def device_for(local_rank: int, local_size: int, gpus: int) -> tuple[int, bool]:
@@ -122,11 +127,23 @@ def select_device(transport: Transport, backend: str) -> Placement:
 
 
 class DistributedSimulation(Simulation):
-    """One scene over ``transport.size`` processes (see the module docstring)."""
+    """One scene over ``transport.size`` processes (see the module docstring).
+
+    ``overlap``: each step's exchange is posted, not waited for; the model steps the
+    interior (owned particles further from every face than anything that arrives can
+    reach) while the rows travel, then the boundary (the rest of the owned, with every
+    particle they read) once they are in. Each particle's step is still computed from
+    all the particles it reads in global-id order, so the bits stay one process's; the
+    particles within two halo depths of a face are stepped twice (once kept). Only for
+    a model whose step has no global reduction in its middle (Model.interior_first).
+    """
+
+    _timing = False  # timed_advance under way: the exchange's parts are timed
 
     def __init__(self, scene, backend: str, transport: Transport,
                  balance_threshold: float = BALANCE_THRESHOLD,
-                 balance_every: int = BALANCE_EVERY, link: str = "auto"):
+                 balance_every: int = BALANCE_EVERY, link: str = "auto",
+                 overlap: bool = False):
         self.transport = t = transport
         placement = select_device(t, backend)
         self.scene = scene
@@ -153,6 +170,12 @@ class DistributedSimulation(Simulation):
         if getattr(getattr(model, "scene", None), "static", False):
             raise ValueError(f"scene {scene.name!r} is static (one evaluation of the initial "
                              f"state); it runs on one process")
+        self.overlap = bool(overlap)
+        if self.overlap and not getattr(model, "interior_first", False):
+            raise ValueError(f"--overlap: scene {scene.name!r} ({model.frame_metadata()['model']}) "
+                             f"reduces over every process in the middle of its step (its time "
+                             f"step), so its interior cannot go ahead of the halo; allowed: "
+                             f"--overlap with DEM scenes, or no --overlap")
         origin, cell, sides = model.grid_geometry()
         self.global_sides = tuple(int(v) for v in sides)
         self.depth = halo_depth(model.halo_stages())
@@ -179,7 +202,10 @@ class DistributedSimulation(Simulation):
         self.rebalances = 0  # times the slab boundaries moved
         self._halo_total = 0
         self._timing = False
-        self.exchange_seconds = 0.0  # in the exchange while timing (timed_advance)
+        self.exchange_seconds = 0.0  # in the exchange (its parts summed) in timed_advance
+        self.exchange_parts = dict.fromkeys(EXCHANGE_PARTS, 0.0)  # its split, while timing
+        self.exchange_split = dict.fromkeys(EXCHANGE_PARTS, 0.0)  # per step, timed_advance's
+        self.interior_particles = 0  # stepped ahead of the halo (overlap), in all
 
     # -- description -----------------------------------------------------------------
     def _link_note(self) -> str:
@@ -246,7 +272,7 @@ class DistributedSimulation(Simulation):
             for k, v in arrays.items():
                 xp.take(v, mine, axis=0, out=own[k])
         else:
-            came = self._swap(arrays, [xp.nonzero(owner == r)[0] for r in range(t.size)])
+            came, _ = self._swap(arrays, [xp.nonzero(owner == r)[0] for r in range(t.size)])
             own = self.buffers.rows("own", sum(len(c["id"]) for c in came))
             at = 0  # in process order; each process's rows in id order, its ids below the next's
             for c in came:
@@ -313,6 +339,17 @@ class DistributedSimulation(Simulation):
         for k in range(count):
             self._step_once(last=k == count - 1)
 
+    def _lap(self, part: str, t0: float, sync: bool = True) -> float:
+        """While timing: the seconds since ``t0`` (the device drained first, unless
+        ``sync`` is off) added to the exchange's ``part``; returns the time now."""
+        if not self._timing:
+            return t0
+        if sync:
+            self.model.synchronize()
+        now = time.perf_counter()
+        self.exchange_parts[part] += now - t0
+        return now
+
     def _step_once(self, last: bool = True) -> None:
         t, xp, slabs, model = self.transport, self._xp(), self.slabs, self.model
         self._started = True
@@ -323,8 +360,12 @@ class DistributedSimulation(Simulation):
         wanted = [(owner == r) | (slabs.distance(xp, cells, r) <= self.depth)
                   for r in range(t.size)]
         # only the particles another process wants are packed; this process's stay put
-        came = self._swap(own, [xp.nonzero(wanted[r])[0] if r != t.rank else
-                                xp.zeros(0, dtype=np.int64) for r in range(t.size)])
+        index_for = [xp.nonzero(wanted[r])[0] if r != t.rank else
+                     xp.zeros(0, dtype=np.int64) for r in range(t.size)]
+        if self.overlap:
+            self._step_overlapped(own, cells, wanted[t.rank], index_for, last, t0)
+            return
+        came, lap = self._swap(own, index_for, t0)
         local = self._merge(own, xp.nonzero(wanted[t.rank])[0], came)
         if len(local["id"]) == 0:  # a stand-in particle, never owned: the step's
             local = {k: xp.asarray(v) for k, v in self._phantom.items()}  # reductions
@@ -338,12 +379,26 @@ class DistributedSimulation(Simulation):
             self.migrated += int(arrived.sum())
         model.owned = mine
         model.set_particle_arrays(local)
-        if self._timing:
-            model.synchronize()
-            self.exchange_seconds += time.perf_counter() - t0
-        failure = None
+        self._lap("unpack", lap)
         read = last or (model.steps + 1) % self.check_every == 0
+        failure = self._advance_model(read, ids, mine)
+        after = model.particle_arrays()
+        keep = xp.nonzero(mine)[0]
+        kept = self.buffers.rows("own", len(keep))  # the old owned rows are in ``local``
+        for k, v in after.items():
+            xp.take(v, keep, axis=0, out=kept[k])
+        xp.take(ids, keep, axis=0, out=kept["id"])
+        self._finish_step(kept, start_cells[mine], read, failure)
+
+    def _advance_model(self, read: bool, ids, mine, steps: int | None = None):
+        """One step of the model on the particles it holds (``ids``, the owned ``mine``);
+        the failure to tell every process, or None. ``steps``: the model's clock set first
+        (the boundary's step of an overlapped step is the same step as the interior's)."""
+        model, t = self.model, self.transport
+        failure = None
         try:
+            if steps is not None:
+                model.steps = steps
             model.advance(1)
             if self._check is not None and read:
                 self._check()
@@ -351,20 +406,20 @@ class DistributedSimulation(Simulation):
             # the record's index is into the owned set of the failing step: this step's
             # ids name it only if it failed in this step (else the record was read later)
             exact = exc.index >= 0 and exc.step == model.steps
-            gid = int(_host(ids[mine])[exc.index]) if exact else -1
+            gid = int(_host(ids if mine is None else ids[mine])[exc.index]) if exact else -1
             name = f"particle {gid} " if exact else f"a particle of process {t.rank} "
             failure = (exc.step, gid, exc.quantity, exc.value,
                        str(exc).replace(f"particle {exc.index} ", name, 1))
         except Exception as exc:  # noqa: BLE001 - told to every process, raised by all
             failure = (model.steps + 1, -1, None, None,
                        f"process {t.rank}: {type(exc).__name__}: {exc}")
-        after = model.particle_arrays()
-        keep = xp.nonzero(mine)[0]
-        kept = self.buffers.rows("own", len(keep))  # the old owned rows are in ``local``
-        for k, v in after.items():
-            xp.take(v, keep, axis=0, out=kept[k])
-        xp.take(ids, keep, axis=0, out=kept["id"])
-        moved = slabs.cells_moved(xp, start_cells[mine], slabs.cell_of(xp, kept["position"]))
+        return failure
+
+    def _finish_step(self, kept: dict, start_cells, read: bool, failure) -> None:
+        """The owned particles after the step (``kept``, in id order; ``start_cells``:
+        their cells before it) kept; failures and the cells crossed agreed by all."""
+        t, xp, slabs, model = self.transport, self._xp(), self.slabs, self.model
+        moved = slabs.cells_moved(xp, start_cells, slabs.cell_of(xp, kept["position"]))
         if len(moved):
             most = moved.max()
             self._most_moved = most if self._most_moved is None else \
@@ -389,22 +444,112 @@ class DistributedSimulation(Simulation):
         if self.balance_every and model.steps % self.balance_every == 0:
             self._balance()
 
-    def _swap(self, arrays: dict, index_for: list) -> list[dict]:
+    def _swap(self, arrays: dict, index_for: list, lap: float = 0.0):
         """To each process r the particles ``index_for[r]`` of ``arrays`` (one chunk each,
         gathered into the send buffer); returns, per process that sent any, in process
-        order, views of its particles in the receive buffer (valid until the next swap)."""
+        order, views of its particles in the receive buffer (valid until the next swap),
+        and the time it ended (while timing: packing and transfer timed from ``lap``)."""
+        pending, received, _, lap = self._post_swap(arrays, index_for, lap=lap)
+        pending.wait()
+        return received(), self._lap("transfer", lap)
+
+    def _post_swap(self, arrays: dict, index_for: list, values=None, lap: float = 0.0):
+        """_swap posted: (the pending transfer, a function giving what _swap returns once
+        it is in, each process's ``values[this process]`` (a small host value per
+        destination, sent with the counts) or None, the time the packing ended)."""
         xp, t, width, layout = self._xp(), self.transport, self._width, self._layout
         counts = np.array([len(ix) for ix in index_for], dtype=np.int64)
-        got = t.alltoall_counts(counts)
+        if values is None:
+            got, their = t.alltoall_counts(counts), None
+        else:
+            pairs = t.alltoall_values(list(zip(counts.tolist(), values)))
+            got = np.array([c for c, _ in pairs], dtype=np.int64)
+            their = [v for _, v in pairs]
         sdispl, sent = chunk_offsets(counts, width)
         rdispl, total = chunk_offsets(got, width)
         send, recv = self.buffers.bytes("send", sent), self.buffers.bytes("recv", total)
         for r, ix in enumerate(index_for):
             if counts[r]:
                 pack_blocks(xp, send[sdispl[r]:], arrays, layout, ix)
-        t.alltoallv(xp, send, counts * width, sdispl, recv, got * width, rdispl)
-        return [blocks_of(recv[rdispl[r]:], int(got[r]), layout)
-                for r in range(t.size) if got[r]]
+        lap = self._lap("pack", lap)
+        pending = t.ialltoallv(xp, send, counts * width, sdispl, recv, got * width, rdispl)
+
+        def received():
+            return [blocks_of(recv[rdispl[r]:], int(got[r]), layout)
+                    for r in range(t.size) if got[r]]
+        return pending, received, their, lap
+
+    def _step_overlapped(self, own: dict, cells, stay_mask, index_for: list, last: bool,
+                         t0: float) -> None:
+        """One step with the exchange in flight while the interior is stepped (see the
+        class docstring). A particle reads only those whose cells were within the halo
+        depth of its own when the step began (decomposition.halo_depth), and whatever
+        arrives lies outside the slab or at most ``reach`` cells inside a face (each
+        sender says how deep, with its counts): an owned particle more than reach +
+        depth cells from every face reads only particles this process already holds."""
+        t, xp, slabs, model = self.transport, self._xp(), self.slabs, self.model
+        reach_for = [int(_host(slabs.face_distance(xp, cells[ix], r).max()))
+                     if r != t.rank and len(ix) else 0 for r, ix in enumerate(index_for)]
+        pending, received, reach, lap = self._post_swap(own, index_for, reach_for, t0)
+        limit = max(reach) + self.depth
+        core = xp.nonzero(slabs.face_distance(xp, cells, t.rank) > limit)[0]
+        steps, read = model.steps, last or (model.steps + 1) % self.check_every == 0
+        failure = None
+        lap = self._lap("transfer", lap, sync=False)
+        if len(core):  # the interior's step, queued before the wait
+            model.owned = None
+            model.set_particle_arrays({k: v for k, v in own.items() if k != "id"})
+            failure = self._advance_model(read, own["id"], None)
+            rows = self.buffers.rows("core", len(core))
+            for k, v in model.particle_arrays().items():
+                xp.take(v, core, axis=0, out=rows[k])
+            self.interior_particles += len(core)
+        # the host's time from here on: the device may still be stepping the interior
+        lap = time.perf_counter()
+        pending.wait()
+        lap = self._lap("wait", lap, sync=False)
+        came = received()
+        local = self._merge(own, xp.nonzero(stay_mask)[0], came)
+        start_cells = slabs.cell_of(xp, local["position"])
+        mine = (slabs.owner(xp, start_cells) == t.rank) & (local["id"] >= 0)
+        near = slabs.face_distance(xp, start_cells, t.rank)
+        self.halo_particles = int(len(local["id"]) - int(mine.sum()))
+        self._halo_total += self.halo_particles
+        for c in came:
+            arrived = slabs.owner(xp, slabs.cell_of(xp, c["position"])) == t.rank
+            self.migrated += int(arrived.sum())
+        keep = xp.nonzero(mine)[0]
+        inner = near[keep] > limit  # of the owned, in id order: stepped with the interior
+        at_core, at_edge = xp.nonzero(inner)[0], xp.nonzero(~inner)[0]
+        if len(at_core) != len(core):
+            raise RuntimeError(f"process {t.rank}: {len(core)} particles stepped as its "
+                               f"interior, {len(at_core)} owned there after the exchange")
+        part = xp.nonzero(near <= limit + self.depth)[0]  # the boundary and all it reads
+        edge_in_part = xp.searchsorted(part, keep[at_edge])
+        if len(at_edge):
+            rows = self.buffers.rows("part", len(part))
+            for k, v in local.items():
+                xp.take(v, part, axis=0, out=rows[k])
+            ids = rows.pop("id")
+            owned = xp.zeros(len(part), dtype=bool)
+            owned[edge_in_part] = True
+            model.owned = owned
+            model.set_particle_arrays(rows)
+            self._lap("unpack", lap, sync=False)
+            failure = self._advance_model(read, ids, owned, steps) or failure
+        else:
+            self._lap("unpack", lap, sync=False)
+        model.steps = steps + 1  # one step, whichever of its parts ran
+        kept = self.buffers.rows("own", len(keep))  # the old owned rows are in ``local``
+        if len(at_core):
+            core_rows = self.buffers.rows("core", len(core))
+            for k, v in core_rows.items():
+                kept[k][at_core] = v
+        if len(at_edge):
+            for k, v in model.particle_arrays().items():
+                kept[k][at_edge] = xp.take(v, edge_in_part, axis=0)
+        xp.take(local["id"], keep, axis=0, out=kept["id"])
+        self._finish_step(kept, start_cells[keep], read, failure)
 
     def _merge(self, own: dict, stay, came: list[dict]) -> dict:
         """The particles ``stay`` of ``own`` (in id order) and those that came, in one id
@@ -427,18 +572,23 @@ class DistributedSimulation(Simulation):
     def summary(self) -> str:
         """One line on the decomposition so far (collective: every process calls it)."""
         steps = max(1, self.steps)
-        parts = self.transport.allgather((self.migrated, self._halo_total, self.owned_count))
+        parts = self.transport.allgather((self.migrated, self._halo_total, self.owned_count,
+                                          self.interior_particles))
         halo = sum(p[1] for p in parts) / steps / len(parts)
+        interior = sum(p[3] for p in parts) / steps / len(parts)
         return (f"decomposition: {sum(p[0] for p in parts)} particle moves between processes, "
                 f"{self.rebalances} rebalances of the slabs, halo {halo:.1f} "
                 f"particles per process and step; owned now "
-                f"{', '.join(str(p[2]) for p in parts)}; bounds {self.slabs.bounds.tolist()}")
+                f"{', '.join(str(p[2]) for p in parts)}; bounds {self.slabs.bounds.tolist()}"
+                + (f"; overlap: {interior:.1f} particles per process and step stepped while "
+                   f"the halo travelled" if self.overlap else ""))
 
     def timed_advance(self, count: int) -> tuple[float, float]:
         """``count`` steps timed: (seconds per step, seconds per step in the exchange of
         the process that spent the most there)."""
         self.transport.barrier()
-        self.exchange_seconds, self._timing = 0.0, True
+        self._timing = True
+        self.exchange_parts = dict.fromkeys(EXCHANGE_PARTS, 0.0)
         t0 = time.perf_counter()
         try:
             self.advance(count)
@@ -447,7 +597,10 @@ class DistributedSimulation(Simulation):
         finally:
             self._timing = False
         seconds = (time.perf_counter() - t0) / count
+        self.exchange_seconds = sum(self.exchange_parts.values())
         exchange = max(self.transport.allgather(self.exchange_seconds)) / count
+        parts = self.transport.allgather(self.exchange_parts)
+        self.exchange_split = {k: max(p[k] for p in parts) / count for k in EXCHANGE_PARTS}
         return seconds, exchange
 
     def _balance(self) -> None:

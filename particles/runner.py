@@ -186,7 +186,8 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
               restart: str | Path | None = None, verbose: bool = False,
               checkpoint_every: int | None = None, log: TextIO | None = None,
               cuda_graph: bool = True, every_time: float | None = None,
-              frame_encoding: str = DEFAULT_ENCODING, link: str = "auto") -> RunResult:
+              frame_encoding: str = DEFAULT_ENCODING, link: str = "auto",
+              overlap: bool = False) -> RunResult:
     """Run ``scene`` to step ``steps`` or time ``end_time`` (absolute; defaults from the scene);
     a frame every ``every`` steps or every ``every_time`` of simulated time; ``link``:
     how a decomposed run's processes exchange particles (transport.LINKS)."""
@@ -219,7 +220,7 @@ def run_scene(scene, steps: int | None = None, end_time: float | None = None,
 
     # under an MPI launcher with several processes: decomposed (distributed.py), the log,
     # the progress and the diagnostics from process 0
-    sim = open_simulation(scene, backend, cuda_graph=cuda_graph, link=link)
+    sim = open_simulation(scene, backend, cuda_graph=cuda_graph, link=link, overlap=overlap)
     parallel = getattr(sim, "transport", None)
     if parallel is not None and not parallel.is_root:
         log = open(os.devnull, "w")  # noqa: SIM115 - lives as long as the run

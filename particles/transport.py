@@ -301,6 +301,42 @@ class Transport:
         xp.cuda.get_current_stream().synchronize()
         self._alltoallv(send, scounts, sdispl, recv, rcounts, rdispl)
 
+    def ialltoallv(self, xp, send, scounts, sdispl, recv, rcounts, rdispl) -> Pending:
+        """alltoallv posted, not waited for: MPI_Ialltoallv of the host buffers (or of
+        device buffers with a CUDA-aware MPI, the device drained first), the pinned
+        staging copied in by ``wait()``; NCCL's grouped pairs are queued on the stream
+        (ordered with the kernels queued after them), so ``wait()`` has nothing left."""
+        scounts, sdispl = np.asarray(scounts, np.int64), np.asarray(sdispl, np.int64)
+        rcounts, rdispl = np.asarray(rcounts, np.int64), np.asarray(rdispl, np.int64)
+        if xp is not np and self.link is not None:
+            self.alltoallv(xp, send, scounts, sdispl, recv, rcounts, rdispl)
+            return Pending(None)
+        self.bytes_sent += int(scounts.sum() - scounts[self.rank])
+        byte = self.MPI.BYTE
+        if xp is np or self.cuda_aware:
+            if xp is not np:
+                xp.cuda.get_current_stream().synchronize()
+            return Pending(self.comm.Ialltoallv(
+                [send, (scounts.tolist(), sdispl.tolist()), byte],
+                [recv, (rcounts.tolist(), rdispl.tolist()), byte]))
+        sent = int((sdispl + scounts).max(initial=0))
+        got = int((rdispl + rcounts).max(initial=0))
+        host_send = self._host_buffer("send", sent)
+        if sent:
+            send[:sent].get(out=host_send)
+        host_recv = self._host_buffer("recv", got)
+        request = self.comm.Ialltoallv([host_send, (scounts.tolist(), sdispl.tolist()), byte],
+                                       [host_recv, (rcounts.tolist(), rdispl.tolist()), byte])
+
+        def arrived():
+            if got:
+                recv[:got].set(host_recv)
+        return Pending(request, arrived)
+
+    def alltoall_values(self, values) -> list:
+        """Each process's value for this one (small host objects, one per process)."""
+        return self.comm.alltoall(list(values))
+
     def _alltoallv(self, send, scounts, sdispl, recv, rcounts, rdispl) -> None:
         byte = self.MPI.BYTE
         self.comm.Alltoallv([send, (scounts.tolist(), sdispl.tolist()), byte],
@@ -358,6 +394,21 @@ class Transport:
         self.comm.Gatherv(host, [recv, ((counts * width).tolist(), displ.tolist()),
                                  self.MPI.BYTE] if self.is_root else None, root=0)
         return recv
+
+
+class Pending:
+    """A posted exchange: ``wait()`` blocks until its bytes are in the receive buffer."""
+
+    def __init__(self, request, then=None):
+        self.request, self.then = request, then
+
+    def wait(self) -> None:
+        if self.request is not None:
+            self.request.Wait()
+            self.request = None
+        if self.then is not None:
+            self.then()
+            self.then = None
 
 
 def _to_backend(like, host: np.ndarray):

@@ -62,6 +62,10 @@ class Model(OnBackend):
     # step's maxima over the processes (in place, on ordered bits); None: one process
     owned = None
     allreduce_max = None
+    # True where a particle's step reads nothing but its neighbours (no reduction over
+    # all particles in its middle): a decomposed run may step its interior ahead of the
+    # halo (DistributedSimulation's overlap)
+    interior_first = False
 
     # -- description ------------------------------------------------------------------------
     @property

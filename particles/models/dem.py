@@ -120,6 +120,7 @@ class ParticleSystem(Model):
     """
 
     kind = "dem"
+    interior_first = True  # integrate, sort, collide: neighbours only
     color_fields = ("index", "speed")
     supports_interop = True
     takes_spheres = True
