@@ -194,6 +194,8 @@ class DistributedSimulation(Simulation):
         self.backend_note = (f"{model.backend_note}; {t.size} MPI processes, slabs along "
                              f"{'xyz'[self.slabs.axis]}, halo {self.depth} cells, "
                              f"{self._link_note()}"
+                             + ("; overlap: the interior stepped while the halo travels"
+                                if self.overlap else "")
                              + (f"; {placement.note}" if placement.note else ""))
         self._started = False
         self._distribute(dict(model.particle_arrays()), self._share)
