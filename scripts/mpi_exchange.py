@@ -8,9 +8,14 @@ For the DEM sample's scene at ``--dem-n`` particles (grid ``--dem-grid``, radius
 the box filled as the sample's block fills it) and the dam break at ``--sph-resolution``
 particles across L: the step on one process alone (process 0, the others waiting), then
 decomposed over all of them, timed over ``--steps`` steps after a warm-up: ms per step, the
-part spent in the exchange (packing, MPI_Alltoallv, the merge by id and handing the
-particles to the model) by the process that spent the most, the halo per process and the
-bytes each sent per step. A short summary comes last.
+part spent in the exchange by the process that spent the most, split into its parts
+(pack: the rows gathered into chunks with the counts swapped; transfer: MPI_Alltoallv, or
+with --overlap only its posting; wait: with --overlap, the host's wait for the rows after
+the interior's step was queued; unpack: the merge by id and the hand-over to the model;
+each part its slowest process's), the halo per process and the bytes each sent per step.
+DEM runs decomposed twice, without and with the overlap (``--overlap both``, the
+default; ``on`` or ``off`` for one), so the two lines show what the overlap hides. A short
+summary comes last.
 """
 from __future__ import annotations
 
@@ -66,8 +71,8 @@ def one_process(scene, backend: str, steps: int, transport) -> float | None:
     return result
 
 
-def decomposed(scene, backend: str, steps: int, transport) -> dict:
-    sim = DistributedSimulation(scene, backend, transport)
+def decomposed(scene, backend: str, steps: int, transport, overlap: bool = False) -> dict:
+    sim = DistributedSimulation(scene, backend, transport, overlap=overlap)
     sim.advance(3)
     sent0 = transport.bytes_sent
     seconds, exchange = sim.timed_advance(steps)
@@ -75,7 +80,13 @@ def decomposed(scene, backend: str, steps: int, transport) -> dict:
     halo = transport.allgather(sim.halo_particles)
     owned = transport.allgather(sim.owned_count)
     return {"ms": 1e3 * seconds, "exchange_ms": 1e3 * exchange, "halo": halo, "owned": owned,
-            "bytes_per_step": sent, "note": sim.backend_note, "n": sim.num_particles}
+            "bytes_per_step": sent, "note": sim.backend_note, "n": sim.num_particles,
+            "split_ms": {k: 1e3 * v for k, v in sim.exchange_split.items()},
+            "overlap": overlap}
+
+
+def _split(r) -> str:
+    return ", ".join(f"{k} {v:.3f}" for k, v in r["split_ms"].items()) + " ms"
 
 
 def main(argv=None) -> int:
@@ -86,6 +97,8 @@ def main(argv=None) -> int:
     parser.add_argument("--sph-resolution", type=int, default=200)
     parser.add_argument("--steps", type=int, default=50)
     parser.add_argument("--models", default="dem,sph", help="dem, sph or both (dem,sph)")
+    parser.add_argument("--overlap", choices=("both", "on", "off"), default="both",
+                        help="DEM decomposed without and with the overlap (both), or one")
     args = parser.parse_args(argv)
     comm = world()
     if comm is None:
@@ -99,24 +112,29 @@ def main(argv=None) -> int:
         scene = dem_scene(args.dem_n, args.dem_grid) if kind == "dem" else \
             sph_scene(args.sph_resolution)
         single = one_process(scene, args.backend, args.steps, transport)
-        result = decomposed(scene, args.backend, args.steps, transport)
-        if root:
-            print(f"{kind}: {result['note']}")
-            print(f"  one process: {single:.3f} ms per step; {transport.size} processes: "
-                  f"{result['ms']:.3f} ms per step, exchange {result['exchange_ms']:.3f} ms "
-                  f"({100 * result['exchange_ms'] / result['ms']:.1f} %)")
-            print(f"  owned {result['owned']}, halo {result['halo']}, bytes sent per step "
-                  f"{[int(b) for b in result['bytes_per_step']]}")
-            rows.append((kind, result["n"], single, result))
+        modes = {"both": (False, True), "on": (True,), "off": (False,)}[args.overlap] \
+            if kind == "dem" else (False,)  # SPH's step reduces its dt in its middle
+        for overlap in modes:
+            result = decomposed(scene, args.backend, args.steps, transport, overlap)
+            if root:
+                print(f"{kind}: {result['note']}")
+                print(f"  one process: {single:.3f} ms per step; {transport.size} processes: "
+                      f"{result['ms']:.3f} ms per step, exchange {result['exchange_ms']:.3f} "
+                      f"ms ({100 * result['exchange_ms'] / result['ms']:.1f} %): "
+                      f"{_split(result)}")
+                print(f"  owned {result['owned']}, halo {result['halo']}, bytes sent per step "
+                      f"{[int(b) for b in result['bytes_per_step']]}")
+                rows.append((kind, result["n"], single, result))
     if root:
         import socket
         print(f"\nsummary ({transport.size} processes on {socket.gethostname()}, "
               f"{args.steps} steps, backend {args.backend}, cuda-aware MPI "
               f"{'yes' if transport.cuda_aware else 'no'}):")
         for kind, n, single, r in rows:
-            print(f"  {kind} N={n}: one process {single:.3f} ms/step; decomposed {r['ms']:.3f} "
+            print(f"  {kind} N={n}{' overlap' if r['overlap'] else ''}: one process "
+                  f"{single:.3f} ms/step; decomposed {r['ms']:.3f} "
                   f"ms/step, exchange {r['exchange_ms']:.3f} ms/step "
-                  f"({100 * r['exchange_ms'] / r['ms']:.1f} %), "
+                  f"({100 * r['exchange_ms'] / r['ms']:.1f} %: {_split(r)}), "
                   f"{max(r['bytes_per_step']) / 2**20:.2f} MiB sent per process and step")
     return 0
 
