@@ -34,6 +34,7 @@ from .params import params_bytes
 from .simulation import CheckpointError, Simulation, read_checkpoint, write_checkpoint
 from .transport import (
     LINKS,
+    Pending,
     Transport,
     blocks_of,
     choose_link,
@@ -451,14 +452,16 @@ class DistributedSimulation(Simulation):
         gathered into the send buffer); returns, per process that sent any, in process
         order, views of its particles in the receive buffer (valid until the next swap),
         and the time it ended (while timing: packing and transfer timed from ``lap``)."""
-        pending, received, _, lap = self._post_swap(arrays, index_for, lap=lap)
+        pending, received, _, lap = self._post_swap(arrays, index_for, lap=lap, wait=True)
         pending.wait()
         return received(), self._lap("transfer", lap)
 
-    def _post_swap(self, arrays: dict, index_for: list, values=None, lap: float = 0.0):
+    def _post_swap(self, arrays: dict, index_for: list, values=None, lap: float = 0.0,
+                   wait: bool = False):
         """_swap posted: (the pending transfer, a function giving what _swap returns once
         it is in, each process's ``values[this process]`` (a small host value per
-        destination, sent with the counts) or None, the time the packing ended)."""
+        destination, sent with the counts) or None, the time the packing ended).
+        ``wait``: the blocking MPI_Alltoallv instead (nothing left pending)."""
         xp, t, width, layout = self._xp(), self.transport, self._width, self._layout
         counts = np.array([len(ix) for ix in index_for], dtype=np.int64)
         if values is None:
@@ -474,7 +477,11 @@ class DistributedSimulation(Simulation):
             if counts[r]:
                 pack_blocks(xp, send[sdispl[r]:], arrays, layout, ix)
         lap = self._lap("pack", lap)
-        pending = t.ialltoallv(xp, send, counts * width, sdispl, recv, got * width, rdispl)
+        if wait:
+            t.alltoallv(xp, send, counts * width, sdispl, recv, got * width, rdispl)
+            pending = Pending(None)
+        else:
+            pending = t.ialltoallv(xp, send, counts * width, sdispl, recv, got * width, rdispl)
 
         def received():
             return [blocks_of(recv[rdispl[r]:], int(got[r]), layout)
