@@ -21,6 +21,8 @@ CELLS_MOVED_PER_STEP = 1
 # the cell this module computes in float64 may differ by one from the kernels' (float32)
 # at a cell face
 ROUNDING_CELLS = 1
+# cells beyond the halo a step of a process may read: a move, the rounding, one stencil
+STEP_REACH = CELLS_MOVED_PER_STEP + ROUNDING_CELLS + 1
 
 
 def halo_depth(stages, moves: int = CELLS_MOVED_PER_STEP) -> int:
@@ -199,6 +201,25 @@ class Slabs:
         for d in others[1:]:
             out = xp.minimum(out, d)
         return out
+
+    def padding_column(self, rank: int, window: int) -> int | None:
+        """A cell column along the axis (of the global grid) whose key in a window of
+        ``window`` columns (the hash wraps there), and the keys either side of it, no
+        particle of process ``rank``'s step reads: its slab and halo, the cells they may
+        cross in the step and the rounding, one stencil further (STEP_REACH); None where
+        the window has no such room. Stand-in rows placed there are never read, so a
+        step may run at a fixed count (its CUDA graph replayed while the count changes)."""
+        lo, hi = int(self.bounds[rank]), int(self.bounds[rank + 1])
+        reach = self.depth + STEP_REACH
+        used = {c % window for c in range(lo - reach, hi + reach)}
+        for c in sorted(range(self.cells), key=lambda c: -self._gap(c, lo, hi)):
+            if not {(c - 1) % window, c % window, (c + 1) % window} & used:
+                return c
+        return None
+
+    def _gap(self, c: int, lo: int, hi: int) -> int:
+        d = max(lo - c, c - hi + 1, 0)
+        return min(d, self.cells - d) if self.periodic else d
 
     def cells_moved(self, xp, before, after):
         """How many cells each particle crossed along the axis (the shorter way round on a

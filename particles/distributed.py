@@ -71,7 +71,8 @@ def open_simulation(scene, backend: str = "auto", cuda_graph: bool = True,
     comm = world()
     if comm is None:
         return Simulation(scene, backend, cuda_graph=cuda_graph)
-    return DistributedSimulation(scene, backend, Transport(comm), link=link, overlap=overlap)
+    return DistributedSimulation(scene, backend, Transport(comm), link=link, overlap=overlap,
+                                 cuda_graph=cuda_graph)
 
 
 def device_for(local_rank: int, local_size: int, gpus: int) -> tuple[int, bool]:
@@ -137,6 +138,14 @@ class DistributedSimulation(Simulation):
     all the particles it reads in global-id order, so the bits stay one process's; the
     particles within two halo depths of a face are stepped twice (once kept). Only for
     a model whose step has no global reduction in its middle (Model.interior_first).
+
+    ``cuda_graph``: such a model's step (between exchanges) is replayed as a CUDA graph
+    per process. What a graph bakes in must stay: the buffers do (held at a capacity),
+    but the count changes every step, so the rows handed to the model are padded to
+    its capacity with stand-ins in a column of cells no particle of the step reads
+    (Slabs.padding_column); the graph is captured again only when the capacity grows
+    or the slabs move. ``pad``: pad the rows where graphs run (None), always (True:
+    the CPU's check of the logic) or never.
     """
 
     _timing = False  # timed_advance under way: the exchange's parts are timed
@@ -144,16 +153,18 @@ class DistributedSimulation(Simulation):
     def __init__(self, scene, backend: str, transport: Transport,
                  balance_threshold: float = BALANCE_THRESHOLD,
                  balance_every: int = BALANCE_EVERY, link: str = "auto",
-                 overlap: bool = False):
+                 overlap: bool = False, cuda_graph: bool = True, pad: bool | None = None):
         self.transport = t = transport
         placement = select_device(t, backend)
         self.scene = scene
         self._n = n = int(scene.num_particles)
         # this process builds its share of the ids alone (all of them where some share
-        # would be empty); no CUDA graph: the step talks to the other processes in its
-        # middle
+        # would be empty); a CUDA graph only for a step that does not talk to the other
+        # processes in its middle
         self._share = share_of(n, t.size, t.rank)
-        self.model = model = t.agree(scene.create_model, backend, cuda_graph=False,
+        from .scene.scene import MODEL_CLASSES
+        graphs = bool(cuda_graph) and MODEL_CLASSES[scene.model].interior_first
+        self.model = model = t.agree(scene.create_model, backend, cuda_graph=graphs,
                                      part=self._share if n >= t.size else None,
                                      grid_window=True)
         if model.num_particles == n:
@@ -177,6 +188,9 @@ class DistributedSimulation(Simulation):
                              f"reduces over every process in the middle of its step (its time "
                              f"step), so its interior cannot go ahead of the halo; allowed: "
                              f"--overlap with DEM scenes, or no --overlap")
+        self.padded = bool(model.grid.capture.active if pad is None else pad) and \
+            model.interior_first
+        self._pad_column, self._pad_rows, self._captures = None, None, [None, 0, 0]
         origin, cell, sides = model.grid_geometry()
         self.global_sides = tuple(int(v) for v in sides)
         self.depth = halo_depth(model.halo_stages())
@@ -309,6 +323,10 @@ class DistributedSimulation(Simulation):
             raise RuntimeError(f"process {self.transport.rank}'s window {sides} of the grid "
                                f"holds more than {MAX_GRID_CELLS} cells")
         self.model.set_grid_sides(sides)
+        if self.padded:
+            self._pad_column = self.slabs.padding_column(self.transport.rank,
+                                                         sides[self.slabs.axis])
+            self._pad_rows = None
 
     def whole_params(self):
         """The model's SimParams as one process holds them: the global grid, N bodies."""
@@ -380,8 +398,7 @@ class DistributedSimulation(Simulation):
         for c in came:
             arrived = slabs.owner(xp, slabs.cell_of(xp, c["position"])) == t.rank
             self.migrated += int(arrived.sum())
-        model.owned = mine
-        model.set_particle_arrays(local)
+        self._hand_over(local, mine)
         self._lap("unpack", lap)
         read = last or (model.steps + 1) % self.check_every == 0
         failure = self._advance_model(read, ids, mine)
@@ -393,6 +410,70 @@ class DistributedSimulation(Simulation):
         xp.take(ids, keep, axis=0, out=kept["id"])
         self._finish_step(kept, start_cells[mine], read, failure)
 
+    def _hand_over(self, arrays: dict, owned) -> None:
+        """The rows a step runs on (``owned``: the mask of those it keeps) to the model,
+        padded to its capacity with stand-ins where its step is a graph (see the class
+        docstring); the graph is replayed only for padded rows."""
+        model = self.model
+        count = len(arrays["position"])
+        column = self._pad_column if self.padded else None
+        if column is None:
+            model.owned = owned
+            model.set_particle_arrays(arrays)
+            model.grid.capture.enabled = False  # a new count each step: launches
+            return
+        capacity = model.grid.capacity
+        size = count if count > capacity else capacity  # a grown one pads from the next step
+        rows = self.buffers.rows("padded", size)
+        fill, mask = self._padding(size)
+        for k, v in arrays.items():
+            rows[k][:count] = v
+            rows[k][count:] = fill[k][count:]
+        mask[:count] = False if owned is None else owned
+        mask[count:] = False
+        model.owned = mask
+        model.set_particle_arrays({k: rows[k] for k in arrays})
+        model.grid.capture.enabled = True
+
+    def _padding(self, size: int) -> tuple[dict, object]:
+        """The stand-in rows for a step of ``size`` rows, and a mask of as many: a copy of
+        a particle at rest, spread over the cells across the padding column (a quarter
+        of a cell along the axis holds 64 layers apart), made once per size."""
+        if self._pad_rows is not None and self._pad_rows[0] == size:
+            return self._pad_rows[1], self._pad_rows[2]
+        xp, axis = self._xp(), self.slabs.axis
+        origin, cell, sides = self.model.grid_geometry()
+        fill = {k: xp.empty((size,) + v.shape[1:], dtype=v.dtype)
+                for k, v in self._phantom.items() if k != "id"}
+        for k, v in fill.items():
+            v[...] = self._phantom[k][0]
+            if k != "position":
+                v[...] = 0
+        i = np.arange(size)
+        a, b = [k for k in range(3) if k != axis]
+        pos = np.empty((size, 3), dtype=np.float64)
+        pos[:, axis] = origin[axis] + (self._pad_column + 0.5 + (i // (sides[a] * sides[b])
+                                                                 % 64) / 256) * cell[axis]
+        pos[:, a] = origin[a] + (i % sides[a] + 0.5) * cell[a]
+        pos[:, b] = origin[b] + ((i // sides[a]) % sides[b] + 0.5) * cell[b]
+        fill["position"][:, :3] = xp.asarray(pos.astype(fill["position"].dtype))
+        mask = xp.zeros(size, dtype=bool)
+        self._pad_rows = (size, fill, mask)
+        return fill, mask
+
+    def _count_captures(self) -> None:
+        capture = self.model.grid.capture
+        seen = self._captures
+        if capture is not seen[0]:  # a new grid: its own count from zero
+            seen[0], seen[2] = capture, seen[2] + seen[1]
+        seen[1] = capture.captures
+
+    @property
+    def captures(self) -> int:
+        """The times this process's step was captured as a graph, or would have been
+        where none runs (its key changed)."""
+        return self._captures[1] + self._captures[2]
+
     def _advance_model(self, read: bool, ids, mine, steps: int | None = None):
         """One step of the model on the particles it holds (``ids``, the owned ``mine``);
         the failure to tell every process, or None. ``steps``: the model's clock set first
@@ -403,6 +484,7 @@ class DistributedSimulation(Simulation):
             if steps is not None:
                 model.steps = steps
             model.advance(1)
+            self._count_captures()
             if self._check is not None and read:
                 self._check()
         except SPHDivergence as exc:
@@ -506,8 +588,7 @@ class DistributedSimulation(Simulation):
         failure = None
         lap = self._lap("transfer", lap, sync=False)
         if len(core):  # the interior's step, queued before the wait
-            model.owned = None
-            model.set_particle_arrays({k: v for k, v in own.items() if k != "id"})
+            self._hand_over({k: v for k, v in own.items() if k != "id"}, None)
             failure = self._advance_model(read, own["id"], None)
             rows = self.buffers.rows("core", len(core))
             for k, v in model.particle_arrays().items():
@@ -542,8 +623,7 @@ class DistributedSimulation(Simulation):
             ids = rows.pop("id")
             owned = xp.zeros(len(part), dtype=bool)
             owned[edge_in_part] = True
-            model.owned = owned
-            model.set_particle_arrays(rows)
+            self._hand_over(rows, owned)
             self._lap("unpack", lap, sync=False)
             failure = self._advance_model(read, ids, owned, steps) or failure
         else:
@@ -590,7 +670,9 @@ class DistributedSimulation(Simulation):
                 f"particles per process and step; owned now "
                 f"{', '.join(str(p[2]) for p in parts)}; bounds {self.slabs.bounds.tolist()}"
                 + (f"; overlap: {interior:.1f} particles per process and step stepped while "
-                   f"the halo travelled" if self.overlap else ""))
+                   f"the halo travelled" if self.overlap else "")
+                + (f"; the step captured {self.transport.allgather(self.captures)} times "
+                   f"(padded to a fixed count)" if self.padded else ""))
 
     def timed_advance(self, count: int) -> tuple[float, float]:
         """``count`` steps timed: (seconds per step, seconds per step in the exchange of

@@ -294,11 +294,15 @@ class StepCapture:
     ``run(key, record)``: ``record()`` launches one step; the graph is captured from it
     and replayed while ``key`` (what the launches bake in: scalars, buffer addresses)
     stays the same. Without a graph (the numpy backend, a sort that allocates, graphs
-    turned off) ``record()`` simply runs.
+    turned off) ``record()`` simply runs. ``captures`` counts the steps whose key was
+    not the one before (each a capture where a graph runs; the same count on the CPU).
     """
 
     def __init__(self, graph=None):
         self.graph = graph
+        self.enabled = True  # off: launched kernel by kernel (a count that changes each step)
+        self.captures = 0
+        self._key = None
 
     @classmethod
     def for_backend(cls, backend, wanted: bool) -> tuple[StepCapture, str]:
@@ -310,7 +314,10 @@ class StepCapture:
         return self.graph is not None
 
     def run(self, key, record) -> None:
-        if self.graph is None:
+        if key != self._key:
+            self.captures += 1
+            self._key = key
+        if self.graph is None or not self.enabled:
             record()
         else:
             self.graph.run(key, record)

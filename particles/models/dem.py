@@ -211,8 +211,10 @@ class ParticleSystem(Model):
             self._backend.set_parameters(self.params)
             self._params_dirty = False
         sub_dt = dt / self._iterations
-        key = (sub_dt, self._iterations, self._pos.data.ptr if self._backend.name == "cuda"
-               else 0)
+        # the count and the buffers' addresses: a decomposed run hands over new counts
+        pos = self._pos
+        key = (sub_dt, self._iterations, self._num_particles,
+               pos.data.ptr if hasattr(pos.data, "ptr") else pos.ctypes.data)
         self.grid.capture.run(key, lambda: self._step(sub_dt))
 
     def _step(self, sub_dt: float) -> None:
