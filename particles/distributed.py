@@ -322,11 +322,20 @@ class DistributedSimulation(Simulation):
         if int(np.prod(sides)) > MAX_GRID_CELLS:  # the slabs are cut so that it never is
             raise RuntimeError(f"process {self.transport.rank}'s window {sides} of the grid "
                                f"holds more than {MAX_GRID_CELLS} cells")
-        self.model.set_grid_sides(sides)
+        rank, axis = self.transport.rank, self.slabs.axis
+        column = None
         if self.padded:
-            self._pad_column = self.slabs.padding_column(self.transport.rank,
-                                                         sides[self.slabs.axis])
+            margin = self._padding_margin()
+            column = self.slabs.padding_column(rank, sides[axis], margin)
+            wider = list(sides)
+            wider[axis] = min(2 * sides[axis], self.global_sides[axis])
+            if column is None and int(np.prod(wider)) <= MAX_GRID_CELLS:
+                # a window twice as wide keys the same cells apart and leaves room
+                column = self.slabs.padding_column(rank, wider[axis], margin)
+                sides = tuple(wider) if column is not None else sides
             self._pad_rows = None
+        self._pad_column = column
+        self.model.set_grid_sides(sides)
 
     def whole_params(self):
         """The model's SimParams as one process holds them: the global grid, N bodies."""
@@ -460,6 +469,17 @@ class DistributedSimulation(Simulation):
         mask = xp.zeros(size, dtype=bool)
         self._pad_rows = (size, fill, mask)
         return fill, mask
+
+    def _padding_margin(self) -> int:
+        """Keys either side of the padding column kept free: none where stand-ins at
+        rest, integrated once before the step's only search, move less than a quarter
+        of a cell (gravity dt^2); one otherwise (a second search after the collisions
+        pushed them)."""
+        model = self.model
+        p, dt = model.params, float(model.timestep or 0.0) / max(1, len(model.halo_stages()))
+        g = float(np.linalg.norm(p.gravity.as_array().astype(np.float64)))
+        cell = float(p.cellSize.as_array()[self.slabs.axis])
+        return 0 if len(model.halo_stages()) == 1 and g * dt * dt < 0.25 * cell else 1
 
     def _count_captures(self) -> None:
         capture = self.model.grid.capture

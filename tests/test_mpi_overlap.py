@@ -7,11 +7,17 @@ same run on one process and the decomposed run without overlap: the final checkp
 byte for byte, the diagnostics line for line, and a real share of each step computed
 while the halo was in flight. The dam break refuses --overlap (its time step is a
 reduction over every process in the middle of its step); the face distances the split
-rests on; the exchange's cost split that ``particles bench`` prints.
+rests on; the exchange's cost split that ``particles bench`` prints. Then the step keyed
+for a CUDA graph per process (tests/helpers/mpi_graph.py): the rows padded to a fixed
+count with stand-ins no particle reads keep the bits and the key, so the step is
+captured a few times in a run instead of at every change of count.
 """
 from __future__ import annotations
 
+import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +25,10 @@ import pytest
 
 from particles.decomposition import Slabs
 from tests.helpers.mpi import (
+    ROOT,
     assert_same_bits,
     checkpoint_arrays,
+    environment,
     mpiexec_or_skip,
     run_particles,
     small_scene_files,
@@ -29,15 +37,17 @@ from tests.helpers.mpi import (
 STEPS = 100
 
 
-def _spread_scene(folder: Path) -> Path:
-    path = folder / "spread.toml"
+def _spread_scene(folder: Path, grid: int = 32, speed: float = 0.01) -> Path:
+    """1200 particles at random over the box and a block of 300 thrown along x."""
+    path = folder / f"spread_{grid}.toml"
     path.write_text('[scene]\nname = "spread"\nmodel = "dem"\n[domain]\n'
-                    'units = "dimensionless"\ngrid_size = 32\nparticle_radius = 0.03125\n'
+                    f'units = "dimensionless"\ngrid_size = {grid}\n'
+                    f'particle_radius = {1.0 / grid!r}\n'
                     '[time]\ndt = 0.5\nsteps = 10\n'
                     '[[block]]\ntype = "random"\ncount = 1200\n'
                     '[[block]]\ntype = "box"\nstart = 1200\ncount = 300\n'
                     'min = [-0.9, -0.9, -0.9]\nmax = [0.2, 0.5, 0.1]\n'
-                    'velocity = [0.01, 0.0, 0.0]\n')
+                    f'velocity = [{speed!r}, 0.0, 0.0]\n')
     return path
 
 
@@ -114,3 +124,58 @@ def test_face_distance_counts_to_the_nearest_other_slab():
     periodic.bounds = np.array([0, 8, 16])
     # across the seam cell 0 is a face cell too
     assert periodic.face_distance(np, cells, 0).tolist() == [1, 2, 3, 4, 4, 3, 2, 1] + [0] * 8
+
+
+def run_graph_helper(folder: Path, ranks: int, steps: int, backend: str, pad: bool,
+                     overlap: bool, extra_env: dict | None = None) -> tuple[list, bool]:
+    """tests/helpers/mpi_graph.py under mpiexec: (each process's report, same bits)."""
+    scene = _spread_scene(folder, grid=64, speed=0.03)
+    done = subprocess.run([mpiexec_or_skip(), "-n", str(ranks), sys.executable,
+                           str(ROOT / "tests" / "helpers" / "mpi_graph.py"), str(scene),
+                           str(steps), backend, str(int(pad)), str(int(overlap))],
+                          cwd=folder, env=environment(extra_env), capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    lines = [json.loads(line) for line in done.stdout.splitlines() if line.strip()]
+    return sorted(lines[:-1], key=lambda r: r["rank"]), lines[-1]["same_bits"]
+
+
+@pytest.mark.parametrize("ranks,overlap", [(2, False), (3, True)])
+def test_a_padded_step_keeps_its_key_and_the_bits(tmp_path, ranks, overlap):
+    steps = 60
+    padded, same = run_graph_helper(tmp_path, ranks, steps, "numpy", True, overlap)
+    assert same
+    for r in padded:
+        assert r["padded"] and r["column"] is not None and r["padded_steps"] == steps, r
+        # captured at the start, when the capacity grew and when the slabs moved (every
+        # 20 steps at most), not at each new count
+        assert r["captures"] <= 2 + 2 * (steps // 20), r
+    if overlap:
+        return
+    plain, same = run_graph_helper(tmp_path, ranks, steps, "numpy", False, overlap)
+    assert same
+    assert max(r["captures"] for r in plain) > 3 * max(r["captures"] for r in padded), plain
+
+
+def test_the_padding_column_is_a_key_no_particle_of_the_step_reads():
+    slabs = Slabs((-1.0, -1.0, -1.0), (1 / 32,) * 3, (64, 64, 64), (False,) * 3, 3, 4)
+    slabs.bounds = np.array([0, 21, 42, 64])
+    for rank in range(3):
+        # the slab and its 4-cell halo within the grid, then a move, the rounding and a
+        # stencil each side, wrapped into the window
+        lo = max(0, int(slabs.bounds[rank]) - 4) - 3
+        hi = min(64, int(slabs.bounds[rank + 1]) + 4) + 3
+        for window in (32, 64):
+            read = {c % window for c in range(lo, hi)}
+            for margin in (0, 1):
+                column = slabs.padding_column(rank, window, margin)
+                free = {(column + d) % window for d in range(-margin, margin + 1)} \
+                    if column is not None else set()
+                assert not free & read, (rank, window, margin)
+                if column is None:  # only where no free run of keys is that long
+                    assert all({(c + d) % window for d in range(-margin, margin + 1)} & read
+                               for c in range(window)), (rank, window, margin)
+    # slab 0 reads the keys 61..63 and 0..27 of 64, 29..31 and 0..27 of 32: the column
+    # furthest from it with free keys
+    assert slabs.padding_column(0, 64, 0) == 60 and slabs.padding_column(0, 64, 1) == 59
+    assert slabs.padding_column(0, 32, 0) == 60 and slabs.padding_column(0, 32, 1) is None
