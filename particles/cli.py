@@ -87,7 +87,7 @@ def _bench_decomposed(args, comm) -> int:
     if args.fast:
         scene = scene.with_grid_mode("fast")
     sim = DistributedSimulation(scene, args.backend, Transport(comm), link=args.transport,
-                                overlap=args.overlap)
+                                overlap=args.overlap, cuda_graph=args.graph)
     root = sim.is_root
     if root:
         print(sim.backend_note, file=sys.stderr)

@@ -126,13 +126,15 @@ def test_face_distance_counts_to_the_nearest_other_slab():
     assert periodic.face_distance(np, cells, 0).tolist() == [1, 2, 3, 4, 4, 3, 2, 1] + [0] * 8
 
 
-def run_graph_helper(folder: Path, ranks: int, steps: int, backend: str, pad: bool,
+def run_graph_helper(folder: Path, ranks: int, steps: int, backend: str, pad: bool | None,
                      overlap: bool, extra_env: dict | None = None) -> tuple[list, bool]:
-    """tests/helpers/mpi_graph.py under mpiexec: (each process's report, same bits)."""
+    """tests/helpers/mpi_graph.py under mpiexec (``pad`` None: where graphs run): (each
+    process's report, same bits)."""
     scene = _spread_scene(folder, grid=64, speed=0.03)
     done = subprocess.run([mpiexec_or_skip(), "-n", str(ranks), sys.executable,
                            str(ROOT / "tests" / "helpers" / "mpi_graph.py"), str(scene),
-                           str(steps), backend, str(int(pad)), str(int(overlap))],
+                           str(steps), backend, "auto" if pad is None else str(int(pad)),
+                           str(int(overlap))],
                           cwd=folder, env=environment(extra_env), capture_output=True,
                           text=True, timeout=600)
     assert done.returncode == 0, done.stderr

@@ -1,7 +1,8 @@
 """Run under mpiexec: a decomposed DEM run whose step is keyed for a CUDA graph.
 
 ``python tests/helpers/mpi_graph.py SCENE STEPS BACKEND PAD [OVERLAP]``: the scene stepped
-STEPS times by DistributedSimulation(pad=PAD, overlap=OVERLAP), PAD and OVERLAP 0 or 1;
+STEPS times by DistributedSimulation(pad=PAD, overlap=OVERLAP), PAD 0, 1 or auto (padded
+where graphs run), OVERLAP 0 or 1;
 process 0 prints one JSON line per process (its captures of the step, the padding column,
 the steps it ran padded) and, from process 0, whether the gathered state has the bits of
 the same steps on one process.
@@ -19,7 +20,7 @@ from particles.simulation import Simulation
 from particles.transport import Transport, world
 
 
-def main(path: str, steps: int, backend: str, pad: bool, overlap: bool = False) -> None:
+def main(path: str, steps: int, backend: str, pad: bool | None, overlap: bool = False) -> None:
     scene = load_scene(path)
     t = Transport(world())
     sim = DistributedSimulation(scene, backend, t, pad=pad, overlap=overlap)
@@ -46,5 +47,6 @@ def main(path: str, steps: int, backend: str, pad: bool, overlap: bool = False) 
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4] == "1",
+    main(sys.argv[1], int(sys.argv[2]), sys.argv[3],
+         None if sys.argv[4] == "auto" else sys.argv[4] == "1",
          len(sys.argv) > 5 and sys.argv[5] == "1")
