@@ -328,9 +328,11 @@ class DistributedSimulation(Simulation):
             margin = self._padding_margin()
             column = self.slabs.padding_column(rank, sides[axis], margin)
             wider = list(sides)
-            wider[axis] = min(2 * sides[axis], self.global_sides[axis])
-            if column is None and int(np.prod(wider)) <= MAX_GRID_CELLS:
-                # a window twice as wide keys the same cells apart and leaves room
+            wider[axis] = 2 * sides[axis]
+            if column is None and wider[axis] < self.global_sides[axis] and \
+                    int(np.prod(wider)) <= MAX_GRID_CELLS:
+                # a window twice as wide (still a window) keys the same cells apart and
+                # leaves room
                 column = self.slabs.padding_column(rank, wider[axis], margin)
                 sides = tuple(wider) if column is not None else sides
             self._pad_rows = None

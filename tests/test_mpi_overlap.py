@@ -127,10 +127,12 @@ def test_face_distance_counts_to_the_nearest_other_slab():
 
 
 def run_graph_helper(folder: Path, ranks: int, steps: int, backend: str, pad: bool | None,
-                     overlap: bool, extra_env: dict | None = None) -> tuple[list, bool]:
-    """tests/helpers/mpi_graph.py under mpiexec (``pad`` None: where graphs run): (each
-    process's report, same bits)."""
-    scene = _spread_scene(folder, grid=64, speed=0.03)
+                     overlap: bool, extra_env: dict | None = None,
+                     grid: int = 64) -> tuple[list, bool]:
+    """tests/helpers/mpi_graph.py under mpiexec (``pad`` None: where graphs run) on the
+    spread scene, its block thrown at a third of a cell per step: (each process's
+    report, same bits)."""
+    scene = _spread_scene(folder, grid=grid, speed=0.04 / (grid // 32))
     done = subprocess.run([mpiexec_or_skip(), "-n", str(ranks), sys.executable,
                            str(ROOT / "tests" / "helpers" / "mpi_graph.py"), str(scene),
                            str(steps), backend, "auto" if pad is None else str(int(pad)),
@@ -142,10 +144,14 @@ def run_graph_helper(folder: Path, ranks: int, steps: int, backend: str, pad: bo
     return sorted(lines[:-1], key=lambda r: r["rank"]), lines[-1]["same_bits"]
 
 
-@pytest.mark.parametrize("ranks,overlap", [(2, False), (3, True)])
-def test_a_padded_step_keeps_its_key_and_the_bits(tmp_path, ranks, overlap):
+@pytest.mark.parametrize("ranks,overlap,grid", [(2, False, 64), (3, True, 128)])
+def test_a_padded_step_keeps_its_key_and_the_bits(tmp_path, ranks, overlap, grid):
+    """Every process finds a free key (three slabs of 64 cells leave the middle one
+    none: 128), keeps the bits and captures a few times, where the same run unpadded
+    changes its key with every new count."""
     steps = 60
-    padded, same = run_graph_helper(tmp_path, ranks, steps, "numpy", True, overlap)
+    padded, same = run_graph_helper(tmp_path, ranks, steps, "numpy", True, overlap,
+                                    grid=grid)
     assert same
     for r in padded:
         assert r["padded"] and r["column"] is not None and r["padded_steps"] == steps, r
@@ -154,7 +160,8 @@ def test_a_padded_step_keeps_its_key_and_the_bits(tmp_path, ranks, overlap):
         assert r["captures"] <= 2 + 2 * (steps // 20), r
     if overlap:
         return
-    plain, same = run_graph_helper(tmp_path, ranks, steps, "numpy", False, overlap)
+    plain, same = run_graph_helper(tmp_path, ranks, steps, "numpy", False, overlap,
+                                   grid=grid)
     assert same
     assert max(r["captures"] for r in plain) > 3 * max(r["captures"] for r in padded), plain
 

@@ -17,14 +17,14 @@ from tests.test_mpi_overlap import run_graph_helper
 pytestmark = pytest.mark.gpu
 
 
-@pytest.mark.parametrize("ranks,overlap", [(2, False), (3, False), (2, True)])
-def test_graph_replay_has_the_bits_of_launches(tmp_path, ranks, overlap):
+@pytest.mark.parametrize("ranks,overlap,grid", [(2, False, 64), (3, False, 128), (2, True, 64)])
+def test_graph_replay_has_the_bits_of_launches(tmp_path, ranks, overlap, grid):
     mpiexec_or_skip()
     pytest.importorskip("cupy")
     first_gpu = os.environ.get("CUDA_VISIBLE_DEVICES", "0").split(",")[0]
     steps = 60
     reports, same = run_graph_helper(tmp_path, ranks, steps, "cuda", None, overlap,
-                                     {"CUDA_VISIBLE_DEVICES": first_gpu})
+                                     {"CUDA_VISIBLE_DEVICES": first_gpu}, grid=grid)
     assert same
     for r in reports:
         assert r["padded"] and r["padded_steps"] == steps, r
