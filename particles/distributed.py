@@ -307,8 +307,8 @@ class DistributedSimulation(Simulation):
         free memory of its GPU (or host), the needs of processes sharing one summed; one
         line naming the first process that would not fit, raised on every process."""
         t, model = self.transport, self.model
-        needs = [share_need(self.slabs, counts, r, model.grid.bytes_per_particle, self._width)
-                 for r in range(t.size)]
+        needs = [share_need(self.slabs, counts, r, model.grid.bytes_per_particle, self._width,
+                            self.padded) for r in range(t.size)]
         free, where = model.backend.available_memory()
         held = int(sum(a.nbytes for a in model.device_arrays()))
         places = t.allgather((memory_place(model.backend), free + held, where))
@@ -816,12 +816,13 @@ class DistributedSimulation(Simulation):
 
 
 def share_need(slabs: Slabs, counts: np.ndarray, rank: int, bytes_per_particle: int,
-               width: int) -> tuple[int, int, int]:
+               width: int, padded: bool = False) -> tuple[int, int, int]:
     """(bytes, particles stepped, cells of the window) process ``rank`` needs for a step:
     its slab's particles and its halo's (``counts``: the whole set's per cell along the
     axis), held by the model (``bytes_per_particle``) and twice more as rows of
     ``width`` bytes by the exchange, all at a capacity GROWTH beyond the count, and the
-    grid's cells of its window."""
+    grid's cells of its window; ``padded`` (a step padded for its graph): twice more
+    rows, the padded ones and their stand-ins, and a window that may be twice as wide."""
     from .grid import BYTES_PER_CELL
     lo, hi = int(slabs.bounds[rank]), int(slabs.bounds[rank + 1])
     reach = np.arange(lo - slabs.depth, hi + slabs.depth)
@@ -830,7 +831,9 @@ def share_need(slabs: Slabs, counts: np.ndarray, rank: int, bytes_per_particle: 
     local = int(np.asarray(counts, dtype=np.int64)[reach].sum())
     capacity = local + int(local * GROWTH)
     cells = int(np.prod(slabs.window(rank)))
-    need = capacity * (bytes_per_particle + 2 * width) + cells * BYTES_PER_CELL
+    rows = 4 if padded else 2
+    need = capacity * (bytes_per_particle + rows * width) + \
+        cells * BYTES_PER_CELL * (2 if padded else 1)
     return need, local, cells
 
 

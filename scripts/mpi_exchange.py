@@ -13,9 +13,10 @@ part spent in the exchange by the process that spent the most, split into its pa
 with --overlap only its posting; wait: with --overlap, the host's wait for the rows after
 the interior's step was queued; unpack: the merge by id and the hand-over to the model;
 each part its slowest process's), the halo per process and the bytes each sent per step.
-DEM runs decomposed twice, without and with the overlap (``--overlap both``, the
-default; ``on`` or ``off`` for one), so the two lines show what the overlap hides. A short
-summary comes last.
+DEM's step is a CUDA graph per process on the GPU (its rows padded to a fixed count; the
+captures per process are printed). DEM runs decomposed twice, without and with the
+overlap (``--overlap both``, the default; ``on`` or ``off`` for one), so the two lines
+show what the overlap hides. A short summary comes last.
 """
 from __future__ import annotations
 
@@ -82,6 +83,7 @@ def decomposed(scene, backend: str, steps: int, transport, overlap: bool = False
     return {"ms": 1e3 * seconds, "exchange_ms": 1e3 * exchange, "halo": halo, "owned": owned,
             "bytes_per_step": sent, "note": sim.backend_note, "n": sim.num_particles,
             "split_ms": {k: 1e3 * v for k, v in sim.exchange_split.items()},
+            "captures": transport.allgather(sim.captures) if sim.padded else None,
             "overlap": overlap}
 
 
@@ -123,7 +125,9 @@ def main(argv=None) -> int:
                       f"ms ({100 * result['exchange_ms'] / result['ms']:.1f} %): "
                       f"{_split(result)}")
                 print(f"  owned {result['owned']}, halo {result['halo']}, bytes sent per step "
-                      f"{[int(b) for b in result['bytes_per_step']]}")
+                      f"{[int(b) for b in result['bytes_per_step']]}"
+                      + (f", the step a CUDA graph per process (captured {result['captures']} "
+                         f"times)" if result["captures"] is not None else ""))
                 rows.append((kind, result["n"], single, result))
     if root:
         import socket
