@@ -202,13 +202,15 @@ class Slabs:
             out = xp.minimum(out, d)
         return out
 
-    def padding_column(self, rank: int, window: int, margin: int = 1) -> int | None:
+    def padding_column(self, rank: int, window: int, margin: int = 1,
+                       allowed: tuple[int, int] | None = None) -> int | None:
         """A cell column along the axis (of the global grid) whose key in a window of
         ``window`` columns (the hash wraps there), and ``margin`` keys either side of it
         (room for what stand-ins may move in a step), no particle of process ``rank``'s
         step reads: its slab and halo (within the grid on a closed axis), the cells they
         may cross in the step and the rounding, one stencil further (STEP_REACH); the
-        one furthest from the slab, or None where the window has no such room. Stand-in
+        one furthest from the slab of the columns ``allowed`` (first, last; all if None),
+        or None where the window has no such room. Stand-in
         rows placed there are never read, so a step may run at a fixed count (its CUDA
         graph replayed while the count changes)."""
         lo, hi = int(self.bounds[rank]) - self.depth, int(self.bounds[rank + 1]) + self.depth
@@ -216,7 +218,9 @@ class Slabs:
             lo, hi = max(lo, 0), min(hi, self.cells)
         used = {c % window for c in range(lo - STEP_REACH, hi + STEP_REACH)}
         slab = (int(self.bounds[rank]), int(self.bounds[rank + 1]))
-        for c in sorted(range(self.cells), key=lambda c: -self._gap(c, *slab)):
+        first, last = (0, self.cells - 1) if allowed is None else allowed
+        for c in sorted(range(max(first, 0), min(last, self.cells - 1) + 1),
+                        key=lambda c: -self._gap(c, *slab)):
             if not {(c + d) % window for d in range(-margin, margin + 1)} & used:
                 return c
         return None

@@ -325,15 +325,15 @@ class DistributedSimulation(Simulation):
         rank, axis = self.transport.rank, self.slabs.axis
         column = None
         if self.padded:
-            margin = self._padding_margin()
-            column = self.slabs.padding_column(rank, sides[axis], margin)
+            margin, inside = self._padding_margin(), self._inside_box(axis, 0.25)
+            column = self.slabs.padding_column(rank, sides[axis], margin, inside)
             wider = list(sides)
             wider[axis] = 2 * sides[axis]
             if column is None and wider[axis] < self.global_sides[axis] and \
                     int(np.prod(wider)) <= MAX_GRID_CELLS:
                 # a window twice as wide (still a window) keys the same cells apart and
                 # leaves room
-                column = self.slabs.padding_column(rank, wider[axis], margin)
+                column = self.slabs.padding_column(rank, wider[axis], margin, inside)
                 sides = tuple(wider) if column is not None else sides
             self._pad_rows = None
         self._pad_column = column
@@ -462,15 +462,28 @@ class DistributedSimulation(Simulation):
                 v[...] = 0
         i = np.arange(size)
         a, b = [k for k in range(3) if k != axis]
+        (a0, a1), (b0, b1) = self._inside_box(a, 0.0), self._inside_box(b, 0.0)
+        na, nb = max(1, a1 - a0 + 1), max(1, b1 - b0 + 1)
         pos = np.empty((size, 3), dtype=np.float64)
-        pos[:, axis] = origin[axis] + (self._pad_column + 0.5 + (i // (sides[a] * sides[b])
-                                                                 % 64) / 256) * cell[axis]
-        pos[:, a] = origin[a] + (i % sides[a] + 0.5) * cell[a]
-        pos[:, b] = origin[b] + ((i // sides[a]) % sides[b] + 0.5) * cell[b]
+        pos[:, axis] = origin[axis] + (self._pad_column + 0.5 + (i // (na * nb) % 64) / 256) \
+            * cell[axis]
+        pos[:, a] = origin[a] + (a0 + i % na + 0.5) * cell[a]
+        pos[:, b] = origin[b] + (b0 + (i // na) % nb + 0.5) * cell[b]
         fill["position"][:, :3] = xp.asarray(pos.astype(fill["position"].dtype))
         mask = xp.zeros(size, dtype=bool)
         self._pad_rows = (size, fill, mask)
         return fill, mask
+
+    def _inside_box(self, k: int, slack: float) -> tuple[int, int]:
+        """(first, last) cells along axis ``k`` whose centre, and ``slack`` of a cell
+        beyond it, lies where the model's walls leave a particle of its radius be."""
+        model = self.model
+        origin, cell, _ = model.grid_geometry()
+        lo, hi = model.extent()
+        r = float(model.particle_radius)
+        first = math.ceil((float(lo[k]) + r - origin[k]) / cell[k] - 0.5)
+        last = math.floor((float(hi[k]) - r - origin[k]) / cell[k] - 0.5 - slack)
+        return first, last
 
     def _padding_margin(self) -> int:
         """Keys either side of the padding column kept free: none where stand-ins at
