@@ -21,6 +21,8 @@ CELLS_MOVED_PER_STEP = 1
 # the cell this module computes in float64 may differ by one from the kernels' (float32)
 # at a cell face
 ROUNDING_CELLS = 1
+# cells beyond the halo a step of a process may read: a move, the rounding, one stencil
+STEP_REACH = CELLS_MOVED_PER_STEP + ROUNDING_CELLS + 1
 
 
 def halo_depth(stages, moves: int = CELLS_MOVED_PER_STEP) -> int:
@@ -186,6 +188,46 @@ class Slabs:
             d = xp.minimum((lo - cells) % self.cells, (cells - hi) % self.cells)
             return xp.where(inside, 0, d)
         return xp.maximum(xp.maximum(lo - cells, cells - hi), 0)
+
+    def face_distance(self, xp, cells, rank: int):
+        """Cells between each cell and the nearest cell of another process's slab (0 for
+        a cell outside slab ``rank``; a slab end that borders no other slab is no face):
+        a particle further than the step's halo depth from that face reads no particle
+        held by another process."""
+        others = [self.distance(xp, cells, r) for r in range(self.ranks) if r != rank]
+        if not others:
+            return xp.full(cells.shape, self.cells + 1, dtype=np.int64)
+        out = others[0]
+        for d in others[1:]:
+            out = xp.minimum(out, d)
+        return out
+
+    def padding_column(self, rank: int, window: int, margin: int = 1,
+                       allowed: tuple[int, int] | None = None) -> int | None:
+        """A cell column along the axis (of the global grid) whose key in a window of
+        ``window`` columns (the hash wraps there), and ``margin`` keys either side of it
+        (room for what stand-ins may move in a step), no particle of process ``rank``'s
+        step reads: its slab and halo (within the grid on a closed axis), the cells they
+        may cross in the step and the rounding, one stencil further (STEP_REACH); the
+        one furthest from the slab of the columns ``allowed`` (first, last; all if None),
+        or None where the window has no such room. Stand-in
+        rows placed there are never read, so a step may run at a fixed count (its CUDA
+        graph replayed while the count changes)."""
+        lo, hi = int(self.bounds[rank]) - self.depth, int(self.bounds[rank + 1]) + self.depth
+        if not self.periodic:
+            lo, hi = max(lo, 0), min(hi, self.cells)
+        used = {c % window for c in range(lo - STEP_REACH, hi + STEP_REACH)}
+        slab = (int(self.bounds[rank]), int(self.bounds[rank + 1]))
+        first, last = (0, self.cells - 1) if allowed is None else allowed
+        for c in sorted(range(max(first, 0), min(last, self.cells - 1) + 1),
+                        key=lambda c: -self._gap(c, *slab)):
+            if not {(c + d) % window for d in range(-margin, margin + 1)} & used:
+                return c
+        return None
+
+    def _gap(self, c: int, lo: int, hi: int) -> int:
+        d = max(lo - c, c - hi + 1, 0)
+        return min(d, self.cells - d) if self.periodic else d
 
     def cells_moved(self, xp, before, after):
         """How many cells each particle crossed along the axis (the shorter way round on a
