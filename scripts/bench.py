@@ -3,8 +3,10 @@
     python3 scripts/bench.py --seconds 210 --native /path/to/particles_native
 
 Run on a CUDA machine from the repository root; --native names the driver of the
-unmodified CUDA sample, built apart from this project (without it the native columns
-stay empty). Cases: the DEM default physics at N = 16384 (grid 64), 262144 (grid 64),
+unmodified CUDA sample (without it the native columns stay empty): scripts/native/driver.cu,
+built against the sample's own files, which stay outside the repository, by
+`bash scripts/native/build.sh CUDA_SAMPLES_CHECKOUT .native` (.native/particles_native).
+Cases: the DEM default physics at N = 16384 (grid 64), 262144 (grid 64),
 2097152 (grid 128, radius 1/128) and 16777216 (grid 256, radius 1/256), each in four
 variants (kernel by kernel; a CUDA graph; the graph with integrate+hash fused; that with
 cupy's sort instead of ours; at 16384 a fifth, the one-block sort), and the SPH dam break
