@@ -51,6 +51,7 @@ if str(HERE) not in sys.path:  # bench_report beside this file, however this fil
 from bench_report import (
     best_variant,
     error_text,
+    largest_scene_section,
     render_markdown,
     sort_label,
     sph_steps_section,
@@ -502,13 +503,18 @@ def run_child(args) -> int:
 
 def write_outputs(out: Path, data: dict) -> Path:
     """The page at ``out`` and the JSON beside it (its path returned); the SPH steps at
-    small N (figures/sph_steps_cuda.json beside the page, from scripts/bench_sph.py) follow
-    as a section of their own."""
+    small N (figures/sph_steps_cuda.json beside the page, from scripts/bench_sph.py) and
+    the largest scene (figures/largest_scene.json, scripts/largest_scene.py) follow as
+    sections of their own."""
     json_path = out.with_suffix(".json")
     page = render_markdown(data)
     steps = out.parent / "figures" / "sph_steps_cuda.json"
     if steps.exists():
         page = page.rstrip() + "\n\n" + "\n".join(sph_steps_section(json.loads(steps.read_text())))
+    largest = out.parent / "figures" / "largest_scene.json"  # scripts/largest_scene.py
+    if largest.exists():
+        page = page.rstrip() + "\n\n" + "\n".join(
+            largest_scene_section(json.loads(largest.read_text())))
     out.write_text(page)
     json_path.write_text(json.dumps(data, indent=1))
     return json_path

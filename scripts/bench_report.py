@@ -434,3 +434,64 @@ def sph_steps_section(steps: dict) -> list[str]:
     out += [f"- {steps['card']}, {steps['date']}; the median of {steps['repeats']} runs of "
             f"{steps['steps']} steps each", ""]
     return out
+
+
+LARGEST_SCENE_HEADING = "## The largest scene on one card"
+BOUNDS = {"memory": "our memory check (MemoryError, before allocating)",
+          "out of memory": "cupy's OutOfMemoryError (an allocation the check missed)",
+          "grid": "the grid: 2^24 cells on one process",
+          "error": "an error that is no bound (see below)",
+          "time": "the time budget (the bracket is wider than asked)",
+          "largest size tried": "nothing: the largest size allowed ran",
+          "none": "nothing: no size ran"}
+
+
+def _count(n) -> str:
+    return "-" if n is None else f"{int(n):,}".replace(",", " ")
+
+
+def _scene_text(model: str, r: dict) -> str:
+    if model == "dem":
+        return f"block, radius 1/{r['side']}, grid {r['grid']}^3"
+    return f"dam break 2D, resolution {r['size']}" + (f", grid {r['grid'][0]}x{r['grid'][1]}"
+                                                      if "grid" in r else "")
+
+
+def largest_scene_section(data: dict) -> list[str]:
+    """docs/figures/largest_scene.json (scripts/largest_scene.py) as a section."""
+    meta = data["meta"]
+    cap = meta.get("limit_gib")
+    out = [LARGEST_SCENE_HEADING, "",
+           (f"The largest particle count each model builds and steps ({meta['steps']} steps) on "
+            f"one {'card' if meta['backend'] == 'cuda' else 'machine'}: the count doubled until "
+            f"a size was refused, then bisected to within {100 * meta['tolerance']:.0f} %. "
+            "Bytes per particle: the model's (what the memory check adds up, cells apart), "
+            "cupy's pool in use after the steps over N (on the numpy backend NumPy's "
+            "allocations, by tracemalloc) and the device memory taken over N (cudaMemGetInfo)."
+            + (f" A cap of {cap:g} GiB faked the card's size." if cap else "")), "",
+           f"- card: {meta.get('device', '?')}; backend {meta['backend']}",
+           f"- date: {meta['date']}; commit {meta.get('commit', '?')}",
+           f"- command: `{meta['command']}`", ""]
+    rows, notes = [], []
+    for model, res in data["models"].items():
+        ok, bad = res.get("largest"), res.get("refused")
+        rows.append([model, _scene_text(model, ok) if ok else "-",
+                     _count(ok and ok["n"]), _count(bad and bad.get("n")),
+                     BOUNDS.get(res["bound"], res["bound"]),
+                     _count(ok and ok["model_bytes_per_particle"]),
+                     _f(ok and ok.get("held_per_particle"), 1),
+                     _f(ok and ok.get("device_per_particle"), 1)])
+        if bad:
+            notes.append(f"- {model}: refused at size {bad['size']}: {bad['error'][:240]}")
+        free = (cap * 2 ** 30 if cap else meta.get("device_free_bytes")
+                or meta.get("host_free_bytes"))
+        if ok and res["bound"] not in ("memory", "out of memory") and free:
+            cells = ok["num_cells"] * ok["model_bytes_per_cell"]
+            fit = int((free - cells) // ok["model_bytes_per_particle"])
+            notes.append(f"- {model}: memory alone would hold about {_count(fit)} particles "
+                         f"({ok['model_bytes_per_particle']} B each in "
+                         f"{free / 2**30:.1f} GiB free; projected from the model, not run)")
+    out += [markdown_table(["model", "largest scene that ran", "N ran", "N refused",
+                            "refused by", "B/particle, model", "B/particle, pool",
+                            "B/particle, device"], rows), ""]
+    return out + notes + [""]
