@@ -10,8 +10,8 @@ our own memory check (MemoryError, before anything is allocated), cupy's OutOfMe
 (an allocation the check did not foresee), or the grid: one process hashes at most 2^24
 cells, a bound the SPH dam break meets before memory.
 
-- DEM: the sample's block (the default physics) of N particles of radius 1/s, s =
-  ceil(cbrt(N)), so the block fills the box [-1, 1]^3; grid side min(next power of two of s,
+- DEM: the sample's block (the default physics) of N particles of radius 1/s, s^3 >= N
+  the least, so the block fills the box [-1, 1]^3; grid side min(next power of two of s,
   256): beyond 256^3 cells the hash wraps (the sample's design), cells alias and hold more
   particles. The jitter is NumPy's generator rather than the C library's rand(), which is
   too slow to draw for hundreds of millions of particles.
@@ -128,9 +128,18 @@ def refusal(exc: BaseException) -> str | None:
 
 
 # -- the scenes ----------------------------------------------------------------------------
+def cube_side(n: int) -> int:
+    """The least s with s^3 >= n, in integers (the sample's powf gives 65 for 64^3)."""
+    s = max(1, round(n ** (1 / 3)))
+    while s ** 3 < n:
+        s += 1
+    while s > 1 and (s - 1) ** 3 >= n:
+        s -= 1
+    return s
+
+
 def dem_scene(n: int) -> dict:
-    from particles.models.dem import grid_cube_side
-    s = grid_cube_side(n)
+    s = cube_side(n)
     side = min(1 << max(0, (s - 1).bit_length()), DEM_MAX_SIDE)
     return {"n": n, "side": s, "radius": 1.0 / s, "grid": side}
 
@@ -339,9 +348,10 @@ def parse_args(argv=None) -> argparse.Namespace:
         ap.error(f"--tolerance must be in (0, 1); got {args.tolerance}")
     if not args.seconds > 0:
         ap.error(f"--seconds must be > 0; got {args.seconds}")
-    if args.start_dem < 1 or args.start_sph < 2:
-        ap.error(f"--start-dem must be >= 1 and --start-sph >= 2; got {args.start_dem}, "
-                 f"{args.start_sph}")
+    if args.start_dem < 1:
+        ap.error(f"--start-dem must be >= 1 particle; got {args.start_dem}")
+    if args.start_sph < 2:
+        ap.error(f"--start-sph must be a resolution >= 2; got {args.start_sph}")
     return args
 
 

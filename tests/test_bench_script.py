@@ -270,3 +270,36 @@ def test_the_sph_steps_section_sets_each_version_beside_the_other():
     assert "## SPH steps at small N" in text and "The dam break." in text
     assert "| 22 736 | 100 | 0.7100 | 0.2100 | 3.38x |" in text
     assert "- before: `python3 scripts/bench_sph.py ...`" in text
+
+
+def test_the_page_keeps_the_largest_scene_section(tmp_path):
+    from bench_report import LARGEST_SCENE_HEADING
+    largest = {"meta": {"backend": "cuda", "steps": 3, "tolerance": 0.05, "limit_gib": None,
+                        "device": "Fake GPU", "date": "today", "commit": "abc",
+                        "command": "python3 scripts/largest_scene.py",
+                        "device_free_bytes": 80 * 2 ** 30},
+               "models": {
+                   "dem": {"bound": "memory", "largest": {
+                       "n": 700_000_000, "size": 700_000_000, "side": 888, "grid": 256,
+                       "num_cells": 256 ** 3, "model_bytes_per_particle": 96,
+                       "model_bytes_per_cell": 8, "held_per_particle": 97.5,
+                       "device_per_particle": 99.0},
+                       "refused": {"n": 730_000_000, "size": 730_000_000,
+                                   "error": "MemoryError: 730000000 particles need ..."}},
+                   "sph": {"bound": "grid", "largest": {
+                       "n": 16_000_000, "size": 2800, "grid": [8192, 2048, 1],
+                       "num_cells": 2 ** 24, "model_bytes_per_particle": 217,
+                       "model_bytes_per_cell": 8, "held_per_particle": 230.0},
+                       "refused": {"n": None, "size": 2900,
+                                   "error": "ValueError: needs a grid of ... cells"}}}}
+    (tmp_path / "figures").mkdir()
+    (tmp_path / "figures" / "largest_scene.json").write_text(json.dumps(largest))
+    out = tmp_path / "PERFORMANCE.md"
+    bench.write_outputs(out, fake_data())
+    page = out.read_text()
+    assert page.count(LARGEST_SCENE_HEADING) == 1
+    assert "| dem | block, radius 1/888, grid 256^3 | 700 000 000 | 730 000 000 |" in page
+    assert "| sph | dam break 2D, resolution 2800, grid 8192x2048 | 16 000 000 | - |" in page
+    # SPH stops at the grid: what memory alone would hold is a projection, said so
+    fit = (80 * 2 ** 30 - 2 ** 24 * 8) // 217
+    assert f"about {fit:,}".replace(",", " ") + " particles" in page and "not run" in page
