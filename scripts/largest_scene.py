@@ -13,8 +13,8 @@ cells, a bound the SPH dam break meets before memory.
 - DEM: the sample's block (the default physics) of N particles of radius 1/s, s^3 >= N
   the least, so the block fills the box [-1, 1]^3; grid side min(next power of two of s,
   256): beyond 256^3 cells the hash wraps (the sample's design), cells alias and hold more
-  particles. The jitter is NumPy's generator rather than the C library's rand(), which is
-  too slow to draw for hundreds of millions of particles.
+  particles. The jitter is the array library's generator (cupy's on the GPU) rather than
+  the C library's rand(), which is too slow to draw for hundreds of millions.
 - SPH: the 2D dam break (particles.scene.cases.dambreak) at growing resolution (the
   particles across the column), N growing with its square.
 
@@ -57,7 +57,9 @@ from particles.grid import MAX_GRID_CELLS, MAX_PARTICLES
 MODELS = ("dem", "sph")
 WEIGHT = {"dem": 2.0, "sph": 1.0}  # shares of --seconds: DEM's largest sizes take longer
 DEM_MAX_SIDE = round(MAX_GRID_CELLS ** (1 / 3))  # 256: the widest cube one process hashes
-CHUNK = 1 << 24  # rows of the DEM block written at a time (its host copy stays small)
+# rows of the DEM block made at a time: its scratch (about 40 B a row) stays far below the
+# tolerance of the search
+CHUNK = 1 << 22
 
 
 # -- memory: the cap, what is held -----------------------------------------------------------
@@ -144,22 +146,31 @@ def dem_scene(n: int) -> dict:
     return {"n": n, "side": s, "radius": 1.0 / s, "grid": side}
 
 
+def block_rows(lo: int, hi: int, side: int, radius, xp):
+    """Rows lo..hi-1 of the block as a host (k, 4) float32 array: the lattice of spacing
+    one diameter from the corner (-1, -1, -1), jittered by 1 % of the radius; computed
+    with ``xp`` (cupy on the GPU: the host is too slow for hundreds of millions)."""
+    f = np.float32
+    r = f(radius)
+    i = xp.arange(lo, hi, dtype=np.int64)
+    pos = xp.empty((hi - lo, 4), dtype=f)
+    for k, axis in enumerate((i % side, (i // side) % side, i // (side * side))):
+        pos[:, k] = axis.astype(f)
+    del i
+    jitter = xp.random.default_rng(1973 + lo).random((hi - lo, 3), dtype=f)
+    pos[:, :3] = pos[:, :3] * (r * f(2)) + (r - f(1)) + (jitter * f(2) - f(1)) * (r * f(0.01))
+    pos[:, 3] = 1
+    return pos.get() if hasattr(pos, "get") else pos
+
+
 def build_dem(n: int, backend: str):
     from particles.models.dem import ParticleSystem
     sc = dem_scene(n)
     ps = ParticleSystem(n, sc["grid"], backend=backend, particle_radius=sc["radius"])
-    f = np.float32
-    r = f(sc["radius"])
-    s = sc["side"]
-    rng = np.random.default_rng(1973)
+    xp = ps.backend.xp
     for lo in range(0, n, CHUNK):
-        i = np.arange(lo, min(n, lo + CHUNK), dtype=np.int64)
-        pos = np.empty((len(i), 4), dtype=f)
-        pos[:, 0], pos[:, 1], pos[:, 2] = i % s, (i // s) % s, i // (s * s)
-        pos[:, :3] *= r * f(2)
-        pos[:, :3] += r - f(1) + (rng.random((len(i), 3), dtype=f) * f(2) - f(1)) * r * f(0.01)
-        pos[:, 3] = 1
-        ps.set_array("position", pos, lo)
+        ps.set_array("position", block_rows(lo, min(n, lo + CHUNK), sc["side"], sc["radius"],
+                                            xp), lo)
     info = dict(sc, num_cells=ps.num_cells, sort=ps.sort,
                 model_bytes_per_particle=ps.grid.bytes_per_particle,
                 model_bytes_per_cell=grid_module.BYTES_PER_CELL)
@@ -197,7 +208,9 @@ def probe(model: str, size: int, backend: str, steps: int, memory: Memory) -> di
         out.update(ok=True, steps=steps, held_bytes=held, held_per_particle=held / n)
         if device0 is not None:
             taken = memory.device_used() - device0
-            out.update(device_bytes=taken, device_per_particle=taken / n)
+            # the pool's high water: blocks a step's sort freed stay cached in it
+            pool = int(memory.cp.get_default_memory_pool().total_bytes())
+            out.update(device_bytes=taken, device_per_particle=taken / n, pool_total_bytes=pool)
         if memory.backend != "cuda":
             out["peak_bytes"] = tracemalloc.get_traced_memory()[1] - held0
     except Exception as exc:  # noqa: BLE001 - a refusal is the answer; any other, reported
