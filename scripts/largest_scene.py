@@ -73,6 +73,7 @@ class Memory:
         if backend == "cuda":
             import cupy as cp
             self.cp = cp
+            self._pool_limit = cp.get_default_memory_pool().get_limit()  # 0: none
             if limit is not None:
                 cp.get_default_memory_pool().set_limit(size=limit)
         else:
@@ -111,7 +112,9 @@ class Memory:
 
     def __exit__(self, *exc):
         grid_module.available_memory = self._real
-        if self.backend != "cuda":
+        if self.backend == "cuda":
+            self.cp.get_default_memory_pool().set_limit(size=self._pool_limit)
+        else:
             tracemalloc.stop()
 
 
