@@ -157,7 +157,13 @@ def test_build_sh_compiles_and_links_the_driver(tmp_path):
     assert result.returncode == 0, result.stderr[-2000:]
     binary = tmp_path / "particles_native"
     assert os.access(binary, os.X_OK)
-    assert (tmp_path / "src" / "SOURCE_COMMIT").read_text().strip()
+    commit = (tmp_path / "src" / "SOURCE_COMMIT").read_text().strip()
+    if (samples / "SOURCE_COMMIT").exists():  # rebuilt from an earlier OUTDIR/src
+        assert commit == (samples / "SOURCE_COMMIT").read_text().strip()
+    assert commit == (tmp_path / "SOURCE_COMMIT").read_text().strip()
+    # the sample's files are copied unmodified
+    for rel in ("Common/helper_math.h",):
+        assert (tmp_path / "src" / rel).read_bytes() == (samples / rel).read_bytes()
     # the arguments are checked before any device is touched: one line, exit 2
     bad = subprocess.run([str(binary), "16384", "48", "0.015625"], capture_output=True,
                          text=True, timeout=30, check=False)

@@ -42,12 +42,22 @@ fi
 if [ -d "$SAMPLES/Samples" ]; then
     KIND=tree
     SUB=$(cd "$SAMPLES" && ls -d Samples/*/particles 2>/dev/null | head -n 1)
-    COMMIT=$(git -C "$SAMPLES" rev-parse HEAD 2>/dev/null || cat "$SAMPLES/SOURCE_COMMIT" 2>/dev/null || echo unknown)
+    if [ -f "$SAMPLES/SOURCE_COMMIT" ]; then  # an earlier OUTDIR/src
+        COMMIT=$(cat "$SAMPLES/SOURCE_COMMIT")
+    elif [ "$(git -C "$SAMPLES" rev-parse --show-toplevel 2>/dev/null)" = "$(cd "$SAMPLES" && pwd -P)" ]; then
+        COMMIT=$(git -C "$SAMPLES" rev-parse HEAD)
+    else
+        COMMIT=unknown
+    fi
 elif [ "$(git -C "$SAMPLES" rev-parse --is-bare-repository 2>/dev/null)" = true ]; then
     KIND=git
-    SUB=$(git -C "$SAMPLES" ls-tree -d --name-only HEAD Samples/ | while read -r d; do
-          git -C "$SAMPLES" cat-file -e "HEAD:$d/particles/particleSystem_cuda.cu" 2>/dev/null \
-              && { echo "$d/particles"; break; }; done)
+    SUB=
+    for d in $(git -C "$SAMPLES" ls-tree -d --name-only HEAD Samples/); do
+        if git -C "$SAMPLES" cat-file -e "HEAD:$d/particles/particleSystem_cuda.cu" 2>/dev/null; then
+            SUB=$d/particles
+            break
+        fi
+    done
     COMMIT=$(git -C "$SAMPLES" rev-parse HEAD)
 else
     echo "build.sh: '$SAMPLES' holds no Samples/ folder and is no bare git clone; allowed: a cuda-samples checkout or bare clone" >&2
@@ -59,18 +69,21 @@ if [ -z "${SUB:-}" ]; then
 fi
 
 SRC=$OUT/src
-rm -rf "$SRC"
-mkdir -p "$SRC/$SUB" "$SRC/Common"
-copy() {  # copy REL_PATH: from the checkout or the clone's HEAD into $SRC
+STAGE=$OUT/src.new  # SAMPLES may be an earlier OUTDIR/src: staged, then swapped in
+rm -rf "$STAGE"
+mkdir -p "$STAGE/$SUB" "$STAGE/Common"
+copy() {  # copy REL_PATH: from the checkout or the clone's HEAD into $STAGE
     if [ "$KIND" = tree ]; then
-        cp "$SAMPLES/$1" "$SRC/$1"
+        cp "$SAMPLES/$1" "$STAGE/$1"
     else
-        git -C "$SAMPLES" show "HEAD:$1" > "$SRC/$1"
+        git -C "$SAMPLES" show "HEAD:$1" > "$STAGE/$1"
     fi
 }
 for f in $SAMPLE_FILES; do copy "$SUB/$f"; done
 for f in $COMMON_FILES; do copy "Common/$f"; done
-echo "$COMMIT" > "$SRC/SOURCE_COMMIT"
+echo "$COMMIT" > "$STAGE/SOURCE_COMMIT"
+rm -rf "$SRC"
+mv "$STAGE" "$SRC"
 echo "$COMMIT" > "$OUT/SOURCE_COMMIT"
 
 BUILD=$OUT/build
