@@ -268,5 +268,10 @@ int main(int argc, char **argv)
     for (auto &e : ev) {
         cudaEventDestroy(e);
     }
-    return finite ? 0 : 1;
+    if (!finite) {
+        fprintf(stderr, "particles_native: positions not finite after %d steps\n",
+                warmup + (int)times.size() + done);
+        return 1;
+    }
+    return 0;
 }
