@@ -3,8 +3,10 @@
     python3 scripts/bench.py --seconds 210 --native /path/to/particles_native
 
 Run on a CUDA machine from the repository root; --native names the driver of the
-unmodified CUDA sample, built apart from this project (without it the native columns
-stay empty). Cases: the DEM default physics at N = 16384 (grid 64), 262144 (grid 64),
+unmodified CUDA sample (without it the native columns stay empty): scripts/native/driver.cu,
+built against the sample's own files, which stay outside the repository, by
+`bash scripts/native/build.sh CUDA_SAMPLES_CHECKOUT .native` (.native/particles_native).
+Cases: the DEM default physics at N = 16384 (grid 64), 262144 (grid 64),
 2097152 (grid 128, radius 1/128) and 16777216 (grid 256, radius 1/256), each in four
 variants (kernel by kernel; a CUDA graph; the graph with integrate+hash fused; that with
 cupy's sort instead of ours; at 16384 a fifth, the one-block sort), and the SPH dam break
@@ -49,6 +51,7 @@ if str(HERE) not in sys.path:  # bench_report beside this file, however this fil
 from bench_report import (
     best_variant,
     error_text,
+    largest_scene_section,
     render_markdown,
     sort_label,
     sph_steps_section,
@@ -500,13 +503,18 @@ def run_child(args) -> int:
 
 def write_outputs(out: Path, data: dict) -> Path:
     """The page at ``out`` and the JSON beside it (its path returned); the SPH steps at
-    small N (figures/sph_steps_cuda.json beside the page, from scripts/bench_sph.py) follow
-    as a section of their own."""
+    small N (figures/sph_steps_cuda.json beside the page, from scripts/bench_sph.py) and
+    the largest scene (figures/largest_scene.json, scripts/largest_scene.py) follow as
+    sections of their own."""
     json_path = out.with_suffix(".json")
     page = render_markdown(data)
     steps = out.parent / "figures" / "sph_steps_cuda.json"
     if steps.exists():
         page = page.rstrip() + "\n\n" + "\n".join(sph_steps_section(json.loads(steps.read_text())))
+    largest = out.parent / "figures" / "largest_scene.json"  # scripts/largest_scene.py
+    if largest.exists():
+        page = page.rstrip() + "\n\n" + "\n".join(
+            largest_scene_section(json.loads(largest.read_text())))
     out.write_text(page)
     json_path.write_text(json.dumps(data, indent=1))
     return json_path
