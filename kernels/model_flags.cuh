@@ -108,6 +108,14 @@
 #define PARTICLES_SPH_TRANSPORT 0
 #endif
 
+// PARTICLES_SPH_STENCIL  1: the SPH pair kernels visit the 27 cells (9 in 2D) around a
+//                        particle's, cells of the kernel support; 2: the 125 (25 in 2D) cells
+//                        two around, the grid's cells of half the support (the fast grid
+//                        mode's option stencil = 2: other cells, another visiting order)
+#ifndef PARTICLES_SPH_STENCIL
+#define PARTICLES_SPH_STENCIL 1
+#endif
+
 // PARTICLES_DEM_PERIODIC  0: the DEM box has walls on every axis (the sample's); 1: each
 //                         axis whose period cudaParams.sphPeriodX/Y/Z is > 0 (2: the box
 //                         [-1, 1)) is periodic: integrateD wraps it instead of bouncing,

@@ -43,20 +43,21 @@ __device__ uint calcGridHash(int3 gridPos)
 }
 
 // The neighbour cells of the cell gridPos: gridPos + (x, y, z) with z outer from -zRange
-// to zRange, then y, then x, each from -1 to 1 (27 cells; 9 with zRange = 0, a 2D scene).
+// to zRange, then y, then x, each from -R to R (R = 1: 27 cells, 9 with zRange = 0, a 2D
+// scene; R = 2, SPH's cells of half the support: 125 cells, 25 in 2D).
 // Each cell is found through calcGridHash's wrap, so a periodic z (gridSize.z cells of
 // one period) reaches the cells across the seam. Empty cells (cellStart = 0xffffffff) are
 // skipped; for each other one cell(start, end) is called with its sorted indices
 // [start, end). A caller that sums per cell (collideD) does it in `cell`; skipping an
 // empty cell drops only an addition of +0, which leaves a sum started at +0 unchanged.
-template <class Cell>
+template <int R = 1, class Cell>
 __device__ __forceinline__ void forEachNeighbourCell(int3 gridPos, int zRange,
                                                      const uint *cellStart, const uint *cellEnd,
                                                      Cell cell)
 {
     for (int z = -zRange; z <= zRange; z++) {
-        for (int y = -1; y <= 1; y++) {
-            for (int x = -1; x <= 1; x++) {
+        for (int y = -R; y <= R; y++) {
+            for (int x = -R; x <= R; x++) {
                 uint gridHash = calcGridHash(gridPos + make_int3(x, y, z));
                 uint startIndex = cellStart[gridHash];
                 if (startIndex == 0xffffffff) continue;  // cell is empty
@@ -68,12 +69,12 @@ __device__ __forceinline__ void forEachNeighbourCell(int3 gridPos, int zRange,
 
 // pair(j) for every particle j of the neighbour cells, in the cells' order, then the
 // particles' within a cell; the particle itself is among them (callers that must, skip it).
-template <class Pair>
+template <int R = 1, class Pair>
 __device__ __forceinline__ void forEachNeighbour(int3 gridPos, int zRange,
                                                  const uint *cellStart, const uint *cellEnd,
                                                  Pair pair)
 {
-    forEachNeighbourCell(gridPos, zRange, cellStart, cellEnd, [&](uint start, uint end) {
+    forEachNeighbourCell<R>(gridPos, zRange, cellStart, cellEnd, [&](uint start, uint end) {
         for (uint j = start; j < end; j++) pair(j);
     });
 }

@@ -98,7 +98,11 @@ __device__ __forceinline__ real sphWrap(real v, real P, real origin)
 #define sphWrapZ(v) (v)
 #endif
 
-// the neighbour cells' z offsets: -1..1 in 3D, 0 alone in the x-y plane of a 2D scene
-__device__ __forceinline__ int sphZRange() { return cudaParams.sphDim == 3 ? 1 : 0; }
+// the neighbour cells' reach R (PARTICLES_SPH_STENCIL): cells of the support and R = 1, or
+// cells of half the support and R = 2 (fewer candidates: 125 (h)^3 against 27 (2h)^3)
+#define SPH_STENCIL PARTICLES_SPH_STENCIL
+
+// the neighbour cells' z offsets: -R..R in 3D, 0 alone in the x-y plane of a 2D scene
+__device__ __forceinline__ int sphZRange() { return cudaParams.sphDim == 3 ? SPH_STENCIL : 0; }
 
 #endif  // SPH_CONFIG_CUH

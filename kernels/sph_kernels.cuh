@@ -31,7 +31,7 @@ extern "C" __global__ void reorderSPHD(real *sortedRho, real *sortedMass, uint *
     sortedPress[index] = sphPressure(r);  // eosD's value, without a launch of its own
 }
 
-// Densidad_updateD: update density. Over the 27 (9 in 2D) neighbour cells, the particle
+// Densidad_updateD: update density. Over the neighbour cells (27, 9 in 2D), the particle
 // itself INCLUDED, the plain summation sum_j m_j W_ij and the kernel sum sum_j V_j W_ij
 // (V_j = m_j / rho_j, for the Shepard normalisation rho = densidad / kernelSum), each
 // added pair by pair in sph_acc, to the particle's unsorted slot.
@@ -49,7 +49,7 @@ extern "C" __global__ void Densidad_updateD(real *densidad,           // output,
     int3 gridPos = calcGridPos(pos);
     sph_acc Densidad = 0.0f;
     sph_acc sumW = 0.0f;
-    forEachNeighbour(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
+    forEachNeighbour<SPH_STENCIL>(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
         real3 pos2 = make_real3(sortedPos[j]);
         real masa2 = sortedMass[j];
         Densidad += (sph_acc)Densidad_entre_particulas(pos, pos2, masa2);
@@ -90,7 +90,7 @@ extern "C" __global__ void wallPressureD(real *sortedPress, real *sortedRho,
     real3 pos = make_real3(sortedPos[index]);
     int3 gridPos = calcGridPos(pos);
     WallSums s = {0.0f, 0.0f, 0.0f, {0.0f, 0.0f, 0.0f}};
-    forEachNeighbour(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
+    forEachNeighbour<SPH_STENCIL>(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
         if (sortedType[j] != SPH_FLUID) return;
         real3 d = sphRelPos(pos, make_real3(sortedPos[j]));
         real r = length(d);
@@ -144,7 +144,7 @@ extern "C" __global__ void collideSPHD(real4 *acc, real *drho, const real4 *sort
     sphAcc3 a = {0.0f, 0.0f, 0.0f};
     sph_acc d = 0.0f;
     real viscDt = 0.0f;
-    forEachNeighbour(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
+    forEachNeighbour<SPH_STENCIL>(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
         if (j == index) return;
 #if PARTICLES_SPH_WALLS
         uint typeB = sortedType[j];
@@ -196,7 +196,7 @@ extern "C" __global__ void sphShiftGradD(real4 *gradC, const real4 *sortedPos,
     const real volA = massA / sortedRho[index];
 #endif
     sphAcc3 g = {0.0f, 0.0f, 0.0f};
-    forEachNeighbour(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
+    forEachNeighbour<SPH_STENCIL>(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
         if (j == index) return;
         real3 rAB = sphRelPos(pos, make_real3(sortedPos[j]));
         real r = sphSqrt(dot(rAB, rAB));
@@ -237,7 +237,7 @@ extern "C" __global__ void sphVelGradD(real4 *gradVx, real4 *gradVy, real4 *grad
     real3 vel = make_real3(sortedVel[index]);
     int3 gridPos = calcGridPos(pos);
     sphAcc3 gx = {0.0f, 0.0f, 0.0f}, gy = {0.0f, 0.0f, 0.0f}, gz = {0.0f, 0.0f, 0.0f};
-    forEachNeighbour(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
+    forEachNeighbour<SPH_STENCIL>(gridPos, sphZRange(), cellStart, cellEnd, [&](uint j) {
         if (j == index || sortedType[j] != SPH_FLUID) return;
         real3 rAB = sphRelPos(pos, make_real3(sortedPos[j]));
         real r = sphSqrt(dot(rAB, rAB));

@@ -216,7 +216,7 @@ def _float_flag_sets():
     # changed on purpose since: the periodic build's minimum image and wrap on x and y too,
     # and the moving walls' and DEM's periodic axes' flags are new
     since = ("PARTICLES_SPH_FLOAT64", "PARTICLES_SPH_PERIODIC", "PARTICLES_SPH_MOVING_WALLS",
-             "PARTICLES_DEM_PERIODIC")
+             "PARTICLES_DEM_PERIODIC", "PARTICLES_SPH_STENCIL")
     sets = [s for s in _flag_sets() if not any((s or {}).get(k) for k in since)]
     sets.append({k: 1 for k in OPT_IN_FLAGS if k not in since})
     for name, (default, allowed, _what) in FLAGS.items():

@@ -45,6 +45,10 @@ FLAGS: dict[str, tuple[int, tuple[int, ...], str]] = {
                                            "sphShiftGradD and sphShiftD in that form, and "
                                            "sphVelGradD, sphShiftVelD: the velocity carried "
                                            "along (scenes with transport_pressure > 0)"),
+    "PARTICLES_SPH_STENCIL": (1, (1, 2), "the SPH pair kernels' reach in cells: 1, the 27 "
+                                         "cells (9 in 2D) of the support around; 2, the 125 "
+                                         "(25 in 2D) of half the support (grid mode fast, "
+                                         "stencil 2)"),
     "PARTICLES_DEM_PERIODIC": (0, (0, 1), "the DEM box's axes with a period sphPeriodX/Y/Z "
                                           "> 0 are periodic: integrateD wraps them, collideD "
                                           "takes the minimum image (DEM scenes with [domain] "

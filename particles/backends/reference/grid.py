@@ -101,17 +101,18 @@ class GridReference:
         dst[...] = src
 
     def neighbour_cells(self, grid_pos: np.ndarray, cell_start: np.ndarray,
-                        cell_end: np.ndarray, z_range: int):
+                        cell_end: np.ndarray, z_range: int, reach: int = 1):
         """The neighbour cells of every cell in ``grid_pos`` ((m, 3) integers), in the
-        kernels' order (forEachNeighbourCell): grid_pos + (dx, dy, dz), dz outer from
-        -z_range to z_range (1: 27 cells; 0: the 9 of a 2D scene), then dy, then dx, each
-        from -1 to 1, through calc_grid_hash's wrap (a periodic z reaches across the seam).
+        kernels' order (forEachNeighbourCell<R>, R = ``reach``): grid_pos + (dx, dy, dz), dz
+        outer from -z_range to z_range (1: 27 cells; 0: the 9 of a 2D scene), then dy, then
+        dx, each from -reach to reach (2: SPH's cells of half the support, 125 cells), through
+        calc_grid_hash's wrap (a periodic z reaches across the seam).
         Yields per cell (start, count), int64 arrays of m: the cell's first sorted index
         and how many it holds, count 0 for an empty cell (cell_start EMPTY_CELL)."""
         gp = np.asarray(grid_pos).astype(np.int64)
         for dz in range(-z_range, z_range + 1):
-            for dy in (-1, 0, 1):
-                for dx in (-1, 0, 1):
+            for dy in range(-reach, reach + 1):
+                for dx in range(-reach, reach + 1):
                     h = self.calc_grid_hash(gp + np.array([dx, dy, dz]))
                     start = cell_start[h]
                     occupied = start != EMPTY_CELL

@@ -108,7 +108,9 @@ class SPHReference:
             find_cell_ranges(cell_start, cell_end,
                              self.calc_grid_hash(self.calc_grid_pos(pos[wanted])))
         ii, jj = [], []
-        for s, c in self.neighbour_cells(gp, cell_start, cell_end, 1 if p.sphDim == 3 else 0):
+        reach = self.flags["PARTICLES_SPH_STENCIL"]
+        for s, c in self.neighbour_cells(gp, cell_start, cell_end,
+                                         reach if p.sphDim == 3 else 0, reach):
             total = int(c.sum())
             if total == 0:
                 continue

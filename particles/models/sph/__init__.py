@@ -31,6 +31,7 @@ from .scene import (
                     QUALITIES,
                     QUALITY_KEYS,
                     QUALITY_PRESETS,
+                    STENCILS,
                     VERLET_CORRECTIVE_EVERY,
                     VERLET_DIFFUSION_BUDGET,
                     WALL,
@@ -43,6 +44,7 @@ from .scene import (
 from .setup import (
                     Particles,
                     build_particles,
+                    check_stencil,
                     grid_for,
                     hydrostatic_density,
                     hydrostatic_depth,

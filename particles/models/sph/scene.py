@@ -38,6 +38,9 @@ OPT_IN_FLAGS = tuple(name for name, (default, _, _) in FLAGS.items()
                      if name.startswith("PARTICLES_SPH_") and default == 0)
 # a periodic slab spans this many grid cells in z: -1, 0, +1 must be three distinct cells
 PERIODIC_CELLS_Z = 4
+# the neighbour search's reach in cells (PARTICLES_SPH_STENCIL): 1, cells of the kernel
+# support and 27 around; 2, cells of half of it and 125 around (the fast grid mode only)
+STENCILS = (1, 2)
 # the initial states: "tank" (the fluid block in a tank: hydrostatic, dam break, the thesis)
 # and the cases with exact solutions (particles/exact.py, built by models/sph/cases.py)
 CASES = ("tank", "taylor-green", "poiseuille", "couette", "drop")

@@ -10,7 +10,16 @@ from ...grid import MAX_DOMAIN_CELLS, MAX_GRID_CELLS
 from ...params import Float3, SimParams, Uint3
 from .cases import build_case
 from .particles import Particles
-from .scene import EOSES, KERNELS, PERIODIC_CELLS_Z, WALL, SPHScene, kernel_constant, state_dtype
+from .scene import (
+    EOSES,
+    KERNELS,
+    PERIODIC_CELLS_Z,
+    STENCILS,
+    WALL,
+    SPHScene,
+    kernel_constant,
+    state_dtype,
+)
 
 # the drop stretches along y to about 1.95 R by t = 0.0076 s (A0 = 100 1/s): room for 2.5 R
 DROP_ROOM = 2.5
@@ -179,10 +188,12 @@ def _pow2(k: int) -> int:
     return 1 << max(0, int(k - 1).bit_length())
 
 
-def periodic_cell(periods, support: float, what: str = "") -> tuple[float, dict]:
+def periodic_cell(periods, support: float, what: str = "",
+                  min_side: int = PERIODIC_CELLS_Z) -> tuple[float, dict]:
     """The one cell size of a grid with periodic axes, and each such axis's side: the
-    largest cell >= the support that divides every period into a power of two of cells
-    (>= PERIODIC_CELLS_Z), so that the hash's wrap is the periodic image on each."""
+    largest cell >= ``support`` (the kernel support over the stencil's reach) that divides
+    every period into a power of two of cells (>= ``min_side``), so that the hash's wrap is
+    the periodic image on each."""
     axes = {k: float(p) for k, p in enumerate(periods) if p > 0}
     cell = None
     for p in axes.values():
@@ -193,40 +204,60 @@ def periodic_cell(periods, support: float, what: str = "") -> tuple[float, dict]
     for k, p in axes.items():
         side = p / cell
         whole = int(round(side))
-        if abs(side - whole) > 1e-6 * side or whole & (whole - 1) or whole < PERIODIC_CELLS_Z:
+        if abs(side - whole) > 1e-6 * side or whole & (whole - 1) or whole < min_side:
             raise ValueError(f"{what}periods {[axes[a] for a in sorted(axes)]} m cannot share "
-                             f"one cell >= the support {support:.6g} m in a power of two >= "
-                             f"{PERIODIC_CELLS_Z} of cells each; allowed: periods in a ratio "
-                             f"of a power of two, each >= {PERIODIC_CELLS_Z} supports")
+                             f"one cell >= {support:.6g} m in a power of two >= "
+                             f"{min_side} of cells each; allowed: periods in a ratio "
+                             f"of a power of two, each >= {min_side} cells")
         sides[k] = whole
     return cell, sides
 
 
-def grid_for(scene: SPHScene, pos: np.ndarray, bounds=None, limit: int = MAX_DOMAIN_CELLS):
-    """(worldOrigin, cellSize, gridSize): cells of the kernel support, power-of-two sides
-    covering the particles with room to move (a cell of margin, and the tank's height).
+def periodic_cells(stencil: int = 1) -> int:
+    """The fewest cells a periodic axis spans: the 2 R + 1 cells a particle's stencil of
+    reach R visits distinct, as a power of two (4 for R = 1, 8 for R = 2)."""
+    return PERIODIC_CELLS_Z * check_stencil(stencil)
+
+
+def check_stencil(stencil) -> int:
+    """The neighbour search's reach in cells (PARTICLES_SPH_STENCIL): 1 (cells of the kernel
+    support, 27 around) or 2 (cells of half the support, 125 around)."""
+    if isinstance(stencil, bool) or stencil not in STENCILS:
+        raise ValueError(f"stencil must be one of {STENCILS} (1: cells of the kernel support, "
+                         f"27 visited; 2: cells of half of it, 125 visited), got {stencil!r}")
+    return int(stencil)
+
+
+def grid_for(scene: SPHScene, pos: np.ndarray, bounds=None, limit: int = MAX_DOMAIN_CELLS,
+             stencil: int = 1):
+    """(worldOrigin, cellSize, gridSize): cells of the kernel support (over ``stencil``, the
+    search's reach in cells), power-of-two sides covering the particles with room to move
+    (a support of margin, and the tank's height).
     A periodic slab [0, P) in z: PERIODIC_CELLS_Z cells of P / 4 span it, so that the
     hash's wrap in z is the periodic image. A case's periodic axes [0, P): cells of one
     size (periodic_cell) spanning each period. ``bounds`` (lo, hi): the particles'
     corners, where ``pos`` is not the whole set. ``limit``: the cells allowed (the
     domain's by default, as the scene loader checks; one process's grid: MAX_GRID_CELLS)."""
-    cell = scene.support
+    reach = check_stencil(stencil)
+    cell = scene.support / reach
     periodic_sides = {}
     if scene.periodic_z:
         # one cell size serves every axis (SPHSystem, the checks): P / 4 on all three,
         # which is >= the support by the choice of nz, so one cell around still suffices
-        cell = scene.period_z / PERIODIC_CELLS_Z
-        periodic_sides = {2: PERIODIC_CELLS_Z}
+        # (P / 8 and two around with stencil 2)
+        cell = scene.period_z / periodic_cells(reach)
+        periodic_sides = {2: periodic_cells(reach)}
     elif scene.periodic:
-        cell, periodic_sides = periodic_cell(scene.periods, scene.support,
-                                             f"scene {scene.name!r}: ")
+        cell, periodic_sides = periodic_cell(scene.periods, scene.support / reach,
+                                             f"scene {scene.name!r}: ", periodic_cells(reach))
     lo, hi = (np.array(b, dtype=np.float64) for b in (bounds or _bounds(pos)))
     if scene.tank_size[0] > 0 and scene.case == "tank":
         hi[1] = max(hi[1], scene.tank_size[1] + scene.wall_layers * scene.dx)
     if scene.case == "drop":
         reach = DROP_ROOM * 0.5 * scene.fluid_size[0]
         lo[1], hi[1] = min(lo[1], -reach), max(hi[1], reach)
-    origin = lo - cell
+    margin = cell * reach  # the margin of the exact mode's grid, whatever the stencil
+    origin = lo - margin
     sides = []
     for k in range(3):
         if k == 2 and scene.dim == 2:
@@ -237,8 +268,8 @@ def grid_for(scene: SPHScene, pos: np.ndarray, bounds=None, limit: int = MAX_DOM
             sides.append(periodic_sides[k])
             origin[k] = 0.0  # the lattices' layers lie at (k + 1/2) dx in [0, P)
             continue
-        need = int(math.ceil((hi[k] + cell - origin[k]) / cell)) + 1
-        sides.append(max(4, _pow2(need)))
+        need = int(math.ceil((hi[k] + margin - origin[k]) / cell)) + reach
+        sides.append(max(4 * reach, _pow2(need)))
     cells = sides[0] * sides[1] * sides[2]
     if cells > limit:
         why = " on one process (2^24, the hash's 24-bit multiplies): lower the resolution, " \
@@ -249,11 +280,16 @@ def grid_for(scene: SPHScene, pos: np.ndarray, bounds=None, limit: int = MAX_DOM
     return origin, cell, tuple(sides)
 
 
-def sim_params(scene: SPHScene, n: int, origin, cell: float, sides) -> SimParams:
+def sim_params(scene: SPHScene, n: int, origin, cell: float, sides,
+               stencil: int = 1) -> SimParams:
+    """The kernels' SimParams for a scene on the grid (origin, cell, sides) whose pair
+    kernels look ``stencil`` cells around (PARTICLES_SPH_STENCIL)."""
+    reach = check_stencil(stencil)
     if not (isinstance(cell, (int, float)) and math.isfinite(cell)) or \
-            cell < scene.support * (1 - 1e-6):
-        raise ValueError(f"cell size must be at least the kernel support {scene.support:.6g} m "
-                         f"(the neighbour search looks one cell around), got {cell!r}")
+            cell * reach < scene.support * (1 - 1e-6):
+        what = "the kernel support" if reach == 1 else f"1/{reach} of the kernel support"
+        raise ValueError(f"cell size must be at least {what} {scene.support / reach:.6g} m "
+                         f"(the neighbour search looks {reach} cell(s) around), got {cell!r}")
     for axis, side in zip("xyz", sides):
         if isinstance(side, bool) or not isinstance(side, (int, np.integer)) or side < 1 or \
                 side & (side - 1):
@@ -286,10 +322,12 @@ def sim_params(scene: SPHScene, n: int, origin, cell: float, sides) -> SimParams
         if period <= 0:
             continue
         # the kernels find the cells across the seam through the hash's wrap: the grid must
-        # span exactly one period on the axis, in at least 4 cells (-1, 0, +1 distinct)
-        if sides[k] < PERIODIC_CELLS_Z or abs(sides[k] * cell - period) > 1e-6 * period:
+        # span exactly one period on the axis, in at least 4 cells (-1, 0, +1 distinct; 8
+        # for -2 .. 2)
+        least = periodic_cells(reach)
+        if sides[k] < least or abs(sides[k] * cell - period) > 1e-6 * period:
             axis = "xyz"[k]
-            raise ValueError(f"a periodic {axis} needs grid side {axis} >= {PERIODIC_CELLS_Z} "
+            raise ValueError(f"a periodic {axis} needs grid side {axis} >= {least} "
                              f"with side {axis} x cell = the period {period:.6g} m; got side "
                              f"{axis} {sides[k]}, cell {cell:.6g} m")
     p.sphPeriodX, p.sphPeriodY, p.sphPeriodZ = periods

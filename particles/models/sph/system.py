@@ -27,7 +27,7 @@ from ...params import SimParams, Uint3, params_bytes, params_from_bytes
 from ..base import Model, ModelDivergence, ModelStateError, require_state
 from .flags import check_flags, model_flags
 from .scene import FLUID, OPT_IN_FLAGS, TYPE_LABELS, SPHScene, check_scene, state_dtype
-from .setup import build_particles, grid_for, sim_params
+from .setup import build_particles, check_stencil, grid_for, sim_params
 
 # the host reads the step's record (clock and divergence checks) every this many steps:
 # a run that goes wrong stops at most CHECK_EVERY - 1 steps later, naming the step, the
@@ -93,6 +93,11 @@ class SPHSystem(Model):
     mapping it back: host views, frames and checkpoints give the particles in their own
     order. (Verlet's previous state, a static scene and a decomposed run keep the
     particles' order.)
+
+    ``stencil``: the neighbour search's reach in cells (PARTICLES_SPH_STENCIL): 1, cells of
+    the kernel support and the 27 (9 in 2D) around; 2, cells of half the support and the
+    125 (25) around, fewer candidates per pair sum (125 (h)^3 searched against 27 (2h)^3)
+    in another visiting order: the fast mode only, one process.
     """
 
     kind = "sph"
@@ -101,11 +106,25 @@ class SPHSystem(Model):
 
     def __init__(self, scene: SPHScene, backend: str = "auto", check_every: int = CHECK_EVERY,
                  defines: dict | None = None, cuda_graph: bool = True, part=None,
-                 fast: bool = False, grid_window: bool = False):
+                 fast: bool = False, grid_window: bool = False, stencil: int = 1):
         check_scene(scene)
+        self.stencil = check_stencil(stencil)
+        if self.stencil != 1 and not fast:
+            raise ValueError(f"stencil {stencil} (cells of half the support) visits the "
+                             f"neighbours in another order: it needs grid mode 'fast'; "
+                             f"allowed in grid mode 'exact': stencil 1")
+        if self.stencil != 1 and grid_window:
+            raise ValueError(f"stencil {stencil} runs on one process; a decomposed run's "
+                             f"halo is counted in cells of the support: use stencil 1")
         if defines is None:  # terms compiled only when a scene asks for them, the sums' type
             defines = {k: v for k, v in model_flags(scene).items() if k in OPT_IN_FLAGS and v} \
                 or None
+        given = (defines or {}).get("PARTICLES_SPH_STENCIL", self.stencil)
+        if given != self.stencil:
+            raise ValueError(f"model flag PARTICLES_SPH_STENCIL={given} but stencil is "
+                             f"{self.stencil}: give the stencil alone (it sets the flag)")
+        if self.stencil != 1:
+            defines = dict(defines or {}, PARTICLES_SPH_STENCIL=self.stencil)
         self.flags = check_flags(scene, defines)
         self.scene = scene
         self.first_scene = scene  # retune changes ``scene``; the sliders' ranges follow this
@@ -120,7 +139,7 @@ class SPHSystem(Model):
         # domain (set_grid_sides) that may hold more cells than one grid can
         self.origin, self.cell, self.sides = grid_for(
             scene, parts.pos, parts.info["bounds"],
-            limit=MAX_DOMAIN_CELLS if grid_window else MAX_GRID_CELLS)
+            limit=MAX_DOMAIN_CELLS if grid_window else MAX_GRID_CELLS, stencil=self.stencil)
         hashed = provisional_window(self.sides, self.periodic_axes)
         self._backend, self.backend_note = make_backend(backend, defines)
         real = self.real
@@ -136,7 +155,7 @@ class SPHSystem(Model):
         # the state kept in cell order (the class doc says where not)
         self._adopt = bool(fast) and not scene.static and scene.integrator == "symplectic"
         b, xp = self._backend, self._backend.xp
-        self.params = sim_params(scene, n, self.origin, self.cell, hashed)
+        self.params = sim_params(scene, n, self.origin, self.cell, hashed, self.stencil)
         b.set_parameters(self.params)
         # copies: the step works in place (and the fast mode permutes), self.particles stays
         up = lambda a: xp.array(np.ascontiguousarray(a), copy=True)  # noqa: E731
@@ -719,7 +738,8 @@ class SPHSystem(Model):
             scene = scene.replace(fixed_dt=limit)
         check_scene(scene)
         self.scene = scene
-        self.params = sim_params(scene, self.n, self.origin, self.cell, self.grid.sides)
+        self.params = sim_params(scene, self.n, self.origin, self.cell, self.grid.sides,
+                                 self.stencil)
         self._backend.set_parameters(self.params)
         return note
 
