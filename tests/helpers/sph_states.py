@@ -16,12 +16,14 @@ def hydrostatic_text(*sph_lines: str) -> str:
 
 def random_state(kernel: str = "wendland", dim: int = 3, eos: str = "tait", n: int = 3000,
                  seed: int = 0, wall_fraction: float = 0.2, viscosity: float = 0.05,
-                 delta: float = 0.1, periodic: bool = False, real=np.float32):
+                 delta: float = 0.1, periodic: bool = False, real=np.float32,
+                 stencil: int = 1):
     """A scene's parameters with particles at random in a box a few supports wide.
     ``periodic``: a 3D slab periodic in z, z at random over the whole period [0, P) (so
     about half the neighbours lie across the seam); ``ref`` then has the periodic flag.
     ``real``: the state's dtype; np.float64 draws it in float64 (not float32 values) and
-    gives ``ref`` the flag PARTICLES_SPH_FLOAT64."""
+    gives ``ref`` the flag PARTICLES_SPH_FLOAT64. ``stencil`` 2: the grid of half the support
+    and the flag PARTICLES_SPH_STENCIL=2 (``flags`` holds the flags given)."""
     rng = np.random.default_rng(seed)
     scene = sph.SPHScene(name="random", dim=3 if periodic else dim, dx=0.05,
                          kernel=kernel, h_factor=1.3 if kernel != "lucy" else 2.0, eos=eos,
@@ -40,14 +42,16 @@ def random_state(kernel: str = "wendland", dim: int = 3, eos: str = "tait", n: i
     rho = rng.uniform(950.0, 1050.0, n).astype(real)
     mass = (rng.uniform(0.9, 1.1, n) * 1000.0 * scene.dx ** dim).astype(real)
     ptype = (rng.uniform(size=n) < wall_fraction).astype(np.uint32)
-    origin, cell, sides = sph.grid_for(scene, pos)
-    params = sph.sim_params(scene, n, origin, cell, sides)
+    origin, cell, sides = sph.grid_for(scene, pos, stencil=stencil)
+    params = sph.sim_params(scene, n, origin, cell, sides, stencil)
     flags = {"PARTICLES_SPH_PERIODIC": 1} if periodic else {}
     if real == np.float64:
         flags["PARTICLES_SPH_FLOAT64"] = 1
+    if stencil != 1:
+        flags["PARTICLES_SPH_STENCIL"] = stencil
     ref = ReferenceBackend(flags or None)
     ref.set_parameters(params)
-    return {"scene": scene, "params": params, "ref": ref,
+    return {"scene": scene, "params": params, "ref": ref, "flags": flags,
             **sorted_state(ref, sides, pos, vel, rho, mass, ptype)}
 
 
@@ -76,12 +80,13 @@ def sorted_state(ref: ReferenceBackend, sides, pos, vel, rho, mass, ptype) -> di
 
 def periodic_xy_state(kernel: str = "wendland", dim: int = 2, eos: str = "tait",
                       n: int = 1500, seed: int = 0, wall_fraction: float = 0.2,
-                      moving_walls: bool = False, nu: float = 0.05):
+                      moving_walls: bool = False, nu: float = 0.05, stencil: int = 1):
     """Particles at random in a box periodic in x and y (period P = 4 kernel supports, so
     about half the neighbours lie across a seam; z, in 3D, not periodic), the grid and
     SimParams the scene code gives such a case, no-slip walls and the laminar term on;
     ``moving_walls``: the wall particles' velocities are their own (the flag
-    PARTICLES_SPH_MOVING_WALLS), else 0. ``ref`` has the same flags."""
+    PARTICLES_SPH_MOVING_WALLS), else 0. ``ref`` has the same flags. ``stencil`` 2: cells
+    of half the support (8 per period) and PARTICLES_SPH_STENCIL=2."""
     rng = np.random.default_rng(seed)
     h_factor = 1.3 if kernel != "lucy" else 2.0
     dx = 0.05
@@ -107,11 +112,13 @@ def periodic_xy_state(kernel: str = "wendland", dim: int = 2, eos: str = "tait",
     ptype = (rng.uniform(size=n) < wall_fraction).astype(np.uint32)
     if not moving_walls:
         vel[ptype == 1] = 0.0
-    origin, cell, sides = sph.grid_for(scene, pos)
-    params = sph.sim_params(scene, n, origin, cell, sides)
+    origin, cell, sides = sph.grid_for(scene, pos, stencil=stencil)
+    params = sph.sim_params(scene, n, origin, cell, sides, stencil)
     params.sphWallNoSlip = 1
     flags = {"PARTICLES_SPH_PERIODIC": 1, "PARTICLES_SPH_LAMINAR": 1,
              "PARTICLES_SPH_MOVING_WALLS": int(moving_walls)}
+    if stencil != 1:
+        flags["PARTICLES_SPH_STENCIL"] = stencil
     ref = ReferenceBackend(flags)
     ref.set_parameters(params)
     return {"scene": scene, "params": params, "ref": ref, "flags": flags, "period": period,
