@@ -121,3 +121,16 @@ def test_validation_errors_with_stencil_2_within_1pct_of_exact(run, resolution, 
     assert (fast["grid_mode"], fast["stencil"], exact["stencil"]) == ("fast", 2, 1)
     assert exact[key] > 0 and fast["passed"] == exact["passed"]
     assert abs(fast[key] - exact[key]) <= 0.01 * exact[key], (key, exact[key], fast[key])
+
+
+@pytest.mark.parametrize("case, resolution, t_end", [
+    ("taylor-green", 12, 0.04), ("poiseuille", 12, 0.03), ("couette", 12, 0.05),
+    ("drop", 6, 0.0015)])
+def test_exact_case_errors_with_stencil_2_within_1pct_of_exact(case, resolution, t_end):
+    runs = [validation.validate_exact(case, resolution, backend="numpy", samples=2,
+                                      changes={"t_end": t_end}, **kw)
+            for kw in ({}, {"fast": True, "stencil": 2})]
+    exact, fast = (r["errors"] for r in runs)
+    assert runs[0]["steps"] == runs[1]["steps"] > 10 and set(fast) == set(exact)
+    for key, e in exact.items():
+        assert e > 0 and abs(fast[key] - e) <= 0.01 * e, (key, e, fast[key])

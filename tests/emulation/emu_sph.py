@@ -4,7 +4,8 @@
                                           # and checks, collideD to the bit, short dam breaks
                                           # (each integrator) and a settling tank; then with
                                           # PARTICLES_SPH_ACCUM64=1, PARTICLES_SPH_PERIODIC=1 (a
-                                          # z-periodic slab), PARTICLES_SPH_FLOAT64=1 (float64)
+                                          # z-periodic slab), PARTICLES_SPH_FLOAT64=1 (float64),
+                                          # PARTICLES_SPH_STENCIL=2 (cells of half the support)
 
 Only for checking the kernels' logic where no GPU exists; the GPU tests are the real check.
 """
@@ -374,15 +375,16 @@ def check_periodic() -> dict:
     return worst
 
 
-def emulated_run_difference(scene, emu, steps: int = 10) -> float:
+def emulated_run_difference(scene, emu, steps: int = 10, **options) -> float:
     """Largest position difference (m) after ``steps`` steps of ``scene`` on the reference
     and on the emulated kernels (the same SPHSystem, its backend and its grid's swapped:
     every launch of the step goes through the emulation, the hash, the reorder, the time
-    step and the checks included); inf where a clock did not count ``steps`` steps."""
+    step and the checks included); inf where a clock did not count ``steps`` steps.
+    ``options`` go to SPHSystem (fast, stencil)."""
     from particles.models import sph
     states = []
     for backend in (None, emu):
-        s = sph.SPHSystem(scene, backend="numpy")
+        s = sph.SPHSystem(scene, backend="numpy", **options)
         if backend is not None:
             s._backend = s.grid.backend = backend
             backend.set_parameters(s.params)
@@ -392,6 +394,65 @@ def emulated_run_difference(scene, emu, steps: int = 10) -> float:
             return float("inf")
         states.append(s.host_state()["pos"])
     return float(np.abs(states[1] - states[0]).max())
+
+
+# stencil 2: cells of half the support, the 125 (25 in 2D) around, with the opt-in terms
+STENCIL_FLAGS = {"PARTICLES_SPH_STENCIL": 2, **EMU_FLAGS}
+
+
+def check_stencil() -> dict:
+    """The emulated kernels built with PARTICLES_SPH_STENCIL=2 against the twin with the same
+    flags on random states of the grid of half the support (3D and 2D, every kernel function,
+    a z-periodic slab; x-y periodic with the transport shift's sphShiftGradD and sphVelGradD),
+    outputs poisoned: worst relative differences as kernel_differences ("grad C", "grad v"
+    for the shift's kernels) and "fast dam break": the largest position difference (m) after
+    10 steps of a fast stencil-2 dam break through the emulated kernels."""
+    from helpers.sph_states import periodic_xy_state, random_state
+    worst = {}
+    for kernel, dim, eos, no_slip, periodic in [
+            ("wendland", 3, "tait", 1, False), ("cubic", 2, "linear", 0, False),
+            ("lucy", 3, "linear", 1, False), ("wendland", 3, "tait", 0, True)]:
+        st = random_state(kernel, dim, eos, n=1200 if dim == 3 else 800, seed=23 + dim,
+                          periodic=periodic, stencil=2)
+        st["params"].sphWallNoSlip = no_slip
+        flags = dict(STENCIL_FLAGS, **st["flags"])
+        emu, ref = EmuBackend(flags), ReferenceBackend(flags)
+        ref.set_parameters(st["params"])
+        emu.set_parameters(st["params"])
+        for k, v in kernel_differences(ref, emu, st).items():
+            worst[k] = max(worst.get(k, 0.0), v)
+    st = periodic_xy_state("cubic", 3, n=1200, seed=29, moving_walls=True, stencil=2)
+    flags = dict(st["flags"], PARTICLES_SPH_TRANSPORT=1)
+    emu, ref = EmuBackend(flags), ReferenceBackend(flags)
+    for b in (emu, ref):
+        b.set_parameters(st["params"])
+    n = st["n"]
+    grads = [np.full((4, n, 4), np.nan, np.float32) for _ in range(2)]
+    cells = (st["sorted_type"], st["index"], st["cell_start"], st["cell_end"])
+    emu._run("sphShiftGradD", n, grads[0][0], st["sorted_pos"], st["sorted_mass"],
+             st["sorted_rho"], *cells, ctypes.c_uint(n))
+    ref.sph_shift_grad(grads[1][0], st["sorted_pos"], st["sorted_mass"], st["sorted_rho"],
+                       *cells, n)
+    emu._run("sphVelGradD", n, grads[0][1], grads[0][2], grads[0][3], st["sorted_pos"],
+             st["sorted_vel"], st["sorted_mass"], st["sorted_rho"], *cells, ctypes.c_uint(n))
+    ref.sph_vel_grad(grads[1][1:], st["sorted_pos"], st["sorted_vel"], st["sorted_mass"],
+                     st["sorted_rho"], *cells, n)
+    for name, rows in (("grad C", slice(0, 1)), ("grad v", slice(1, 4))):
+        a, b = grads[0][rows], grads[1][rows]
+        d = float(np.abs(a - b).max()) / max(float(np.abs(b).max()), 1e-30)
+        worst[name] = d if np.isfinite(d) else 1.0
+    from particles.scene import cases
+    worst["fast dam break"] = emulated_run_difference(
+        cases.dambreak(6), EmuBackend(STENCIL_FLAGS), fast=True, stencil=2)
+    for k, v in worst.items():
+        print(f"stencil 2 (PARTICLES_SPH_STENCIL=2), emulated vs twin: {k:14s} {v:.2e}")
+    return worst
+
+
+def stencil_ok(worst: dict) -> bool:
+    return worst["density"] < 1e-5 and worst["acc"] < 1e-4 and worst["drho"] < 1e-4 and \
+        worst["wall p"] < 1e-4 and worst["wall v"] < 1e-4 and worst["grad C"] < 1e-5 and \
+        worst["grad v"] < 1e-5 and worst["fast dam break"] < 1e-4
 
 
 def periodic_ok(worst: dict) -> bool:
@@ -891,4 +952,5 @@ if __name__ == "__main__":
     rc = main()
     rc = rc or (0 if check_accum64() < 1e-6 else 1)
     rc = rc or (0 if periodic_ok(check_periodic()) else 1)
+    rc = rc or (0 if stencil_ok(check_stencil()) else 1)
     sys.exit(rc or (0 if float64_ok(check_float64()) else 1))

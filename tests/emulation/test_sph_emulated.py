@@ -77,6 +77,15 @@ def test_emulated_periodic_kernels_match_the_twin(capsys):
     assert worst["integrators"] == 0.0
 
 
+def test_emulated_stencil_2_kernels_match_the_twin(capsys):
+    """PARTICLES_SPH_STENCIL=2 (cells of half the support, 125 around) on random states (3D,
+    2D, a z-periodic slab, x-y periodic with the transport shift), outputs poisoned: the pair
+    sums to the tolerances of the GPU tests, and a 10-step fast dam break within 1e-4 m."""
+    mod = _emu_sph()
+    worst = mod.check_stencil()
+    assert mod.stencil_ok(worst), capsys.readouterr().out
+
+
 def test_emulated_float64_kernels_match_the_float64_twin(capsys):
     """PARTICLES_SPH_FLOAT64=1 on float64 random states (plain and slabs), outputs poisoned:
     every SPH kernel within FLOAT64_TOLERANCE (1e-12 relative; the same double operations,
