@@ -110,7 +110,10 @@ DEM_VARIANTS = [
 # evaluation per step, the balanced preset's scheme) with the CFL step
 # the default (one captured graph per step, dt on the device), the same launched kernel by
 # kernel, and Verlet (one evaluation per step)
-SPH_VARIANTS = ["symplectic", "symplectic-launches", "verlet", "symplectic-fast"]
+# grid mode fast: the counting sort, the state in cell order; "-h": its cells of half the
+# support, 125 visited (stencil 2)
+SPH_VARIANTS = ["symplectic", "symplectic-launches", "verlet", "symplectic-fast",
+                "symplectic-fast-h"]
 NATIVE_SHARE = 0.25  # of a DEM case's time for the native sample
 
 
@@ -240,7 +243,8 @@ def run_sph(case: Case, backend: str, seconds: float, save=None) -> dict:
                 s = sph.SPHSystem(scene.replace(integrator="verlet") if name == "verlet"
                                   else scene, backend=backend,
                                   cuda_graph=name != "symplectic-launches",
-                                  fast=name == "symplectic-fast")
+                                  fast=name.startswith("symplectic-fast"),
+                                  stencil=2 if name == "symplectic-fast-h" else 1)
             times = perf.time_steps(s.advance, clock, warmup=5, max_steps=steps_target,
                                     seconds=0.55 * share, batch=20)
             if k == 0:

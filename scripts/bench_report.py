@@ -19,11 +19,12 @@ SPH_SCHEMES = {"symplectic": "symplectic (the default: one graph, dt on the devi
                "symplectic-launches": "symplectic, launch by launch",
                "verlet": "Verlet (one graph, dt on the device)",
                "symplectic-fast": "symplectic, grid mode fast (one graph)",
+               "symplectic-fast-h": "symplectic, grid mode fast, cells of h, 125 (one graph)",
                "cfl-dt-kernel": "symplectic (dt read back each step)",
                "cfl-dt": "symplectic, array maxima",
                "cfl-dt-array": "symplectic, array maxima", "verlet-cfl-dt": "Verlet"}
 # grid mode fast (other bits than the sample's): held to their own targets
-FAST_VARIANTS = ("graph+fused+fast", "symplectic-fast")
+FAST_VARIANTS = ("graph+fused+fast", "symplectic-fast", "symplectic-fast-h")
 # the native driver's wrappers -> the rows of the kernel tables (its sort is Thrust's, 32 bits)
 NATIVE_LABEL = {"setParameters": "setParameters (native: cudaMemcpyToSymbol)",
                 "integrateSystem": "integrateD", "calcHash": "calcHashD",
@@ -332,7 +333,9 @@ def _render_markdown(data: dict) -> str:
                  "CUDA graph per step with the time step computed on the device, the checks "
                  "read every few steps; symplectic-launches: the same launched kernel by "
                  "kernel; verlet: Verlet (one evaluation per step, the balanced preset's "
-                 "scheme). Older pages: cfl-dt-kernel / cfl-dt-array read dt back each step. "
+                 "scheme); symplectic-fast: grid mode fast; symplectic-fast-h: the same with "
+                 "cells of half the support and 125 visited (stencil 2). Older pages: "
+                 "cfl-dt-kernel / cfl-dt-array read dt back each step. "
                  "Per particle against the DEM case nearest in N (its fastest variant)."), "",
                 markdown_table(["case", "N", "variant", "ms/step", "M particles/s",
                                 "ns per particle-step", "DEM ns per particle-step",

@@ -7,8 +7,10 @@ two particles and the share of the particles in cells of each occupancy after --
 steps, fast against exact (the issue's line: within 1 %), and the median ms of a step of
 each mode (CUDA events around each step, after a warm-up; the step as `particles bench`
 runs it, one CUDA graph). SPH: the hydrostatic and dam-break validations at each
---sph-resolution in both modes, their errors side by side (within 1 % of exact's), and the
-median ms of a dam-break step at each --sph-time-resolution.
+--sph-resolution in each mode (exact, fast, and fast-h: fast with stencil 2, cells of half
+the support), and the cases with exact solutions (--exact-cases at --exact-resolution), their
+errors side by side (within 1 % of exact's), and the median ms of a dam-break step at each
+--sph-time-resolution.
 
 Writes OUT/FAST_MODE.md and OUT/figures/fast_mode_<backend>.json (rewritten after each
 measurement, so that a run cut short leaves what it measured).
@@ -35,6 +37,9 @@ from particles.models import sph  # noqa: E402
 from particles.scene import cases, load_scene  # noqa: E402
 
 MODES = ("exact", "fast")
+# SPH also in fast mode with cells of half the support and the 125 around (stencil 2)
+SPH_MODES = ("exact", "fast", "fast-h")
+SPH_OPTIONS = {"exact": {}, "fast": {"fast": True}, "fast-h": {"fast": True, "stencil": 2}}
 TOLERANCE = 0.01  # the issue's: fast within 1 % of exact
 
 
@@ -77,19 +82,25 @@ def dem_point(n: int, mode: str, steps: int, backend: str, timed: int) -> dict:
 
 
 def sph_point(case: str, resolution: int, mode: str, backend: str) -> dict:
-    run = {"hydrostatic": validation.validate_hydrostatic,
-           "dambreak": validation.validate_dambreak}[case]
     t0 = time.perf_counter()
-    r = run(resolution, backend=backend, fast=mode == "fast")
-    key = "worst_layer_error_Pa" if case == "hydrostatic" else "worst_rel_error"
+    if case in validation.EXACT_CASES:  # the error its order is taken on
+        r = validation.validate_exact(case, resolution, backend=backend, **SPH_OPTIONS[mode])
+        key = validation.ORDER_OF[case]
+        error = r["errors"][key]
+    else:
+        run = {"hydrostatic": validation.validate_hydrostatic,
+               "dambreak": validation.validate_dambreak}[case]
+        r = run(resolution, backend=backend, **SPH_OPTIONS[mode])
+        key = "worst_layer_error_Pa" if case == "hydrostatic" else "worst_rel_error"
+        error = r[key]
     return {"case": case, "resolution": resolution, "mode": mode, "error_key": key,
-            "error": r[key], "passed": r["passed"], "steps": r["steps"],
+            "error": error, "passed": r["passed"], "steps": r["steps"],
             "num_particles": r["num_particles"], "wall_s": time.perf_counter() - t0,
             "backend": r["backend"]}
 
 
 def sph_timing(resolution: int, mode: str, backend: str, timed: int) -> dict:
-    system = sph.SPHSystem(cases.dambreak(resolution), backend=backend, fast=mode == "fast")
+    system = sph.SPHSystem(cases.dambreak(resolution), backend=backend, **SPH_OPTIONS[mode])
     clock = perf.Clock(system.backend_name)
     times = perf.time_steps(system.advance, clock, warmup=5, max_steps=timed, seconds=20.0,
                             batch=20)
@@ -126,7 +137,10 @@ def doc_text(meta: dict, dem: list, sph_rows: list, timing: list) -> str:
         "order between steps (no gather by sorted index; collideD writes in slot order); the "
         "ids map it back to the particles' order for every output. SPH's symplectic scheme "
         "does the same (the state taken in the cell order of each step's first search); "
-        "Verlet takes the counting sort alone. The bits differ from the exact "
+        "Verlet takes the counting sort alone. fast-h (SPH, `stencil = 2`): the fast mode "
+        "with cells of half the kernel support and the 125 cells around (25 in 2D) in place "
+        "of cells of the support and 27: the same pairs among fewer candidates, another "
+        "order of each sum. The bits differ from the exact "
         "mode's only where the order of a sum changes: two forces add to the same bits in "
         "either order, so a DEM cell (one diameter) must hold three particles for the bits "
         "to part.", "",
@@ -161,7 +175,7 @@ def doc_text(meta: dict, dem: list, sph_rows: list, timing: list) -> str:
     for key, r in sorted(sby.items()):
         exact = sby.get((key[0], key[1], "exact"))
         verdict = ""
-        if r["mode"] == "fast" and exact is not None:
+        if r["mode"] != "exact" and exact is not None:
             rel = relative(exact["error"], r["error"])
             verdict = f"{'yes' if rel <= TOLERANCE else 'NO'} ({rel:.2e})"
         lines.append(f"| {r['case']} ({r['error_key']}) | {r['resolution']} | "
@@ -191,6 +205,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--timed-steps", type=int, default=200, help="steps timed per point (200)")
     ap.add_argument("--sph-resolution", type=_ints, default=[20, 40],
                     help="resolutions of the SPH validations (20,40)")
+    ap.add_argument("--exact-cases", type=lambda t: [c for c in t.split(",") if c.strip()],
+                    default=list(validation.EXACT_CASES),
+                    help="the cases with exact solutions validated in each mode, comma "
+                         "separated (" + ",".join(validation.EXACT_CASES) + "; '' for none)")
+    ap.add_argument("--exact-resolution", type=int, default=16,
+                    help="their resolution (16)")
     ap.add_argument("--sph-time-resolution", type=_ints, default=[707, 2000],
                     help="dam-break resolutions timed (707,2000: about 1M and 8M particles)")
     return ap.parse_args(argv)
@@ -224,13 +244,19 @@ def main(argv=None) -> int:
             save()
     for case in ("hydrostatic", "dambreak"):
         for resolution in args.sph_resolution:
-            for mode in MODES:
+            for mode in SPH_MODES:
                 sph_rows.append(sph_point(case, resolution, mode, args.backend))
                 print(f"SPH {case} {resolution} {mode}: error {sph_rows[-1]['error']:.6g}",
                       flush=True)
                 save()
+    for case in args.exact_cases:
+        for mode in SPH_MODES:
+            sph_rows.append(sph_point(case, args.exact_resolution, mode, args.backend))
+            print(f"SPH {case} {args.exact_resolution} {mode}: error "
+                  f"{sph_rows[-1]['error']:.6g}", flush=True)
+            save()
     for resolution in args.sph_time_resolution:
-        for mode in MODES:
+        for mode in SPH_MODES:
             timing.append(sph_timing(resolution, mode, args.backend, args.timed_steps))
             print(f"SPH dam break {resolution} {mode}: {timing[-1]['ms_per_step']:.4f} ms/step",
                   flush=True)

@@ -228,7 +228,7 @@ def test_the_study_runs_small_on_the_cpu_and_its_page_says_no_where_fast_parts(t
     import fast_mode_study as study
     assert study.main(["--backend", "numpy", "--out", str(tmp_path), "--dem-n", "64",
                        "--dem-steps", "3", "--timed-steps", "10", "--sph-resolution", "",
-                       "--sph-time-resolution", ""]) == 0
+                       "--exact-cases", "", "--sph-time-resolution", ""]) == 0
     data = json.loads((tmp_path / "figures" / "fast_mode_numpy.json").read_text())
     assert [(p["n"], p["mode"]) for p in data["dem"]] == [(64, "exact"), (64, "fast")]
     page = (tmp_path / "FAST_MODE.md").read_text()
