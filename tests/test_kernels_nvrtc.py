@@ -109,6 +109,9 @@ def _flag_sets():
     from particles.models import sph
     from particles.scene import cases
     sets.append(dict(sph.model_flags(cases.dambreak(8)), PARTICLES_SPH_FLOAT64=1))  # float64
+    # the fast mode's cells of half the support, with every opt-in term
+    sets.append(dict({name: 1 for name in OPT_IN_FLAGS if name != "PARTICLES_SPH_FLOAT64"},
+                     PARTICLES_SPH_STENCIL=2))
     return sets
 
 
@@ -378,3 +381,57 @@ class _NumpyScene:
 
     def create_model(self, backend, **options):
         return self.scene.create_model("numpy", **options)
+
+
+# -- the stencil of reach 2 (PARTICLES_SPH_STENCIL) ------------------------------------------
+# the last commit before it: every build without the flag (or with it at 1) is its PTX
+PRE_STENCIL = "4df31b1179171358d5f17ea8910a74973d3adc33"
+STENCIL_KERNELS = {"Densidad_updateD", "wallPressureD", "collideSPHD", "sphShiftGradD",
+                   "sphVelGradD"}
+
+
+def _kernels_at(commit: str, tmp_path) -> Path:
+    """kernels/ of ``commit`` written to a folder (skip where git or the commit is missing)."""
+    if shutil.which("git") is None:
+        pytest.skip("no git to read the kernels of an older commit")
+    names = subprocess.run(["git", "-C", str(ROOT), "ls-tree", "--name-only", commit,
+                            "kernels/"], capture_output=True, text=True)
+    if names.returncode != 0:
+        pytest.skip(f"commit {commit[:7]} is not in this checkout: {names.stderr.strip()}")
+    out = tmp_path / "kernels"
+    out.mkdir()
+    for name in names.stdout.split():
+        text = subprocess.run(["git", "-C", str(ROOT), "show", f"{commit}:{name}"],
+                              check=True, capture_output=True, text=True).stdout
+        (out / Path(name).name).write_text(text)
+    return out
+
+
+def test_builds_without_stencil_2_are_the_ptx_of_before_it_and_stencil_2_changes_the_loops(
+        tmp_path):
+    """The default build, a dam break's, and every opt-in term's: the same PTX as before the
+    flag, to the byte, left out or given as 1. With 2 only the kernels that walk the
+    neighbour cells change (their loops reach two cells), the DEM and step kernels not."""
+    from particles.models import sph
+    from particles.models.sph import OPT_IN_FLAGS
+    from particles.scene import cases
+    before_dir = _kernels_at(PRE_STENCIL, tmp_path)
+    sets = [None, sph.model_flags(cases.dambreak(8)), {name: 1 for name in OPT_IN_FLAGS}]
+    jobs = []
+    for defines in sets:
+        jobs += [(before_dir, defines), (KERNEL_DIR_NOW, defines),
+                 (KERNEL_DIR_NOW, dict(defines or {}, PARTICLES_SPH_STENCIL=1)),
+                 (KERNEL_DIR_NOW, dict(defines or {}, PARTICLES_SPH_STENCIL=2))]
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        ptx = list(pool.map(lambda job: _ptx(*job), jobs))
+    for k, defines in enumerate(sets):
+        before, now, one, two = ptx[4 * k:4 * k + 4]
+        assert now == before, f"flags {defines}: the PTX changed"
+        assert one == before, f"flags {defines} + PARTICLES_SPH_STENCIL=1: the PTX changed"
+        kernels = set(_entries(now))
+        assert set(_entries(two)) == kernels
+        looped = kernels & STENCIL_KERNELS
+        assert {"Densidad_updateD", "wallPressureD", "collideSPHD"} <= looped
+        for kernel in kernels:
+            same = _numbered(_entry(two, kernel)) == _numbered(_entry(now, kernel))
+            assert same != (kernel in looped), f"flags {defines}: {kernel}"
