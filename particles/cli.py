@@ -18,6 +18,9 @@ EPILOG = ("'particles COMMAND --help' tells more; 'particles run default' runs t
 SAMPLE_TIMESTEP = 0.5
 FAST_HELP = ("grid mode fast: a counting sort into cells, the state kept in cell order; "
              "the same physics with other bits than the exact mode's (docs/FAST_MODE.md)")
+STENCIL_HELP = ("SPH in grid mode fast: 2, cells of half the kernel support and the 125 "
+                "around (25 in 2D); 1, cells of the support and 27 (9); without it the "
+                "scene's [grid] stencil")
 BENCH_LINE = ("particles, Throughput = %.4f KParticles/s, Time = %.5f s, Size = %u particles, "
               "NumDevsUsed = %u, Workgroup = %u")
 
@@ -121,8 +124,8 @@ def cmd_run(args) -> int:
     from .runner import run_scene
     from .scene import load_scene
     scene = load_scene(args.scene)
-    if args.fast:
-        scene = scene.with_grid_mode("fast")
+    if args.fast or args.stencil is not None:
+        scene = scene.with_grid_mode("fast" if args.fast else scene.grid_mode, args.stencil)
     result = run_scene(scene, steps=args.steps, end_time=args.time, out=args.out,
                        every=args.every, backend=args.backend, restart=args.restart,
                        verbose=args.verbose, checkpoint_every=args.checkpoint_every,
@@ -310,7 +313,7 @@ def cmd_validate(args) -> int:
         if args.resolution or args.dt is not None:
             raise ValueError("validate thesis is static and takes no --resolution or --dt "
                              "(the thesis's 10 particles per axis)")
-        result = v.validate_thesis(args.backend, fast=args.fast)
+        result = v.validate_thesis(args.backend, fast=args.fast, stencil=args.stencil)
         print(result["backend"])
         print(v.thesis_table_text(result))
         results = [result]
@@ -332,7 +335,7 @@ def cmd_validate(args) -> int:
             t0 = time.perf_counter()
             extra = {"slab": True} if args.slab else {}
             result = run(r, backend=args.backend, progress=progress, fixed_dt=args.dt,
-                         fast=args.fast, **extra)
+                         fast=args.fast, stencil=args.stencil, **extra)
             result["wall_seconds"] = time.perf_counter() - t0
             print(result["backend"])
             print(text(result))
@@ -431,6 +434,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="replay each step as one captured CUDA graph (GPU only; on)")
     run.add_argument("--fast", action="store_true",
                      help=FAST_HELP + "; without it the scene's [grid] mode")
+    run.add_argument("--stencil", type=int, choices=(1, 2), default=None, help=STENCIL_HELP)
     run.add_argument("--verbose", "-v", action="store_true",
                      help="print the model flags and compiler options of the kernels")
     run.set_defaults(func=cmd_run)
@@ -483,6 +487,9 @@ def build_parser() -> argparse.ArgumentParser:
     validate.add_argument("case", choices=VALIDATIONS)
     validate.add_argument("--backend", choices=BACKENDS, default="auto")
     validate.add_argument("--fast", action="store_true", help=FAST_HELP)
+    validate.add_argument("--stencil", type=int, choices=(1, 2), default=1,
+                          help="2: with --fast, cells of half the kernel support and the 125 "
+                               "around (25 in 2D); 1: cells of the support, 27 (9) (default)")
     validate.add_argument("--resolution", type=_resolutions, action="append", default=None,
                           help="particles over the depth (hydrostatic), across L (dambreak), "
                                "per side (taylor-green), across the channel (poiseuille, "

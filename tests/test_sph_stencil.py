@@ -134,3 +134,28 @@ def test_exact_case_errors_with_stencil_2_within_1pct_of_exact(case, resolution,
     assert runs[0]["steps"] == runs[1]["steps"] > 10 and set(fast) == set(exact)
     for key, e in exact.items():
         assert e > 0 and abs(fast[key] - e) <= 0.01 * e, (key, e, fast[key])
+
+
+def test_the_stencil_reaches_the_model_from_the_scene_file_and_the_command_line(capsys):
+    from particles.cli import main
+    from particles.scene.loader import builtin_text, parse_scene
+    from particles.scene.tables import SceneError
+    text = builtin_text("hydrostatic")
+    model = parse_scene(text + '\n[grid]\nmode = "fast"\nstencil = 2\n').create_model("numpy")
+    assert model.stencil == 2 and model.flags["PARTICLES_SPH_STENCIL"] == 2
+    assert load_scene("hydrostatic").create_model("numpy").stencil == 1
+    with pytest.raises(SceneError, match=r"\[grid\] stencil = 2: needs mode = \"fast\" in an "
+                                         r"SPH scene; allowed: 1, or 2 with"):
+        parse_scene(text + "\n[grid]\nstencil = 2\n")
+    with pytest.raises(SceneError, match=r"\[grid\] stencil = 3: out of range; allowed: 1 "):
+        parse_scene(text + '\n[grid]\nmode = "fast"\nstencil = 3\n')
+    with pytest.raises(SceneError, match=r"\[grid\] stencil = 2: needs mode"):
+        parse_scene(builtin_text("default") + '\n[grid]\nmode = "fast"\nstencil = 2\n')
+    scene = load_scene("hydrostatic").with_grid_mode("fast", 2)
+    assert scene.create_model("numpy").stencil == 2
+    with pytest.raises(SceneError, match="stencil 2: allowed: 1, or 2 in grid mode 'fast'"):
+        load_scene("hydrostatic").with_grid_mode("exact", 2)
+    code = main(["validate", "hydrostatic", "--stencil", "2", "--resolution", "6",
+                 "--backend", "numpy", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "it needs grid mode 'fast'" in err and len(err.strip().splitlines()) == 1

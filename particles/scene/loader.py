@@ -76,11 +76,18 @@ def parse_scene(text: str, source: str = "<scene>") -> Scene:
     head.finish()
     grid = root.table("grid", {})
     grid_mode = grid.choice("mode", GRID_MODES, "exact", what="grid mode")
+    stencil = grid.integer("stencil", 1, low=1, high=2,
+                           allowed="1 (cells of the kernel support, 27 visited) or, with mode "
+                                   "= \"fast\" in an SPH scene, 2 (cells of half the "
+                                   "support, 125 visited)")
+    if stencil != 1 and (grid_mode != "fast" or model != "sph"):
+        raise grid.error("stencil", "needs mode = \"fast\" in an SPH scene",
+                         "1, or 2 with [grid] mode = \"fast\" and model = \"sph\"")
     grid.finish()
     parse = parse_dem if model == "dem" else parse_sph
     scene = parse(root, name, description, source, text)
     root.finish()
-    scene = dataclasses.replace(scene, seed=seed, grid_mode=grid_mode)
+    scene = dataclasses.replace(scene, seed=seed, grid_mode=grid_mode, grid_stencil=stencil)
     check_memory(scene.num_particles, f"{source}: the scene's particles",
                  HOST_BYTES_PER_PARTICLE if model == "dem" else
                  sph_host_bytes_per_particle(scene.sph.precision))

@@ -81,6 +81,7 @@ class Scene:
     overrides: tuple = ()            # (key, value) pairs applied after loading (-n, --grid)
     seed: int = 1973                 # srand(seed) before the blocks are written
     grid_mode: str = "exact"         # [grid] mode: "exact" (the sample's bits) or "fast"
+    grid_stencil: int = 1            # [grid] stencil: SPH's reach in cells (2: cells of h)
 
     @property
     def fingerprint(self) -> str:
@@ -122,14 +123,20 @@ class Scene:
             return self
         return dataclasses.replace(self, overrides=tuple(overrides), **changes)
 
-    def with_grid_mode(self, mode: str) -> Scene:
+    def with_grid_mode(self, mode: str, stencil: int | None = None) -> Scene:
         """The scene with its grid in ``mode`` (GRID_MODES), as ``[grid] mode`` sets it
-        (the command line's --fast); the checkpoints' fingerprint stays: both modes
-        write the particles in their own order."""
+        (the command line's --fast), and SPH's ``stencil`` (``[grid] stencil``, --stencil;
+        None: the scene's); the checkpoints' fingerprint stays: both modes write the
+        particles in their own order."""
         if mode not in GRID_MODES:
             raise SceneError(f"{self.source}: grid mode {mode!r}: unknown; allowed: "
                              f"{', '.join(repr(m) for m in GRID_MODES)}")
-        return dataclasses.replace(self, grid_mode=mode)
+        stencil = self.grid_stencil if stencil is None else stencil
+        if stencil not in (1, 2) or isinstance(stencil, bool) or \
+                (stencil == 2 and (mode != "fast" or self.model != "sph")):
+            raise SceneError(f"{self.source}: stencil {stencil!r}: allowed: 1, or 2 in grid "
+                             f"mode 'fast' of an SPH scene (cells of half the support)")
+        return dataclasses.replace(self, grid_mode=mode, grid_stencil=stencil)
 
     def summary(self) -> str:
         """One line for `particles scenes`."""
@@ -161,6 +168,8 @@ class Scene:
                                  f"{self.num_particles} particles, got {part!r}")
             part = None if (lo, hi) == (0, self.num_particles) else (lo, hi)
         options.setdefault("fast", self.grid_mode == "fast")
+        if self.model == "sph":
+            options.setdefault("stencil", self.grid_stencil)
         return MODEL_BUILDERS[self.model](self, backend, cuda_graph, part=part, **options)
 
     def initial_rows(self, particle_radius: float, part) -> tuple[np.ndarray, np.ndarray]:
