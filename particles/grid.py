@@ -42,6 +42,8 @@ FAST_BYTES_PER_CELL = 3 * 4
 CUPY_SORT_EXTRA_BYTES = 16
 MAX_PARTICLES = 2 ** 31 - 1  # indices are uint32 and kernels index with int
 MAX_GRID_CELLS = 2 ** 24  # calcGridHash multiplies with __umul24: the cells one process hashes
+# SPH's cells of half the support (PARTICLES_SPH_STENCIL=2): its hash multiplies in 32 bits
+MAX_WIDE_GRID_CELLS = 2 ** 31
 # a domain decomposed over processes may hold more (each hashes a window of it); its cell
 # count is SimParams.numCells, a uint32, in a checkpoint's parameters
 MAX_DOMAIN_CELLS = 2 ** 31
@@ -108,6 +110,8 @@ def check_grid_size(grid_size, limit: int = MAX_GRID_CELLS) -> tuple[int, int, i
         why = "(2^24, the limit of the hash's 24-bit multiplies) are allowed on one process; " \
               "a run decomposed over MPI processes (mpiexec -n N) hashes a window of it on " \
               "each" if limit == MAX_GRID_CELLS else "(2^31) are allowed in a domain"
+        if limit == MAX_WIDE_GRID_CELLS:
+            why = "(2^31) are allowed with SPH's cells of half the support"
         raise ValueError(f"grid_size {tuple(out)} has {cells} cells; at most {limit} {why}")
     return tuple(out)
 
@@ -161,18 +165,22 @@ class NeighbourGrid:
     particle of each slot of a model's state, the identity until ``adopt_sorted``),
     ``sorted_ids`` (the same in cell order after a search) and ``slots`` (the identity:
     as the index of a pair kernel, it writes its output in cell order).
+
+    ``max_cells``: the cells the kernels' hash holds (MAX_GRID_CELLS; MAX_WIDE_GRID_CELLS
+    for SPH's build with PARTICLES_SPH_STENCIL=2, whose hash multiplies in 32 bits).
     """
 
     def __init__(self, backend, num_particles: int, sides, real=np.float32, sort: str = "auto",
                  model_bytes: int = 0, what: str = "", hint: str = "", graph: bool = True,
-                 capacity: int | None = None, mode: str = "exact"):
+                 capacity: int | None = None, mode: str = "exact",
+                 max_cells: int = MAX_GRID_CELLS):
         n = require_int("num_particles", num_particles, 1, MAX_PARTICLES)
         capacity = n if capacity is None else require_int("capacity", capacity, n, MAX_PARTICLES)
         self.mode = check_mode(mode)
         fast = self.fast
         self.backend = backend
         self.capacity = capacity
-        self.sides = check_grid_size(sides)
+        self.sides = check_grid_size(sides, max_cells)
         self.num_cells = self.sides[0] * self.sides[1] * self.sides[2]
         self.key_bits = max(1, (self.num_cells - 1).bit_length())
         self.sort = resolve_sort(sort, capacity)  # checked either way

@@ -388,6 +388,8 @@ class _NumpyScene:
 PRE_STENCIL = "4df31b1179171358d5f17ea8910a74973d3adc33"
 STENCIL_KERNELS = {"Densidad_updateD", "wallPressureD", "collideSPHD", "sphShiftGradD",
                    "sphVelGradD"}
+# the kernels that hash a cell (calcGridHash: 32-bit multiplies in the stencil-2 build)
+HASH_KERNELS = {"calcHashD", "integrateAndHashD", "collideD"}
 
 
 def _kernels_at(commit: str, tmp_path) -> Path:
@@ -411,7 +413,8 @@ def test_builds_without_stencil_2_are_the_ptx_of_before_it_and_stencil_2_changes
         tmp_path):
     """The default build, a dam break's, and every opt-in term's: the same PTX as before the
     flag, to the byte, left out or given as 1. With 2 only the kernels that walk the
-    neighbour cells change (their loops reach two cells), the DEM and step kernels not."""
+    neighbour cells (their loops reach two cells) or hash a cell (in 32 bits) change, the
+    sorts, the reorders and the step's kernels not."""
     from particles.models import sph
     from particles.models.sph import OPT_IN_FLAGS
     from particles.scene import cases
@@ -430,8 +433,8 @@ def test_builds_without_stencil_2_are_the_ptx_of_before_it_and_stencil_2_changes
         assert one == before, f"flags {defines} + PARTICLES_SPH_STENCIL=1: the PTX changed"
         kernels = set(_entries(now))
         assert set(_entries(two)) == kernels
-        looped = kernels & STENCIL_KERNELS
-        assert {"Densidad_updateD", "wallPressureD", "collideSPHD"} <= looped
+        looped = kernels & (STENCIL_KERNELS | HASH_KERNELS)
+        assert {"Densidad_updateD", "wallPressureD", "collideSPHD", "calcHashD"} <= looped
         for kernel in kernels:
             same = _numbered(_entry(two, kernel)) == _numbered(_entry(now, kernel))
             assert same != (kernel in looped), f"flags {defines}: {kernel}"

@@ -159,3 +159,23 @@ def test_the_stencil_reaches_the_model_from_the_scene_file_and_the_command_line(
                  "--backend", "numpy", "--quiet"])
     err = capsys.readouterr().err
     assert code == 2 and "it needs grid mode 'fast'" in err and len(err.strip().splitlines()) == 1
+
+
+def test_stencil_2_hashes_grids_beyond_the_samples_2_to_the_24_cells():
+    from particles.grid import MAX_GRID_CELLS, MAX_WIDE_GRID_CELLS, check_grid_size
+    assert check_grid_size((8192, 4096, 1), MAX_WIDE_GRID_CELLS) == (8192, 4096, 1)
+    with pytest.raises(ValueError, match=r"has 33554432 cells; at most 16777216 \(2\^24"):
+        check_grid_size((8192, 4096, 1), MAX_GRID_CELLS)
+    with pytest.raises(ValueError, match=r"at most 2147483648 \(2\^31\) are allowed with SPH's"):
+        check_grid_size((65536, 65536, 1), MAX_WIDE_GRID_CELLS)
+    # a tank 4096 x 2048 supports: 2^23 cells of the support, 2^25 of half of it
+    scene = cases.dambreak(8)
+    bounds = ((0.0, 0.0, 0.0), (4090 * scene.support, 2040 * scene.support, 0.0))
+    _o, _c, sides = sph.grid_for(scene, None, bounds, limit=MAX_WIDE_GRID_CELLS, stencil=2)
+    assert sides[0] * sides[1] * sides[2] > MAX_GRID_CELLS
+    with pytest.raises(ValueError, match="needs a grid of"):
+        sph.grid_for(scene, None, bounds, limit=MAX_GRID_CELLS, stencil=2)
+    small = cases.hydrostatic(6)
+    assert sph.SPHSystem(small, backend="numpy", fast=True, stencil=2)._max_cells == \
+        MAX_WIDE_GRID_CELLS
+    assert sph.SPHSystem(small, backend="numpy", fast=True)._max_cells == MAX_GRID_CELLS

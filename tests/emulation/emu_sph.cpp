@@ -27,7 +27,8 @@ inline float3 make_float3(float x, float y, float z) { return {x, y, z}; }
 inline float4 make_float4(float x, float y, float z, float w) { return {x, y, z, w}; }
 inline double3 make_double3(double x, double y, double z) { return {x, y, z}; }
 inline int3 make_int3(int x, int y, int z) { return {x, y, z}; }
-inline uint __umul24(uint a, uint b) { return a * b; }
+// as CUDA's: the low 32 bits of the product of the operands' low 24 bits
+inline uint __umul24(uint a, uint b) { return (a & 0xffffffu) * (b & 0xffffffu); }
 // sphMaxAccelerationD's built-ins: one thread per block, so the warp shuffle is the value itself
 typedef unsigned long long ull;
 inline uint max(uint a, uint b) { return a > b ? a : b; }

@@ -441,6 +441,26 @@ def check_stencil() -> dict:
         a, b = grads[0][rows], grads[1][rows]
         d = float(np.abs(a - b).max()) / max(float(np.abs(b).max()), 1e-30)
         worst[name] = d if np.isfinite(d) else 1.0
+    # calcHashD beyond the sample's 2^24 cells (the build's 32-bit multiplies; 24-bit ones
+    # would cut z * sides.y, above 2^24 here): the twin's keys
+    params = random_state("wendland", 3, "tait", n=100, seed=31, stencil=2)["params"]
+    sides = (2, 8192, 4096)
+    params.gridSize.x, params.gridSize.y, params.gridSize.z = sides
+    params.numCells = sides[0] * sides[1] * sides[2]
+    emu = EmuBackend(STENCIL_FLAGS)
+    ref = ReferenceBackend(STENCIL_FLAGS)
+    rng = np.random.default_rng(31)
+    pos = np.ones((4000, 4), np.float32)
+    origin, cell = params.worldOrigin.as_array(), params.cellSize.as_array()
+    for k in range(3):
+        pos[:, k] = origin[k] + rng.uniform(0.0, sides[k] * cell[k], 4000)
+    keys = []
+    for b in (emu, ref):
+        b.set_parameters(params)
+        h, idx = np.full(4000, 0xFFFFFFFF, np.uint32), np.full(4000, 0xFFFFFFFF, np.uint32)
+        b.calc_hash(h, idx, pos, 4000)
+        keys.append(h)
+    worst["wide hash"] = 0.0 if np.array_equal(*keys) and keys[1].max() >= 2 ** 25 else 1.0
     from particles.scene import cases
     worst["fast dam break"] = emulated_run_difference(
         cases.dambreak(6), EmuBackend(STENCIL_FLAGS), fast=True, stencil=2)
@@ -452,7 +472,7 @@ def check_stencil() -> dict:
 def stencil_ok(worst: dict) -> bool:
     return worst["density"] < 1e-5 and worst["acc"] < 1e-4 and worst["drho"] < 1e-4 and \
         worst["wall p"] < 1e-4 and worst["wall v"] < 1e-4 and worst["grad C"] < 1e-5 and \
-        worst["grad v"] < 1e-5 and worst["fast dam break"] < 1e-4
+        worst["grad v"] < 1e-5 and worst["fast dam break"] < 1e-4 and worst["wide hash"] == 0
 
 
 def periodic_ok(worst: dict) -> bool:

@@ -22,7 +22,13 @@ from ...backends.sph_clock import (
     split,
 )
 from ...decomposition import provisional_window
-from ...grid import MAX_DOMAIN_CELLS, MAX_GRID_CELLS, NeighbourGrid, grown_capacity
+from ...grid import (
+    MAX_DOMAIN_CELLS,
+    MAX_GRID_CELLS,
+    MAX_WIDE_GRID_CELLS,
+    NeighbourGrid,
+    grown_capacity,
+)
 from ...params import SimParams, Uint3, params_bytes, params_from_bytes
 from ..base import Model, ModelDivergence, ModelStateError, require_state
 from .flags import check_flags, model_flags
@@ -139,12 +145,15 @@ class SPHSystem(Model):
         # domain (set_grid_sides) that may hold more cells than one grid can
         self.origin, self.cell, self.sides = grid_for(
             scene, parts.pos, parts.info["bounds"],
-            limit=MAX_DOMAIN_CELLS if grid_window else MAX_GRID_CELLS, stencil=self.stencil)
-        hashed = provisional_window(self.sides, self.periodic_axes)
+            limit=MAX_DOMAIN_CELLS if grid_window else self._max_cells, stencil=self.stencil)
+        # (one process with stencil 2: the whole grid, in its wide hash)
+        hashed = provisional_window(self.sides, self.periodic_axes) if self.stencil == 1 \
+            else self.sides
         self._backend, self.backend_note = make_backend(backend, defines)
         real = self.real
         self.grid_mode = "fast" if fast else "exact"
         self.grid = NeighbourGrid(self._backend, n, hashed, real, mode=self.grid_mode,
+                                  max_cells=self._max_cells,
                                   model_bytes=sph_model_bytes(np.dtype(real).itemsize),
                                   what=f"scene {scene.name!r}: ", hint=": lower the resolution",
                                   graph=cuda_graph and not scene.static)
@@ -195,6 +204,11 @@ class SPHSystem(Model):
         self._check_axes = 2 if scene.periodic_z else 3
         self._grid_lo = tuple(lo.astype(real).tolist())
         self._grid_hi = tuple(hi.astype(real).tolist())
+    @property
+    def _max_cells(self) -> int:
+        """The cells one process's hash holds: 2^24, or 2^31 in the stencil-2 build."""
+        return MAX_WIDE_GRID_CELLS if self.stencil > 1 else MAX_GRID_CELLS
+
     # -- description --------------------------------------------------------------------
     @property
     def grad_v(self):
