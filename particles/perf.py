@@ -163,12 +163,14 @@ def dem_bytes(n: int, n_cells: int, key_bits: int, occupied: int | None = None,
 
 def sph_bytes(n_fluid: int, n_wall: int, n_cells: int, key_bits: int, dim: int = 2,
               occupied: int | None = None, walls: bool = True, summation: bool = False,
-              sort: str = "radix", integrator: str = "symplectic") -> dict[str, int]:
+              sort: str = "radix", integrator: str = "symplectic",
+              stencil: int = 1) -> dict[str, int]:
     """Bytes per kernel of one SPH step, summed per kernel: two evaluations, predictor and
-    corrector (symplectic), or one evaluation and sphVerletD (verlet)."""
+    corrector (symplectic), or one evaluation and sphVerletD (verlet). ``stencil``: the
+    pair kernels' reach in cells (2: the 125 cells, 25 in 2D, of half the support)."""
     n = n_fluid + n_wall
     k = min(n, n_cells) if occupied is None else int(occupied)
-    neighbours = 27 if dim == 3 else 9
+    neighbours = (2 * stencil + 1) ** (3 if dim == 3 else 2)
     if sort == "counting":  # grid mode fast
         evaluation = {"calcHashD": 24 * n, "cellSort": cell_sort_bytes(n, n_cells),
                       "reorderSPHD": 32 * n}

@@ -256,7 +256,8 @@ def run_sph(case: Case, backend: str, seconds: float, save=None) -> dict:
                                    dim=s.scene.dim, occupied=occupied,
                                    walls=bool(s.flags["PARTICLES_SPH_WALLS"]),
                                    summation=s.scene.density_mode == "summation",
-                                   integrator=s.scene.integrator, sort=sort)
+                                   integrator=s.scene.integrator, sort=sort,
+                                   stencil=s.stencil)
             rho = s.backend.to_host(s.rho)
             v.update(ms=times, ms_median=perf.median(times), ms_mean=sum(times) / len(times),
                      steps=len(times), warmup=5, kernels_ms=_relabel_sort(kernels, sort),

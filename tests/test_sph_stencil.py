@@ -179,3 +179,15 @@ def test_stencil_2_hashes_grids_beyond_the_samples_2_to_the_24_cells():
     assert sph.SPHSystem(small, backend="numpy", fast=True, stencil=2)._max_cells == \
         MAX_WIDE_GRID_CELLS
     assert sph.SPHSystem(small, backend="numpy", fast=True)._max_cells == MAX_GRID_CELLS
+
+
+def test_the_bytes_model_counts_the_cells_stencil_2_reads():
+    from particles import perf
+    n, cells, k = 1000, 2 ** 20, 900
+    for dim, one, two in ((2, 9, 25), (3, 27, 125)):
+        a = perf.sph_bytes(800, 200, cells, 20, dim=dim, occupied=k, sort="counting")
+        b = perf.sph_bytes(800, 200, cells, 20, dim=dim, occupied=k, sort="counting", stencil=2)
+        assert a["collideSPHD"] == 2 * (72 * n + 4 * one * k + 4 * k)
+        assert b["collideSPHD"] == 2 * (72 * n + 4 * two * k + 4 * k)
+        assert {key: v for key, v in a.items() if key not in ("collideSPHD", "wallPressureD")} \
+            == {key: v for key, v in b.items() if key not in ("collideSPHD", "wallPressureD")}
