@@ -208,7 +208,8 @@ def periodic_cell(periods, support: float, what: str = "",
             raise ValueError(f"{what}periods {[axes[a] for a in sorted(axes)]} m cannot share "
                              f"one cell >= {support:.6g} m in a power of two >= "
                              f"{min_side} of cells each; allowed: periods in a ratio "
-                             f"of a power of two, each >= {min_side} cells")
+                             f"of a power of two, each >= {min_side} cells of "
+                             f"{support:.6g} m")
         sides[k] = whole
     return cell, sides
 
