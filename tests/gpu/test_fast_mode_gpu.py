@@ -6,13 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers.allocations import assert_allocates_nothing
 from helpers.cell_sort import check_against_reference, poisoned_outputs, random_inputs
 
 pytestmark = pytest.mark.gpu
 
 cp = pytest.importorskip("cupy")
-
-from cupy.cuda import memory_hook  # noqa: E402
 
 from particles import validation  # noqa: E402
 from particles.backends.cuda import CudaBackend  # noqa: E402
@@ -106,18 +105,6 @@ def test_sph_validation_errors_in_fast_mode_within_1pct_of_exact(run, resolution
 
 
 # -- the step allocates nothing ------------------------------------------------------------
-class _CountMallocs(memory_hook.MemoryHook):
-    """Counts every allocation from cupy's pools (cached blocks too)."""
-
-    name = "CountMallocs"
-
-    def __init__(self):
-        self.calls = 0
-
-    def malloc_preprocess(self, **kwargs):
-        self.calls += 1
-
-
 @pytest.mark.parametrize("graph", [True, False], ids=["graph", "launches"])
 def test_update_in_fast_mode_allocates_nothing(graph):
     ps = ParticleSystem(16384, 64, backend="cuda", fast=True, cuda_graph=graph)
@@ -126,24 +113,16 @@ def test_update_in_fast_mode_allocates_nothing(graph):
     ps.update(0.5)  # with a graph: the first replay after the capture
     ps.synchronize()
     assert ps.grid.capture.active == graph
-    pool = cp.get_default_memory_pool()
-    used, total = pool.used_bytes(), pool.total_bytes()
-    with _CountMallocs() as hook:
+
+    def twenty_updates():
         for _ in range(20):
             ps.update(0.5)
         ps.synchronize()
-    assert hook.calls == 0
-    assert (pool.used_bytes(), pool.total_bytes()) == (used, total)
+    assert_allocates_nothing(twenty_updates)
 
 
 def test_the_sph_step_in_fast_mode_allocates_nothing():
     system = load_scene("dambreak").with_grid_mode("fast").create_model("cuda")
     system.advance(3)
     system.synchronize()
-    pool = cp.get_default_memory_pool()
-    used, total = pool.used_bytes(), pool.total_bytes()
-    with _CountMallocs() as hook:
-        system.advance(20)
-        system.synchronize()
-    assert hook.calls == 0
-    assert (pool.used_bytes(), pool.total_bytes()) == (used, total)
+    assert_allocates_nothing(lambda: (system.advance(20), system.synchronize()))

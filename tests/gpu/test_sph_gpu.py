@@ -18,6 +18,11 @@ if usable:
     from particles.backends.cuda import CudaBackend
 
 from helpers.sph_states import random_state as _random_state  # noqa: E402
+from helpers.sph_twin import assert_forces_close as _assert_forces_close  # noqa: E402
+from helpers.sph_twin import assert_wall_pressure_close  # noqa: E402
+from helpers.sph_twin import forces_on_both as _forces_on_both  # noqa: E402
+from helpers.sph_twin import nan as _nan  # noqa: E402
+from helpers.sph_twin import upload as _up  # noqa: E402
 
 from particles.backends.sph_clock import CLOCK_DT, CLOCK_EULER, StepRecord  # noqa: E402
 
@@ -36,14 +41,6 @@ CASES = [("lucy", 3, "linear"), ("cubic", 3, "tait"), ("wendland", 3, "tait"),
 @pytest.fixture(scope="module")
 def gpu():
     return CudaBackend()
-
-
-def _nan(shape, dtype=np.float32):
-    return cp.full(shape, np.nan, dtype=dtype)
-
-
-def _up(a):
-    return cp.asarray(np.ascontiguousarray(a))
 
 
 def _clock(dt: float, euler: bool = False) -> np.ndarray:
@@ -140,31 +137,6 @@ def test_wall_pressure(gpu, kernel, dim, eos, no_slip):
     np.testing.assert_allclose(cp.asnumpy(d["sorted_rho"]), r, rtol=1e-5)
     np.testing.assert_allclose(cp.asnumpy(d["sorted_vel"]), v, rtol=1e-4,
                                atol=1e-5 * np.abs(v).max())
-
-
-def _forces_on_both(gpu, ref, st, d):
-    """collideSPHD on poisoned outputs (the state's dtype) and its twin on the same sorted
-    state; both finite."""
-    n, real = st["n"], st["rho"].dtype
-    acc, drho = _nan((n, 4), real), _nan(n, real)
-    gpu.sph_forces(acc, drho, d["sorted_pos"], d["sorted_vel"], d["sorted_rho"],
-                   d["sorted_press"], d["sorted_mass"], d["sorted_type"], d["index"],
-                   d["cell_start"], d["cell_end"], n)
-    ra, rd = np.full((n, 4), np.nan, real), np.full(n, np.nan, real)
-    ref.sph_forces(ra, rd, st["sorted_pos"], st["sorted_vel"], st["sorted_rho"],
-                   st["sorted_press"], st["sorted_mass"], st["sorted_type"], st["index"],
-                   st["cell_start"], st["cell_end"], n)
-    ga, gd = cp.asnumpy(acc), cp.asnumpy(drho)
-    assert np.all(np.isfinite(ga)) and np.all(np.isfinite(gd))
-    return ga, gd, ra, rd
-
-
-def _assert_forces_close(ga, gd, ra, rd, tol=1e-4):
-    # tol relative, per particle, against the size of its acceleration (or 1e-2 of the largest)
-    amag = np.linalg.norm(ra[:, :3], axis=1)
-    err = np.linalg.norm(ga[:, :3] - ra[:, :3], axis=1)
-    assert np.all(err <= tol * np.maximum(amag, 1e-2 * amag.max())), err.max()
-    np.testing.assert_allclose(gd, rd, rtol=tol, atol=tol * np.abs(rd).max())
 
 
 @pytest.mark.parametrize("kernel,dim,eos", CASES)
@@ -309,11 +281,7 @@ def test_periodic_density_and_wall_pressure(gpu_periodic, kernel, eos):
     p, r, v = st["sorted_press"].copy(), st["sorted_rho"].copy(), st["sorted_vel"].copy()
     ref.sph_wall_pressure(p, r, v, st["sorted_pos"], st["sorted_type"], st["cell_start"],
                           st["cell_end"], n)
-    np.testing.assert_allclose(cp.asnumpy(d["sorted_press"]), p, rtol=1e-4,
-                               atol=1e-5 * np.abs(p).max())
-    np.testing.assert_allclose(cp.asnumpy(d["sorted_rho"]), r, rtol=1e-5)
-    np.testing.assert_allclose(cp.asnumpy(d["sorted_vel"]), v, rtol=1e-4,
-                               atol=1e-5 * np.abs(v).max())
+    assert_wall_pressure_close(d, p, r, v)
 
 
 @pytest.mark.parametrize("kernel,eos", [("wendland", "tait"), ("cubic", "linear")])

@@ -18,7 +18,10 @@ if usable:
 
     from particles.backends.cuda import CudaBackend
 
+from helpers import sph_twin as twin  # noqa: E402
 from helpers.sph_states import periodic_xy_state  # noqa: E402
+from helpers.sph_twin import nan as _nan  # noqa: E402
+from helpers.sph_twin import upload as _up  # noqa: E402
 
 from particles.backends.sph_clock import CLOCK_DT, CLOCK_EULER, StepRecord  # noqa: E402
 
@@ -32,70 +35,23 @@ def _state(kernel, dim, moving, offset):
     return st, CudaBackend(st["flags"])
 
 
-def _up(a):
-    return cp.asarray(np.ascontiguousarray(a))
-
-
-def _nan(shape):
-    return cp.full(shape, np.nan, dtype=np.float32)
-
-
 def _clock(dt, euler=False):
     clock = StepRecord(np).clock.copy()
     clock[CLOCK_DT], clock[CLOCK_EULER] = dt, float(euler)
     return clock
 
 
-KEYS = ("index", "cell_start", "cell_end", "sorted_pos", "sorted_vel", "sorted_rho",
-        "sorted_mass", "sorted_type", "sorted_press")
-
-
 @pytest.mark.parametrize("kernel,dim", [("wendland", 2), ("cubic", 3), ("lucy", 2)])
 @pytest.mark.parametrize("moving", [False, True])
 def test_periodic_xy_kernels_match_the_twin(kernel, dim, moving):
     st, gpu = _state(kernel, dim, moving, 3 * dim + int(moving))
-    ref, n = st["ref"], st["n"]
+    ref = st["ref"]
     gpu.set_parameters(st["params"])
-    d = {k: _up(st[k]) for k in KEYS}
-    dens, ksum = _nan(n), _nan(n)
-    gpu.sph_density(dens, ksum, d["sorted_pos"], d["sorted_mass"], d["sorted_rho"], d["index"],
-                    d["cell_start"], d["cell_end"], n)
-    rd, rk = np.full(n, np.nan, np.float32), np.full(n, np.nan, np.float32)
-    ref.sph_density(rd, rk, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"], st["index"],
-                    st["cell_start"], st["cell_end"], n)
-    np.testing.assert_allclose(cp.asnumpy(dens), rd, rtol=1e-5)
-    np.testing.assert_allclose(cp.asnumpy(ksum), rk, rtol=1e-5)
-    # walls: pressure and density are outputs (poisoned); sorted_vel is the wall's own
-    # velocity in, its mirrored velocity out
-    wall = cp.asarray(st["sorted_type"] == 1)
-    d["sorted_press"][wall] = np.nan
-    d["sorted_rho"][wall] = np.nan
-    gpu.sph_wall_pressure(d["sorted_press"], d["sorted_rho"], d["sorted_vel"], d["sorted_pos"],
-                          d["sorted_type"], d["cell_start"], d["cell_end"], n)
-    p, r, v = st["sorted_press"].copy(), st["sorted_rho"].copy(), st["sorted_vel"].copy()
-    p[st["sorted_type"] == 1] = np.nan
-    r[st["sorted_type"] == 1] = np.nan
-    ref.sph_wall_pressure(p, r, v, st["sorted_pos"], st["sorted_type"], st["cell_start"],
-                          st["cell_end"], n)
-    np.testing.assert_allclose(cp.asnumpy(d["sorted_press"]), p, rtol=1e-4,
-                               atol=1e-5 * np.abs(p).max())
-    np.testing.assert_allclose(cp.asnumpy(d["sorted_rho"]), r, rtol=1e-5)
-    np.testing.assert_allclose(cp.asnumpy(d["sorted_vel"]), v, rtol=1e-4,
-                               atol=1e-5 * np.abs(v).max())
-    acc, drho = cp.full((n, 4), np.nan, np.float32), _nan(n)
-    gpu.sph_forces(acc, drho, d["sorted_pos"], d["sorted_vel"], d["sorted_rho"],
-                   d["sorted_press"], d["sorted_mass"], d["sorted_type"], d["index"],
-                   d["cell_start"], d["cell_end"], n)
-    ra, rdr = np.full((n, 4), np.nan, np.float32), np.full(n, np.nan, np.float32)
-    ref.sph_forces(ra, rdr, st["sorted_pos"], v, r, p, st["sorted_mass"], st["sorted_type"],
-                   st["index"], st["cell_start"], st["cell_end"], n)
-    ga, gd = cp.asnumpy(acc), cp.asnumpy(drho)
-    assert np.all(np.isfinite(ga)) and np.all(np.isfinite(gd))
-    amag = np.linalg.norm(ra[:, :3], axis=1)
-    err = np.linalg.norm(ga[:, :3] - ra[:, :3], axis=1)
-    assert np.all(err <= 1e-4 * np.maximum(amag, 1e-2 * amag.max())), err.max()
-    np.testing.assert_allclose(gd, rdr, rtol=1e-4, atol=1e-4 * np.abs(rdr).max())
-
+    d = twin.on_device(st)
+    twin.assert_density_close(gpu, ref, st, d)
+    p, r, v = twin.wall_pressure_on_both(gpu, ref, st, d)
+    twin.assert_wall_pressure_close(d, p, r, v)
+    twin.assert_forces_close(*twin.forces_on_both(gpu, ref, st, d, walls=(p, r, v)))
 
 def test_the_integrators_wrap_x_and_y():
     st, gpu = _state("wendland", 2, False, 40)
@@ -150,7 +106,7 @@ def test_particle_shifting_kernels_match_the_twin(kernel, dim, shift):
     gpu, ref, n = CudaBackend(flags), ReferenceBackend(flags), st["n"]
     gpu.set_parameters(st["params"])
     ref.set_parameters(st["params"])
-    d = {k: _up(st[k]) for k in KEYS}
+    d = twin.on_device(st)
     grad = cp.full((n, 4), np.nan, np.float32)
     gpu.sph_shift_grad(grad, d["sorted_pos"], d["sorted_mass"], d["sorted_rho"],
                        d["sorted_type"], d["index"], d["cell_start"], d["cell_end"], n)
