@@ -27,6 +27,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if str(Path(__file__).resolve().parent) not in sys.path:  # doc_pages beside this file
+    sys.path.insert(1, str(Path(__file__).resolve().parent))
+
+import doc_pages  # noqa: E402
 
 from particles import validation  # noqa: E402
 
@@ -114,16 +118,7 @@ def section(record: dict) -> str:
 
 
 def write_section(record: dict) -> None:
-    text = PAGE.read_text()
-    new = section(record)
-    if BEGIN in text:
-        head, rest = text.split(BEGIN, 1)
-        text = head + new + rest.split(END, 1)[1]
-    else:
-        marker = "## The quasi-2D dam break"
-        text = text.replace(marker, new + "\n\n" + marker, 1) if marker in text \
-            else text + "\n" + new + "\n"
-    PAGE.write_text(text)
+    doc_pages.write_section(PAGE, BEGIN, END, section(record))
 
 
 def main(argv=None) -> int:

@@ -32,6 +32,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if str(Path(__file__).resolve().parent) not in sys.path:  # doc_pages beside this file
+    sys.path.insert(1, str(Path(__file__).resolve().parent))
+
+import doc_pages  # noqa: E402
 
 from particles.models.sph import SPHSystem  # noqa: E402
 from particles.scene import cases  # noqa: E402
@@ -193,16 +197,7 @@ def section(record: dict) -> str:
 
 
 def write_section(record: dict, page: Path) -> None:
-    text = page.read_text() if page.exists() else ""
-    new = section(record)
-    if BEGIN in text:
-        head, rest = text.split(BEGIN, 1)
-        text = head + new + rest.split(END, 1)[1]
-    else:
-        marker = "## The quasi-2D dam break"
-        text = text.replace(marker, new + "\n\n" + marker, 1) if marker in text \
-            else text + "\n" + new + "\n"
-    page.write_text(text)
+    doc_pages.write_section(page, BEGIN, END, section(record))
 
 
 def main(argv=None) -> int:
