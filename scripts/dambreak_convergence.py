@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-if str(Path(__file__).resolve().parent) not in sys.path:  # doc_pages beside this file
+if str(Path(__file__).resolve().parent) not in sys.path:  # studies beside this file
     sys.path.insert(1, str(Path(__file__).resolve().parent))
 
-import doc_pages  # noqa: E402
+import studies  # noqa: E402
 
 from particles import validation  # noqa: E402
 
@@ -118,7 +118,7 @@ def section(record: dict) -> str:
 
 
 def write_section(record: dict) -> None:
-    doc_pages.write_section(PAGE, BEGIN, END, section(record))
+    studies.write_section(PAGE, BEGIN, END, section(record))
 
 
 def main(argv=None) -> int:
@@ -135,12 +135,7 @@ def main(argv=None) -> int:
         write_section(record)
         print(f"wrote the dam-break convergence section of {PAGE}")
         return 0
-    try:
-        res = [int(v) for v in args.resolution.split(",")]
-    except ValueError:
-        ap.error(f"--resolution must be integers separated by commas, got {args.resolution!r}")
-    if len(res) < 3 or any(b != 2 * a for a, b in zip(res, res[1:])):
-        ap.error(f"--resolution needs at least three, each twice the one before; got {res}")
+    res = studies.doubling_resolutions(ap, args.resolution, 3, exactly=False)
     runs = []
     for r in res:
         t0 = time.perf_counter()

@@ -32,10 +32,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-if str(Path(__file__).resolve().parent) not in sys.path:  # doc_pages beside this file
+if str(Path(__file__).resolve().parent) not in sys.path:  # studies beside this file
     sys.path.insert(1, str(Path(__file__).resolve().parent))
 
-import doc_pages  # noqa: E402
+import studies  # noqa: E402
 
 from particles.models.sph import SPHSystem  # noqa: E402
 from particles.scene import cases  # noqa: E402
@@ -197,7 +197,7 @@ def section(record: dict) -> str:
 
 
 def write_section(record: dict, page: Path) -> None:
-    doc_pages.write_section(page, BEGIN, END, section(record))
+    studies.write_section(page, BEGIN, END, section(record))
 
 
 def main(argv=None) -> int:
@@ -218,12 +218,7 @@ def main(argv=None) -> int:
         write_section(json.loads(json_path.read_text()), args.page)
         print(f"wrote the dam-break wall pressure section of {args.page}")
         return 0
-    try:
-        res = [int(v) for v in args.resolution.split(",")]
-    except ValueError:
-        ap.error(f"--resolution must be integers separated by commas, got {args.resolution!r}")
-    if len(res) != 3 or any(b != 2 * a for a, b in zip(res, res[1:])):
-        ap.error(f"--resolution needs three, each twice the one before; got {res}")
+    res = studies.doubling_resolutions(ap, args.resolution, 3)
     if not (math.isfinite(args.end) and 0 < args.end <= 20):
         ap.error(f"--end must be a T in (0, 20], got {args.end!r}")
     data = experiment()
