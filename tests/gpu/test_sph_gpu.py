@@ -17,14 +17,13 @@ if usable:
 
     from particles.backends.cuda import CudaBackend
 
+from helpers import sph_twin as twin  # noqa: E402
 from helpers.sph_states import random_state as _random_state  # noqa: E402
-from helpers.sph_twin import assert_forces_close as _assert_forces_close  # noqa: E402
-from helpers.sph_twin import assert_wall_pressure_close  # noqa: E402
-from helpers.sph_twin import forces_on_both as _forces_on_both  # noqa: E402
-from helpers.sph_twin import nan as _nan  # noqa: E402
-from helpers.sph_twin import upload as _up  # noqa: E402
 
 from particles.backends.sph_clock import CLOCK_DT, CLOCK_EULER, StepRecord  # noqa: E402
+
+_nan, _up = twin.nan, twin.upload
+_forces_on_both, _assert_forces_close = twin.forces_on_both, twin.assert_forces_close
 
 # fresh random states on every run; SPH_TEST_SEED=... repeats one (failures print it)
 SEED = int(os.environ.get("SPH_TEST_SEED", np.random.SeedSequence().entropy % 2 ** 31))
@@ -83,17 +82,9 @@ def test_reorder_sph(gpu, seed):
 
 
 def _assert_density_close(gpu, ref, st, d, rtol=1e-5):
-    """Densidad_updateD on poisoned outputs (the state's dtype) against its twin."""
-    n, real = st["n"], st["rho"].dtype
-    dens, ksum = _nan(n, real), _nan(n, real)
-    gpu.sph_density(dens, ksum, d["sorted_pos"], d["sorted_mass"], d["sorted_rho"], d["index"],
-                    d["cell_start"], d["cell_end"], n)
-    rd, rk = np.full(n, np.nan, real), np.full(n, np.nan, real)
-    ref.sph_density(rd, rk, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"], st["index"],
-                    st["cell_start"], st["cell_end"], n)
+    """Densidad_updateD on poisoned outputs against its twin, whose densities are finite."""
+    rd, _ = twin.assert_density_close(gpu, ref, st, d, rtol=rtol)
     assert np.all(np.isfinite(rd))
-    np.testing.assert_allclose(cp.asnumpy(dens), rd, rtol=rtol)
-    np.testing.assert_allclose(cp.asnumpy(ksum), rk, rtol=rtol)
 
 
 @pytest.mark.parametrize("kernel,dim,eos", CASES)
@@ -281,7 +272,7 @@ def test_periodic_density_and_wall_pressure(gpu_periodic, kernel, eos):
     p, r, v = st["sorted_press"].copy(), st["sorted_rho"].copy(), st["sorted_vel"].copy()
     ref.sph_wall_pressure(p, r, v, st["sorted_pos"], st["sorted_type"], st["cell_start"],
                           st["cell_end"], n)
-    assert_wall_pressure_close(d, p, r, v)
+    twin.assert_wall_pressure_close(d, p, r, v)
 
 
 @pytest.mark.parametrize("kernel,eos", [("wendland", "tait"), ("cubic", "linear")])

@@ -20,11 +20,10 @@ if usable:
 
 from helpers import sph_twin as twin  # noqa: E402
 from helpers.sph_states import periodic_xy_state  # noqa: E402
-from helpers.sph_twin import nan as _nan  # noqa: E402
-from helpers.sph_twin import upload as _up  # noqa: E402
 
 from particles.backends.sph_clock import CLOCK_DT, CLOCK_EULER, StepRecord  # noqa: E402
 
+_nan, _up = twin.nan, twin.upload
 SEED = int(os.environ.get("SPH_TEST_SEED", np.random.SeedSequence().entropy % 2 ** 31))
 
 

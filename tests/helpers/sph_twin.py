@@ -28,7 +28,8 @@ def on_device(st, keys=SORTED_KEYS) -> dict:
 
 
 def assert_density_close(gpu, ref, st, d, rtol=1e-5):
-    """Densidad_updateD on poisoned outputs (the state's dtype) against its twin."""
+    """Densidad_updateD on poisoned outputs (the state's dtype) against its twin; the twin's
+    densities and kernel sums are returned."""
     cp = _cp()
     n, real = st["n"], st["rho"].dtype
     dens, ksum = nan(n, real), nan(n, real)
@@ -39,6 +40,7 @@ def assert_density_close(gpu, ref, st, d, rtol=1e-5):
                     st["cell_start"], st["cell_end"], n)
     np.testing.assert_allclose(cp.asnumpy(dens), rd, rtol=rtol)
     np.testing.assert_allclose(cp.asnumpy(ksum), rk, rtol=rtol)
+    return rd, rk
 
 
 def wall_pressure_on_both(gpu, ref, st, d):
