@@ -5,34 +5,26 @@ outputs poisoned: the device code's logic checked without a GPU."""
 from __future__ import annotations
 
 import ctypes
-import importlib.util
-import shutil
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.skipif(shutil.which("g++") is None, reason="needs g++")
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from helpers.emulation import NEEDS_GXX  # noqa: E402
+from helpers.emulation import emu_sph as load_emu_sph  # noqa: E402
 from helpers.sph_states import periodic_xy_state  # noqa: E402
 
 from particles.backends.sph_clock import CLOCK_DT, StepRecord  # noqa: E402
 
-
-def _emu_module():
-    path = Path(__file__).resolve().parent / "emu_sph.py"
-    spec = importlib.util.spec_from_file_location("emu_sph", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+pytestmark = NEEDS_GXX
 
 
 @pytest.mark.parametrize("shift", ["PARTICLES_SPH_SHIFTING", "PARTICLES_SPH_TRANSPORT"])
 @pytest.mark.parametrize("kernel,dim", [("wendland", 2), ("cubic", 3)])
 def test_emulated_periodic_xy_moving_walls_and_shifting_equal_the_twin(kernel, dim, shift):
-    emu_sph = _emu_module()
+    emu_sph = load_emu_sph()
     st = periodic_xy_state(kernel, dim, n=700 if dim == 2 else 1200, seed=5 + dim,
                            moving_walls=True)
     flags = dict(st["flags"], **{shift: 1})
