@@ -7,15 +7,12 @@ on the first GPU: CUDA_VISIBLE_DEVICES) byte for byte.
 """
 from __future__ import annotations
 
-import os
-
 import pytest
 
 from tests.helpers.mpi import (
     assert_same_bits,
-    checkpoint_arrays,
     mpiexec_or_skip,
-    run_particles,
+    one_and_two_on_one_gpu,
     small_scene_files,
 )
 
@@ -27,22 +24,12 @@ STEPS = 200
 def test_two_processes_on_one_gpu_have_the_one_process_bits(tmp_path, kind):
     mpiexec_or_skip()
     scene = "default" if kind == "default" else str(small_scene_files(tmp_path)[kind])
-    first_gpu = os.environ.get("CUDA_VISIBLE_DEVICES", "0").split(",")[0]
-    env = {"CUDA_VISIBLE_DEVICES": first_gpu}
-    outs = {}
-    for ranks in (0, 2):
-        out = tmp_path / f"out_{ranks}"
-        done = run_particles(ranks, ["run", scene, "--steps", str(STEPS), "--every",
-                                     str(STEPS), "--backend", "cuda", "--out", str(out)],
-                             tmp_path, extra_env=env)
-        assert done.returncode == 0, done.stderr
-        if ranks:  # one GPU for both: MPI (NCCL refuses two processes on one GPU), said once
-            assert "exchange through MPI" in done.stderr, done.stderr
-            assert done.stderr.count("processes share GPUs on") == 1, done.stderr
-        outs[ranks] = out
-    name = f"checkpoint_{STEPS:08d}.npz"
-    assert_same_bits(checkpoint_arrays(outs[0] / name), checkpoint_arrays(outs[2] / name),
-                     f"{kind}: two processes on one GPU against one")
+
+    def check_two(stderr):  # one GPU for both: MPI (NCCL refuses two processes on one GPU)
+        assert "exchange through MPI" in stderr, stderr
+        assert stderr.count("processes share GPUs on") == 1, stderr  # said once
+    one, two = one_and_two_on_one_gpu(tmp_path, scene, STEPS, check_two=check_two)
+    assert_same_bits(one, two, f"{kind}: two processes on one GPU against one")
 
 
 def test_four_processes_on_one_gpu_build_their_share_and_hold_a_window(tmp_path):
@@ -55,13 +42,12 @@ def test_four_processes_on_one_gpu_build_their_share_and_hold_a_window(tmp_path)
     import subprocess
     import sys
 
-    from tests.helpers.mpi import ROOT, environment
-    first_gpu = os.environ.get("CUDA_VISIBLE_DEVICES", "0").split(",")[0]
+    from tests.helpers.mpi import ROOT, environment, first_gpu_env
     n, ranks = 4096, 4
     done = subprocess.run([mpiexec_or_skip(), "-n", str(ranks), sys.executable,
                            str(ROOT / "tests" / "helpers" / "mpi_held.py"), "random", str(n),
                            "19", "cuda"], cwd=tmp_path,
-                          env=environment({"CUDA_VISIBLE_DEVICES": first_gpu}),
+                          env=environment(first_gpu_env()),
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     reports = sorted((json.loads(line) for line in done.stdout.splitlines() if line.strip()),

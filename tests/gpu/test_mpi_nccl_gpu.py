@@ -7,7 +7,8 @@ import pytest
 
 from tests.helpers.mpi import (
     assert_same_bits,
-    checkpoint_arrays,
+    cuda_run_args,
+    final_checkpoint,
     mpiexec_or_skip,
     run_particles,
     small_scene_files,
@@ -46,18 +47,15 @@ def test_nccl_between_gpus_gives_the_one_process_bits(tmp_path, gpus, kind):
     for name, count, extra in (("one", 0, []), ("auto", ranks, ["-v"]),
                                ("mpi", ranks, ["--transport", "mpi"])):
         out = tmp_path / name
-        done = run_particles(count, ["run", scene, "--steps", str(STEPS), "--every",
-                                     str(STEPS), "--backend", "cuda", "--out", str(out),
-                                     *extra], tmp_path)
+        done = run_particles(count, cuda_run_args(scene, STEPS, out, *extra), tmp_path)
         assert done.returncode == 0, done.stderr
         runs[name] = (out, done.stderr)
     assert "exchange through NCCL" in runs["auto"][1], runs["auto"][1]
     assert "share GPUs" not in runs["auto"][1]
     assert "exchange through MPI" in runs["mpi"][1]
-    name = f"checkpoint_{STEPS:08d}.npz"
-    one = checkpoint_arrays(runs["one"][0] / name)
+    one = final_checkpoint(runs["one"][0], STEPS)
     for how in ("auto", "mpi"):
-        assert_same_bits(one, checkpoint_arrays(runs[how][0] / name),
+        assert_same_bits(one, final_checkpoint(runs[how][0], STEPS),
                          f"{kind} on {ranks} GPUs through {how}")
 
 

@@ -10,12 +10,11 @@ buffers with a CUDA-aware MPI).
 """
 from __future__ import annotations
 
-import os
 import re
 
 import pytest
 
-from tests.helpers.mpi import assert_same_bits, checkpoint_arrays, mpiexec_or_skip, run_particles
+from tests.helpers.mpi import assert_same_bits, mpiexec_or_skip, one_and_two_on_one_gpu
 from tests.test_mpi_overlap import _spread_scene
 
 pytestmark = pytest.mark.gpu
@@ -27,20 +26,11 @@ def test_overlap_on_one_gpu_has_the_one_process_bits(tmp_path, kind):
     mpiexec_or_skip()
     pytest.importorskip("cupy")
     scene = "default" if kind == "default" else str(_spread_scene(tmp_path))
-    first_gpu = os.environ.get("CUDA_VISIBLE_DEVICES", "0").split(",")[0]
-    env = {"CUDA_VISIBLE_DEVICES": first_gpu}
-    outs = {}
-    for ranks in (0, 2):
-        out = tmp_path / f"out_{ranks}"
-        done = run_particles(ranks, ["run", scene, "--steps", str(STEPS), "--every",
-                                     str(STEPS), "--backend", "cuda", "--out", str(out), "-v"]
-                             + (["--overlap"] if ranks else []), tmp_path, extra_env=env)
-        assert done.returncode == 0, done.stderr
-        if ranks:
-            interior = re.search(r"overlap: ([\d.]+) particles per process and step stepped",
-                                 done.stderr)
-            assert interior and float(interior.group(1)) > 0, done.stderr
-        outs[ranks] = out
-    name = f"checkpoint_{STEPS:08d}.npz"
-    assert_same_bits(checkpoint_arrays(outs[0] / name), checkpoint_arrays(outs[2] / name),
-                     f"{kind}: two processes on one GPU with --overlap against one")
+
+    def check_two(stderr):
+        interior = re.search(r"overlap: ([\d.]+) particles per process and step stepped",
+                             stderr)
+        assert interior and float(interior.group(1)) > 0, stderr
+    one, two = one_and_two_on_one_gpu(tmp_path, scene, STEPS, extra=["-v"],
+                                      two_extra=["--overlap"], check_two=check_two)
+    assert_same_bits(one, two, f"{kind}: two processes on one GPU with --overlap against one")

@@ -82,3 +82,37 @@ def assert_same_bits(a: dict, b: dict, what: str) -> None:
     for key in a:
         assert a[key].dtype == b[key].dtype and a[key].shape == b[key].shape, (what, key)
         assert a[key].tobytes() == b[key].tobytes(), f"{what}: {key} differs"
+
+
+def first_gpu_env() -> dict:
+    """The environment that puts every process on the first GPU this run may use."""
+    return {"CUDA_VISIBLE_DEVICES": os.environ.get("CUDA_VISIBLE_DEVICES", "0").split(",")[0]}
+
+
+def cuda_run_args(scene: str, steps: int, out: Path, *extra: str) -> list[str]:
+    """``particles run`` of ``scene`` on the GPU for ``steps`` steps, one checkpoint at the
+    end, into ``out``."""
+    return ["run", scene, "--steps", str(steps), "--every", str(steps), "--backend", "cuda",
+            "--out", str(out), *extra]
+
+
+def final_checkpoint(out: Path, steps: int) -> dict[str, np.ndarray]:
+    return checkpoint_arrays(out / f"checkpoint_{steps:08d}.npz")
+
+
+def one_and_two_on_one_gpu(tmp_path: Path, scene: str, steps: int, extra=(), two_extra=(),
+                           check_two=None) -> tuple[dict, dict]:
+    """The final checkpoints of ``scene`` run on the GPU by one process and by two under
+    mpiexec, both on the first GPU; ``two_extra``: the two processes' own arguments,
+    ``check_two(stderr)``: what their log must say."""
+    outs = {}
+    for ranks in (0, 2):
+        out = tmp_path / f"out_{ranks}"
+        done = run_particles(ranks, cuda_run_args(scene, steps, out, *extra,
+                                                  *(two_extra if ranks else ())),
+                             tmp_path, extra_env=first_gpu_env())
+        assert done.returncode == 0, done.stderr
+        if ranks and check_two is not None:
+            check_two(done.stderr)
+        outs[ranks] = final_checkpoint(out, steps)
+    return outs[0], outs[2]
