@@ -1,6 +1,7 @@
 """Every CUDA kernel against the NumPy reference on fresh random inputs, outputs poisoned first."""
 import numpy as np
 import pytest
+from helpers.dem_twin import assert_collide_matches, sorted_dem_state
 
 pytestmark = pytest.mark.gpu
 
@@ -13,16 +14,6 @@ from particles.params import Float3, SimParams  # noqa: E402
 
 POISON_U32 = 0xDEADBEEF
 NUM_CELLS = 64 ** 3
-
-
-@pytest.fixture(scope="module")
-def gpu():
-    return CudaBackend()
-
-
-@pytest.fixture
-def rng():
-    return np.random.default_rng()  # fresh inputs every run
 
 
 def random_params(rng, n):
@@ -149,35 +140,13 @@ def test_reorder_and_cell_start_are_bit_identical(rng):
     np.testing.assert_array_equal(gsvel.view(np.uint32), svel.view(np.uint32))
 
 
-def sorted_dem_state(rng, ref, n, spread):
-    """A random state sorted by the reference: sorted arrays, index and cell lists."""
-    pos, vel = grid_state(rng, n, spread=spread)
-    h, i = np.empty(n, np.uint32), np.empty(n, np.uint32)
-    ref.calc_hash(h, i, pos, n)
-    ref.sort_particles(h, i, n)
-    start, end = np.empty(NUM_CELLS, np.uint32), np.empty(NUM_CELLS, np.uint32)
-    spos, svel = np.empty_like(pos), np.empty_like(vel)
-    ref.reorder_data_and_find_cell_start(start, end, spos, svel, h, i, pos, vel, n, NUM_CELLS)
-    return spos, svel, i, start, end
-
-
 # 60 000 in [-0.6, 0.6]^3: dense, many contacts; in [-1.05, 1.05]^3 some particles lie
 # outside the world and on its faces (the hash wraps there)
 @pytest.mark.parametrize("n, spread", [(60_000, 0.6), (300_000, 1.05)])
 def test_collide_velocities_agree_within_1e6_relative(rng, n, spread):
     ref, gpu = both(rng, n)
-    spos, svel, i, start, end = sorted_dem_state(rng, ref, n, spread)
-    new_vel = poisoned((n, 4), np.float32)
-    gpu.collide(new_vel, cp.asarray(spos), cp.asarray(svel), cp.asarray(i), cp.asarray(start),
-                cp.asarray(end), n, NUM_CELLS)
-    expected = np.full((n, 4), np.nan, np.float32)
-    ref.collide(expected, spos, svel, i, start, end, n, NUM_CELLS)
-    got = cp.asnumpy(new_vel)
-    assert np.isfinite(got).all()
-    changed = np.abs(expected[:, :3] - svel[np.argsort(i)][:, :3]).max(axis=1) > 0
-    assert changed.sum() > 1000, "the random state must have contacts"
-    scale = np.abs(expected).max()
-    assert np.abs(got - expected).max() <= 1e-6 * scale
+    state = sorted_dem_state(ref, *grid_state(rng, n, spread=spread), NUM_CELLS)
+    assert_collide_matches(gpu, ref, state, NUM_CELLS)
 
 
 @pytest.mark.parametrize("steps", [1, 10, 100])

@@ -2,6 +2,7 @@
 random states crowded at the periodic faces, outputs poisoned first."""
 import numpy as np
 import pytest
+from helpers.dem_twin import assert_collide_matches, sorted_dem_state
 
 pytestmark = pytest.mark.gpu
 
@@ -15,11 +16,6 @@ from particles.scene import parse_scene  # noqa: E402
 FLAGS = {"PARTICLES_COLLIDER": 0, "PARTICLES_SPH": 0, "PARTICLES_DEM_PERIODIC": 1}
 NUM_CELLS = 64 ** 3
 PERIODS = [(2.0, 2.0, 2.0), (2.0, 0.0, 2.0), (0.0, 2.0, 0.0)]
-
-
-@pytest.fixture
-def rng():
-    return np.random.default_rng()  # fresh inputs every run
 
 
 def _both(rng, n, periods):
@@ -73,22 +69,7 @@ def test_collide_across_the_faces_agrees_with_the_twin(rng, periods):
     n = 100_000
     ref, gpu = _both(rng, n, periods)
     pos, vel = _state(rng, n, periods)
-    h, i = np.empty(n, np.uint32), np.empty(n, np.uint32)
-    ref.calc_hash(h, i, pos, n)
-    ref.sort_particles(h, i, n)
-    start, end = np.empty(NUM_CELLS, np.uint32), np.empty(NUM_CELLS, np.uint32)
-    spos, svel = np.empty_like(pos), np.empty_like(vel)
-    ref.reorder_data_and_find_cell_start(start, end, spos, svel, h, i, pos, vel, n, NUM_CELLS)
-    new_vel = cp.full((n, 4), np.nan, np.float32)
-    gpu.collide(new_vel, cp.asarray(spos), cp.asarray(svel), cp.asarray(i), cp.asarray(start),
-                cp.asarray(end), n, NUM_CELLS)
-    expected = np.full((n, 4), np.nan, np.float32)
-    ref.collide(expected, spos, svel, i, start, end, n, NUM_CELLS)
-    got = cp.asnumpy(new_vel)
-    assert np.isfinite(got).all()
-    changed = np.abs(expected[:, :3] - svel[np.argsort(i)][:, :3]).max(axis=1) > 0
-    assert changed.sum() > 1000, "the random state must have contacts"
-    assert np.abs(got - expected).max() <= 1e-6 * np.abs(expected).max()
+    assert_collide_matches(gpu, ref, sorted_dem_state(ref, pos, vel, NUM_CELLS), NUM_CELLS)
 
 
 def test_a_periodic_gas_runs_as_on_the_reference():

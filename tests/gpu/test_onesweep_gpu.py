@@ -10,21 +10,11 @@ pytestmark = pytest.mark.gpu
 cp = pytest.importorskip("cupy")
 
 from particles import ParticleSystem  # noqa: E402
-from particles.backends.cuda import CudaBackend, OnesweepSorter  # noqa: E402
+from particles.backends.cuda import OnesweepSorter  # noqa: E402
 from particles.backends.radix_plan import ONESWEEP_DIGITS, ONESWEEP_THREADS  # noqa: E402
 from particles.backends.reference.onesweep import onesweep_sort  # noqa: E402
 
 POISON_U32 = 0xDEADBEEF
-
-
-@pytest.fixture(scope="module")
-def gpu():
-    return CudaBackend()
-
-
-@pytest.fixture
-def rng():
-    return np.random.default_rng()  # fresh inputs every run
 
 
 def random_keys(rng, n, key_bits):

@@ -14,11 +14,6 @@ from particles.params import Float3, SimParams  # noqa: E402
 POISON_U32 = 0xDEADBEEF
 
 
-@pytest.fixture
-def rng():
-    return np.random.default_rng()  # fresh inputs every run
-
-
 def random_params(rng, n, sides=(64, 64, 64)):
     p = SimParams.defaults(n, sides)
     p.gravity = Float3(*rng.uniform(-1e-3, 1e-3, 3))

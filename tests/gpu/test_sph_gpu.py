@@ -37,11 +37,6 @@ CASES = [("lucy", 3, "linear"), ("cubic", 3, "tait"), ("wendland", 3, "tait"),
          ("wendland", 2, "tait"), ("cubic", 2, "linear")]
 
 
-@pytest.fixture(scope="module")
-def gpu():
-    return CudaBackend()
-
-
 def _clock(dt: float, euler: bool = False) -> np.ndarray:
     """A step's clock (backends/sph_clock.py) holding ``dt`` and the corrective flag."""
     clock = StepRecord(np).clock.copy()
