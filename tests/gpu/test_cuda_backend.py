@@ -1,6 +1,7 @@
 """Every CUDA kernel against the NumPy reference on fresh random inputs, outputs poisoned first."""
 import numpy as np
 import pytest
+from helpers.allocations import assert_allocates_nothing, updates
 from helpers.dem_twin import assert_collide_matches, sorted_dem_state
 
 pytestmark = pytest.mark.gpu
@@ -171,12 +172,7 @@ def test_update_allocates_nothing(options):
     ps.update(0.5)
     ps.update(0.5)  # with a graph: the first replay after the capture
     ps.synchronize()
-    pool = cp.get_default_memory_pool()
-    used, total = pool.used_bytes(), pool.total_bytes()
-    for _ in range(20):
-        ps.update(0.5)
-    ps.synchronize()
-    assert (pool.used_bytes(), pool.total_bytes()) == (used, total)
+    assert_allocates_nothing(lambda: updates(ps), count_mallocs=False)
 
 
 def test_auto_takes_the_gpu():

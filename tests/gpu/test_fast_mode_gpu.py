@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers.allocations import assert_allocates_nothing
+from helpers.allocations import assert_allocates_nothing, updates
 from helpers.cell_sort import check_against_reference, poisoned_outputs, random_inputs
 
 pytestmark = pytest.mark.gpu
@@ -113,12 +113,7 @@ def test_update_in_fast_mode_allocates_nothing(graph):
     ps.update(0.5)  # with a graph: the first replay after the capture
     ps.synchronize()
     assert ps.grid.capture.active == graph
-
-    def twenty_updates():
-        for _ in range(20):
-            ps.update(0.5)
-        ps.synchronize()
-    assert_allocates_nothing(twenty_updates)
+    assert_allocates_nothing(lambda: updates(ps))
 
 
 def test_the_sph_step_in_fast_mode_allocates_nothing():

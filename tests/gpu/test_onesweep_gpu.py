@@ -4,6 +4,7 @@ random inputs with every output poisoned first, captured in a graph, and through
 system against the sample's sort. The same kernels on the host: tests/emulation/."""
 import numpy as np
 import pytest
+from helpers.allocations import assert_allocates_nothing, updates
 
 pytestmark = pytest.mark.gpu
 
@@ -143,10 +144,5 @@ def test_update_allocates_nothing_with_the_onesweep_sort():
     ps.update(0.5)
     ps.update(0.5)  # the first replay after the capture
     ps.synchronize()
-    pool = cp.get_default_memory_pool()
-    used, total = pool.used_bytes(), pool.total_bytes()
-    for _ in range(20):
-        ps.update(0.5)
-    ps.synchronize()
-    assert (pool.used_bytes(), pool.total_bytes()) == (used, total)
+    assert_allocates_nothing(lambda: updates(ps), count_mallocs=False)
     assert ps.grid.capture.active and ps.grid.capture.graph.failure is None

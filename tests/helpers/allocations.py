@@ -1,11 +1,20 @@
 """The house rule that a step allocates nothing, checked on the GPU: no cupy allocation at all
-while ``run`` goes, and the memory pool's used and total bytes as before. Needs cupy."""
+while ``run`` goes (or, where asked, only the pool's bytes), and the memory pool's used and
+total bytes as before. Needs cupy."""
 from __future__ import annotations
 
 
-def assert_allocates_nothing(run) -> None:
+def updates(system, count: int = 20, dt: float = 0.5) -> None:
+    """``count`` updates of a DEM system, then a wait for the GPU."""
+    for _ in range(count):
+        system.update(dt)
+    system.synchronize()
+
+
+def assert_allocates_nothing(run, count_mallocs: bool = True) -> None:
     """Calls ``run()`` (its work warmed up and synchronized before, and synchronizing at its
-    end) under a hook counting cupy's allocations."""
+    end) under a hook counting cupy's allocations (``count_mallocs`` False: the pool's bytes
+    alone)."""
     import cupy as cp
     from cupy.cuda import memory_hook
 
@@ -22,7 +31,10 @@ def assert_allocates_nothing(run) -> None:
 
     pool = cp.get_default_memory_pool()
     used, total = pool.used_bytes(), pool.total_bytes()
-    with CountMallocs() as hook:
+    if count_mallocs:
+        with CountMallocs() as hook:
+            run()
+        assert hook.calls == 0
+    else:
         run()
-    assert hook.calls == 0
     assert (pool.used_bytes(), pool.total_bytes()) == (used, total)
