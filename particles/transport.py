@@ -288,12 +288,7 @@ class Transport:
             self.link.alltoallv(send, scounts, sdispl, recv, rcounts, rdispl)
             return
         if not self.cuda_aware:
-            sent = int((sdispl + scounts).max(initial=0))
-            got = int((rdispl + rcounts).max(initial=0))
-            host_send = self._host_buffer("send", sent)
-            if sent:
-                send[:sent].get(out=host_send)
-            host_recv = self._host_buffer("recv", got)
+            host_send, host_recv, got = self._staged(send, scounts, sdispl, rcounts, rdispl)
             self._alltoallv(host_send, scounts, sdispl, host_recv, rcounts, rdispl)
             if got:
                 recv[:got].set(host_recv)
@@ -319,12 +314,7 @@ class Transport:
             return Pending(self.comm.Ialltoallv(
                 [send, (scounts.tolist(), sdispl.tolist()), byte],
                 [recv, (rcounts.tolist(), rdispl.tolist()), byte]))
-        sent = int((sdispl + scounts).max(initial=0))
-        got = int((rdispl + rcounts).max(initial=0))
-        host_send = self._host_buffer("send", sent)
-        if sent:
-            send[:sent].get(out=host_send)
-        host_recv = self._host_buffer("recv", got)
+        host_send, host_recv, got = self._staged(send, scounts, sdispl, rcounts, rdispl)
         request = self.comm.Ialltoallv([host_send, (scounts.tolist(), sdispl.tolist()), byte],
                                        [host_recv, (rcounts.tolist(), rdispl.tolist()), byte])
 
@@ -336,6 +326,16 @@ class Transport:
     def alltoall_values(self, values) -> list:
         """Each process's value for this one (small host objects, one per process)."""
         return self.comm.alltoall(list(values))
+
+    def _staged(self, send, scounts, sdispl, rcounts, rdispl):
+        """The pinned host buffers of an exchange staged through the host, ``send``'s bytes
+        copied into the first; and how many bytes the second will hand back."""
+        sent = int((sdispl + scounts).max(initial=0))
+        got = int((rdispl + rcounts).max(initial=0))
+        host_send = self._host_buffer("send", sent)
+        if sent:
+            send[:sent].get(out=host_send)
+        return host_send, self._host_buffer("recv", got), got
 
     def _alltoallv(self, send, scounts, sdispl, recv, rcounts, rdispl) -> None:
         byte = self.MPI.BYTE
