@@ -191,18 +191,7 @@ SPH_STEP_KERNELS = SPH_KERNELS + ("calcHashD", "reorderDataAndFindCellStartD")
 def _pre_float64_kernels(tmp_path) -> Path:
     """kernels/ of PRE_FLOAT64 written to a folder (skip where git or the commit is missing),
     its translation unit's layout probe replaced by today's (which NVRTC 13 compiles)."""
-    if shutil.which("git") is None:
-        pytest.skip("no git to read the kernels of before the float64 state")
-    names = subprocess.run(["git", "-C", str(ROOT), "ls-tree", "--name-only", PRE_FLOAT64,
-                            "kernels/"], capture_output=True, text=True)
-    if names.returncode != 0:
-        pytest.skip(f"commit {PRE_FLOAT64[:7]} is not in this checkout: {names.stderr.strip()}")
-    out = tmp_path / "kernels"
-    out.mkdir()
-    for name in names.stdout.split():
-        text = subprocess.run(["git", "-C", str(ROOT), "show", f"{PRE_FLOAT64}:{name}"],
-                              check=True, capture_output=True, text=True).stdout
-        (out / Path(name).name).write_text(text)
+    out = _kernels_at(PRE_FLOAT64, tmp_path)
     probe = "// sizeof(SimParams), then the byte offset"
     unit = (out / "particleSystem_cuda.cu").read_text()
     today = (ROOT / "kernels" / "particleSystem_cuda.cu").read_text()
