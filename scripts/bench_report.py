@@ -245,18 +245,12 @@ def target_lines(data: dict) -> list[str]:
             continue
         want = 2.0 if case["n"] <= 16384 else 1.5
         if native.get("ms_median") and "error" not in native:
-            speed = native["ms_median"] / b["ms_median"]
-            verdict = "met" if speed >= want else f"missed by {want / speed:.2f}x"
-            lines.append(f"- {case['name']}: {speed:.2f}x the native sample's throughput "
-                         f"({b['variant']}); target {want:g}x: {verdict}")
+            lines.append(_speed_line(case["name"], native, b, want))
         else:
             lines.append(f"- {case['name']}: native sample not measured "
                          f"({native.get('error', 'no binary').splitlines()[0][:100]})")
         if case["n"] >= 2097152:
-            ratio = b["ms_median"] / variant_floor_ms(b, bw)
-            verdict = "met" if ratio <= 3 else f"missed by {ratio / 3:.2f}x"
-            lines.append(f"- {case['name']}: {ratio:.1f}x the bandwidth floor; target 3x: "
-                         f"{verdict}")
+            lines.append(_floor_line(case["name"], b, bw, 3, "the bandwidth floor"))
         lines += _fast_target_lines(case, native, bw)
     for row in sph_rows(data):
         if row[2] in SPH_SCHEMES and row[-1] != "-":
@@ -268,6 +262,21 @@ def target_lines(data: dict) -> list[str]:
     return lines
 
 
+def _speed_line(label: str, native: dict, variant: dict, target: float) -> str:
+    """The variant's throughput against the native sample's, and the target's verdict."""
+    speed = native["ms_median"] / variant["ms_median"]
+    verdict = "met" if speed >= target else f"missed by {target / speed:.2f}x"
+    return (f"- {label}: {speed:.2f}x the native sample's throughput ({variant['variant']}); "
+            f"target {target:g}x: {verdict}")
+
+
+def _floor_line(label: str, variant: dict, bw: float, target: float, floor: str) -> str:
+    """The variant's time over its bandwidth floor, and the target's verdict."""
+    ratio = variant["ms_median"] / variant_floor_ms(variant, bw)
+    verdict = "met" if ratio <= target else f"missed by {ratio / target:.2f}x"
+    return f"- {label}: {ratio:.1f}x {floor}; target {target:g}x: {verdict}"
+
+
 def _fast_target_lines(case: dict, native: dict, bw: float) -> list[str]:
     """Grid mode fast: at least 2x the native sample from 262144 particles, within 2x of
     the bandwidth floor from 2M."""
@@ -276,15 +285,9 @@ def _fast_target_lines(case: dict, native: dict, bw: float) -> list[str]:
         return []
     out = []
     if native.get("ms_median") and "error" not in native:
-        speed = native["ms_median"] / f["ms_median"]
-        verdict = "met" if speed >= 2.0 else f"missed by {2.0 / speed:.2f}x"
-        out.append(f"- {case['name']} fast: {speed:.2f}x the native sample's throughput "
-                   f"({f['variant']}); target 2x: {verdict}")
+        out.append(_speed_line(f"{case['name']} fast", native, f, 2.0))
     if case["n"] >= 2097152:
-        ratio = f["ms_median"] / variant_floor_ms(f, bw)
-        verdict = "met" if ratio <= 2 else f"missed by {ratio / 2:.2f}x"
-        out.append(f"- {case['name']} fast: {ratio:.1f}x its bandwidth floor; target 2x: "
-                   f"{verdict}")
+        out.append(_floor_line(f"{case['name']} fast", f, bw, 2, "its bandwidth floor"))
     return out
 
 
