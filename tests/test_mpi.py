@@ -20,6 +20,7 @@ from particles.decomposition import Slabs, balanced_bounds, halo_depth
 from particles.output import read_pvd
 from particles.scene import load_scene
 from tests.helpers.mpi import (
+    assert_one_error_line,
     assert_same_bits,
     checkpoint_arrays,
     mpiexec_or_skip,
@@ -159,19 +160,11 @@ def _tiny_scene(folder: Path) -> Path:
     return path
 
 
-def _one_error_line(done, *words):
-    assert done.returncode == 2, (done.returncode, done.stderr)
-    lines = [line for line in done.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, done.stderr
-    for word in words:
-        assert word in lines[0], lines[0]
-
-
 def test_more_processes_than_cells_is_refused(tmp_path):
     scene = _tiny_scene(tmp_path)
     done = run_particles(3, ["run", str(scene), "--steps", "1", "--backend", "numpy",
                              "--out", str(tmp_path / "o")], tmp_path)
-    _one_error_line(done, "3 processes for a grid of 2 cells", "at most 2")
+    assert_one_error_line(done, "3 processes for a grid of 2 cells", "at most 2")
 
 
 def test_a_process_without_a_gpu_is_refused(tmp_path):
@@ -181,7 +174,7 @@ def test_a_process_without_a_gpu_is_refused(tmp_path):
     scene = _tiny_scene(tmp_path)
     done = run_particles(2, ["run", str(scene), "--steps", "1", "--backend", "cuda",
                              "--out", str(tmp_path / "o")], tmp_path)
-    _one_error_line(done, "process 0", "no usable GPU for --backend cuda", "--backend numpy")
+    assert_one_error_line(done, "process 0", "no usable GPU for --backend cuda", "--backend numpy")
 
 
 def test_a_launcher_without_mpi4py_is_refused(tmp_path):
@@ -193,12 +186,12 @@ def test_a_launcher_without_mpi4py_is_refused(tmp_path):
     done = run_particles(2, ["run", str(scene), "--steps", "1", "--backend", "numpy",
                              "--out", str(tmp_path / "o")], tmp_path,
                          extra_env={"PYTHONPATH": f"{fake.parent}:{Path.cwd()}"})
-    _one_error_line(done, "mpi4py is not usable", "no MPI library found")
+    assert_one_error_line(done, "mpi4py is not usable", "no MPI library found")
 
 
 def test_validate_stays_on_one_process(tmp_path):
     done = run_particles(2, ["validate", "thesis", "--backend", "numpy"], tmp_path)
-    _one_error_line(done, "validate runs on one process")
+    assert_one_error_line(done, "validate runs on one process")
 
 
 # -- the geometry, without MPI ---------------------------------------------------------

@@ -22,7 +22,13 @@ from particles.decomposition import (
 )
 from particles.distributed import memory_shortfall, share_need
 from particles.grid import MAX_GRID_CELLS
-from tests.helpers.mpi import ROOT, assert_same_bits, checkpoint_arrays, run_particles
+from tests.helpers.mpi import (
+    ROOT,
+    assert_one_error_line,
+    assert_same_bits,
+    checkpoint_arrays,
+    run_particles,
+)
 
 WIDE = (8192, 64, 64)  # 2^25 cells: twice what one process may hash
 
@@ -105,14 +111,6 @@ def test_the_needs_of_processes_on_one_memory_are_summed():
     assert line.startswith("process 1 on node needs 4.9 KiB") and "9 particles" in line
 
 
-def _one_line(done, *words):
-    assert done.returncode == 2, (done.returncode, done.stderr)
-    lines = [line for line in done.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, done.stderr
-    for word in words:
-        assert word in lines[0], lines[0]
-
-
 def _dem_scene(folder, grid):
     """The sample's random start of 343 particles, radius 1/64, on a grid of ``grid``."""
     from particles.scene.loader import builtin_text
@@ -135,8 +133,9 @@ def test_a_small_card_is_refused_naming_the_process_and_its_need(tmp_path):
     done = run_particles(2, ["run", str(scene), "--steps", "2", "--backend", "numpy", "--out",
                              str(tmp_path / "small")], tmp_path,
                          python_args=cmd + ["100000"])
-    _one_line(done, "process 0 on ", "of GPU memory for its share of the scene",
-              "with process 1 on the same memory", "KiB are free", "allowed: more processes")
+    assert_one_error_line(done, "process 0 on ", "of GPU memory for its share of the scene",
+                          "with process 1 on the same memory", "KiB are free",
+                          "allowed: more processes")
     assert not (tmp_path / "small").exists() or not list((tmp_path / "small").glob("*.npz"))
 
 
@@ -147,9 +146,11 @@ def test_a_domain_beyond_one_grid_runs_cut_over_enough_processes(tmp_path):
     wide, narrow = _dem_scene(tmp_path, WIDE), _dem_scene(tmp_path, (64, 64, 64))
     common = ["--steps", "20", "--every", "20", "--backend", "numpy"]
     one = run_particles(0, ["run", str(wide), *common, "--out", str(tmp_path / "w1")], tmp_path)
-    _one_line(one, "33554432 cells", "at most 16777216", "decomposed over MPI processes")
+    assert_one_error_line(one, "33554432 cells", "at most 16777216",
+                          "decomposed over MPI processes")
     two = run_particles(2, ["run", str(wide), *common, "--out", str(tmp_path / "w2")], tmp_path)
-    _one_line(two, "2 processes for a grid of 8192x64x64", "allowed: at least 3 processes")
+    assert_one_error_line(two, "2 processes for a grid of 8192x64x64",
+                          "allowed: at least 3 processes")
     three = run_particles(3, ["run", str(wide), *common, "--out", str(tmp_path / "w3"), "-v"],
                           tmp_path)
     assert three.returncode == 0, three.stderr

@@ -84,6 +84,15 @@ def assert_same_bits(a: dict, b: dict, what: str) -> None:
         assert a[key].tobytes() == b[key].tobytes(), f"{what}: {key} differs"
 
 
+def assert_one_error_line(done: subprocess.CompletedProcess, *words: str) -> None:
+    """The run was refused (exit 2) with one line on stderr holding each of ``words``."""
+    assert done.returncode == 2, (done.returncode, done.stderr)
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, done.stderr
+    for word in words:
+        assert word in lines[0], lines[0]
+
+
 def first_gpu_env() -> dict:
     """The environment that puts every process on the first GPU this run may use."""
     return {"CUDA_VISIBLE_DEVICES": os.environ.get("CUDA_VISIBLE_DEVICES", "0").split(",")[0]}
