@@ -17,9 +17,13 @@ if usable:
 
     from particles.backends.cuda import CudaBackend
 
+from helpers import sph_twin as twin  # noqa: E402
 from helpers.sph_states import random_state as _random_state  # noqa: E402
 
 from particles.backends.sph_clock import CLOCK_DT, CLOCK_EULER, StepRecord  # noqa: E402
+
+_nan, _up = twin.nan, twin.upload
+_forces_on_both, _assert_forces_close = twin.forces_on_both, twin.assert_forces_close
 
 # fresh random states on every run; SPH_TEST_SEED=... repeats one (failures print it)
 SEED = int(os.environ.get("SPH_TEST_SEED", np.random.SeedSequence().entropy % 2 ** 31))
@@ -31,19 +35,6 @@ def random_state(*args, seed: int = 0, **kwargs):
 
 CASES = [("lucy", 3, "linear"), ("cubic", 3, "tait"), ("wendland", 3, "tait"),
          ("wendland", 2, "tait"), ("cubic", 2, "linear")]
-
-
-@pytest.fixture(scope="module")
-def gpu():
-    return CudaBackend()
-
-
-def _nan(shape, dtype=np.float32):
-    return cp.full(shape, np.nan, dtype=dtype)
-
-
-def _up(a):
-    return cp.asarray(np.ascontiguousarray(a))
 
 
 def _clock(dt: float, euler: bool = False) -> np.ndarray:
@@ -86,17 +77,9 @@ def test_reorder_sph(gpu, seed):
 
 
 def _assert_density_close(gpu, ref, st, d, rtol=1e-5):
-    """Densidad_updateD on poisoned outputs (the state's dtype) against its twin."""
-    n, real = st["n"], st["rho"].dtype
-    dens, ksum = _nan(n, real), _nan(n, real)
-    gpu.sph_density(dens, ksum, d["sorted_pos"], d["sorted_mass"], d["sorted_rho"], d["index"],
-                    d["cell_start"], d["cell_end"], n)
-    rd, rk = np.full(n, np.nan, real), np.full(n, np.nan, real)
-    ref.sph_density(rd, rk, st["sorted_pos"], st["sorted_mass"], st["sorted_rho"], st["index"],
-                    st["cell_start"], st["cell_end"], n)
+    """Densidad_updateD on poisoned outputs against its twin, whose densities are finite."""
+    rd, _ = twin.assert_density_close(gpu, ref, st, d, rtol=rtol)
     assert np.all(np.isfinite(rd))
-    np.testing.assert_allclose(cp.asnumpy(dens), rd, rtol=rtol)
-    np.testing.assert_allclose(cp.asnumpy(ksum), rk, rtol=rtol)
 
 
 @pytest.mark.parametrize("kernel,dim,eos", CASES)
@@ -140,31 +123,6 @@ def test_wall_pressure(gpu, kernel, dim, eos, no_slip):
     np.testing.assert_allclose(cp.asnumpy(d["sorted_rho"]), r, rtol=1e-5)
     np.testing.assert_allclose(cp.asnumpy(d["sorted_vel"]), v, rtol=1e-4,
                                atol=1e-5 * np.abs(v).max())
-
-
-def _forces_on_both(gpu, ref, st, d):
-    """collideSPHD on poisoned outputs (the state's dtype) and its twin on the same sorted
-    state; both finite."""
-    n, real = st["n"], st["rho"].dtype
-    acc, drho = _nan((n, 4), real), _nan(n, real)
-    gpu.sph_forces(acc, drho, d["sorted_pos"], d["sorted_vel"], d["sorted_rho"],
-                   d["sorted_press"], d["sorted_mass"], d["sorted_type"], d["index"],
-                   d["cell_start"], d["cell_end"], n)
-    ra, rd = np.full((n, 4), np.nan, real), np.full(n, np.nan, real)
-    ref.sph_forces(ra, rd, st["sorted_pos"], st["sorted_vel"], st["sorted_rho"],
-                   st["sorted_press"], st["sorted_mass"], st["sorted_type"], st["index"],
-                   st["cell_start"], st["cell_end"], n)
-    ga, gd = cp.asnumpy(acc), cp.asnumpy(drho)
-    assert np.all(np.isfinite(ga)) and np.all(np.isfinite(gd))
-    return ga, gd, ra, rd
-
-
-def _assert_forces_close(ga, gd, ra, rd, tol=1e-4):
-    # tol relative, per particle, against the size of its acceleration (or 1e-2 of the largest)
-    amag = np.linalg.norm(ra[:, :3], axis=1)
-    err = np.linalg.norm(ga[:, :3] - ra[:, :3], axis=1)
-    assert np.all(err <= tol * np.maximum(amag, 1e-2 * amag.max())), err.max()
-    np.testing.assert_allclose(gd, rd, rtol=tol, atol=tol * np.abs(rd).max())
 
 
 @pytest.mark.parametrize("kernel,dim,eos", CASES)
@@ -309,11 +267,7 @@ def test_periodic_density_and_wall_pressure(gpu_periodic, kernel, eos):
     p, r, v = st["sorted_press"].copy(), st["sorted_rho"].copy(), st["sorted_vel"].copy()
     ref.sph_wall_pressure(p, r, v, st["sorted_pos"], st["sorted_type"], st["cell_start"],
                           st["cell_end"], n)
-    np.testing.assert_allclose(cp.asnumpy(d["sorted_press"]), p, rtol=1e-4,
-                               atol=1e-5 * np.abs(p).max())
-    np.testing.assert_allclose(cp.asnumpy(d["sorted_rho"]), r, rtol=1e-5)
-    np.testing.assert_allclose(cp.asnumpy(d["sorted_vel"]), v, rtol=1e-4,
-                               atol=1e-5 * np.abs(v).max())
+    twin.assert_wall_pressure_close(d, p, r, v)
 
 
 @pytest.mark.parametrize("kernel,eos", [("wendland", "tait"), ("cubic", "linear")])
