@@ -125,4 +125,12 @@
 #define PARTICLES_DEM_PERIODIC 0
 #endif
 
+// PARTICLES_WIDE_HASH  0: calcGridHash multiplies with __umul24, as the sample does (grids
+//                      of at most 2^24 cells); 1: in 32 bits, the same keys there and
+//                      grids up to 2^31 cells (set wherever one process's grid, or a
+//                      decomposed run's domain, holds more than 2^24)
+#ifndef PARTICLES_WIDE_HASH
+#define PARTICLES_WIDE_HASH 0
+#endif
+
 #endif  // MODEL_FLAGS_CUH

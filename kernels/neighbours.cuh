@@ -33,15 +33,15 @@ __device__ int3 calcGridPos(double3 p)
 #endif
 
 // calculate address in grid from position; wraps, so grid sides are powers of two. The
-// sample's 24-bit multiplies hold 2^24 cells; SPH's cells of half the support
-// (PARTICLES_SPH_STENCIL = 2) are 4 (2D) or 8 (3D) times as many, so that build multiplies
-// in 32 bits (the same keys below 2^24 cells)
+// sample's 24-bit multiplies hold 2^24 cells; a grid of more (PARTICLES_WIDE_HASH, set for
+// it; SPH's cells of half the support, PARTICLES_SPH_STENCIL = 2) multiplies in 32 bits:
+// the same keys below 2^24 cells
 __device__ uint calcGridHash(int3 gridPos)
 {
     uint x = (uint)gridPos.x & (cudaParams.gridSize.x - 1);
     uint y = (uint)gridPos.y & (cudaParams.gridSize.y - 1);
     uint z = (uint)gridPos.z & (cudaParams.gridSize.z - 1);
-#if PARTICLES_SPH_STENCIL > 1
+#if PARTICLES_WIDE_HASH || PARTICLES_SPH_STENCIL > 1
     return (z * cudaParams.gridSize.y + y) * cudaParams.gridSize.x + x;
 #else
     return __umul24(__umul24(z, cudaParams.gridSize.y), cudaParams.gridSize.x) +

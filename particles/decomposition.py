@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .grid import MAX_GRID_CELLS
+from .grid import MAX_GRID_CELLS, MAX_WIDE_GRID_CELLS
 
 # a particle may cross at most this many cells along the slab axis in one step (the
 # run stops, naming the step, if one crosses more); SPH's CFL step and the DEM
@@ -50,8 +50,8 @@ def even_bounds(cells: int, ranks: int) -> np.ndarray:
 
 def provisional_window(sides, periodic) -> tuple[int, int, int]:
     """The sides a process of a decomposed run may build its model's grid with before its
-    slab is cut: the domain's where the hash holds it, else one cell along the slab axis
-    (the model steps only after Slabs.window has replaced it)."""
+    slab is cut: the domain's where the 24-bit hash holds it, else one cell along the slab
+    axis (few cells allocated; the model steps only after Slabs.window has replaced it)."""
     sides = tuple(int(v) for v in sides)
     if sides[0] * sides[1] * sides[2] <= MAX_GRID_CELLS:
         return sides
@@ -91,11 +91,18 @@ def window_side(cells: int) -> int:
     return 1 << max(0, (cells + 4 - 1).bit_length())
 
 
+def hash_name(limit: int) -> str:
+    """The hash that holds ``limit`` cells, for a refusal's line."""
+    return "2^24, the hash's 24-bit multiplies" if limit <= MAX_GRID_CELLS else \
+        "2^31, the 32-bit hash's"
+
+
 def widest_slab(sides, axis: int, periodic: bool, depth: int,
                 limit: int = MAX_GRID_CELLS) -> int:
     """The widest slab (cells along ``axis``) whose window of the grid, with a halo of
-    ``depth`` cells each side, holds at most ``limit`` cells: the whole axis where the
-    whole grid does. ValueError where no slab's window fits."""
+    ``depth`` cells each side, holds at most ``limit`` cells (MAX_GRID_CELLS, or
+    MAX_WIDE_GRID_CELLS where the model hashes in 32 bits): the whole axis where the whole
+    grid does. ValueError where no slab's window fits."""
     sides = [int(v) for v in sides]
     total = sides[0] * sides[1] * sides[2]
     if total <= limit:
@@ -105,13 +112,13 @@ def widest_slab(sides, axis: int, periodic: bool, depth: int,
     if periodic:
         raise ValueError(f"a grid of {shape} = {total} cells, periodic along "
                          f"{'xyz'[axis]}: its windows are the whole grid, at most {limit} "
-                         f"cells (2^24, the hash's 24-bit multiplies) are allowed")
+                         f"cells ({hash_name(limit)}) are allowed")
     side = 1 << max(0, (limit // cross).bit_length() - 1) if cross <= limit else 0
     widest = side - 4 - 2 * depth
     if widest < 1:
         raise ValueError(f"a grid of {shape} = {total} cells: a window of it one cell wide "
                          f"along {'xyz'[axis]} with the halo of {depth} cells holds more "
-                         f"than {limit} cells (2^24, the hash's 24-bit multiplies); allowed: "
+                         f"than {limit} cells ({hash_name(limit)}); allowed: "
                          f"a cross-section of at most {limit // window_side(1 + 2 * depth)} "
                          f"cells")
     return widest
@@ -125,10 +132,12 @@ class Slabs:
     per axis; ``ranks``: the processes; ``depth``: the halo's cells each side. ``bounds``
     (ranks + 1 ints): slab k holds the cells [bounds[k], bounds[k + 1]) along ``axis``,
     none wider than ``widest`` cells, so that each process's window (``window``) is
-    within the hash's MAX_GRID_CELLS.
+    within the ``limit`` cells the model's hash holds (MAX_GRID_CELLS; MAX_WIDE_GRID_CELLS
+    in the 32-bit build, which a domain of more than 2^24 cells gets).
     """
 
-    def __init__(self, origin, cell, sides, periodic, ranks: int, depth: int = 0):
+    def __init__(self, origin, cell, sides, periodic, ranks: int, depth: int = 0,
+                 limit: int = MAX_GRID_CELLS):
         self.sides = tuple(int(v) for v in sides)
         self.axis = slab_axis(sides, periodic)
         self.cells = int(sides[self.axis])
@@ -139,14 +148,18 @@ class Slabs:
             raise ValueError(f"{self.ranks} processes for a grid of {self.cells} cells along "
                              f"{'xyz'[self.axis]}: at most {self.cells} (one slab of at least "
                              f"one cell each)")
-        self.widest = widest_slab(self.sides, self.axis, self.periodic, self.depth)
+        if limit not in (MAX_GRID_CELLS, MAX_WIDE_GRID_CELLS):
+            raise ValueError(f"limit {limit}: the hash holds {MAX_GRID_CELLS} or "
+                             f"{MAX_WIDE_GRID_CELLS} cells")
+        self.limit = int(limit)
+        self.widest = widest_slab(self.sides, self.axis, self.periodic, self.depth, limit)
         if self.ranks * self.widest < self.cells:
             shape = "x".join(str(v) for v in self.sides)
             need = -(-self.cells // self.widest)
             raise ValueError(f"{self.ranks} processes for a grid of {shape} = "
                              f"{int(np.prod(self.sides))} cells: each window of the grid holds "
-                             f"at most {MAX_GRID_CELLS} cells (2^24, the hash's 24-bit "
-                             f"multiplies), a slab at most {self.widest} cells along "
+                             f"at most {limit} cells ({hash_name(limit)}), a slab at most "
+                             f"{self.widest} cells along "
                              f"{'xyz'[self.axis]}; allowed: at least {need} processes")
         self.origin = float(origin[self.axis])
         self.cell = float(cell[self.axis])

@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .decomposition import CELLS_MOVED_PER_STEP, Slabs, halo_depth
-from .grid import GROWTH, MAX_GRID_CELLS
+from .grid import GROWTH
 from .models.sph.system import SPHDivergence
 from .params import params_bytes
 from .simulation import CheckpointError, Simulation, read_checkpoint, write_checkpoint
@@ -194,7 +194,8 @@ class DistributedSimulation(Simulation):
         origin, cell, sides = model.grid_geometry()
         self.global_sides = tuple(int(v) for v in sides)
         self.depth = halo_depth(model.halo_stages())
-        self.slabs = Slabs(origin, cell, sides, model.periodic_axes, t.size, self.depth)
+        self.slabs = Slabs(origin, cell, sides, model.periodic_axes, t.size, self.depth,
+                           model.grid.max_cells)
         self.balance_threshold = float(balance_threshold)
         self.balance_every = int(balance_every)
         model.allreduce_max = t.allreduce_max_inplace
@@ -319,9 +320,10 @@ class DistributedSimulation(Simulation):
     def _fit_grid(self) -> None:
         """Hash into this process's window of the global grid (Slabs.window)."""
         sides = self.slabs.window(self.transport.rank)
-        if int(np.prod(sides)) > MAX_GRID_CELLS:  # the slabs are cut so that it never is
+        limit = self.slabs.limit
+        if int(np.prod(sides)) > limit:  # the slabs are cut so that it never is
             raise RuntimeError(f"process {self.transport.rank}'s window {sides} of the grid "
-                               f"holds more than {MAX_GRID_CELLS} cells")
+                               f"holds more than {limit} cells")
         rank, axis = self.transport.rank, self.slabs.axis
         column = None
         if self.padded:
@@ -330,7 +332,7 @@ class DistributedSimulation(Simulation):
             wider = list(sides)
             wider[axis] = 2 * sides[axis]
             if column is None and wider[axis] < self.global_sides[axis] and \
-                    int(np.prod(wider)) <= MAX_GRID_CELLS:
+                    int(np.prod(wider)) <= limit:
                 # a window twice as wide (still a window) keys the same cells apart and
                 # leaves room
                 column = self.slabs.padding_column(rank, wider[axis], margin, inside)

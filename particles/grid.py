@@ -41,9 +41,11 @@ FAST_BYTES_PER_CELL = 3 * 4
 # Thrust's scratch (measured: 104.2 against 88.3 B per particle held, docs/PERFORMANCE.md)
 CUPY_SORT_EXTRA_BYTES = 16
 MAX_PARTICLES = 2 ** 31 - 1  # indices are uint32 and kernels index with int
-MAX_GRID_CELLS = 2 ** 24  # calcGridHash multiplies with __umul24: the cells one process hashes
-# SPH's cells of half the support (PARTICLES_SPH_STENCIL=2): its hash multiplies in 32 bits
+MAX_GRID_CELLS = 2 ** 24  # calcGridHash multiplies with __umul24: the cells of the sample's hash
+# the build with PARTICLES_WIDE_HASH (or SPH's stencil 2) multiplies in 32 bits: the same
+# keys below 2^24 cells, grids up to this many on one process
 MAX_WIDE_GRID_CELLS = 2 ** 31
+WIDE_HASH = "PARTICLES_WIDE_HASH"
 # a domain decomposed over processes may hold more (each hashes a window of it); its cell
 # count is SimParams.numCells, a uint32, in a checkpoint's parameters
 MAX_DOMAIN_CELLS = 2 ** 31
@@ -91,6 +93,35 @@ def resolve_sort(sort: str, num_particles: int) -> str:
     return "cupy" if num_particles >= CUPY_SORT_FROM else "radix"
 
 
+def needs_wide_hash(sides) -> bool:
+    """Whether a grid of these sides holds more cells than the sample's 24-bit hash."""
+    return int(sides[0]) * int(sides[1]) * int(sides[2]) > MAX_GRID_CELLS
+
+
+def hash_defines(defines: dict | None, sides, what: str = "") -> dict | None:
+    """The model flags with PARTICLES_WIDE_HASH=1 added where a grid of ``sides`` (one
+    process's, or a decomposed run's domain, whose windows may be as wide) holds more than
+    2^24 cells; unchanged otherwise, so a build that fits keeps its PTX. ValueError where
+    the flag is given as 0 for such a grid."""
+    if not needs_wide_hash(sides):
+        return defines
+    given = (defines or {}).get(WIDE_HASH, 1)
+    if given != 1:
+        cells = int(sides[0]) * int(sides[1]) * int(sides[2])
+        raise ValueError(f"{what}a grid of {tuple(int(v) for v in sides)} = {cells} cells "
+                         f"needs the model flag {WIDE_HASH} = 1 (more than {MAX_GRID_CELLS}, "
+                         f"2^24, the 24-bit hash's), got {given!r}")
+    return dict(defines or {}, **{WIDE_HASH: 1})
+
+
+def hash_cells(defines: dict | None) -> int:
+    """The cells one process's hash holds under these model flags: 2^31 in the 32-bit
+    build (PARTICLES_WIDE_HASH, or SPH's PARTICLES_SPH_STENCIL=2), else 2^24."""
+    defines = defines or {}
+    wide = int(defines.get(WIDE_HASH, 0)) or int(defines.get("PARTICLES_SPH_STENCIL", 1)) > 1
+    return MAX_WIDE_GRID_CELLS if wide else MAX_GRID_CELLS
+
+
 def check_grid_size(grid_size, limit: int = MAX_GRID_CELLS) -> tuple[int, int, int]:
     """Grid sides: one int or three, each a power of two (the hash wraps with a mask), at
     most ``limit`` cells: MAX_GRID_CELLS for the grid a process hashes into, or
@@ -107,11 +138,9 @@ def check_grid_size(grid_size, limit: int = MAX_GRID_CELLS) -> tuple[int, int, i
         out.append(side)
     cells = out[0] * out[1] * out[2]
     if cells > limit:
-        why = "(2^24, the limit of the hash's 24-bit multiplies) are allowed on one process; " \
-              "a run decomposed over MPI processes (mpiexec -n N) hashes a window of it on " \
-              "each" if limit == MAX_GRID_CELLS else "(2^31) are allowed in a domain"
-        if limit == MAX_WIDE_GRID_CELLS:
-            why = "(2^31) are allowed with SPH's cells of half the support"
+        why = "(2^24, the limit of the hash's 24-bit multiplies, built without " \
+              f"{WIDE_HASH})" if limit == MAX_GRID_CELLS else \
+              "(2^31, the limit of the 32-bit hash and of a domain) are allowed"
         raise ValueError(f"grid_size {tuple(out)} has {cells} cells; at most {limit} {why}")
     return tuple(out)
 
@@ -166,8 +195,8 @@ class NeighbourGrid:
     ``sorted_ids`` (the same in cell order after a search) and ``slots`` (the identity:
     as the index of a pair kernel, it writes its output in cell order).
 
-    ``max_cells``: the cells the kernels' hash holds (MAX_GRID_CELLS; MAX_WIDE_GRID_CELLS
-    for SPH's build with PARTICLES_SPH_STENCIL=2, whose hash multiplies in 32 bits).
+    ``max_cells``: the cells the kernels' hash holds (hash_cells: MAX_GRID_CELLS;
+    MAX_WIDE_GRID_CELLS for a build whose hash multiplies in 32 bits).
     """
 
     def __init__(self, backend, num_particles: int, sides, real=np.float32, sort: str = "auto",
@@ -180,6 +209,7 @@ class NeighbourGrid:
         fast = self.fast
         self.backend = backend
         self.capacity = capacity
+        self.max_cells = int(max_cells)
         self.sides = check_grid_size(sides, max_cells)
         self.num_cells = self.sides[0] * self.sides[1] * self.sides[2]
         self.key_bits = max(1, (self.num_cells - 1).bit_length())

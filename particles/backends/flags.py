@@ -53,6 +53,9 @@ FLAGS: dict[str, tuple[int, tuple[int, ...], str]] = {
                                           "> 0 are periodic: integrateD wraps them, collideD "
                                           "takes the minimum image (DEM scenes with [domain] "
                                           "periodic)"),
+    "PARTICLES_WIDE_HASH": (0, (0, 1), "calcGridHash multiplies in 32 bits, not 24: the "
+                                       "same keys, grids beyond 2^24 cells (set where one "
+                                       "process's grid or a decomposed domain holds more)"),
 }
 
 

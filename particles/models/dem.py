@@ -23,11 +23,13 @@ from ..checks import require_float, require_int, require_vector
 from ..decomposition import provisional_window
 from ..grid import (
     MAX_DOMAIN_CELLS,
-    MAX_GRID_CELLS,
     MAX_PARTICLES,
+    MAX_WIDE_GRID_CELLS,
     NeighbourGrid,
     check_grid_size,
     grown_capacity,
+    hash_cells,
+    hash_defines,
 )
 from ..params import Float3, SimParams, Uint3, params_bytes, params_from_bytes
 from .base import Model, require_state
@@ -133,8 +135,9 @@ class ParticleSystem(Model):
         n = require_int("num_particles", num_particles, 1, MAX_PARTICLES)
         # grid_window: a process of a decomposed run, which hashes into a window of the
         # domain (set_grid_sides) that may hold more cells than one grid can
+        # (one process hashes up to 2^31 cells in the 32-bit build, as many as a domain)
         self._domain_sides = domain = check_grid_size(
-            grid_size, MAX_DOMAIN_CELLS if grid_window else MAX_GRID_CELLS)
+            grid_size, MAX_DOMAIN_CELLS if grid_window else MAX_WIDE_GRID_CELLS)
         radius = require_float("particle_radius", particle_radius, 0.0, 1.0, low_open=True)
         params = SimParams.defaults(n, domain, radius)
         periods = dem_periods(periodic, domain, params.cellSize.as_array())
@@ -146,7 +149,12 @@ class ParticleSystem(Model):
                                  f"{defines['PARTICLES_DEM_PERIODIC']!r}")
         params.sphPeriodX, params.sphPeriodY, params.sphPeriodZ = periods
         self.periodic_axes = tuple(bool(v) for v in periods)
-        sides = provisional_window(domain, self.periodic_axes)
+        # beyond 2^24 cells (one process's grid, or a domain whose windows may be as wide)
+        # the hash multiplies in 32 bits: the same keys, so the same bits, below
+        defines = hash_defines(defines, domain, "DEM: ")
+        self._hash_cells = hash_cells(defines)
+        # a decomposed run's process allocates a window's cells only once its slab is cut
+        sides = provisional_window(domain, self.periodic_axes) if grid_window else domain
         params.gridSize = Uint3(*sides)
         params.numCells = sides[0] * sides[1] * sides[2]
         self.fuse_integrate_hash = bool(fuse_integrate_hash)
@@ -158,7 +166,7 @@ class ParticleSystem(Model):
         self.supports_interop = not self.fast  # the views' colours are in the particles' order
         self.grid = NeighbourGrid(self._backend, n, sides, np.float32, sort,
                                   model_bytes=MODEL_BYTES_PER_PARTICLE, graph=cuda_graph,
-                                  mode=self.grid_mode)
+                                  mode=self.grid_mode, max_cells=self._hash_cells)
         if self.grid.note:
             self.backend_note += "; " + self.grid.note
         self.sort = self.grid.sort
@@ -360,7 +368,7 @@ class ParticleSystem(Model):
         """Hash into a grid of these sides from now on (the cells stay the global grid's
         and the hash wraps each axis at its side: a decomposed run's process holds a
         window of its slab and halo); the grid is reallocated only when they change."""
-        sides = check_grid_size(sides)
+        sides = check_grid_size(sides, self._hash_cells)
         self.params.gridSize = Uint3(*sides)
         self.params.numCells = sides[0] * sides[1] * sides[2]
         self._params_dirty = True
@@ -369,7 +377,7 @@ class ParticleSystem(Model):
             self.grid = NeighbourGrid(self._backend, self._num_particles, sides, np.float32,
                                       self._sort_policy, model_bytes=MODEL_BYTES_PER_PARTICLE,
                                       graph=self._graph, capacity=self.grid.capacity,
-                                      mode=self.grid_mode)
+                                      mode=self.grid_mode, max_cells=self._hash_cells)
 
     def halo_stages(self) -> tuple[bool, ...]:
         """collideD, on the positions integrateD has just moved."""

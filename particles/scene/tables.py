@@ -191,10 +191,10 @@ def check_memory(num_particles: int, where: str,
 
 def check_grid(value, where: str) -> tuple[int, int, int]:
     """A DEM grid: one side or [x, y, z], each a power of two, at most MAX_DOMAIN_CELLS (one
-    process hashes at most MAX_GRID_CELLS; a decomposed run a window of it per process:
-    the model and the slabs check those)."""
+    process hashes as many: beyond MAX_GRID_CELLS in 32 bits, PARTICLES_WIDE_HASH)."""
     allowed = "a power of two per side (1, 2, 4, ..., 1024), one side or [x, y, z], " \
-              f"at most {MAX_DOMAIN_CELLS} cells ({MAX_GRID_CELLS} on one process)"
+              f"at most {MAX_DOMAIN_CELLS} cells (beyond {MAX_GRID_CELLS} the hash " \
+              "multiplies in 32 bits)"
     sides = [value] * 3 if not isinstance(value, (list, tuple)) else list(value)
     if len(sides) != 3 or any(isinstance(s, bool) or not isinstance(s, numbers.Integral)
                               for s in sides):

@@ -238,7 +238,7 @@ def grid_for(scene: SPHScene, pos: np.ndarray, bounds=None, limit: int = MAX_DOM
     hash's wrap in z is the periodic image. A case's periodic axes [0, P): cells of one
     size (periodic_cell) spanning each period. ``bounds`` (lo, hi): the particles'
     corners, where ``pos`` is not the whole set. ``limit``: the cells allowed (the
-    domain's by default, as the scene loader checks; one process's grid: MAX_GRID_CELLS)."""
+    domain's by default, as the scene loader checks, and one process's in the 32-bit hash)."""
     reach = check_stencil(stencil)
     cell = scene.support / reach
     periodic_sides = {}
@@ -273,9 +273,8 @@ def grid_for(scene: SPHScene, pos: np.ndarray, bounds=None, limit: int = MAX_DOM
         sides.append(max(4 * reach, _pow2(need)))
     cells = sides[0] * sides[1] * sides[2]
     if cells > limit:
-        why = " on one process (2^24, the hash's 24-bit multiplies): lower the resolution, " \
-              "or decompose it over MPI processes (mpiexec -n N), each hashing a window of " \
-              "it" if limit == MAX_GRID_CELLS else " in a domain: lower the resolution"
+        why = " in the 24-bit hash (2^24): lower the resolution" if limit == MAX_GRID_CELLS \
+            else " (2^31, the 32-bit hash's and a domain's): lower the resolution"
         raise ValueError(f"scene {scene.name!r} needs a grid of {sides} = {cells} cells; at most "
                          f"{limit} are allowed{why}")
     return origin, cell, tuple(sides)

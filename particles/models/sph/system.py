@@ -24,10 +24,11 @@ from ...backends.sph_clock import (
 from ...decomposition import provisional_window
 from ...grid import (
     MAX_DOMAIN_CELLS,
-    MAX_GRID_CELLS,
     MAX_WIDE_GRID_CELLS,
     NeighbourGrid,
     grown_capacity,
+    hash_cells,
+    hash_defines,
 )
 from ...params import SimParams, Uint3, params_bytes, params_from_bytes
 from ..base import Model, ModelDivergence, ModelStateError, require_state
@@ -143,11 +144,17 @@ class SPHSystem(Model):
         self._store = None  # set_particle_arrays' buffers (a decomposed run's capacity)
         # grid_window: a process of a decomposed run, which hashes into a window of the
         # domain (set_grid_sides) that may hold more cells than one grid can
+        # (one process hashes up to 2^31 cells in the 32-bit build, as many as a domain)
         self.origin, self.cell, self.sides = grid_for(
             scene, parts.pos, parts.info["bounds"],
-            limit=MAX_DOMAIN_CELLS if grid_window else self._max_cells, stencil=self.stencil)
-        # (one process with stencil 2: the whole grid, in its wide hash)
-        hashed = provisional_window(self.sides, self.periodic_axes) if self.stencil == 1 \
+            limit=MAX_DOMAIN_CELLS if grid_window else MAX_WIDE_GRID_CELLS, stencil=self.stencil)
+        # beyond 2^24 cells (one process's grid, or a domain whose windows may be as wide)
+        # the hash multiplies in 32 bits: the same keys, so the same bits, below
+        if self.stencil == 1:
+            defines = hash_defines(defines, self.sides, f"scene {scene.name!r}: ")
+            self.flags = check_flags(scene, defines)
+        # a decomposed run's process allocates a window's cells only once its slab is cut
+        hashed = provisional_window(self.sides, self.periodic_axes) if grid_window \
             else self.sides
         self._backend, self.backend_note = make_backend(backend, defines)
         real = self.real
@@ -206,8 +213,9 @@ class SPHSystem(Model):
         self._grid_hi = tuple(hi.astype(real).tolist())
     @property
     def _max_cells(self) -> int:
-        """The cells one process's hash holds: 2^24, or 2^31 in the stencil-2 build."""
-        return MAX_WIDE_GRID_CELLS if self.stencil > 1 else MAX_GRID_CELLS
+        """The cells one process's hash holds: 2^24, or 2^31 in the 32-bit build
+        (PARTICLES_WIDE_HASH, or stencil 2)."""
+        return hash_cells(self.flags)
 
     # -- description --------------------------------------------------------------------
     @property
@@ -604,7 +612,7 @@ class SPHSystem(Model):
             self.grid = NeighbourGrid(self._backend, self.n, sides, self.real,
                                       model_bytes=sph_model_bytes(np.dtype(self.real).itemsize),
                                       graph=False, capacity=self.grid.capacity,
-                                      mode=self.grid_mode)
+                                      mode=self.grid_mode, max_cells=self._max_cells)
             self.num_cells = self.grid.num_cells
 
     def halo_stages(self) -> tuple[bool, ...]:
