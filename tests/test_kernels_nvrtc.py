@@ -219,7 +219,7 @@ def _float_flag_sets():
     # changed on purpose since: the periodic build's minimum image and wrap on x and y too,
     # and the moving walls' and DEM's periodic axes' flags are new
     since = ("PARTICLES_SPH_FLOAT64", "PARTICLES_SPH_PERIODIC", "PARTICLES_SPH_MOVING_WALLS",
-             "PARTICLES_DEM_PERIODIC", "PARTICLES_SPH_STENCIL")
+             "PARTICLES_DEM_PERIODIC", "PARTICLES_SPH_STENCIL", "PARTICLES_WIDE_HASH")
     sets = [s for s in _flag_sets() if not any((s or {}).get(k) for k in since)]
     sets.append({k: 1 for k in OPT_IN_FLAGS if k not in since})
     for name, (default, allowed, _what) in FLAGS.items():
@@ -438,3 +438,45 @@ def test_builds_without_stencil_2_are_the_ptx_of_before_it_and_stencil_2_changes
         for kernel in kernels:
             same = _numbered(_entry(two, kernel)) == _numbered(_entry(now, kernel))
             assert same != (kernel in looped), f"flags {defines}: {kernel}"
+
+
+# -- the 32-bit hash (PARTICLES_WIDE_HASH) ---------------------------------------------------
+# the last commit before it: every build without the flag (or with it at 0) is its PTX
+PRE_WIDE_HASH = "ed0da9fea17468b38c7e7e93026f6ed9bf6d142c"
+
+
+def test_builds_without_the_wide_hash_are_the_ptx_of_before_it_and_with_it_the_hashing_kernels(
+        tmp_path):
+    """The default build, the DEM-only one, a dam break's, every opt-in term's and the
+    stencil-2 build: the same PTX as before the flag, to the byte, left out or given as 0.
+    With 1 exactly the kernels that hash a cell (calcHashD, integrateAndHashD and every
+    neighbour loop) change; the stencil-2 build, which hashes in 32 bits already, not at all."""
+    from particles.models import sph
+    from particles.models.sph import OPT_IN_FLAGS
+    from particles.scene import cases, load_scene
+    before_dir = _kernels_at(PRE_WIDE_HASH, tmp_path)
+    stencil = dict({name: 1 for name in OPT_IN_FLAGS if name != "PARTICLES_SPH_FLOAT64"},
+                   PARTICLES_SPH_STENCIL=2)
+    sets = [None, load_scene("default").model_flags(), sph.model_flags(cases.dambreak(8)),
+            {name: 1 for name in OPT_IN_FLAGS}, stencil]
+    jobs = []
+    for defines in sets:
+        jobs += [(before_dir, defines), (KERNEL_DIR_NOW, defines),
+                 (KERNEL_DIR_NOW, dict(defines or {}, PARTICLES_WIDE_HASH=0)),
+                 (KERNEL_DIR_NOW, dict(defines or {}, PARTICLES_WIDE_HASH=1))]
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        ptx = list(pool.map(lambda job: _ptx(*job), jobs))
+    for k, defines in enumerate(sets):
+        before, now, zero, wide = ptx[4 * k:4 * k + 4]
+        assert now == before, f"flags {defines}: the PTX changed"
+        assert zero == before, f"flags {defines} + PARTICLES_WIDE_HASH=0: the PTX changed"
+        if defines is stencil:
+            assert wide == before, "stencil 2 + PARTICLES_WIDE_HASH=1: the PTX changed"
+            continue
+        kernels = set(_entries(now))
+        assert set(_entries(wide)) == kernels
+        hashing = kernels & (STENCIL_KERNELS | HASH_KERNELS)
+        assert {"calcHashD", "integrateAndHashD", "collideD"} <= hashing
+        for kernel in kernels:
+            same = _numbered(_entry(wide, kernel)) == _numbered(_entry(now, kernel))
+            assert same != (kernel in hashing), f"flags {defines}: {kernel}"
