@@ -469,6 +469,49 @@ def check_stencil() -> dict:
     return worst
 
 
+def check_wide_hash(seed: int = 37) -> dict:
+    """calcHashD built with PARTICLES_WIDE_HASH=1 against the sample's build (24-bit
+    multiplies) and the twin, on fresh random positions over grids of at most 2^24 cells
+    (cubes and flat ones, whose z * sides.y stays within 24 bits) with the keys poisoned
+    first: the three equal ("same below 2^24"); and on a grid of 2^25 cells whose
+    z * sides.y passes 24 bits: the wide build the twin's, the sample's not ("wide beyond",
+    "narrow cut")."""
+    from helpers.sph_states import random_state
+    params = random_state("wendland", 3, "tait", n=100, seed=seed)["params"]
+    narrow, wide = EmuBackend(), EmuBackend({"PARTICLES_WIDE_HASH": 1})
+    ref = ReferenceBackend()
+    rng = np.random.default_rng(seed)
+    n = 4000
+    origin, cell = params.worldOrigin.as_array(), params.cellSize.as_array()
+
+    def keys(sides):
+        params.gridSize.x, params.gridSize.y, params.gridSize.z = sides
+        params.numCells = sides[0] * sides[1] * sides[2]
+        pos = np.ones((n, 4), np.float32)
+        for k in range(3):  # beyond the grid too: the hash's wrap
+            pos[:, k] = origin[k] + rng.uniform(-sides[k], 2 * sides[k], n) * cell[k]
+        out = []
+        for b in (narrow, wide, ref):
+            b.set_parameters(params)
+            h, idx = np.full(n, 0xFFFFFFFF, np.uint32), np.full(n, 0xFFFFFFFF, np.uint32)
+            b.calc_hash(h, idx, pos, n)
+            out.append(h)
+        return out
+
+    same = True
+    for sides in [(64, 64, 64), (256, 256, 256), (4096, 64, 64), (1, 4096, 4096),
+                  (16, 1024, 1024)]:
+        a, b, c = keys(sides)
+        same = same and np.array_equal(a, c) and np.array_equal(b, c) and \
+            int(c.max()) < sides[0] * sides[1] * sides[2]
+    a, b, c = keys((2, 4096, 4096))  # z * sides.y up to 2^24 - 4096: within 24 bits
+    same = same and np.array_equal(a, c) and np.array_equal(b, c)
+    a, b, c = keys((2, 4096, 8192))  # z * sides.y up to 2^25: the 24-bit multiply cuts it
+    return {"same below 2^24": bool(same),
+            "wide beyond": bool(np.array_equal(b, c) and int(c.max()) >= 2 ** 24),
+            "narrow cut": not np.array_equal(a, c)}
+
+
 def stencil_ok(worst: dict) -> bool:
     return worst["density"] < 1e-5 and worst["acc"] < 1e-4 and worst["drho"] < 1e-4 and \
         worst["wall p"] < 1e-4 and worst["wall v"] < 1e-4 and worst["grad C"] < 1e-5 and \
@@ -973,4 +1016,5 @@ if __name__ == "__main__":
     rc = rc or (0 if check_accum64() < 1e-6 else 1)
     rc = rc or (0 if periodic_ok(check_periodic()) else 1)
     rc = rc or (0 if stencil_ok(check_stencil()) else 1)
+    rc = rc or (0 if all(check_wide_hash().values()) else 1)
     sys.exit(rc or (0 if float64_ok(check_float64()) else 1))
