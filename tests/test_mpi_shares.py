@@ -21,7 +21,7 @@ from particles.decomposition import (
     window_side,
 )
 from particles.distributed import memory_shortfall, share_need
-from particles.grid import MAX_GRID_CELLS
+from particles.grid import MAX_GRID_CELLS, MAX_WIDE_GRID_CELLS
 from tests.helpers.mpi import ROOT, assert_same_bits, checkpoint_arrays, run_particles
 
 WIDE = (8192, 64, 64)  # 2^25 cells: twice what one process may hash
@@ -43,6 +43,13 @@ def test_a_slab_is_as_wide_as_its_window_allows():
 def test_the_slabs_of_a_domain_beyond_the_hash_keep_every_window_within_it():
     with pytest.raises(ValueError, match="allowed: at least 3 processes"):
         Slabs(np.zeros(3), np.ones(3), WIDE, (False,) * 3, 2, depth=4)
+    # the 32-bit hash (a model on a domain beyond 2^24 cells is built with it) holds any
+    # window of it: two slabs, each as wide as the balance makes it
+    wide = Slabs(np.zeros(3), np.ones(3), WIDE, (False,) * 3, 2, depth=4,
+                 limit=MAX_WIDE_GRID_CELLS)
+    assert wide.widest == WIDE[0] and wide.window(0) == (8192, 64, 64)
+    with pytest.raises(ValueError, match=r"2\^31, the 32-bit hash's"):
+        widest_slab((2 ** 16, 2 ** 8, 2 ** 8), 0, True, 4, MAX_WIDE_GRID_CELLS)
     slabs = Slabs(np.zeros(3), np.ones(3), WIDE, (False,) * 3, 3, depth=4)
     counts = np.zeros(WIDE[0], dtype=np.int64)
     counts[:64] = 10  # every particle in the first 64 cells: the balance alone would
@@ -72,10 +79,12 @@ def test_a_model_is_first_built_on_a_window_one_cell_wide_where_the_domain_is_to
     assert provisional_window((64, 64, 64), (False,) * 3) == (64, 64, 64)
     assert provisional_window(WIDE, (False,) * 3) == (1, 64, 64)
     from particles.models.dem import ParticleSystem
-    with pytest.raises(ValueError, match="decomposed over MPI processes"):
-        ParticleSystem(8, WIDE, backend="numpy")
+    one = ParticleSystem(8, WIDE, backend="numpy")  # one process: the whole grid, 32 bits
+    assert one.grid.sides == WIDE and one.grid.max_cells == MAX_WIDE_GRID_CELLS
+    del one
     system = ParticleSystem(8, WIDE, backend="numpy", grid_window=True)
     assert system.domain_sides == WIDE and system.grid.sides == (1, 64, 64)
+    assert system.grid.max_cells == MAX_WIDE_GRID_CELLS  # its windows may be as wide
     assert system.grid_geometry()[2] == WIDE
 
 
@@ -140,24 +149,27 @@ def test_a_small_card_is_refused_naming_the_process_and_its_need(tmp_path):
     assert not (tmp_path / "small").exists() or not list((tmp_path / "small").glob("*.npz"))
 
 
-def test_a_domain_beyond_one_grid_runs_cut_over_enough_processes(tmp_path):
-    """2^25 cells: one process refuses it, two cannot cut it into windows of 2^24, three
-    run it; the particles (in the first 64 cells along x, the box) get the bits of the
-    same run on a 64^3 grid on one process."""
+def test_a_domain_beyond_the_24_bit_hash_runs_on_one_process_and_cut_over_enough(tmp_path):
+    """2^25 cells: one process runs it in the 32-bit build; decomposed, the windows stay
+    within 2^24 cells, so two cannot cut it and three run it; the particles (in the first
+    64 cells along x, the box) get the bits of the same run on a 64^3 grid."""
     wide, narrow = _dem_scene(tmp_path, WIDE), _dem_scene(tmp_path, (64, 64, 64))
     common = ["--steps", "20", "--every", "20", "--backend", "numpy"]
     one = run_particles(0, ["run", str(wide), *common, "--out", str(tmp_path / "w1")], tmp_path)
-    _one_line(one, "33554432 cells", "at most 16777216", "decomposed over MPI processes")
-    two = run_particles(2, ["run", str(wide), *common, "--out", str(tmp_path / "w2")], tmp_path)
+    assert one.returncode == 0, one.stderr
+    two = run_particles(2, ["run", str(wide), *common, "--out", str(tmp_path / "w2")], tmp_path,
+                        timeout=120)
     _one_line(two, "2 processes for a grid of 8192x64x64", "allowed: at least 3 processes")
     three = run_particles(3, ["run", str(wide), *common, "--out", str(tmp_path / "w3"), "-v"],
-                          tmp_path)
+                          tmp_path, timeout=120)
     assert three.returncode == 0, three.stderr
     base = run_particles(0, ["run", str(narrow), *common, "--out", str(tmp_path / "n1")],
                          tmp_path)
     assert base.returncode == 0, base.stderr
     name = "checkpoint_00000020.npz"
-    a, b = checkpoint_arrays(tmp_path / "n1" / name), checkpoint_arrays(tmp_path / "w3" / name)
+    a = checkpoint_arrays(tmp_path / "n1" / name)
     state = [k for k in a if k not in ("params", "fingerprint", "scene_text")]
     assert {"position", "velocity"} <= set(state)
-    assert_same_bits({k: a[k] for k in state}, {k: b[k] for k in state}, "wide on 3")
+    for run in ("w1", "w3"):
+        b = checkpoint_arrays(tmp_path / run / name)
+        assert_same_bits({k: a[k] for k in state}, {k: b[k] for k in state}, f"wide, {run}")

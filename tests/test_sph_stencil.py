@@ -166,7 +166,7 @@ def test_stencil_2_hashes_grids_beyond_the_samples_2_to_the_24_cells():
     assert check_grid_size((8192, 4096, 1), MAX_WIDE_GRID_CELLS) == (8192, 4096, 1)
     with pytest.raises(ValueError, match=r"has 33554432 cells; at most 16777216 \(2\^24"):
         check_grid_size((8192, 4096, 1), MAX_GRID_CELLS)
-    with pytest.raises(ValueError, match=r"at most 2147483648 \(2\^31\) are allowed with SPH's"):
+    with pytest.raises(ValueError, match=r"at most 2147483648 \(2\^31, the limit of the 32-bit"):
         check_grid_size((65536, 65536, 1), MAX_WIDE_GRID_CELLS)
     # a tank 4096 x 2048 supports: 2^23 cells of the support, 2^25 of half of it
     scene = cases.dambreak(8)
