@@ -28,6 +28,7 @@ sys.path.insert(0, str(ROOT))
 from particles.decomposition import Slabs, halo_depth  # noqa: E402
 
 GPUS = (1, 2, 4, 8, 64)
+WIDE = 2 ** 31  # the cells of the 32-bit hash's windows (particles.grid.MAX_WIDE_GRID_CELLS)
 # link bandwidths, bytes per second in one direction
 NVLINK = 450e9      # H100 SXM: NVLink 4, 18 links, 900 GB/s both directions together
 INFINIBAND = 50e9   # NDR: 400 Gb/s per port
@@ -137,13 +138,16 @@ def table(kind: str, ns: float, counts_for, depth: int, row: int, copy_bw: float
     return out
 
 
-def windows_need(sides, periodic, depth: int) -> str:
-    """The fewest processes whose windows of a grid of ``sides`` the hash holds (2^24 cells
-    each, decomposition.widest_slab), as a table cell."""
+def windows_need(sides, periodic, depth: int, limit: int | None = None) -> str:
+    """The fewest processes whose windows of a grid of ``sides`` the hash holds (``limit``
+    cells each: 2^24 by default, 2^31 for the 32-bit hash; decomposition.widest_slab), as a
+    table cell."""
     from particles.decomposition import slab_axis, widest_slab
+    from particles.grid import MAX_GRID_CELLS
     axis = slab_axis(sides, periodic)
     try:
-        widest = widest_slab(sides, axis, bool(periodic[axis]), depth)
+        widest = widest_slab(sides, axis, bool(periodic[axis]), depth,
+                             MAX_GRID_CELLS if limit is None else limit)
     except ValueError:
         return "none"
     return str(max(1, -(-int(sides[axis]) // widest)))
@@ -246,12 +250,15 @@ def main(argv=None) -> int:
         grid = dem_sides(dem_n)
         sides, _ = sph_sides(res0 * math.sqrt(ranks))
         sph_cell = (f"{'x'.join(map(str, sides))}: {windows_need(sides, (False,) * 3, sph_depth)}"
-                    if sides else "beyond 2^31 cells: none")
+                    f" | {windows_need(sides, (False,) * 3, sph_depth, WIDE)}"
+                    if sides else "beyond 2^31 cells: none | none")
         need_rows.append(f"| {ranks} | {dem_n:,} on {'x'.join(map(str, grid))}: "
-                         f"{windows_need(grid, (False,) * 3, dem_depth)} | {sph_cell} |")
+                         f"{windows_need(grid, (False,) * 3, dem_depth)} | "
+                         f"{windows_need(grid, (False,) * 3, dem_depth, WIDE)} | {sph_cell} |")
     big_sides, _ = sph_sides(res0 * scale)
     big_need = windows_need(big_sides, (False,) * 3, sph_depth) if big_sides else \
         "none (beyond 2^31 cells)"
+    big_wide = windows_need(big_sides, (False,) * 3, sph_depth, WIDE) if big_sides else "none"
 
     def rows(data):
         lines = ["| GPUs | N | owned (fullest) | halo | halo MiB | ms/step | exchange ms | "
@@ -368,22 +375,29 @@ fullest process holds {big[0]['gib']:.0f} GiB.
   its step's buffers are allocated it checks its share and halo against its GPU's free
   memory, and a checkpoint is gathered to process 0 (a restart maps the file and each
   process reads its share's rows alone).
-- The hash's 24-bit multiplies (calcGridHash's `__umul24`) hold 2^24 cells per window;
-  the slabs are cut no wider than a window allows, so a domain of more cells needs
-  enough processes. The fewest for each weak-scaling scene as scripts/mpi_scaling.py
-  runs it (the DEM box filled finer, its cubic grid a power of two: the sample's walls
-  stand at -1 and 1, so the box cannot be stretched as the DEM weak rows above assume;
-  the dam break sqrt(R) times finer), from `decomposition.widest_slab`:
+- The sample's hash (calcGridHash's `__umul24`) holds 2^24 cells; the build with the
+  model flag PARTICLES_WIDE_HASH multiplies in 32 bits (the same keys up to 2^24 cells,
+  so the same bits) and holds 2^31. DEM and SPH set it wherever one process's grid, or a
+  decomposed run's domain, holds more than 2^24 cells, so one process now runs any grid
+  the domain allows (2^31 cells, memory permitting: cellStart and cellEnd are 8 B per
+  cell). A decomposed step still cuts its slabs so that each window holds at most 2^24
+  cells: on the NumPy backend a step whose window held more stalled (not yet found), so
+  the slabs' limit stays until it is. The fewest processes for each weak-scaling scene as
+  scripts/mpi_scaling.py runs it (the DEM box filled finer, its cubic grid a power of
+  two: the sample's walls stand at -1 and 1, so the box cannot be stretched as the DEM
+  weak rows above assume; the dam break sqrt(R) times finer), from
+  `decomposition.widest_slab`, with windows of 2^24 cells (today's slabs) and of 2^31
+  (the 32-bit hash's, once decomposed windows may be that wide):
 
-  | GPUs | DEM: N on its grid: processes | SPH: grid: processes |
-  | ---: | --- | --- |
+  | GPUs | DEM: N on its grid: processes (2^24) | DEM (2^31) | SPH: grid (2^24) | SPH (2^31) |
+  | ---: | --- | ---: | --- | ---: |
 {chr(10).join("  " + row for row in need_rows)}
 
   The billion-particle dam break needs {int(np.prod(sph['sides']) * scale * scale):,} cells
-  in all: {big_need} processes. Where a row needs more processes than it has GPUs, the
-  run is refused in one line (scripts/mpi_scaling.py lists it as not run); the hash
-  multiplied in 32 bits (identical keys up to 2^24 cells) would lift the bound to 2^32
-  cells per window.
+  in all: {big_need} processes with windows of 2^24 cells, {big_wide} with windows of
+  2^31 (then memory decides: at 217.5 B per particle at least 3 GPUs of 80 GB). Where a
+  row needs more processes than it has GPUs, the run is refused in one line
+  (scripts/mpi_scaling.py lists it as not run).
 - A decomposed step reuses its buffers (the grid and the model's per-particle arrays,
   and the exchange's send and receive buffers and its owned and local sets, each held
   at a capacity that grows by a quarter when a count passes it) and reads the device's
