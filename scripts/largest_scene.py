@@ -127,7 +127,7 @@ def refusal(exc: BaseException) -> str | None:
         return "memory"  # our check, before allocating (or the host's own)
     if "OutOfMemory" in name or ("memory" in text.lower() and "CUDA" in name):
         return "out of memory"
-    if isinstance(exc, ValueError) and "cells" in text and "allowed" in text:
+    if isinstance(exc, ValueError) and "cells" in text and ("allowed" in text or "at most" in text):
         return "grid"
     return None
 

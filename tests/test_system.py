@@ -22,7 +22,8 @@ def test_particle_count_is_checked(n, error):
         ParticleSystem(n, 64, backend="numpy")
 
 
-@pytest.mark.parametrize("grid", [63, 0, (64, 64), (64, 48, 64), 2 ** 9])
+# 2048^3 = 2^33 cells: beyond even the 32-bit hash's 2^31
+@pytest.mark.parametrize("grid", [63, 0, (64, 64), (64, 48, 64), 2 ** 11])
 def test_grid_sides_must_be_powers_of_two_and_fit_the_hash(grid):
     with pytest.raises(ValueError, match="grid_size"):
         ParticleSystem(8, grid, backend="numpy")
