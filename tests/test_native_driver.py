@@ -140,7 +140,8 @@ def test_our_parameters_are_the_sample_constructors():
 
 
 def _samples_dir():
-    """A cuda-samples checkout (CUDA_SAMPLES_DIR), or the copy build.sh keeps in .native."""
+    """A cuda-samples checkout (CUDA_SAMPLES_DIR), or the sample's files build.sh copied
+    into .native/src (laid out as a checkout)."""
     for path in (os.environ.get("CUDA_SAMPLES_DIR"), ROOT / ".native" / "src"):
         if path and (Path(path) / "Common" / "helper_math.h").exists():
             return Path(path)
@@ -157,10 +158,7 @@ def test_build_sh_compiles_and_links_the_driver(tmp_path):
     assert result.returncode == 0, result.stderr[-2000:]
     binary = tmp_path / "particles_native"
     assert os.access(binary, os.X_OK)
-    commit = (tmp_path / "src" / "SOURCE_COMMIT").read_text().strip()
-    if (samples / "SOURCE_COMMIT").exists():  # rebuilt from an earlier OUTDIR/src
-        assert commit == (samples / "SOURCE_COMMIT").read_text().strip()
-    assert commit == (tmp_path / "SOURCE_COMMIT").read_text().strip()
+    assert (tmp_path / "SOURCE_COMMIT").read_text().strip()
     # the sample's files are copied unmodified
     for rel in ("Common/helper_math.h",):
         assert (tmp_path / "src" / rel).read_bytes() == (samples / rel).read_bytes()

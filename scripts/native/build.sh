@@ -5,8 +5,8 @@
 #
 # SAMPLES_DIR: a checkout of github.com/NVIDIA/cuda-samples, or a bare clone of it (the
 # files are then read from its HEAD). The sample's files are copied unmodified into
-# OUTDIR/src (laid out as in cuda-samples, so OUTDIR/src serves as SAMPLES_DIR again), with
-# the commit in OUTDIR/SOURCE_COMMIT; they are never part of this repository. Built with
+# OUTDIR/src (laid out as in cuda-samples), with the commit in OUTDIR/SOURCE_COMMIT; they
+# are never part of this repository. Built with
 # them: driver.cu, gl_stubs.cpp (the GL entry points particleSystem.cpp names, stopping the
 # program if called) and stub/GL/freeglut.h (particleSystem_cuda.cu includes it, calls
 # nothing), so neither libGL nor freeglut is linked. The binary: OUTDIR/particles_native.
@@ -42,9 +42,7 @@ fi
 if [ -d "$SAMPLES/Samples" ]; then
     KIND=tree
     SUB=$(cd "$SAMPLES" && ls -d Samples/*/particles 2>/dev/null | head -n 1)
-    if [ -f "$SAMPLES/SOURCE_COMMIT" ]; then  # an earlier OUTDIR/src
-        COMMIT=$(cat "$SAMPLES/SOURCE_COMMIT")
-    elif [ "$(git -C "$SAMPLES" rev-parse --show-toplevel 2>/dev/null)" = "$(cd "$SAMPLES" && pwd -P)" ]; then
+    if [ "$(git -C "$SAMPLES" rev-parse --show-toplevel 2>/dev/null)" = "$(cd "$SAMPLES" && pwd -P)" ]; then
         COMMIT=$(git -C "$SAMPLES" rev-parse HEAD)
     else
         COMMIT=unknown
@@ -69,21 +67,22 @@ if [ -z "${SUB:-}" ]; then
 fi
 
 SRC=$OUT/src
-STAGE=$OUT/src.new  # SAMPLES may be an earlier OUTDIR/src: staged, then swapped in
-rm -rf "$STAGE"
-mkdir -p "$STAGE/$SUB" "$STAGE/Common"
-copy() {  # copy REL_PATH: from the checkout or the clone's HEAD into $STAGE
+case "$(cd "$SAMPLES" && pwd -P)/" in
+    "$(mkdir -p "$OUT" && cd "$OUT" && pwd -P)/"*)
+        echo "build.sh: SAMPLES_DIR '$SAMPLES' lies inside OUTDIR '$OUT'; allowed: a cuda-samples checkout or bare clone outside it" >&2
+        exit 2;;
+esac
+rm -rf "$SRC"
+mkdir -p "$SRC/$SUB" "$SRC/Common"
+copy() {  # copy REL_PATH: from the checkout or the clone's HEAD into $SRC
     if [ "$KIND" = tree ]; then
-        cp "$SAMPLES/$1" "$STAGE/$1"
+        cp "$SAMPLES/$1" "$SRC/$1"
     else
-        git -C "$SAMPLES" show "HEAD:$1" > "$STAGE/$1"
+        git -C "$SAMPLES" show "HEAD:$1" > "$SRC/$1"
     fi
 }
 for f in $SAMPLE_FILES; do copy "$SUB/$f"; done
 for f in $COMMON_FILES; do copy "Common/$f"; done
-echo "$COMMIT" > "$STAGE/SOURCE_COMMIT"
-rm -rf "$SRC"
-mv "$STAGE" "$SRC"
 echo "$COMMIT" > "$OUT/SOURCE_COMMIT"
 
 BUILD=$OUT/build
