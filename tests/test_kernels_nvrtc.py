@@ -398,6 +398,19 @@ def _kernels_at(commit: str, tmp_path) -> Path:
     return out
 
 
+def _ptx_before_and_now(before_dir, sets, flag, off, on) -> list[tuple[str, str, str, str]]:
+    """For each flag set: the PTX of the kernels at ``before_dir``, of today's, and of
+    today's with ``flag`` given as ``off`` and as ``on``; compiled in parallel."""
+    jobs = []
+    for defines in sets:
+        jobs += [(before_dir, defines), (KERNEL_DIR_NOW, defines),
+                 (KERNEL_DIR_NOW, dict(defines or {}, **{flag: off})),
+                 (KERNEL_DIR_NOW, dict(defines or {}, **{flag: on}))]
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        ptx = list(pool.map(lambda job: _ptx(*job), jobs))
+    return [tuple(ptx[4 * k:4 * k + 4]) for k in range(len(sets))]
+
+
 def test_builds_without_stencil_2_are_the_ptx_of_before_it_and_stencil_2_changes_the_loops(
         tmp_path):
     """The default build, a dam break's, and every opt-in term's: the same PTX as before the
@@ -409,15 +422,8 @@ def test_builds_without_stencil_2_are_the_ptx_of_before_it_and_stencil_2_changes
     from particles.scene import cases
     before_dir = _kernels_at(PRE_STENCIL, tmp_path)
     sets = [None, sph.model_flags(cases.dambreak(8)), {name: 1 for name in OPT_IN_FLAGS}]
-    jobs = []
-    for defines in sets:
-        jobs += [(before_dir, defines), (KERNEL_DIR_NOW, defines),
-                 (KERNEL_DIR_NOW, dict(defines or {}, PARTICLES_SPH_STENCIL=1)),
-                 (KERNEL_DIR_NOW, dict(defines or {}, PARTICLES_SPH_STENCIL=2))]
-    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-        ptx = list(pool.map(lambda job: _ptx(*job), jobs))
-    for k, defines in enumerate(sets):
-        before, now, one, two = ptx[4 * k:4 * k + 4]
+    for defines, (before, now, one, two) in zip(
+            sets, _ptx_before_and_now(before_dir, sets, "PARTICLES_SPH_STENCIL", 1, 2)):
         assert now == before, f"flags {defines}: the PTX changed"
         assert one == before, f"flags {defines} + PARTICLES_SPH_STENCIL=1: the PTX changed"
         kernels = set(_entries(now))
@@ -448,15 +454,8 @@ def test_builds_without_the_wide_hash_are_the_ptx_of_before_it_and_with_it_the_h
                    PARTICLES_SPH_STENCIL=2)
     sets = [None, load_scene("default").model_flags(), sph.model_flags(cases.dambreak(8)),
             {name: 1 for name in OPT_IN_FLAGS}, stencil]
-    jobs = []
-    for defines in sets:
-        jobs += [(before_dir, defines), (KERNEL_DIR_NOW, defines),
-                 (KERNEL_DIR_NOW, dict(defines or {}, PARTICLES_WIDE_HASH=0)),
-                 (KERNEL_DIR_NOW, dict(defines or {}, PARTICLES_WIDE_HASH=1))]
-    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-        ptx = list(pool.map(lambda job: _ptx(*job), jobs))
-    for k, defines in enumerate(sets):
-        before, now, zero, wide = ptx[4 * k:4 * k + 4]
+    for defines, (before, now, zero, wide) in zip(
+            sets, _ptx_before_and_now(before_dir, sets, "PARTICLES_WIDE_HASH", 0, 1)):
         assert now == before, f"flags {defines}: the PTX changed"
         assert zero == before, f"flags {defines} + PARTICLES_WIDE_HASH=0: the PTX changed"
         if defines is stencil:
