@@ -57,7 +57,9 @@ __device__ uint calcGridHash(int3 gridPos)
 // skipped; for each other one cell(start, end) is called with its sorted indices
 // [start, end). A caller that sums per cell (collideD) does it in `cell`; skipping an
 // empty cell drops only an addition of +0, which leaves a sum started at +0 unchanged.
-template <int R = 1, class Cell>
+// READ_ONLY: the ranges loaded through the read-only cache (__ldg), for a kernel in which
+// nothing writes them (collideD); the same values either way.
+template <int R = 1, bool READ_ONLY = false, class Cell>
 __device__ __forceinline__ void forEachNeighbourCell(int3 gridPos, int zRange,
                                                      const uint *cellStart, const uint *cellEnd,
                                                      Cell cell)
@@ -66,9 +68,9 @@ __device__ __forceinline__ void forEachNeighbourCell(int3 gridPos, int zRange,
         for (int y = -R; y <= R; y++) {
             for (int x = -R; x <= R; x++) {
                 uint gridHash = calcGridHash(gridPos + make_int3(x, y, z));
-                uint startIndex = cellStart[gridHash];
+                uint startIndex = READ_ONLY ? __ldg(&cellStart[gridHash]) : cellStart[gridHash];
                 if (startIndex == 0xffffffff) continue;  // cell is empty
-                cell(startIndex, cellEnd[gridHash]);
+                cell(startIndex, READ_ONLY ? __ldg(&cellEnd[gridHash]) : cellEnd[gridHash]);
             }
         }
     }

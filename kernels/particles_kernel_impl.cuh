@@ -157,9 +157,13 @@ extern "C" __global__ void reorderDataAndFindCellStartD(uint *cellStart,        
 }
 
 // collide two spheres using the DEM spring-dashpot model; coincident centres
-// (dist == 0) have no direction and give no force
-__device__ float3 collideSpheres(float3 posA, float3 posB, float3 velA, float3 velB,
-                                 float radiusA, float radiusB, float attraction)
+// (dist == 0) have no direction and give no force. velB() gives B's velocity: it is
+// called only for a pair that overlaps, so that collideCell loads a neighbour's
+// velocity only then (the arithmetic and its order are the same either way)
+template <class VelB>
+__device__ __forceinline__ float3 collideSpheresWith(float3 posA, float3 posB, float3 velA,
+                                                     VelB velB, float radiusA, float radiusB,
+                                                     float attraction)
 {
     float3 relPos = posB - posA;
     float dist = length(relPos);
@@ -168,7 +172,7 @@ __device__ float3 collideSpheres(float3 posA, float3 posB, float3 velA, float3 v
     float3 force = make_float3(0.0f);
     if (dist < collideDist && dist > 0.0f) {
         float3 norm = relPos / dist;
-        float3 relVel = velB - velA;
+        float3 relVel = velB() - velA;
         float3 tanVel = relVel - (dot(relVel, norm) * norm);
 
         force = -cudaParams.spring * (collideDist - dist) * norm;  // spring
@@ -179,15 +183,26 @@ __device__ float3 collideSpheres(float3 posA, float3 posB, float3 velA, float3 v
     return force;
 }
 
-// collide a particle against all other particles of one cell (sorted indices [start, end))
+// the sample's collideSpheres, B's velocity given
+__device__ float3 collideSpheres(float3 posA, float3 posB, float3 velA, float3 velB,
+                                 float radiusA, float radiusB, float attraction)
+{
+    return collideSpheresWith(posA, posB, velA, [&] { return velB; }, radiusA, radiusB,
+                              attraction);
+}
+
+// collide a particle against all other particles of one cell (sorted indices [start, end)).
+// The sorted arrays are read-only for the whole of collideD (written by the reorder
+// before it): __ldg takes the read-only cache path, and a neighbour's velocity is loaded
+// only where it overlaps (most candidates of the 27 cells do not)
 __device__ float3 collideCell(uint start, uint end, uint index, float3 pos, float3 vel,
-                              const float4 *oldPos, const float4 *oldVel)
+                              const float4 *__restrict__ oldPos,
+                              const float4 *__restrict__ oldVel)
 {
     float3 force = make_float3(0.0f);
     for (uint j = start; j < end; j++) {
         if (j != index) {
-            float3 pos2 = make_float3(oldPos[j]);
-            float3 vel2 = make_float3(oldVel[j]);
+            float3 pos2 = make_float3(__ldg(&oldPos[j]));
 #if PARTICLES_DEM_PERIODIC
             // a neighbour across a periodic face (its cell found by the hash's wrap) at
             // its image next to pos
@@ -195,30 +210,35 @@ __device__ float3 collideCell(uint start, uint end, uint index, float3 pos, floa
             pos2.y = demImage(pos2.y, pos.y, cudaParams.sphPeriodY);
             pos2.z = demImage(pos2.z, pos.z, cudaParams.sphPeriodZ);
 #endif
-            force += collideSpheres(pos, pos2, vel, vel2, cudaParams.particleRadius,
-                                    cudaParams.particleRadius, cudaParams.attraction);
+            force += collideSpheresWith(pos, pos2, vel,
+                                        [&] { return make_float3(__ldg(&oldVel[j])); },
+                                        cudaParams.particleRadius, cudaParams.particleRadius,
+                                        cudaParams.attraction);
         }
     }
     return force;
 }
 
-extern "C" __global__ void collideD(float4 *newVel,                 // output: unsorted velocities
-                         const float4 *oldPos,           // input: sorted positions
-                         const float4 *oldVel,           // input: sorted velocities
-                         const uint *gridParticleIndex,  // input: sorted particle indices
-                         const uint *cellStart, const uint *cellEnd, uint numParticles)
+// The inputs are read-only here (const __restrict__: no output aliases them), the cell
+// ranges read through the read-only cache (forEachNeighbourCell<1, true>)
+extern "C" __global__ void collideD(float4 *__restrict__ newVel,  // output: unsorted velocities
+                         const float4 *__restrict__ oldPos,           // input: sorted positions
+                         const float4 *__restrict__ oldVel,           // input: sorted velocities
+                         const uint *__restrict__ gridParticleIndex,  // input: sorted indices
+                         const uint *__restrict__ cellStart, const uint *__restrict__ cellEnd,
+                         uint numParticles)
 {
     uint index = blockIdx.x * blockDim.x + threadIdx.x;
     if (index >= numParticles) return;
 
-    float3 pos = make_float3(oldPos[index]);
-    float3 vel = make_float3(oldVel[index]);
+    float3 pos = make_float3(__ldg(&oldPos[index]));
+    float3 vel = make_float3(__ldg(&oldVel[index]));
     int3 gridPos = calcGridPos(pos);
 
     // each of the 27 cells' forces summed on its own, then added to the total: the
     // sample's order of additions, which the reference's collide repeats
     float3 force = make_float3(0.0f);
-    forEachNeighbourCell(gridPos, 1, cellStart, cellEnd, [&](uint start, uint end) {
+    forEachNeighbourCell<1, true>(gridPos, 1, cellStart, cellEnd, [&](uint start, uint end) {
         force += collideCell(start, end, index, pos, vel, oldPos, oldVel);
     });
 
@@ -229,7 +249,7 @@ extern "C" __global__ void collideD(float4 *newVel,                 // output: u
 #endif
 
     // write new velocity back to the original unsorted location
-    uint originalIndex = gridParticleIndex[index];
+    uint originalIndex = __ldg(&gridParticleIndex[index]);
     newVel[originalIndex] = make_float4(vel + force, 0.0f);
 }
 

@@ -174,6 +174,12 @@ ROOT = Path(__file__).resolve().parents[1]
 CHANGED_SINCE_PRE_FLOAT64 = {"radixSortHistogramD", "radixSortScatterD", "sphPredictorD",
                              "reportSimParamsLayoutD",  # SimParams grew (the periods)
                              "sphCorrectorD", "sphVerletD", "reorderSPHD", "collideSPHD"}
+# kernels changed on purpose after every pin of this file (PRE_FLOAT64, PRE_STENCIL,
+# PRE_WIDE_HASH): collideD's loads (read-only paths, the neighbour's velocity loaded only
+# where the pair overlaps; the same arithmetic in the same order: its bits,
+# tests/emulation to the bit). The other kernels of each build are still the pinned PTX to
+# the byte, and kernels added since may follow them.
+CHANGED_SINCE_PINS = {"collideD"}
 # the pair kernels now visit the cells through the one neighbour loop (neighbours.cuh): the
 # same instructions, scheduled otherwise (their bits: tests/emulation, collideD's to the bit)
 NEIGHBOUR_LOOP_KERNELS = {"collideD", "Densidad_updateD", "wallPressureD", "collideSPHD"}
@@ -256,6 +262,7 @@ def test_the_float_builds_kernels_are_the_ptx_of_before_the_float64_state(tmp_pa
         kernels = set(_entries(before)) - CHANGED_SINCE_PRE_FLOAT64  # added ones may follow
         assert {"integrateD", "calcHashD", "reorderDataAndFindCellStartD", "radixSortScanD",
                 "collideD"} <= kernels
+        kernels -= CHANGED_SINCE_PINS
         for kernel in kernels:
             then, today = _entry(before, kernel), _entry(now, kernel)
             if kernel in NEIGHBOUR_LOOP_KERNELS:
@@ -398,6 +405,20 @@ def _kernels_at(commit: str, tmp_path) -> Path:
     return out
 
 
+def _assert_pinned(before: str, now: str, what) -> None:
+    """Today's build is the pinned one: the same globals, and each pinned kernel's PTX to the
+    byte but for CHANGED_SINCE_PINS (present still); kernels added since may follow."""
+    # the globals of then are all still there (the new kernels' shared arrays beside them)
+    assert Counter(_preamble(before).splitlines()) <= Counter(_preamble(now).splitlines()), \
+        f"flags {what}: the module's globals"
+    kernels = set(_entries(before))
+    assert kernels <= set(_entries(now)), f"flags {what}: kernels went missing"
+    assert CHANGED_SINCE_PINS <= kernels
+    for kernel in sorted(kernels - CHANGED_SINCE_PINS):
+        then, today = (_numbered(_entry(ptx, kernel)) for ptx in (before, now))
+        assert today == then, f"flags {what}: the PTX of {kernel} changed"
+
+
 def _ptx_before_and_now(before_dir, sets, flag, off, on) -> list[tuple[str, str, str, str]]:
     """For each flag set: the PTX of the kernels at ``before_dir``, of today's, and of
     today's with ``flag`` given as ``off`` and as ``on``; compiled in parallel."""
@@ -414,9 +435,9 @@ def _ptx_before_and_now(before_dir, sets, flag, off, on) -> list[tuple[str, str,
 def test_builds_without_stencil_2_are_the_ptx_of_before_it_and_stencil_2_changes_the_loops(
         tmp_path):
     """The default build, a dam break's, and every opt-in term's: the same PTX as before the
-    flag, to the byte, left out or given as 1. With 2 only the kernels that walk the
-    neighbour cells (their loops reach two cells) or hash a cell (in 32 bits) change, the
-    sorts, the reorders and the step's kernels not."""
+    flag (_assert_pinned), left out or given as 1 (to the byte). With 2 only the kernels that
+    walk the neighbour cells (their loops reach two cells) or hash a cell (in 32 bits)
+    change, the sorts, the reorders and the step's kernels not."""
     from particles.models import sph
     from particles.models.sph import OPT_IN_FLAGS
     from particles.scene import cases
@@ -424,8 +445,8 @@ def test_builds_without_stencil_2_are_the_ptx_of_before_it_and_stencil_2_changes
     sets = [None, sph.model_flags(cases.dambreak(8)), {name: 1 for name in OPT_IN_FLAGS}]
     for defines, (before, now, one, two) in zip(
             sets, _ptx_before_and_now(before_dir, sets, "PARTICLES_SPH_STENCIL", 1, 2)):
-        assert now == before, f"flags {defines}: the PTX changed"
-        assert one == before, f"flags {defines} + PARTICLES_SPH_STENCIL=1: the PTX changed"
+        _assert_pinned(before, now, defines)
+        assert one == now, f"flags {defines} + PARTICLES_SPH_STENCIL=1: the PTX changed"
         kernels = set(_entries(now))
         assert set(_entries(two)) == kernels
         looped = kernels & (STENCIL_KERNELS | HASH_KERNELS)
@@ -443,7 +464,8 @@ PRE_WIDE_HASH = "ed0da9fea17468b38c7e7e93026f6ed9bf6d142c"
 def test_builds_without_the_wide_hash_are_the_ptx_of_before_it_and_with_it_the_hashing_kernels(
         tmp_path):
     """The default build, the DEM-only one, a dam break's, every opt-in term's and the
-    stencil-2 build: the same PTX as before the flag, to the byte, left out or given as 0.
+    stencil-2 build: the same PTX as before the flag (_assert_pinned), left out or given as 0
+    (to the byte).
     With 1 exactly the kernels that hash a cell (calcHashD, integrateAndHashD and every
     neighbour loop) change; the stencil-2 build, which hashes in 32 bits already, not at all."""
     from particles.models import sph
@@ -456,10 +478,10 @@ def test_builds_without_the_wide_hash_are_the_ptx_of_before_it_and_with_it_the_h
             {name: 1 for name in OPT_IN_FLAGS}, stencil]
     for defines, (before, now, zero, wide) in zip(
             sets, _ptx_before_and_now(before_dir, sets, "PARTICLES_WIDE_HASH", 0, 1)):
-        assert now == before, f"flags {defines}: the PTX changed"
-        assert zero == before, f"flags {defines} + PARTICLES_WIDE_HASH=0: the PTX changed"
+        _assert_pinned(before, now, defines)
+        assert zero == now, f"flags {defines} + PARTICLES_WIDE_HASH=0: the PTX changed"
         if defines is stencil:
-            assert wide == before, "stencil 2 + PARTICLES_WIDE_HASH=1: the PTX changed"
+            assert wide == now, "stencil 2 + PARTICLES_WIDE_HASH=1: the PTX changed"
             continue
         kernels = set(_entries(now))
         assert set(_entries(wide)) == kernels

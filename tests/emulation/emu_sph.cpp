@@ -38,6 +38,8 @@ template <class T> inline T __shfl_xor_sync(uint, T v, int) { return v; }
 template <class T> inline T atomicMax(T *a, T v) { T old = *a; if (v > old) *a = v; return old; }
 inline uint atomicMin(uint *a, uint v) { uint old = *a; if (v < old) *a = v; return old; }
 inline uint atomicAdd(uint *a, uint v) { uint old = *a; *a = old + v; return old; }
+// collideD's loads through the read-only cache: a plain load here
+template <class T> inline T __ldg(const T *p) { return *p; }
 inline float __fmul_rn(float a, float b) { return a * b; }
 inline float __fadd_rn(float a, float b) { return a + b; }
 inline double __dmul_rn(double a, double b) { return a * b; }
