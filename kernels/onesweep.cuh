@@ -17,10 +17,15 @@
 // The host (OnesweepSorter in particles/backends/cuda/sorters.py, the plan in
 // particles/backends/radix_plan.py) zeroes the counters, histograms and status words
 // (one memset) before the histogram, and ping-pongs between two buffers.
+// onesweepReorderPass<I>D: the last digit pass fused with reorderDataAndFindCellStartD's
+// gather: as it writes each (key, index) to its sorted slot it also copies the particle's
+// pos and vel there (sortedPos[slot] = oldPos[index]), so that no separate pass reads the
+// sorted indices again; findCellStartD (cellstart.cuh) then finds the cells from the keys.
 // Only shuffles, barriers and atomics: tests/emulation/emu_onesweep.cpp runs it on the host.
 #ifndef ONESWEEP_CUH
 #define ONESWEEP_CUH
 
+#include "real.cuh"
 #include "warp_scan.cuh"
 
 #define ONESWEEP_THREADS 256                     // threads per block, all kernels
@@ -110,11 +115,14 @@ extern "C" __global__ void onesweepScanD(uint *hist)
 
 // One digit pass over keysIn/valuesIn (numKeys) into keysOut/valuesOut. digitStart: this
 // pass's row of onesweepScanD; status: this pass's words, numDigits per tile, zeroed;
-// tileCounter: this pass's, zeroed. Launch: one block of ONESWEEP_THREADS per tile.
-template <uint ITEMS>
+// tileCounter: this pass's, zeroed; moved(slot, value) is called for every pair written
+// (the fused reorder's gather; nothing for a plain pass). Launch: one block of
+// ONESWEEP_THREADS per tile.
+template <uint ITEMS, class Moved>
 __device__ void onesweepPass(uint *keysOut, uint *valuesOut, const uint *keysIn,
                              const uint *valuesIn, uint numKeys, const uint *digitStart,
-                             uint *status, uint *tileCounter, uint shift, uint numDigits)
+                             uint *status, uint *tileCounter, uint shift, uint numDigits,
+                             Moved moved)
 {
     const uint TILE = ONESWEEP_THREADS * ITEMS;
     __shared__ uint tileKeys[TILE];      // the tile in digit order
@@ -216,9 +224,28 @@ __device__ void onesweepPass(uint *keysOut, uint *valuesOut, const uint *keysIn,
         const uint k = tileKeys[s];
         const uint out = digitOut[(k >> shift) & (numDigits - 1)] + s;
         keysOut[out] = k;
-        valuesOut[out] = tileValues[s];
+        const uint v = tileValues[s];
+        valuesOut[out] = v;
+        moved(out, v);
     }
 }
+
+// The pair's payload moved with it: a[out] = aIn[v] and b[out] = bIn[v] (pos and vel in the
+// fused reorder; any element type, so that the host emulation can run it).
+template <class T>
+struct OnesweepGather {
+    T *a, *b;
+    const T *aIn, *bIn;
+    __device__ __forceinline__ void operator()(uint out, uint v) const
+    {
+        a[out] = aIn[v];
+        b[out] = bIn[v];
+    }
+};
+
+struct OnesweepNothingMoved {
+    __device__ __forceinline__ void operator()(uint, uint) const {}
+};
 
 // The passes of 1, 4 and 16 keys per thread (tiles of 256, 1024 and 4096 keys): the host
 // picks by the key count (radix_plan.onesweep_items). At most 128 registers, so that two
@@ -230,11 +257,31 @@ __device__ void onesweepPass(uint *keysOut, uint *valuesOut, const uint *keysIn,
         uint numDigits)                                                                      \
     {                                                                                        \
         onesweepPass<I>(keysOut, valuesOut, keysIn, valuesIn, numKeys, digitStart, status,   \
-                        tileCounter, shift, numDigits);                                      \
+                        tileCounter, shift, numDigits, OnesweepNothingMoved());              \
     }
 ONESWEEP_PASS_KERNEL(1)
 ONESWEEP_PASS_KERNEL(4)
 ONESWEEP_PASS_KERNEL(16)
 #undef ONESWEEP_PASS_KERNEL
+
+// The last pass with the reorder's gather (the sort's last digit: keysOut/valuesOut are the
+// sorted hashes and indices), sortedPos/sortedVel as reorderDataAndFindCellStartD writes
+// them: the same bits, the state read once and written once as there.
+#define ONESWEEP_REORDER_PASS_KERNEL(I)                                                      \
+    extern "C" __global__ void __launch_bounds__(ONESWEEP_THREADS, 2)                        \
+        onesweepReorderPass##I##D(uint *keysOut, uint *valuesOut, real4 *sortedPos,          \
+                                  real4 *sortedVel, const uint *keysIn, const uint *valuesIn,\
+                                  const real4 *oldPos, const real4 *oldVel, uint numKeys,    \
+                                  const uint *digitStart, uint *status, uint *tileCounter,   \
+                                  uint shift, uint numDigits)                                \
+    {                                                                                        \
+        onesweepPass<I>(keysOut, valuesOut, keysIn, valuesIn, numKeys, digitStart, status,   \
+                        tileCounter, shift, numDigits,                                       \
+                        OnesweepGather<real4>{sortedPos, sortedVel, oldPos, oldVel});        \
+    }
+ONESWEEP_REORDER_PASS_KERNEL(1)
+ONESWEEP_REORDER_PASS_KERNEL(4)
+ONESWEEP_REORDER_PASS_KERNEL(16)
+#undef ONESWEEP_REORDER_PASS_KERNEL
 
 #endif  // ONESWEEP_CUH

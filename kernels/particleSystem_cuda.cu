@@ -4,7 +4,9 @@
 // reorderDataAndFindCellStartD, collideD, integrateAndHashD (the first two fused), the
 // radix sort's radixSortHistogramD, radixSortScanD, radixSortScatterD, its one-block form
 // radixSortBlockD, the one-sweep sort's onesweepHistogramD, onesweepScanD and
-// onesweepPass{1,4,16}D, and gatherSortedValuesD (cupy's sort path), the fast grid
+// onesweepPass{1,4,16}D, its last pass fused with the reorder's gather
+// onesweepReorderPass{1,4,16}D and the cells found after it findCellStartD (cellstart.cuh),
+// and gatherSortedValuesD (cupy's sort path), the fast grid
 // mode's counting sort (cellsort.cuh); with PARTICLES_SPH the SPH
 // kernels of sph_kernels.cuh (one evaluation) and sph_step.cuh (the clock, the
 // integrators, the checks).
@@ -16,6 +18,7 @@
 #include "radixsort_block.cuh"
 #include "cellsort.cuh"
 #include "onesweep.cuh"
+#include "cellstart.cuh"
 #if PARTICLES_SPH
 #include "sph_kernels.cuh"
 #include "sph_step.cuh"

@@ -24,7 +24,9 @@ def test_kernels_compile_to_ptx_without_warnings(nvcc, tmp_path, arch):
     for kernel in ("integrateD", "calcHashD", "reorderDataAndFindCellStartD", "collideD",
                    "radixSortHistogramD", "radixSortScanD", "radixSortScatterD",
                    "radixSortBlockD", "onesweepHistogramD", "onesweepScanD", "onesweepPass1D",
-                   "onesweepPass4D", "onesweepPass16D", "integrateAndHashD", "gatherSortedValuesD",
+                   "onesweepPass4D", "onesweepPass16D", "onesweepReorderPass1D",
+                   "onesweepReorderPass4D", "onesweepReorderPass16D", "findCellStartD",
+                   "integrateAndHashD", "gatherSortedValuesD",
                    "Densidad_updateD", "wallPressureD", "collideSPHD", "sphTimeStepD",
                    "sphCheckD", "sphCheckRecordD"):
         assert f".entry {kernel}(" in ptx

@@ -34,7 +34,9 @@ CUPY_OPTIONS = ("-ftz=true", "--device-as-default-execution-space")
 DEM_KERNELS = ("integrateD", "calcHashD", "reorderDataAndFindCellStartD", "collideD",
                "integrateAndHashD", "radixSortHistogramD", "radixSortScanD",
                "radixSortScatterD", "onesweepHistogramD", "onesweepScanD", "onesweepPass1D",
-               "onesweepPass4D", "onesweepPass16D", "gatherSortedValuesD", "reportSimParamsLayoutD")
+               "onesweepPass4D", "onesweepPass16D", "onesweepReorderPass1D",
+               "onesweepReorderPass4D", "onesweepReorderPass16D", "findCellStartD",
+               "gatherSortedValuesD", "reportSimParamsLayoutD")
 SPH_KERNELS = ("reorderSPHD", "Densidad_updateD", "eosD", "wallPressureD", "collideSPHD",
                "sphPredictorD", "sphCorrectorD", "sphMaxAccelerationD", "sphTimeStepD",
                "sphSettleD", "sphSummationD", "sphCheckD", "sphCheckRecordD")
@@ -405,17 +407,35 @@ def _kernels_at(commit: str, tmp_path) -> Path:
     return out
 
 
+_LOCAL_STATIC = re.compile(r"_ZZ\w+")
+
+
+def _local_names(entry: str) -> str:
+    """A kernel's PTX with each function-local static (a __shared__ array: _ZZ<function>E<n>
+    <name>) called by its own name: the onesweep passes' body became a template of what
+    moves with each pair, which renames their shared arrays and nothing else."""
+    def plain(m):
+        mangled = m.group(0)
+        for k in range(len(mangled) - 1, 2, -1):
+            digits = re.match(r"E(\d+)", mangled[k:])
+            if digits and len(mangled) - k - len(digits.group(0)) == int(digits.group(1)):
+                return "_ZZ" + mangled[k + len(digits.group(0)):]
+        return mangled
+    return _LOCAL_STATIC.sub(plain, entry)
+
+
 def _assert_pinned(before: str, now: str, what) -> None:
     """Today's build is the pinned one: the same globals, and each pinned kernel's PTX to the
-    byte but for CHANGED_SINCE_PINS (present still); kernels added since may follow."""
+    byte (its shared arrays by their own names, _local_names) but for CHANGED_SINCE_PINS
+    (present still); kernels added since may follow."""
     # the globals of then are all still there (the new kernels' shared arrays beside them)
-    assert Counter(_preamble(before).splitlines()) <= Counter(_preamble(now).splitlines()), \
-        f"flags {what}: the module's globals"
+    assert Counter(_local_names(_preamble(before)).splitlines()) <= \
+        Counter(_local_names(_preamble(now)).splitlines()), f"flags {what}: the module's globals"
     kernels = set(_entries(before))
     assert kernels <= set(_entries(now)), f"flags {what}: kernels went missing"
     assert CHANGED_SINCE_PINS <= kernels
     for kernel in sorted(kernels - CHANGED_SINCE_PINS):
-        then, today = (_numbered(_entry(ptx, kernel)) for ptx in (before, now))
+        then, today = (_local_names(_numbered(_entry(ptx, kernel))) for ptx in (before, now))
         assert today == then, f"flags {what}: the PTX of {kernel} changed"
 
 

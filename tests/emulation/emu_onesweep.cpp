@@ -8,7 +8,8 @@
 // of the library gives several multiprocessors, each with its own shared memory, running
 // blocks at once on the same (host) global memory: blocks are taken from one queue in the
 // order the caller gives, so a tile's look-back may meet predecessors still running.
-// tests/emulation/test_onesweep_emulated.py drives it.
+// The fused last pass (onesweepReorderPass<I>D) and findCellStartD (kernels/cellstart.cuh)
+// run the same way. tests/emulation/test_onesweep_emulated.py drives it.
 #include <ucontext.h>
 
 #include <algorithm>
@@ -150,9 +151,16 @@ inline uint __match_any_sync(uint, uint value)
     return peers;
 }
 
+// real.cuh's types, without CUDA's vector headers (its include guard is taken)
+#define REAL_CUH
+struct float4 { float x, y, z, w; };
+typedef float4 real4;
+
 #include "kernels/onesweep.cuh"
+#include "kernels/cellstart.cuh"
 
 static_assert(EMU_THREADS == ONESWEEP_THREADS, "one fiber per thread of a block");
+static_assert(EMU_THREADS == FIND_CELL_THREADS, "one fiber per thread of a block");
 
 // Runs blocks of `kernel` until the queue is empty: queue[0] is the next entry to take
 // (shared by every multiprocessor), order[0 .. grid) the blockIdx of each entry.
@@ -208,6 +216,37 @@ extern "C" int emuPass(uint items, uint grid, uint *queue, const uint *order, ui
     EMU_PASS(16)
 #undef EMU_PASS
     return -1;  // no kernel of that many items
+}
+
+extern "C" int emuReorderPass(uint items, uint grid, uint *queue, const uint *order,
+                              uint *keysOut, uint *valuesOut, real4 *sortedPos,
+                              real4 *sortedVel, const uint *keysIn, const uint *valuesIn,
+                              const real4 *oldPos, const real4 *oldVel, uint numKeys,
+                              const uint *digitStart, uint *status, uint *tileCounter,
+                              uint shift, uint numDigits)
+{
+#define EMU_REORDER_PASS(I)                                                                 \
+    if (items == I) {                                                                       \
+        runBlocks(grid, queue, order, [=] {                                                 \
+            onesweepReorderPass##I##D(keysOut, valuesOut, sortedPos, sortedVel, keysIn,     \
+                                      valuesIn, oldPos, oldVel, numKeys, digitStart,        \
+                                      status, tileCounter, shift, numDigits);               \
+        });                                                                                 \
+        return 0;                                                                           \
+    }
+    EMU_REORDER_PASS(1)
+    EMU_REORDER_PASS(4)
+    EMU_REORDER_PASS(16)
+#undef EMU_REORDER_PASS
+    return -1;
+}
+
+extern "C" void emuFindCellStart(uint grid, uint *queue, const uint *order, uint *cellStart,
+                                 uint *cellEnd, const uint *hashes, uint numParticles)
+{
+    runBlocks(grid, queue, order, [=] {
+        findCellStartD(cellStart, cellEnd, hashes, numParticles);
+    });
 }
 
 extern "C" unsigned long emuWaits() { return waits.load(); }

@@ -6,8 +6,11 @@ stable argsort and the kernels' twins (particles/backends/reference/onesweep.py)
 histograms, digit starts and every tile's status words. Blocks run in launch order, in a
 shuffled order, and on three emulated multiprocessors at once (each a copy of the library,
 with its own shared memory), where a tile's look-back meets predecessors that are still
-running. A check of the kernels' logic without a GPU (needs g++ with C++20); the GPU test
-is tests/gpu/test_onesweep_gpu.py."""
+running. The last pass fused with the reorder's gather (onesweepReorderPass<I>D) and the
+cells found after it (findCellStartD) against their twin, the sort then
+reorderDataAndFindCellStartD's arrays (particles/backends/reference/grid.py). A check of the
+kernels' logic without a GPU (needs g++ with C++20); the GPU test is
+tests/gpu/test_onesweep_gpu.py."""
 from __future__ import annotations
 
 import ctypes
@@ -22,6 +25,7 @@ import pytest
 
 from particles.backends import radix_plan
 from particles.backends.radix_plan import ONESWEEP_THREADS, onesweep_plan
+from particles.backends.reference.grid import find_cell_ranges
 from particles.backends.reference.onesweep import onesweep_sort
 
 HERE = Path(__file__).resolve().parent
@@ -85,8 +89,11 @@ def launch(libs, name: str, grid: int, order: str, rng, *args, lead=()) -> list:
     return results
 
 
-def emulated_sort(libs, keys, values, key_bits, items, order, rng, capacity=None):
-    """OnesweepSorter.sort's launches on the host; returns (keys, values, scratch, plan)."""
+def emulated_sort(libs, keys, values, key_bits, items, order, rng, capacity=None,
+                  reorder=None):
+    """OnesweepSorter.sort's launches on the host; returns (keys, values, scratch, plan).
+    ``reorder``: (sorted_pos, sorted_vel, old_pos, old_vel), float32 (n, 4): the last pass
+    is the fused one, as OnesweepSorter.sort(..., reorder=...) launches it."""
     n = len(keys)
     plan = onesweep_plan(n, key_bits, items)
     held = onesweep_plan(max(n, capacity or n), key_bits, items)  # the scratch allocated
@@ -98,10 +105,16 @@ def emulated_sort(libs, keys, values, key_bits, items, order, rng, capacity=None
            ptr(src[0]), U(n), U(len(plan.passes)), U(plan.digit_bits), U(plan.key_bits))
     launch(libs, "emuScan", len(plan.passes), order, rng, ptr(scratch, plan.hist))
     for p, (shift, bits) in enumerate(plan.passes):
-        rcs = launch(libs, "emuPass", plan.tiles, order, rng, ptr(dst[0]), ptr(dst[1]),
-                     ptr(src[0]), ptr(src[1]), U(n), ptr(scratch, plan.hist + 256 * p),
-                     ptr(scratch, plan.status[p]), ptr(scratch, p), U(shift), U(1 << bits),
-                     lead=(U(items),))
+        tail = (U(n), ptr(scratch, plan.hist + 256 * p), ptr(scratch, plan.status[p]),
+                ptr(scratch, p), U(shift), U(1 << bits))
+        if reorder is not None and p == len(plan.passes) - 1:
+            sorted_pos, sorted_vel, old_pos, old_vel = reorder
+            rcs = launch(libs, "emuReorderPass", plan.tiles, order, rng, ptr(dst[0]),
+                         ptr(dst[1]), ptr(sorted_pos), ptr(sorted_vel), ptr(src[0]),
+                         ptr(src[1]), ptr(old_pos), ptr(old_vel), *tail, lead=(U(items),))
+        else:
+            rcs = launch(libs, "emuPass", plan.tiles, order, rng, ptr(dst[0]), ptr(dst[1]),
+                         ptr(src[0]), ptr(src[1]), *tail, lead=(U(items),))
         assert rcs == [0] * len(libs), f"no pass kernel of {items} items"
         src, dst = dst, src
     return src[0], src[1], scratch, plan
@@ -197,6 +210,67 @@ def test_a_sorter_held_for_more_keys_touches_only_its_sort_scratch(sms):
     check(sms[:1], keys, np.arange(n, dtype=np.uint32), 18, 4, "launch", rng, capacity=50_000)
 
 
+# -- the last pass fused with the reorder, and the cells found after it --------------------
+def check_fused(libs, keys, key_bits, items, order, rng, cells=None):
+    """The fused sort and findCellStartD on poisoned outputs against the twin: the sorted
+    keys and indices, pos and vel gathered to their slots, every cell's start and end."""
+    n = len(keys)
+    cells = cells or 1 << key_bits
+    index = np.arange(n, dtype=np.uint32)  # as calcHashD leaves it
+    old_pos = rng.standard_normal((n, 4)).astype(np.float32)
+    old_vel = rng.standard_normal((n, 4)).astype(np.float32)
+    sorted_pos = np.full((n, 4), np.nan, np.float32)
+    sorted_vel = np.full((n, 4), np.nan, np.float32)
+    out_k, out_v, _, _ = emulated_sort(libs, keys, index, key_bits, items, order, rng,
+                                       reorder=(sorted_pos, sorted_vel, old_pos, old_vel))
+    cell_start = np.full(cells, 0xFFFFFFFF, np.uint32)  # the host's fill before the kernel
+    cell_end = np.full(cells, POISON, np.uint32)
+    grid = -(-n // ONESWEEP_THREADS)
+    launch(libs, "emuFindCellStart", grid, order, rng, ptr(cell_start), ptr(cell_end),
+           ptr(out_k), U(n))
+    # the twin: the stable sort, then reorderDataAndFindCellStartD's gather and cells
+    expect = np.argsort(keys, kind="stable")
+    np.testing.assert_array_equal(out_k, keys[expect])
+    np.testing.assert_array_equal(out_v, expect.astype(np.uint32))
+    np.testing.assert_array_equal(sorted_pos.view(np.uint32), old_pos[expect].view(np.uint32))
+    np.testing.assert_array_equal(sorted_vel.view(np.uint32), old_vel[expect].view(np.uint32))
+    twin_start = np.full(cells, POISON, np.uint32)
+    twin_end = np.full(cells, POISON, np.uint32)
+    find_cell_ranges(twin_start, twin_end, keys[expect])
+    np.testing.assert_array_equal(cell_start, twin_start)
+    np.testing.assert_array_equal(cell_end, twin_end)
+
+
+@pytest.mark.parametrize("items", radix_plan.ONESWEEP_ITEMS)
+def test_fused_reorder_pass_and_cells_around_a_tile(sms, items):
+    """n = 1, a tile and either side of it, three tiles and a bit; keys with long runs,
+    blocks in a shuffled order."""
+    rng = np.random.default_rng()
+    for n in sizes(items):
+        key_bits = int(rng.integers(1, 19))
+        check_fused(sms[:1], random_keys(rng, n, key_bits), key_bits, items, "shuffled", rng)
+
+
+def test_fused_reorder_with_duplicate_heavy_keys(sms):
+    """One key, three keys, the largest key: cells that span tiles; and 32 key bits (four
+    passes, the fused one the fourth) over few cells."""
+    rng = np.random.default_rng()
+    for n in (2, 257, 3000):
+        for keys in (np.zeros(n, np.uint32), rng.integers(0, 3, n, dtype=np.uint32),
+                     np.full(n, 2 ** 12 - 1, np.uint32)):
+            check_fused(sms[:1], keys, 12, 1 if n < 3000 else 4, "shuffled", rng)
+
+
+def test_fused_reorder_past_running_tiles_on_three_multiprocessors(sms):
+    rng = np.random.default_rng()
+    n = 5 * ONESWEEP_THREADS * 4 + 3
+    seed(sms, stall=50)
+    try:
+        check_fused(sms, random_keys(rng, n, 18), 18, 4, "shuffled", rng)
+    finally:
+        seed(sms, stall=0)
+
+
 def test_the_host_constants_are_the_headers(sms):
     """particles/backends/radix_plan.py plans what onesweep.cuh does."""
     lib = sms[0]
@@ -206,6 +280,9 @@ def test_the_host_constants_are_the_headers(sms):
     text = (ROOT / "kernels" / "onesweep.cuh").read_text()
     kernels = sorted(int(i) for i in re.findall(r"^ONESWEEP_PASS_KERNEL\((\d+)\)", text, re.M))
     assert tuple(kernels) == radix_plan.ONESWEEP_ITEMS
+    fused = sorted(int(i) for i in
+                   re.findall(r"^ONESWEEP_REORDER_PASS_KERNEL\((\d+)\)", text, re.M))
+    assert tuple(fused) == radix_plan.ONESWEEP_ITEMS
     assert radix_plan.onesweep_items(1000) == 1
     assert radix_plan.onesweep_items(2 ** 20) == 4
     assert radix_plan.onesweep_items(2 ** 24) == 16
