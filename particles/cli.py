@@ -55,11 +55,12 @@ def cmd_bench(args) -> int:
     from .models.dem import ParticleSystem
     system = ParticleSystem(args.n, args.grid, backend=args.backend, particle_radius=args.radius,
                             cuda_graph=args.graph, fuse_integrate_hash=args.fuse, sort=args.sort,
-                            fast=args.fast)
+                            fast=args.fast, fuse_reorder=args.fuse_reorder)
     print(system.backend_note, file=sys.stderr)
     print(f"step: {'one CUDA graph' if system.grid.capture.active else 'launch by launch'}, "
           f"{'integrateAndHashD' if system.fuse_integrate_hash else 'integrateD + calcHashD'}, "
-          f"sort {system.sort}, grid mode {system.grid_mode}", file=sys.stderr)
+          f"sort {system.sort}{' with the reorder fused' if system.fuse_reorder else ''}, "
+          f"grid mode {system.grid_mode}", file=sys.stderr)
     system.reset("grid")
     mode = " (grid mode fast)" if system.fast else ""  # the exact mode's line is the sample's
     print(f"Run {system.num_particles} particles simulation for {args.i} iterations{mode}...\n")
@@ -402,6 +403,10 @@ def build_parser() -> argparse.ArgumentParser:
                             "(opt-in, not yet timed). --no-graph --no-fuse --sort radix: the "
                             "sample's sequence")
     bench.add_argument("--fast", action="store_true", help=FAST_HELP)
+    bench.add_argument("--fuse-reorder", action=argparse.BooleanOptionalAction, default=True,
+                       help="with --sort onesweep: the sort's last pass also writes pos and vel "
+                            "in sorted order, findCellStartD the cells (on); other sorts and "
+                            "--fast ignore it")
     bench.add_argument("--kernels", action="store_true",
                        help="after the benchmark line: per-kernel ms, the bytes each must move "
                             "and the floor at the measured copy bandwidth")

@@ -16,7 +16,7 @@ import numbers
 import numpy as np
 
 from .backends.cellsort_plan import cell_scan_tiles
-from .backends.radix_plan import onesweep_items, onesweep_plan
+from .backends.radix_plan import FUSED_REORDER_SORTS, onesweep_items, onesweep_plan
 from .checks import require_int
 
 # auto: by N; ours over the key bits in use; ours in one block for at most 16384 keys
@@ -197,12 +197,18 @@ class NeighbourGrid:
 
     ``max_cells``: the cells the kernels' hash holds (hash_cells: MAX_GRID_CELLS;
     MAX_WIDE_GRID_CELLS for a build whose hash multiplies in 32 bits).
+
+    ``fuse_reorder``: where the sort is one of FUSED_REORDER_SORTS (exact mode), its last
+    pass also writes pos and vel in sorted order (onesweepReorderPass<I>D) and only the
+    cell ranges are found after it (findCellStartD): the same arrays, bit for bit, without
+    the reorder's second read of the sorted indices. ``self.fuse_reorder`` says whether it
+    is done (the numpy backend runs the twin: the sort, then the gather).
     """
 
     def __init__(self, backend, num_particles: int, sides, real=np.float32, sort: str = "auto",
                  model_bytes: int = 0, what: str = "", hint: str = "", graph: bool = True,
                  capacity: int | None = None, mode: str = "exact",
-                 max_cells: int = MAX_GRID_CELLS):
+                 max_cells: int = MAX_GRID_CELLS, fuse_reorder: bool = True):
         n = require_int("num_particles", num_particles, 1, MAX_PARTICLES)
         capacity = n if capacity is None else require_int("capacity", capacity, n, MAX_PARTICLES)
         self.mode = check_mode(mode)
@@ -216,6 +222,7 @@ class NeighbourGrid:
         self.sort = resolve_sort(sort, capacity)  # checked either way
         if fast:
             self.sort = COUNTING_SORT
+        self.fuse_reorder = bool(fuse_reorder) and self.sort in FUSED_REORDER_SORTS
         self.real = real
         self.bytes_per_particle = (model_bytes + grid_bytes_per_particle(real, self.mode)
                                    + sort_extra_bytes(backend.name, self.sort, capacity,
@@ -265,7 +272,8 @@ class NeighbourGrid:
     def sort_and_reorder(self, pos, vel):
         """Sort by cell key, then reorderDataAndFindCellStartD: the cell ranges and pos,
         vel in cell order (the fast mode: the counting sort, which also moves the ids into
-        ``sorted_ids``). Returns the sorted particle indices (each slot's old index)."""
+        ``sorted_ids``; ``fuse_reorder``: the sort's last pass moves pos and vel, then
+        findCellStartD). Returns the sorted particle indices (each slot's old index)."""
         b, n = self.backend, self.num_particles
         if self.fast:
             counts, tiles = self._cell_scratch
@@ -274,6 +282,12 @@ class NeighbourGrid:
                         pos, vel, self.ids, n, self.num_cells)
             self.sorted_index = self.index
             return self.index
+        if self.fuse_reorder:
+            hashes, index = b.sort_particles(self.hash, self.index, n,
+                                             reorder=(self.sorted_pos, self.sorted_vel, pos, vel))
+            b.find_cell_start(self.cell_start, self.cell_end, hashes, n, self.num_cells)
+            self.sorted_index = index
+            return index
         hashes, index = b.sort_particles(self.hash, self.index, n)
         b.reorder_data_and_find_cell_start(self.cell_start, self.cell_end, self.sorted_pos,
                                            self.sorted_vel, hashes, index, pos, vel, n,

@@ -29,6 +29,10 @@ DEM (N particles, C cells, K occupied cells, P radix passes):
   reorderDataAndFind...    cellStart memset; hash, index read; pos, vel
                            gathered and written sorted; start/end of each
                            occupied cell                                  72 N + 4 C + 8 K
+  (fused reorder)          sort "onesweep" with fuse_reorder: its last pass
+                           also gathers pos, vel and writes them sorted   sort + 64 N
+    findCellStartD         then, in place of the reorder: cellStart memset;
+                           hash read; start/end of each occupied cell     4 N + 4 C + 8 K
   collideD                 own sorted pos, vel; index; new vel written;
                            cellStart of the occupied cells and their
                            neighbours, cellEnd of the occupied     52 N + 4 min(C, 27 K) + 4 K
@@ -64,6 +68,7 @@ import time
 import numpy as np
 
 from .backends.radix_plan import (
+    FUSED_REORDER_SORTS,
     RADIX_BLOCK_MAX_KEYS,
     block_passes,
     digit_plan,
@@ -82,6 +87,7 @@ KERNEL_OF = {
     "integrate_and_hash": "integrateAndHashD",
     "sort_particles": "sort",
     "reorder_data_and_find_cell_start": "reorderDataAndFindCellStartD",
+    "find_cell_start": "findCellStartD",
     "collide": "collideD",
     "cell_sort": "cellSort",
     "copy_array": "adoptSorted",
@@ -140,9 +146,19 @@ def reorder_bytes(n: int, n_cells: int, occupied: int) -> int:
     return 72 * n + 4 * n_cells + 8 * occupied
 
 
+FUSED_GATHER_BYTES = 64  # per particle: pos, vel read (gathered) and written sorted
+
+
+def find_cell_start_bytes(n: int, n_cells: int, occupied: int) -> int:
+    return 4 * n + 4 * n_cells + 8 * occupied
+
+
 def dem_bytes(n: int, n_cells: int, key_bits: int, occupied: int | None = None,
-              fused: bool = False, sort: str = "radix") -> dict[str, int]:
-    """Bytes per kernel of one DEM step; ``occupied`` cells default to min(N, C)."""
+              fused: bool = False, sort: str = "radix",
+              fuse_reorder: bool = False) -> dict[str, int]:
+    """Bytes per kernel of one DEM step; ``occupied`` cells default to min(N, C);
+    ``fuse_reorder`` (with a sort of FUSED_REORDER_SORTS): the sort's last pass moves pos
+    and vel, findCellStartD in place of the reorder."""
     k = min(n, n_cells) if occupied is None else int(occupied)
     out: dict[str, int] = {}
     if fused:
@@ -156,7 +172,11 @@ def dem_bytes(n: int, n_cells: int, key_bits: int, occupied: int | None = None,
         out["adoptSorted"] = 40 * n
         return out
     out["sort"] = sort_bytes(n, key_bits, sort)
-    out["reorderDataAndFindCellStartD"] = reorder_bytes(n, n_cells, k)
+    if fuse_reorder and sort in FUSED_REORDER_SORTS:
+        out["sort"] += FUSED_GATHER_BYTES * n
+        out["findCellStartD"] = find_cell_start_bytes(n, n_cells, k)
+    else:
+        out["reorderDataAndFindCellStartD"] = reorder_bytes(n, n_cells, k)
     out["collideD"] = 52 * n + _cell_reads(n_cells, k, 27)
     return out
 
@@ -380,9 +400,12 @@ def dem_kernel_report(system, step_ms: float, steps: int = 20, bandwidth: dict |
     clock = clock or Clock(system.backend_name)
     bandwidth = bandwidth or copy_bandwidth(system.backend_name)
     kernels, done = time_kernels(system, clock, steps)
-    sort = system.grid.sort if system.backend_name == "cuda" or system.grid.fast else "radix"
+    # the numpy backend sorts with NumPy, but runs the twins of a fused sort's kernels
+    fused = system.grid.fuse_reorder
+    sort = system.grid.sort if system.backend_name == "cuda" or system.grid.fast or fused \
+        else "radix"
     model = dem_bytes(system.num_particles, system.num_cells, system.key_bits,
-                      occupied_cells(system), system.fuse_integrate_hash, sort)
+                      occupied_cells(system), system.fuse_integrate_hash, sort, fused)
     return {"kernels_ms": kernels, "kernel_steps": done, "bytes": model, "step_ms": step_ms,
             "bandwidth": bandwidth, "num_particles": system.num_particles,
             "array_bytes": array_bytes(system, device_only=system.backend_name == "cuda"),

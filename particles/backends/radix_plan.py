@@ -56,6 +56,8 @@ ONESWEEP_ITEMS = (1, 4, 16)  # keys per thread of the pass kernels onesweepPass{
 ONESWEEP_MAX_KEYS = 2 ** 30 - 1  # the status words' counts are 30 bits
 ONESWEEP_AGGREGATE = 0x40000000
 ONESWEEP_PREFIX = 0x80000000
+# the sorts whose last pass can also write pos and vel in sorted order (onesweepReorderPass<I>D)
+FUSED_REORDER_SORTS = ("onesweep",)
 # the histogram's blocks: 16 keys per thread or more, at most this many blocks
 ONESWEEP_HIST_ITEMS = 16
 ONESWEEP_HIST_BLOCKS = 1024

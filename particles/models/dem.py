@@ -112,6 +112,10 @@ class ParticleSystem(Model):
         checkpoints give the particles in their own order as the exact mode does. The
         bits differ from the exact mode's (the order of each cell's force sum); ``sort``
         is not used. The desktop program draws from host copies (no interop).
+    fuse_reorder : with sort "onesweep" (exact mode), the sort's last pass also writes
+        pos and vel in sorted order and findCellStartD finds the cells from the keys,
+        in place of reorderDataAndFindCellStartD (the same bits); other sorts ignore it.
+        ``self.fuse_reorder`` says whether it is done
     periodic : axis names ("x", "y", "z") on which the box [-1, 1) is periodic (period 2)
         instead of walled: particles wrap, pairs across the face collide as neighbours
         (the model flag PARTICLES_DEM_PERIODIC, set here when ``defines`` leaves it out);
@@ -131,7 +135,7 @@ class ParticleSystem(Model):
                  particle_radius: float = 1.0 / 64.0, cuda_graph: bool = True,
                  defines: dict[str, object] | None = None, fuse_integrate_hash: bool = True,
                  sort: str = "auto", fast: bool = False, periodic=(),
-                 grid_window: bool = False):
+                 grid_window: bool = False, fuse_reorder: bool = True):
         n = require_int("num_particles", num_particles, 1, MAX_PARTICLES)
         # grid_window: a process of a decomposed run, which hashes into a window of the
         # domain (set_grid_sides) that may hold more cells than one grid can
@@ -162,11 +166,13 @@ class ParticleSystem(Model):
         self._num_particles = n
         self.params = params
         self._sort_policy, self._graph = sort, cuda_graph
+        self._fuse_reorder = bool(fuse_reorder)
         self.fast = bool(fast)
         self.supports_interop = not self.fast  # the views' colours are in the particles' order
         self.grid = NeighbourGrid(self._backend, n, sides, np.float32, sort,
                                   model_bytes=MODEL_BYTES_PER_PARTICLE, graph=cuda_graph,
-                                  mode=self.grid_mode, max_cells=self._hash_cells)
+                                  mode=self.grid_mode, max_cells=self._hash_cells,
+                                  fuse_reorder=self._fuse_reorder)
         if self.grid.note:
             self.backend_note += "; " + self.grid.note
         self.sort = self.grid.sort
@@ -185,6 +191,11 @@ class ParticleSystem(Model):
     @property
     def num_particles(self) -> int:
         return self._num_particles
+
+    @property
+    def fuse_reorder(self) -> bool:
+        """Whether the sort's last pass writes pos and vel in sorted order (sort onesweep)."""
+        return self.grid.fuse_reorder
 
     @property
     def grid_mode(self) -> str:
@@ -354,7 +365,8 @@ class ParticleSystem(Model):
                                              model_bytes=MODEL_BYTES_PER_PARTICLE,
                                              graph=self._graph,
                                              capacity=grown_capacity(n, grid.capacity),
-                                             mode=self.grid_mode)
+                                             mode=self.grid_mode,
+                                             fuse_reorder=self._fuse_reorder)
         grid.resize(n)
         if self._store is None or len(self._store[0]) < grid.capacity:
             self._store = (xp.empty((grid.capacity, 4), np.float32),
@@ -377,7 +389,8 @@ class ParticleSystem(Model):
             self.grid = NeighbourGrid(self._backend, self._num_particles, sides, np.float32,
                                       self._sort_policy, model_bytes=MODEL_BYTES_PER_PARTICLE,
                                       graph=self._graph, capacity=self.grid.capacity,
-                                      mode=self.grid_mode, max_cells=self._hash_cells)
+                                      mode=self.grid_mode, max_cells=self._hash_cells,
+                                      fuse_reorder=self._fuse_reorder)
 
     def halo_stages(self) -> tuple[bool, ...]:
         """collideD, on the positions integrateD has just moved."""

@@ -18,6 +18,7 @@ from .sorters import SORTERS, CupySorter, RadixSorter
 # launch shapes of the sample
 HASH_BLOCK = 256
 REORDER_BLOCK = 256
+FIND_CELL_THREADS = 256  # findCellStartD's block, fixed (kernels/cellstart.cuh)
 INTEGRATE_BLOCK = 256
 COLLIDE_BLOCK = 64
 
@@ -113,8 +114,18 @@ class CudaBackend:
         self._f["calcHashD"]((blocks,), (threads,), (grid_particle_hash, grid_particle_index, pos,
                                                      np.uint32(num_particles)))
 
-    def sort_particles(self, grid_particle_hash, grid_particle_index, num_particles: int):
-        return self.sorter.sort(grid_particle_hash, grid_particle_index, num_particles)
+    def sort_particles(self, grid_particle_hash, grid_particle_index, num_particles: int,
+                       reorder=None):
+        """The sort; ``reorder`` (sorted_pos, sorted_vel, old_pos, old_vel), for a sorter that
+        fuses_reorder: its last pass also writes pos and vel in sorted order (then
+        find_cell_start, not reorder_data_and_find_cell_start)."""
+        if reorder is None:
+            return self.sorter.sort(grid_particle_hash, grid_particle_index, num_particles)
+        if not getattr(self.sorter, "fuses_reorder", False):
+            raise ValueError(f"sort {self.sorter.path!r} cannot fuse the reorder; only "
+                             f"'onesweep' does")
+        return self.sorter.sort(grid_particle_hash, grid_particle_index, num_particles,
+                                reorder=reorder)
 
     def reorder_data_and_find_cell_start(self, cell_start, cell_end, sorted_pos, sorted_vel,
                                          grid_particle_hash, grid_particle_index, old_pos,
@@ -126,6 +137,16 @@ class CudaBackend:
             (cell_start, cell_end, sorted_pos, sorted_vel, grid_particle_hash,
              grid_particle_index, old_pos, old_vel, np.uint32(num_particles)),
             shared_mem=(threads + 1) * 4)
+
+    def find_cell_start(self, cell_start, cell_end, grid_particle_hash, num_particles: int,
+                        num_cells: int) -> None:
+        """reorderDataAndFindCellStartD's cell ranges alone (findCellStartD), after a sort
+        that reordered pos and vel itself: only the sorted keys are read."""
+        cell_start[:num_cells].fill(0xFFFFFFFF)
+        blocks = -(-num_particles // FIND_CELL_THREADS)
+        self.kernel("findCellStartD")((blocks,), (FIND_CELL_THREADS,),
+                                      (cell_start, cell_end, grid_particle_hash,
+                                       np.uint32(num_particles)))
 
     def cell_sort(self, cell_start, cell_end, sorted_pos, sorted_vel, grid_particle_index,
                   sorted_id, scratch, grid_particle_hash, old_pos, old_vel, old_id,

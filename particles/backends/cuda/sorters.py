@@ -210,7 +210,9 @@ class OnesweepSorter:
     one sweep (kernels/onesweep.cuh): one memset of the scratch, one histogram of every
     digit, one scan, then one kernel per digit that ranks a tile in shared memory, finds
     its place by decoupled look-back and writes the tile in digit order. Opt-in
-    (sort="onesweep") until it is timed on a GPU.
+    (sort="onesweep") until it is timed on a GPU. ``sort(..., reorder=...)`` fuses the
+    reorder's gather into the last pass (``fuses_reorder``): onesweepReorderPass<I>D
+    writes pos and vel in sorted order beside the pairs.
 
     Scratch (the second key/value buffers; tile counters, histograms and status words
     in one buffer) is allocated once here, so ``sort`` allocates nothing and can be
@@ -219,6 +221,7 @@ class OnesweepSorter:
 
     graph_safe = True
     path = "onesweep"
+    fuses_reorder = True
 
     def __init__(self, kernel: Callable[[str], object], capacity: int, key_bits: int):
         self.kernel = kernel  # the module's kernel of a name
@@ -231,6 +234,7 @@ class OnesweepSorter:
         # tiles sized for the capacity; fewer keys make fewer tiles of the same size
         self.items = onesweep_items(self.capacity)
         self.pass_kernel = f"onesweepPass{self.items}D"
+        self.reorder_kernel = f"onesweepReorderPass{self.items}D"
         self.alt_keys = cp.empty(self.capacity, dtype=cp.uint32)
         self.alt_values = cp.empty(self.capacity, dtype=cp.uint32)
         words = onesweep_plan(self.capacity, self.key_bits, self.items).zero_words
@@ -246,11 +250,14 @@ class OnesweepSorter:
             plan = self._plans[n] = onesweep_plan(n, self.key_bits, self.items)
         return plan
 
-    def sort(self, keys, values, n: int):
-        """Sorts keys[:n] with values[:n]; returns the (keys, values) arrays holding the result."""
+    def sort(self, keys, values, n: int, reorder=None):
+        """Sorts keys[:n] with values[:n]; returns the (keys, values) arrays holding the result.
+        ``reorder``: (sorted_pos, sorted_vel, old_pos, old_vel): the last pass also writes
+        sorted_pos[i] = old_pos[value], sorted_vel likewise, at each pair's sorted slot i (as
+        reorderDataAndFindCellStartD would after the sort), one key included."""
         if n > self.capacity:
             raise ValueError(f"sort of {n} keys exceeds the sorter's capacity {self.capacity}")
-        if n <= 1:
+        if n <= 1 and reorder is None:
             return keys, values
         plan = self.plan(n)
         scratch = self.scratch
@@ -265,10 +272,18 @@ class OnesweepSorter:
         step = self.kernel(self.pass_kernel)
         src = (keys, values)
         dst = (self.alt_keys, self.alt_values)
+        last = len(plan.passes) - 1
         for p, (shift, bits) in enumerate(plan.passes):
-            step((plan.tiles,), (ONESWEEP_THREADS,),
-                 (dst[0], dst[1], src[0], src[1], np.uint32(n), hist[ONESWEEP_DIGITS * p:],
-                  scratch[plan.status[p]:], scratch[p:], np.uint32(shift), np.uint32(1 << bits)))
+            tail = (np.uint32(n), hist[ONESWEEP_DIGITS * p:], scratch[plan.status[p]:],
+                    scratch[p:], np.uint32(shift), np.uint32(1 << bits))
+            if p == last and reorder is not None:
+                sorted_pos, sorted_vel, old_pos, old_vel = reorder
+                self.kernel(self.reorder_kernel)(
+                    (plan.tiles,), (ONESWEEP_THREADS,),
+                    (dst[0], dst[1], sorted_pos, sorted_vel, src[0], src[1], old_pos, old_vel)
+                    + tail)
+            else:
+                step((plan.tiles,), (ONESWEEP_THREADS,), (dst[0], dst[1], src[0], src[1]) + tail)
             src, dst = dst, src
         return src
 

@@ -53,13 +53,27 @@ class GridReference:
         grid_particle_index[:n] = np.arange(n, dtype=np.uint32)
 
     def sort_particles(self, grid_particle_hash: np.ndarray, grid_particle_index: np.ndarray,
-                       num_particles: int) -> tuple[np.ndarray, np.ndarray]:
-        """Stable sort of (hash, index) by hash; returns the arrays holding the result."""
+                       num_particles: int, reorder=None) -> tuple[np.ndarray, np.ndarray]:
+        """Stable sort of (hash, index) by hash; returns the arrays holding the result.
+        ``reorder`` (sorted_pos, sorted_vel, old_pos, old_vel): the one-sweep sort's fused
+        last pass (onesweepReorderPass<I>D), whose twin is the sort followed by the
+        reorder's gather."""
         n = num_particles
         order = np.argsort(grid_particle_hash[:n], kind="stable")
         grid_particle_hash[:n] = grid_particle_hash[:n][order]
         grid_particle_index[:n] = grid_particle_index[:n][order]
+        if reorder is not None:
+            sorted_pos, sorted_vel, old_pos, old_vel = reorder
+            index = grid_particle_index[:n]
+            sorted_pos[:n] = old_pos[index]
+            sorted_vel[:n] = old_vel[index]
         return grid_particle_hash, grid_particle_index
+
+    def find_cell_start(self, cell_start, cell_end, grid_particle_hash, num_particles: int,
+                        num_cells: int) -> None:
+        """findCellStartD: the reorder's cell ranges alone, from the sorted hashes."""
+        find_cell_ranges(cell_start[:num_cells], cell_end[:num_cells],
+                         grid_particle_hash[:num_particles])
 
     def reorder_data_and_find_cell_start(self, cell_start, cell_end, sorted_pos, sorted_vel,
                                          grid_particle_hash, grid_particle_index, old_pos,
