@@ -7,9 +7,10 @@ unmodified CUDA sample (without it the native columns stay empty): scripts/nativ
 built against the sample's own files, which stay outside the repository, by
 `bash scripts/native/build.sh CUDA_SAMPLES_CHECKOUT .native` (.native/particles_native).
 Cases: the DEM default physics at N = 16384 (grid 64), 262144 (grid 64),
-2097152 (grid 128, radius 1/128) and 16777216 (grid 256, radius 1/256), each in four
+2097152 (grid 128, radius 1/128) and 16777216 (grid 256, radius 1/256), each in its
 variants (kernel by kernel; a CUDA graph; the graph with integrate+hash fused; that with
-cupy's sort instead of ours; at 16384 a fifth, the one-block sort), and the SPH dam break
+the one-sweep sort, without and with the reorder fused into its last pass; with cupy's
+sort instead of ours; at 16384 the one-block sort; the grid's fast mode), and the SPH dam break
 (particles.scene.cases.dambreak, 2D) at resolutions 707 and 2000 (about 1 and 8 million
 particles), with the CFL time step (one read-back per step, its maxima by one kernel or
 by array expressions), with a fixed one, and with Verlet. For each: ms per step (median of
@@ -100,7 +101,10 @@ DEM_VARIANTS = [
     ("graph", {"cuda_graph": True, "fuse_integrate_hash": False, "sort": "radix"}),
     ("graph+fused", {"cuda_graph": True, "fuse_integrate_hash": True, "sort": "radix"}),
     ("graph+fused+onesweep-sort", {"cuda_graph": True, "fuse_integrate_hash": True,
-                                   "sort": "onesweep"}),
+                                   "sort": "onesweep", "fuse_reorder": False}),
+    # the reorder's gather in the sort's last pass, the cells found from the keys after it
+    ("graph+fused+onesweep-sort+fused-reorder", {"cuda_graph": True, "fuse_integrate_hash": True,
+                                                 "sort": "onesweep", "fuse_reorder": True}),
     ("graph+fused+cupy-sort", {"cuda_graph": True, "fuse_integrate_hash": True, "sort": "cupy"}),
     # timed only where the sort runs in one block (N <= RADIX_BLOCK_MAX_KEYS)
     ("graph+fused+block-sort", {"cuda_graph": True, "fuse_integrate_hash": True,
@@ -180,10 +184,13 @@ def run_dem(case: Case, backend: str, seconds: float, variants=None, save=None) 
             ps.timestep = DT
             kernels, done = perf.time_kernels(ps, clock, case.kernel_steps, seconds=0.2 * share)
             occupied = perf.occupied_cells(ps)
+            # the numpy backend's twins stand for the kernels of a fused sort
             sort = "counting" if options.get("fast") else \
-                options["sort"] if backend == "cuda" else "radix"
+                options["sort"] if backend == "cuda" or ps.fuse_reorder else "radix"
             model = perf.dem_bytes(case.n, ps.num_cells, ps.key_bits, occupied,
-                                   options["fuse_integrate_hash"], sort)
+                                   options["fuse_integrate_hash"], sort, ps.fuse_reorder)
+            if ps.fuse_reorder:  # the sort's kernels then hold the reorder's gather too
+                sort += "+reorder"
             final = ps.get_array("position")
             v.update(ms=times, ms_median=perf.median(times), ms_mean=sum(times) / len(times),
                      steps=len(times), warmup=10, kernels_ms=_relabel_sort(kernels, sort),

@@ -9,7 +9,8 @@
 # The benchmark lines come first: they take seconds, and a suite cut short still leaves
 # them. Each size runs in the defaults (a CUDA graph, integrate+hash fused, the sort chosen
 # by N), in the sample's own sequence (--no-graph --no-fuse --sort radix), in the grid's
-# fast mode (--fast) and with the one-sweep sort (--sort onesweep, opt-in until timed). The
+# fast mode (--fast) and with the one-sweep sort (--sort onesweep, opt-in until timed), with
+# the reorder fused into its last pass (its default) and without (--no-fuse-reorder). The
 # suite names tests/gpu first so that the core kernels' tests run before the long ones, and
 # -v names each result as it comes, so that a stopped run still says what failed; -rfEs
 # lists failures, errors and the reason of every skip (no EGL, no Xvfb, ...).
@@ -32,6 +33,7 @@ configs=("${sizes[@]}")
 for size in "${sizes[@]}"; do configs+=("$size $plain"); done
 for size in "${sizes[@]}"; do configs+=("$size --fast"); done
 for size in "${sizes[@]}"; do configs+=("$size --sort onesweep"); done
+for size in "${sizes[@]}"; do configs+=("$size --sort onesweep --no-fuse-reorder"); done
 for cfg in "${configs[@]}"; do
     # shellcheck disable=SC2086  # $cfg is a list of arguments
     python3 -m particles bench $cfg -i 300 --backend cuda 2>&1 | grep -v "^$" \

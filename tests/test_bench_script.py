@@ -226,6 +226,12 @@ def test_a_whole_run_on_the_numpy_backend(tmp_path, capsys, native_ok):
     assert len(steps) == 1  # every variant ran as many steps as the first
     assert set(dem["variants"][2]["kernels_ms"]) == {"integrateAndHashD", "sort (radix)",
                                                      "reorderDataAndFindCellStartD", "collideD"}
+    by = {v["variant"]: v for v in dem["variants"]}
+    fused = by["graph+fused+onesweep-sort+fused-reorder"]
+    assert fused["options"]["fuse_reorder"] and not by["graph+fused+onesweep-sort"][
+        "options"]["fuse_reorder"]
+    assert set(fused["kernels_ms"]) == set(fused["bytes"]) == {
+        "integrateAndHashD", "sort (onesweep+reorder)", "findCellStartD", "collideD"}
     assert sph["n"] == sph["n_fluid"] + sph["n_wall"]
     assert all("ms_median" in v for v in sph["variants"])
     assert "collideSPHD" in sph["variants"][0]["kernels_ms"]
