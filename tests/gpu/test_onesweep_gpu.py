@@ -128,8 +128,11 @@ def test_a_dem_system_keeps_the_sample_bits(n, options):
     systems = [ParticleSystem(n, 64 if n <= 262144 else 128, backend="cuda", sort=sort,
                               **options) for sort in ("radix", "onesweep")]
     assert systems[1].sort == "onesweep"
+    systems[0].reset("random")  # rand() goes on from one reset to the next: one start
+    start = {name: systems[0].get_array(name) for name in ("position", "velocity")}
     for s in systems:
-        s.reset("random")
+        for name, value in start.items():
+            s.set_array(name, value)
         for _ in range(30):
             s.update(0.5)
     for name in ("position", "velocity"):
