@@ -224,7 +224,14 @@ extern "C" __global__ void collideD(float4 *newVel,                 // output: u
 
 #if PARTICLES_COLLIDER
     // collide with the cursor sphere (at rest, no attraction)
-    force += collideSpheres(pos, cudaParams.colliderPos, vel, make_float3(0.0f),
+    float3 collider = cudaParams.colliderPos;
+#if PARTICLES_DEM_PERIODIC
+    // the sphere repeats with the box: its image nearest pos, as a neighbour's
+    collider.x = demImage(collider.x, pos.x, cudaParams.sphPeriodX);
+    collider.y = demImage(collider.y, pos.y, cudaParams.sphPeriodY);
+    collider.z = demImage(collider.z, pos.z, cudaParams.sphPeriodZ);
+#endif
+    force += collideSpheres(pos, collider, vel, make_float3(0.0f),
                             cudaParams.particleRadius, cudaParams.colliderRadius, 0.0f);
 #endif
 

@@ -63,6 +63,29 @@ def test_a_pair_across_a_periodic_face_collides_as_if_adjacent(axis):
     np.testing.assert_array_equal(walled, np.array(alone))
 
 
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_the_collider_pushes_across_a_periodic_face(axis):
+    """The sphere repeats with the box: a particle near one face feels the collider sitting
+    near the opposite face as the same sphere one period over; with walls, nothing."""
+    def pushed(periodic, centre_on_axis):
+        s = ParticleSystem(1, 64, backend="numpy", periodic=periodic, cuda_graph=False)
+        s.set_gravity((0.0, 0.0, 0.0))
+        centre = np.zeros(3)
+        centre[axis] = centre_on_axis
+        s.set_collider_radius(0.1)
+        s.set_collider_pos(centre)
+        pos = np.zeros((1, 4), F)
+        pos[0, 3], pos[0, axis] = 1.0, 1.0 - 2 * R   # 0.081 from the sphere's image
+        s.set_array("position", pos)
+        s.update(0.0)
+        return s.get_array("velocity")[0, :3]
+    name = ("x", "y", "z")[axis:axis + 1]
+    across = pushed(name, -0.95)
+    assert across[axis] < -1e-3                     # pushed away from the image at 1.05
+    np.testing.assert_allclose(across, pushed((), 1.05), rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(pushed((), -0.95), np.zeros(3, F))
+
+
 def test_a_particle_leaving_a_periodic_face_comes_in_at_the_other():
     s = ParticleSystem(1, 64, backend="numpy", periodic=("x",), cuda_graph=False)
     s.set_gravity((0.0, 0.0, 0.0))

@@ -72,6 +72,24 @@ def test_collide_across_the_faces_agrees_with_the_twin(rng, periods):
     assert_collide_matches(gpu, ref, sorted_dem_state(ref, pos, vel, NUM_CELLS), NUM_CELLS)
 
 
+@pytest.mark.parametrize("periods", PERIODS)
+def test_the_collider_across_the_faces_agrees_with_the_twin(rng, periods):
+    """The collider built in, its centre near a periodic face: its image reaches the
+    particles crowded at the opposite face, as in the twin."""
+    n = 100_000
+    flags = dict(FLAGS, PARTICLES_COLLIDER=1)
+    p = SimParams.defaults(n, (64, 64, 64))
+    p.sphPeriodX, p.sphPeriodY, p.sphPeriodZ = periods
+    p.spring, p.damping, p.shear = rng.uniform(0.2, 1), rng.uniform(0, 0.1), rng.uniform(0, 0.1)
+    face = [-1.0 + 0.02 if P > 0 else 0.0 for P in periods]
+    p.colliderPos, p.colliderRadius = Float3(*face), 0.3
+    ref, gpu = ReferenceBackend(flags), CudaBackend(flags)
+    ref.set_parameters(p)
+    gpu.set_parameters(p)
+    pos, vel = _state(rng, n, periods)
+    assert_collide_matches(gpu, ref, sorted_dem_state(ref, pos, vel, NUM_CELLS), NUM_CELLS)
+
+
 def test_a_periodic_gas_runs_as_on_the_reference():
     scene = parse_scene("""
 [scene]

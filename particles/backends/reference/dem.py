@@ -120,7 +120,11 @@ class DEMReference:
                 cell_force = np.where(use[:, None], cell_force + f, cell_force)
             force = force + cell_force
         if self.flags["PARTICLES_COLLIDER"]:
-            collider = np.broadcast_to(p.colliderPos.as_array(), pos.shape)
+            collider = np.array(np.broadcast_to(p.colliderPos.as_array(), pos.shape))
+            for axis in np.nonzero(periods > 0)[0]:  # the sphere's image nearest pos
+                P = periods[axis]
+                collider[:, axis] = collider[:, axis] - P * np.rint(
+                    (collider[:, axis] - pos[:, axis]) / P)
             force = force + self.collide_spheres(pos, collider, vel, np.zeros_like(vel), radius,
                                                  _F(p.colliderRadius), _F(0.0))
         out = np.zeros((n, 4), dtype=_F)
