@@ -110,8 +110,10 @@ def _bench_decomposed(args, comm) -> int:
 
 def cmd_scenes(args) -> int:
     from .scene import list_scenes
-    for scene in list_scenes():
-        print(scene.summary())
+    scenes = list_scenes()
+    width = max((len(scene.name) for scene in scenes), default=0)
+    for scene in scenes:
+        print(scene.summary(width))
     return 0
 
 

@@ -55,6 +55,16 @@ def test_top_level_help_is_plain_text_and_lists_every_command(capsys):
         assert re.search(rf"^\s+{command}\s+\S", out, re.MULTILINE), (command, out)
 
 
+def test_scenes_line_up_in_columns(capsys):
+    assert main(["scenes"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) >= 10
+    # the model, count and description start at the same column on every line
+    assert len({line.index(" DEM ") if " DEM " in line else line.index(" SPH ")
+                for line in lines}) == 1
+    assert len({line.index(" particles  ") for line in lines}) == 1
+
+
 def test_version(capsys):
     with pytest.raises(SystemExit) as stop:
         main(["--version"])

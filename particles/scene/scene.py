@@ -138,10 +138,11 @@ class Scene:
                              f"mode 'fast' of an SPH scene (cells of half the support)")
         return dataclasses.replace(self, grid_mode=mode, grid_stencil=stencil)
 
-    def summary(self) -> str:
-        """One line for `particles scenes`."""
-        return f"{self.name:<13} {self.model.upper():<4} {self.num_particles:>8} particles  " \
-               f"{self.description}"
+    def summary(self, name_width: int = 13) -> str:
+        """One line for `particles scenes` (the name padded to ``name_width``, the longest
+        listed, so that the columns line up)."""
+        return f"{self.name:<{name_width}} {self.model.upper():<4} {self.num_particles:>8} " \
+               f"particles  {self.description}"
 
     @property
     def color_fields(self) -> tuple[str, ...]:
