@@ -354,7 +354,7 @@ class ParticleSystem(Model):
                                              model_bytes=MODEL_BYTES_PER_PARTICLE,
                                              graph=self._graph,
                                              capacity=grown_capacity(n, grid.capacity),
-                                             mode=self.grid_mode)
+                                             mode=self.grid_mode, max_cells=grid.max_cells)
         grid.resize(n)
         if self._store is None or len(self._store[0]) < grid.capacity:
             self._store = (xp.empty((grid.capacity, 4), np.float32),

@@ -579,7 +579,8 @@ class SPHSystem(Model):
         if n > grid.capacity:  # a capacity with room, so that the next counts fit
             self.grid = grid = NeighbourGrid(
                 b, n, grid.sides, real, model_bytes=sph_model_bytes(np.dtype(real).itemsize),
-                graph=False, capacity=grown_capacity(n, grid.capacity), mode=self.grid_mode)
+                graph=False, capacity=grown_capacity(n, grid.capacity), mode=self.grid_mode,
+                max_cells=grid.max_cells)
         grid.resize(n)
         capacity = grid.capacity
         store = self._store
