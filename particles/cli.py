@@ -535,9 +535,14 @@ def main(argv: list[str] | None = None) -> int:
         command = f"particles {args.command}"
         return args.func(args)
     except (ValueError, TypeError, MemoryError, RuntimeError, OSError) as exc:
-        from .transport import launched_rank
-        if launched_rank() == 0:  # under MPI every process meets the error: one line
-            print(f"{command}: error: {exc}", file=sys.stderr)
+        from .transport import LoneFailure, abort_world, launched_rank, met_alone
+        alone = met_alone(exc)  # its peers wait in a collective call: it stops them
+        if alone and not isinstance(exc, LoneFailure):
+            exc = f"process {launched_rank()}: {type(exc).__name__}: {exc}"
+        if alone or launched_rank() == 0:  # under MPI all meet a shared error: one line
+            print(f"{command}: error: {exc}", file=sys.stderr, flush=True)
+        if alone:
+            abort_world(2)
         return 2
     except ImportError as exc:  # an optional package missing: which, and how to add it
         from .deps import import_error_message

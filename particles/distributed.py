@@ -34,6 +34,7 @@ from .params import params_bytes
 from .simulation import CheckpointError, Simulation, read_checkpoint, write_checkpoint
 from .transport import (
     LINKS,
+    LoneFailure,
     Pending,
     Transport,
     blocks_of,
@@ -269,40 +270,48 @@ class DistributedSimulation(Simulation):
         owner in one exchange."""
         xp, t, slabs = self._xp(), self.transport, self.slabs
         lo, hi = share
-        if len(arrays["position"]) != hi - lo:
-            raise RuntimeError(f"process {t.rank} holds {len(arrays['position'])} particles "
-                               f"for the ids {lo}..{hi - 1}")
-        arrays = {k: xp.asarray(v) for k, v in arrays.items()}
-        arrays["id"] = xp.arange(lo, hi, dtype=np.int64)
-        self._layout = row_layout(arrays)
-        self._width = row_width(self._layout)
-        self.buffers = ExchangeBuffers(xp, self._layout)
-        self._phantom = {k: v[:1].copy() for k, v in arrays.items()}
-        self._phantom["id"][...] = -1
-        cells = slabs.cell_of(xp, arrays["position"])
         whole = (lo, hi) == (0, self._n)  # every process holds every particle
-        counts = slabs.counts(xp, cells)
+
+        def prepare():  # what each process does alone is agreed on before the next call
+            if len(arrays["position"]) != hi - lo:
+                raise RuntimeError(f"process {t.rank} holds {len(arrays['position'])} "
+                                   f"particles for the ids {lo}..{hi - 1}")
+            rows = {k: xp.asarray(v) for k, v in arrays.items()}
+            rows["id"] = xp.arange(lo, hi, dtype=np.int64)
+            self._layout = row_layout(rows)
+            self._width = row_width(self._layout)
+            self.buffers = ExchangeBuffers(xp, self._layout)
+            self._phantom = {k: v[:1].copy() for k, v in rows.items()}
+            self._phantom["id"][...] = -1
+            cells = slabs.cell_of(xp, rows["position"])
+            return rows, cells, slabs.counts(xp, cells)
+        arrays, cells, counts = t.agree(prepare)
         counts = counts if whole else t.sum_int(counts)
         slabs.rebalance(counts)
         self._check_memory(counts)
-        owner = slabs.owner(xp, cells)
-        if whole:
-            mine = xp.nonzero(owner == t.rank)[0]
-            own = self.buffers.rows("own", len(mine))
-            for k, v in arrays.items():
-                xp.take(v, mine, axis=0, out=own[k])
-        else:
-            came, _ = self._swap(arrays, [xp.nonzero(owner == r)[0] for r in range(t.size)])
-            own = self.buffers.rows("own", sum(len(c["id"]) for c in came))
-            at = 0  # in process order; each process's rows in id order, its ids below the next's
-            for c in came:
-                for k, v in c.items():
-                    own[k][at:at + len(v)] = v
-                at += len(c["id"])
-            if len(own["id"]) > 1 and not bool((own["id"][1:] > own["id"][:-1]).all()):
-                raise RuntimeError(f"process {t.rank} received its particles out of id order")
-        self._owned = own
-        self._fit_grid()
+        owner = t.agree(slabs.owner, xp, cells)
+        came = None if whole else \
+            self._swap(arrays, [xp.nonzero(owner == r)[0] for r in range(t.size)])[0]
+
+        def adopt():
+            if whole:
+                mine = xp.nonzero(owner == t.rank)[0]
+                own = self.buffers.rows("own", len(mine))
+                for k, v in arrays.items():
+                    xp.take(v, mine, axis=0, out=own[k])
+            else:
+                own = self.buffers.rows("own", sum(len(c["id"]) for c in came))
+                at = 0  # in process order; each one's rows in id order, below the next's
+                for c in came:
+                    for k, v in c.items():
+                        own[k][at:at + len(v)] = v
+                    at += len(c["id"])
+                if len(own["id"]) > 1 and not bool((own["id"][1:] > own["id"][:-1]).all()):
+                    raise RuntimeError(f"process {t.rank} received its particles out of id "
+                                       f"order")
+            self._owned = own
+            self._fit_grid()
+        t.agree(adopt)
 
     def _check_memory(self, counts: np.ndarray) -> None:
         """Before the step's buffers are allocated: each process's need for the whole run
@@ -387,8 +396,61 @@ class DistributedSimulation(Simulation):
         return now
 
     def _step_once(self, last: bool = True) -> None:
-        t, xp, slabs, model = self.transport, self._xp(), self.slabs, self.model
+        """One step; whatever fails on a process on the way (outside the model's step as
+        inside it) is told to every process at the step's agreement, and all raise it."""
         self._started = True
+        read = last or (self.model.steps + 1) % self.check_every == 0
+        self._flight = None  # how far the step's exchange went (for _catch_up)
+        self._agreed = False  # the agreement before a model step that reduces in its middle
+        self._told = False  # a failure agreed on: raised by every process alike
+        try:
+            kept, start_cells, failure = self._step_local(last, read)
+        except LoneFailure:
+            raise
+        except Exception as exc:  # noqa: BLE001 - told to every process, raised by all
+            if self._told:
+                raise
+            kept, start_cells, failure = None, None, self._failure_of(exc)
+            self._catch_up(failure)
+        self._finish_step(kept, start_cells, read, failure)
+
+    def _failure_of(self, exc: Exception) -> tuple:
+        return (self.model.steps + 1, -1, None, None,
+                f"process {self.transport.rank}: {type(exc).__name__}: {exc}")
+
+    def _catch_up(self, failure: tuple) -> None:
+        """After ``failure`` on this process in the middle of a step: the collective calls
+        its peers make before the step's agreement, made here too (the exchange as far
+        as it was announced, its rows no longer read; the agreement before a model step
+        that reduces over every process), so that every process meets at the next one."""
+        t = self.transport
+        if self._flight is None:  # nothing exchanged yet: nothing sent
+            empty = [np.zeros(0, dtype=np.int64)] * t.size
+            self._post_swap({}, empty, [0] * t.size if self.overlap else None,
+                            wait=not self.overlap)
+        if self._flight[0] == "counted":  # the counts told: the bytes announced
+            self._transfer(*self._flight[1:])
+        self._flight[1].wait()
+        if not self._agreed and self._agree_first:
+            self._agree_before_model(failure)
+
+    @property
+    def _agree_first(self) -> bool:
+        """Whether the step agrees on failures before the model's step: one whose step
+        reduces over every process in its middle (SPH's dt), where a process that failed
+        before it would leave the others waiting in that reduction."""
+        return not self.overlap and not getattr(self.model, "interior_first", False)
+
+    def _agree_before_model(self, failure) -> None:
+        failures, _ = self.transport.settle(failure, line=failure[-1] if failure else "")
+        self._agreed = True
+        self._told = any(f is not None for f in failures)
+        self._raise_failures(failures)
+
+    def _step_local(self, last: bool, read: bool):
+        """The step's own work, with its exchange: (the owned particles kept, their cells
+        before the step, the model's failure or None)."""
+        t, xp, slabs, model = self.transport, self._xp(), self.slabs, self.model
         t0 = time.perf_counter()
         own = self._owned
         cells = slabs.cell_of(xp, own["position"])
@@ -399,8 +461,7 @@ class DistributedSimulation(Simulation):
         index_for = [xp.nonzero(wanted[r])[0] if r != t.rank else
                      xp.zeros(0, dtype=np.int64) for r in range(t.size)]
         if self.overlap:
-            self._step_overlapped(own, cells, wanted[t.rank], index_for, last, t0)
-            return
+            return self._step_overlapped(own, cells, wanted[t.rank], index_for, read, t0)
         came, lap = self._swap(own, index_for, t0)
         local = self._merge(own, xp.nonzero(wanted[t.rank])[0], came)
         if len(local["id"]) == 0:  # a stand-in particle, never owned: the step's
@@ -415,7 +476,8 @@ class DistributedSimulation(Simulation):
             self.migrated += int(arrived.sum())
         self._hand_over(local, mine)
         self._lap("unpack", lap)
-        read = last or (model.steps + 1) % self.check_every == 0
+        if self._agree_first:
+            self._agree_before_model(None)
         failure = self._advance_model(read, ids, mine)
         after = model.particle_arrays()
         keep = xp.nonzero(mine)[0]
@@ -423,7 +485,7 @@ class DistributedSimulation(Simulation):
         for k, v in after.items():
             xp.take(v, keep, axis=0, out=kept[k])
         xp.take(ids, keep, axis=0, out=kept["id"])
-        self._finish_step(kept, start_cells[mine], read, failure)
+        return kept, start_cells[mine], failure
 
     def _hand_over(self, arrays: dict, owned) -> None:
         """The rows a step runs on (``owned``: the mask of those it keeps) to the model,
@@ -539,27 +601,28 @@ class DistributedSimulation(Simulation):
                        f"process {t.rank}: {type(exc).__name__}: {exc}")
         return failure
 
-    def _finish_step(self, kept: dict, start_cells, read: bool, failure) -> None:
+    def _finish_step(self, kept: dict | None, start_cells, read: bool, failure) -> None:
         """The owned particles after the step (``kept``, in id order; ``start_cells``:
-        their cells before it) kept; failures and the cells crossed agreed by all."""
+        their cells before it) kept; failures and the cells crossed agreed by all (a
+        step that failed here keeps nothing)."""
         t, xp, slabs, model = self.transport, self._xp(), self.slabs, self.model
-        moved = slabs.cells_moved(xp, start_cells, slabs.cell_of(xp, kept["position"]))
-        if len(moved):
-            most = moved.max()
-            self._most_moved = most if self._most_moved is None else \
-                xp.maximum(self._most_moved, most)
         most = 0
-        if read and self._most_moved is not None:
-            most, self._most_moved = int(_host(self._most_moved)), None
-        self._owned = kept
-        reports = t.allgather((most, failure))
-        failures = [f for _, f in reports if f is not None]
-        if failures:
-            step, gid, quantity, value, message = min(failures, key=lambda f: f[0])
-            if quantity is None:
-                raise RuntimeError(message)
-            raise SPHDivergence(step, gid, quantity, value, message)
-        most = max(m for m, _ in reports)
+        if failure is None:
+            try:
+                moved = slabs.cells_moved(xp, start_cells, slabs.cell_of(xp, kept["position"]))
+                if len(moved):
+                    most = moved.max()
+                    self._most_moved = most if self._most_moved is None else \
+                        xp.maximum(self._most_moved, most)
+                most = 0
+                if read and self._most_moved is not None:
+                    most, self._most_moved = int(_host(self._most_moved)), None
+                self._owned = kept
+            except Exception as exc:  # noqa: BLE001 - told to every process, raised by all
+                failure = self._failure_of(exc)
+        failures, reports = t.settle(failure, most, line=failure[-1] if failure else "")
+        self._raise_failures(failures)
+        most = max(reports)
         if most > CELLS_MOVED_PER_STEP:
             raise RuntimeError(f"by step {model.steps}: a particle crossed {most} cells along "
                                f"{'xyz'[slabs.axis]} in one step; the halo of a decomposed "
@@ -567,6 +630,17 @@ class DistributedSimulation(Simulation):
                                f"or one process)")
         if self.balance_every and model.steps % self.balance_every == 0:
             self._balance()
+
+    @staticmethod
+    def _raise_failures(failures: list) -> None:
+        """Raise the earliest of the processes' failures (step, global id, quantity,
+        value, line), if any: the same on every process."""
+        failures = [f for f in failures if f is not None]
+        if failures:
+            step, gid, quantity, value, message = min(failures, key=lambda f: f[0])
+            if quantity is None:
+                raise RuntimeError(message)
+            raise SPHDivergence(step, gid, quantity, value, message)
 
     def _swap(self, arrays: dict, index_for: list, lap: float = 0.0):
         """To each process r the particles ``index_for[r]`` of ``arrays`` (one chunk each,
@@ -594,23 +668,33 @@ class DistributedSimulation(Simulation):
         sdispl, sent = chunk_offsets(counts, width)
         rdispl, total = chunk_offsets(got, width)
         send, recv = self.buffers.bytes("send", sent), self.buffers.bytes("recv", total)
+        self._flight = ("counted", (send, counts * width, sdispl, recv, got * width, rdispl),
+                        wait)
         for r, ix in enumerate(index_for):
             if counts[r]:
                 pack_blocks(xp, send[sdispl[r]:], arrays, layout, ix)
         lap = self._lap("pack", lap)
-        if wait:
-            t.alltoallv(xp, send, counts * width, sdispl, recv, got * width, rdispl)
-            pending = Pending(None)
-        else:
-            pending = t.ialltoallv(xp, send, counts * width, sdispl, recv, got * width, rdispl)
+        pending = self._transfer(*self._flight[1:])
 
         def received():
             return [blocks_of(recv[rdispl[r]:], int(got[r]), layout)
                     for r in range(t.size) if got[r]]
         return pending, received, their, lap
 
-    def _step_overlapped(self, own: dict, cells, stay_mask, index_for: list, last: bool,
-                         t0: float) -> None:
+    def _transfer(self, buffers: tuple, wait: bool) -> Pending:
+        """The exchange's bytes (send, counts, displacements, receive, theirs): the
+        blocking MPI_Alltoallv (``wait``; nothing left pending) or posted."""
+        t, xp = self.transport, self._xp()
+        if wait:
+            t.alltoallv(xp, *buffers)
+            pending = Pending(None)
+        else:
+            pending = t.ialltoallv(xp, *buffers)
+        self._flight = ("posted", pending)
+        return pending
+
+    def _step_overlapped(self, own: dict, cells, stay_mask, index_for: list, read: bool,
+                         t0: float):
         """One step with the exchange in flight while the interior is stepped (see the
         class docstring). A particle reads only those whose cells were within the halo
         depth of its own when the step began (decomposition.halo_depth), and whatever
@@ -623,7 +707,7 @@ class DistributedSimulation(Simulation):
         pending, received, reach, lap = self._post_swap(own, index_for, reach_for, t0)
         limit = max(reach) + self.depth
         core = xp.nonzero(slabs.face_distance(xp, cells, t.rank) > limit)[0]
-        steps, read = model.steps, last or (model.steps + 1) % self.check_every == 0
+        steps = model.steps
         failure = None
         lap = self._lap("transfer", lap, sync=False)
         if len(core):  # the interior's step, queued before the wait
@@ -677,7 +761,7 @@ class DistributedSimulation(Simulation):
             for k, v in model.particle_arrays().items():
                 kept[k][at_edge] = xp.take(v, edge_in_part, axis=0)
         xp.take(local["id"], keep, axis=0, out=kept["id"])
-        self._finish_step(kept, start_cells[keep], read, failure)
+        return kept, start_cells[keep], failure
 
     def _merge(self, own: dict, stay, came: list[dict]) -> dict:
         """The particles ``stay`` of ``own`` (in id order) and those that came, in one id
@@ -740,7 +824,7 @@ class DistributedSimulation(Simulation):
         if self.slabs.imbalance(counts) > self.balance_threshold:
             if self.slabs.rebalance(counts):
                 self.rebalances += 1
-                self._fit_grid()
+                self.transport.agree(self._fit_grid)
 
     # -- outputs ----------------------------------------------------------------------
     def _owned_host(self) -> dict:

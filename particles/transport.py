@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import time
 
 import numpy as np
 
@@ -30,6 +31,18 @@ class MPIUnavailable(RuntimeError):
 class SharedFailure(RuntimeError):
     """An error one process met, raised on every process with the same line (so that
     none waits for the others in a collective call that will never come)."""
+
+
+class LoneFailure(RuntimeError):
+    """An error this process met that its peers did not come to agree on within
+    LONE_FAILURE_GRACE (they wait in another collective call): this process says its line
+    and stops every process (abort_world)."""
+
+
+# a process holding a failure waits this long for its peers at an agreement before it
+# stops the whole run alone: a peer may still be in the step's work, never this long
+LONE_FAILURE_GRACE = 60.0
+_current = None  # this process's Transport, for the command's last word on an error
 
 
 def launched_size() -> int:
@@ -250,6 +263,12 @@ class Transport:
         self.bytes_sent = 0  # this process's rows sent to others, for the measurements
         self.link = None  # NcclLink for device buffers, else MPI
         self.link_name = "mpi"
+        # failures are agreed on over a communicator of their own: a process waiting
+        # there for peers that wait in another collective call matches none of theirs
+        self._agreement = comm.Dup()
+        self._last_word = comm.Dup()  # met_alone's barrier, apart from any agreement
+        global _current
+        _current = self
 
     def use_nccl(self) -> None:
         """Device buffers through NCCL from now on (collective: every process calls it)."""
@@ -368,13 +387,35 @@ class Transport:
         failure, result = None, None
         try:
             result = action(*args, **kwargs)
+        except LoneFailure:
+            raise
         except Exception as exc:  # noqa: BLE001 - told to every process, raised by all
-            failure = str(exc) if isinstance(exc, SharedFailure) else \
-                f"process {self.rank}: {type(exc).__name__}: {exc}"
-        failures = [f for f in self.comm.allgather(failure) if f is not None]
+            failure = self.failure_line(exc)
+        failures = [f for f in self.settle(failure, line=failure)[0] if f is not None]
         if failures:
             raise SharedFailure(failures[0])
         return result
+
+    def failure_line(self, exc: Exception) -> str:
+        """The line naming this process and the error (a shared one's as it came)."""
+        return str(exc) if isinstance(exc, SharedFailure) else \
+            f"process {self.rank}: {type(exc).__name__}: {exc}"
+
+    def settle(self, failure=None, value: int = 0, line: str = "") -> tuple[list, list]:
+        """(every process's ``failure``, None where it had none; every process's int
+        ``value``), one agreement of all (collective). A process with a failure waits
+        for the others at most LONE_FAILURE_GRACE seconds, then raises LoneFailure with
+        ``line``: they are waiting in another collective call and would never come."""
+        mine = np.array([failure is not None, int(value)], dtype=np.int64)
+        every = np.empty((self.size, 2), dtype=np.int64)
+        request = self._agreement.Iallgather(mine, every)
+        if failure is None:
+            request.Wait()
+        elif not _completes(request, LONE_FAILURE_GRACE):
+            raise LoneFailure(line or str(failure))
+        failures = self._agreement.allgather(failure) if every[:, 0].any() else \
+            [None] * self.size
+        return failures, every[:, 1].tolist()
 
     def allgather(self, value) -> list:
         return self.comm.allgather(value)
@@ -394,6 +435,34 @@ class Transport:
         self.comm.Gatherv(host, [recv, ((counts * width).tolist(), displ.tolist()),
                                  self.MPI.BYTE] if self.is_root else None, root=0)
         return recv
+
+
+def _completes(request, seconds: float) -> bool:
+    """Whether the MPI request completes within ``seconds`` (polled)."""
+    end = time.monotonic() + seconds
+    while not request.Test():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.001)
+    return True
+
+
+def met_alone(exc: Exception) -> bool:
+    """At the end of a command that failed with ``exc``: whether this process met it
+    alone (its peers wait in a collective call), so that it must say its line and stop
+    the run (abort_world). Every process that failed comes to one barrier; those that
+    meet there within LONE_FAILURE_GRACE all failed and stop as one. False outside a
+    decomposed run."""
+    if isinstance(exc, LoneFailure):
+        return True
+    if _current is None:
+        return False
+    return not _completes(_current._last_word.Ibarrier(), LONE_FAILURE_GRACE)
+
+
+def abort_world(code: int) -> None:
+    """Stop every process of the run with exit status ``code`` (MPI_Abort)."""
+    _current.comm.Abort(code)
 
 
 class Pending:

@@ -1,0 +1,53 @@
+"""What stops every process of a decomposed run when one fails alone.
+
+A window beyond 2^24 cells once stalled a decomposed step: a process whose count outgrew
+its grid rebuilt it with the 24-bit hash's limit, raised alone in the hand-over to its
+model, and its peers waited in the step's next collective call for ever. Here: a
+failure injected on one process in the step's own work (tests/helpers/mpi_fail.py) stops
+both with its line, DEM and SPH; one outside any agreement stops the run after the lone
+failure's grace, its line first. Under mpiexec on the numpy backend; skips when mpi4py
+or mpiexec is missing.
+"""
+from __future__ import annotations
+
+import pytest
+
+from tests.helpers.mpi import (
+    ROOT,
+    run_particles,
+    small_scene_files,
+)
+
+
+@pytest.mark.parametrize("kind", ["dem", "sph"])
+def test_a_failure_in_one_process_step_stops_every_process_with_its_line(tmp_path, kind):
+    """Process 1 fails handing its rows to the model at the third step (the stalled wide
+    window's place): the step's agreement tells process 0, both stop, one line, exit 2.
+    SPH's step reduces its dt over every process in its middle: the failure is agreed on
+    before the model's step, else process 0 would wait in that reduction."""
+    scene = small_scene_files(tmp_path)[kind]
+    done = run_particles(2, ["hand-over", "1", "run", str(scene), "--steps", "6", "--backend",
+                             "numpy", "--out", str(tmp_path / "out")], tmp_path,
+                         python_args=[str(ROOT / "tests" / "helpers" / "mpi_fail.py")],
+                         timeout=60)
+    assert done.returncode == 2, (done.returncode, done.stderr)
+    errors = [line for line in done.stderr.splitlines() if "error" in line]
+    assert errors == ["particles run: error: process 1: ValueError: a failure injected in "
+                      "hand-over on process 1"], done.stderr
+    assert done.stderr.rstrip().endswith(errors[0]), done.stderr
+
+
+def test_a_failure_outside_any_agreement_stops_the_run_after_the_grace(tmp_path):
+    """Process 1 fails between two steps, where no agreement is (its peer waits in the
+    step's exchange): after the grace (cut to 2 s) it says its line and stops every
+    process (MPI_Abort, whose own line follows), exit 2."""
+    scene = small_scene_files(tmp_path)["dem"]
+    done = run_particles(2, ["alone", "1", "run", str(scene), "--steps", "6", "--backend",
+                             "numpy", "--out", str(tmp_path / "out")], tmp_path,
+                         python_args=[str(ROOT / "tests" / "helpers" / "mpi_fail.py")],
+                         timeout=60)
+    assert done.returncode == 2, (done.returncode, done.stderr)
+    errors = [line for line in done.stderr.splitlines() if "error" in line]
+    assert errors == ["particles run: error: process 1: ValueError: a failure injected in "
+                      "alone on process 1"], done.stderr
+    assert "MPI_Abort" in done.stderr.split(errors[0])[1], done.stderr
