@@ -195,10 +195,10 @@ class DistributedSimulation(Simulation):
         origin, cell, sides = model.grid_geometry()
         self.global_sides = tuple(int(v) for v in sides)
         self.depth = halo_depth(model.halo_stages())
-        # windows within 2^24 cells even where the model hashes in 32 bits: a window of
-        # more cells stalls a decomposed step (not yet understood), so the slabs stay cut
-        # as the 24-bit hash needs
-        self.slabs = Slabs(origin, cell, sides, model.periodic_axes, t.size, self.depth)
+        # each window within the cells the model's hash holds: 2^24, or 2^31 where the
+        # domain's cells made it hash in 32 bits (a domain within 2^24 is cut as before)
+        self.slabs = Slabs(origin, cell, sides, model.periodic_axes, t.size, self.depth,
+                           model.grid.max_cells)
         self.balance_threshold = float(balance_threshold)
         self.balance_every = int(balance_every)
         model.allreduce_max = t.allreduce_max_inplace

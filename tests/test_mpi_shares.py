@@ -1,14 +1,17 @@
 """What a decomposed run checks once before it steps: each process's memory for its share
-of the whole scene, and each process's window of the grid within the hash's 2^24 cells,
-so that a domain one process cannot hash is accepted when cut over enough processes.
+of the whole scene, and each process's window of the grid within the cells its hash
+holds (2^24; 2^31 where the domain's cells made it hash in 32 bits), so that a domain of
+more is cut over enough processes.
 
 The geometry and the arithmetic on their own, then under mpiexec on the numpy backend:
 a small card faked (tests/helpers/small_card.py) refused in one line naming the process
-and its need; a DEM domain of 2^25 cells refused on one and on two processes (the line
-says how many it needs) and run on three with the bits of the same particles on a grid
-one process holds. Skips when mpi4py or mpiexec is missing.
+and its need; a DEM domain of 2^25 cells (32-bit hash) run on one, two (a window of all
+2^25 cells) and three processes with the bits of the same particles on a 64^3 grid.
+Skips when mpi4py or mpiexec is missing.
 """
 from __future__ import annotations
+
+import json
 
 import numpy as np
 import pytest
@@ -148,21 +151,26 @@ def test_a_small_card_is_refused_naming_the_process_and_its_need(tmp_path):
     assert not (tmp_path / "small").exists() or not list((tmp_path / "small").glob("*.npz"))
 
 
-def test_a_domain_beyond_the_24_bit_hash_runs_on_one_process_and_cut_over_enough(tmp_path):
-    """2^25 cells: one process runs it in the 32-bit build; decomposed, the windows stay
-    within 2^24 cells, so two cannot cut it and three run it; the particles (in the first
-    64 cells along x, the box) get the bits of the same run on a 64^3 grid."""
+def test_a_domain_beyond_the_24_bit_hash_runs_on_one_two_or_three_processes(tmp_path):
+    """2^25 cells: the model hashes in 32 bits, so one process runs it, and decomposed,
+    a process's window may hold more than 2^24 cells: on two, the particles (in the first
+    64 cells along x, the box) fill a few cells of the first slab and the second's window
+    is the whole 2^25; each run gets the bits of the same run on a 64^3 grid."""
     wide, narrow = _dem_scene(tmp_path, WIDE), _dem_scene(tmp_path, (64, 64, 64))
     common = ["--steps", "20", "--every", "20", "--backend", "numpy"]
     one = run_particles(0, ["run", str(wide), *common, "--out", str(tmp_path / "w1")], tmp_path)
     assert one.returncode == 0, one.stderr
-    two = run_particles(2, ["run", str(wide), *common, "--out", str(tmp_path / "w2")], tmp_path,
-                        timeout=120)
-    assert_one_error_line(two, "2 processes for a grid of 8192x64x64",
-                          "allowed: at least 3 processes")
-    three = run_particles(3, ["run", str(wide), *common, "--out", str(tmp_path / "w3"), "-v"],
-                          tmp_path, timeout=120)
-    assert three.returncode == 0, three.stderr
+    for ranks in (2, 3):
+        run = run_particles(ranks, ["run", str(wide), *common, "--out",
+                                    str(tmp_path / f"w{ranks}"), "-v"], tmp_path, timeout=120)
+        assert run.returncode == 0, run.stderr
+        bounds = [line for line in run.stderr.splitlines() if "; bounds [" in line]
+        assert len(bounds) == 1, run.stderr
+        cut = Slabs(np.zeros(3), np.ones(3), WIDE, (False,) * 3, ranks, depth=4,
+                    limit=MAX_WIDE_GRID_CELLS)
+        cut.bounds = np.array(json.loads(bounds[0].split("; bounds ")[1].split(";")[0]))
+        windows = [int(np.prod(cut.window(r))) for r in range(ranks)]
+        assert max(windows) > MAX_GRID_CELLS, (ranks, windows)
     base = run_particles(0, ["run", str(narrow), *common, "--out", str(tmp_path / "n1")],
                          tmp_path)
     assert base.returncode == 0, base.stderr
@@ -170,6 +178,6 @@ def test_a_domain_beyond_the_24_bit_hash_runs_on_one_process_and_cut_over_enough
     a = checkpoint_arrays(tmp_path / "n1" / name)
     state = [k for k in a if k not in ("params", "fingerprint", "scene_text")]
     assert {"position", "velocity"} <= set(state)
-    for run in ("w1", "w3"):
+    for run in ("w1", "w2", "w3"):
         b = checkpoint_arrays(tmp_path / run / name)
         assert_same_bits({k: a[k] for k in state}, {k: b[k] for k in state}, f"wide, {run}")

@@ -1,22 +1,47 @@
-"""What stops every process of a decomposed run when one fails alone.
+"""A decomposed run whose process's window of the grid holds more than 2^24 cells (the
+model hashes in 32 bits), and what stops every process when one fails alone.
 
 A window beyond 2^24 cells once stalled a decomposed step: a process whose count outgrew
 its grid rebuilt it with the 24-bit hash's limit, raised alone in the hand-over to its
-model, and its peers waited in the step's next collective call for ever. Here: a
+model, and its peers waited in the step's next collective call for ever. Here: a dam
+break two processes step with a window of 2^25 cells, with the one-process bits; a
 failure injected on one process in the step's own work (tests/helpers/mpi_fail.py) stops
 both with its line, DEM and SPH; one outside any agreement stops the run after the lone
 failure's grace, its line first. Under mpiexec on the numpy backend; skips when mpi4py
-or mpiexec is missing.
+or mpiexec is missing (the DEM window beyond 2^24: tests/test_mpi_shares.py).
 """
 from __future__ import annotations
 
+import json
+
 import pytest
 
+from particles.grid import MAX_GRID_CELLS
 from tests.helpers.mpi import (
     ROOT,
+    assert_same_bits,
+    checkpoint_arrays,
     run_particles,
     small_scene_files,
 )
+
+STATE = ("position", "velocity", "density", "mass", "ptype", "steps", "time", "last_dt")
+
+
+def test_a_dam_break_whose_window_holds_2_to_the_25_cells_steps_on_two_processes(tmp_path):
+    """The tall tank's grid holds 2^25 cells (8 x 2^22 in 2D); cut along y, the second
+    process's window is all of it and both own part of the column. 20 steps give the bits
+    of the short tank on one process (the same keys: y * nx + x)."""
+    script = [str(ROOT / "tests" / "helpers" / "tall_dambreak.py")]
+    two = run_particles(2, [str(tmp_path / "tall.npz"), "20", "tall"], tmp_path,
+                        python_args=script, timeout=120)
+    assert two.returncode == 0, two.stderr
+    report = json.loads(two.stdout.strip().splitlines()[-1])
+    assert max(report["windows"]) > MAX_GRID_CELLS and min(report["owned"]) > 0, report
+    one = run_particles(0, [str(tmp_path / "short.npz"), "20"], tmp_path, python_args=script)
+    assert one.returncode == 0, one.stderr
+    a, b = checkpoint_arrays(tmp_path / "short.npz"), checkpoint_arrays(tmp_path / "tall.npz")
+    assert_same_bits({k: a[k] for k in STATE}, {k: b[k] for k in STATE}, "tall on 2")
 
 
 @pytest.mark.parametrize("kind", ["dem", "sph"])
