@@ -18,15 +18,17 @@ first R processes (each its own GPU where the host has them; the rest wait):
   process that spent the most there), and for strong scaling whether the state after
   the run has the one-process bits (every array, gathered on process 0);
 - ``--largest``: the largest DEM run (up to 10^9 particles) and dam break that the
-  processes' GPUs and the grid's windows (2^24 cells each) allow, a few hundred steps
+  processes' GPUs and the grid's windows allow (each within the model's hash: 2^24
+  cells, 2^31 where the domain's cells made it hash in 32 bits), a few hundred steps
   each, frames as .pvtu (first and last) under ``--largest-out``.
 
-A configuration that cannot run (a grid window beyond the hash's 2^24 cells, memory)
-is listed with the line it was refused with. Writes docs/figures/scaling_<backend>_<scale>.json
-(and largest_<backend>_<scale>.json) and the sections "Measured" in docs/SCALING.md
-and docs/PERFORMANCE.md (``--doc``; each part's section replaced by the next run of it) beside
-the model's predictions (scripts/scaling_model.py), with the date, the cards and the
-command; the summary comes last.
+A configuration that cannot run (a domain beyond 2^31 cells, a window beyond its hash,
+memory) is listed with the line it was refused with. Writes
+docs/figures/scaling_<backend>_<scale>.json (and largest_<backend>_<scale>.json) and the
+sections "Measured" in docs/SCALING.md and docs/PERFORMANCE.md (``--doc``; each part's
+section replaced by the next run of it) beside the model's predictions
+(scripts/scaling_model.py), with the date, the cards and the command; the summary comes
+last.
 """
 from __future__ import annotations
 
@@ -63,8 +65,8 @@ SCALES = {
              "largest_sph": (22286, 16000, 11314, 8000, 5657, 4000, 2828, 2000),
              "largest_steps": 200},
     "tiny": {"dem_n": 2048, "dem_grid": 32, "sph_res": 16, "steps": 6, "warmup": 2,
-             # the first DEM candidate's windows cannot be cut on 2 processes: refused
-             "largest_dem": ((4096, 512), (32768, 64), (4096, 16)), "largest_sph": (24, 16),
+             # the first DEM candidate's domain (2048^3) holds more than 2^31 cells: refused
+             "largest_dem": ((4096, 2048), (32768, 64), (4096, 16)), "largest_sph": (24, 16),
              "largest_steps": 4},
 }
 # a page's sections, one per part ("scaling", "largest"), each replaced by the next run
@@ -252,8 +254,9 @@ def _windows_refuse(scene, ranks: int) -> str | None:
     """Why the slabs of the scene's grid cannot be cut into windows the hash holds on
     ``ranks`` processes (None where they can), found before any share is built: the
     grid from the scene (SPH: from its corners), the halo from the model's stages (SPH:
-    of the same scene, coarse)."""
+    of the same scene, coarse), the hash's cells from the model flags the grid sets."""
     from particles.decomposition import Slabs, halo_depth
+    from particles.grid import hash_cells, hash_defines
     try:
         if scene.model == "dem":
             origin, cell, sides = np.zeros(3), np.ones(3), scene.grid_size
@@ -265,7 +268,8 @@ def _windows_refuse(scene, ranks: int) -> str | None:
             cell = np.full(3, step)
             periodic = tuple(p > 0 for p in scene.sph.periods)
             stages = sph_scene(SCALES["tiny"]["sph_res"]).create_model("numpy").halo_stages()
-        Slabs(origin, cell, sides, periodic, ranks, halo_depth(stages))
+        limit = hash_cells(hash_defines(scene.model_flags(), sides))
+        Slabs(origin, cell, sides, periodic, ranks, halo_depth(stages), limit)
     except ValueError as exc:
         return str(exc).splitlines()[0]
     return None

@@ -26,16 +26,20 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from particles.decomposition import Slabs, halo_depth  # noqa: E402
+from particles.grid import CUPY_SORT_EXTRA_BYTES  # noqa: E402
 
 GPUS = (1, 2, 4, 8, 64)
-WIDE = 2 ** 31  # the cells of the 32-bit hash's windows (particles.grid.MAX_WIDE_GRID_CELLS)
 # link bandwidths, bytes per second in one direction
 NVLINK = 450e9      # H100 SXM: NVLink 4, 18 links, 900 GB/s both directions together
 INFINIBAND = 50e9   # NDR: 400 Gb/s per port
 HOST_STAGING = 25e9  # device -> pinned host -> device over PCIe 5 x16, each way (no CUDA-aware MPI)
 GPUS_PER_HOST = 8
 LATENCY = 10e-6     # per collective of a step (MPI over NVLink or InfiniBand, small messages)
-COLLECTIVES = 4     # counts (alltoall), rows (alltoallv), SPH's dt maxima, the step's checks
+# collectives per step: counts (alltoall), rows (alltoallv), the step's agreement on
+# failures and cells crossed; SPH also its dt maxima and an agreement before its step
+COLLECTIVES = {"dem": 3, "sph": 5}
+# memory free on each card, assumed: an 80 GB H100 (79.1 GiB) less its CUDA context
+CARD_FREE = 78 * 2 ** 30
 # the exchange's own device work (distributed.py): over every local particle about three
 # passes of its row at the device's copy bandwidth (the staying rows selected, the merge's
 # scatter, the owned kept after the step); over the halo rows a sort of their 64-bit ids
@@ -109,7 +113,7 @@ def link(ranks: int) -> float:
 
 
 def step_time(ns_per_particle: float, owned: int, halo: int, row: int, ranks: int,
-              copy_bw: float, staged: bool) -> tuple[float, float]:
+              copy_bw: float, staged: bool, kind: str) -> tuple[float, float]:
     """(step seconds, exchange seconds): the model's step on owned + halo particles, the
     exchange's device work on them, the halo rows over the link (both faces at once), the
     collectives' latency; with staging, the rows also cross PCIe twice."""
@@ -119,7 +123,7 @@ def step_time(ns_per_particle: float, owned: int, halo: int, row: int, ranks: in
     device = local * PASSES * row / copy_bw + halo * (SORT_NS * 1e-9
                                                       + HALO_PASSES * row / copy_bw)
     wire = halo * row / link(ranks) + (2 * halo * row / HOST_STAGING if staged else 0.0)
-    exchange = device + wire + COLLECTIVES * LATENCY
+    exchange = device + wire + COLLECTIVES[kind] * LATENCY
     return ns_per_particle * 1e-9 * local + exchange, exchange
 
 
@@ -129,7 +133,7 @@ def table(kind: str, ns: float, counts_for, depth: int, row: int, copy_bw: float
     for ranks in GPUS:
         counts = counts_for(ranks)
         owned, halo = decompose(counts, ranks, depth)
-        t, x = step_time(ns, owned, halo, row, ranks, copy_bw, staged)
+        t, x = step_time(ns, owned, halo, row, ranks, copy_bw, staged, kind)
         out.append({"gpus": ranks, "n": int(counts.sum()), "owned": owned, "halo": halo,
                     "ms": 1e3 * t, "exchange_ms": 1e3 * x, "halo_mib": halo * row / 2**20})
     base, weak = out[0]["ms"], out[-1]["n"] != out[0]["n"]
@@ -140,17 +144,55 @@ def table(kind: str, ns: float, counts_for, depth: int, row: int, copy_bw: float
 
 def windows_need(sides, periodic, depth: int, limit: int | None = None) -> str:
     """The fewest processes whose windows of a grid of ``sides`` the hash holds (``limit``
-    cells each: 2^24 by default, 2^31 for the 32-bit hash; decomposition.widest_slab), as a
-    table cell."""
+    cells each: by default the model's, 2^24 or 2^31 where the grid's cells make it hash
+    in 32 bits, as the models choose; decomposition.widest_slab), as a table cell."""
     from particles.decomposition import slab_axis, widest_slab
-    from particles.grid import MAX_GRID_CELLS
+    from particles.grid import hash_cells, hash_defines
     axis = slab_axis(sides, periodic)
+    limit = hash_cells(hash_defines(None, sides)) if limit is None else limit
     try:
-        widest = widest_slab(sides, axis, bool(periodic[axis]), depth,
-                             MAX_GRID_CELLS if limit is None else limit)
+        widest = widest_slab(sides, axis, bool(periodic[axis]), depth, limit)
     except ValueError:
         return "none"
     return str(max(1, -(-int(sides[axis]) // widest)))
+
+
+def memory_need(sides, counts, axis: int, depth: int, kind: str, windows: str,
+                most: int = 4096) -> str:
+    """The fewest processes, from ``windows`` up, whose shares (slabs balanced for the
+    particles per cell ``counts`` along ``axis``) each fit CARD_FREE by the run's own
+    check (distributed.share_need: the model's and the grid's bytes per particle with
+    cupy's sort, the exchange's rows, the window's cells), as a table cell."""
+    from particles.decomposition import Slabs
+    from particles.distributed import share_need
+    from particles.grid import CUPY_SORT_EXTRA_BYTES, hash_cells, hash_defines
+    if not windows.isdigit():
+        return "none"
+    per_particle, width = model_bytes(kind)
+    per_particle += CUPY_SORT_EXTRA_BYTES
+    layers = np.zeros(int(sides[axis]), dtype=np.int64)
+    layers[:min(len(counts), len(layers))] = counts[:len(layers)]
+    limit = hash_cells(hash_defines(None, sides))
+    for ranks in range(int(windows), min(most, len(layers)) + 1):
+        slabs = Slabs(np.zeros(3), np.ones(3), sides, (False,) * 3, ranks, depth, limit)
+        slabs.rebalance(layers)
+        if all(share_need(slabs, layers, r, per_particle, width)[0] <= CARD_FREE
+               for r in range(ranks)):
+            return str(ranks)
+    return f"more than {most}"
+
+
+def model_bytes(kind: str) -> tuple[int, int]:
+    """(device bytes per particle the model and its grid hold, bytes of its exchange row)
+    of a small model of each kind (the numpy backend: no sort scratch)."""
+    from particles.models.dem import ParticleSystem
+    from particles.models.sph.system import SPHSystem
+    from particles.scene import cases
+    from particles.transport import row_layout, row_width
+    model = ParticleSystem(8, 16, backend="numpy") if kind == "dem" else \
+        SPHSystem(cases.dambreak(6), backend="numpy")
+    rows = dict(model.particle_arrays(), id=np.zeros(model.num_particles, dtype=np.int64))
+    return int(model.grid.bytes_per_particle), row_width(row_layout(rows))
 
 
 def dem_sides(n: int) -> tuple[int, int, int]:
@@ -238,27 +280,39 @@ def main(argv=None) -> int:
     big = []
     for ranks in (8, 64, 128):
         owned, halo = decompose(big_counts, ranks, sph_depth)
-        t, x = step_time(sph_ns, owned, halo, rows_bytes("sph"), ranks, copy_bw, args.staged)
+        t, x = step_time(sph_ns, owned, halo, rows_bytes("sph"), ranks, copy_bw, args.staged,
+                         "sph")
         big.append({"gpus": ranks, "owned": owned, "halo": halo, "ms": 1e3 * t,
                     "exchange_ms": 1e3 * x,
                     "gib": (owned + halo) * 217.5 / 2**30})
 
-    # what the hash's windows allow: the fewest processes for each weak-scaling scene
+    # what the hash's windows and the cards' memory allow: the fewest processes for each
+    # weak-scaling scene and the billion-particle runs
+    def need(kind, sides, counts, axis, depth):
+        if sides is None:
+            return "beyond 2^31 cells | none | none"
+        windows = windows_need(sides, (False,) * 3, depth)
+        return (f"{'x'.join(map(str, sides))} | {windows} | "
+                f"{memory_need(sides, counts, axis, depth, kind, windows)}")
+
+    def sph_need(resolution):
+        sides, _ = sph_sides(resolution)
+        return need("sph", sides, refined(sph_counts, resolution / res0), sph_axis, sph_depth)
+
     need_rows = []
     for ranks in GPUS[1:]:
         dem_n = int(dem["n"]) * ranks
         grid = dem_sides(dem_n)
-        sides, _ = sph_sides(res0 * math.sqrt(ranks))
-        sph_cell = (f"{'x'.join(map(str, sides))}: {windows_need(sides, (False,) * 3, sph_depth)}"
-                    f" | {windows_need(sides, (False,) * 3, sph_depth, WIDE)}"
-                    if sides else "beyond 2^31 cells: none | none")
-        need_rows.append(f"| {ranks} | {dem_n:,} on {'x'.join(map(str, grid))}: "
-                         f"{windows_need(grid, (False,) * 3, dem_depth)} | "
-                         f"{windows_need(grid, (False,) * 3, dem_depth, WIDE)} | {sph_cell} |")
-    big_sides, _ = sph_sides(res0 * scale)
-    big_need = windows_need(big_sides, (False,) * 3, sph_depth) if big_sides else \
-        "none (beyond 2^31 cells)"
-    big_wide = windows_need(big_sides, (False,) * 3, sph_depth, WIDE) if big_sides else "none"
+        need_rows.append(f"| {ranks} | {dem_n:,} | "
+                         f"{need('dem', grid, dem_layers(dem_n, grid[0]), 0, dem_depth)} | "
+                         f"{sph_need(res0 * math.sqrt(ranks))} |")
+    billion = 1_000_000_000
+    big_dem = dem_sides(billion)
+    big_rows = [f"| DEM, {billion:,} | "
+                f"{need('dem', big_dem, dem_layers(billion, big_dem[0]), 0, dem_depth)} |",
+                f"| dam break, {sph_n * scale * scale:,.0f} | {sph_need(res0 * scale)} |"]
+
+    dem_bytes, sph_bytes = model_bytes("dem"), model_bytes("sph")
 
     def rows(data):
         lines = ["| GPUs | N | owned (fullest) | halo | halo MiB | ms/step | exchange ms | "
@@ -307,9 +361,10 @@ Per process and step:
     t = t_p (N_own + N_halo) + t_x,
     t_x = (N_own + N_halo) {PASSES} B_row / BW_copy
           + N_halo (t_sort + {HALO_PASSES} B_row / BW_copy) + N_halo B_row / BW_link
-          [+ 2 N_halo B_row / BW_PCIe staged] + {COLLECTIVES} x {LATENCY * 1e6:.0f} us
+          [+ 2 N_halo B_row / BW_PCIe staged] + C x {LATENCY * 1e6:.0f} us
 
-t_p the one-GPU ns per particle-step, the fullest process sets the pace. Efficiency:
+t_p the one-GPU ns per particle-step, C the step's collective calls (DEM
+{COLLECTIVES['dem']}, SPH {COLLECTIVES['sph']}), the fullest process sets the pace. Efficiency:
 strong, t_1 / (R t_R); weak, t_1 / t_R with N per GPU fixed (DEM: the box R times
 longer along the slab axis; SPH: the dam break sqrt(R) times finer).
 
@@ -378,25 +433,32 @@ fullest process holds {big[0]['gib']:.0f} GiB.
 - The sample's hash (calcGridHash's `__umul24`) holds 2^24 cells; the build with the
   model flag PARTICLES_WIDE_HASH multiplies in 32 bits (the same keys up to 2^24 cells,
   so the same bits) and holds 2^31. DEM and SPH set it wherever one process's grid, or a
-  decomposed run's domain, holds more than 2^24 cells, so one process now runs any grid
-  the domain allows (2^31 cells, memory permitting: cellStart and cellEnd are 8 B per
-  cell). A decomposed step still cuts its slabs so that each window holds at most 2^24
-  cells: on the NumPy backend a step whose window held more stalled (not yet found), so
-  the slabs' limit stays until it is. The fewest processes for each weak-scaling scene as
-  scripts/mpi_scaling.py runs it (the DEM box filled finer, its cubic grid a power of
-  two: the sample's walls stand at -1 and 1, so the box cannot be stretched as the DEM
-  weak rows above assume; the dam break sqrt(R) times finer), from
-  `decomposition.widest_slab`, with windows of 2^24 cells (today's slabs) and of 2^31
-  (the 32-bit hash's, once decomposed windows may be that wide):
+  decomposed run's domain, holds more than 2^24 cells, and a decomposed run cuts its
+  slabs so that each window holds at most the cells of the model's hash: a domain within
+  2^24 cells is cut as the sample's hash needs (the same slabs, bits and PTX), one
+  beyond it into windows of up to 2^31 cells, so any window of a domain the scene
+  allows (2^31 cells). Memory then sets the count of processes. The fewest processes for
+  each weak-scaling scene as scripts/mpi_scaling.py runs it (the DEM box filled finer,
+  its cubic grid a power of two: the sample's walls stand at -1 and 1, so the box
+  cannot be stretched as the DEM weak rows above assume; the dam break sqrt(R) times
+  finer) and for the billion-particle runs: for the windows (`decomposition.widest_slab`
+  with the model's hash), and for the memory too, each process's share of the initial
+  state (slabs balanced by count) held as the run's own check counts it
+  (`distributed.share_need`: {dem_bytes[0]} + {CUPY_SORT_EXTRA_BYTES} B per DEM particle and
+  {sph_bytes[0]} + {CUPY_SORT_EXTRA_BYTES} B per SPH particle with cupy's sort, the
+  exchange's rows of {dem_bytes[1]} and {sph_bytes[1]} B twice, all a quarter beyond the
+  count, and 8 B per cell of its window) on cards with {CARD_FREE / 2**30:.0f} GiB free (an
+  80 GB H100 less its context):
 
-  | GPUs | DEM: N on its grid: processes (2^24) | DEM (2^31) | SPH: grid (2^24) | SPH (2^31) |
-  | ---: | --- | ---: | --- | ---: |
+  | GPUs | DEM: N | its grid | processes: windows | and memory | SPH: grid | windows | memory |
+  | ---: | ---: | --- | ---: | ---: | --- | ---: | ---: |
 {chr(10).join("  " + row for row in need_rows)}
 
-  The billion-particle dam break needs {int(np.prod(sph['sides']) * scale * scale):,} cells
-  in all: {big_need} processes with windows of 2^24 cells, {big_wide} with windows of
-  2^31 (then memory decides: at 217.5 B per particle at least 3 GPUs of 80 GB). Where a
-  row needs more processes than it has GPUs, the run is refused in one line
+  | run | grid | processes: windows | and memory |
+  | --- | --- | ---: | ---: |
+{chr(10).join("  " + row for row in big_rows)}
+
+  Where a row needs more processes than it has GPUs, the run is refused in one line
   (scripts/mpi_scaling.py lists it as not run).
 - A decomposed step reuses its buffers (the grid and the model's per-particle arrays,
   and the exchange's send and receive buffers and its owned and local sets, each held

@@ -46,7 +46,7 @@ def test_the_scaling_script_measures_every_configuration_at_the_tiny_scale(tmp_p
     big = {r["model"]: r for r in largest["largest"]}
     assert big["dem"]["n"] == 32768 and big["dem"]["gpus"] == 2
     assert [t["n"] for t in big["dem"]["refused"]] == [4096]
-    assert "allowed: at least" in big["dem"]["refused"][0]["why"]
+    assert "at most 2147483648" in big["dem"]["refused"][0]["why"]
     for model, name in (("dem", "default"), ("sph", "dambreak")):
         frames = read_pvd(tmp_path / "largest" / model / f"{name}.pvd")
         assert [f.name for _, f in frames] == ["frame_00000.pvtu", "frame_00001.pvtu"], model
