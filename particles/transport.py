@@ -270,6 +270,14 @@ class Transport:
         global _current
         _current = self
 
+    def close(self) -> None:
+        """Free the agreements' communicators (a script that makes a Transport per run)."""
+        global _current
+        for comm in (self._agreement, self._last_word):
+            comm.Free()
+        if _current is self:
+            _current = None
+
     def use_nccl(self) -> None:
         """Device buffers through NCCL from now on (collective: every process calls it)."""
         self.link = NcclLink(self.comm, self.rank, self.size)

@@ -55,7 +55,13 @@ from mpi_exchange import dem_scene, sph_scene  # noqa: E402
 
 from particles.distributed import DistributedSimulation  # noqa: E402
 from particles.simulation import Simulation  # noqa: E402
-from particles.transport import SharedFailure, Transport, world  # noqa: E402
+from particles.transport import (  # noqa: E402
+    LoneFailure,
+    SharedFailure,
+    Transport,
+    abort_world,
+    world,
+)
 
 # the scenes and counts of each scale: "full" the issue's, "tiny" seconds on the CPU
 SCALES = {
@@ -73,7 +79,7 @@ SCALES = {
 # that measures it (scaling_model.py keeps them when it rewrites docs/SCALING.md)
 START = "<!-- mpi_scaling.py: measured {} -->"
 END = "<!-- mpi_scaling.py: end {} -->"
-FAILURES = (ValueError, MemoryError, RuntimeError, SharedFailure)
+FAILURES = (ValueError, MemoryError, RuntimeError, SharedFailure)  # a configuration refused
 
 
 def gpu_counts(size: int) -> list[int]:
@@ -121,11 +127,15 @@ def measure(comm, scene, gpus: int, backend: str, steps: int, warmup: int, link:
         return record
     sub = comm.Split(0 if comm.Get_rank() < gpus else MPI.UNDEFINED, comm.Get_rank())
     if sub != MPI.COMM_NULL:
+        transport = Transport(sub)
         try:
-            record = _decomposed(scene, backend, Transport(sub), steps, warmup, link, bits)
+            record = _decomposed(scene, backend, transport, steps, warmup, link, bits)
+        except LoneFailure:  # the others wait elsewhere: no next configuration
+            raise
         except FAILURES as exc:
             record = {"skipped": str(exc).splitlines()[0]}
         finally:
+            transport.close()
             sub.Free()
             _free_device()
     comm.Barrier()
@@ -280,7 +290,10 @@ def _largest_run(comm, scene, kind: str, scale: dict, args) -> dict:
     transport = Transport(comm)
     try:
         sim = DistributedSimulation(scene, args.backend, transport, link=args.transport)
+    except LoneFailure:
+        raise
     except FAILURES as exc:
+        transport.close()
         _free_device()
         return {"model": kind, "skipped": str(exc).splitlines()[0]}
     try:
@@ -303,6 +316,7 @@ def _largest_run(comm, scene, kind: str, scale: dict, args) -> dict:
         return record
     finally:
         del sim
+        transport.close()
         _free_device()
 
 
@@ -488,4 +502,8 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except LoneFailure as exc:  # its peers wait in a collective call: stop them all
+        print(f"mpi_scaling.py: error: {exc}", file=sys.stderr, flush=True)
+        abort_world(2)
