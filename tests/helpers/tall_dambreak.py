@@ -1,8 +1,9 @@
-"""``python tests/helpers/tall_dambreak.py OUT STEPS [tall]``: a small 2D dam break without
-walls (8 particles across L) run for STEPS steps, one process or decomposed under
-mpiexec, its checkpoint written to OUT. With ``tall`` its tank is 2^21 kernel supports
-high, so that its grid (and a decomposed process's window of it) holds more than 2^24
-cells; the same keys as the short tank's (y * nx + x), so the same bits."""
+"""``python tests/helpers/tall_dambreak.py OUT STEPS [tall] [BACKEND]``: a small 2D dam
+break without walls (8 particles across L) run for STEPS steps, one process or
+decomposed under mpiexec, its checkpoint written to OUT. With ``tall`` its tank is 2^21
+kernel supports high, so that its grid (and a decomposed process's window of it) holds
+more than 2^24 cells; the same keys as the short tank's (y * nx + x), so the same bits.
+BACKEND: numpy (the default) or cuda."""
 from __future__ import annotations
 
 import dataclasses
@@ -30,8 +31,10 @@ def scene(tall: bool):
 
 
 def main() -> int:
-    out, steps, tall = sys.argv[1], int(sys.argv[2]), sys.argv[3:] == ["tall"]
-    sim = open_simulation(scene(tall), "numpy")
+    out, steps, rest = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
+    tall = "tall" in rest
+    backend = next((a for a in rest if a != "tall"), "numpy")
+    sim = open_simulation(scene(tall), backend)
     sim.advance(steps)
     sim.save_checkpoint(out)
     if hasattr(sim, "slabs"):  # decomposed: each process's window and what it owns
