@@ -404,7 +404,7 @@ class DistributedSimulation(Simulation):
         self._agreed = False  # the agreement before a model step that reduces in its middle
         self._told = False  # a failure agreed on: raised by every process alike
         try:
-            kept, start_cells, failure = self._step_local(last, read)
+            kept, start_cells, failure = self._step_local(read)
         except LoneFailure:
             raise
         except Exception as exc:  # noqa: BLE001 - told to every process, raised by all
@@ -447,7 +447,7 @@ class DistributedSimulation(Simulation):
         self._told = any(f is not None for f in failures)
         self._raise_failures(failures)
 
-    def _step_local(self, last: bool, read: bool):
+    def _step_local(self, read: bool):
         """The step's own work, with its exchange: (the owned particles kept, their cells
         before the step, the model's failure or None)."""
         t, xp, slabs, model = self.transport, self._xp(), self.slabs, self.model
