@@ -116,6 +116,14 @@
 #define PARTICLES_SPH_STENCIL 1
 #endif
 
+// PARTICLES_SPH_NEIGHBOUR_LIST  0: the SPH pair kernels walk the cells; 1: each particle's
+//                              list of candidate slots (within the support and a skin,
+//                              built in the cells' walking order: neighbour_list.cuh), kept
+//                              over several steps (the fast grid mode's skin option)
+#ifndef PARTICLES_SPH_NEIGHBOUR_LIST
+#define PARTICLES_SPH_NEIGHBOUR_LIST 0
+#endif
+
 // PARTICLES_DEM_PERIODIC  0: the DEM box has walls on every axis (the sample's); 1: each
 //                         axis whose period cudaParams.sphPeriodX/Y/Z is > 0 (2: the box
 //                         [-1, 1)) is periodic: integrateD wraps it instead of bouncing,

@@ -88,4 +88,24 @@ __device__ __forceinline__ void forEachNeighbour(int3 gridPos, int zRange,
     });
 }
 
+#if PARTICLES_SPH_NEIGHBOUR_LIST
+// The list variant, chosen at compile time by a type as the template argument (SPH_STENCIL
+// is NeighbourList under PARTICLES_SPH_NEIGHBOUR_LIST), so the pair kernels' bodies stay as
+// they are: pair(j) for each slot of the particle's list, in the order it was built
+// (neighbour_list.cuh: the cells' walking order, candidates beyond the support and a skin
+// left out). (list, offsets) come in the place of (cellStart, cellEnd): the particle's
+// slots are list[offsets[i]] .. list[offsets[i + 1] - 1]; gridPos and zRange are not read.
+// The calling kernel's thread is the particle's slot i, as in every SPH pair kernel.
+struct NeighbourList {};
+
+template <class List, class Pair>
+__device__ __forceinline__ void forEachNeighbour(int3, int, const uint *list,
+                                                 const uint *offsets, Pair pair)
+{
+    const uint i = blockIdx.x * blockDim.x + threadIdx.x;
+    const uint end = offsets[i + 1];
+    for (uint k = offsets[i]; k < end; k++) pair(list[k]);
+}
+#endif
+
 #endif  // NEIGHBOURS_CUH

@@ -9,7 +9,8 @@
 // and gatherSortedValuesD (cupy's sort path), the fast grid
 // mode's counting sort (cellsort.cuh); with PARTICLES_SPH the SPH
 // kernels of sph_kernels.cuh (one evaluation) and sph_step.cuh (the clock, the
-// integrators, the checks).
+// integrators, the checks), and with PARTICLES_SPH_NEIGHBOUR_LIST the lists' build
+// (neighbour_list.cuh).
 //
 // The model flags and their defaults: model_flags.cuh, included first.
 #include "model_flags.cuh"
@@ -22,6 +23,7 @@
 #if PARTICLES_SPH
 #include "sph_kernels.cuh"
 #include "sph_step.cuh"
+#include "neighbour_list.cuh"
 #endif
 
 // sizeof(SimParams), then the byte offset of every field in declaration order:

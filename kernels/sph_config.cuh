@@ -100,9 +100,19 @@ __device__ __forceinline__ real sphWrap(real v, real P, real origin)
 
 // the neighbour cells' reach R (PARTICLES_SPH_STENCIL): cells of the support and R = 1, or
 // cells of half the support and R = 2 (fewer candidates: 125 (h)^3 against 27 (2h)^3)
+// PARTICLES_SPH_NEIGHBOUR_LIST: the pair kernels walk each particle's list instead
+// (forEachNeighbour<NeighbourList>, neighbours.cuh), built on cells of reach 1
+#if PARTICLES_SPH_NEIGHBOUR_LIST
+#if PARTICLES_SPH_STENCIL != 1
+#error "PARTICLES_SPH_NEIGHBOUR_LIST builds its lists on cells of the support (stencil 1)"
+#endif
+#define SPH_STENCIL NeighbourList
+__device__ __forceinline__ int sphZRange() { return 0; }  // the list's walk does not read it
+#else
 #define SPH_STENCIL PARTICLES_SPH_STENCIL
 
 // the neighbour cells' z offsets: -R..R in 3D, 0 alone in the x-y plane of a 2D scene
 __device__ __forceinline__ int sphZRange() { return cudaParams.sphDim == 3 ? SPH_STENCIL : 0; }
+#endif
 
 #endif  // SPH_CONFIG_CUH

@@ -49,6 +49,10 @@ FLAGS: dict[str, tuple[int, tuple[int, ...], str]] = {
                                          "cells (9 in 2D) of the support around; 2, the 125 "
                                          "(25 in 2D) of half the support (grid mode fast, "
                                          "stencil 2)"),
+    "PARTICLES_SPH_NEIGHBOUR_LIST": (0, (0, 1), "the SPH pair kernels walk a per-particle list "
+                                                "of candidates within the support and a "
+                                                "skin, kept over several steps (grid mode "
+                                                "fast, skin); 0: they walk the cells"),
     "PARTICLES_DEM_PERIODIC": (0, (0, 1), "the DEM box's axes with a period sphPeriodX/Y/Z "
                                           "> 0 are periodic: integrateD wraps them, collideD "
                                           "takes the minimum image (DEM scenes with [domain] "

@@ -275,6 +275,40 @@ class CudaBackend:
                      (pos, vel, rho, vel_m1, rho_m1, acc, drho, ptype, clock,
                       np.uint32(num_particles)), clock=clock)
 
+    # -- the neighbour list with a skin (kernels/neighbour_list.cuh) ------------------------
+    def sph_list_count(self, list_count, sorted_pos, cell_start, cell_end, radius: float,
+                       num_particles: int) -> None:
+        self._launch("sphListCountD", num_particles,
+                     (list_count, sorted_pos, cell_start, cell_end, self.real(radius),
+                      np.uint32(num_particles)), self.SPH_BLOCK)
+
+    def sph_list_offsets(self, offsets, list_count, tiles, num_particles: int) -> None:
+        """The exclusive scan of n + 1 counts (cellsort.cuh's scan, then sphListOffsetsD);
+        ``tiles``: the scan's tile totals (cell_scan_tiles(n + 1) of them)."""
+        m = num_particles + 1
+        num_tiles = cell_scan_tiles(m)
+        self.kernel("scanCellsD")((num_tiles,), (CELL_SCAN_THREADS,),
+                                  (offsets, tiles, list_count, np.uint32(m)))
+        self.kernel("scanCellTotalsD")((1,), (CELL_SCAN_THREADS,), (tiles, np.uint32(num_tiles)))
+        blocks, threads = blocks_for(m, REORDER_BLOCK)
+        self.kernel("sphListOffsetsD")((blocks,), (threads,), (offsets, tiles, np.uint32(m)))
+
+    def sph_list_fill(self, neighbour_list, offsets, sorted_pos, cell_start, cell_end,
+                      radius: float, num_particles: int) -> None:
+        self._launch("sphListFillD", num_particles,
+                     (neighbour_list, offsets, sorted_pos, cell_start, cell_end,
+                      self.real(radius), np.uint32(num_particles)), self.SPH_BLOCK)
+
+    def sph_list_displacement(self, max_bits, pos, pos_built, vel, ptype, half_dt: float,
+                              num_particles: int) -> None:
+        """sphListDisplacementD into max_bits[0] (zero beforehand); nothing read back."""
+        self._check_real("sphListDisplacementD", (pos, pos_built, vel))
+        threads = 256  # as sphMaxAccelerationD: a few blocks per multiprocessor, striding
+        blocks = max(1, min(-(-num_particles // threads), 4 * self._multiprocessors))
+        self.kernel("sphListDisplacementD")((blocks,), (threads,),
+                                             (max_bits, pos, pos_built, vel, ptype,
+                                              self.real(half_dt), np.uint32(num_particles)))
+
     # -- the step's clock and checks (kernels/sph_step.cuh) --------------------------------
     def sph_shift_grad(self, grad_c, sorted_pos, sorted_mass, sorted_rho, sorted_type,
                        grid_particle_index, cell_start, cell_end, num_particles: int) -> None:

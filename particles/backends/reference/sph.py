@@ -93,12 +93,49 @@ class SPHReference:
         neighbour cells (``neighbour_cells``, the kernels' forEachNeighbour: cells z, y, x,
         then the particles of a cell); i, j sorted indices, d = pos_i - pos_j (``real``; in
         a periodic slab its z is the minimum image). ``rows`` / ``cols`` (boolean masks over
-        the sorted particles): only the pairs whose i / j they hold, in the same order."""
+        the sorted particles): only the pairs whose i / j they hold, in the same order.
+        With PARTICLES_SPH_NEIGHBOUR_LIST (cell_start, cell_end) are a neighbour list and its
+        offsets (sph_list_fill): each i's pairs in its list's order, which is the cell
+        walk's (forEachNeighbour<NeighbourList>)."""
         real = self.real
         p = self.params
         n = num_particles
         pos = sorted_pos[:n, :3].astype(real)
-        me = np.arange(n, dtype=np.int64) if rows is None else np.nonzero(rows[:n])[0]
+        if self.flags["PARTICLES_SPH_NEIGHBOUR_LIST"]:
+            i, j = self._listed_pairs(cell_start, cell_end, n)
+            keep = np.ones(len(i), dtype=bool)
+            if rows is not None:
+                keep &= rows[:n][i]
+            if cols is not None:
+                keep &= cols[:n][j]
+            i, j = i[keep], j[keep]
+        else:
+            me = np.arange(n, dtype=np.int64) if rows is None else np.nonzero(rows[:n])[0]
+            i, j = self._cell_pairs(pos, me, cell_start, cell_end,
+                                    self.flags["PARTICLES_SPH_STENCIL"], cols)
+        if len(i) == 0:
+            e = np.zeros(0, dtype=np.int64)
+            return e, e, np.zeros((0, 3), real), np.zeros(0, real)
+        d, r2 = self._separations(pos, i, j)
+        keep = np.sqrt(r2) < real(p.sphSupport)
+        if not include_self:
+            keep &= i != j
+        return i[keep], j[keep], d[keep], r2[keep]
+
+    def _separations(self, pos, i, j):
+        """d = pos_i - pos_j (the minimum image on periodic axes) and |d|^2 rounded as the
+        kernels' dot: (x x + y y) + z z."""
+        with np.errstate(over="ignore", invalid="ignore"):  # positions outside the world
+            # np.take: the same rows as pos[i], three times faster on many pairs
+            d = self.sph_rel_pos(np.take(pos, i, axis=0) - np.take(pos, j, axis=0))
+            r2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
+        return d, r2
+
+    def _cell_pairs(self, pos, me, cell_start, cell_end, reach: int, cols=None):
+        """(i, j) for the particles ``me`` and every slot of their neighbour cells, in the
+        kernels' walking order (per i: cells z, y, x, then a cell's slots); ``cols``: only
+        the j it holds, in the same order."""
+        n = len(pos)
         gp = self.calc_grid_pos(pos[me])
         if cols is not None:
             # the wanted j's own cell lists: the sorted particles are in hash order, so a
@@ -108,9 +145,8 @@ class SPHReference:
             find_cell_ranges(cell_start, cell_end,
                              self.calc_grid_hash(self.calc_grid_pos(pos[wanted])))
         ii, jj = [], []
-        reach = self.flags["PARTICLES_SPH_STENCIL"]
         for s, c in self.neighbour_cells(gp, cell_start, cell_end,
-                                         reach if p.sphDim == 3 else 0, reach):
+                                         reach if self.params.sphDim == 3 else 0, reach):
             total = int(c.sum())
             if total == 0:
                 continue
@@ -121,17 +157,69 @@ class SPHReference:
             jj.append(j if cols is None else wanted[j])
         if not ii:
             e = np.zeros(0, dtype=np.int64)
-            return e, e, np.zeros((0, 3), real), np.zeros(0, real)
-        i = np.concatenate(ii)
-        j = np.concatenate(jj)
-        with np.errstate(over="ignore", invalid="ignore"):  # positions outside the world
-            # np.take: the same rows as pos[i], three times faster on many pairs
-            d = self.sph_rel_pos(np.take(pos, i, axis=0) - np.take(pos, j, axis=0))
-            r2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
-        keep = np.sqrt(r2) < real(p.sphSupport)
-        if not include_self:
-            keep &= i != j
-        return i[keep], j[keep], d[keep], r2[keep]
+            return e, e
+        return np.concatenate(ii), np.concatenate(jj)
+
+    def _listed_pairs(self, neighbour_list, offsets, n: int):
+        """(i, j) of a neighbour list: each i's slots list[offsets[i]:offsets[i + 1]]."""
+        off = offsets[:n + 1].astype(np.int64)
+        i = np.repeat(np.arange(n, dtype=np.int64), np.diff(off))
+        j = neighbour_list[off[0]:off[n]].astype(np.int64)
+        return i, j
+
+    # -- the neighbour list with a skin (twins of kernels/neighbour_list.cuh) --------------
+    def _list_candidates(self, sorted_pos, cell_start, cell_end, radius, n: int):
+        """(i, j) of every candidate closer than ``radius`` through the 27 cells (9 in 2D),
+        grouped by i (a stable sort: each i's in the cell walk's order)."""
+        real = self.real
+        pos = sorted_pos[:n, :3].astype(real)
+        i, j = self._cell_pairs(pos, np.arange(n, dtype=np.int64), cell_start, cell_end, 1)
+        if len(i):
+            _d, r2 = self._separations(pos, i, j)
+            keep = np.sqrt(r2) < real(radius)
+            i, j = i[keep], j[keep]
+        order = np.argsort(i, kind="stable")
+        return i[order], j[order]
+
+    def sph_list_count(self, list_count, sorted_pos, cell_start, cell_end, radius: float,
+                       num_particles: int) -> None:
+        """sphListCountD: each particle's candidates within ``radius``, itself included."""
+        n = num_particles
+        i, _j = self._list_candidates(sorted_pos, cell_start, cell_end, radius, n)
+        list_count[:n] = np.bincount(i, minlength=n)[:n]
+
+    def sph_list_offsets(self, offsets, list_count, tiles, num_particles: int) -> None:
+        """scanCellsD, scanCellTotalsD and sphListOffsetsD over n + 1 counts (the last 0):
+        the exclusive scan, offsets[n] the total (``tiles``: the scan's scratch)."""
+        n = num_particles
+        count = list_count[:n + 1].astype(np.int64)
+        offsets[:n + 1] = (np.cumsum(count) - count).astype(np.uint32)
+
+    def sph_list_fill(self, neighbour_list, offsets, sorted_pos, cell_start, cell_end,
+                      radius: float, num_particles: int) -> None:
+        """sphListFillD: each particle's candidates from offsets[i] on, in the cell walk's
+        order."""
+        n = num_particles
+        _i, j = self._list_candidates(sorted_pos, cell_start, cell_end, radius, n)
+        first = int(offsets[0])
+        neighbour_list[first:first + len(j)] = j.astype(np.uint32)
+
+    def sph_list_displacement(self, max_bits, pos, pos_built, vel, ptype, half_dt: float,
+                              num_particles: int) -> None:
+        """sphListDisplacementD: max over the fluid of |x - x_built| + half_dt |v| (the
+        minimum image on periodic axes) into max_bits[0] as ordered bits (zero beforehand)."""
+        real = self.real
+        n = num_particles
+        fluid = ptype[:n] == 0
+        if not fluid.any():
+            return
+        p, b, v = (a[:n][fluid, :3].astype(real) for a in (pos, pos_built, vel))
+        with np.errstate(over="ignore", invalid="ignore"):
+            d = self.sph_rel_pos(p - b)
+            moved = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]) + \
+                real(half_dt) * np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2])
+        found = np.nan if np.isnan(moved).any() else np.max(moved)
+        max_bits[:1] = np.maximum(max_bits[:1], to_ordered_bits([found], real))
 
     def _sph_kernel(self) -> int:
         """The kernel function: the model flag's, or (-1) the params' as the kernels do."""

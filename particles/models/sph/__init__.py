@@ -44,6 +44,7 @@ from .scene import (
 from .setup import (
                     Particles,
                     build_particles,
+                    check_skin,
                     check_stencil,
                     grid_for,
                     hydrostatic_density,

@@ -229,8 +229,22 @@ def check_stencil(stencil) -> int:
     return int(stencil)
 
 
+# the neighbour list's skin, a fraction of the support 2h: at most this (the list's
+# candidates grow as (1 + skin)^3, already 2.4 times the support's at 0.35)
+MAX_SKIN = 0.5
+
+
+def check_skin(skin) -> float:
+    """The neighbour list's skin: a fraction of the support 2h in (0, MAX_SKIN]."""
+    if isinstance(skin, bool) or not isinstance(skin, (int, float)) or \
+            not math.isfinite(skin) or not 0 < skin <= MAX_SKIN:
+        raise ValueError(f"skin must be a fraction of the kernel support 2h in (0, {MAX_SKIN}] "
+                         f"(the neighbour list's radius is (1 + skin) 2h), got {skin!r}")
+    return float(skin)
+
+
 def grid_for(scene: SPHScene, pos: np.ndarray, bounds=None, limit: int = MAX_DOMAIN_CELLS,
-             stencil: int = 1):
+             stencil: int = 1, radius: float | None = None):
     """(worldOrigin, cellSize, gridSize): cells of the kernel support (over ``stencil``, the
     search's reach in cells), power-of-two sides covering the particles with room to move
     (a support of margin, and the tank's height).
@@ -238,9 +252,12 @@ def grid_for(scene: SPHScene, pos: np.ndarray, bounds=None, limit: int = MAX_DOM
     hash's wrap in z is the periodic image. A case's periodic axes [0, P): cells of one
     size (periodic_cell) spanning each period. ``bounds`` (lo, hi): the particles'
     corners, where ``pos`` is not the whole set. ``limit``: the cells allowed (the
-    domain's by default, as the scene loader checks, and one process's in the 32-bit hash)."""
+    domain's by default, as the scene loader checks, and one process's in the 32-bit hash).
+    ``radius``: the search's radius where it is more than the support (a neighbour list's,
+    with its skin): cells of at least that."""
     reach = check_stencil(stencil)
-    cell = scene.support / reach
+    search = scene.support if radius is None else float(radius)
+    cell = search / reach
     periodic_sides = {}
     if scene.periodic_z:
         # one cell size serves every axis (SPHSystem, the checks): P / 4 on all three,
@@ -248,8 +265,13 @@ def grid_for(scene: SPHScene, pos: np.ndarray, bounds=None, limit: int = MAX_DOM
         # (P / 8 and two around with stencil 2)
         cell = scene.period_z / periodic_cells(reach)
         periodic_sides = {2: periodic_cells(reach)}
+        if cell * reach < search * (1 - 1e-9):
+            raise ValueError(f"scene {scene.name!r}: the periodic z of {scene.period_z:.6g} m "
+                             f"holds {periodic_cells(reach)} cells of {cell:.6g} m, less than "
+                             f"the search radius {search:.6g} m: allowed a skin of at most "
+                             f"{cell * reach / scene.support - 1:.4g}")
     elif scene.periodic:
-        cell, periodic_sides = periodic_cell(scene.periods, scene.support / reach,
+        cell, periodic_sides = periodic_cell(scene.periods, search / reach,
                                              f"scene {scene.name!r}: ", periodic_cells(reach))
     lo, hi = (np.array(b, dtype=np.float64) for b in (bounds or _bounds(pos)))
     if scene.tank_size[0] > 0 and scene.case == "tank":

@@ -6,6 +6,8 @@ import math
 import numpy as np
 
 from ...backends import make_backend
+from ...backends.cellsort_plan import cell_scan_tiles
+from ...backends.ordered_bits import from_ordered_bits
 from ...backends.sph_clock import (
     CLOCK_DT,
     CLOCK_TIME,
@@ -34,7 +36,7 @@ from ...params import SimParams, Uint3, params_bytes, params_from_bytes
 from ..base import Model, ModelDivergence, ModelStateError, require_state
 from .flags import check_flags, model_flags
 from .scene import FLUID, OPT_IN_FLAGS, TYPE_LABELS, SPHScene, check_scene, state_dtype
-from .setup import build_particles, check_stencil, grid_for, sim_params
+from .setup import build_particles, check_skin, check_stencil, grid_for, sim_params
 
 # the host reads the step's record (clock and divergence checks) every this many steps:
 # a run that goes wrong stops at most CHECK_EVERY - 1 steps later, naming the step, the
@@ -105,6 +107,17 @@ class SPHSystem(Model):
     the kernel support and the 27 (9 in 2D) around; 2, cells of half the support and the
     125 (25) around, fewer candidates per pair sum (125 (h)^3 searched against 27 (2h)^3)
     in another visiting order: the fast mode only, one process.
+
+    ``skin``: a neighbour list kept over several steps (PARTICLES_SPH_NEIGHBOUR_LIST; the
+    fast mode's symplectic scheme on one process, stencil 1): cells of the support and the
+    skin (``skin`` a fraction of the support 2h), each particle's candidates within that
+    radius listed in the cell walk's order, which the pair kernels walk instead of the
+    cells. A step first finds the largest move of a fluid particle since the list was built,
+    |x - x_built| + dt_max / 2 |v| (one small read from the device, so the step is launched
+    kernel by kernel, not as a graph); past half the skin it sorts into cells again (the
+    state permuted into the new cell order) and builds a new list, else it keeps both.
+    ``list_builds`` counts the builds; the list regrows (``list_regrows``) when a build holds
+    more candidates than it has room for.
     """
 
     kind = "sph"
@@ -113,9 +126,25 @@ class SPHSystem(Model):
 
     def __init__(self, scene: SPHScene, backend: str = "auto", check_every: int = CHECK_EVERY,
                  defines: dict | None = None, cuda_graph: bool = True, part=None,
-                 fast: bool = False, grid_window: bool = False, stencil: int = 1):
+                 fast: bool = False, grid_window: bool = False, stencil: int = 1,
+                 skin: float | None = None):
         check_scene(scene)
         self.stencil = check_stencil(stencil)
+        self.skin = None if skin is None else check_skin(skin)
+        if self.skin is not None:
+            why = ("grid mode 'fast' (the state kept in cell order between steps)" if not fast
+                   else "stencil 1 (the list is built on cells of the support and the skin)"
+                   if self.stencil != 1 else "one process" if grid_window
+                   else "a moving scene (this one is static)" if scene.static
+                   else "the symplectic integrator" if scene.integrator != "symplectic"
+                   else None)
+            if why is not None:
+                raise ValueError(f"skin {skin} (a neighbour list kept over steps) needs {why}; "
+                                 f"allowed otherwise: no skin")
+        listed = (defines or {}).get("PARTICLES_SPH_NEIGHBOUR_LIST", int(self.skin is not None))
+        if listed != int(self.skin is not None):
+            raise ValueError(f"model flag PARTICLES_SPH_NEIGHBOUR_LIST={listed} but skin is "
+                             f"{self.skin}: give the skin alone (it sets the flag)")
         if self.stencil != 1 and not fast:
             raise ValueError(f"stencil {stencil} (cells of half the support) visits the "
                              f"neighbours in another order: it needs grid mode 'fast'; "
@@ -132,6 +161,8 @@ class SPHSystem(Model):
                              f"{self.stencil}: give the stencil alone (it sets the flag)")
         if self.stencil != 1:
             defines = dict(defines or {}, PARTICLES_SPH_STENCIL=self.stencil)
+        if self.skin is not None:
+            defines = dict(defines or {}, PARTICLES_SPH_NEIGHBOUR_LIST=1)
         self.flags = check_flags(scene, defines)
         self.scene = scene
         self.first_scene = scene  # retune changes ``scene``; the sliders' ranges follow this
@@ -147,7 +178,8 @@ class SPHSystem(Model):
         # (one process hashes up to 2^31 cells in the 32-bit build, as many as a domain)
         self.origin, self.cell, self.sides = grid_for(
             scene, parts.pos, parts.info["bounds"],
-            limit=MAX_DOMAIN_CELLS if grid_window else MAX_WIDE_GRID_CELLS, stencil=self.stencil)
+            limit=MAX_DOMAIN_CELLS if grid_window else MAX_WIDE_GRID_CELLS, stencil=self.stencil,
+            radius=None if self.skin is None else self.list_radius)
         # beyond 2^24 cells (one process's grid, or a domain whose windows may be as wide)
         # the hash multiplies in 32 bits: the same keys, so the same bits, below
         if self.stencil == 1:
@@ -211,6 +243,82 @@ class SPHSystem(Model):
         self._check_axes = 2 if scene.periodic_z else 3
         self._grid_lo = tuple(lo.astype(real).tolist())
         self._grid_hi = tuple(hi.astype(real).tolist())
+        if self.skin is not None:
+            self._init_list()
+
+    @property
+    def list_radius(self) -> float:
+        """The neighbour list's radius (m): the support 2h and the skin, (1 + skin) 2h."""
+        return self.scene.support * (1.0 + self.skin)
+
+    @property
+    def skin_length(self) -> float:
+        """The skin in metres: skin 2h."""
+        return self.scene.support * self.skin
+
+    def _init_list(self) -> None:
+        """The neighbour list's arrays, and its first build (so that a step allocates
+        nothing unless a build needs more room than the last)."""
+        xp, n = self._backend.xp, self.n
+        # the step reads the largest displacement back: launched kernel by kernel
+        self.grid.capture.enabled = False
+        self._list_count = xp.zeros(n + 1, dtype=np.uint32)  # [n] stays 0: the scan's total
+        self._list_offsets = xp.zeros(n + 1, dtype=np.uint32)
+        self._list_tiles = xp.zeros(cell_scan_tiles(n + 1), dtype=np.uint32)
+        self.pos_built = xp.zeros_like(self.pos)
+        self._moved_bits = xp.zeros(1, dtype=self.max_bits.dtype)
+        self.neighbour_list = None
+        self.list_builds = self.list_regrows = 0
+        self.list_candidates = 0  # the last build's entries
+        self.last_displacement = 0.0
+        self._list_stale = True
+        self._build_list()
+
+    def _build_list(self) -> None:
+        """The counting sort into cells at the state's positions, the state taken in that
+        order, the positions kept (pos_built) and each particle's candidates within
+        list_radius listed (count, scan, fill); the list regrows where they do not fit."""
+        b, g, n = self._backend, self.grid, self.n
+        self.neighbours(self.pos, self.vel, self.rho)
+        self._adopt_sorted()
+        b.copy_array(self.pos_built, self.pos)
+        b.sph_list_count(self._list_count, self.pos, g.cell_start, g.cell_end,
+                         self.list_radius, n)
+        b.sph_list_offsets(self._list_offsets, self._list_count, self._list_tiles, n)
+        total = int(b.to_host(self._list_offsets[n:n + 1])[0])
+        held = 0 if self.neighbour_list is None else len(self.neighbour_list)
+        if total > held:
+            size = max(1, grown_capacity(total, held))
+            have, memory = b.available_memory()
+            if 4 * size > have:
+                raise MemoryError(f"scene {self.scene.name!r}: the neighbour list needs {size} "
+                                  f"entries ({4 * size / 2**30:.2f} GiB of {memory}, "
+                                  f"{total / n:.1f} per particle); only {have / 2**30:.2f} "
+                                  f"GiB are free: lower the resolution or the skin")
+            if self.neighbour_list is not None:
+                self.list_regrows += 1
+            self.neighbour_list = None  # the old list freed before the new one is taken
+            self.neighbour_list = b.empty(size, np.uint32)
+        b.sph_list_fill(self.neighbour_list, self._list_offsets, self.pos, g.cell_start,
+                        g.cell_end, self.list_radius, n)
+        self.list_candidates = total
+        self.list_builds += 1
+        self._list_stale = False
+
+    def _list_step(self) -> None:
+        """A step's start with the neighbour list: rebuilt where a fluid particle may have
+        moved more than half the skin since the last build, |x - x_built| + dt_max / 2 |v|
+        (the half state's positions within it too), else kept with the state's order."""
+        if not self._list_stale:
+            b = self._backend
+            self._moved_bits.fill(0)
+            b.sph_list_displacement(self._moved_bits, self.pos, self.pos_built, self.vel,
+                                    self.ptype, 0.5 * self.max_dt(), self.n)
+            moved = float(from_ordered_bits(b.to_host(self._moved_bits), self.real)[0])
+            self.last_displacement = moved
+            if moved <= 0.5 * self.skin_length:  # NaN: rebuilt (and the checks report it)
+                return
+        self._build_list()
     @property
     def _max_cells(self) -> int:
         """The cells one process's hash holds: 2^24, or 2^31 in the 32-bit build
@@ -237,7 +345,15 @@ class SPHSystem(Model):
                self.kernel_sum, self._fluid, self.max_bits, self.record.buffer]
         return own + ([self.rho_initial] if self.rho_initial is not None else []) + \
             ([self.grad_c] if self.grad_c is not None else []) + \
-            (list(self.grad_v) if self.grad_v is not None else []) + self.grid.arrays()
+            (list(self.grad_v) if self.grad_v is not None else []) + self._list_arrays() + \
+            self.grid.arrays()
+
+    def _list_arrays(self) -> list:
+        """The neighbour list's arrays (none without a skin)."""
+        if self.skin is None:
+            return []
+        return [self.neighbour_list, self._list_count, self._list_offsets, self._list_tiles,
+                self.pos_built, self._moved_bits]
 
     @property
     def cell_start(self):
@@ -297,13 +413,19 @@ class SPHSystem(Model):
         return out
 
     def _particle_order_ids(self) -> None:
-        """The state was just written in the particles' order: the ids the identity."""
+        """The state was just written in the particles' order: the ids the identity (and
+        the neighbour list, built on the old order, built again before the next step)."""
         if self._adopt:
             self._backend.copy_array(self.grid.ids, self.grid.slots)
+        if self.skin is not None:
+            self._list_stale = True
 
     def evaluate(self, pos, vel, rho, acc, drho, adopt: bool = False) -> None:
         """Derivatives (acc, drho) of the state (pos, vel, rho); ``adopt``: the state taken
         in the search's cell order first (the fast mode's first evaluation of a step)."""
+        if self.skin is not None:
+            self._evaluate_listed(pos, vel, rho, acc, drho)
+            return
         b, n, g = self._backend, self.n, self.grid
         self.neighbours(pos, vel, rho)
         index = g.sorted_index
@@ -324,6 +446,28 @@ class SPHSystem(Model):
         b.sph_forces(acc, drho, g.sorted_pos, g.sorted_vel, self.sorted_rho, self.sorted_press,
                      self.sorted_mass, self.sorted_type, index, g.cell_start,
                      g.cell_end, n)
+
+    def _evaluate_listed(self, pos, vel, rho, acc, drho) -> None:
+        """``evaluate`` on the neighbour list: the state is in the list's slot order already,
+        so the pair kernels read pos itself, a copy of vel (the wall pressures rewrite the
+        walls' entries) and rho, mass and type gathered through the identity with the EOS."""
+        b, n, g = self._backend, self.n, self.grid
+        index, pairs = g.slots, (self.neighbour_list, self._list_offsets)
+        b.copy_array(g.sorted_vel, vel)
+        b.sph_reorder(self.sorted_rho, self.sorted_mass, self.sorted_type, self.sorted_press,
+                      index, rho, self.mass, self.ptype, n)
+        if self.scene.density_mode == "summation":
+            b.sph_density(self.densidad, self.kernel_sum, pos, self.sorted_mass,
+                          self.sorted_rho, index, *pairs, n)
+            b.sph_summation(rho, self.densidad, self.ptype, n)
+            b.sph_reorder(self.sorted_rho, self.sorted_mass, self.sorted_type,
+                          self.sorted_press, index, rho, self.mass, self.ptype, n)
+        if self.flags["PARTICLES_SPH_WALLS"]:
+            b.sph_wall_pressure(self.sorted_press, self.sorted_rho, g.sorted_vel, pos,
+                                self.sorted_type, *pairs, n)
+        b.sph_forces(acc, drho, pos, g.sorted_vel, self.sorted_rho, self.sorted_press,
+                     self.sorted_mass, self.sorted_type, index, *pairs, n)
+        self._listed_pos = pos  # the shift gradient's positions (the half state's)
 
     def _time_step_args(self) -> tuple:
         """sphTimeStepD's scalars: h, c0, CFL, the laminar limit, the fixed step (0: CFL),
@@ -363,6 +507,8 @@ class SPHSystem(Model):
     def _launch_step(self, args: tuple) -> None:
         """One step of the scene's integrator, every launch queued, nothing read back."""
         b, n, clock = self._backend, self.n, self.record.clock
+        if self.skin is not None:
+            self._list_step()
         self.evaluate(self.pos, self.vel, self.rho, self.acc, self.drho, adopt=self._adopt)
         self._time_step(self.acc, args)
         if self.scene.integrator == "verlet":
@@ -393,13 +539,16 @@ class SPHSystem(Model):
         if self.grad_c is None:
             return
         g = self.grid
-        self._backend.sph_shift_grad(self.grad_c, g.sorted_pos, self.sorted_mass,
-                                     self.sorted_rho, self.sorted_type, g.sorted_index,
-                                     g.cell_start, g.cell_end, self.n)
+        pos, index, start, end = g.sorted_pos, g.sorted_index, g.cell_start, g.cell_end
+        if self.skin is not None:  # the last evaluation's list, in slot order
+            pos, index, start, end = self._listed_pos, g.slots, self.neighbour_list, \
+                self._list_offsets
+        self._backend.sph_shift_grad(self.grad_c, pos, self.sorted_mass,
+                                     self.sorted_rho, self.sorted_type, index, start, end, self.n)
         if self.grad_v is not None:
-            self._backend.sph_vel_grad(self.grad_v, g.sorted_pos, g.sorted_vel, self.sorted_mass,
-                                       self.sorted_rho, self.sorted_type, g.sorted_index,
-                                       g.cell_start, g.cell_end, self.n)
+            self._backend.sph_vel_grad(self.grad_v, pos, g.sorted_vel, self.sorted_mass,
+                                       self.sorted_rho, self.sorted_type, index, start, end,
+                                       self.n)
 
     def _launch_static_step(self, args: tuple) -> None:
         """The thesis's static evaluation: Densidad_updateD on the unmoved particles,
@@ -571,6 +720,9 @@ class SPHSystem(Model):
         if self.scene.static:
             raise ValueError(f"scene {self.scene.name!r} is static (one evaluation of the "
                              f"initial state); it runs on one process only")
+        if self.skin is not None:
+            raise ValueError(f"skin {self.skin} (a neighbour list kept over steps) runs on one "
+                             f"process; a decomposed run takes no skin")
         n = len(arrays["position"])
         if n < 1:
             raise ValueError("a process needs at least one particle to step")
