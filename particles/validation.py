@@ -201,13 +201,14 @@ def layer_profile(state: dict, scene: sph.SPHScene) -> list[dict]:
 def validate_hydrostatic(resolution: int = 20, backend: str = "auto", t_end: float | None = None,
                          progress=None, fixed_dt: float | None = None,
                          changes: dict | None = None, fast: bool = False,
-                         stencil: int = 1) -> dict:
+                         stencil: int = 1, skin: float | None = None) -> dict:
     """The settled tank's layer pressures; ``changes``: SPHScene fields (e.g. integrator);
-    ``fast``: the grid's fast mode; ``stencil``: its search's reach in cells (SPHSystem)."""
+    ``fast``: the grid's fast mode; ``stencil``: its search's reach in cells; ``skin``: a
+    neighbour list kept over steps (SPHSystem)."""
     scene = cases.hydrostatic(resolution).replace(fixed_dt=fixed_dt, **(changes or {}))
     if t_end is not None:
         scene = scene.replace(t_end=t_end)
-    system = sph.SPHSystem(scene, backend=backend, fast=fast, stencil=stencil)
+    system = sph.SPHSystem(scene, backend=backend, fast=fast, stencil=stencil, skin=skin)
     history = []
 
     def record(s):
@@ -241,7 +242,8 @@ def validate_hydrostatic(resolution: int = 20, backend: str = "auto", t_end: flo
         "max_speed_below_1pct_sqrt_gH": vmax < 0.01 * vref,
     }
     return {"case": "hydrostatic", "backend": system.backend_note,
-            "grid_mode": system.grid_mode, "stencil": system.stencil, "resolution": resolution,
+            "grid_mode": system.grid_mode, "stencil": system.stencil, "skin": system.skin,
+            "resolution": resolution,
             "integrator": scene.integrator,
             "num_particles": system.n, "num_fluid": int(fluid.sum()), "dx_m": scene.dx,
             "h_m": scene.h, "c0": scene.c0, "t_end": system.time, "steps": system.steps,
@@ -341,13 +343,13 @@ def validate_dambreak(resolution: int = 20, backend: str = "auto", progress=None
                       fixed_dt: float | None = None, length: float | None = None,
                       changes: dict | None = None, snapshots=(), slab: bool = False,
                       fast: bool = False,
-                      stencil: int = 1) -> dict:
+                      stencil: int = 1, skin: float | None = None) -> dict:
     """The front against Koshizuka & Oka; ``length`` (m) and ``changes`` (SPHScene fields)
     vary the scene; ``snapshots``: times T at which the fluid state is kept (``snapshots``);
     ``slab``: the quasi-2D scene, a 3D slab periodic in z (``cases.dambreak(slab=True)``)."""
     scene = cases.dambreak(resolution, length=length, slab=slab).replace(
         fixed_dt=fixed_dt, **(changes or {}))
-    system = sph.SPHSystem(scene, backend=backend, fast=fast, stencil=stencil)
+    system = sph.SPHSystem(scene, backend=backend, fast=fast, stencil=stencil, skin=skin)
     snaps, want = [], sorted(snapshots)
     L, g = scene.fluid_size[0], scene.gravity
     tscale = math.sqrt(2.0 * g / L)
@@ -386,7 +388,8 @@ def validate_dambreak(resolution: int = 20, backend: str = "auto", progress=None
               second_digitisation() if T2 <= 2.5 and T2 <= T[-1]]
     checks = {"front_within_10pct_of_every_KO_point_T_le_2.5": worst <= 0.10}
     return {"case": "dambreak", "backend": system.backend_note,
-            "grid_mode": system.grid_mode, "stencil": system.stencil, "resolution": resolution,
+            "grid_mode": system.grid_mode, "stencil": system.stencil, "skin": system.skin,
+            "resolution": resolution,
             "geometry": dambreak_geometry(scene), "integrator": scene.integrator,
             "num_particles": system.n, "num_fluid": int(system.particles.info["num_fluid"]),
             "dx_m": scene.dx, "h_m": scene.h, "c0": scene.c0, "L_m": L,
@@ -540,14 +543,14 @@ def _measure(case: str, scene: sph.SPHScene, state: dict, t: float) -> dict:
 def validate_exact(case: str, resolution: int, backend: str = "auto", progress=None,
                    fixed_dt: float | None = None, changes: dict | None = None,
                    samples: int = 10, fast: bool = False,
-                   stencil: int = 1) -> dict:
+                   stencil: int = 1, skin: float | None = None) -> dict:
     """Run an exact case at ``resolution`` and measure its errors at ``samples`` times up to
     its end (and at t = 0); ``passed`` is the case's line (EXACT_LINES) at this resolution."""
     changes = dict(changes or {})
     if fixed_dt is not None:
         changes["fixed_dt"] = fixed_dt
     scene = exact_scene(case, resolution, changes)
-    system = sph.SPHSystem(scene, backend=backend, fast=fast, stencil=stencil)
+    system = sph.SPHSystem(scene, backend=backend, fast=fast, stencil=stencil, skin=skin)
     history = [_measure(case, scene, _exact_state(system), 0.0)]
     lattice_vmax = history[0].get("max_speed")
 
@@ -590,7 +593,8 @@ def validate_exact(case: str, resolution: int, backend: str = "auto", progress=N
         errors["semi_minor"] = abs(last["a"] - last["a_exact"]) / last["a_exact"]
     checks = {f"{k}_below_{v:g}": errors[k] < v for k, v in EXACT_LINES[case].items()}
     return {"case": case, "backend": system.backend_note,
-            "grid_mode": system.grid_mode, "stencil": system.stencil, "resolution": resolution,
+            "grid_mode": system.grid_mode, "stencil": system.stencil, "skin": system.skin,
+            "resolution": resolution,
             "num_particles": system.n, "dx_m": scene.dx, "h_m": scene.h,
             "kernel": scene.kernel, "density_mode": scene.density_mode,
             "integrator": scene.integrator, "precision": scene.precision, "cfl": scene.cfl,
