@@ -21,6 +21,10 @@ FAST_HELP = ("grid mode fast: a counting sort into cells, the state kept in cell
 STENCIL_HELP = ("SPH in grid mode fast: 2, cells of half the kernel support and the 125 "
                 "around (25 in 2D); 1, cells of the support and 27 (9); without it the "
                 "scene's [grid] stencil")
+SKIN_HELP = ("SPH in grid mode fast, stencil 1: a neighbour list within (1 + F) 2h kept over "
+             "steps, rebuilt when a particle may have moved F h (half the skin); F in "
+             "(0, 0.5], e.g. 0.1 (docs/FAST_MODE.md); without it the scene's [grid] "
+             "neighbour_list")
 BENCH_LINE = ("particles, Throughput = %.4f KParticles/s, Time = %.5f s, Size = %u particles, "
               "NumDevsUsed = %u, Workgroup = %u")
 
@@ -137,6 +141,8 @@ def cmd_run(args) -> int:
     scene = load_scene(args.scene)
     if args.fast or args.stencil is not None:
         scene = scene.with_grid_mode("fast" if args.fast else scene.grid_mode, args.stencil)
+    if args.skin is not None:
+        scene = scene.with_skin(args.skin)
     result = run_scene(scene, steps=args.steps, end_time=args.time, out=args.out,
                        every=args.every, backend=args.backend, restart=args.restart,
                        verbose=args.verbose, checkpoint_every=args.checkpoint_every,
@@ -325,6 +331,9 @@ def cmd_validate(args) -> int:
         if args.resolution or args.dt is not None:
             raise ValueError("validate thesis is static and takes no --resolution or --dt "
                              "(the thesis's 10 particles per axis)")
+        if args.skin is not None:
+            raise ValueError("validate thesis is static (one evaluation) and takes no --skin; "
+                             "allowed: --skin with hydrostatic, dambreak and the exact cases")
         result = v.validate_thesis(args.backend, fast=args.fast, stencil=args.stencil)
         print(result["backend"])
         print(v.thesis_table_text(result))
@@ -347,7 +356,7 @@ def cmd_validate(args) -> int:
             t0 = time.perf_counter()
             extra = {"slab": True} if args.slab else {}
             result = run(r, backend=args.backend, progress=progress, fixed_dt=args.dt,
-                         fast=args.fast, stencil=args.stencil, **extra)
+                         fast=args.fast, stencil=args.stencil, skin=args.skin, **extra)
             result["wall_seconds"] = time.perf_counter() - t0
             print(result["backend"])
             print(text(result))
@@ -451,6 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--fast", action="store_true",
                      help=FAST_HELP + "; without it the scene's [grid] mode")
     run.add_argument("--stencil", type=int, choices=(1, 2), default=None, help=STENCIL_HELP)
+    run.add_argument("--skin", type=float, default=None, metavar="F", help=SKIN_HELP)
     run.add_argument("--verbose", "-v", action="store_true",
                      help="print the model flags and compiler options of the kernels")
     run.set_defaults(func=cmd_run)
@@ -506,6 +516,7 @@ def build_parser() -> argparse.ArgumentParser:
     validate.add_argument("--stencil", type=int, choices=(1, 2), default=1,
                           help="2: with --fast, cells of half the kernel support and the 125 "
                                "around (25 in 2D); 1: cells of the support, 27 (9) (default)")
+    validate.add_argument("--skin", type=float, default=None, metavar="F", help=SKIN_HELP)
     validate.add_argument("--resolution", type=_resolutions, action="append", default=None,
                           help="particles over the depth (hydrostatic), across L (dambreak), "
                                "per side (taylor-green), across the channel (poiseuille, "

@@ -184,13 +184,31 @@ def dem_bytes(n: int, n_cells: int, key_bits: int, occupied: int | None = None,
 def sph_bytes(n_fluid: int, n_wall: int, n_cells: int, key_bits: int, dim: int = 2,
               occupied: int | None = None, walls: bool = True, summation: bool = False,
               sort: str = "radix", integrator: str = "symplectic",
-              stencil: int = 1) -> dict[str, int]:
+              stencil: int = 1, list_entries: int | None = None) -> dict[str, int]:
     """Bytes per kernel of one SPH step, summed per kernel: two evaluations, predictor and
     corrector (symplectic), or one evaluation and sphVerletD (verlet). ``stencil``: the
-    pair kernels' reach in cells (2: the 125 cells, 25 in 2D, of half the support)."""
+    pair kernels' reach in cells (2: the 125 cells, 25 in 2D, of half the support).
+    ``list_entries``: the pair kernels walk a neighbour list of that many entries (the
+    skin's) instead of the cells, and a step without a rebuild: the displacement's pass
+    and, per evaluation, vel copied and rho, mass, type gathered through the identity (a
+    rebuild's sort and list build are not counted)."""
     n = n_fluid + n_wall
     k = min(n, n_cells) if occupied is None else int(occupied)
     neighbours = (2 * stencil + 1) ** (3 if dim == 3 else 2)
+    if list_entries is not None:
+        walk = 4 * (n + 1) + 4 * int(list_entries)  # the offsets and the entries
+        evaluation = {"copyVel": 32 * n, "reorderSPHD": 32 * n}
+        if summation:
+            evaluation["Densidad_updateD"] = 36 * n + walk
+            evaluation["reorderSPHD"] += 32 * n
+        if walls:
+            evaluation["wallPressureD"] = 4 * n + 40 * n_wall + walk
+        evaluation["collideSPHD"] = 72 * n + walk
+        out = {name: 2 * b for name, b in evaluation.items()}
+        out["sphListDisplacementD"] = 52 * n  # pos, pos_built, vel, type
+        out["sphPredictorD"] = 96 * n_fluid + 76 * n_wall
+        out["sphCorrectorD"] = 4 * n + 96 * n_fluid
+        return out
     if sort == "counting":  # grid mode fast
         evaluation = {"calcHashD": 24 * n, "cellSort": cell_sort_bytes(n, n_cells),
                       "reorderSPHD": 32 * n}

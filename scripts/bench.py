@@ -119,8 +119,10 @@ DEM_VARIANTS = [
 # kernel, and Verlet (one evaluation per step)
 # grid mode fast: the counting sort, the state in cell order; "-h": its cells of half the
 # support, 125 visited (stencil 2)
+# "-list": its neighbour list with the default skin, kept over steps (launched kernel by
+# kernel: each step reads the largest displacement back)
 SPH_VARIANTS = ["symplectic", "symplectic-launches", "verlet", "symplectic-fast",
-                "symplectic-fast-h"]
+                "symplectic-fast-h", "symplectic-fast-list"]
 NATIVE_SHARE = 0.25  # of a DEM case's time for the native sample
 
 
@@ -254,7 +256,9 @@ def run_sph(case: Case, backend: str, seconds: float, save=None) -> dict:
                                   else scene, backend=backend,
                                   cuda_graph=name != "symplectic-launches",
                                   fast=name.startswith("symplectic-fast"),
-                                  stencil=2 if name == "symplectic-fast-h" else 1)
+                                  stencil=2 if name == "symplectic-fast-h" else 1,
+                                  skin=sph.DEFAULT_SKIN if name == "symplectic-fast-list"
+                                  else None)
             times = perf.time_steps(s.advance, clock, warmup=5, max_steps=steps_target,
                                     seconds=0.55 * share, batch=20)
             if k == 0:
@@ -267,12 +271,15 @@ def run_sph(case: Case, backend: str, seconds: float, save=None) -> dict:
                                    walls=bool(s.flags["PARTICLES_SPH_WALLS"]),
                                    summation=s.scene.density_mode == "summation",
                                    integrator=s.scene.integrator, sort=sort,
-                                   stencil=s.stencil)
+                                   stencil=s.stencil,
+                                   list_entries=s.list_candidates if s.skin else None)
             rho = s.backend.to_host(s.rho)
             v.update(ms=times, ms_median=perf.median(times), ms_mean=sum(times) / len(times),
                      steps=len(times), warmup=5, kernels_ms=_relabel_sort(kernels, sort),
                      kernel_steps=done, bytes=_relabel_sort(model, sort), occupied=occupied,
                      dt=s.last_dt, sim_time=s.time, finite=bool(np.isfinite(rho).all()))
+            if s.skin:
+                v.update(list_builds=s.list_builds, list_entries=s.list_candidates)
         except Exception as exc:  # noqa: BLE001
             v["error"] = error_text(exc)
         if save:

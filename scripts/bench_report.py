@@ -20,11 +20,14 @@ SPH_SCHEMES = {"symplectic": "symplectic (the default: one graph, dt on the devi
                "verlet": "Verlet (one graph, dt on the device)",
                "symplectic-fast": "symplectic, grid mode fast (one graph)",
                "symplectic-fast-h": "symplectic, grid mode fast, cells of h, 125 (one graph)",
+               "symplectic-fast-list": "symplectic, grid mode fast, a neighbour list with a "
+                                       "skin (launched)",
                "cfl-dt-kernel": "symplectic (dt read back each step)",
                "cfl-dt": "symplectic, array maxima",
                "cfl-dt-array": "symplectic, array maxima", "verlet-cfl-dt": "Verlet"}
 # grid mode fast (other bits than the sample's): held to their own targets
-FAST_VARIANTS = ("graph+fused+fast", "symplectic-fast", "symplectic-fast-h")
+FAST_VARIANTS = ("graph+fused+fast", "symplectic-fast", "symplectic-fast-h",
+                 "symplectic-fast-list")
 # the native driver's wrappers -> the rows of the kernel tables (its sort is Thrust's, 32 bits)
 NATIVE_LABEL = {"setParameters": "setParameters (native: cudaMemcpyToSymbol)",
                 "integrateSystem": "integrateD", "calcHash": "calcHashD",
@@ -337,7 +340,10 @@ def _render_markdown(data: dict) -> str:
                  "read every few steps; symplectic-launches: the same launched kernel by "
                  "kernel; verlet: Verlet (one evaluation per step, the balanced preset's "
                  "scheme); symplectic-fast: grid mode fast; symplectic-fast-h: the same with "
-                 "cells of half the support and 125 visited (stencil 2). Older pages: "
+                 "cells of half the support and 125 visited (stencil 2); "
+                 "symplectic-fast-list: grid mode fast with a neighbour list and a skin of "
+                 "0.1 of the support, rebuilt when a particle may have moved half the skin. "
+                 "Older pages: "
                  "cfl-dt-kernel / cfl-dt-array read dt back each step. "
                  "Per particle against the DEM case nearest in N (its fastest variant)."), "",
                 markdown_table(["case", "N", "variant", "ms/step", "M particles/s",

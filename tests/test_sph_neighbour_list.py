@@ -235,3 +235,45 @@ def test_taylor_green_errors_with_the_list_within_1pct_of_the_fast_mode_without(
     assert runs[0]["steps"] == runs[1]["steps"] > 10 and set(fast) == set(listed)
     for key, e in fast.items():
         assert e > 0 and abs(listed[key] - e) <= 0.01 * e, (key, e, listed[key])
+
+
+def test_the_skin_reaches_the_model_from_the_scene_file_and_the_command_line(capsys, tmp_path):
+    from particles.cli import main
+    from particles.scene import load_scene
+    from particles.scene.loader import builtin_text, parse_scene
+    from particles.scene.tables import SceneError
+    text = builtin_text("hydrostatic") + '\n[grid]\nmode = "fast"\n'
+    model = parse_scene(text + "neighbour_list = true\n").create_model("numpy")
+    assert model.skin == sph.DEFAULT_SKIN and model.flags[LIST] == 1
+    assert parse_scene(text + "neighbour_list = true\nskin = 0.2\n").create_model(
+        "numpy").skin == 0.2
+    assert load_scene("hydrostatic").create_model("numpy").skin is None
+    with pytest.raises(SceneError, match=r"\[grid\] skin = 0.2: needs neighbour_list = true"):
+        parse_scene(text + "skin = 0.2\n")
+    with pytest.raises(SceneError, match=r"\[grid\] skin = 0.7: out of range; allowed: a "
+                                         r"fraction of the kernel support 2h in \(0, 0.5\]"):
+        parse_scene(text + "neighbour_list = true\nskin = 0.7\n")
+    with pytest.raises(SceneError, match=r"\[grid\] neighbour_list = true: needs mode = "
+                                         r"\"fast\" and stencil 1"):
+        parse_scene(builtin_text("hydrostatic") + "\n[grid]\nneighbour_list = true\n")
+    with pytest.raises(SceneError, match=r"neighbour_list = true: needs mode"):
+        parse_scene(builtin_text("default") + '\n[grid]\nmode = "fast"\nneighbour_list = true\n')
+    assert load_scene("hydrostatic").with_grid_mode("fast").with_skin(0.1).create_model(
+        "numpy").skin == 0.1
+    with pytest.raises(SceneError, match="skin 0.1: a neighbour list needs grid mode 'fast'"):
+        load_scene("hydrostatic").with_skin(0.1)
+    for argv, needs in (
+            (["validate", "hydrostatic", "--skin", "0.1", "--resolution", "6"],
+             "needs grid mode 'fast'"),
+            (["validate", "thesis", "--skin", "0.1", "--fast"], "takes no --skin"),
+            (["run", "hydrostatic", "--skin", "0.1", "--steps", "1", "--out",
+              str(tmp_path / "a")], "a neighbour list needs grid mode 'fast'"),
+            (["run", "hydrostatic", "--fast", "--skin", "0.9", "--steps", "1", "--out",
+              str(tmp_path / "b")], "skin must be a fraction of the kernel support")):
+        code = main(argv + ["--backend", "numpy"] + (["--quiet"] if argv[0] == "validate"
+                                                       else []))
+        err = capsys.readouterr().err
+        assert code == 2 and needs in err and len(err.strip().splitlines()) == 1, (argv, err)
+    code = main(["run", "hydrostatic", "--fast", "--skin", "0.1", "--steps", "3", "--out",
+                 str(tmp_path / "c"), "--backend", "numpy"])
+    assert code == 0, capsys.readouterr().err

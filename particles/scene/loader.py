@@ -9,6 +9,7 @@ from pathlib import Path
 import tomllib
 
 from ..grid import MODES as GRID_MODES
+from ..models.sph.setup import DEFAULT_SKIN, MAX_SKIN
 from .dem import parse_dem
 from .scene import MODELS, Scene
 from .sph import parse_sph
@@ -83,11 +84,23 @@ def parse_scene(text: str, source: str = "<scene>") -> Scene:
     if stencil != 1 and (grid_mode != "fast" or model != "sph"):
         raise grid.error("stencil", "needs mode = \"fast\" in an SPH scene",
                          "1, or 2 with [grid] mode = \"fast\" and model = \"sph\"")
+    listed = grid.boolean("neighbour_list", False)
+    list_allowed = "true only with [grid] mode = \"fast\", stencil = 1 in an SPH scene"
+    if listed and (grid_mode != "fast" or model != "sph" or stencil != 1):
+        raise grid.error("neighbour_list", "needs mode = \"fast\" and stencil 1 in an SPH "
+                         "scene", list_allowed)
+    if grid.has("skin") and not listed:
+        raise grid.error("skin", "needs neighbour_list = true", "a skin with neighbour_list "
+                         "= true (" + list_allowed + ")")
+    skin = grid.number("skin", DEFAULT_SKIN, low=0.0, high=MAX_SKIN, low_open=True,
+                       allowed=f"a fraction of the kernel support 2h in (0, {MAX_SKIN}] "
+                               f"(default {DEFAULT_SKIN})") if listed else None
     grid.finish()
     parse = parse_dem if model == "dem" else parse_sph
     scene = parse(root, name, description, source, text)
     root.finish()
-    scene = dataclasses.replace(scene, seed=seed, grid_mode=grid_mode, grid_stencil=stencil)
+    scene = dataclasses.replace(scene, seed=seed, grid_mode=grid_mode, grid_stencil=stencil,
+                                grid_skin=skin)
     check_memory(scene.num_particles, f"{source}: the scene's particles",
                  HOST_BYTES_PER_PARTICLE if model == "dem" else
                  sph_host_bytes_per_particle(scene.sph.precision))

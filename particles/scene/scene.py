@@ -82,6 +82,7 @@ class Scene:
     seed: int = 1973                 # srand(seed) before the blocks are written
     grid_mode: str = "exact"         # [grid] mode: "exact" (the sample's bits) or "fast"
     grid_stencil: int = 1            # [grid] stencil: SPH's reach in cells (2: cells of h)
+    grid_skin: float | None = None   # [grid] neighbour_list's skin (of 2h); None: no list
 
     @property
     def fingerprint(self) -> str:
@@ -138,6 +139,22 @@ class Scene:
                              f"mode 'fast' of an SPH scene (cells of half the support)")
         return dataclasses.replace(self, grid_mode=mode, grid_stencil=stencil)
 
+    def with_skin(self, skin: float | None) -> Scene:
+        """The scene with SPH's neighbour list of this skin (a fraction of the support 2h;
+        ``[grid] neighbour_list = true`` and ``skin``, --skin), None: without a list; the
+        fast mode's, stencil 1, only."""
+        if skin is not None:
+            if self.model != "sph" or self.grid_mode != "fast" or self.grid_stencil != 1:
+                raise SceneError(f"{self.source}: skin {skin!r}: a neighbour list needs grid "
+                                 f"mode 'fast' of an SPH scene with stencil 1; allowed "
+                                 f"otherwise: no skin")
+            from ..models.sph.setup import check_skin
+            try:
+                skin = check_skin(skin)
+            except ValueError as exc:
+                raise SceneError(f"{self.source}: {exc}") from None
+        return dataclasses.replace(self, grid_skin=skin)
+
     def summary(self, name_width: int = 13) -> str:
         """One line for `particles scenes` (the name padded to ``name_width``, the longest
         listed, so that the columns line up)."""
@@ -171,6 +188,7 @@ class Scene:
         options.setdefault("fast", self.grid_mode == "fast")
         if self.model == "sph":
             options.setdefault("stencil", self.grid_stencil)
+            options.setdefault("skin", self.grid_skin)
         return MODEL_BUILDERS[self.model](self, backend, cuda_graph, part=part, **options)
 
     def initial_rows(self, particle_radius: float, part) -> tuple[np.ndarray, np.ndarray]:

@@ -42,6 +42,7 @@ from .scene import (
                     state_dtype,
 )
 from .setup import (
+                    DEFAULT_SKIN,
                     Particles,
                     build_particles,
                     check_skin,

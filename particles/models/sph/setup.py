@@ -230,8 +230,12 @@ def check_stencil(stencil) -> int:
 
 
 # the neighbour list's skin, a fraction of the support 2h: at most this (the list's
-# candidates grow as (1 + skin)^3, already 2.4 times the support's at 0.35)
+# candidates grow as (1 + skin)^3: 3.4 times the support's pairs at 0.5)
 MAX_SKIN = 0.5
+# the default: 1.33 times the support's pairs in the list (1.21 in 2D), while a particle may
+# move 0.05 2h = 0.1 h before a rebuild: at the CFL step 0.2 h / c0 and speeds up to
+# 0.1 c0 (weakly compressible), at least 4 steps on one list
+DEFAULT_SKIN = 0.1
 
 
 def check_skin(skin) -> float:
