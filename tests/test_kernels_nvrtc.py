@@ -114,6 +114,8 @@ def _flag_sets():
     # the fast mode's cells of half the support, with every opt-in term
     sets.append(dict({name: 1 for name in OPT_IN_FLAGS if name != "PARTICLES_SPH_FLOAT64"},
                      PARTICLES_SPH_STENCIL=2))
+    # the fast mode's neighbour list with a skin, with every opt-in term (float64 included)
+    sets.append(dict({name: 1 for name in OPT_IN_FLAGS}, PARTICLES_SPH_NEIGHBOUR_LIST=1))
     return sets
 
 
@@ -216,7 +218,8 @@ def _float_flag_sets():
     # changed on purpose since: the periodic build's minimum image and wrap on x and y too,
     # and the moving walls' and DEM's periodic axes' flags are new
     since = ("PARTICLES_SPH_FLOAT64", "PARTICLES_SPH_PERIODIC", "PARTICLES_SPH_MOVING_WALLS",
-             "PARTICLES_DEM_PERIODIC", "PARTICLES_SPH_STENCIL", "PARTICLES_WIDE_HASH")
+             "PARTICLES_DEM_PERIODIC", "PARTICLES_SPH_STENCIL", "PARTICLES_WIDE_HASH",
+             "PARTICLES_SPH_NEIGHBOUR_LIST")
     sets = [s for s in _flag_sets() if not any((s or {}).get(k) for k in since)]
     sets.append({k: 1 for k in OPT_IN_FLAGS if k not in since})
     for name, (default, allowed, _what) in FLAGS.items():
@@ -510,3 +513,46 @@ def test_builds_without_the_wide_hash_are_the_ptx_of_before_it_and_with_it_the_h
         for kernel in kernels:
             same = _numbered(_entry(wide, kernel)) == _numbered(_entry(now, kernel))
             assert same != (kernel in hashing), f"flags {defines}: {kernel}"
+
+
+# -- the neighbour list with a skin (PARTICLES_SPH_NEIGHBOUR_LIST) ----------------------------
+# the last commit before it: every build without the flag (or with it at 0) is its PTX
+PRE_NEIGHBOUR_LIST = "304f427b07876f81cb033af058e9858766cf571b"
+LIST_KERNELS = {"sphListCountD", "sphListOffsetsD", "sphListFillD", "sphListDisplacementD"}
+
+
+def test_builds_without_the_neighbour_list_are_the_ptx_of_before_it_and_with_it_the_pair_loops(
+        tmp_path):
+    """The default build, the DEM-only one, a dam break's, every opt-in term's and the
+    stencil-2 build: the same PTX as before the flag (_assert_pinned), left out or given as 0
+    (to the byte). With 1 exactly the SPH kernels that walk the neighbours change (they walk
+    the list) and the list's build is added; the DEM-only module not at all."""
+    from particles.models import sph
+    from particles.models.sph import OPT_IN_FLAGS
+    from particles.scene import cases, load_scene
+    before_dir = _kernels_at(PRE_NEIGHBOUR_LIST, tmp_path)
+    dem = load_scene("default").model_flags()
+    stencil = dict({name: 1 for name in OPT_IN_FLAGS if name != "PARTICLES_SPH_FLOAT64"},
+                   PARTICLES_SPH_STENCIL=2)
+    sets = [None, dem, sph.model_flags(cases.dambreak(8)), {name: 1 for name in OPT_IN_FLAGS}]
+    for defines, (before, now, off, on) in zip(
+            sets, _ptx_before_and_now(before_dir, sets, "PARTICLES_SPH_NEIGHBOUR_LIST", 0, 1)):
+        _assert_pinned(before, now, defines)
+        assert off == now, f"flags {defines} + PARTICLES_SPH_NEIGHBOUR_LIST=0: the PTX changed"
+        if defines is dem:
+            assert on == now, "the DEM-only module + PARTICLES_SPH_NEIGHBOUR_LIST=1 changed"
+            continue
+        kernels = set(_entries(now))
+        assert set(_entries(on)) == kernels | LIST_KERNELS and not kernels & LIST_KERNELS
+        walking = kernels & STENCIL_KERNELS
+        assert {"Densidad_updateD", "wallPressureD", "collideSPHD"} <= walking
+        for kernel in kernels:
+            same = _numbered(_entry(on, kernel)) == _numbered(_entry(now, kernel))
+            assert same != (kernel in walking), f"flags {defines}: {kernel}"
+    # the stencil-2 build is pinned too; the list is built on cells of the support only
+    (before, now), = [(_ptx(before_dir, stencil), _ptx(KERNEL_DIR_NOW, stencil))]
+    _assert_pinned(before, now, stencil)
+    options = BASE_OPTIONS + flag_options(dict(stencil, PARTICLES_SPH_NEIGHBOUR_LIST=1)) + \
+        CUPY_OPTIONS + ("-arch=compute_90",)
+    rc, log, _ptx_text = nvrtc_compile(kernel_source(), options)
+    assert rc != 0 and "builds its lists on cells of the support" in log

@@ -33,9 +33,12 @@ VERLET_DIFFUSION_BUDGET = 0.6
 # neighbour sums accumulated in double (PARTICLES_SPH_ACCUM64); "float64": the state and all
 # its arithmetic in double (PARTICLES_SPH_FLOAT64; the parameters stay float constants).
 PRECISIONS = ("float32", "mixed", "float64")
-# the SPH model flags whose default is 0 (compiled only for the scenes that use them)
+# the SPH model flags whose default is 0 (compiled only for the scenes that use them), but
+# the grid's options, which SPHSystem sets (the neighbour list: its skin)
+GRID_OPTION_FLAGS = ("PARTICLES_SPH_NEIGHBOUR_LIST",)
 OPT_IN_FLAGS = tuple(name for name, (default, _, _) in FLAGS.items()
-                     if name.startswith("PARTICLES_SPH_") and default == 0)
+                     if name.startswith("PARTICLES_SPH_") and default == 0
+                     and name not in GRID_OPTION_FLAGS)
 # a periodic slab spans this many grid cells in z: -1, 0, +1 must be three distinct cells
 PERIODIC_CELLS_Z = 4
 # the neighbour search's reach in cells (PARTICLES_SPH_STENCIL): 1, cells of the kernel
