@@ -9,53 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers.sph_states import periodic_xy_state, random_state, sorted_state
+from helpers.sph_states import LIST, build_list, listed_state
 
 from particles import validation
 from particles.backends.reference import ReferenceBackend
 from particles.models import sph
 from particles.scene import cases
-
-LIST = "PARTICLES_SPH_NEIGHBOUR_LIST"
-
-
-def listed_state(periodic: str | None, dim: int, skin: float, n: int = 500, seed: int = 0):
-    """A random state on the grid of a neighbour list's radius (cells of (1 + skin) 2h), its
-    cell ranges, and two references: ``cells`` (the cell walk) and ``listed`` (the list's
-    flag). ``periodic``: None, "z" (a slab periodic in z) or "xy" (a box periodic in x, y)."""
-    if periodic == "xy":
-        st = periodic_xy_state(dim=dim, n=n, seed=seed)
-    else:
-        st = random_state(dim=dim, n=n, seed=seed, periodic=periodic == "z")
-    scene = st["scene"]
-    radius = scene.support * (1 + skin)
-    origin, cell, sides = sph.grid_for(scene, st["pos"], radius=radius)
-    assert cell >= radius * (1 - 1e-9)
-    params = sph.sim_params(scene, n, origin, cell, sides)
-    params.sphWallNoSlip = st["params"].sphWallNoSlip
-    refs = {}
-    for name, extra in (("cells", {}), ("listed", {LIST: 1})):
-        refs[name] = ReferenceBackend(dict(st["flags"], PARTICLES_SPH_SHIFTING=1, **extra))
-        refs[name].set_parameters(params)
-    state = sorted_state(refs["cells"], sides, st["pos"], st["vel"], st["rho"], st["mass"],
-                         st["ptype"])
-    return scene, radius, refs, state
-
-
-def build_list(ref, state, radius):
-    """The list's three passes on the twin: counts, offsets, slots (poisoned first)."""
-    n = state["n"]
-    count = np.full(n + 1, 0xDEADBEEF, np.uint32)
-    count[n] = 0  # as the system holds it: the scan's last entry becomes the total
-    offsets = np.full(n + 1, 0xDEADBEEF, np.uint32)
-    ref.sph_list_count(count, state["sorted_pos"], state["cell_start"], state["cell_end"],
-                       radius, n)
-    ref.sph_list_offsets(offsets, count, None, n)
-    entries = np.full(int(offsets[n]) + 7, 0xDEADBEEF, np.uint32)
-    ref.sph_list_fill(entries, offsets, state["sorted_pos"], state["cell_start"],
-                      state["cell_end"], radius, n)
-    return count, offsets, entries
-
 
 CASES = [(None, 2, 0.1), (None, 3, 0.1), ("z", 3, 0.05), ("xy", 2, 0.05), ("xy", 3, 0.05)]
 IDS = ["2d", "3d", "periodic-z", "periodic-xy-2d", "periodic-xy-3d"]

@@ -123,3 +123,49 @@ def periodic_xy_state(kernel: str = "wendland", dim: int = 2, eos: str = "tait",
     ref.set_parameters(params)
     return {"scene": scene, "params": params, "ref": ref, "flags": flags, "period": period,
             **sorted_state(ref, sides, pos, vel, rho, mass, ptype)}
+
+
+LIST = "PARTICLES_SPH_NEIGHBOUR_LIST"
+
+
+def listed_state(periodic: str | None, dim: int, skin: float, n: int = 500, seed: int = 0,
+                 **kw):
+    """A random state on the grid of a neighbour list's radius (cells of (1 + skin) 2h), its
+    cell ranges, and two references with particle shifting: ``cells`` (the cell walk) and
+    ``listed`` (the list's flag). ``periodic``: None, "z" (a slab periodic in z) or "xy" (a
+    box periodic in x, y); ``kw`` go to random_state or periodic_xy_state. Returns (scene,
+    radius, refs, state); state["flags"]: the cell walk's flags."""
+    if periodic == "xy":
+        st = periodic_xy_state(dim=dim, n=n, seed=seed, **kw)
+    else:
+        st = random_state(dim=dim, n=n, seed=seed, periodic=periodic == "z", **kw)
+    scene = st["scene"]
+    radius = scene.support * (1 + skin)
+    origin, cell, sides = sph.grid_for(scene, st["pos"], radius=radius)
+    assert cell >= radius * (1 - 1e-9)
+    params = sph.sim_params(scene, n, origin, cell, sides)
+    params.sphWallNoSlip = st["params"].sphWallNoSlip
+    refs = {}
+    flags = dict(st["flags"], PARTICLES_SPH_SHIFTING=1)
+    for name, extra in (("cells", {}), ("listed", {LIST: 1})):
+        refs[name] = ReferenceBackend(dict(flags, **extra))
+        refs[name].set_parameters(params)
+    state = sorted_state(refs["cells"], sides, st["pos"], st["vel"], st["rho"], st["mass"],
+                         st["ptype"])
+    state.update(params=params, flags=flags)
+    return scene, radius, refs, state
+
+
+def build_list(ref, state, radius):
+    """The list's three passes on the twin: counts, offsets, slots (poisoned first)."""
+    n = state["n"]
+    count = np.full(n + 1, 0xDEADBEEF, np.uint32)
+    count[n] = 0  # as the system holds it: the scan's last entry becomes the total
+    offsets = np.full(n + 1, 0xDEADBEEF, np.uint32)
+    ref.sph_list_count(count, state["sorted_pos"], state["cell_start"], state["cell_end"],
+                       radius, n)
+    ref.sph_list_offsets(offsets, count, None, n)
+    entries = np.full(int(offsets[n]) + 7, 0xDEADBEEF, np.uint32)
+    ref.sph_list_fill(entries, offsets, state["sorted_pos"], state["cell_start"],
+                      state["cell_end"], radius, n)
+    return count, offsets, entries
