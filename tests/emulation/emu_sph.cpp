@@ -57,6 +57,7 @@ uint3 blockIdx = {0, 0, 0}, threadIdx = {0, 0, 0}, blockDim = {1, 1, 1}, gridDim
 #include "kernels/particles_kernel_impl.cuh"
 #include "kernels/sph_kernels.cuh"
 #include "kernels/sph_step.cuh"
+#include "kernels/neighbour_list.cuh"  // with PARTICLES_SPH_NEIGHBOUR_LIST
 
 extern "C" void emuSetParams(const void *p, uint size) { std::memcpy(&cudaParams, p, size); }
 extern "C" uint emuParamsSize() { return (uint)sizeof(SimParams); }

@@ -5,7 +5,8 @@
                                           # (each integrator) and a settling tank; then with
                                           # PARTICLES_SPH_ACCUM64=1, PARTICLES_SPH_PERIODIC=1 (a
                                           # z-periodic slab), PARTICLES_SPH_FLOAT64=1 (float64),
-                                          # PARTICLES_SPH_STENCIL=2 (cells of half the support)
+                                          # PARTICLES_SPH_STENCIL=2 (cells of half the support),
+                                          # PARTICLES_SPH_NEIGHBOUR_LIST=1 (the skin's list)
 
 Only for checking the kernels' logic where no GPU exists; the GPU tests are the real check.
 """
@@ -134,6 +135,25 @@ class EmuBackend(ReferenceBackend):
     def sph_forces(self, acc, drho, spos, svel, srho, spress, smass, st, idx, cs, ce, n):
         self._run("collideSPHD", n, acc, drho, spos, svel, srho, spress, smass, st, idx, cs, ce,
                   ctypes.c_uint(n))
+
+    # -- SPH: the neighbour list (neighbour_list.cuh; the scan is the twin's: the
+    # emulation runs one thread at a time, and cellsort's block scan needs a block) -------
+    def sph_list_count(self, count, spos, cs, ce, radius, n):
+        self._run("sphListCountD", n, count, spos, cs, ce, self._real(radius), ctypes.c_uint(n))
+
+    def sph_list_fill(self, entries, offsets, spos, cs, ce, radius, n):
+        self._run("sphListFillD", n, entries, offsets, spos, cs, ce, self._real(radius),
+                  ctypes.c_uint(n))
+
+    def sph_list_displacement(self, max_bits, pos, built, vel, ptype, half_dt, n):
+        """sphListDisplacementD with one thread per block (n blocks) into ``max_bits``."""
+        _contiguous(max_bits, pos, built, vel, ptype)
+        self.lib.emuSetGridDim(ctypes.c_uint(max(n, 1)))
+        for i in range(n):
+            self.lib.emuSetBlockThread(ctypes.c_uint(i), ctypes.c_uint(0), ctypes.c_uint(1))
+            self.lib.sphListDisplacementD(_p(max_bits), _p(pos), _p(built), _p(vel), _p(ptype),
+                                          self._real(half_dt), ctypes.c_uint(n))
+        self.lib.emuSetGridDim(ctypes.c_uint(1))
 
     # -- SPH: the step (sph_step.cuh) ------------------------------------------------------
     def sph_max_acceleration(self, max_bits, acc, n):
@@ -510,6 +530,55 @@ def check_wide_hash(seed: int = 37) -> dict:
     return {"same below 2^24": bool(same),
             "wide beyond": bool(np.array_equal(b, c) and int(c.max()) >= 2 ** 24),
             "narrow cut": not np.array_equal(a, c)}
+
+
+def check_neighbour_list() -> dict:
+    """The emulated kernels built with PARTICLES_SPH_NEIGHBOUR_LIST=1 against the twin on
+    random states on the grid of the list's radius (3D and 2D, a z-periodic slab, x-y
+    periodic), outputs poisoned: "build" 0 where the emulated counts and slots are the twin's
+    (the same order), the list-walking pair kernels as kernel_differences, "displacement" 0
+    where sphListDisplacementD's maximum is the twin's bits, and "fast dam break": the
+    largest position difference (m) after 10 steps of a fast dam break with the list (skin
+    0.1) through the emulated kernels."""
+    from helpers.sph_states import LIST, build_list, listed_state
+    worst = {"build": 0.0, "displacement": 0.0}
+    for periodic, dim, skin, kw in [(None, 3, 0.1, {}), (None, 2, 0.2, {"kernel": "cubic"}),
+                                    ("z", 3, 0.05, {}), ("xy", 3, 0.05, {"kernel": "cubic"})]:
+        _scene, radius, refs, st = listed_state(periodic, dim, skin, n=900, seed=41 + dim, **kw)
+        n = st["n"]
+        flags = dict(st["flags"], **EMU_FLAGS, **{LIST: 1})
+        emu = EmuBackend(flags)
+        emu.set_parameters(st["params"])
+        want = build_list(refs["cells"], st, radius)
+        got = build_list(emu, st, radius)
+        if not all(np.array_equal(a, b) for a, b in zip(got, want)):
+            worst["build"] = 1.0
+        ref = ReferenceBackend(flags)
+        ref.set_parameters(st["params"])
+        listed = dict(st, cell_start=want[2], cell_end=want[1])
+        for k, v in kernel_differences(ref, emu, listed).items():
+            worst[k] = max(worst.get(k, 0.0), v)
+        rng = np.random.default_rng(43)
+        moved = st["pos"].copy()
+        moved[:, :3] += rng.normal(0.0, 1e-3, size=(n, 3)).astype(np.float32)
+        bits = [np.zeros(1, np.uint32) for _ in range(2)]
+        for b, out in zip((emu, ref), bits):
+            b.sph_list_displacement(out, moved, st["pos"], st["vel"], st["ptype"], 2.5e-4, n)
+        if not np.array_equal(*bits) or bits[0][0] == 0:
+            worst["displacement"] = 1.0
+    from particles.scene import cases
+    worst["fast dam break"] = emulated_run_difference(
+        cases.dambreak(6), EmuBackend(dict(EMU_FLAGS, **{LIST: 1})), fast=True, skin=0.1)
+    for k, v in worst.items():
+        print(f"neighbour list (PARTICLES_SPH_NEIGHBOUR_LIST=1), emulated vs twin: {k:14s} "
+              f"{v:.2e}")
+    return worst
+
+
+def neighbour_list_ok(worst: dict) -> bool:
+    return worst["build"] == 0 and worst["displacement"] == 0 and worst["density"] < 1e-5 and \
+        worst["acc"] < 1e-4 and worst["drho"] < 1e-4 and worst["wall p"] < 1e-4 and \
+        worst["wall v"] < 1e-4 and worst["fast dam break"] < 1e-4
 
 
 def stencil_ok(worst: dict) -> bool:
@@ -1016,5 +1085,6 @@ if __name__ == "__main__":
     rc = rc or (0 if check_accum64() < 1e-6 else 1)
     rc = rc or (0 if periodic_ok(check_periodic()) else 1)
     rc = rc or (0 if stencil_ok(check_stencil()) else 1)
+    rc = rc or (0 if neighbour_list_ok(check_neighbour_list()) else 1)
     rc = rc or (0 if all(check_wide_hash().values()) else 1)
     sys.exit(rc or (0 if float64_ok(check_float64()) else 1))

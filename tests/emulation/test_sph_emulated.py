@@ -75,6 +75,16 @@ def test_emulated_stencil_2_kernels_match_the_twin(capsys):
     assert mod.stencil_ok(worst), capsys.readouterr().out
 
 
+def test_emulated_neighbour_list_kernels_match_the_twin(capsys):
+    """PARTICLES_SPH_NEIGHBOUR_LIST=1 on random states (3D, 2D, a z-periodic slab, x-y
+    periodic), outputs poisoned: the list's counts and slots the twin's in
+    the same order, the list-walking pair sums to the tolerances of the GPU tests, the
+    largest displacement to the bit, and a 10-step fast dam break with the list within 1e-4 m."""
+    mod = emu_sph()
+    worst = mod.check_neighbour_list()
+    assert mod.neighbour_list_ok(worst), capsys.readouterr().out
+
+
 def test_emulated_float64_kernels_match_the_float64_twin(capsys):
     """PARTICLES_SPH_FLOAT64=1 on float64 random states (plain and slabs), outputs poisoned:
     every SPH kernel within FLOAT64_TOLERANCE (1e-12 relative; the same double operations,
