@@ -7,10 +7,11 @@ two particles and the share of the particles in cells of each occupancy after --
 steps, fast against exact (the issue's line: within 1 %), and the median ms of a step of
 each mode (CUDA events around each step, after a warm-up; the step as `particles bench`
 runs it, one CUDA graph). SPH: the hydrostatic and dam-break validations at each
---sph-resolution in each mode (exact, fast, and fast-h: fast with stencil 2, cells of half
-the support), and the cases with exact solutions (--exact-cases at --exact-resolution), their
-errors side by side (within 1 % of exact's), and the median ms of a dam-break step at each
---sph-time-resolution.
+--sph-resolution in each mode (exact, fast, fast-h: fast with stencil 2, cells of half
+the support, and fast-list: fast with a neighbour list of the default skin), and the cases
+with exact solutions (--exact-cases at --exact-resolution), their errors side by side
+(within 1 % of exact's), and the median ms of a dam-break step at each
+--sph-time-resolution (with the list: how often it was built, its entries per particle).
 
 Writes OUT/FAST_MODE.md and OUT/figures/fast_mode_<backend>.json (rewritten after each
 measurement, so that a run cut short leaves what it measured).
@@ -37,9 +38,11 @@ from particles.models import sph  # noqa: E402
 from particles.scene import cases, load_scene  # noqa: E402
 
 MODES = ("exact", "fast")
-# SPH also in fast mode with cells of half the support and the 125 around (stencil 2)
-SPH_MODES = ("exact", "fast", "fast-h")
-SPH_OPTIONS = {"exact": {}, "fast": {"fast": True}, "fast-h": {"fast": True, "stencil": 2}}
+# SPH also in fast mode with cells of half the support and the 125 around (stencil 2), and
+# with a neighbour list of the default skin kept over steps
+SPH_MODES = ("exact", "fast", "fast-h", "fast-list")
+SPH_OPTIONS = {"exact": {}, "fast": {"fast": True}, "fast-h": {"fast": True, "stencil": 2},
+               "fast-list": {"fast": True, "skin": sph.DEFAULT_SKIN}}
 TOLERANCE = 0.01  # the issue's: fast within 1 % of exact
 
 
@@ -104,8 +107,12 @@ def sph_timing(resolution: int, mode: str, backend: str, timed: int) -> dict:
     clock = perf.Clock(system.backend_name)
     times = perf.time_steps(system.advance, clock, warmup=5, max_steps=timed, seconds=20.0,
                             batch=20)
-    return {"resolution": resolution, "mode": mode, "n": system.n,
-            "ms_per_step": statistics.median(times), "backend": system.backend_note}
+    out = {"resolution": resolution, "mode": mode, "n": system.n,
+           "ms_per_step": statistics.median(times), "backend": system.backend_note}
+    if system.skin is not None:  # how often the list was built, and its size
+        out.update(steps=system.steps, list_builds=system.list_builds,
+                   list_entries=system.list_candidates)
+    return out
 
 
 def relative(a: float | None, b: float | None) -> float | None:
@@ -140,7 +147,9 @@ def doc_text(meta: dict, dem: list, sph_rows: list, timing: list) -> str:
         "Verlet takes the counting sort alone. fast-h (SPH, `stencil = 2`): the fast mode "
         "with cells of half the kernel support and the 125 cells around (25 in 2D) in place "
         "of cells of the support and 27: the same pairs among fewer candidates, another "
-        "order of each sum. The bits differ from the exact "
+        "order of each sum. fast-list (SPH, `[grid] neighbour_list = true`, `skin`, `--skin`): "
+        "the fast mode with a neighbour list kept over steps (below). The bits differ from "
+        "the exact "
         "mode's only where the order of a sum changes: two forces add to the same bits in "
         "either order, so a DEM cell (one diameter) must hold three particles for the bits "
         "to part.", "",
@@ -183,11 +192,44 @@ def doc_text(meta: dict, dem: list, sph_rows: list, timing: list) -> str:
                      f"{r['steps']} | {verdict} |")
     if timing:
         lines += ["", "## SPH dam break, symplectic: ms per step", "",
-                  "| resolution | N | mode | ms / step |", "| ---: | ---: | --- | ---: |"]
+                  "| resolution | N | mode | ms / step | list builds / steps | list entries per "
+                  "particle |", "| ---: | ---: | --- | ---: | ---: | ---: |"]
         for t in sorted(timing, key=lambda t: (t["resolution"], t["mode"])):
+            builds, entries = "", ""
+            if "list_builds" in t:
+                builds = f"{t['list_builds']} / {t['steps']}"
+                entries = f"{t['list_entries'] / t['n']:.1f}"
             lines.append(f"| {t['resolution']} | {t['n']} | {t['mode']} | "
-                         f"{t['ms_per_step']:.4f} |")
+                         f"{t['ms_per_step']:.4f} | {builds} | {entries} |")
+    lines += ["", "## The neighbour list with a skin (fast-list)", "", LIST_TEXT]
     return "\n".join(lines) + "\n"
+
+
+LIST_TEXT = (
+    "SPH's pair kernels (Densidad_updateD, wallPressureD, collideSPHD, sphShiftGradD, "
+    "sphVelGradD) walk, with `PARTICLES_SPH_NEIGHBOUR_LIST`, each particle's list of "
+    "candidate slots instead of the 27 cells (9 in 2D): the slots of its cells closer than "
+    "(1 + skin) 2h, in the cell walk's order, so a sum adds the cell walk's terms in the "
+    "same order, less the candidates beyond the support, which add nothing (on the NumPy "
+    "backend the sums are the cell walk's to the bit, tests/test_sph_neighbour_list.py). The "
+    "grid's cells are (1 + skin) 2h wide. The list is built in three passes, count, scan and "
+    "fill (kernels/neighbour_list.cuh: sphListCountD, the counting sort's scan, "
+    "sphListOffsetsD, sphListFillD): no stride to guess, no entry unused, and a build that "
+    "finds more candidates than the list holds regrows it (by a quarter more; the host reads "
+    "the total anyway), never truncates it. It is kept while no fluid particle may have moved "
+    "more than half the skin since it was built (HOOMD-blue's rule): each step first reduces "
+    "max |x - x_built| + dt_max / 2 |v| (sphListDisplacementD; the second term covers the "
+    "symplectic half step) and reads it back; past skin / 2 it sorts into cells again (the "
+    "state permuted into the new cell order) and builds a new list, else the step runs no "
+    "sort and keeps the state's order. That read makes the step run kernel by kernel, not as "
+    "one CUDA graph. The default skin, 0.1 of 2h, lists 1.33 times the support's pairs in 3D "
+    "(1.21 in 2D) and lets a particle move 0.1 h before a rebuild. Memory per particle: the "
+    "list's entries (4 B each, (1 + skin)^3 times the support's neighbours in 3D, with a "
+    "quarter more room), two uint32 (counts and offsets) and the positions at the build (a "
+    "real4). Symplectic, one process, stencil 1 only. **Not measured on a GPU yet**: the "
+    "times above are the NumPy backend's wherever the header says CPU; "
+    "`python3 scripts/fast_mode_study.py --backend cuda --out docs` and "
+    "`python3 scripts/bench.py` (variant symplectic-fast-list) measure it on a GPU.")
 
 
 def _ints(text: str) -> list[int]:
