@@ -100,6 +100,10 @@ KERNEL_OF = {
     "sph_corrector": "sphCorrectorD",
     "sph_verlet": "sphVerletD",
     "sph_max_acceleration": "sphMaxAccelerationD",
+    "sph_list_count": "sphListCountD",
+    "sph_list_offsets": "sphListOffsetsD",  # with the counting sort's scan before it
+    "sph_list_fill": "sphListFillD",
+    "sph_list_displacement": "sphListDisplacementD",
 }
 
 
@@ -197,7 +201,8 @@ def sph_bytes(n_fluid: int, n_wall: int, n_cells: int, key_bits: int, dim: int =
     neighbours = (2 * stencil + 1) ** (3 if dim == 3 else 2)
     if list_entries is not None:
         walk = 4 * (n + 1) + 4 * int(list_entries)  # the offsets and the entries
-        evaluation = {"copyVel": 32 * n, "reorderSPHD": 32 * n}
+        # vel copied (device copies go by the adopt's label) and gathered through the identity
+        evaluation = {"adoptSorted": 32 * n, "reorderSPHD": 32 * n}
         if summation:
             evaluation["Densidad_updateD"] = 36 * n + walk
             evaluation["reorderSPHD"] += 32 * n

@@ -255,6 +255,9 @@ def test_one_case_in_this_process_keeps_what_each_variant_measured(tmp_path):
     assert result["name"] == "sph-test" and result["n"] == result["n_fluid"] + result["n_wall"]
     assert [v["variant"] for v in result["variants"]] == bench.SPH_VARIANTS
     assert len(saved) == len(bench.SPH_VARIANTS)
+    listed = result["variants"][bench.SPH_VARIANTS.index("symplectic-fast-list")]
+    assert "error" not in listed and listed["list_builds"] >= 1 and listed["list_entries"] > 0
+    assert "sphListDisplacementD" in listed["kernels_ms"] and "cellSort" not in listed["bytes"]
     assert json.loads(saved[-1])["variants"] == json.loads(json.dumps(result["variants"]))
     args = bench.parse_args(["--one", "no-such-case", "--backend", "numpy",
                              "--json-out", str(tmp_path / "r.json")])

@@ -236,3 +236,13 @@ def test_the_skin_reaches_the_model_from_the_scene_file_and_the_command_line(cap
     code = main(["run", "hydrostatic", "--fast", "--skin", "0.1", "--steps", "3", "--out",
                  str(tmp_path / "c"), "--backend", "numpy"])
     assert code == 0, capsys.readouterr().err
+
+
+def test_the_bytes_model_of_a_listed_step_reads_the_list_and_runs_no_sort():
+    from particles import perf
+    n, entries = 1000, 30000
+    listed = perf.sph_bytes(800, 200, 4096, 12, dim=3, sort="counting", list_entries=entries)
+    cells = perf.sph_bytes(800, 200, 4096, 12, dim=3, sort="counting")
+    assert "cellSort" in cells and not {"cellSort", "calcHashD"} & set(listed)
+    assert listed["collideSPHD"] == 2 * (72 * n + 4 * (n + 1) + 4 * entries)
+    assert listed["sphListDisplacementD"] == 52 * n
