@@ -246,3 +246,20 @@ def test_the_bytes_model_of_a_listed_step_reads_the_list_and_runs_no_sort():
     assert "cellSort" in cells and not {"cellSort", "calcHashD"} & set(listed)
     assert listed["collideSPHD"] == 2 * (72 * n + 4 * (n + 1) + 4 * entries)
     assert listed["sphListDisplacementD"] == 52 * n
+
+
+def test_a_list_beyond_its_uint32_offsets_is_refused_not_wrapped(monkeypatch):
+    import particles.models.sph.system as module
+    monkeypatch.setattr(module, "LIST_SUM_CHECK_FROM", 1)  # the 64-bit count at any size
+    system = sph.SPHSystem(cases.dambreak(4), backend="numpy", fast=True, skin=0.1)
+    count = system.backend.sph_list_count
+
+    def counted(out, *args):  # two particles with 2^31 candidates each: the scan wraps
+        count(out, *args)
+        out[:2] = 2 ** 31
+    monkeypatch.setattr(system.backend, "sph_list_count", counted)
+    system._list_stale = True
+    with pytest.raises(ValueError, match=r"the neighbour list would hold \d+ entries .* beyond "
+                                         r"the 2\^32 its uint32 offsets index: lower the "
+                                         r"resolution or the skin"):
+        system.advance(1)

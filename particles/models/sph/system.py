@@ -42,6 +42,9 @@ from .setup import build_particles, check_skin, check_stencil, grid_for, sim_par
 # a run that goes wrong stops at most CHECK_EVERY - 1 steps later, naming the step, the
 # particle and the value at which it went wrong
 CHECK_EVERY = 20
+# the neighbour list's offsets are uint32: from this many particles (2^32 entries at 2048 a
+# particle) a build also counts its entries in 64 bits (a small allocation per build)
+LIST_SUM_CHECK_FROM = 2 ** 21
 
 
 def sph_model_bytes(real_bytes: int = 4) -> int:
@@ -286,6 +289,13 @@ class SPHSystem(Model):
                          self.list_radius, n)
         b.sph_list_offsets(self._list_offsets, self._list_count, self._list_tiles, n)
         total = int(b.to_host(self._list_offsets[n:n + 1])[0])
+        if n >= LIST_SUM_CHECK_FROM:  # where 2^32 entries are within reach: counted in 64 bits
+            entries = int(self._backend.xp.sum(self._list_count[:n], dtype=np.uint64))
+            if entries >= 2 ** 32:
+                raise ValueError(f"scene {self.scene.name!r}: the neighbour list would hold "
+                                 f"{entries} entries ({entries / n:.1f} per particle), beyond "
+                                 f"the 2^32 its uint32 offsets index: lower the resolution "
+                                 f"or the skin")
         held = 0 if self.neighbour_list is None else len(self.neighbour_list)
         if total > held:
             size = max(1, grown_capacity(total, held))
