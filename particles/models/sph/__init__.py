@@ -42,8 +42,10 @@ from .scene import (
                     state_dtype,
 )
 from .setup import (
+                    DEFAULT_SKIN,
                     Particles,
                     build_particles,
+                    check_skin,
                     check_stencil,
                     grid_for,
                     hydrostatic_density,
