@@ -72,6 +72,20 @@ def test_the_lobovsky_probes_read_the_column_at_rest_and_a_dry_wall():
     assert 0 < WET_FRACTION <= 1
 
 
+def test_the_probes_read_the_same_in_the_fast_mode_whose_state_is_in_cell_order():
+    """The fast mode keeps the state permuted into cell order: the probes take each row's
+    own type, so they read as in the exact mode."""
+    scene = cases.dambreak_lobovsky(10)
+    points = [(0.3, y, 0.0) for y in (0.05, 0.15, 0.25)] + [(0.05, 0.05, 0.0)]
+    exact, fast = SPHSystem(scene, backend="numpy"), SPHSystem(scene, backend="numpy", fast=True)
+    for system in (exact, fast):
+        system.advance(3)
+    fluid_rows = np.nonzero(fast.ptype[:fast.n] == 0)[0]
+    assert not np.array_equal(fluid_rows, np.nonzero(exact.ptype[:exact.n] == 0)[0])
+    np.testing.assert_allclose(probe_pressures(fast, points), probe_pressures(exact, points),
+                               rtol=1e-3)
+
+
 def test_a_probe_on_the_built_wall_where_the_tank_rounds():
     s = cases.dambreak_lobovsky(10)   # dx = 0.03: 1.61 m is 53.67 spacings, the tank 54
     assert dict(s.probes)["P1"][0] == pytest.approx(54 * 0.03)

@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .scene import FLUID
+
 # the share of the support's room outside the walls that fluid must fill at a wet point
 # (DualSPHysics's MeasureTool asks sum W V >= 1/2 of points inside the fluid)
 WET_FRACTION = 0.5
@@ -55,7 +57,7 @@ def probe_pressures(system, points) -> np.ndarray:
     x = b.to_host(pos[rows])[:, :3].astype(np.float64)
     rho = b.to_host(system.rho[rows]).astype(np.float64)
     mass = b.to_host(system.mass[rows]).astype(np.float64)
-    fluid = b.to_host(system._fluid[rows])
+    fluid = b.to_host(system.ptype[rows]) == FLUID  # the rows' own (the fast mode permutes)
     ref = _reference(system.params)
     press = ref.sph_pressure(rho)
     vol = mass / rho
