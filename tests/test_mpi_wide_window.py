@@ -44,35 +44,35 @@ def test_a_dam_break_whose_window_holds_2_to_the_25_cells_steps_on_two_processes
     assert_same_bits({k: a[k] for k in STATE}, {k: b[k] for k in STATE}, "tall on 2")
 
 
+def _failed_run(tmp_path, kind: str, where: str):
+    """A 2-process run of the small ``kind`` scene whose process 1 fails at ``where``
+    (tests/helpers/mpi_fail.py): exit 2 and exactly one error line, that failure's; the
+    run and the line."""
+    scene = small_scene_files(tmp_path)[kind]
+    done = run_particles(2, [where, "1", "run", str(scene), "--steps", "6", "--backend",
+                             "numpy", "--out", str(tmp_path / "out")], tmp_path,
+                         python_args=[str(ROOT / "tests" / "helpers" / "mpi_fail.py")],
+                         timeout=60)
+    assert done.returncode == 2, (done.returncode, done.stderr)
+    errors = [line for line in done.stderr.splitlines() if "error" in line]
+    assert errors == [f"particles run: error: process 1: ValueError: a failure injected in "
+                      f"{where} on process 1"], done.stderr
+    return done, errors[0]
+
+
 @pytest.mark.parametrize("kind", ["dem", "sph"])
 def test_a_failure_in_one_process_step_stops_every_process_with_its_line(tmp_path, kind):
     """Process 1 fails handing its rows to the model at the third step (the stalled wide
     window's place): the step's agreement tells process 0, both stop, one line, exit 2.
     SPH's step reduces its dt over every process in its middle: the failure is agreed on
     before the model's step, else process 0 would wait in that reduction."""
-    scene = small_scene_files(tmp_path)[kind]
-    done = run_particles(2, ["hand-over", "1", "run", str(scene), "--steps", "6", "--backend",
-                             "numpy", "--out", str(tmp_path / "out")], tmp_path,
-                         python_args=[str(ROOT / "tests" / "helpers" / "mpi_fail.py")],
-                         timeout=60)
-    assert done.returncode == 2, (done.returncode, done.stderr)
-    errors = [line for line in done.stderr.splitlines() if "error" in line]
-    assert errors == ["particles run: error: process 1: ValueError: a failure injected in "
-                      "hand-over on process 1"], done.stderr
-    assert done.stderr.rstrip().endswith(errors[0]), done.stderr
+    done, line = _failed_run(tmp_path, kind, "hand-over")
+    assert done.stderr.rstrip().endswith(line), done.stderr
 
 
 def test_a_failure_outside_any_agreement_stops_the_run_after_the_grace(tmp_path):
     """Process 1 fails between two steps, where no agreement is (its peer waits in the
     step's exchange): after the grace (cut to 2 s) it says its line and stops every
     process (MPI_Abort, whose own line follows), exit 2."""
-    scene = small_scene_files(tmp_path)["dem"]
-    done = run_particles(2, ["alone", "1", "run", str(scene), "--steps", "6", "--backend",
-                             "numpy", "--out", str(tmp_path / "out")], tmp_path,
-                         python_args=[str(ROOT / "tests" / "helpers" / "mpi_fail.py")],
-                         timeout=60)
-    assert done.returncode == 2, (done.returncode, done.stderr)
-    errors = [line for line in done.stderr.splitlines() if "error" in line]
-    assert errors == ["particles run: error: process 1: ValueError: a failure injected in "
-                      "alone on process 1"], done.stderr
-    assert "MPI_Abort" in done.stderr.split(errors[0])[1], done.stderr
+    done, line = _failed_run(tmp_path, "dem", "alone")
+    assert "MPI_Abort" in done.stderr.split(line)[1], done.stderr
