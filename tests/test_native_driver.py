@@ -114,7 +114,7 @@ def test_our_parameters_are_the_sample_constructors():
     from particles.params import SimParams
     samples = _samples_dir()
     if samples is None:
-        pytest.skip("no cuda-samples sources (CUDA_SAMPLES_DIR, or .native/src from build.sh)")
+        pytest.skip("no cuda-samples checkout (CUDA_SAMPLES_DIR)")
     cpp = next(samples.glob("Samples/*/particles/particleSystem.cpp")).read_text()
     ctor = cpp[cpp.index("ParticleSystem::ParticleSystem"):cpp.index("_initialize(numParticles)")]
     f = np.float32
@@ -140,11 +140,10 @@ def test_our_parameters_are_the_sample_constructors():
 
 
 def _samples_dir():
-    """A cuda-samples checkout (CUDA_SAMPLES_DIR), or the sample's files build.sh copied
-    into .native/src (laid out as a checkout)."""
-    for path in (os.environ.get("CUDA_SAMPLES_DIR"), ROOT / ".native" / "src"):
-        if path and (Path(path) / "Common" / "helper_math.h").exists():
-            return Path(path)
+    """The cuda-samples checkout CUDA_SAMPLES_DIR names, where it holds the sample."""
+    path = os.environ.get("CUDA_SAMPLES_DIR")
+    if path and (Path(path) / "Common" / "helper_math.h").exists():
+        return Path(path)
     return None
 
 
@@ -152,16 +151,13 @@ def _samples_dir():
 def test_build_sh_compiles_and_links_the_driver(tmp_path):
     samples = _samples_dir()
     if samples is None:
-        pytest.skip("no cuda-samples sources (CUDA_SAMPLES_DIR, or .native/src from build.sh)")
+        pytest.skip("no cuda-samples checkout (CUDA_SAMPLES_DIR)")
     result = subprocess.run(["bash", str(NATIVE / "build.sh"), str(samples), str(tmp_path)],
                             capture_output=True, text=True, timeout=600, check=False)
     assert result.returncode == 0, result.stderr[-2000:]
     binary = tmp_path / "particles_native"
     assert os.access(binary, os.X_OK)
     assert (tmp_path / "SOURCE_COMMIT").read_text().strip()
-    # the sample's files are copied unmodified
-    for rel in ("Common/helper_math.h",):
-        assert (tmp_path / "src" / rel).read_bytes() == (samples / rel).read_bytes()
     # the arguments are checked before any device is touched: one line, exit 2
     bad = subprocess.run([str(binary), "16384", "48", "0.015625"], capture_output=True,
                          text=True, timeout=30, check=False)
