@@ -5,6 +5,7 @@ kernel labels. The kernels: tests/emulation/test_onesweep_emulated.py,
 tests/gpu/test_fused_reorder_gpu.py."""
 import numpy as np
 import pytest
+from helpers.dem_twin import run_from_one_start
 
 from particles import ParticleSystem, perf
 from particles.backends.reference import ReferenceBackend
@@ -58,13 +59,7 @@ def test_a_dem_system_with_the_fused_reorder_keeps_the_bits():
                               fuse_reorder=fuse)
                for sort, fuse in (("radix", True), ("onesweep", False), ("onesweep", True))]
     assert [s.fuse_reorder for s in systems] == [False, False, True]
-    systems[0].reset("random")  # rand() goes on from one reset to the next: one start
-    start = {name: systems[0].get_array(name) for name in ("position", "velocity")}
-    for s in systems:
-        for name, value in start.items():
-            s.set_array(name, value)
-        for _ in range(40):
-            s.update(0.5)
+    run_from_one_start(systems, 40)
     for name in ("position", "velocity"):
         first = systems[0].get_array(name).view(np.uint32)
         for s in systems[1:]:

@@ -5,6 +5,7 @@ kernels, on fresh random inputs with every output poisoned first; a DEM system w
 without the fusion, bit for bit. The same kernels on the host: tests/emulation/."""
 import numpy as np
 import pytest
+from helpers.dem_twin import run_from_one_start
 
 pytestmark = pytest.mark.gpu
 
@@ -113,13 +114,7 @@ def test_a_dem_system_with_and_without_the_fusion_keeps_the_bits(n, grid, option
     systems = [ParticleSystem(n, grid, backend="cuda", sort="onesweep", fuse_reorder=fuse,
                               **options) for fuse in (False, True)]
     assert [s.fuse_reorder for s in systems] == [False, True]
-    systems[0].reset("random")  # rand() goes on from one reset to the next: one start
-    start = {name: systems[0].get_array(name) for name in ("position", "velocity")}
-    for s in systems:
-        for name, value in start.items():
-            s.set_array(name, value)
-        for _ in range(300):
-            s.update(0.5)
+    run_from_one_start(systems, 300)
     for name in ("position", "velocity"):
         a, b = (s.get_array(name) for s in systems)
         assert np.isfinite(a).all()

@@ -5,6 +5,7 @@ system against the sample's sort. The same kernels on the host: tests/emulation/
 import numpy as np
 import pytest
 from helpers.allocations import assert_allocates_nothing, updates
+from helpers.dem_twin import run_from_one_start
 
 pytestmark = pytest.mark.gpu
 
@@ -128,13 +129,7 @@ def test_a_dem_system_keeps_the_sample_bits(n, options):
     systems = [ParticleSystem(n, 64 if n <= 262144 else 128, backend="cuda", sort=sort,
                               **options) for sort in ("radix", "onesweep")]
     assert systems[1].sort == "onesweep"
-    systems[0].reset("random")  # rand() goes on from one reset to the next: one start
-    start = {name: systems[0].get_array(name) for name in ("position", "velocity")}
-    for s in systems:
-        for name, value in start.items():
-            s.set_array(name, value)
-        for _ in range(30):
-            s.update(0.5)
+    run_from_one_start(systems, 30)
     for name in ("position", "velocity"):
         np.testing.assert_array_equal(systems[0].get_array(name).view(np.uint32),
                                       systems[1].get_array(name).view(np.uint32))

@@ -33,3 +33,16 @@ def assert_collide_matches(gpu, ref, state, num_cells):
     changed = np.abs(expected[:, :3] - svel[np.argsort(i)][:, :3]).max(axis=1) > 0
     assert changed.sum() > 1000, "the random state must have contacts"
     assert np.abs(got - expected).max() <= 1e-6 * np.abs(expected).max()
+
+
+def run_from_one_start(systems, steps: int, dt: float = 0.5) -> None:
+    """The sample's random start of the first of ``systems`` given to all (rand() goes on
+    from one reset to the next, so each reset would start elsewhere), then ``steps``
+    updates of each."""
+    systems[0].reset("random")
+    start = {name: systems[0].get_array(name) for name in ("position", "velocity")}
+    for s in systems:
+        for name, value in start.items():
+            s.set_array(name, value)
+        for _ in range(steps):
+            s.update(dt)
