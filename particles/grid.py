@@ -211,6 +211,10 @@ class NeighbourGrid:
                  max_cells: int = MAX_GRID_CELLS, fuse_reorder: bool = True):
         n = require_int("num_particles", num_particles, 1, MAX_PARTICLES)
         capacity = n if capacity is None else require_int("capacity", capacity, n, MAX_PARTICLES)
+        # what rebuilt() passes again: a regrown or re-windowed grid keeps every choice
+        self._settings = dict(real=real, sort=sort, model_bytes=model_bytes, what=what,
+                              hint=hint, graph=graph, mode=mode, max_cells=max_cells,
+                              fuse_reorder=fuse_reorder)
         self.mode = check_mode(mode)
         fast = self.fast
         self.backend = backend
@@ -250,6 +254,21 @@ class NeighbourGrid:
     @property
     def fast(self) -> bool:
         return self.mode == "fast"
+
+    def rebuilt(self, num_particles: int | None = None, sides=None,
+                capacity: int | None = None, **changes) -> NeighbourGrid:
+        """A new grid with this one's settings (sort, mode, cell limit, memory budget,
+        capture, fused reorder), for ``num_particles`` in a grid of ``sides`` with room for
+        ``capacity`` (each this grid's where not given); ``changes`` overrides a setting.
+        The model adopts it in place of this one: cell ranges and sorted arrays are new."""
+        unknown = set(changes) - set(self._settings)
+        if unknown:
+            raise TypeError(f"rebuilt() takes the settings {sorted(self._settings)}, "
+                            f"not {sorted(unknown)}")
+        n = self.num_particles if num_particles is None else num_particles
+        capacity = self.capacity if capacity is None else capacity
+        return NeighbourGrid(self.backend, n, self.sides if sides is None else sides,
+                             capacity=max(capacity, n), **{**self._settings, **changes})
 
     def resize(self, num_particles: int) -> None:
         """Hold ``num_particles`` (at most ``capacity``) from now on: the per-particle

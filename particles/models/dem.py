@@ -165,14 +165,12 @@ class ParticleSystem(Model):
         self._backend, self.backend_note = make_backend(backend, defines)
         self._num_particles = n
         self.params = params
-        self._sort_policy, self._graph = sort, cuda_graph
-        self._fuse_reorder = bool(fuse_reorder)
         self.fast = bool(fast)
         self.supports_interop = not self.fast  # the views' colours are in the particles' order
         self.grid = NeighbourGrid(self._backend, n, sides, np.float32, sort,
                                   model_bytes=MODEL_BYTES_PER_PARTICLE, graph=cuda_graph,
                                   mode=self.grid_mode, max_cells=self._hash_cells,
-                                  fuse_reorder=self._fuse_reorder)
+                                  fuse_reorder=fuse_reorder)
         if self.grid.note:
             self.backend_note += "; " + self.grid.note
         self.sort = self.grid.sort
@@ -360,13 +358,7 @@ class ParticleSystem(Model):
         xp = self._backend.xp
         grid = self.grid
         if n > grid.capacity:  # a capacity with room, so that the next counts fit
-            self.grid = grid = NeighbourGrid(self._backend, n, grid.sides, np.float32,
-                                             self._sort_policy,
-                                             model_bytes=MODEL_BYTES_PER_PARTICLE,
-                                             graph=self._graph,
-                                             capacity=grown_capacity(n, grid.capacity),
-                                             mode=self.grid_mode, max_cells=grid.max_cells,
-                                             fuse_reorder=self._fuse_reorder)
+            self.grid = grid = grid.rebuilt(n, capacity=grown_capacity(n, grid.capacity))
         grid.resize(n)
         if self._store is None or len(self._store[0]) < grid.capacity:
             self._store = (xp.empty((grid.capacity, 4), np.float32),
@@ -386,11 +378,7 @@ class ParticleSystem(Model):
         self._params_dirty = True
         if sides != self.grid.sides:
             self._to_particle_order()  # a new grid's ids are the identity
-            self.grid = NeighbourGrid(self._backend, self._num_particles, sides, np.float32,
-                                      self._sort_policy, model_bytes=MODEL_BYTES_PER_PARTICLE,
-                                      graph=self._graph, capacity=self.grid.capacity,
-                                      mode=self.grid_mode, max_cells=self._hash_cells,
-                                      fuse_reorder=self._fuse_reorder)
+            self.grid = self.grid.rebuilt(self._num_particles, sides=sides)
 
     def halo_stages(self) -> tuple[bool, ...]:
         """collideD, on the positions integrateD has just moved."""

@@ -736,13 +736,11 @@ class SPHSystem(Model):
         n = len(arrays["position"])
         if n < 1:
             raise ValueError("a process needs at least one particle to step")
-        b, xp, real = self._backend, self._backend.xp, self.real
+        xp = self._backend.xp
         grid = self.grid
         if n > grid.capacity:  # a capacity with room, so that the next counts fit
-            self.grid = grid = NeighbourGrid(
-                b, n, grid.sides, real, model_bytes=sph_model_bytes(np.dtype(real).itemsize),
-                graph=False, capacity=grown_capacity(n, grid.capacity), mode=self.grid_mode,
-                max_cells=grid.max_cells)
+            self.grid = grid = grid.rebuilt(n, capacity=grown_capacity(n, grid.capacity),
+                                            graph=False)
         grid.resize(n)
         capacity = grid.capacity
         store = self._store
@@ -772,10 +770,7 @@ class SPHSystem(Model):
         self.params.numCells = sides[0] * sides[1] * sides[2]
         self._backend.set_parameters(self.params)
         if sides != self.grid.sides:
-            self.grid = NeighbourGrid(self._backend, self.n, sides, self.real,
-                                      model_bytes=sph_model_bytes(np.dtype(self.real).itemsize),
-                                      graph=False, capacity=self.grid.capacity,
-                                      mode=self.grid_mode, max_cells=self._max_cells)
+            self.grid = self.grid.rebuilt(self.n, sides=sides, graph=False)
             self.num_cells = self.grid.num_cells
 
     def halo_stages(self) -> tuple[bool, ...]:
