@@ -201,7 +201,8 @@ class DistributedSimulation(Simulation):
                            model.grid.max_cells)
         self.balance_threshold = float(balance_threshold)
         self.balance_every = int(balance_every)
-        model.allreduce_max = t.allreduce_max_inplace
+        model.allreduce_max = self._allreduce_max
+        self._reductions = 0  # the model's reductions made in the present step
         self._check = getattr(model, "check", None)
         # the device's checks (SPH's record, the cells a particle crossed) are read every
         # check_every steps as on one process, and after each advance(), by every process
@@ -581,6 +582,7 @@ class DistributedSimulation(Simulation):
         (the boundary's step of an overlapped step is the same step as the interior's)."""
         model, t = self.model, self.transport
         failure = None
+        self._reductions = 0
         try:
             if steps is not None:
                 model.steps = steps
@@ -599,7 +601,15 @@ class DistributedSimulation(Simulation):
         except Exception as exc:  # noqa: BLE001 - told to every process, raised by all
             failure = (model.steps + 1, -1, None, None,
                        f"process {t.rank}: {type(exc).__name__}: {exc}")
+            # the reductions its peers wait in, made with neutral values
+            for stand_in in model.reduction_stand_ins()[self._reductions:]:
+                t.allreduce_max_inplace(stand_in)
         return failure
+
+    def _allreduce_max(self, array) -> None:
+        """The model's reduction over every process, counted (for _advance_model)."""
+        self.transport.allreduce_max_inplace(array)
+        self._reductions += 1
 
     def _finish_step(self, kept: dict | None, start_cells, read: bool, failure) -> None:
         """The owned particles after the step (``kept``, in id order; ``start_cells``:

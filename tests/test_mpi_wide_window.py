@@ -6,7 +6,8 @@ its grid rebuilt it with the 24-bit hash's limit, raised alone in the hand-over 
 model, and its peers waited in the step's next collective call for ever. Here: a dam
 break two processes step with a window of 2^25 cells, with the one-process bits; a
 failure injected on one process in the step's own work (tests/helpers/mpi_fail.py) stops
-both with its line, DEM and SPH; one outside any agreement stops the run after the lone
+both with its line, DEM and SPH (inside SPH's step, before its reduction, too); one
+outside any agreement stops the run after the lone
 failure's grace, its line first. Under mpiexec on the numpy backend; skips when mpi4py
 or mpiexec is missing (the DEM window beyond 2^24: tests/test_mpi_shares.py).
 """
@@ -68,6 +69,14 @@ def test_a_failure_in_one_process_step_stops_every_process_with_its_line(tmp_pat
     before the model's step, else process 0 would wait in that reduction."""
     done, line = _failed_run(tmp_path, kind, "hand-over")
     assert done.stderr.rstrip().endswith(line), done.stderr
+
+
+def test_a_failure_inside_the_sph_step_before_its_reduction_stops_every_process(tmp_path):
+    """Process 1 fails in SPH's step before its dt is reduced over every process, where
+    process 0 waits: the failed process makes that reduction with a neutral value, both
+    meet at the step's agreement and stop with the one line, exit 2, no abort."""
+    done, line = _failed_run(tmp_path, "sph", "model-step")
+    assert done.stderr.rstrip().endswith(line) and "MPI_Abort" not in done.stderr, done.stderr
 
 
 def test_a_failure_outside_any_agreement_stops_the_run_after_the_grace(tmp_path):

@@ -20,8 +20,9 @@ A model stands on one NeighbourGrid (``grid``) and a backend, and gives:
 - for a run decomposed over processes (distributed.py): ``particle_arrays()`` /
   ``set_particle_arrays(arrays)`` (the per-particle state, any count), ``halo_stages()``
   (what one step reads of its neighbours), ``periodic_axes``, ``owned`` and
-  ``allreduce_max`` (global maxima over owned particles only), ``fields_of(arrays)``,
-  and ``lost_of(points, arrays)``.
+  ``allreduce_max`` (global maxima over owned particles only), ``reduction_stand_ins()``
+  (what a process that failed before them gives its step's reductions),
+  ``fields_of(arrays)``, and ``lost_of(points, arrays)``.
 """
 from __future__ import annotations
 
@@ -62,6 +63,12 @@ class Model(OnBackend):
     # step's maxima over the processes (in place, on ordered bits); None: one process
     owned = None
     allreduce_max = None
+
+    def reduction_stand_ins(self) -> list:
+        """One array per ``allreduce_max`` a step makes, in order, holding the maximum's
+        neutral value: what a process that failed before them contributes, so that its
+        peers' reductions complete and they meet it at the step's agreement."""
+        return []
     # True where a particle's step reads nothing but its neighbours (no reduction over
     # all particles in its middle): a decomposed run may step its interior ahead of the
     # halo (DistributedSimulation's overlap)

@@ -502,6 +502,13 @@ class SPHSystem(Model):
                 self.allreduce_max(self.max_bits)
         b.sph_time_step(r.clock, self.max_bits, r.status, r.status_value, *args)
 
+    def reduction_stand_ins(self) -> list:
+        """The step's one reduction, of the largest acceleration and speed (none where
+        its dt is fixed): zeros, the ordered bits' least value."""
+        if self._time_step_args()[4] > 0:
+            return []
+        return [self._backend.xp.zeros_like(self.max_bits)]
+
     def _check_state(self) -> None:
         """sphCheckD and sphCheckRecordD on the state after the step."""
         b, r, rho0 = self._backend, self.record, self.scene.rest_density
