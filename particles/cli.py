@@ -4,9 +4,11 @@ from __future__ import annotations
 import argparse
 import functools
 import math
+import re
 import signal
 import sys
 import time
+from pathlib import Path
 
 from . import __version__
 from .backends import BACKENDS
@@ -171,6 +173,11 @@ def cmd_gui(args) -> int:
                    max_frames=args.max_frames, max_fps=args.max_fps, color=args.color)
 
 
+def _file_name(name: str) -> str:
+    """``name`` with every character a file name may not safely hold replaced by _."""
+    return re.sub(r"[^A-Za-z0-9._-]", "_", name) or "particles"
+
+
 def cmd_snapshot(args) -> int:
     from .deps import require_modules
     require_modules("OpenGL", "PIL")  # before the steps: the PNG is written with Pillow
@@ -178,6 +185,8 @@ def cmd_snapshot(args) -> int:
     scene = _view_scene(args)
     if args.color != "auto":
         scene.check_color_field(args.color)
+    if args.out is None:  # in the current folder, named after the scene
+        args.out = _file_name(scene.name) + ".png"
     if not args.out.lower().endswith(".png"):
         raise ValueError(f"--out must name a .png file, got {args.out!r}")
     image, info = take_snapshot(scene, steps=args.steps, size=parse_size(args.size),
@@ -193,6 +202,10 @@ def cmd_snapshot(args) -> int:
 def cmd_movie(args) -> int:
     from .render.movie import check_movie_path, make_movie
     from .render.snapshot import parse_size
+    if args.out is None:  # in the current folder, named after the run's folder
+        run = Path(args.run)
+        args.out = _file_name((run.parent if run.suffix == ".pvd" else run).resolve().name
+                              or "movie") + ".gif"
     check_movie_path(args.out)
     made = make_movie(args.run, args.out, size=parse_size(args.size), fps=args.fps,
                       mode=args.mode, look=args.look, color=args.color, stride=args.stride,
@@ -478,7 +491,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     snap = sub.add_parser("snapshot", help="draw a scene off screen into a PNG file")
     _add_view_options(snap)
-    snap.add_argument("--out", required=True, metavar="FILE.png", help="PNG file to write")
+    snap.add_argument("--out", metavar="FILE.png",
+                      help="PNG file to write (default: SCENE.png in the current folder)")
     snap.add_argument("--steps", type=_non_negative_int, default=0,
                       help="updates before drawing (0)")
     snap.add_argument("--gl", choices=("auto", "osmesa", "egl"), default=None,
@@ -489,8 +503,9 @@ def build_parser() -> argparse.ArgumentParser:
     movie = sub.add_parser("movie", help="draw a run's frames off screen into a GIF or MP4")
     movie.add_argument("run", metavar="RUN_DIR",
                        help="the folder that particles run wrote (its --out), or its .pvd file")
-    movie.add_argument("--out", required=True, metavar="FILE.gif|FILE.mp4",
-                       help="the video to write: .gif (Pillow) or .mp4 (imageio-ffmpeg)")
+    movie.add_argument("--out", metavar="FILE.gif|FILE.mp4",
+                       help="the video to write: .gif (Pillow) or .mp4 (imageio-ffmpeg) "
+                            "(default: RUN_DIR's name .gif in the current folder)")
     movie.add_argument("--size", default="480x360", help="image size WxH (480x360)")
     movie.add_argument("--fps", type=_positive_float, default=10.0,
                        help="frames per second of the video (10)")

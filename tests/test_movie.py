@@ -65,6 +65,16 @@ def test_a_gif_of_a_dem_run_has_every_frame(dem_run, tmp_path, capsys):
     assert len(half) == 2
 
 
+def test_a_movie_without_out_is_the_run_folder_name_gif_here(dem_run, tmp_path, monkeypatch,
+                                                              capsys):
+    monkeypatch.chdir(tmp_path)
+    pvd = next(dem_run.glob("*.pvd"))
+    for run in (dem_run, pvd):  # the folder, or its .pvd file
+        assert main(["movie", str(run), "--size", "80x60", "--stride", "3"]) == 0
+        assert capsys.readouterr().out.startswith(f"{dem_run.name}.gif: 2 frames")
+    assert len(gif_frames(tmp_path / f"{dem_run.name}.gif")) == 2
+
+
 def test_an_sph_movie_colours_by_speed_over_one_range_walls_grey(sph_run):
     images, info = draw_frames(sph_run, size=SIZE)
     assert info["color"] == "speed" and info["frames"] == len(read_pvd(

@@ -191,6 +191,14 @@ def test_snapshot_command_writes_a_png(tmp_path, capsys):
     assert "positions by copy" in capsys.readouterr().out
 
 
+def test_snapshot_without_out_writes_the_scene_name_png_here(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["snapshot", "sphere-drop", "--size",
+                     "80x60", "--backend", "numpy"]) == 0
+    assert load_png(tmp_path / "sphere-drop.png").shape == (60, 80, 3)
+    assert capsys.readouterr().out.startswith("sphere-drop.png: 80x60")
+
+
 @pytest.mark.parametrize("argv, message", [
     (["snapshot", "nope", "--out", "x.png"], "not a built-in scene nor a .toml file"),
     (["snapshot", "--out", "x.jpg"], "must name a .png file"),
