@@ -632,6 +632,9 @@ def exact_summary_text(summary: dict) -> str:
     for i, res in enumerate(summary["resolutions"]):
         lines.append(f"{res:10d}  " + "  ".join(f"{summary['errors'][k][i]:22.4g}"
                                                 for k in summary["errors"]))
+    if len(summary["resolutions"]) < 2:  # an order needs two resolutions
+        lines.append("observed orders: none (one resolution; --resolution R1,R2,... for them)")
+        return "\n".join(lines)
     for k, orders in summary["orders"].items():
         shown = ", ".join("n/a" if o is None else f"{o:.2f}" for o in orders)
         lines.append(f"observed order of {k}: {shown}")

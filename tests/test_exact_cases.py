@@ -141,6 +141,8 @@ def test_validate_cli_reports_errors_orders_and_json(tmp_path, capsys, monkeypat
     data = json.loads(out.read_text())
     assert data["summary"]["resolutions"] == [5, 6] and code in (0, 1)
     assert code == (0 if data["runs"][-1]["passed"] else 1)
+    main(["validate", "drop", "--resolution", "5", "--backend", "numpy", "--quiet"])
+    assert "observed orders: none (one resolution" in capsys.readouterr().out
 
 
 def test_the_study_report_rebuilds_its_section_from_the_json(tmp_path, monkeypatch):
