@@ -44,7 +44,8 @@ RESOLUTIONS = {"taylor-green": (64, 128, 256), "poiseuille": (20, 40, 80),
 # the scene's own (Wendland, continuity, symplectic, float32; Taylor-Green's transport shift)
 CHOICE_RESOLUTIONS = {"taylor-green": (32, 64, 128), "poiseuille": (20, 40, 80)}
 CHOICE_END = {"taylor-green": 0.5, "poiseuille": None}
-VARIANTS = {"default": {}, "lucy": {"kernel": "lucy", "h_factor": 2.6},
+# Lucy's support is h, the others' 2h: it runs at twice the case's h_factor (part_choices)
+VARIANTS = {"default": {}, "lucy": {"kernel": "lucy"},
             "cubic": {"kernel": "cubic"}, "summation": {"density_mode": "summation"},
             "verlet": {"integrator": "verlet"}, "mixed": {"precision": "mixed"},
             "float64": {"precision": "float64"}}
@@ -54,7 +55,7 @@ _PLAIN = {"transport_pressure": 0.0}
 TG_VARIANTS = {"plain (no shift)": _PLAIN,
                "shifting A=2": dict(_PLAIN, shifting=2.0),
                "shifting A=10": dict(_PLAIN, shifting=10.0),
-               "h = 2 dx": dict(_PLAIN, h_factor=2.0)}
+               "h = 1.3 dx": {"h_factor": 1.3, "transport_pressure": 1.6e6}}
 
 
 def _machine(backend: str) -> str:
@@ -105,6 +106,8 @@ def part_choices(backend, scale, rows=None):
         variants = dict(VARIANTS, **(TG_VARIANTS if case == "taylor-green" else {}))
         for name, changes in variants.items():
             ch = dict(changes)
+            if ch.get("kernel") == "lucy" and "h_factor" not in ch:  # the same support
+                ch["h_factor"] = 2.0 * validation.exact_scene(case, res[0]).h_factor
             if CHOICE_END[case]:
                 ch["t_end"] = CHOICE_END[case]
             runs = [_run(case, r, backend, ch) for r in _scaled(res, scale)]

@@ -102,7 +102,7 @@ def _run(case, resolution, t_end):
 
 
 def test_taylor_green_follows_the_exact_decay_early_on():
-    r = _run("taylor-green", 12, 0.04)
+    r = _run("taylor-green", 16, 0.04)  # the fewest per side at h = 2 dx
     assert r["steps"] > 10
     assert r["errors"]["l2_velocity"] < 0.02
     assert r["errors"]["max_speed_decay"] < 0.05  # one particle's speed: noisier than L2

@@ -187,7 +187,7 @@ def test_validation_errors_with_the_list_within_1pct_of_the_fast_mode_without(ru
 
 
 def test_taylor_green_errors_with_the_list_within_1pct_of_the_fast_mode_without():
-    runs = [validation.validate_exact("taylor-green", 12, backend="numpy", samples=2,
+    runs = [validation.validate_exact("taylor-green", 20, backend="numpy", samples=2,
                                       changes={"t_end": 0.04}, fast=True, **kw)
             for kw in ({}, {"skin": 0.05})]
     fast, listed = (r["errors"] for r in runs)

@@ -215,14 +215,15 @@ def test_the_velocity_is_carried_by_the_taylor_series_of_the_shift():
 
 
 def test_the_transport_shift_keeps_taylor_green_near_its_solution():
-    """The plain scheme's error grows about e^{37 t} (docs/SPH.md); with the background-
-    pressure shift it stays bounded (16 per side, the plain run off without the shift)."""
-    plain = validation.validate_exact("taylor-green", 16, backend="numpy",
-                                      changes={"t_end": 0.15, "transport_pressure": 0.0},
-                                      samples=1)
-    shifted = validation.validate_exact("taylor-green", 16, backend="numpy",
-                                        changes={"t_end": 0.15, "transport_pressure": 1.2e6},
-                                        samples=1)
+    """On the lattice of h = 1.3 dx the plain scheme's error grows about e^{37 t}
+    (docs/SPH.md); with the background-pressure shift it stays bounded (16 per side, the
+    plain run off without the shift)."""
+    plain = validation.validate_exact("taylor-green", 16, backend="numpy", samples=1,
+                                      changes={"t_end": 0.15, "transport_pressure": 0.0,
+                                               "h_factor": 1.3})
+    shifted = validation.validate_exact("taylor-green", 16, backend="numpy", samples=1,
+                                        changes={"t_end": 0.15, "transport_pressure": 1.2e6,
+                                                 "h_factor": 1.3})
     assert plain["errors"]["l2_velocity"] > 0.25
     assert shifted["errors"]["l2_velocity"] < 0.08
     assert shifted["errors"]["max_speed_decay"] < 0.05
