@@ -14,7 +14,7 @@ from particles import exact, validation
 from particles.cli import main
 from particles.models import sph
 from particles.models.sph.cases import case_counts
-from particles.scene import builtin_names, cases, load_scene
+from particles.scene import SceneError, builtin_names, builtin_text, cases, load_scene, parse_scene
 
 RNG = np.random.default_rng(5)
 
@@ -109,8 +109,21 @@ def test_taylor_green_follows_the_exact_decay_early_on():
     assert r["errors"]["kinetic_energy_decay"] < 0.03
 
 
+def test_eta_is_a_scene_key_that_sets_the_pair_terms_regularisation():
+    """[sph] eta (eta / h) reaches SimParams.sphEta2 = (eta h)^2; the default stays 0.1;
+    a value outside (0, 1] is refused naming the key."""
+    pois = load_scene("poiseuille").sph
+    assert pois.eta_factor == 0.01 and load_scene("dambreak").sph.eta_factor == 0.1
+    system = sph.SPHSystem(cases.poiseuille(20), backend="numpy")
+    assert math.isclose(system.params.sphEta2, (0.01 * system.scene.h) ** 2, rel_tol=1e-6)
+    text = builtin_text("poiseuille")
+    for bad in ("0.0", "2.0", '"small"'):
+        with pytest.raises(SceneError, match="eta"):
+            parse_scene(text.replace("eta = 0.01", f"eta = {bad}"))
+
+
 def test_poiseuille_error_is_small_and_falls_with_resolution():
-    coarse, fine = _run("poiseuille", 12, 0.03), _run("poiseuille", 16, 0.03)
+    coarse, fine = _run("poiseuille", 16, 0.03), _run("poiseuille", 24, 0.03)
     assert coarse["errors"]["l2_steady"] < 0.03
     assert fine["errors"]["l2_steady"] < 0.8 * coarse["errors"]["l2_steady"]
 

@@ -124,7 +124,7 @@ def test_validation_errors_with_stencil_2_within_1pct_of_exact(run, resolution, 
 
 
 @pytest.mark.parametrize("case, resolution, t_end", [
-    ("taylor-green", 16, 0.04), ("poiseuille", 12, 0.03), ("couette", 12, 0.05),
+    ("taylor-green", 16, 0.04), ("poiseuille", 16, 0.03), ("couette", 12, 0.05),
     ("drop", 6, 0.0015)])
 def test_exact_case_errors_with_stencil_2_within_1pct_of_exact(case, resolution, t_end):
     runs = [validation.validate_exact(case, resolution, backend="numpy", samples=2,

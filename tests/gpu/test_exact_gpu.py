@@ -11,7 +11,7 @@ pytestmark = [pytest.mark.gpu, pytest.mark.skipif(not usable, reason=f"no GPU: {
 
 from particles import validation  # noqa: E402
 
-SHORT = {"taylor-green": (16, 0.04), "poiseuille": (12, 0.03), "couette": (12, 0.03),
+SHORT = {"taylor-green": (16, 0.04), "poiseuille": (16, 0.03), "couette": (12, 0.03),
          "drop": (6, 0.0015)}
 # the coarse resolution; the finer run is twice it. Taylor-Green (the scene's transport
 # shift on) to t = 0.1, which keeps the test short; its whole run is the study's
