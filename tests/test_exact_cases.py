@@ -110,16 +110,18 @@ def test_taylor_green_follows_the_exact_decay_early_on():
 
 
 def test_eta_is_a_scene_key_that_sets_the_pair_terms_regularisation():
-    """[sph] eta (eta / h) reaches SimParams.sphEta2 = (eta h)^2; the default stays 0.1;
-    a value outside (0, 1] is refused naming the key."""
-    pois = load_scene("poiseuille").sph
-    assert pois.eta_factor == 0.01 and load_scene("dambreak").sph.eta_factor == 0.1
+    """[sph] eta2 (eta^2 / h^2) reaches SimParams.sphEta2 = eta2 h^2; the default stays
+    0.01 h^2 to the bit; a value outside (0, 1] is refused naming the key."""
+    assert load_scene("poiseuille").sph.eta2_factor == 1e-4
     system = sph.SPHSystem(cases.poiseuille(20), backend="numpy")
-    assert math.isclose(system.params.sphEta2, (0.01 * system.scene.h) ** 2, rel_tol=1e-6)
+    assert system.params.sphEta2 == np.float32(1e-4 * system.scene.h ** 2)
+    dam = sph.SPHSystem(load_scene("dambreak").sph, backend="numpy")
+    assert dam.scene.eta2_factor == 0.01
+    assert dam.params.sphEta2 == np.float32(0.01 * dam.scene.h ** 2)
     text = builtin_text("poiseuille")
     for bad in ("0.0", "2.0", '"small"'):
-        with pytest.raises(SceneError, match="eta"):
-            parse_scene(text.replace("eta = 0.01", f"eta = {bad}"))
+        with pytest.raises(SceneError, match="eta2"):
+            parse_scene(text.replace("eta2 = 1e-4", f"eta2 = {bad}"))
 
 
 def test_poiseuille_error_is_small_and_falls_with_resolution():

@@ -127,9 +127,9 @@ def parse_sph(root: Table, name, description, source, text) -> Scene:
     if viscosity == "monaghan" and alpha <= 0:
         raise ph.error("visc_alpha", "Monaghan viscosity needs alpha > 0",
                        "a number in (0, 10] (or viscosity = 'none')")
-    eta = ph.number("eta", 0.1, low=0.0, high=1.0, low_open=True,
-                    allowed="a number in (0, 1]: eta / h, the pair terms' 1 / (r^2 + eta^2) "
-                            "regularisation (0.1; the viscous cases 0.01: docs/SPH.md)")
+    eta2 = ph.number("eta2", 0.01, low=0.0, high=1.0, low_open=True,
+                     allowed="a number in (0, 1]: eta^2 / h^2, the pair terms' 1 / (r^2 + "
+                             "eta^2) regularisation (0.01; Poiseuille's 1e-4: docs/SPH.md)")
     laminar = ph.number("laminar_viscosity", 0.0, low=0.0,
                         allowed="a kinematic viscosity >= 0 in m^2/s (water: 1e-6; 0: no "
                                 "laminar term)")
@@ -165,7 +165,7 @@ def parse_sph(root: Table, name, description, source, text) -> Scene:
             rest_density=rho0, sound_speed=sound_speed, coef_sound=coef_sound, tait_gamma=gamma,
             gravity=gravity, specific_weight=weight, visc_alpha=alpha, delta_sph=delta, cfl=cfl,
             wall_no_slip=no_slip, settle_time=settle_time, settle_tau=settle_tau,
-            integrator=integrator, laminar_nu=laminar, eta_factor=eta, periodic_z=periodic,
+            integrator=integrator, laminar_nu=laminar, eta2_factor=eta2, periodic_z=periodic,
             verlet_steps=verlet_steps, fixed_dt=dt if dt > 0 else None, t_end=t_end,
             centre=_xyz(centre) if centre is not None else None, precision=precision,
             static=static, shifting=shifting,

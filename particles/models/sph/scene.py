@@ -76,7 +76,7 @@ class SPHScene:
     cfl: float = 0.2
     wall_no_slip: bool = False     # Adami's mirrored wall velocity in the viscous term
     laminar_nu: float = 0.0        # kinematic viscosity nu_0 (m^2/s) of the laminar term, 0: none
-    eta_factor: float = 0.1        # eta / h: the pair terms' 1 / (r^2 + eta^2) regularisation
+    eta2_factor: float = 0.01      # eta^2 / h^2: the pair terms' 1 / (r^2 + eta^2) regularisation
     integrator: str = "symplectic"  # one of INTEGRATORS
     settle_time: float = 0.0       # s of velocity relaxation v *= exp(-dt / settle_tau) first
     settle_tau: float = 0.0
@@ -269,9 +269,9 @@ def check_scene(scene: SPHScene) -> None:
     if not (math.isfinite(scene.laminar_nu) and scene.laminar_nu >= 0):
         raise ValueError(f"laminar_nu must be a finite number >= 0 (m^2/s), "
                          f"got {scene.laminar_nu!r}")
-    if not (isinstance(scene.eta_factor, (int, float)) and 0 < scene.eta_factor <= 1):
-        raise ValueError(f"eta_factor (eta / h) must be a number in (0, 1], "
-                         f"got {scene.eta_factor!r}")
+    if not (isinstance(scene.eta2_factor, (int, float)) and 0 < scene.eta2_factor <= 1):
+        raise ValueError(f"eta2_factor (eta^2 / h^2) must be a number in (0, 1], "
+                         f"got {scene.eta2_factor!r}")
     for name in ("dx", "h_factor", "rest_density", "cfl"):
         v = getattr(scene, name)
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):

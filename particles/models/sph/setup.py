@@ -340,7 +340,7 @@ def sim_params(scene: SPHScene, n: int, origin, cell: float, sides,
     p.taitB = scene.c0 ** 2 * scene.rest_density / scene.tait_gamma
     p.viscAlpha = scene.visc_alpha
     p.deltaSPH = scene.delta_sph if scene.density_mode == "continuity" else 0.0
-    p.sphEta2 = (scene.eta_factor * scene.h) ** 2
+    p.sphEta2 = scene.eta2_factor * scene.h ** 2
     p.sphWallNoSlip = 1 if scene.wall_no_slip else 0
     p.sphLaminarNu = scene.laminar_nu
     periods = scene.periods
