@@ -10,7 +10,8 @@
 # gl_stubs.cpp (the GL entry points particleSystem.cpp names, stopping the program if
 # called) and stub/GL/freeglut.h (particleSystem_cuda.cu includes it, calls nothing), so
 # neither libGL nor freeglut is linked. The binary: OUTDIR/particles_native.
-# NVCC (nvcc) and ARCH (sm_90, Hopper) may be set in the environment. Needs the system's
+# NVCC (nvcc) and ARCH (native: the GPU of the building machine; where none is, name one,
+# e.g. sm_90) may be set in the environment. Needs the system's
 # GL/gl.h and GL/glx.h (libgl-dev, libglx-dev), which the sample's helper_gl.h includes.
 set -euo pipefail
 
@@ -22,7 +23,7 @@ SAMPLES=$1
 OUT=$2
 HERE=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 NVCC=${NVCC:-nvcc}
-ARCH=${ARCH:-sm_90}
+ARCH=${ARCH:-native}
 
 if [ ! -d "$SAMPLES" ]; then
     echo "build.sh: SAMPLES_DIR '$SAMPLES' is not a directory; allowed: a cuda-samples checkout" >&2
@@ -44,7 +45,7 @@ if [ -z "$SUB" ]; then
     exit 2
 fi
 SAMPLES=$(cd "$SAMPLES" && pwd -P)
-COMMIT=unknown  # a copy of the files, not a checkout: no commit to name
+COMMIT=unknown  # a release archive, not a git checkout: no commit to name
 if [ "$(git -C "$SAMPLES" rev-parse --show-toplevel 2>/dev/null)" = "$SAMPLES" ]; then
     COMMIT=$(git -C "$SAMPLES" rev-parse HEAD)
 fi
