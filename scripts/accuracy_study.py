@@ -46,6 +46,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+if str(Path(__file__).resolve().parent) not in sys.path:  # studies beside this file
+    sys.path.insert(1, str(Path(__file__).resolve().parent))
+
+import studies  # noqa: E402
 
 from particles import validation
 from particles.models import sph
@@ -327,8 +331,10 @@ def write_outputs(args, points, meta, final=False) -> None:
             plot_ok = True
         except Exception as exc:  # noqa: BLE001 - the table matters more than the figure
             print(f"plot not written: {exc}", file=sys.stderr)
-    (out / "ACCURACY.md").write_text(doc_text(points, meta, stem, plot_ok or
-                                              (out / "figures" / f"{stem}.png").exists()))
+    page = out / "ACCURACY.md"
+    text = doc_text(points, meta, stem, plot_ok or (out / "figures" / f"{stem}.png").exists())
+    kept = studies.section(page, studies.EXACT_BEGIN, studies.EXACT_END)  # exact_study.py's
+    page.write_text(text.rstrip("\n") + "\n\n" + kept + "\n" if kept else text)
 
 
 def _fmt(v, spec=".3g"):

@@ -13,7 +13,13 @@ command) and prints a short summary last; --report rebuilds the section "Exact c
 docs/ACCURACY.md and docs/figures/exact_front.png from whichever parts exist. Time to
 solution is the wall time of SPHSystem.run on a warm module (each flag set is compiled by a
 one-step run first). Sizes are chosen so that all three parts take a few minutes on one
-GPU; --scale 0.5 halves every resolution (a quick look on the CPU reference: --backend numpy).
+GPU; --scale 0.5 halves every resolution, --resolutions CASE=R,R,... sets one case's.
+
+On the CPU reference (--backend numpy) a part writes exact_<part>_numpy.json instead, and
+--report puts it in docs/ACCURACY_CPU.md (the CPU preview), never beside the GPU's numbers:
+
+    python3 scripts/exact_study.py --part choices --backend numpy \
+        --resolutions taylor-green=16,32 --resolutions poiseuille=20,40
 """
 from __future__ import annotations
 
@@ -29,13 +35,19 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+if str(Path(__file__).resolve().parent) not in sys.path:  # studies beside this file
+    sys.path.insert(1, str(Path(__file__).resolve().parent))
+
+import studies  # noqa: E402
+
 from particles import validation  # noqa: E402
 from particles.models import sph  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "docs" / "figures"
 PAGE = ROOT / "docs" / "ACCURACY.md"
-BEGIN, END = "<!-- exact cases: scripts/exact_study.py --report -->", "<!-- end of exact cases -->"
+CPU_PAGE = ROOT / "docs" / "ACCURACY_CPU.md"   # the reference backend's preview
+BEGIN, END = studies.EXACT_BEGIN, studies.EXACT_END
 
 # three resolutions, each twice as fine
 RESOLUTIONS = {"taylor-green": (64, 128, 256), "poiseuille": (20, 40, 80),
@@ -87,12 +99,22 @@ def _scaled(res, scale):
     return [max(11, int(round(r * scale))) for r in res]
 
 
-def part_cases(backend, scale, million=False, rows=None):
+def _resolutions(case, default, scale, chosen):
+    """The case's resolutions: those given with --resolutions as they are, else scaled."""
+    return list(chosen[case]) if case in chosen else _scaled(default, scale)
+
+
+def _suffix(backend: str) -> str:
+    """The JSON's name ends so: the CPU reference's runs never replace the GPU's."""
+    return "" if backend == "cuda" else f"_{backend}"
+
+
+def part_cases(backend, scale, million=False, rows=None, chosen=None):
     rows = [] if rows is None else rows  # filled as runs end: a stopped study keeps them
     for case, res in RESOLUTIONS.items():
         if million and case == "taylor-green":
             res = tuple(res) + (512, 1024)  # 1024^2 = 1 048 576 particles: the front's finest
-        runs = [_run(case, r, backend) for r in _scaled(res, scale)]
+        runs = [_run(case, r, backend) for r in _resolutions(case, res, scale, chosen or {})]
         ok = [r for r in runs if "errors" in r]
         rows.append({"case": case, "runs": runs,
                      "summary": validation.exact_summary(ok) if len(ok) > 1 else None})
@@ -100,9 +122,10 @@ def part_cases(backend, scale, million=False, rows=None):
     return rows
 
 
-def part_choices(backend, scale, rows=None):
+def part_choices(backend, scale, rows=None, chosen=None):
     rows = [] if rows is None else rows  # filled as runs end: a stopped study keeps them
     for case, res in CHOICE_RESOLUTIONS.items():
+        res = _resolutions(case, res, scale, chosen or {})
         variants = dict(VARIANTS, **(TG_VARIANTS if case == "taylor-green" else {}))
         for name, changes in variants.items():
             ch = dict(changes)
@@ -110,7 +133,7 @@ def part_choices(backend, scale, rows=None):
                 ch["h_factor"] = 2.0 * validation.exact_scene(case, res[0]).h_factor
             if CHOICE_END[case]:
                 ch["t_end"] = CHOICE_END[case]
-            runs = [_run(case, r, backend, ch) for r in _scaled(res, scale)]
+            runs = [_run(case, r, backend, ch) for r in res]
             ok = [r for r in runs if "errors" in r]
             rows.append({"case": case, "variant": name, "runs": runs,
                          "summary": validation.exact_summary(ok) if len(ok) > 1 else None})
@@ -120,7 +143,8 @@ def part_choices(backend, scale, rows=None):
             preset = sph.QUALITY_PRESETS[quality]
             ch = dict(base, **{k: preset[k] for k in ("kernel", "density_mode", "integrator",
                                                       "cfl", "precision")})
-            r = max(11, int(round(_scaled(res, scale)[1] * preset["resolution_factor"])))
+            # the middle resolution (the finer of two) scaled by the preset's own factor
+            r = max(11, int(round(res[min(1, len(res) - 1)] * preset["resolution_factor"])))
             runs = [_run(case, r, backend, ch)]
             rows.append({"case": case, "variant": f"preset {quality}", "runs": runs,
                          "summary": None})
@@ -128,9 +152,9 @@ def part_choices(backend, scale, rows=None):
     return rows
 
 
-def part_extremes(backend, scale, rows=None):
+def part_extremes(backend, scale, rows=None, chosen=None):
     rows = [] if rows is None else rows  # filled as runs end: a stopped study keeps them
-    tg = _scaled((64,), scale)[0]
+    tg = _resolutions("taylor-green", (64,), scale, chosen or {})[0]
     for re_ in (10.0, 1000.0, 10000.0):
         runs = [_run("taylor-green", tg, backend, {"reynolds": re_, "t_end": 0.5})]
         rows.append({"extreme": f"Re = {re_:g}", "runs": runs})
@@ -169,15 +193,25 @@ def _line(case, name, runs):
 PARTS = {"cases": part_cases, "choices": part_choices, "extremes": part_extremes}
 
 
-def report() -> str:
-    """docs/ACCURACY.md's section from docs/figures/exact_*.json (and the front's plot)."""
-    data = {p: json.loads((FIGURES / f"exact_{p}.json").read_text())
-            for p in PARTS if (FIGURES / f"exact_{p}.json").exists()}
+def _measured(backend: str) -> dict:
+    """The parts measured on this backend, from docs/figures/exact_<part>[_numpy].json."""
+    paths = {p: FIGURES / f"exact_{p}{_suffix(backend)}.json" for p in PARTS}
+    return {p: json.loads(path.read_text()) for p, path in paths.items() if path.exists()}
+
+
+def report(backend: str = "cuda") -> str:
+    """The section "Exact cases" from this backend's JSON (and the front's plot)."""
+    data = _measured(backend)
     lines = [BEGIN, "## Exact cases (Taylor-Green, Poiseuille, Couette, the elliptical drop)", ""]
     if not data:
         lines += ["Not measured yet: run `python3 scripts/exact_study.py --part cases` (and "
                   "`choices`, `extremes`) on a GPU, then `--report`.", END]
         return "\n".join(lines)
+    if backend != "cuda":
+        lines += ["**CPU run** (numpy reference): the errors are the same quantities as the "
+                  "GPU's; the seconds are NumPy's, not the kernels', and say nothing of the "
+                  "GPU's time to solution. Resolutions are the CPU's, coarser than "
+                  "docs/ACCURACY.md's.", ""]
     for part, d in data.items():
         lines.append(f"`{d['command']}`: {d['machine']}, {d['date']}.")
     lines.append("")
@@ -215,8 +249,10 @@ def report() -> str:
         lines.append("")
     points = _front_points(data)
     if points:
-        _plot_front(points)
-        lines += ["![errors against GPU time to solution](figures/exact_front.png)", ""]
+        clock = "GPU" if backend == "cuda" else "CPU"
+        name = f"exact_front{_suffix(backend)}.png"
+        _plot_front(points, FIGURES / name, clock)
+        lines += [f"![errors against {clock} time to solution](figures/{name})", ""]
     lines.append(END)
     return "\n".join(lines)
 
@@ -253,7 +289,7 @@ def _front_points(data):
     return pts
 
 
-def _plot_front(points):
+def _plot_front(points, path, clock):
     plt = validation._pyplot()
     fig, ax = plt.subplots(figsize=(8, 5))
     for case in sorted({p[0] for p in points}):
@@ -262,24 +298,19 @@ def _plot_front(points):
         for p in sel:
             if p[1].startswith("preset"):
                 ax.annotate(p[1].split()[1], (p[2], max(p[3], 1e-9)), fontsize=7)
-    ax.set(xlabel="GPU time to solution (s)", ylabel="error against the exact solution",
+    ax.set(xlabel=f"{clock} time to solution (s)", ylabel="error against the exact solution",
            title="exact cases: error against time to solution")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(FIGURES / "exact_front.png", dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def write_report() -> None:
-    text = PAGE.read_text()
-    section = report()
-    if BEGIN in text:
-        head, rest = text.split(BEGIN, 1)
-        tail = rest.split(END, 1)[1] if END in rest else ""
-        text = head + section + tail
-    else:
-        text = text.rstrip("\n") + "\n\n" + section + "\n"
-    PAGE.write_text(text)
+def write_report(backend: str = "cuda") -> Path:
+    """The section put into docs/ACCURACY.md (cuda) or docs/ACCURACY_CPU.md (numpy)."""
+    page = PAGE if backend == "cuda" else CPU_PAGE
+    studies.write_section(page, BEGIN, END, report(backend), before=None)  # else at the end
+    return page
 
 
 def main(argv=None) -> int:
@@ -292,16 +323,25 @@ def main(argv=None) -> int:
     ap.add_argument("--million", action="store_true",
                     help="cases: Taylor-Green also at 512^2 and 1024^2 (1M particles, about "
                          "40 000 steps: minutes on one GPU)")
-    ap.add_argument("--report", action="store_true", help="rebuild docs/ACCURACY.md's section")
+    ap.add_argument("--resolutions", action="append", default=[], metavar="CASE=R,R,...",
+                    help="one case's resolutions in place of the scaled ones (repeat per case)")
+    ap.add_argument("--report", action="store_true",
+                    help="rebuild the section in docs/ACCURACY.md (and docs/ACCURACY_CPU.md "
+                         "where the CPU reference measured)")
     ap.add_argument("--out", type=Path, default=None, help="JSON file (default docs/figures/)")
     args = ap.parse_args(argv)
     if not args.part and not args.report:
         ap.error("give --part NAME and/or --report")
     if not (math.isfinite(args.scale) and 0 < args.scale <= 4):
         ap.error(f"--scale must be in (0, 4], got {args.scale}")
+    try:
+        chosen = _parse_resolutions(args.resolutions)
+    except ValueError as exc:
+        ap.error(str(exc))
     if args.part:
         t0 = time.perf_counter()
         extra = {"million": True} if args.million and args.part == "cases" else {}
+        extra["chosen"] = chosen
         rows, partial = [], False
         # a study stopped from outside (timeout's SIGTERM, Ctrl-C) still writes the runs done
         signal.signal(signal.SIGTERM, signal.default_int_handler)
@@ -309,7 +349,7 @@ def main(argv=None) -> int:
             PARTS[args.part](args.backend, args.scale, rows=rows, **extra)
         except KeyboardInterrupt:
             partial = True
-        out = args.out or FIGURES / f"exact_{args.part}.json"
+        out = args.out or FIGURES / f"exact_{args.part}{_suffix(args.backend)}.json"
         out.parent.mkdir(parents=True, exist_ok=True)
         record = {"command": "python3 scripts/exact_study.py " + " ".join(argv or sys.argv[1:]),
                   "machine": _machine(args.backend),
@@ -322,9 +362,31 @@ def main(argv=None) -> int:
               f"refused, {total:.0f} s{' (stopped before the end)' if partial else ''}; "
               f"wrote {out}")
     if args.report:
-        write_report()
-        print(f"rebuilt the exact cases' section of {PAGE}")
+        for backend in ("cuda", "numpy"):
+            if backend == "cuda" or _measured(backend):
+                print(f"rebuilt the exact cases' section of {write_report(backend)}")
     return 0
+
+
+def _parse_resolutions(given: list[str]) -> dict[str, list[int]]:
+    """--resolutions CASE=R,R,... (each case once), checked against the known cases."""
+    chosen = {}
+    for item in given:
+        case, sep, values = item.partition("=")
+        if not sep or case not in RESOLUTIONS:
+            raise ValueError(f"--resolutions {item!r}: give CASE=R,R,... with CASE one of "
+                             f"{', '.join(RESOLUTIONS)}")
+        if case in chosen:
+            raise ValueError(f"--resolutions: {case} given twice; give each case once")
+        try:
+            res = [int(v) for v in values.split(",")]
+        except ValueError:
+            res = []
+        if not res or min(res) < 1:
+            raise ValueError(f"--resolutions {item!r}: resolutions are whole numbers >= 1, "
+                             f"comma-separated")
+        chosen[case] = res
+    return chosen
 
 
 if __name__ == "__main__":

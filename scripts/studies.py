@@ -6,6 +6,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+# docs/ACCURACY.md's (and ACCURACY_CPU.md's) section that scripts/exact_study.py writes; the
+# rest of those pages is scripts/accuracy_study.py's, which keeps this section when it rewrites
+EXACT_BEGIN = "<!-- exact cases: scripts/exact_study.py --report -->"
+EXACT_END = "<!-- end of exact cases -->"
+
 
 def doubling_resolutions(ap: argparse.ArgumentParser, text: str, count: int,
                          exactly: bool = True) -> list[int]:
@@ -24,14 +29,23 @@ def doubling_resolutions(ap: argparse.ArgumentParser, text: str, count: int,
 
 
 def write_section(page: Path, begin: str, end: str, new: str,
-                  before: str = "## The quasi-2D dam break") -> None:
+                  before: str | None = "## The quasi-2D dam break") -> None:
     """``new`` (itself from ``begin`` to ``end``) in place of the page's section; where the
-    page has none, before the heading ``before``, or at the end where that is missing too."""
+    page has none, before the heading ``before``, or at the end where that is missing (or
+    None)."""
     text = page.read_text() if page.exists() else ""
     if begin in text:
         head, rest = text.split(begin, 1)
         text = head + new + rest.split(end, 1)[1]
     else:
-        text = text.replace(before, new + "\n\n" + before, 1) if before in text \
+        text = text.replace(before, new + "\n\n" + before, 1) if before and before in text \
             else text + "\n" + new + "\n"
     page.write_text(text)
+
+
+def section(page: Path, begin: str, end: str) -> str:
+    """The page's section from ``begin`` to ``end`` (both kept), "" where it has none."""
+    text = page.read_text() if page.exists() else ""
+    if begin not in text or end not in text.split(begin, 1)[1]:
+        return ""
+    return begin + text.split(begin, 1)[1].split(end, 1)[0] + end

@@ -53,12 +53,18 @@ def test_the_study_runs_small_and_writes_its_table(tmp_path, capsys):
     assert lines[-1].endswith(str(tmp_path / "ACCURACY.md"))
     capsys.readouterr()
     # the JSON replotted elsewhere (e.g. where matplotlib is) gives the same table
+    # and keeps the exact cases' section (scripts/exact_study.py's) of the page it rewrites
     again = tmp_path / "again"
+    again.mkdir()
+    exact = f"{study.studies.EXACT_BEGIN}\n## Exact cases\n\nkept\n{study.studies.EXACT_END}"
+    (again / "ACCURACY.md").write_text("# old page\n\n" + exact + "\n")
     assert study.replot(study.parse_args(["--from-json", str(tmp_path / "figures" /
                                                              "accuracy_numpy.json"),
                                           "--out", str(again)])) == 0
     assert "preset fast" in capsys.readouterr().out
-    assert (again / "ACCURACY.md").read_text().split("\n")[4:] == doc.split("\n")[4:]
+    text = (again / "ACCURACY.md").read_text()
+    assert "# old page" not in text and text.endswith("\n\n" + exact + "\n")
+    assert text[:-len(exact) - 1].rstrip("\n").split("\n")[4:] == doc.rstrip("\n").split("\n")[4:]
 
 
 def test_the_summary_names_the_fronts_and_the_presets():

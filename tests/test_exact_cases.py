@@ -184,3 +184,45 @@ def test_the_study_report_rebuilds_its_section_from_the_json(tmp_path, monkeypat
     text = page.read_text()
     assert text.count(study.BEGIN) == 1 and "| drop | semi_major | 10, 20, 40 |" in text
     assert "2.00, 2.00 | met |" in text and (tmp_path / "exact_front.png").exists()
+    # the CPU reference's record goes to its own page, never beside the GPU's numbers
+    cpu_page = tmp_path / "ACCURACY_CPU.md"
+    cpu_page.write_text("# CPU preview\n")
+    monkeypatch.setattr(study, "CPU_PAGE", cpu_page)
+    assert study.main(["--report"]) == 0
+    assert not cpu_page.read_text().count(study.BEGIN)  # nothing measured there yet
+    record["rows"][0]["runs"] = runs[:2]
+    record["rows"][0]["summary"] = validation.exact_summary(runs[:2])
+    (tmp_path / "exact_cases_numpy.json").write_text(json.dumps(record))
+    assert study.main(["--report"]) == 0
+    cpu = cpu_page.read_text()
+    assert cpu.startswith("# CPU preview") and "**CPU run** (numpy reference)" in cpu
+    assert "| drop | semi_major | 10, 20 |" in cpu and "figures/exact_front_numpy.png" in cpu
+    assert page.read_text() == text and (tmp_path / "exact_front_numpy.png").exists()
+
+
+def test_the_study_takes_a_case_s_resolutions(monkeypatch, capsys):
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "scripts" / "exact_study.py"
+    spec = importlib.util.spec_from_file_location("exact_study", path)
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    assert study._parse_resolutions(["taylor-green=16,32", "poiseuille=20"]) == {
+        "taylor-green": [16, 32], "poiseuille": [20]}
+    assert study._resolutions("couette", (20, 40, 80), 0.5, {"drop": [5]}) == [11, 20, 40]
+    for bad, said in (("tg=16", "CASE one of taylor-green"), ("drop=a,b", "whole numbers"),
+                      ("drop", "CASE one of"), ("drop=0", "whole numbers")):
+        with pytest.raises(SystemExit):
+            study.main(["--part", "cases", "--resolutions", bad])
+        assert said in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        study.main(["--part", "cases", "--resolutions", "drop=5", "--resolutions", "drop=6"])
+    assert "drop given twice" in capsys.readouterr().err
+    ran = []
+    monkeypatch.setattr(study, "_run", lambda case, r, backend, changes=None, samples=4:
+                        ran.append((case, r)) or {"case": case, "resolution": r,
+                                                  "stopped": "ValueError: not run"})
+    study.part_cases("numpy", 1.0, chosen={"drop": [7, 14]})
+    capsys.readouterr()
+    assert ("drop", 7) in ran and ("drop", 14) in ran and ("drop", 20) not in ran
+    assert ("couette", 20) in ran
