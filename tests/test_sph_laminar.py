@@ -78,3 +78,15 @@ def test_the_viscous_time_step_limit():
     system = sph.SPHSystem(s, backend="numpy")
     assert system.step() <= 0.125 * s.h ** 2 / 5.0 * (1 + 1e-12)
     assert cases.hydrostatic(10).viscous_dt() == math.inf
+    # Lucy's h is its support: the limit takes half of it, as for a support of 2h
+    lucy = s.replace(kernel="lucy", h_factor=2.0 * s.h_factor)
+    assert lucy.support == s.support and lucy.viscous_dt() == pytest.approx(s.viscous_dt())
+
+
+def test_a_lucy_poiseuille_at_the_viscous_limit_stays_near_the_exact_profile():
+    """At 0.125 h^2 / nu with Lucy's own h (four times the limit) this run's profile stood
+    17 times the exact one; at the limit of its support's half it is within 2 %."""
+    from particles import validation
+    r = validation.validate_exact("poiseuille", 16, backend="numpy", samples=2,
+                                  changes={"kernel": "lucy", "h_factor": 4.0})
+    assert r["errors"]["l2_steady"] < 0.02 and r["errors"]["l2_transient_max"] < 0.02

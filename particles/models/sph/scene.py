@@ -180,8 +180,12 @@ class SPHScene:
         return math.sqrt(self.h / g) if g > 0 else math.inf
 
     def viscous_dt(self) -> float:
-        """0.125 h^2 / nu_0: the explicit limit of the laminar term (inf without one)."""
-        return 0.125 * self.h ** 2 / self.laminar_nu if self.laminar_nu > 0 else math.inf
+        """0.125 h^2 / nu_0: the explicit limit of the laminar term (inf without one), h the
+        smoothing length of a support 2h (Morris et al. 1997): half Lucy's h, its support.
+        At Lucy's own h the step is four times the limit, and a wall-bounded flow blows up."""
+        if self.laminar_nu <= 0:
+            return math.inf
+        return 0.125 * (0.5 * self.support) ** 2 / self.laminar_nu
 
 
 def state_dtype(scene: SPHScene) -> type:
