@@ -162,3 +162,29 @@ def test_a_verlet_run_restarts_bit_for_bit(tmp_path):
         for key in ("position", "velocity", "density", "velocity_prev", "density_prev"):
             np.testing.assert_array_equal(a[key].view(np.uint8), b[key].view(np.uint8),
                                           err_msg=key)
+
+
+def test_verlet_takes_a_smaller_laminar_step_and_corrects_more_often():
+    """Leapfrog grows the laminar term's diffusion too: Verlet takes 0.32 of the limit
+    0.125 h^2 / nu and N_s with nu dt / h^2 N_s <= 0.2 (5 at that limit); a flow without
+    a binding viscous limit keeps its N_s."""
+    channel = cases.SCENES["poiseuille"](16)
+    verlet = channel.replace(integrator="verlet")
+    assert verlet.viscous_dt() == pytest.approx(0.32 * channel.viscous_dt())
+    assert verlet.stable_dt() == verlet.viscous_dt() and verlet.corrective_every == 5
+    assert cases.dambreak(10).replace(integrator="verlet").corrective_every == 30
+    assert cases.dambreak(10).replace(integrator="verlet").viscous_dt() > 1.0
+
+
+def test_a_verlet_poiseuille_runs_at_its_limit_and_diverges_at_the_symplectic_one(monkeypatch):
+    """At 16 across Verlet reaches the steady profile at its own limit; at the symplectic
+    scheme's (0.125 h^2 / nu), with N_s = 30, it stops with the step and the particle."""
+    r = validation.validate_exact("poiseuille", 16, backend="numpy", samples=2,
+                                  changes={"integrator": "verlet"})
+    assert r["errors"]["l2_steady"] < 0.02 and r["errors"]["l2_transient_max"] < 0.02
+    from particles.models.sph import scene as sph_scene
+    monkeypatch.setattr(sph_scene, "VERLET_LAMINAR_FRACTION", 1.0)
+    with pytest.raises(sph.SPHDivergence) as stop:
+        validation.validate_exact("poiseuille", 16, backend="numpy", samples=2,
+                                  changes={"integrator": "verlet", "verlet_steps": 30})
+    assert stop.value.step > 0 and stop.value.index >= 0

@@ -29,6 +29,13 @@ VERLET_CORRECTIVE_EVERY = 40
 # delta * CFL * N_s reaches 0.8 to 1.0 (DualSPHysics's 0.1 x 0.2 x 40 = 0.8 sits on that
 # edge) and run at 0.6 and below, so N_s defaults to the largest with delta CFL N_s <= 0.6.
 VERLET_DIFFUSION_BUDGET = 0.6
+# The laminar term is a diffusion too, of number d = nu dt / h^2 per step. On a Poiseuille
+# channel at 20 across (docs/SPH.md) Verlet at the symplectic scheme's limit
+# 0.125 h^2 / nu diverges for every N_s from 4 up; it runs at 0.32 of that limit with
+# N_s = 10, 0.5 with N_s = 5, and diverges at 0.5 with N_s = 10, 0.32 with 20, 0.8 with 5.
+# So Verlet takes 0.32 of the limit (d <= 0.04) and N_s with d N_s <= 0.2: 5 at that limit.
+VERLET_LAMINAR_FRACTION = 0.32
+VERLET_LAMINAR_BUDGET = 0.2
 # "float32": state, pair terms and neighbour sums in float; "mixed": the same with the
 # neighbour sums accumulated in double (PARTICLES_SPH_ACCUM64); "float64": the state and all
 # its arithmetic in double (PARTICLES_SPH_FLOAT64; the parameters stay float constants).
@@ -159,14 +166,19 @@ class SPHScene:
     @property
     def corrective_every(self) -> int:
         """N_s: Verlet takes its first-order corrective step every N_s steps; the scene's
-        verlet_steps, else 40 capped where delta-SPH would grow (VERLET_DIFFUSION_BUDGET)."""
+        verlet_steps, else 40 capped where delta-SPH would grow (VERLET_DIFFUSION_BUDGET)
+        and where the laminar term would (VERLET_LAMINAR_BUDGET, d = nu dt / h^2 at the
+        largest step at rest)."""
         if self.verlet_steps is not None:
             return int(self.verlet_steps)
+        every = VERLET_CORRECTIVE_EVERY
         delta = self.delta_sph if self.density_mode == "continuity" else 0.0
         if delta > 0 and self.cfl > 0:
-            return max(1, min(VERLET_CORRECTIVE_EVERY,
-                              int(VERLET_DIFFUSION_BUDGET / (delta * self.cfl) + 1e-9)))
-        return VERLET_CORRECTIVE_EVERY
+            every = min(every, int(VERLET_DIFFUSION_BUDGET / (delta * self.cfl) + 1e-9))
+        if self.laminar_nu > 0:
+            d = self.laminar_nu * self.stable_dt() / self.smoothing_length ** 2
+            every = min(every, int(VERLET_LAMINAR_BUDGET / d + 1e-9))
+        return max(1, every)
 
     def stable_dt(self) -> float:
         """The largest stable step at rest: CFL * min(h / c0, sqrt(h / g)), and with a
@@ -179,13 +191,20 @@ class SPHScene:
         g = math.sqrt(sum(v * v for v in self.acceleration))
         return math.sqrt(self.h / g) if g > 0 else math.inf
 
+    @property
+    def smoothing_length(self) -> float:
+        """h of a support 2h: the kernel's h, but Lucy's, whose support is its h, halved."""
+        return 0.5 * self.support
+
     def viscous_dt(self) -> float:
         """0.125 h^2 / nu_0: the explicit limit of the laminar term (inf without one), h the
-        smoothing length of a support 2h (Morris et al. 1997): half Lucy's h, its support.
-        At Lucy's own h the step is four times the limit, and a wall-bounded flow blows up."""
+        smoothing length (Morris et al. 1997; at Lucy's own h the step is four times the
+        limit, and a wall-bounded flow blows up); Verlet's leapfrog takes 0.32 of it
+        (VERLET_LAMINAR_FRACTION)."""
         if self.laminar_nu <= 0:
             return math.inf
-        return 0.125 * (0.5 * self.support) ** 2 / self.laminar_nu
+        limit = 0.125 * self.smoothing_length ** 2 / self.laminar_nu
+        return limit * VERLET_LAMINAR_FRACTION if self.integrator == "verlet" else limit
 
 
 def state_dtype(scene: SPHScene) -> type:
@@ -300,7 +319,8 @@ def check_scene(scene: SPHScene) -> None:
                 f"fixed_dt = {scene.fixed_dt:.4g} s is above the stable limit {limit:.4g} s "
                 f"(CFL {scene.cfl} x min(h / c0 = {scene.h / scene.c0:.4g} s, "
                 f"sqrt(h / g) = {scene.force_dt():.4g} s)"
-                + (f", laminar 0.125 h^2 / nu = {scene.viscous_dt():.4g} s"
+                + (f", laminar {'0.32 x ' if scene.integrator == 'verlet' else ''}"
+                   f"0.125 h^2 / nu = {scene.viscous_dt():.4g} s"
                    if scene.laminar_nu > 0 else "") + ")")
 
 
