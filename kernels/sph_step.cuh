@@ -334,12 +334,14 @@ extern "C" __global__ void sphSummationD(real *rho, const real *densidad, const 
 // ---- the divergence checks -----------------------------------------------------------------
 // sphCheckD: per checked quantity, the smallest index of a particle out of range and how
 // many are: a fluid density outside [rhoLo, rhoHi] (NaN included), a position or a velocity
-// not finite, a fluid particle outside [lo, hi) on the first `axes` axes (a periodic axis is
-// wrapped, not checked: the host leaves z out, or gives the axis (-inf, inf)). Nothing once a
-// failure is recorded.
+// not finite, a fluid speed^2 above speedMax2 (the weakly compressible model's bound: a run
+// that blows up without a density leaving its range still stops), a fluid particle outside
+// [lo, hi) on the first `axes` axes (a periodic axis is wrapped, not checked: the host
+// leaves z out, or gives the axis (-inf, inf)). Nothing once a failure is recorded.
 extern "C" __global__ void sphCheckD(uint *status, const double *clock, const real4 *pos,
                                      const real4 *vel, const real *rho, const uint *type,
-                                     real rhoLo, real rhoHi, real loX, real loY, real loZ,
+                                     real rhoLo, real rhoHi, real speedMax2,
+                                     real loX, real loY, real loZ,
                                      real hiX, real hiY, real hiZ, uint axes, uint numParticles)
 {
     uint index = blockIdx.x * blockDim.x + threadIdx.x;
@@ -351,7 +353,10 @@ extern "C" __global__ void sphCheckD(uint *status, const double *clock, const re
     bool bad[CHECKED];
     bad[Q_DENSITY] = fluid && !(r >= rhoLo && r <= rhoHi);
     bad[Q_POSITION] = !(isfinite(p.x) && isfinite(p.y) && isfinite(p.z));
-    bad[Q_VELOCITY] = !(isfinite(v.x) && isfinite(v.y) && isfinite(v.z));
+    // |v|^2 rounded as the twin rounds it (no fused multiply-add)
+    const real v2 = sphAddRn(sphAddRn(sphMulRn(v.x, v.x), sphMulRn(v.y, v.y)), sphMulRn(v.z, v.z));
+    bad[Q_VELOCITY] = !(isfinite(v.x) && isfinite(v.y) && isfinite(v.z)) ||
+                      (fluid && !(v2 <= speedMax2));
     bad[Q_OUTSIDE] = fluid && ((axes > 0 && (p.x < loX || p.x >= hiX)) ||
                                (axes > 1 && (p.y < loY || p.y >= hiY)) ||
                                (axes > 2 && (p.z < loZ || p.z >= hiZ)));

@@ -182,8 +182,9 @@ CHANGED_SINCE_PRE_FLOAT64 = {"radixSortHistogramD", "radixSortScatterD", "sphPre
 # PRE_WIDE_HASH): collideD's loads (read-only paths, the neighbour's velocity loaded only
 # where the pair overlaps; the same arithmetic in the same order: its bits,
 # tests/emulation to the bit). The other kernels of each build are still the pinned PTX to
-# the byte, and kernels added since may follow them.
-CHANGED_SINCE_PINS = {"collideD"}
+# the byte, and kernels added since may follow them. sphCheckD: it checks the fluid's speed
+# too (below SPEED_LIMIT_MACH c0; tests/emulation against the twin).
+CHANGED_SINCE_PINS = {"collideD", "sphCheckD"}
 # the pair kernels now visit the cells through the one neighbour loop (neighbours.cuh): the
 # same instructions, scheduled otherwise (their bits: tests/emulation, collideD's to the bit)
 NEIGHBOUR_LOOP_KERNELS = {"collideD", "Densidad_updateD", "wallPressureD", "collideSPHD"}
@@ -436,7 +437,8 @@ def _assert_pinned(before: str, now: str, what) -> None:
         Counter(_local_names(_preamble(now)).splitlines()), f"flags {what}: the module's globals"
     kernels = set(_entries(before))
     assert kernels <= set(_entries(now)), f"flags {what}: kernels went missing"
-    assert CHANGED_SINCE_PINS <= kernels
+    # the changed kernels are there still: collideD in every build, sphCheckD in SPH's
+    assert "collideD" in kernels and ("sphCheckD" in kernels) == ("collideSPHD" in kernels)
     for kernel in sorted(kernels - CHANGED_SINCE_PINS):
         then, today = (_local_names(_numbered(_entry(ptx, kernel))) for ptx in (before, now))
         assert today == then, f"flags {what}: the PTX of {kernel} changed"

@@ -65,6 +65,24 @@ def test_non_finite_state_stops_the_run():
     assert "particle 12 has velocity (nan, " in str(info.value)
 
 
+def test_a_fluid_particle_at_the_sound_speed_stops_the_run():
+    """A run that blows up while every density stays in range (a leapfrogged viscous
+    channel did) still stops: a fluid speed above c0 is out of the model's range."""
+    scene = cases.hydrostatic(10)
+    s = sph.SPHSystem(scene, backend="numpy")
+    fluid = np.nonzero(s.host_state()["type"] == sph.FLUID)[0]
+    i = int(fluid[3])
+    s.step()
+    s.vel[i, :3] = (0.0, 1.1 * scene.c0, 0.0)
+    with pytest.raises(sph.SPHDivergence) as info:
+        s.step()
+    assert info.value.step == 2 and info.value.index == i and info.value.quantity == "velocity"
+    assert f"allowed up to the sound speed c0 = {scene.c0:.6g} m/s" in str(info.value)
+    s = sph.SPHSystem(scene, backend="numpy")
+    s.vel[i, :3] = (0.0, 0.5 * scene.c0, 0.0)  # fast, but below the bound: runs
+    s.step()
+
+
 def test_summation_density_mode_runs():
     scene = cases.hydrostatic(10).replace(density_mode="summation", kernel="cubic")
     s = sph.SPHSystem(scene, backend="numpy")

@@ -189,9 +189,11 @@ class EmuBackend(ReferenceBackend):
     def sph_summation(self, rho, densidad, ptype, n):
         self._run("sphSummationD", n, rho, densidad, ptype, ctypes.c_uint(n))
 
-    def sph_check(self, status, clock, pos, vel, rho, ptype, rho_lo, rho_hi, lo, hi, axes, n):
+    def sph_check(self, status, clock, pos, vel, rho, ptype, rho_lo, rho_hi, speed_max2, lo, hi,
+                  axes, n):
         r = self._real
         self._run("sphCheckD", n, status, clock, pos, vel, rho, ptype, r(rho_lo), r(rho_hi),
+                  r(speed_max2),
                   *[r(v) for v in lo], *[r(v) for v in hi], ctypes.c_uint(axes), ctypes.c_uint(n))
 
     def sph_check_record(self, status, status_value, clock, pos, vel, rho):
@@ -890,8 +892,9 @@ def check_state(real, rng, n: int = 600) -> dict:
     catch: fluid densities out of range and not finite (walls' too, which are not
     checked), positions and velocities NaN or inf (fluid and walls), fluid particles
     outside on each axis, below lo or exactly on hi (walls outside too, which are not
-    checked), and fluid on the edges that are inside: densities on the bounds, positions
-    exactly on lo."""
+    checked), fluid faster than the speed bound (walls too, not checked), and fluid on the
+    edges that are inside: densities on the bounds, positions exactly on lo, a speed on
+    the bound (|v| = 10: 6, 8, 0)."""
     lo, hi = np.array([0.0, -0.5, 0.25]), np.array([2.0, 1.5, 0.75])
     pos = np.ones((n, 4), real)
     pos[:, :3] = rng.uniform(lo, hi, (n, 3))
@@ -910,12 +913,14 @@ def check_state(real, rng, n: int = 600) -> dict:
             for axis in range(3):
                 pos[next(pick), axis] = lo[axis] - rng.uniform(0, 1)
                 pos[next(pick), axis] = hi[axis]
+            vel[next(pick), :3] = (7.0, -8.0, 0.5)  # |v| > 10
         for axis in range(3):
             pos[next(fluid), axis] = lo[axis]  # inside
     rho[next(fluid)], rho[next(fluid)] = 500.0, 1500.0  # on the bounds: inside
+    vel[next(fluid), :3] = (6.0, 8.0, 0.0)  # |v|^2 = 100 exactly: inside
     return {"clean": clean, "bad": {"pos": pos, "vel": vel, "rho": rho, "ptype": ptype},
             "lo": tuple(lo.astype(real).tolist()), "hi": tuple(hi.astype(real).tolist()),
-            "rho_lo": 500.0, "rho_hi": 1500.0}
+            "rho_lo": 500.0, "rho_hi": 1500.0, "speed_max2": 100.0}
 
 
 def check_differences(emu: EmuBackend, ref: ReferenceBackend, rng) -> list[str]:
@@ -948,7 +953,8 @@ def check_differences(emu: EmuBackend, ref: ReferenceBackend, rng) -> list[str]:
                 record.status_value[:3] = maxima
             for _ in range(calls):
                 b.sph_check(record.status, record.clock, st["pos"], st["vel"], st["rho"],
-                            st["ptype"], cs["rho_lo"], cs["rho_hi"], cs["lo"], cs["hi"], axes, n)
+                            st["ptype"], cs["rho_lo"], cs["rho_hi"], cs["speed_max2"], cs["lo"],
+                            cs["hi"], axes, n)
             b.sph_check_record(record.status, record.status_value, record.clock, st["pos"],
                                st["vel"], st["rho"])
             outs.append(_bits(record.buffer))

@@ -611,7 +611,7 @@ def test_check_kernels_equal_the_twins(real):
     rho = rng.uniform(900.0, 1100.0, n).astype(real)
     ptype = (rng.uniform(size=n) < 0.2).astype(np.uint32)
     lo, hi = (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)
-    for bad in range(6):
+    for bad in range(7):
         p, v, r = pos.copy(), vel.copy(), rho.copy()
         if bad == 1:
             r[rng.integers(0, n, 5)] = 2000.0
@@ -623,12 +623,14 @@ def test_check_kernels_equal_the_twins(real):
             p[rng.integers(0, n, 4), 0] = 1.5
         elif bad == 5:  # all at once: the density is reported first
             r[n - 1], p[n - 2, 0], v[n - 3, 0] = 10.0, np.nan, np.nan
+        elif bad == 6:  # faster than the bound (|v| = 10), fluid and walls alike
+            v[rng.integers(0, n, 6), :3] = (6.0, 8.0, 0.5)
         records = []
         for backend, xp in ((gpu, cp), (ref, np)):
             rec = StepRecord(xp)
             rec.reset(0.25, 12, 1e-3)
             args = [xp.asarray(a) for a in (p, v, r, ptype)]
-            backend.sph_check(rec.status, rec.clock, *args, 500.0, 1500.0, lo, hi, 2, n)
+            backend.sph_check(rec.status, rec.clock, *args, 500.0, 1500.0, 100.0, lo, hi, 2, n)
             backend.sph_check_record(rec.status, rec.status_value, rec.clock, *args[:3])
             records.append(rec)
         _assert_records_equal(cp.asnumpy(records[0].buffer), records[1].buffer, f"case {bad}")

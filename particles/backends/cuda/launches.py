@@ -354,10 +354,10 @@ class CudaBackend:
                      (rho, densidad, ptype, np.uint32(num_particles)))
 
     def sph_check(self, status, clock, pos, vel, rho, ptype, rho_lo: float, rho_hi: float,
-                  lo, hi, axes: int, num_particles: int) -> None:
+                  speed_max2: float, lo, hi, axes: int, num_particles: int) -> None:
         r = self.real
         self._launch("sphCheckD", num_particles,
-                     (status, clock, pos, vel, rho, ptype, r(rho_lo), r(rho_hi),
+                     (status, clock, pos, vel, rho, ptype, r(rho_lo), r(rho_hi), r(speed_max2),
                       r(lo[0]), r(lo[1]), r(lo[2]), r(hi[0]), r(hi[1]), r(hi[2]),
                       np.uint32(axes), np.uint32(num_particles)), clock=clock)
 

@@ -642,11 +642,11 @@ class SPHReference:
         rho[:n][fluid] = densidad[:n][fluid]
 
     def sph_check(self, status, clock, pos, vel, rho, ptype, rho_lo: float, rho_hi: float,
-                  lo, hi, axes: int, num_particles: int) -> None:
+                  speed_max2: float, lo, hi, axes: int, num_particles: int) -> None:
         """sphCheckD: per checked quantity, the smallest index of a particle out of range and
         how many are (fluid density outside [rho_lo, rho_hi], a position or velocity not
-        finite, a fluid particle outside [lo, hi) on the first ``axes`` axes); nothing once
-        a failure is recorded."""
+        finite, a fluid speed^2 above speed_max2, a fluid particle outside [lo, hi) on the
+        first ``axes`` axes); nothing once a failure is recorded."""
         if status[STATUS_STEP] != 0:
             return
         n = num_particles
@@ -656,9 +656,13 @@ class SPHReference:
         p = pos[:n, :3]
         lo = np.asarray(lo, dtype=real)[:axes]
         hi = np.asarray(hi, dtype=real)[:axes]
+        v = vel[:n, :3].astype(real)
+        with np.errstate(over="ignore", invalid="ignore"):  # inf and NaN are caught anyway
+            v2 = (v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1]) + v[:, 2] * v[:, 2]
+        v2_max = real(speed_max2)
         bad = {Q_DENSITY: fluid & ~((r >= real(rho_lo)) & (r <= real(rho_hi))),
                Q_POSITION: ~np.isfinite(p).all(axis=1),
-               Q_VELOCITY: ~np.isfinite(vel[:n, :3]).all(axis=1),
+               Q_VELOCITY: ~np.isfinite(vel[:n, :3]).all(axis=1) | (fluid & ~(v2 <= v2_max)),
                Q_OUTSIDE: fluid & ((p[:, :axes] < lo) | (p[:, :axes] >= hi)).any(axis=1)}
         for q, mask in bad.items():
             count = int(mask.sum())

@@ -14,6 +14,7 @@ from ...backends.sph_clock import (
     NO_PARTICLE,
     Q_ACCELERATION,
     Q_DENSITY,
+    Q_VELOCITY,
     QUANTITIES,
     STATUS_COUNT,
     STATUS_PARTICLE,
@@ -42,6 +43,10 @@ from .setup import build_particles, check_skin, check_stencil, grid_for, sim_par
 # a run that goes wrong stops at most CHECK_EVERY - 1 steps later, naming the step, the
 # particle and the value at which it went wrong
 CHECK_EVERY = 20
+# weakly compressible SPH holds far below its sound speed (the scenes take c0 = 10 times
+# the flow's speed): a fluid particle at c0 is a run gone wrong, even where no density has
+# left its range yet
+SPEED_LIMIT_MACH = 1.0
 # the neighbour list's offsets are uint32: from this many particles (2^32 entries at 2048 a
 # particle) a build also counts its entries in 64 bits (a small allocation per build)
 LIST_SUM_CHECK_FROM = 2 ** 21
@@ -518,8 +523,13 @@ class SPHSystem(Model):
                 ptype[self.owned]
         if len(pos):
             b.sph_check(r.status, r.clock, pos, vel, rho, ptype, 0.5 * rho0, 1.5 * rho0,
-                        self._grid_lo, self._grid_hi, self._check_axes, len(pos))
+                        self._speed_limit() ** 2, self._grid_lo, self._grid_hi,
+                        self._check_axes, len(pos))
             b.sph_check_record(r.status, r.status_value, r.clock, pos, vel, rho)
+
+    def _speed_limit(self) -> float:
+        """The largest fluid speed a step may leave (m/s): SPEED_LIMIT_MACH c0."""
+        return SPEED_LIMIT_MACH * self.scene.c0
 
     def _launch_step(self, args: tuple) -> None:
         """One step of the scene's integrator, every launch queued, nothing read back."""
@@ -631,6 +641,10 @@ class SPHSystem(Model):
         else:
             shown = "(" + ", ".join(f"{float(c):.6g}" for c in value[:3]) + ")"
             found = np.asarray(value[:3], dtype=self.real)
+            speed = float(np.sqrt(np.sum(np.asarray(value[:3], dtype=np.float64) ** 2)))
+            if q == Q_VELOCITY and math.isfinite(speed):
+                shown += (f" m/s, |v| = {speed:.6g} (allowed up to the sound speed c0 = "
+                          f"{self._speed_limit():.6g} m/s)")
         return SPHDivergence(step, i if i != NO_PARTICLE else -1, name, found,
                              f"SPH run diverged at step {step} (t = {float(value[VALUE_TIME]):.6g}"
                              f" s): particle {i} has {name} {shown}; {count} particles out of "
