@@ -243,8 +243,9 @@ def report(backend: str = "cuda") -> str:
                 text = (f"ran to t = {r['t_end']:.3g} s in {r['steps']} steps: L2 "
                         f"{e['l2_velocity']:.3g}, largest-speed decay {e['max_speed_decay']:.3g}"
                         f" ({r['num_particles']} particles, {r['run_seconds']:.2f} s)")
-            else:
-                text = "stopped: " + r["stopped"].replace("|", "/")
+            else:  # a ValueError is the scene refused before a step, an SPHDivergence a stop
+                said = "refused: " if r["stopped"].startswith("ValueError") else "stopped: "
+                text = said + r["stopped"].replace("|", "/")
             lines.append(f"| {row['extreme']} | {text} |")
         lines.append("")
     points = _front_points(data)
