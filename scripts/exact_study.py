@@ -213,7 +213,8 @@ def report(backend: str = "cuda") -> str:
                   "GPU's time to solution. Resolutions are the CPU's, coarser than "
                   "docs/ACCURACY.md's.", ""]
     for part, d in data.items():
-        lines.append(f"`{d['command']}`: {d['machine']}, {d['date']}.")
+        stopped = " Stopped before its end: the rows it finished." if d.get("partial") else ""
+        lines.append(f"`{d['command']}`: {d['machine']}, {d['date']}.{stopped}")
     lines.append("")
     lines.append("Errors against the exact solutions (particles/exact.py) at three "
                  "resolutions, each twice as fine, and the observed order between them "
