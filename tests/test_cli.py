@@ -117,9 +117,12 @@ def test_ctrl_c_on_validate_and_snapshot_says_interrupted_once(argv, ready, tmp_
     import signal
     import time
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    # a terminal's child starts with SIGINT at its default; a test run started in the
+    # background of a shell (`cmd &`) ignores SIGINT, and a child would inherit that
     proc = subprocess.Popen([sys.executable, "-m", "particles", *argv], cwd=tmp_path,
                             stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
-                            start_new_session=True)
+                            start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     if ready:
         assert ready in proc.stderr.readline()
     else:
