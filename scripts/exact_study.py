@@ -99,9 +99,9 @@ def _scaled(res, scale):
     return [max(11, int(round(r * scale))) for r in res]
 
 
-def _resolutions(case, default, scale, chosen):
+def _resolutions(case, default, scale, chosen=None):
     """The case's resolutions: those given with --resolutions as they are, else scaled."""
-    return list(chosen[case]) if case in chosen else _scaled(default, scale)
+    return list(chosen[case]) if chosen and case in chosen else _scaled(default, scale)
 
 
 def _suffix(backend: str) -> str:
@@ -114,7 +114,7 @@ def part_cases(backend, scale, million=False, rows=None, chosen=None):
     for case, res in RESOLUTIONS.items():
         if million and case == "taylor-green":
             res = tuple(res) + (512, 1024)  # 1024^2 = 1 048 576 particles: the front's finest
-        runs = [_run(case, r, backend) for r in _resolutions(case, res, scale, chosen or {})]
+        runs = [_run(case, r, backend) for r in _resolutions(case, res, scale, chosen)]
         ok = [r for r in runs if "errors" in r]
         rows.append({"case": case, "runs": runs,
                      "summary": validation.exact_summary(ok) if len(ok) > 1 else None})
@@ -125,7 +125,7 @@ def part_cases(backend, scale, million=False, rows=None, chosen=None):
 def part_choices(backend, scale, rows=None, chosen=None):
     rows = [] if rows is None else rows  # filled as runs end: a stopped study keeps them
     for case, res in CHOICE_RESOLUTIONS.items():
-        res = _resolutions(case, res, scale, chosen or {})
+        res = _resolutions(case, res, scale, chosen)
         variants = dict(VARIANTS, **(TG_VARIANTS if case == "taylor-green" else {}))
         for name, changes in variants.items():
             ch = dict(changes)
@@ -154,7 +154,7 @@ def part_choices(backend, scale, rows=None, chosen=None):
 
 def part_extremes(backend, scale, rows=None, chosen=None):
     rows = [] if rows is None else rows  # filled as runs end: a stopped study keeps them
-    tg = _resolutions("taylor-green", (64,), scale, chosen or {})[0]
+    tg = _resolutions("taylor-green", (64,), scale, chosen)[0]
     for re_ in (10.0, 1000.0, 10000.0):
         runs = [_run("taylor-green", tg, backend, {"reynolds": re_, "t_end": 0.5})]
         rows.append({"extreme": f"Re = {re_:g}", "runs": runs})

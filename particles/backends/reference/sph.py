@@ -662,7 +662,7 @@ class SPHReference:
         v2_max = real(speed_max2)
         bad = {Q_DENSITY: fluid & ~((r >= real(rho_lo)) & (r <= real(rho_hi))),
                Q_POSITION: ~np.isfinite(p).all(axis=1),
-               Q_VELOCITY: ~np.isfinite(vel[:n, :3]).all(axis=1) | (fluid & ~(v2 <= v2_max)),
+               Q_VELOCITY: ~np.isfinite(v).all(axis=1) | (fluid & ~(v2 <= v2_max)),
                Q_OUTSIDE: fluid & ((p[:, :axes] < lo) | (p[:, :axes] >= hi)).any(axis=1)}
         for q, mask in bad.items():
             count = int(mask.sum())

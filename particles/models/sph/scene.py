@@ -315,12 +315,12 @@ def check_scene(scene: SPHScene) -> None:
         if not (math.isfinite(scene.fixed_dt) and scene.fixed_dt > 0):
             raise ValueError(f"fixed_dt must be a finite number > 0, got {scene.fixed_dt!r}")
         if scene.fixed_dt > limit:
+            share = f"{VERLET_LAMINAR_FRACTION:g} x " if scene.integrator == "verlet" else ""
             raise ValueError(
                 f"fixed_dt = {scene.fixed_dt:.4g} s is above the stable limit {limit:.4g} s "
                 f"(CFL {scene.cfl} x min(h / c0 = {scene.h / scene.c0:.4g} s, "
                 f"sqrt(h / g) = {scene.force_dt():.4g} s)"
-                + (f", laminar {'0.32 x ' if scene.integrator == 'verlet' else ''}"
-                   f"0.125 h^2 / nu = {scene.viscous_dt():.4g} s"
+                + (f", laminar {share}0.125 h^2 / nu = {scene.viscous_dt():.4g} s"
                    if scene.laminar_nu > 0 else "") + ")")
 
 

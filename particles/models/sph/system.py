@@ -641,7 +641,7 @@ class SPHSystem(Model):
         else:
             shown = "(" + ", ".join(f"{float(c):.6g}" for c in value[:3]) + ")"
             found = np.asarray(value[:3], dtype=self.real)
-            speed = float(np.sqrt(np.sum(np.asarray(value[:3], dtype=np.float64) ** 2)))
+            speed = math.hypot(*(float(c) for c in value[:3]))
             if q == Q_VELOCITY and math.isfinite(speed):
                 shown += (f" m/s, |v| = {speed:.6g} (allowed up to the sound speed c0 = "
                           f"{self._speed_limit():.6g} m/s)")
