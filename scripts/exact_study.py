@@ -14,6 +14,11 @@ docs/ACCURACY.md and docs/figures/exact_front.png from whichever parts exist. Ti
 solution is the wall time of SPHSystem.run on a warm module (each flag set is compiled by a
 one-step run first). Sizes are chosen so that all three parts take a few minutes on one
 GPU; --scale 0.5 halves every resolution, --resolutions CASE=R,R,... sets one case's.
+--only CASE or --only CASE:CHOICE (cases, choices) runs those rows alone and puts them into
+the part's JSON in place of the same rows, keeping the others and their commands:
+
+    python3 scripts/exact_study.py --part choices --only poiseuille:mixed \
+        --only "poiseuille:preset fast"
 
 On the CPU reference (--backend numpy) a part writes exact_<part>_numpy.json instead, and
 --report puts it in docs/ACCURACY_CPU.md (the CPU preview), never beside the GPU's numbers:
@@ -109,9 +114,58 @@ def _suffix(backend: str) -> str:
     return "" if backend == "cuda" else f"_{backend}"
 
 
-def part_cases(backend, scale, million=False, rows=None, chosen=None):
+def _variants(case) -> list[str]:
+    """The choices' row names on one case, in the study's order (presets last)."""
+    names = list(VARIANTS) + (list(TG_VARIANTS) if case == "taylor-green" else [])
+    return names + [f"preset {q}" for q in sph.QUALITIES]
+
+
+def _row_order(part: str, row: dict) -> tuple:
+    """Where a row stands in its part's table: the order the full study runs them."""
+    cases = list(RESOLUTIONS if part == "cases" else CHOICE_RESOLUTIONS)
+    if part == "cases":
+        return (cases.index(row["case"]),)
+    return cases.index(row["case"]), _variants(row["case"]).index(row["variant"])
+
+
+def _wanted(only, case, variant=None) -> bool:
+    return not only or case in only or (variant is not None and f"{case}:{variant}" in only)
+
+
+def _parse_only(part: str, given: list[str]) -> set[str]:
+    """--only CASE or CASE:CHOICE, checked against the part's rows."""
+    if given and part not in ("cases", "choices"):
+        raise ValueError(f"--only picks rows of the parts cases and choices, not {part!r}")
+    known = RESOLUTIONS if part == "cases" else CHOICE_RESOLUTIONS
+    for item in given:
+        case, sep, variant = item.partition(":")
+        if case not in known:
+            raise ValueError(f"--only {item!r}: the part {part} has the cases "
+                             f"{', '.join(known)}")
+        if sep and (part == "cases" or variant not in _variants(case)):
+            allowed = "none (give the case alone)" if part == "cases" else \
+                ", ".join(_variants(case))
+            raise ValueError(f"--only {item!r}: {case}'s choices in the part {part} are "
+                             f"{allowed}")
+    return set(given)
+
+
+def _merged(part: str, old: dict, record: dict) -> dict:
+    """The new rows in place of the old record's same rows; the old commands kept."""
+    key = (lambda r: r["case"]) if part == "cases" else (lambda r: (r["case"], r["variant"]))
+    new = {key(r) for r in record["rows"]}
+    rows = [r for r in old.get("rows", []) if key(r) not in new] + record["rows"]
+    earlier = old.get("earlier", []) + [{k: old[k] for k in ("command", "machine", "date",
+                                                                "partial") if k in old}]
+    return dict(record, rows=sorted(rows, key=lambda r: _row_order(part, r)),
+                earlier=earlier)
+
+
+def part_cases(backend, scale, million=False, rows=None, chosen=None, only=None):
     rows = [] if rows is None else rows  # filled as runs end: a stopped study keeps them
     for case, res in RESOLUTIONS.items():
+        if not _wanted(only, case):
+            continue
         if million and case == "taylor-green":
             res = tuple(res) + (512, 1024)  # 1024^2 = 1 048 576 particles: the front's finest
         runs = [_run(case, r, backend) for r in _resolutions(case, res, scale, chosen)]
@@ -122,12 +176,14 @@ def part_cases(backend, scale, million=False, rows=None, chosen=None):
     return rows
 
 
-def part_choices(backend, scale, rows=None, chosen=None):
+def part_choices(backend, scale, rows=None, chosen=None, only=None):
     rows = [] if rows is None else rows  # filled as runs end: a stopped study keeps them
     for case, res in CHOICE_RESOLUTIONS.items():
         res = _resolutions(case, res, scale, chosen)
         variants = dict(VARIANTS, **(TG_VARIANTS if case == "taylor-green" else {}))
         for name, changes in variants.items():
+            if not _wanted(only, case, name):
+                continue
             ch = dict(changes)
             if ch.get("kernel") == "lucy" and "h_factor" not in ch:  # the same support
                 ch["h_factor"] = 2.0 * validation.exact_scene(case, res[0]).h_factor
@@ -140,6 +196,8 @@ def part_choices(backend, scale, rows=None, chosen=None):
             print(_line(case, name, runs), flush=True)
         base = {"t_end": CHOICE_END[case]} if CHOICE_END[case] else {}
         for quality in sph.QUALITIES:
+            if not _wanted(only, case, f"preset {quality}"):
+                continue
             preset = sph.QUALITY_PRESETS[quality]
             ch = dict(base, **{k: preset[k] for k in ("kernel", "density_mode", "integrator",
                                                       "cfl", "precision")})
@@ -213,8 +271,10 @@ def report(backend: str = "cuda") -> str:
                   "GPU's time to solution. Resolutions are the CPU's, coarser than "
                   "docs/ACCURACY.md's.", ""]
     for part, d in data.items():
-        stopped = " Stopped before its end: the rows it finished." if d.get("partial") else ""
-        lines.append(f"`{d['command']}`: {d['machine']}, {d['date']}.{stopped}")
+        for run in d.get("earlier", []) + [d]:  # a part's rows may come from several runs
+            stopped = (" Stopped before its end: the rows it finished."
+                       if run.get("partial") else "")
+            lines.append(f"`{run['command']}`: {run['machine']}, {run['date']}.{stopped}")
     lines.append("")
     lines.append("Errors against the exact solutions (particles/exact.py) at three "
                  "resolutions, each twice as fine, and the observed order between them "
@@ -330,6 +390,9 @@ def main(argv=None) -> int:
     ap.add_argument("--report", action="store_true",
                     help="rebuild the section in docs/ACCURACY.md (and docs/ACCURACY_CPU.md "
                          "where the CPU reference measured)")
+    ap.add_argument("--only", action="append", default=[], metavar="CASE[:CHOICE]",
+                    help="cases, choices: run these rows alone and put them into the part's "
+                         "JSON in place of the same rows (repeat)")
     ap.add_argument("--out", type=Path, default=None, help="JSON file (default docs/figures/)")
     args = ap.parse_args(argv)
     if not args.part and not args.report:
@@ -338,12 +401,17 @@ def main(argv=None) -> int:
         ap.error(f"--scale must be in (0, 4], got {args.scale}")
     try:
         chosen = _parse_resolutions(args.resolutions)
+        only = _parse_only(args.part, args.only) if args.part else set()
     except ValueError as exc:
         ap.error(str(exc))
+    if args.only and not args.part:
+        ap.error("--only needs --part cases or --part choices")
     if args.part:
         t0 = time.perf_counter()
         extra = {"million": True} if args.million and args.part == "cases" else {}
         extra["chosen"] = chosen
+        if only:
+            extra["only"] = only
         rows, partial = [], False
         # a study stopped from outside (timeout's SIGTERM, Ctrl-C) still writes the runs done
         signal.signal(signal.SIGTERM, signal.default_int_handler)
@@ -357,6 +425,8 @@ def main(argv=None) -> int:
                   "machine": _machine(args.backend),
                   "date": datetime.datetime.now(datetime.timezone.utc).strftime(
                       "%Y-%m-%d %H:%M UTC"), "partial": partial, "rows": rows}
+        if only and out.exists():
+            record = _merged(args.part, json.loads(out.read_text()), record)
         out.write_text(json.dumps(record, indent=1, default=float))
         total = time.perf_counter() - t0
         stopped = sum("stopped" in r for row in rows for r in row["runs"])

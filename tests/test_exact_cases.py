@@ -226,3 +226,52 @@ def test_the_study_takes_a_case_s_resolutions(monkeypatch, capsys):
     capsys.readouterr()
     assert ("drop", 7) in ran and ("drop", 14) in ran and ("drop", 20) not in ran
     assert ("couette", 20) in ran
+
+
+def test_the_study_reruns_chosen_rows_into_its_json(tmp_path, monkeypatch, capsys):
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "scripts" / "exact_study.py"
+    spec = importlib.util.spec_from_file_location("exact_study", path)
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    for part, bad, said in (("choices", "poiseuille:lucky", "poiseuille's choices"),
+                            ("choices", "drop", "the part choices has the cases"),
+                            ("cases", "drop:lucy", "give the case alone"),
+                            ("extremes", "taylor-green", "not 'extremes'")):
+        with pytest.raises(SystemExit):
+            study.main(["--part", part, "--only", bad])
+        assert said in capsys.readouterr().err
+    ran = []
+
+    def fake_run(case, r, backend, changes=None, samples=4):
+        ran.append((case, r, dict(changes or {})))
+        return {"case": case, "resolution": r, "errors": {"l2_steady": 1.0 / r},
+                "num_particles": r, "run_seconds": 0.01, "passed": True}
+
+    monkeypatch.setattr(study, "_run", fake_run)
+    out = tmp_path / "exact_choices_numpy.json"
+    old_rows = [{"case": c, "variant": v, "runs": [], "summary": None, "old": True}
+                for c, v in (("taylor-green", "default"), ("poiseuille", "default"),
+                             ("poiseuille", "mixed"), ("poiseuille", "preset fast"))]
+    out.write_text(json.dumps({"command": "first", "machine": "m", "date": "d",
+                               "partial": True, "rows": old_rows}))
+    argv = ["--part", "choices", "--backend", "numpy", "--out", str(out),
+            "--resolutions", "poiseuille=20,40", "--only", "poiseuille:mixed",
+            "--only", "poiseuille:verlet", "--only", "poiseuille:preset balanced"]
+    assert study.main(argv) == 0
+    assert [(c, r) for c, r, _ in ran] == [("poiseuille", 20), ("poiseuille", 40),
+                                           ("poiseuille", 20), ("poiseuille", 40),
+                                           ("poiseuille", 40)]
+    assert ran[0][2] == {"integrator": "verlet"} and ran[2][2] == {"precision": "mixed"}
+    assert ran[-1][2]["integrator"] == "verlet"  # the balanced preset
+    record = json.loads(out.read_text())
+    assert [(r["case"], r["variant"], "old" in r) for r in record["rows"]] == [
+        ("taylor-green", "default", True), ("poiseuille", "default", True),
+        ("poiseuille", "verlet", False), ("poiseuille", "mixed", False),
+        ("poiseuille", "preset fast", True), ("poiseuille", "preset balanced", False)]
+    assert record["earlier"][0]["command"] == "first" and "--only" in record["command"]
+    # the report names both runs, the first as stopped before its end
+    monkeypatch.setattr(study, "FIGURES", tmp_path)
+    text = study.report("numpy")
+    assert "`first`: m, d. Stopped before its end" in text and "poiseuille:mixed" in text
