@@ -229,9 +229,12 @@ def part_extremes(backend, scale, rows=None, chosen=None):
     scene = validation.exact_scene("taylor-green", tg)
     limit = scene.stable_dt()
     for factor in (0.5, 1.0, 2.0, 10.0):
-        runs = [_run("taylor-green", tg, backend, {"fixed_dt": factor * limit, "t_end": 0.5})]
-        rows.append({"extreme": f"dt = {factor:g} x the stable limit {limit:.3g} s",
-                     "runs": runs})
+        # past the limit a scene is refused unless it asks: run it, to see what a run does
+        past = {"allow_unstable_dt": True} if factor > 1 else {}
+        runs = [_run("taylor-green", tg, backend,
+                     dict(past, fixed_dt=factor * limit, t_end=0.5))]
+        rows.append({"extreme": f"dt = {factor:g} x the stable limit {limit:.3g} s"
+                                + (" (allow_unstable_dt)" if past else ""), "runs": runs})
         print(_line("taylor-green", f"dt {factor:g}x", runs), flush=True)
     return rows
 

@@ -43,8 +43,29 @@ def test_above_the_stable_step_a_run_stops_clearly_or_stays_finite(backend, mult
 
 def test_a_fixed_step_above_the_limit_is_refused_up_front():
     scene = cases.hydrostatic(6)
-    with pytest.raises(ValueError, match="above the stable limit"):
+    with pytest.raises(ValueError, match="above the stable limit") as info:
         sph.SPHSystem(scene.replace(fixed_dt=2 * scene.stable_dt()), "numpy")
+    assert "allow_unstable_dt = true" in str(info.value)  # how a stability study runs it
+    with pytest.raises(ValueError, match="allow_unstable_dt must be true or false"):
+        sph.SPHSystem(scene.replace(allow_unstable_dt=1), "numpy")
+
+
+def test_taylor_green_past_its_limit_runs_or_stops_with_step_particle_and_quantity():
+    """The exact case's extremes: twice the stable dt still runs near its error (the CFL's
+    0.2 keeps a margin), ten times stops at once with the record."""
+    from particles import validation
+    limit = validation.exact_scene("taylor-green", 16).stable_dt()
+
+    def at(factor):
+        return validation.validate_exact(
+            "taylor-green", 16, backend="numpy", samples=1,
+            changes={"fixed_dt": factor * limit, "allow_unstable_dt": True, "t_end": 0.25})
+    assert at(2.0)["errors"]["l2_velocity"] < 0.1
+    with pytest.raises(sph.SPHDivergence) as info, np.errstate(all="ignore"):
+        at(10.0)  # the reference's overflow on the way is what the check then stops
+    stop = info.value
+    assert stop.step >= 1 and stop.index >= 0 and stop.quantity
+    assert f"step {stop.step}" in str(stop) and f"particle {stop.index}" in str(stop)
 
 
 @pytest.mark.parametrize("how", ["one", "all"])

@@ -322,6 +322,20 @@ def test_an_sph_file_runs(tmp_path):
     system.step()
 
 
+def test_a_fixed_dt_past_the_limit_runs_only_when_the_file_asks():
+    limit = parse_scene(SPH, "x.toml").sph.stable_dt()
+    fast = SPH.replace("end_time = 0.1", f"end_time = 0.1\ndt = {3 * limit!r}")
+    with pytest.raises(SceneError) as info:
+        parse_scene(fast, "x.toml")
+    assert "above the stable limit" in str(info.value) and "allow_unstable_dt" in str(info.value)
+    scene = parse_scene(fast.replace("end_time = 0.1", "end_time = 0.1\nallow_unstable_dt = true"),
+                        "x.toml").sph
+    assert scene.allow_unstable_dt and scene.fixed_dt == pytest.approx(3 * limit)
+    with pytest.raises(SceneError, match="allow_unstable_dt"):
+        parse_scene(fast.replace("end_time = 0.1", 'end_time = 0.1\nallow_unstable_dt = "yes"'),
+                    "x.toml")
+
+
 def test_the_random_scene_is_the_samples_key_2_at_the_start():
     from particles import ParticleSystem
     sample = ParticleSystem(16384, 64, backend="numpy")

@@ -63,6 +63,7 @@ def parse_sph(root: Table, name, description, source, text) -> Scene:
     if settle_time > 0 and settle_tau <= 0:
         raise t.error("settle_tau", "must be > 0 when settle_time > 0", "a number > 0 (s)")
     static = t.boolean("static", False)  # evaluate rho and p, never move (the thesis case)
+    unstable_dt = t.boolean("allow_unstable_dt", False)  # a fixed dt past the limit runs
     t.finish()
 
     raw = root.raw("block", MISSING, "one [[block]] table: the fluid box")
@@ -166,7 +167,8 @@ def parse_sph(root: Table, name, description, source, text) -> Scene:
             gravity=gravity, specific_weight=weight, visc_alpha=alpha, delta_sph=delta, cfl=cfl,
             wall_no_slip=no_slip, settle_time=settle_time, settle_tau=settle_tau,
             integrator=integrator, laminar_nu=laminar, eta2_factor=eta2, periodic_z=periodic,
-            verlet_steps=verlet_steps, fixed_dt=dt if dt > 0 else None, t_end=t_end,
+            verlet_steps=verlet_steps, fixed_dt=dt if dt > 0 else None,
+            allow_unstable_dt=unstable_dt, t_end=t_end,
             centre=_xyz(centre) if centre is not None else None, precision=precision,
             static=static, shifting=shifting,
             transport_pressure=transport, probes=probes, probe_every=probe_every, **case)

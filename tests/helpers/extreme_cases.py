@@ -16,14 +16,14 @@ def run_at_dt_multiple(backend: str, multiple: float, steps: int, resolution: in
     """A hydrostatic tank (no relaxation) stepped at ``multiple`` x the stable limit.
 
     Returns ("stable", max speed / sqrt(gH)) or ("stopped", SPHDivergence). A step above
-    the limit is refused by SPHSystem, so above 1x the system is built at the limit and
-    its scene swapped for the faster one: what a run there does, not what a user can ask.
-    After every step that did not stop, the whole state must be finite (no silent NaN).
+    the limit is refused unless the scene allows it (allow_unstable_dt, as a stability
+    study does). After every step that did not stop, the whole state must be finite (no
+    silent NaN).
     """
     scene = cases.hydrostatic(resolution).replace(settle_time=0.0)
     limit = scene.stable_dt()
-    system = sph.SPHSystem(scene.replace(fixed_dt=min(multiple, 1.0) * limit), backend)
-    system.scene = scene.replace(fixed_dt=multiple * limit)
+    system = sph.SPHSystem(scene.replace(fixed_dt=multiple * limit,
+                                         allow_unstable_dt=multiple > 1), backend)
     b = system.backend
     for _ in range(steps):
         try:

@@ -88,6 +88,7 @@ class SPHScene:
     settle_time: float = 0.0       # s of velocity relaxation v *= exp(-dt / settle_tau) first
     settle_tau: float = 0.0
     fixed_dt: float | None = None
+    allow_unstable_dt: bool = False  # a fixed dt above stable_dt() runs (stability studies)
     t_end: float = 1.0
     centre: tuple | None = None    # thesis: the block is centred on the origin
     precision: str = "float32"     # PRECISIONS
@@ -310,18 +311,24 @@ def check_scene(scene: SPHScene) -> None:
         raise ValueError(f"settle_tau must be > 0 when settle_time > 0, got {scene.settle_tau}")
     if not 0 < scene.cfl <= 0.5:
         raise ValueError(f"cfl must be in (0, 0.5], got {scene.cfl}")
+    if not isinstance(scene.allow_unstable_dt, bool):
+        raise ValueError(f"allow_unstable_dt must be true or false, got "
+                         f"{scene.allow_unstable_dt!r}")
     if scene.fixed_dt is not None:
         limit = scene.stable_dt()
         if not (math.isfinite(scene.fixed_dt) and scene.fixed_dt > 0):
             raise ValueError(f"fixed_dt must be a finite number > 0, got {scene.fixed_dt!r}")
-        if scene.fixed_dt > limit:
+        # past the limit only when asked: the run's checks then stop it where it diverges
+        if scene.fixed_dt > limit and not scene.allow_unstable_dt:
             share = f"{VERLET_LAMINAR_FRACTION:g} x " if scene.integrator == "verlet" else ""
             raise ValueError(
                 f"fixed_dt = {scene.fixed_dt:.4g} s is above the stable limit {limit:.4g} s "
                 f"(CFL {scene.cfl} x min(h / c0 = {scene.h / scene.c0:.4g} s, "
                 f"sqrt(h / g) = {scene.force_dt():.4g} s)"
                 + (f", laminar {share}0.125 h^2 / nu = {scene.viscous_dt():.4g} s"
-                   if scene.laminar_nu > 0 else "") + ")")
+                   if scene.laminar_nu > 0 else "") + "); a stability study runs it with "
+                "allow_unstable_dt = true ([time] in a scene file), the run stopped with its "
+                "step, particle and quantity where it diverges")
 
 
 def _check_case(scene: SPHScene) -> None:

@@ -932,7 +932,8 @@ class SPHSystem(Model):
                                  f"that term ({key} = 0 in the scene); set {key} in the scene "
                                  f"file to use it")
         note = None
-        if scene.fixed_dt is not None and scene.fixed_dt > scene.stable_dt():
+        if scene.fixed_dt is not None and scene.fixed_dt > scene.stable_dt() and \
+                not scene.allow_unstable_dt:
             limit = scene.stable_dt()
             note = (f"fixed dt {scene.fixed_dt:.4g} s is above the stable limit {limit:.4g} s "
                     f"(CFL {scene.cfl:g} x min(h / c0, sqrt(h / g))): clamped to {limit:.4g} s")
