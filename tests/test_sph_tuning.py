@@ -102,6 +102,9 @@ def test_a_fixed_dt_above_the_stable_limit_is_clamped_with_a_note(system):
     # a stronger gravity lowers the limit below the fixed step: clamped again
     note = system.parameters()["sound-speed coef"][4](2 * 10 * math.sqrt(2))
     assert note is not None and values(system)["fixed dt"] == pytest.approx(limit / 2)
+    # a scene that allows a step past the limit keeps the step it is given
+    assert system.retune(allow_unstable_dt=True, fixed_dt=3.0 * limit) is None
+    assert values(system)["fixed dt"] == pytest.approx(3.0 * limit)
     # 0: back to the CFL step
     assert system.parameters()["fixed dt"][4](0.0) is None
     assert system.scene.fixed_dt is None
