@@ -33,6 +33,7 @@ import datetime
 import json
 import math
 import platform
+import shlex
 import signal
 import sys
 import time
@@ -424,7 +425,7 @@ def main(argv=None) -> int:
             partial = True
         out = args.out or FIGURES / f"exact_{args.part}{_suffix(args.backend)}.json"
         out.parent.mkdir(parents=True, exist_ok=True)
-        record = {"command": "python3 scripts/exact_study.py " + " ".join(argv or sys.argv[1:]),
+        record = {"command": "python3 scripts/exact_study.py " + shlex.join(argv or sys.argv[1:]),
                   "machine": _machine(args.backend),
                   "date": datetime.datetime.now(datetime.timezone.utc).strftime(
                       "%Y-%m-%d %H:%M UTC"), "partial": partial, "rows": rows}
