@@ -299,6 +299,8 @@ def report(backend: str = "cuda") -> str:
         for row in data["choices"]["rows"]:
             lines.append(_row(row, validation.ORDER_OF[row["case"]], variant=True))
         lines.append("")
+    if "choices" in data:
+        lines += _preset_lines(data["choices"]["rows"])
     if "extremes" in data:
         lines += ["Extremes on Taylor-Green:", "", "| run | result |", "| --- | --- |"]
         for row in data["extremes"]["rows"]:
@@ -341,6 +343,46 @@ def _row(row, key, line=False, variant=False):
         b["errors"][key] < a["errors"][key] for a, b in zip(runs, runs[1:]))
     conv = "yes" if falls and len(runs) > 1 else ("n/a" if len(row["runs"]) == 1 else "no")
     return f"| {row['case']} | {row['variant']} | {res} | {errs} | {orders} | {conv} | {secs} |"
+
+
+def _choice_front(points):
+    """The Pareto front of (name, seconds, error) points: none both quicker and closer."""
+    front, best = [], math.inf
+    for pt in sorted(points, key=lambda q: (q[1], q[2])):
+        if pt[2] < best:
+            front.append(pt)
+            best = pt[2]
+    return front
+
+
+def _preset_lines(rows) -> list[str]:
+    """Each preset against the front of the choices' runs on its case, and against balanced."""
+    lines = ["The presets on the front of each case's choices (every run of the table above, "
+             "at its resolution: none both quicker and closer), and against `balanced`:", "",
+             "| case | preset | resolution | error | seconds | against balanced | front |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for case in CHOICE_RESOLUTIONS:
+        key = validation.ORDER_OF[case]
+        points = [(f"{row['variant']} at {r['resolution']}", r["run_seconds"], r["errors"][key])
+                  for row in rows if row["case"] == case for r in row["runs"] if "errors" in r]
+        front = _choice_front(points)
+        presets = {q: next((pt for pt in points if pt[0].startswith(f"preset {q} at")), None)
+                   for q in sph.QUALITIES}
+        base = presets.get("balanced")
+        for q, pt in presets.items():
+            if pt is None:
+                continue
+            name, secs, err = pt
+            versus = "n/a" if base is None or q == "balanced" else (
+                f"{err / base[2]:.2g}x the error in {secs / base[1]:.2g}x the time")
+            if pt in front:
+                verdict = "on the front"
+            else:
+                d = min((f for f in front if f[1] <= secs and f[2] <= err), key=lambda f: f[2])
+                verdict = f"off: {d[0]} has error {d[2]:.3g} in {d[1]:.3g} s"
+            lines.append(f"| {case} | {q} | {name.rsplit(' ', 1)[1]} | {err:.3g} | "
+                         f"{secs:.3g} | {versus} | {verdict} |")
+    return lines + [""]
 
 
 def _front_points(data):

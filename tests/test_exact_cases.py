@@ -275,3 +275,27 @@ def test_the_study_reruns_chosen_rows_into_its_json(tmp_path, monkeypatch, capsy
     monkeypatch.setattr(study, "FIGURES", tmp_path)
     text = study.report("numpy")
     assert "`first`: m, d. Stopped before its end" in text and "poiseuille:mixed" in text
+
+
+def test_the_report_puts_each_preset_against_the_front_and_balanced():
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "scripts" / "exact_study.py"
+    spec = importlib.util.spec_from_file_location("exact_study", path)
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+
+    def row(variant, *runs):
+        return {"case": "poiseuille", "variant": variant, "summary": None,
+                "runs": [{"resolution": r, "run_seconds": t, "errors": {"l2_steady": e}}
+                         for r, t, e in runs]}
+    rows = [row("default", (20, 10.0, 0.01), (40, 100.0, 0.002)),
+            row("lucy", (20, 5.0, 0.02), (40, 50.0, 0.004)),
+            row("preset fast", (20, 4.0, 0.03)), row("preset balanced", (40, 60.0, 0.003)),
+            row("preset accurate", (80, 900.0, 0.005))]
+    text = "\n".join(study._preset_lines(rows))
+    assert "| poiseuille | fast | 20 | 0.03 | 4 | 10x the error in 0.067x the time | " \
+           "on the front |" in text
+    assert "| poiseuille | balanced | 40 | 0.003 | 60 | n/a | on the front |" in text
+    assert "| poiseuille | accurate | 80 | 0.005 | 900 | 1.7x the error in 15x the time | " \
+           "off: default at 40 has error 0.002 in 100 s |" in text
