@@ -273,7 +273,10 @@ def report(backend: str = "cuda") -> str:
         lines += ["**CPU run** (numpy reference): the errors are the same quantities as the "
                   "GPU's; the seconds are NumPy's, not the kernels', and say nothing of the "
                   "GPU's time to solution. Resolutions are the CPU's, coarser than "
-                  "docs/ACCURACY.md's.", ""]
+                  "docs/ACCURACY.md's. The runs shared the machine's cores with other runs, "
+                  "so the seconds move with the load (the same flags may differ 2-3x between "
+                  "rows): here the front and the presets' verdicts rank load as much as cost; "
+                  "the GPU page's do not.", ""]
     for part, d in data.items():
         for run in d.get("earlier", []) + [d]:  # a part's rows may come from several runs
             stopped = (" Stopped before its end: the rows it finished."
@@ -312,7 +315,7 @@ def report(backend: str = "cuda") -> str:
                         f" ({r['num_particles']} particles, {r['run_seconds']:.2f} s)")
             else:  # a ValueError is the scene refused before a step, an SPHDivergence a stop
                 said = "refused: " if r["stopped"].startswith("ValueError") else "stopped: "
-                text = said + r["stopped"].replace("|", "/")
+                text = said + r["stopped"].replace("|", "\\|")  # |v| in a table cell
             lines.append(f"| {row['extreme']} | {text} |")
         lines.append("")
     points = _front_points(data)
