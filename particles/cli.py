@@ -340,6 +340,9 @@ def cmd_validate(args) -> int:
     if args.slab and args.case != "dambreak":
         raise ValueError(f"--slab applies to validate dambreak (a quasi-2D slab periodic in "
                          f"z), not to {args.case}")
+    if args.allow_unstable_dt and args.dt is None:
+        raise ValueError("--allow-unstable-dt lets a fixed --dt run above the stable limit; "
+                         "give --dt too (the default step is the CFL's, never above it)")
     if args.case == "thesis":
         if args.resolution or args.dt is not None:
             raise ValueError("validate thesis is static and takes no --resolution or --dt "
@@ -368,6 +371,8 @@ def cmd_validate(args) -> int:
         for r in resolutions:
             t0 = time.perf_counter()
             extra = {"slab": True} if args.slab else {}
+            if args.allow_unstable_dt:
+                extra["changes"] = {"allow_unstable_dt": True}
             result = run(r, backend=args.backend, progress=progress, fixed_dt=args.dt,
                          fast=args.fast, stencil=args.stencil, skin=args.skin, **extra)
             result["wall_seconds"] = time.perf_counter() - t0
@@ -539,7 +544,10 @@ def build_parser() -> argparse.ArgumentParser:
                                "repeating the option (default 20)")
     validate.add_argument("--dt", type=_positive_float, default=None,
                           help="fixed time step in s (default: variable, CFL 0.2); a step above "
-                               "the stable limit is refused")
+                               "the stable limit is refused unless --allow-unstable-dt")
+    validate.add_argument("--allow-unstable-dt", action="store_true",
+                          help="run a --dt above the stable limit (a stability study: the run "
+                               "stops with the step, particle and quantity where it diverges)")
     validate.add_argument("--slab", action="store_true",
                           help="dambreak: in 3D, a thin slab periodic in z (quasi-2D) instead "
                                "of the 2D plane")

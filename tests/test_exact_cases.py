@@ -160,6 +160,16 @@ def test_validate_cli_reports_errors_orders_and_json(tmp_path, capsys, monkeypat
     assert "observed orders: none (one resolution" in capsys.readouterr().out
 
 
+def test_validate_runs_a_step_past_the_limit_when_asked_and_stops_it(tmp_path, capsys):
+    limit = validation.exact_scene("taylor-green", 16).stable_dt()
+    argv = ["validate", "taylor-green", "--resolution", "16", "--backend", "numpy", "--quiet",
+            "--dt", repr(10 * limit), "--allow-unstable-dt"]
+    with np.errstate(all="ignore"):  # the reference's overflow on the way to the stop
+        assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "SPH run diverged at step" in err and "particle" in err
+
+
 def test_the_study_report_rebuilds_its_section_from_the_json(tmp_path, monkeypatch):
     import importlib.util
     from pathlib import Path

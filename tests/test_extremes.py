@@ -135,7 +135,9 @@ def test_every_refusal_names_the_argument_the_value_and_what_is_allowed(case):
     (["bench", "-n", "0"], ["-n", "'0'", ">= 1"]),
     (["bench", "--grid", "48", "-i", "1"], ["grid_size.x", "48", "power of two"]),
     (["validate", "hydrostatic", "--resolution", "3"], ["--resolution", "3", "[4, 2000]"]),
-    (["validate", "dambreak", "--dt", "10"], ["fixed_dt", "above the stable limit"]),
+    (["validate", "dambreak", "--dt", "10"], ["fixed_dt", "above the stable limit",
+                                              "--allow-unstable-dt"]),
+    (["validate", "dambreak", "--allow-unstable-dt"], ["--allow-unstable-dt", "give --dt"]),
     (["run", "no-such-scene"], ["no-such-scene"]),
 ])
 def test_the_command_turns_a_refusal_into_one_line_and_status_2(argv, words):

@@ -327,8 +327,8 @@ def check_scene(scene: SPHScene) -> None:
                 f"sqrt(h / g) = {scene.force_dt():.4g} s)"
                 + (f", laminar {share}0.125 h^2 / nu = {scene.viscous_dt():.4g} s"
                    if scene.laminar_nu > 0 else "") + "); a stability study runs it with "
-                "allow_unstable_dt = true ([time] in a scene file), the run stopped with its "
-                "step, particle and quantity where it diverges")
+                "allow_unstable_dt = true ([time] in a scene file; validate --allow-unstable-dt), "
+                "the run stopped with its step, particle and quantity where it diverges")
 
 
 def _check_case(scene: SPHScene) -> None:
