@@ -68,8 +68,9 @@ def test_a_scene_file_names_a_preset(tmp_path):
                      if not line.strip().startswith(("kernel", "density =")))
     acc = load_scene(write(tmp_path, lean.replace("[sph]", '[sph]\nquality = "accurate"'),
                            "acc.toml"))
-    assert (acc.sph.kernel, acc.sph.precision, acc.sph.cfl) == ("cubic", "float32", 0.2)
-    assert acc.model_flags()["PARTICLES_SPH_KERNEL"] == sph.KERNELS["cubic"]
+    assert (acc.sph.kernel, acc.sph.precision, acc.sph.cfl) == ("wendland", "float32", 0.2)
+    assert acc.model_flags()["PARTICLES_SPH_KERNEL"] == sph.KERNELS["wendland"]
+    assert acc.sph.dx == pytest.approx(plain.sph.dx / 2)   # resolution_factor 2
 
 
 @pytest.mark.parametrize("key, value, words", [

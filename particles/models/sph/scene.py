@@ -240,11 +240,13 @@ QUALITY_PRESETS: dict[str, dict] = {
     # cases at about half the cost (docs/ACCURACY.md), so symplectic was off the front
     "balanced": {"resolution_factor": 1.0, "kernel": "wendland", "density_mode": "continuity",
                  "integrator": "verlet", "cfl": 0.2, "precision": "float32"},
-    # the cubic spline at the base resolution: the lowest hydrostatic error the GPU study
-    # measured (docs/ACCURACY.md), below that of Wendland at 4x the resolution and of
-    # Wendland at 2x with float64 sums (off the front), and below balanced's error on the
-    # dam break as well
-    "accurate": {"resolution_factor": 1.0, "kernel": "cubic", "density_mode": "continuity",
+    # twice the resolution of the validated scheme: on the exact cases every choice at one
+    # resolution lost to Wendland at the next (the cubic spline, once this preset, had 1.8x
+    # Wendland's Taylor-Green error and 1.3x its Poiseuille error at the same resolution and
+    # cost, and its one low hydrostatic point on the GPU study did not hold at 40); float32,
+    # as mixed and float64 gave the same errors to three digits on every case
+    # (docs/ACCURACY_CPU.md)
+    "accurate": {"resolution_factor": 2.0, "kernel": "wendland", "density_mode": "continuity",
                  "integrator": "symplectic", "cfl": 0.2, "precision": "float32"},
 }
 QUALITIES = tuple(QUALITY_PRESETS)
