@@ -374,6 +374,7 @@ def _preset_lines(rows) -> list[str]:
         base = presets.get("balanced")
         for q, pt in presets.items():
             if pt is None:
+                lines.append(f"| {case} | {q} | | | | | not measured |")
                 continue
             name, secs, err = pt
             versus = "n/a" if base is None or q == "balanced" else (

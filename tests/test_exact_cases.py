@@ -303,6 +303,8 @@ def test_the_report_puts_each_preset_against_the_front_and_balanced():
             row("lucy", (20, 5.0, 0.02), (40, 50.0, 0.004)),
             row("preset fast", (20, 4.0, 0.03)), row("preset balanced", (40, 60.0, 0.003)),
             row("preset accurate", (80, 900.0, 0.005))]
+    assert "| poiseuille | accurate | | | | | not measured |" in \
+        "\n".join(study._preset_lines(rows[:-1]))
     text = "\n".join(study._preset_lines(rows))
     assert "| poiseuille | fast | 20 | 0.03 | 4 | 10x the error in 0.067x the time | " \
            "on the front |" in text
