@@ -273,14 +273,8 @@ def flag_set(pt: Point) -> tuple:
 
 
 def pareto(points: list[Point]) -> list[Point]:
-    ok = sorted((p for p in points if p.status == "ok" and p.cost and p.error is not None),
-                key=lambda p: (p.cost, p.error))
-    front, best = [], math.inf
-    for p in ok:
-        if p.error < best:
-            front.append(p)
-            best = p.error
-    return front
+    ok = [p for p in points if p.status == "ok" and p.cost and p.error is not None]
+    return studies.pareto_front(ok, cost=lambda p: p.cost, error=lambda p: p.error)
 
 
 def preset_verdicts(points: list[Point]) -> list[dict]:

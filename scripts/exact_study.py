@@ -115,10 +115,14 @@ def _suffix(backend: str) -> str:
     return "" if backend == "cuda" else f"_{backend}"
 
 
+def _case_variants(case) -> dict:
+    """The choices run on one case and their changes, in the study's order."""
+    return dict(VARIANTS, **(TG_VARIANTS if case == "taylor-green" else {}))
+
+
 def _variants(case) -> list[str]:
     """The choices' row names on one case, in the study's order (presets last)."""
-    names = list(VARIANTS) + (list(TG_VARIANTS) if case == "taylor-green" else [])
-    return names + [f"preset {q}" for q in sph.QUALITIES]
+    return list(_case_variants(case)) + [f"preset {q}" for q in sph.QUALITIES]
 
 
 def _row_order(part: str, row: dict) -> tuple:
@@ -181,8 +185,7 @@ def part_choices(backend, scale, rows=None, chosen=None, only=None):
     rows = [] if rows is None else rows  # filled as runs end: a stopped study keeps them
     for case, res in CHOICE_RESOLUTIONS.items():
         res = _resolutions(case, res, scale, chosen)
-        variants = dict(VARIANTS, **(TG_VARIANTS if case == "taylor-green" else {}))
-        for name, changes in variants.items():
+        for name, changes in _case_variants(case).items():
             if not _wanted(only, case, name):
                 continue
             ch = dict(changes)
@@ -348,16 +351,6 @@ def _row(row, key, line=False, variant=False):
     return f"| {row['case']} | {row['variant']} | {res} | {errs} | {orders} | {conv} | {secs} |"
 
 
-def _choice_front(points):
-    """The Pareto front of (name, seconds, error) points: none both quicker and closer."""
-    front, best = [], math.inf
-    for pt in sorted(points, key=lambda q: (q[1], q[2])):
-        if pt[2] < best:
-            front.append(pt)
-            best = pt[2]
-    return front
-
-
 def _preset_lines(rows) -> list[str]:
     """Each preset against the front of the choices' runs on its case, and against balanced."""
     lines = ["The presets on the front of each case's choices (every run of the table above, "
@@ -366,26 +359,27 @@ def _preset_lines(rows) -> list[str]:
              "| --- | --- | --- | --- | --- | --- | --- |"]
     for case in CHOICE_RESOLUTIONS:
         key = validation.ORDER_OF[case]
-        points = [(f"{row['variant']} at {r['resolution']}", r["run_seconds"], r["errors"][key])
+        # (choice, resolution, seconds, error) of every run on the case
+        points = [(row["variant"], r["resolution"], r["run_seconds"], r["errors"][key])
                   for row in rows if row["case"] == case for r in row["runs"] if "errors" in r]
-        front = _choice_front(points)
-        presets = {q: next((pt for pt in points if pt[0].startswith(f"preset {q} at")), None)
+        front = studies.pareto_front(points, cost=lambda p: p[2], error=lambda p: p[3])
+        presets = {q: next((pt for pt in points if pt[0] == f"preset {q}"), None)
                    for q in sph.QUALITIES}
-        base = presets.get("balanced")
+        base = presets["balanced"]
         for q, pt in presets.items():
             if pt is None:
                 lines.append(f"| {case} | {q} | | | | | not measured |")
                 continue
-            name, secs, err = pt
+            _, res, secs, err = pt
             versus = "n/a" if base is None or q == "balanced" else (
-                f"{err / base[2]:.2g}x the error in {secs / base[1]:.2g}x the time")
+                f"{err / base[3]:.2g}x the error in {secs / base[2]:.2g}x the time")
             if pt in front:
                 verdict = "on the front"
             else:
-                d = min((f for f in front if f[1] <= secs and f[2] <= err), key=lambda f: f[2])
-                verdict = f"off: {d[0]} has error {d[2]:.3g} in {d[1]:.3g} s"
-            lines.append(f"| {case} | {q} | {name.rsplit(' ', 1)[1]} | {err:.3g} | "
-                         f"{secs:.3g} | {versus} | {verdict} |")
+                d = min((f for f in front if f[2] <= secs and f[3] <= err), key=lambda f: f[3])
+                verdict = f"off: {d[0]} at {d[1]} has error {d[3]:.3g} in {d[2]:.3g} s"
+            lines.append(f"| {case} | {q} | {res} | {err:.3g} | {secs:.3g} | {versus} | "
+                         f"{verdict} |")
     return lines + [""]
 
 

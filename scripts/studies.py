@@ -4,6 +4,7 @@ them (scripts/ is on sys.path when a script there runs)."""
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 # docs/ACCURACY.md's (and ACCURACY_CPU.md's) section that scripts/exact_study.py writes; the
@@ -49,3 +50,14 @@ def section(page: Path, begin: str, end: str) -> str:
     if begin not in text or end not in text.split(begin, 1)[1]:
         return ""
     return begin + text.split(begin, 1)[1].split(end, 1)[0] + end
+
+
+def pareto_front(points, cost, error) -> list:
+    """The points no other is both cheaper and more accurate than (``cost(p)``,
+    ``error(p)``), cheapest first."""
+    front, best = [], math.inf
+    for p in sorted(points, key=lambda q: (cost(q), error(q))):
+        if error(p) < best:
+            front.append(p)
+            best = error(p)
+    return front

@@ -187,6 +187,13 @@ class SPHScene:
         dt = self.cfl * min(self.h / self.c0, self.force_dt())
         return min(dt, self.viscous_dt()) if self.laminar_nu > 0 else dt
 
+    def fixed_dt_past_limit(self) -> bool:
+        """A fixed step above stable_dt() that the scene did not ask to run: refused at
+        set-up, clamped by a retune (allow_unstable_dt lets a stability study run it, the
+        run's checks stopping it where it diverges)."""
+        return self.fixed_dt is not None and self.fixed_dt > self.stable_dt() and \
+            not self.allow_unstable_dt
+
     def force_dt(self) -> float:
         """sqrt(h / |g|) of the body acceleration (inf without one)."""
         g = math.sqrt(sum(v * v for v in self.acceleration))
@@ -320,8 +327,7 @@ def check_scene(scene: SPHScene) -> None:
         limit = scene.stable_dt()
         if not (math.isfinite(scene.fixed_dt) and scene.fixed_dt > 0):
             raise ValueError(f"fixed_dt must be a finite number > 0, got {scene.fixed_dt!r}")
-        # past the limit only when asked: the run's checks then stop it where it diverges
-        if scene.fixed_dt > limit and not scene.allow_unstable_dt:
+        if scene.fixed_dt_past_limit():
             share = f"{VERLET_LAMINAR_FRACTION:g} x " if scene.integrator == "verlet" else ""
             raise ValueError(
                 f"fixed_dt = {scene.fixed_dt:.4g} s is above the stable limit {limit:.4g} s "

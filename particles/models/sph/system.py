@@ -641,8 +641,8 @@ class SPHSystem(Model):
         else:
             shown = "(" + ", ".join(f"{float(c):.6g}" for c in value[:3]) + ")"
             found = np.asarray(value[:3], dtype=self.real)
-            speed = math.hypot(*(float(c) for c in value[:3]))
-            if q == Q_VELOCITY and math.isfinite(speed):
+            speed = math.hypot(*(float(c) for c in value[:3])) if q == Q_VELOCITY else None
+            if speed is not None and math.isfinite(speed):
                 shown += (f" m/s, |v| = {speed:.6g} (allowed up to the sound speed c0 = "
                           f"{self._speed_limit():.6g} m/s)")
         return SPHDivergence(step, i if i != NO_PARTICLE else -1, name, found,
@@ -932,8 +932,7 @@ class SPHSystem(Model):
                                  f"that term ({key} = 0 in the scene); set {key} in the scene "
                                  f"file to use it")
         note = None
-        if scene.fixed_dt is not None and scene.fixed_dt > scene.stable_dt() and \
-                not scene.allow_unstable_dt:
+        if scene.fixed_dt_past_limit():
             limit = scene.stable_dt()
             note = (f"fixed dt {scene.fixed_dt:.4g} s is above the stable limit {limit:.4g} s "
                     f"(CFL {scene.cfl:g} x min(h / c0, sqrt(h / g))): clamped to {limit:.4g} s")
