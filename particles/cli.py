@@ -356,7 +356,9 @@ def cmd_validate(args) -> int:
         results = [result]
         plot = lambda rs, path: v.plot_thesis(rs[0], path)  # noqa: E731
     else:
-        resolutions = [r for group in (args.resolution or [[20]]) for r in group]
+        from .scene import cases
+        resolutions = [r for group in (args.resolution or [[cases.default_resolution(args.case)]])
+                       for r in group]
         for r in resolutions:
             if not 4 <= r <= 2000:
                 raise ValueError(f"--resolution must be in [4, 2000], got {r}")
@@ -530,7 +532,12 @@ def build_parser() -> argparse.ArgumentParser:
     validate = sub.add_parser("validate", help="SPH validations: the thesis's table, a "
                               "hydrostatic tank, the dam break against Koshizuka & Oka, and "
                               "cases with exact solutions")
-    validate.add_argument("case", choices=VALIDATIONS)
+    validate.add_argument("case", choices=VALIDATIONS,
+                          help="thesis: the thesis's static tank against its table; "
+                               "hydrostatic: pressure against rho g depth; dambreak: the front "
+                               "against Koshizuka & Oka; taylor-green, poiseuille, couette, "
+                               "drop: errors against the exact solutions (particles/exact.py), "
+                               "the line judged at the finest --resolution")
     validate.add_argument("--backend", choices=BACKENDS, default="auto")
     validate.add_argument("--fast", action="store_true", help=FAST_HELP)
     validate.add_argument("--stencil", type=int, choices=(1, 2), default=1,
@@ -541,7 +548,8 @@ def build_parser() -> argparse.ArgumentParser:
                           help="particles over the depth (hydrostatic), across L (dambreak), "
                                "per side (taylor-green), across the channel (poiseuille, "
                                "couette) or the radius (drop); several as 20,40,80 or by "
-                               "repeating the option (default 20)")
+                               "repeating the option (default: the scene's own, 32 for "
+                               "taylor-green, 20 for the others)")
     validate.add_argument("--dt", type=_positive_float, default=None,
                           help="fixed time step in s (default: variable, CFL 0.2); a step above "
                                "the stable limit is refused unless --allow-unstable-dt")

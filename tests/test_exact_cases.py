@@ -160,6 +160,32 @@ def test_validate_cli_reports_errors_orders_and_json(tmp_path, capsys, monkeypat
     assert "observed orders: none (one resolution" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize("case", ["hydrostatic", "dambreak", *validation.EXACT_CASES])
+def test_validate_runs_the_scene_s_own_resolution_by_default(case, monkeypatch, capsys):
+    scene = load_scene(case).sph
+    seen = []
+
+    def fake_run(resolution, **kwargs):
+        seen.append(resolution)
+        raise SystemExit  # the resolution asked for is all this test reads
+
+    name = {"hydrostatic": "validate_hydrostatic", "dambreak": "validate_dambreak"}
+    if case in name:
+        monkeypatch.setattr(validation, name[case], fake_run)
+    else:
+        monkeypatch.setattr(validation, "validate_exact", lambda c, r, **kw: fake_run(r))
+    with pytest.raises(SystemExit):
+        main(["validate", case, "--backend", "numpy", "--quiet"])
+    assert seen == [cases.default_resolution(case)]
+    assert cases.SCENES[case](seen[0]) == scene  # the file's scene, as `particles scenes` lists
+    with pytest.raises(SystemExit):
+        main(["validate", "--help"])
+    assert f"{cases.default_resolution('taylor-green')} for taylor-green" in \
+        " ".join(capsys.readouterr().out.split())
+    with pytest.raises(ValueError, match="case must be one of"):
+        cases.default_resolution("thesis-tank")
+
+
 def test_validate_runs_a_step_past_the_limit_when_asked_and_stops_it(tmp_path, capsys):
     limit = validation.exact_scene("taylor-green", 16).stable_dt()
     argv = ["validate", "taylor-green", "--resolution", "16", "--backend", "numpy", "--quiet",

@@ -8,6 +8,7 @@ the file's scene (tests/test_scene.py checks both).
 """
 from __future__ import annotations
 
+import inspect
 import math
 
 import numpy as np
@@ -131,6 +132,15 @@ SCENES = {"thesis-tank": thesis_tank, "hydrostatic": hydrostatic, "dambreak": da
           "dambreak-slab": dambreak_slab, "dambreak-lobovsky": dambreak_lobovsky,
           "taylor-green": taylor_green,
           "poiseuille": poiseuille, "couette": couette, "drop": drop}
+
+
+def default_resolution(name: str) -> int:
+    """The resolution case ``name``'s scene file has (its function's default), the one that
+    `particles validate NAME` runs when no --resolution is given."""
+    if name not in SCENES or name == "thesis-tank":
+        raise ValueError(f"case must be one of {sorted(set(SCENES) - {'thesis-tank'})}, "
+                         f"got {name!r}")
+    return inspect.signature(SCENES[name]).parameters["resolution"].default
 
 
 def _rescaled(scene: SPHScene, size: float, resolution: int, axis: int) -> SPHScene:
