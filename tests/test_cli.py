@@ -147,3 +147,36 @@ def test_the_cpu_install_does_not_pull_nvrtc():
     ci = (ROOT / ".ci" / "run").read_text()
     assert '-e ".[nvrtc]"' in ci and '-e ".[dev,gl]"' in ci
     assert 'pip install -e ".[dev,gl]"' in (ROOT / "README.md").read_text()
+
+
+def _documented_commands():
+    """Every `particles ...` line of a code block in the README and docs/ (a synopsis with
+    [optional] parts or ... left out), as argument lists."""
+    import shlex
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        fence = None  # the open code block's language, None outside one
+        for line in page.read_text().splitlines():
+            if line.startswith("```"):
+                fence = None if fence is not None else line[3:].strip()
+                continue
+            m = re.match(r"(?:\$ )?(?:mpiexec -n \d+ )?(?:python3 -m )?particles (.*)",
+                         line.strip())
+            if fence in ("bash", "console", "sh", "") and m:
+                command = re.split(r"\s#", m.group(1))[0].strip()
+                if "[" not in command and "..." not in command:
+                    yield page.name, shlex.split(command)
+
+
+def test_the_documented_commands_parse_and_name_scenes_that_exist():
+    """A newcomer copies these: each must be a command the program takes, with a scene it has."""
+    from particles.cli import build_parser
+    from particles.scene import builtin_names
+    commands = list(_documented_commands())
+    assert len(commands) >= 10 and any(page == "README.md" for page, _ in commands)
+    for page, argv in commands:
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit:
+            pytest.fail(f"{page}: `particles {' '.join(argv)}` does not parse")
+        scene = getattr(args, "scene", None)
+        assert scene is None or scene in builtin_names() or scene.endswith(".toml"), (page, argv)
