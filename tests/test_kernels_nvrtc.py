@@ -12,17 +12,16 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
-import glob
 import os
 import re
 import shutil
 import subprocess
-import sys
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
+from helpers.nvrtc import CUPY_OPTIONS, flag_sets, needs_nvrtc, nvrtc_compile
 
 from particles.backends.cuda_source import BASE_OPTIONS, kernel_source
 from particles.backends.cuda_source import KERNEL_DIR as KERNEL_DIR_NOW
@@ -30,7 +29,6 @@ from particles.backends.flags import FLAGS
 from particles.backends.flags import options as flag_options
 from particles.params import SimParams
 
-CUPY_OPTIONS = ("-ftz=true", "--device-as-default-execution-space")
 DEM_KERNELS = ("integrateD", "calcHashD", "reorderDataAndFindCellStartD", "collideD",
                "integrateAndHashD", "radixSortHistogramD", "radixSortScanD",
                "radixSortScatterD", "onesweepHistogramD", "onesweepScanD", "onesweepPass1D",
@@ -42,84 +40,10 @@ SPH_KERNELS = ("reorderSPHD", "Densidad_updateD", "eosD", "wallPressureD", "coll
                "sphSettleD", "sphSummationD", "sphCheckD", "sphCheckRecordD")
 
 
-def _find_nvrtc():
-    candidates = [os.environ.get("PARTICLES_NVRTC", "")]
-    name = ctypes.util.find_library("nvrtc")
-    if name:
-        candidates.append(name)
-    for pattern in ("/usr/local/cuda/lib64/libnvrtc.so*", "/usr/local/cuda-*/lib64/libnvrtc.so*",
-                    "/usr/lib/x86_64-linux-gnu/libnvrtc.so*"):
-        candidates += sorted(glob.glob(pattern))
-    # the nvidia-cuda-nvrtc wheel of the dev extra: site-packages/nvidia/cu13/lib
-    for site in sys.path:
-        candidates += sorted(glob.glob(os.path.join(site, "nvidia", "cu*", "lib", "libnvrtc.so.*")))
-        candidates += sorted(glob.glob(os.path.join(site, "nvidia", "cuda_nvrtc", "lib",
-                                                    "libnvrtc.so.*")))
-    for path in candidates:
-        if not path:
-            continue
-        try:
-            # 13.0 finds its builtins library only on the loader's path: load it first
-            for builtins in sorted(glob.glob(os.path.join(os.path.dirname(path),
-                                                          "libnvrtc-builtins.so.*"))):
-                ctypes.CDLL(builtins, mode=ctypes.RTLD_GLOBAL)
-            return ctypes.CDLL(path)
-        except OSError:
-            continue
-    return None
+pytestmark = needs_nvrtc
 
 
-NVRTC = _find_nvrtc()
-pytestmark = pytest.mark.skipif(
-    NVRTC is None, reason="no libnvrtc here: python3 -m pip install -e '.[nvrtc]' (or "
-    "PARTICLES_NVRTC=/path/to/libnvrtc.so.N)")
-
-
-def nvrtc_compile(source: str, options) -> tuple[int, str, str]:
-    lib = NVRTC
-    prog = ctypes.c_void_p()
-    assert lib.nvrtcCreateProgram(ctypes.byref(prog), source.encode(), b"particles.cu", 0,
-                                  None, None) == 0
-    try:
-        opts = (ctypes.c_char_p * len(options))(*[o.encode() for o in options])
-        rc = lib.nvrtcCompileProgram(prog, len(options), opts)
-        size = ctypes.c_size_t()
-        lib.nvrtcGetProgramLogSize(prog, ctypes.byref(size))
-        log = ctypes.create_string_buffer(size.value + 1)
-        lib.nvrtcGetProgramLog(prog, log)
-        ptx = ""
-        if rc == 0:
-            lib.nvrtcGetPTXSize(prog, ctypes.byref(size))
-            buf = ctypes.create_string_buffer(size.value + 1)
-            lib.nvrtcGetPTX(prog, buf)
-            ptx = buf.value.decode()
-        return rc, log.value.decode(errors="replace"), ptx
-    finally:
-        lib.nvrtcDestroyProgram(ctypes.byref(prog))
-
-
-def _flag_sets():
-    from particles.models.sph import OPT_IN_FLAGS
-    from particles.scene import list_scenes
-    sets = [None]
-    for scene in list_scenes():
-        flags = scene.model_flags()
-        if flags not in sets:
-            sets.append(flags)
-    sets.append({name: 1 for name in OPT_IN_FLAGS})
-    sets.append({"PARTICLES_SPH_PERIODIC": 1})  # the periodic slab alone
-    from particles.models import sph
-    from particles.scene import cases
-    sets.append(dict(sph.model_flags(cases.dambreak(8)), PARTICLES_SPH_FLOAT64=1))  # float64
-    # the fast mode's cells of half the support, with every opt-in term
-    sets.append(dict({name: 1 for name in OPT_IN_FLAGS if name != "PARTICLES_SPH_FLOAT64"},
-                     PARTICLES_SPH_STENCIL=2))
-    # the fast mode's neighbour list with a skin, with every opt-in term (float64 included)
-    sets.append(dict({name: 1 for name in OPT_IN_FLAGS}, PARTICLES_SPH_NEIGHBOUR_LIST=1))
-    return sets
-
-
-@pytest.mark.parametrize("defines", _flag_sets(), ids=lambda d: "none" if not d else
+@pytest.mark.parametrize("defines", flag_sets(), ids=lambda d: "none" if not d else
                          ",".join(f"{k[10:]}={v}" for k, v in sorted(d.items())))
 def test_the_rawmodule_source_compiles_with_nvrtc_as_cupy_calls_it(defines):
     options = BASE_OPTIONS + flag_options(defines) + CUPY_OPTIONS + ("-arch=compute_90",)
@@ -211,9 +135,9 @@ def _pre_float64_kernels(tmp_path) -> Path:
     return out
 
 
-def _float_flag_sets():
+def _floatflag_sets():
     """Flag sets that existed before the float64 state: the built-in scenes', the opt-in and
-    periodic builds of _flag_sets, and every flag at each of its other values alone (the
+    periodic builds of flag_sets, and every flag at each of its other values alone (the
     DEM-only module, PARTICLES_SPH=0, among them)."""
     from particles.models.sph import OPT_IN_FLAGS
     # changed on purpose since: the periodic build's minimum image and wrap on x and y too,
@@ -221,7 +145,7 @@ def _float_flag_sets():
     since = ("PARTICLES_SPH_FLOAT64", "PARTICLES_SPH_PERIODIC", "PARTICLES_SPH_MOVING_WALLS",
              "PARTICLES_DEM_PERIODIC", "PARTICLES_SPH_STENCIL", "PARTICLES_WIDE_HASH",
              "PARTICLES_SPH_NEIGHBOUR_LIST")
-    sets = [s for s in _flag_sets() if not any((s or {}).get(k) for k in since)]
+    sets = [s for s in flag_sets() if not any((s or {}).get(k) for k in since)]
     sets.append({k: 1 for k in OPT_IN_FLAGS if k not in since})
     for name, (default, allowed, _what) in FLAGS.items():
         if name not in since:
@@ -252,7 +176,7 @@ def test_the_float_builds_kernels_are_the_ptx_of_before_the_float64_state(tmp_pa
     since are left out. The module's globals of then are all still there.
     (When the kernels change on purpose later, this test has done its job: move the pin.)"""
     before_dir = _pre_float64_kernels(tmp_path)
-    sets = _float_flag_sets()
+    sets = _floatflag_sets()
     assert {"PARTICLES_SPH": 0} in sets
     jobs = []
     for defines in sets:
