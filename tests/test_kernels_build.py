@@ -127,3 +127,36 @@ def test_the_sph_step_layout_is_sph_clocks():
     python = {name: getattr(sph_clock, name) for name in dir(sph_clock)
               if re.fullmatch(r"(CLOCK|STATUS|VALUE|Q)_[A-Z_]+|CHECKED|NO_PARTICLE", name)}
     assert defined == python
+
+
+def test_the_host_s_constants_are_the_headers_defines():
+    """A constant the host sizes launches or scratch by (a block's threads, digits, items per
+    thread, the status layout) and that a header #defines to a number has the header's value:
+    a block of other threads than a kernel's shared arrays assume would run out of them."""
+    import importlib
+    import pkgutil
+
+    import particles.backends as backends
+    defines = {}
+    for header in KERNEL_DIR.glob("*.cuh"):
+        for name, value in re.findall(r"^#define\s+([A-Z][A-Z0-9_]+)\s+(0x[0-9A-Fa-f]+|\d+)u?\b",
+                                      header.read_text(), re.M):
+            defines[name] = int(value, 0)
+    compared = []
+    for info in pkgutil.walk_packages(backends.__path__, backends.__name__ + "."):
+        if info.name.startswith("particles.backends.cuda"):
+            continue  # imports cupy; its constants are read from the source below
+        module = importlib.import_module(info.name)
+        for name, value in vars(module).items():
+            if name in defines and isinstance(value, int):
+                assert value == defines[name], (info.name, name, value, defines[name])
+                compared.append(name)
+    cuda = KERNEL_DIR.parent / "particles" / "backends" / "cuda"
+    for source in cuda.glob("*.py"):
+        for name, value in re.findall(r"^([A-Z][A-Z0-9_]+) = (\d+)\b", source.read_text(), re.M):
+            if name in defines:
+                assert int(value) == defines[name], (source.name, name, value, defines[name])
+                compared.append(name)
+    for name in ("ONESWEEP_THREADS", "RADIX_THREADS", "CELL_SCAN_THREADS", "FIND_CELL_THREADS",
+                 "RADIX_BLOCK_THREADS"):
+        assert name in compared, name
