@@ -116,7 +116,13 @@ def _bench_decomposed(args, comm) -> int:
 
 
 def cmd_scenes(args) -> int:
-    from .scene import list_scenes
+    from .scene import builtin_names, builtin_text, list_scenes
+    if args.name is not None:
+        if args.name not in builtin_names():
+            raise ValueError(f"scene {args.name!r} is not built in; allowed: "
+                             f"{', '.join(builtin_names())}")
+        print(builtin_text(args.name), end="")
+        return 0
     scenes = list_scenes()
     width = max((len(scene.name) for scene in scenes), default=0)
     for scene in scenes:
@@ -445,7 +451,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help="instrumented steps for --kernels (20)")
     bench.set_defaults(func=cmd_bench)
 
-    scenes = sub.add_parser("scenes", help="list the built-in scenes, one line each")
+    scenes = sub.add_parser("scenes", help="list the built-in scenes, one line each; with a "
+                            "name, print its file (a start for your own)")
+    scenes.add_argument("name", nargs="?", default=None,
+                        help="a built-in scene: print its TOML file, comments and all "
+                             "(`particles scenes dambreak > my_tank.toml`)")
     scenes.set_defaults(func=cmd_scenes)
 
     run = sub.add_parser("run", help="run a scene: progress, VTK frames, diagnostics, checkpoints")
@@ -583,6 +593,9 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         command = f"particles {args.command}"
         return args.func(args)
+    except BrokenPipeError:  # the reader of our output left (`particles scenes | head`)
+        _silence_stdout()
+        return 141  # as SIGPIPE would stop a C program
     except (ValueError, TypeError, MemoryError, RuntimeError, OSError) as exc:
         from .transport import LoneFailure, abort_world, launched_rank, met_alone
         alone = met_alone(exc)  # its peers wait in a collective call: it stops them
@@ -600,6 +613,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         _quietly(lambda: print(f"{command}: interrupted", file=sys.stderr))
         return 130
+
+
+def _silence_stdout() -> None:
+    """stdout pointed at /dev/null, so that the interpreter's flush at exit does not meet the
+    closed pipe a second time."""
+    import os
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 def _quietly(say) -> None:

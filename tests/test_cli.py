@@ -162,7 +162,7 @@ def _documented_commands():
             m = re.match(r"(?:\$ )?(?:mpiexec -n \d+ )?(?:python3 -m )?particles (.*)",
                          line.strip())
             if fence in ("bash", "console", "sh", "") and m:
-                command = re.split(r"\s#", m.group(1))[0].strip()
+                command = re.split(r"\s#|\s[>|]\s", m.group(1))[0].strip()  # no redirection
                 if "[" not in command and "..." not in command:
                     yield page.name, shlex.split(command)
 
@@ -180,3 +180,26 @@ def test_the_documented_commands_parse_and_name_scenes_that_exist():
             pytest.fail(f"{page}: `particles {' '.join(argv)}` does not parse")
         scene = getattr(args, "scene", None)
         assert scene is None or scene in builtin_names() or scene.endswith(".toml"), (page, argv)
+
+
+def test_scenes_with_a_name_prints_its_file(capsys):
+    from particles.scene import builtin_text, parse_scene
+    assert main(["scenes", "poiseuille"]) == 0
+    text = capsys.readouterr().out
+    assert text == builtin_text("poiseuille") and text.startswith("# Poiseuille")
+    assert parse_scene(text).name == "poiseuille"  # a start for one's own file, as it is
+    assert main(["scenes", "poiseuile"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "'poiseuile' is not built in; allowed: couette" in err
+
+
+def test_a_reader_that_leaves_early_stops_the_command_quietly():
+    """`particles scenes | head -1`: no traceback, no error line; SIGPIPE's status."""
+    script = ("import os, sys\n"
+              "from particles.cli import main\n"
+              "r, w = os.pipe()\n"
+              "os.close(r)\n"  # the reader gone before anything is written
+              "os.dup2(w, 1)\n"
+              "sys.exit(main(['scenes']))\n")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert result.returncode == 141 and result.stderr == "", result.stderr

@@ -343,3 +343,12 @@ def test_the_random_scene_is_the_samples_key_2_at_the_start():
     sample.reset("random")  # key 2
     ours = load_scene("random").create_model("numpy")
     np.testing.assert_array_equal(ours.get_array("position"), sample.get_array("position"))
+
+
+def test_the_readme_lists_the_scenes_as_the_command_does(capsys):
+    """The README's `$ particles scenes` block is the command's output, scene for scene."""
+    from pathlib import Path
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = readme.split("$ particles scenes\n", 1)[1].split("```", 1)[0]
+    assert main(["scenes"]) == 0
+    assert block == capsys.readouterr().out
