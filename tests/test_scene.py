@@ -195,6 +195,10 @@ SPH_BAD = {
                          ["[[block]] 1 spacing = -0.05", "> 0"]),
     "viscosity without alpha": (SPH.replace("visc_alpha = 0.05", "visc_alpha = 0.0"),
                                 ["[sph] visc_alpha = 0.0", "needs alpha > 0"]),
+    "a 2D size in 3D": (SPH.replace("dim = 2", "dim = 3"),
+                        ["[[block]] 1 size = [0.5, 0.5]", "must be 3 numbers, got 2 entries"]),
+    "a size not of numbers": (SPH.replace("size = [0.5, 0.5]", 'size = [0.5, "a"]'),
+                              ["must be 2 numbers, got an entry not a number"]),
 }
 
 

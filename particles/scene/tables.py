@@ -113,7 +113,10 @@ class Table:
             return None
         if not isinstance(value, (list, tuple)) or len(value) != length or any(
                 isinstance(v, bool) or not isinstance(v, numbers.Real) for v in value):
-            raise self.error(key, f"must be {length} numbers, got {_type_name(value)}", allowed)
+            got = _type_name(value)
+            if isinstance(value, (list, tuple)):
+                got = f"{len(value)} entries" if len(value) != length else "an entry not a number"
+            raise self.error(key, f"must be {length} numbers, got {got}", allowed)
         out = tuple(float(v) for v in value)
         if not all(math.isfinite(v) for v in out):
             raise self.error(key, "must be finite", allowed)
