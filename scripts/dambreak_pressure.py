@@ -191,6 +191,16 @@ def section(record: dict) -> str:
         trend = "shrinking" if entry["differences_shrink"] else "not shrinking"
         lines.append(f"- {name}: {diffs} ({trend}; observed order "
                      f"{_f(entry['observed_order'], '.2f')})")
+    finest = max(record["runs"], key=lambda r: r["resolution"])
+    lowest = min(point[1] for point in finest["probes"].values())
+    if finest["dx_m"] / 2 > lowest:  # the fluid's lowest particles stand dx / 2 above the floor
+        lines += ["", f"At H/dx {finest['resolution']} the fluid's lowest particles stand "
+                      f"{1e3 * finest['dx_m'] / 2:.3g} mm above the floor, above the lowest "
+                      f"probe ({1e3 * lowest:g} mm): its arrival and peak say more of the "
+                      f"resolution than of the flow there."]
+    if "numpy" in record["machine"]:
+        lines += ["", "A preview on the CPU reference at coarse resolutions; on a GPU "
+                      "`python3 scripts/dambreak_pressure.py` (H/dx 60, 120, 240) replaces it."]
     lines += ["", "![the wall pressure at each resolution beside the experiment]"
                   "(figures/dambreak_pressure.png)", END]
     return "\n".join(lines)

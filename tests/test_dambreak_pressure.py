@@ -122,6 +122,9 @@ def test_the_script_runs_three_tiny_resolutions(tmp_path):
     assert (tmp_path / "dambreak_pressure.png").stat().st_size > 1000
     text = page.read_text()
     assert study.BEGIN in text and study.END in text and "| P3 | 16 |" in text
+    # H/dx 16: the lowest particles 9.4 mm up, above P1's 3 mm; a CPU run says it is a preview
+    assert "lowest particles stand 9.38 mm above the floor, above the lowest probe (3 mm)" in text
+    assert "A preview on the CPU reference" in text
 
 
 def test_the_analysis_on_curves_whose_difference_is_known():
