@@ -188,10 +188,6 @@ def runs_from_json(ap, files: list[str], sources: list) -> list[dict]:
             sources.append({"file": Path(name).name,
                             "resolutions": [r["resolution"] for r in new],
                             "backend": "; ".join(dict.fromkeys(r["backend"] for r in new))})
-    chain, _ = doubling_chain(list(runs.values()))
-    if len(chain) < 3:
-        ap.error(f"--from-json: the runs need three resolutions each twice the one before from "
-                 f"the coarsest; got {sorted(runs)}")
     return list(runs.values())
 
 
@@ -226,6 +222,9 @@ def main(argv=None) -> int:
                   f"{run['worst_rel_error']:+.3f}, {run['wall_seconds']:.1f} s", flush=True)
             runs.append({k: run[k] for k in RUN_KEYS})
     chain, others = doubling_chain(runs)
+    if len(chain) < 3:  # only runs read from JSON can fall short: --resolution is checked
+        ap.error(f"--from-json: the runs need three resolutions each twice the one before from "
+                 f"the coarsest; got {sorted(r['resolution'] for r in runs)}")
     result = analyse(chain)
     result["beyond"] = [beyond(result, r) for r in others]
     machine = "; ".join(dict.fromkeys(r["backend"] for r in runs))

@@ -10,9 +10,9 @@
 # gl_stubs.cpp (the GL entry points particleSystem.cpp names, stopping the program if
 # called) and stub/GL/freeglut.h (particleSystem_cuda.cu includes it, calls nothing), so
 # neither libGL nor freeglut is linked. The binary: OUTDIR/particles_native.
-# NVCC (nvcc) and ARCH (the nvcc target; default native, the building machine's GPU; name
-# one, e.g. sm_90, to build for another) may be set in the environment. Needs the system's
-# GL/gl.h and GL/glx.h (libgl-dev, libglx-dev), which the sample's helper_gl.h includes.
+# NVCC (nvcc) and ARCH (nvcc's -arch, native by default) may be set in the environment.
+# Needs the system's GL/gl.h and GL/glx.h (libgl-dev, libglx-dev), which the sample's
+# helper_gl.h includes.
 set -euo pipefail
 
 if [ $# -ne 2 ]; then
