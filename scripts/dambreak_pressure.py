@@ -37,7 +37,8 @@ if str(Path(__file__).resolve().parent) not in sys.path:  # studies beside this 
 
 import studies  # noqa: E402
 
-from particles.models.sph import SPHSystem  # noqa: E402
+from particles import validation  # noqa: E402
+from particles.models.sph import FLUID, SPHSystem  # noqa: E402
 from particles.scene import cases  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -94,11 +95,18 @@ def run(resolution: int, backend: str, end_T: float, progress=print) -> dict:
     system = SPHSystem(scene, backend=backend)
     scale = scene.rest_density * g * H
     T, values = [], {name: [] for name, _ in scene.probes}
+    wall_x = max(point[0] for _, point in scene.probes)
+    front = {"T": None}  # when the surge front first stands within dx / 2 of the wall
 
     def sample():
         T.append(system.time * tscale)
         for name, v in system.probe_values().items():
             values[name].append(v / scale)
+        if front["T"] is None:
+            st = system.host_state()
+            x = validation.surge_front(st["pos"][st["type"] == FLUID], scene.dx)
+            if x >= wall_x - 0.5 * scene.dx:
+                front["T"] = T[-1]
 
     sample()
     while system.time < scene.t_end - 1e-12:
@@ -111,7 +119,7 @@ def run(resolution: int, backend: str, end_T: float, progress=print) -> dict:
             "num_fluid": int(system.particles.info["num_fluid"]), "dx_m": scene.dx,
             "steps": system.steps, "wall_seconds": seconds, "backend": system.backend_note,
             "probes": {name: list(point) for name, point in scene.probes},
-            "T": T, "p": values}
+            "front_at_wall_T": front["T"], "T": T, "p": values}
 
 
 def analyse(runs: list[dict], data: dict) -> dict:
@@ -141,7 +149,6 @@ def analyse(runs: list[dict], data: dict) -> dict:
 
 
 def plot(record: dict, data: dict, path: Path) -> None:
-    from particles import validation
     plt = validation._pyplot()
     names = [n for n in record["runs"][0]["p"] if n in data] or list(record["runs"][0]["p"])
     fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.6 * len(names)), sharex=True,
@@ -191,6 +198,16 @@ def section(record: dict) -> str:
         trend = "shrinking" if entry["differences_shrink"] else "not shrinking"
         lines.append(f"- {name}: {diffs} ({trend}; observed order "
                      f"{_f(entry['observed_order'], '.2f')})")
+    fronts = [(r["resolution"], r.get("front_at_wall_T")) for r in record["runs"]]
+    if any(t is not None for _, t in fronts):  # records before the front was kept lack it
+        reached = ", ".join(f"{_f(t)} at {res}" for res, t in fronts)
+        first = a.get("P1", {}).get("experiment", {}).get("arrival_T")
+        lines += ["", f"The surge front (the fluid joined to the column along the floor, "
+                      f"validation.surge_front) stands within dx / 2 of the wall at T = "
+                      f"{reached} (H/dx); the experiment's P1 reads its arrival at T = "
+                      f"{_f(first)}. Where a run's arrival at a probe comes later than its "
+                      f"front, the water is there and its pressure is not yet "
+                      f"{ARRIVAL:g} rho g H: the tongue is a thin film."]
     finest = max(record["runs"], key=lambda r: r["resolution"])
     lowest = min(point[1] for point in finest["probes"].values())
     if finest["dx_m"] / 2 > lowest:  # the fluid's lowest particles stand dx / 2 above the floor

@@ -117,6 +117,7 @@ def test_the_script_runs_three_tiny_resolutions(tmp_path):
         assert r["T"][0] == 0.0 and r["T"][-1] == pytest.approx(0.3, abs=0.05)
         assert set(r["p"]) == {"P1", "P2", "P3", "P4"}
         assert all(v == 0.0 for series in r["p"].values() for v in series)
+        assert r["front_at_wall_T"] is None  # the front is far from the wall at T 0.3
     a = record["analysis"]
     assert a["P1"]["experiment"]["arrival_T"] is None  # T <= 0.3: the sensor is dry too
     assert (tmp_path / "dambreak_pressure.png").stat().st_size > 1000
@@ -125,6 +126,32 @@ def test_the_script_runs_three_tiny_resolutions(tmp_path):
     # H/dx 16: the lowest particles 9.4 mm up, above P1's 3 mm; a CPU run says it is a preview
     assert "lowest particles stand 9.38 mm above the floor, above the lowest probe (3 mm)" in text
     assert "A preview on the CPU reference" in text
+    assert "surge front" not in text  # no run's front reached the wall
+
+
+def test_the_front_reaches_the_wall_before_any_probe_reads_its_pressure():
+    """H/dx 4 to T = 7: the surge front comes within dx / 2 of the wall, and each probe's
+    arrival (p >= 0.1 rho g H) is no earlier."""
+    r = study.run(4, "numpy", 7.0, progress=lambda *a, **k: None)
+    front = r["front_at_wall_T"]
+    assert front is not None and 2.0 < front < 7.0
+    for name, series in r["p"].items():
+        arrival = study.features(np.asarray(r["T"]), np.asarray(series))["arrival_T"]
+        assert arrival is not None and arrival >= front, name
+
+
+def test_the_section_gives_each_run_s_front_beside_the_first_sensor():
+    T = np.linspace(0.0, 7.0, 701)
+    p = np.where(T > 3.0, 1.0, 0.0).tolist()
+    runs = [{"resolution": res, "T": T.tolist(), "p": {"P1": p}, "num_particles": 1,
+             "dx_m": 0.3 / res, "probes": {"P1": [1.61, 0.003, 0.0]}, "front_at_wall_T": t}
+            for res, t in ((10, None), (20, 3.1), (40, 2.75))]
+    record = {"command": "c", "machine": "cuda (GPU)", "date": "d", "runs": runs}
+    record["analysis"] = study.analyse(runs, study.experiment())
+    text = study.section(record)
+    assert ("within dx / 2 of the wall at T = n/a at 10, 3.100 at 20, 2.750 at 40 (H/dx); "
+            "the experiment's P1 reads its arrival at T = 2.427") in text
+    assert "A preview" not in text
 
 
 def test_the_analysis_on_curves_whose_difference_is_known():
