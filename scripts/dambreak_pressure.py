@@ -96,15 +96,15 @@ def run(resolution: int, backend: str, end_T: float, progress=print) -> dict:
     scale = scene.rest_density * g * H
     T, values = [], {name: [] for name, _ in scene.probes}
     wall_x = max(point[0] for _, point in scene.probes)
+    fluid = system.particles.ptype == FLUID  # in particle order, as positions() gives them
     front = {"T": None}  # when the surge front first stands within dx / 2 of the wall
 
     def sample():
         T.append(system.time * tscale)
         for name, v in system.probe_values().items():
             values[name].append(v / scale)
-        if front["T"] is None:
-            st = system.host_state()
-            x = validation.surge_front(st["pos"][st["type"] == FLUID], scene.dx)
+        if front["T"] is None:  # the positions alone copied, until the front is there
+            x = validation.surge_front(system.positions()[fluid], scene.dx)
             if x >= wall_x - 0.5 * scene.dx:
                 front["T"] = T[-1]
 
