@@ -166,10 +166,11 @@ RUN_KEYS = ("resolution", "num_particles", "worst_rel_error", "points", "series"
             "wall_seconds", "backend")
 
 
-def runs_from_json(ap, files: list[str], sources: list) -> list[dict]:
+def runs_from_json(ap, files: list[str]) -> tuple[list[dict], list[dict]]:
     """The dam-break runs the files hold (one resolution once, the first file's), each with
-    the keys a run of this script keeps; ``sources`` gets each file's resolutions and card."""
+    the keys a run of this script keeps, and the sources: each file's resolutions and card."""
     runs: dict[int, dict] = {}
+    sources = []
     for name in files:
         try:
             data = json.loads(Path(name).read_text())
@@ -188,7 +189,7 @@ def runs_from_json(ap, files: list[str], sources: list) -> list[dict]:
             sources.append({"file": Path(name).name,
                             "resolutions": [r["resolution"] for r in new],
                             "backend": "; ".join(dict.fromkeys(r["backend"] for r in new))})
-    return list(runs.values())
+    return list(runs.values()), sources
 
 
 def main(argv=None) -> int:
@@ -210,7 +211,7 @@ def main(argv=None) -> int:
         return 0
     sources = []
     if args.from_json:
-        runs = runs_from_json(ap, args.from_json, sources)
+        runs, sources = runs_from_json(ap, args.from_json)
     else:
         res = studies.doubling_resolutions(ap, args.resolution, 3, exactly=False)
         runs = []

@@ -97,16 +97,17 @@ def run(resolution: int, backend: str, end_T: float, progress=print) -> dict:
     T, values = [], {name: [] for name, _ in scene.probes}
     wall_x = max(point[0] for _, point in scene.probes)
     fluid = system.particles.ptype == FLUID  # in particle order, as positions() gives them
-    front = {"T": None}  # when the surge front first stands within dx / 2 of the wall
+    front_T = None  # when the surge front first stands within dx / 2 of the wall
 
     def sample():
+        nonlocal front_T
         T.append(system.time * tscale)
         for name, v in system.probe_values().items():
             values[name].append(v / scale)
-        if front["T"] is None:  # the positions alone copied, until the front is there
+        if front_T is None:  # the positions alone copied, until the front is there
             x = validation.surge_front(system.positions()[fluid], scene.dx)
             if x >= wall_x - 0.5 * scene.dx:
-                front["T"] = T[-1]
+                front_T = T[-1]
 
     sample()
     while system.time < scene.t_end - 1e-12:
@@ -119,7 +120,7 @@ def run(resolution: int, backend: str, end_T: float, progress=print) -> dict:
             "num_fluid": int(system.particles.info["num_fluid"]), "dx_m": scene.dx,
             "steps": system.steps, "wall_seconds": seconds, "backend": system.backend_note,
             "probes": {name: list(point) for name, point in scene.probes},
-            "front_at_wall_T": front["T"], "T": T, "p": values}
+            "front_at_wall_T": front_T, "T": T, "p": values}
 
 
 def analyse(runs: list[dict], data: dict) -> dict:

@@ -45,7 +45,7 @@ if [ -z "$SUB" ]; then
     exit 2
 fi
 SAMPLES=$(cd "$SAMPLES" && pwd -P)
-COMMIT=unknown  # a release archive, not a git checkout: no commit to name
+COMMIT=unknown  # SAMPLES_DIR is not a git checkout: no commit to name
 if [ "$(git -C "$SAMPLES" rev-parse --show-toplevel 2>/dev/null)" = "$SAMPLES" ]; then
     COMMIT=$(git -C "$SAMPLES" rev-parse HEAD)
 fi
