@@ -17,6 +17,15 @@ resolutions: the mean |difference| of the curves over 0 <= T <= T_end; the obser
 log2(d_1 / d_2) where both shrink. The JSON and the plot go to docs/figures/
 (dambreak_pressure.json, .png), the section "Dam-break wall pressure" to docs/SPH.md. A
 summary line last.
+
+    python3 scripts/dambreak_pressure.py --alpha-sweep 0.01,0.02,0.05,0.1 --resolution 10,20
+
+runs the scene with each Monaghan alpha in place of its own (0.1) at each resolution, each
+until its front is at the wall and every probe has read the water (or T_end), and writes the
+front's arrival and the probes' against the artificial viscosity's equivalent nu = alpha h
+c0 / 8 (2D; Monaghan 2005) to docs/figures/dambreak_front_alpha.json and the section
+"The front against the artificial viscosity" of docs/SPH.md (a measured trade, not a choice
+of the scene's alpha).
 """
 from __future__ import annotations
 
@@ -51,6 +60,8 @@ PLATEAU = (3.5, 5.5)
 ARRIVAL = 0.1   # p / (rho g H) that marks the water's arrival at a sensor
 GRID_DT = 0.01  # the T spacing on which curves of two resolutions are compared
 WINDOW = 0.02   # the T width of the averaging windows of the filtered peak
+ALPHA_BEGIN = "<!-- dam-break front against alpha: scripts/dambreak_pressure.py --alpha-sweep -->"
+ALPHA_END = "<!-- end of dam-break front against alpha -->"
 
 
 def experiment() -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -85,9 +96,14 @@ def features(T: np.ndarray, p: np.ndarray) -> dict:
             "plateau": float(plateau.mean()) if len(plateau) else None}
 
 
-def run(resolution: int, backend: str, end_T: float, progress=print) -> dict:
-    """One resolution's probes: T and p / (rho g H) per probe."""
+def run(resolution: int, backend: str, end_T: float, progress=print,
+        visc_alpha: float | None = None, until_arrivals: bool = False) -> dict:
+    """One resolution's probes: T and p / (rho g H) per probe. ``visc_alpha``: Monaghan's
+    alpha in place of the scene's; ``until_arrivals``: stop once the front is at the wall
+    and every probe has read the water (p >= ARRIVAL rho g H), else at ``end_T``."""
     scene = cases.dambreak_lobovsky(resolution)
+    if visc_alpha is not None:
+        scene = scene.replace(visc_alpha=visc_alpha)
     H, g = scene.fluid_height, scene.gravity
     tscale = math.sqrt(g / H)
     scene = scene.replace(t_end=end_T / tscale)
@@ -109,8 +125,11 @@ def run(resolution: int, backend: str, end_T: float, progress=print) -> dict:
             if x >= wall_x - 0.5 * scene.dx:
                 front_T = T[-1]
 
+    def all_arrived() -> bool:
+        return front_T is not None and all(max(v) >= ARRIVAL for v in values.values())
+
     sample()
-    while system.time < scene.t_end - 1e-12:
+    while system.time < scene.t_end - 1e-12 and not (until_arrivals and all_arrived()):
         system.advance(min(scene.probe_every, system.safe_steps(scene.t_end - system.time)))
         sample()
     seconds = time.perf_counter() - t0
@@ -120,7 +139,8 @@ def run(resolution: int, backend: str, end_T: float, progress=print) -> dict:
             "num_fluid": int(system.particles.info["num_fluid"]), "dx_m": scene.dx,
             "steps": system.steps, "wall_seconds": seconds, "backend": system.backend_note,
             "probes": {name: list(point) for name, point in scene.probes},
-            "front_at_wall_T": front_T, "T": T, "p": values}
+            "visc_alpha": scene.visc_alpha, "h_m": scene.h, "c0": scene.c0,
+            "fluid_height_m": H, "gravity": g, "front_at_wall_T": front_T, "T": T, "p": values}
 
 
 def analyse(runs: list[dict], data: dict) -> dict:
@@ -228,6 +248,83 @@ def write_section(record: dict, page: Path) -> None:
     studies.write_section(page, BEGIN, END, section(record))
 
 
+def artificial_nu(run_record: dict) -> float:
+    """Monaghan's artificial viscosity as a kinematic viscosity, alpha h c0 / 8 in 2D."""
+    return run_record["visc_alpha"] * run_record["h_m"] * run_record["c0"] / 8.0
+
+
+def alpha_entry(r: dict) -> dict:
+    """One sweep run, its curves dropped: the front's and the probes' arrivals."""
+    nu = artificial_nu(r)
+    H, g = r["fluid_height_m"], r["gravity"]
+    return {"resolution": r["resolution"], "visc_alpha": r["visc_alpha"],
+            "num_particles": r["num_particles"], "nu_artificial": nu,
+            "reynolds": math.sqrt(g * H) * H / nu if nu > 0 else None,
+            "front_at_wall_T": r["front_at_wall_T"], "last_T": r["T"][-1],
+            "arrivals": {name: features(np.asarray(r["T"]), np.asarray(v))["arrival_T"]
+                         for name, v in r["p"].items()},
+            "steps": r["steps"], "wall_seconds": r["wall_seconds"], "backend": r["backend"]}
+
+
+def alpha_section(record: dict) -> str:
+    names = list(record["runs"][0]["arrivals"])
+    head = " | ".join(names)
+    lines = [ALPHA_BEGIN, "### The front against the artificial viscosity (measured)", "",
+             f"`{record['command']}`: {record['machine']}, {record['date']}. The scene "
+             f"dambreak-lobovsky with Monaghan's alpha in place of its own; each run until its "
+             f"front stands within dx / 2 of the wall and every probe reads p >= {ARRIVAL:g} "
+             f"rho g H, or T = {record['end_T']:g}. nu = alpha h c0 / 8, Re = sqrt(g H) H / nu "
+             f"(the laminar term's water, 1e-6 m^2/s, is the same in every run).", "",
+             f"| alpha | H/dx | particles | nu (m^2/s) | Re | front at the wall, T | {head} |",
+             "| ---: | ---: | ---: | ---: | ---: | ---: | " + " | ".join("---:" for _ in names)
+             + " |"]
+    exp = record.get("experiment", {})
+    for r in sorted(record["runs"], key=lambda r: (r["resolution"], -r["visc_alpha"])):
+        arr = " | ".join(_f(r["arrivals"][n]) if r["arrivals"][n] is not None
+                         else f"> {r['last_T']:.2f}" for n in names)
+        front = _f(r["front_at_wall_T"]) if r["front_at_wall_T"] is not None \
+            else f"> {r['last_T']:.2f}"
+        lines.append(f"| {r['visc_alpha']:g} | {r['resolution']} | {r['num_particles']} | "
+                     f"{r['nu_artificial']:.2e} | {_f(r['reynolds'], '.0f')} | {front} | {arr} |")
+    lines.append("| experiment | | | | | | " + " | ".join(_f(exp.get(n)) if n in exp else ""
+                                                        for n in names) + " |")
+    lines += ["", "A `> T` is a run that reached T without the front at the wall or the probe "
+                  "wet.", ALPHA_END]
+    return "\n".join(lines)
+
+
+def alpha_sweep(resolutions: list[int], alphas: list[float], backend: str, end_T: float,
+                command: str, progress=print) -> dict:
+    """Each alpha at each resolution, until the arrivals: the record of alpha_section."""
+    data = experiment()
+    runs = []
+    for res in resolutions:
+        for alpha in alphas:
+            r = run(res, backend, end_T, progress=progress, visc_alpha=alpha,
+                    until_arrivals=True)
+            runs.append(alpha_entry(r))
+            progress(f"  alpha {alpha:g}: front at the wall T {_f(r['front_at_wall_T'])}",
+                     flush=True)
+    return {"command": command, "machine": "; ".join(dict.fromkeys(r["backend"] for r in runs)),
+            "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+            "end_T": end_T, "runs": runs,
+            "experiment": {name: features(*curve)["arrival_T"] for name, curve in data.items()}}
+
+
+def write_alpha_section(record: dict, page: Path) -> None:
+    studies.write_section(page, ALPHA_BEGIN, ALPHA_END, alpha_section(record), before=BEGIN)
+
+
+def _numbers(ap: argparse.ArgumentParser, option: str, text: str, kind=float) -> list:
+    try:
+        values = [kind(v) for v in text.split(",")]
+    except ValueError:
+        ap.error(f"{option} must be numbers separated by commas, got {text!r}")
+    if not values or not all(math.isfinite(v) and v > 0 for v in values):
+        ap.error(f"{option} must be positive numbers, got {text!r}")
+    return values
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -239,20 +336,40 @@ def main(argv=None) -> int:
                     help="folder of dambreak_pressure.json and .png")
     ap.add_argument("--page", type=Path, default=PAGE, help="the page of the section")
     ap.add_argument("--report", action="store_true",
-                    help="no runs: write the page's section from the JSON")
+                    help="no runs: write the page's sections from the JSON")
+    ap.add_argument("--alpha-sweep", metavar="A,A,...",
+                    help="Monaghan alphas in place of the scene's: the front's arrival at each "
+                         "alpha and each --resolution (any count of them)")
     args = ap.parse_args(argv)
     json_path, png_path = args.out / "dambreak_pressure.json", args.out / "dambreak_pressure.png"
+    alpha_path = args.out / "dambreak_front_alpha.json"
     if args.report:
-        write_section(json.loads(json_path.read_text()), args.page)
-        print(f"wrote the dam-break wall pressure section of {args.page}")
+        if json_path.exists():
+            write_section(json.loads(json_path.read_text()), args.page)
+        if alpha_path.exists():
+            write_alpha_section(json.loads(alpha_path.read_text()), args.page)
+        print(f"wrote the dam-break wall pressure sections of {args.page}")
         return 0
-    res = studies.doubling_resolutions(ap, args.resolution, 3)
     if not (math.isfinite(args.end) and 0 < args.end <= 20):
         ap.error(f"--end must be a T in (0, 20], got {args.end!r}")
+    command = "python3 scripts/dambreak_pressure.py " + " ".join(
+        argv if argv is not None else sys.argv[1:])
+    if args.alpha_sweep is not None:
+        alphas = _numbers(ap, "--alpha-sweep", args.alpha_sweep)
+        res = _numbers(ap, "--resolution", args.resolution, int)
+        record = alpha_sweep(res, alphas, args.backend, args.end, command)
+        args.out.mkdir(parents=True, exist_ok=True)
+        alpha_path.write_text(json.dumps(record, indent=1, default=float))
+        write_alpha_section(record, args.page)
+        fronts = ", ".join(f"alpha {r['visc_alpha']:g} H/dx {r['resolution']}: "
+                           f"{_f(r['front_at_wall_T'])}" for r in record["runs"])
+        print(f"dam-break front at the wall against alpha: {fronts}; wrote {alpha_path.name}, "
+              f"{args.page.name}")
+        return 0
+    res = studies.doubling_resolutions(ap, args.resolution, 3)
     data = experiment()
     runs = [run(r, args.backend, args.end) for r in res]
-    record = {"command": "python3 scripts/dambreak_pressure.py " +
-                         " ".join(argv if argv is not None else sys.argv[1:]),
+    record = {"command": command,
               "machine": runs[0]["backend"],
               "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
               "runs": runs}

@@ -195,3 +195,49 @@ def test_a_restarted_run_continues_probes_csv(tmp_path):
     assert main(args + ["--steps", "40", "--restart", str(out / "checkpoint_00000020.npz")]) == 0
     steps = [int(r["step"]) for r in csv.DictReader((out / "probes.csv").open())]
     assert steps == [0, 10, 20, 30, 40]
+
+
+def test_a_smaller_alpha_brings_the_front_and_the_water_to_the_wall_sooner(tmp_path):
+    """The alpha sweep at H/dx 4: with alpha 0.02 in place of the scene's 0.1 the front and
+    every probe's water arrive earlier; each run stops once they have; the page's table."""
+    page = tmp_path / "SPH.md"
+    page.write_text("# SPH\n")
+    assert study.main(["--alpha-sweep", "0.02,0.1", "--resolution", "4", "--backend", "numpy",
+                       "--end", "7", "--out", str(tmp_path), "--page", str(page)]) == 0
+    record = json.loads((tmp_path / "dambreak_front_alpha.json").read_text())
+    runs = {r["visc_alpha"]: r for r in record["runs"]}
+    assert sorted(runs) == [0.02, 0.1]
+    low, high = runs[0.02], runs[0.1]
+    assert low["front_at_wall_T"] < high["front_at_wall_T"] < 7.0
+    for name in ("P1", "P2", "P3", "P4"):
+        assert low["arrivals"][name] < high["arrivals"][name] < 7.0, name
+    for r in runs.values():  # stopped at the last arrival (the front's or a probe's), not at 7
+        assert r["last_T"] < max(r["front_at_wall_T"], *r["arrivals"].values()) + 0.1
+    # nu = alpha h c0 / 8: five times smaller, Re five times larger
+    assert high["nu_artificial"] == pytest.approx(5 * low["nu_artificial"])
+    assert low["reynolds"] == pytest.approx(5 * high["reynolds"])
+    assert record["experiment"]["P1"] == pytest.approx(2.427, abs=1e-3)
+    text = page.read_text()
+    assert study.ALPHA_BEGIN in text and study.ALPHA_END in text
+    assert f"| 0.02 | 4 | {low['num_particles']} |" in text
+    assert "| experiment | | | | | | 2.427 |  | 2.524 | 2.774 |" in text
+
+
+def test_the_alpha_section_marks_a_run_that_ended_dry():
+    runs = [{"resolution": 10, "visc_alpha": 0.1, "num_particles": 596, "nu_artificial": 0.0064,
+             "reynolds": 80.0, "front_at_wall_T": None, "last_T": 0.3,
+             "arrivals": {"P1": None, "P3": None}}]
+    text = study.alpha_section({"command": "c", "machine": "m", "date": "d", "end_T": 0.3,
+                                "runs": runs, "experiment": {"P1": 2.427, "P3": 2.524}})
+    assert "| 0.1 | 10 | 596 | 6.40e-03 | 80 | > 0.30 | > 0.30 | > 0.30 |" in text
+
+
+@pytest.mark.parametrize("words, says", [
+    (["--alpha-sweep", "0.1,x"], "--alpha-sweep must be numbers"),
+    (["--alpha-sweep", "0,0.1"], "--alpha-sweep must be positive"),
+    (["--alpha-sweep", "0.1", "--resolution", "10,2.5"], "--resolution must be numbers"),
+])
+def test_a_bad_alpha_sweep_is_refused(words, says, capsys):
+    with pytest.raises(SystemExit) as stop:
+        study.main(words + ["--backend", "numpy"])
+    assert stop.value.code == 2 and says in capsys.readouterr().err
