@@ -25,7 +25,9 @@ until its front is at the wall and every probe has read the water (or T_end), an
 front's arrival and the probes' against the artificial viscosity's equivalent nu = alpha h
 c0 / 8 (2D; Monaghan 2005) to docs/figures/dambreak_front_alpha.json and the section
 "The front against the artificial viscosity" of docs/SPH.md (a measured trade, not a choice
-of the scene's alpha).
+of the scene's alpha). --kao-resolution L/dx,... adds, for each alpha, the Koshizuka & Oka
+front's worst error for T <= 2.5 (particles validate dambreak, the line 10 %), the other side
+of the trade.
 """
 from __future__ import annotations
 
@@ -289,15 +291,44 @@ def alpha_section(record: dict) -> str:
     lines.append("| experiment | | | | | | " + " | ".join(_f(exp.get(n)) if n in exp else ""
                                                         for n in names) + " |")
     lines += ["", "A `> T` is a run that reached T without the front at the wall or the probe "
-                  "wet.", ALPHA_END]
+                  "wet."]
+    if record.get("koshizuka_oka"):
+        lines += ["", "The other side: Koshizuka & Oka's front (`particles validate dambreak`, "
+                      "L/dx, the same alphas), its worst point for T <= 2.5 (+: ahead of the "
+                      "experiment) and the line of 10 %:", "",
+                  "| alpha | L/dx | particles | worst error | at T | within 10 % |",
+                  "| ---: | ---: | ---: | ---: | ---: | --- |"]
+        for k in sorted(record["koshizuka_oka"],
+                        key=lambda k: (k["resolution"], -k["visc_alpha"])):
+            lines.append(f"| {k['visc_alpha']:g} | {k['resolution']} | {k['num_particles']} | "
+                         f"{100 * k['worst_rel_error']:+.1f} % | {k['worst_T']:.3f} | "
+                         f"{'yes' if k['passed'] else 'no'} |")
+    lines.append(ALPHA_END)
     return "\n".join(lines)
 
 
+def kao_entry(resolution: int, alpha: float, backend: str) -> dict:
+    """The Koshizuka & Oka front with ``alpha``: its worst point (signed, + ahead) for
+    T <= 2.5 and whether it is within the line."""
+    r = validation.validate_dambreak(resolution, backend=backend, changes={"visc_alpha": alpha})
+    worst = max(r["points"], key=lambda q: abs(q["rel_error"]))
+    return {"resolution": resolution, "visc_alpha": alpha, "num_particles": r["num_particles"],
+            "worst_rel_error": worst["rel_error"], "worst_T": worst["T"],
+            "passed": bool(r["passed"]), "steps": r["steps"], "backend": r["backend"]}
+
+
 def alpha_sweep(resolutions: list[int], alphas: list[float], backend: str, end_T: float,
-                command: str, progress=print) -> dict:
-    """Each alpha at each resolution, until the arrivals: the record of alpha_section."""
+                command: str, kao_resolutions: tuple = (), progress=print) -> dict:
+    """Each alpha at each resolution, until the arrivals (and the Koshizuka & Oka front at
+    each of ``kao_resolutions``): the record of alpha_section."""
     data = experiment()
     runs = []
+    kao = []
+    for res in kao_resolutions:
+        for alpha in alphas:
+            kao.append(kao_entry(res, alpha, backend))
+            progress(f"Koshizuka & Oka L/dx {res}, alpha {alpha:g}: worst "
+                     f"{100 * kao[-1]['worst_rel_error']:+.1f} %", flush=True)
     for res in resolutions:
         for alpha in alphas:
             r = run(res, backend, end_T, progress=progress, visc_alpha=alpha,
@@ -307,7 +338,7 @@ def alpha_sweep(resolutions: list[int], alphas: list[float], backend: str, end_T
                      flush=True)
     return {"command": command, "machine": "; ".join(dict.fromkeys(r["backend"] for r in runs)),
             "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-            "end_T": end_T, "runs": runs,
+            "end_T": end_T, "runs": runs, "koshizuka_oka": kao,
             "experiment": {name: features(*curve)["arrival_T"] for name, curve in data.items()}}
 
 
@@ -340,6 +371,9 @@ def main(argv=None) -> int:
     ap.add_argument("--alpha-sweep", metavar="A,A,...",
                     help="Monaghan alphas in place of the scene's: the front's arrival at each "
                          "alpha and each --resolution (any count of them)")
+    ap.add_argument("--kao-resolution", metavar="R,R,...",
+                    help="with --alpha-sweep: Koshizuka & Oka's front at each alpha and each "
+                         "of these L/dx")
     args = ap.parse_args(argv)
     json_path, png_path = args.out / "dambreak_pressure.json", args.out / "dambreak_pressure.png"
     alpha_path = args.out / "dambreak_front_alpha.json"
@@ -357,7 +391,9 @@ def main(argv=None) -> int:
     if args.alpha_sweep is not None:
         alphas = _numbers(ap, "--alpha-sweep", args.alpha_sweep)
         res = _numbers(ap, "--resolution", args.resolution, int)
-        record = alpha_sweep(res, alphas, args.backend, args.end, command)
+        kao = _numbers(ap, "--kao-resolution", args.kao_resolution, int) \
+            if args.kao_resolution else ()
+        record = alpha_sweep(res, alphas, args.backend, args.end, command, kao)
         args.out.mkdir(parents=True, exist_ok=True)
         alpha_path.write_text(json.dumps(record, indent=1, default=float))
         write_alpha_section(record, args.page)

@@ -203,7 +203,8 @@ def test_a_smaller_alpha_brings_the_front_and_the_water_to_the_wall_sooner(tmp_p
     page = tmp_path / "SPH.md"
     page.write_text("# SPH\n")
     assert study.main(["--alpha-sweep", "0.02,0.1", "--resolution", "4", "--backend", "numpy",
-                       "--end", "7", "--out", str(tmp_path), "--page", str(page)]) == 0
+                       "--end", "7", "--out", str(tmp_path), "--page", str(page),
+                       "--kao-resolution", "5"]) == 0
     record = json.loads((tmp_path / "dambreak_front_alpha.json").read_text())
     runs = {r["visc_alpha"]: r for r in record["runs"]}
     assert sorted(runs) == [0.02, 0.1]
@@ -221,6 +222,13 @@ def test_a_smaller_alpha_brings_the_front_and_the_water_to_the_wall_sooner(tmp_p
     assert study.ALPHA_BEGIN in text and study.ALPHA_END in text
     assert f"| 0.02 | 4 | {low['num_particles']} |" in text
     assert "| experiment | | | | | | 2.427 |  | 2.524 | 2.774 |" in text
+    # the Koshizuka & Oka side: one row per alpha, the worst point signed
+    kao = {k["visc_alpha"]: k for k in record["koshizuka_oka"]}
+    assert sorted(kao) == [0.02, 0.1] and all(k["resolution"] == 5 for k in kao.values())
+    for k in kao.values():
+        assert k["passed"] == (abs(k["worst_rel_error"]) <= 0.10) and k["worst_T"] <= 2.5
+        assert (f"| {k['visc_alpha']:g} | 5 | {k['num_particles']} | "
+                f"{100 * k['worst_rel_error']:+.1f} % |") in text
 
 
 def test_the_alpha_section_marks_a_run_that_ended_dry():
