@@ -346,13 +346,16 @@ def write_alpha_section(record: dict, page: Path) -> None:
     studies.write_section(page, ALPHA_BEGIN, ALPHA_END, alpha_section(record), before=BEGIN)
 
 
-def _numbers(ap: argparse.ArgumentParser, option: str, text: str, kind=float) -> list:
+def _numbers(ap: argparse.ArgumentParser, option: str, text: str, kind=float,
+             high: float = math.inf) -> list:
+    """``text``'s comma-separated numbers, each in (0, ``high``], else the parser's error."""
     try:
         values = [kind(v) for v in text.split(",")]
     except ValueError:
         ap.error(f"{option} must be numbers separated by commas, got {text!r}")
-    if not values or not all(math.isfinite(v) and v > 0 for v in values):
-        ap.error(f"{option} must be positive numbers, got {text!r}")
+    if not all(math.isfinite(v) and 0 < v <= high for v in values):
+        allowed = "positive numbers" if high == math.inf else f"numbers in (0, {high:g}]"
+        ap.error(f"{option} must be {allowed}, got {text!r}")
     return values
 
 
@@ -388,8 +391,10 @@ def main(argv=None) -> int:
         ap.error(f"--end must be a T in (0, 20], got {args.end!r}")
     command = "python3 scripts/dambreak_pressure.py " + " ".join(
         argv if argv is not None else sys.argv[1:])
+    if args.kao_resolution is not None and args.alpha_sweep is None:
+        ap.error("--kao-resolution goes with --alpha-sweep (the alphas to run it with)")
     if args.alpha_sweep is not None:
-        alphas = _numbers(ap, "--alpha-sweep", args.alpha_sweep)
+        alphas = _numbers(ap, "--alpha-sweep", args.alpha_sweep, high=10.0)  # the scene's range
         res = _numbers(ap, "--resolution", args.resolution, int)
         kao = _numbers(ap, "--kao-resolution", args.kao_resolution, int) \
             if args.kao_resolution else ()

@@ -242,8 +242,11 @@ def test_the_alpha_section_marks_a_run_that_ended_dry():
 
 @pytest.mark.parametrize("words, says", [
     (["--alpha-sweep", "0.1,x"], "--alpha-sweep must be numbers"),
-    (["--alpha-sweep", "0,0.1"], "--alpha-sweep must be positive"),
+    (["--alpha-sweep", "0,0.1"], "--alpha-sweep must be numbers in (0, 10]"),
+    (["--alpha-sweep", "0.1", "--resolution", "0,10"], "--resolution must be positive numbers"),
     (["--alpha-sweep", "0.1", "--resolution", "10,2.5"], "--resolution must be numbers"),
+    (["--alpha-sweep", "0.1,20"], "--alpha-sweep must be numbers in (0, 10]"),
+    (["--kao-resolution", "20"], "--kao-resolution goes with --alpha-sweep"),
 ])
 def test_a_bad_alpha_sweep_is_refused(words, says, capsys):
     with pytest.raises(SystemExit) as stop:
