@@ -34,7 +34,7 @@ if ! command -v "$NVCC" >/dev/null 2>&1; then
     exit 2
 fi
 
-# where the sample lives has moved between releases (5_Simulations, 2_Concepts_and_Techniques)
+# the sample's folder differs between cuda-samples versions (5_Simulations, 2_Concepts_and_Techniques)
 if [ ! -d "$SAMPLES/Samples" ]; then
     echo "build.sh: '$SAMPLES' holds no Samples/ folder; allowed: a cuda-samples checkout" >&2
     exit 2
